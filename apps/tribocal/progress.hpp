@@ -1,0 +1,28 @@
+// A progress bar with an estimate of the time left, on stderr: redrawn in
+// place on a terminal, a line per 10 % otherwise (logs, CI).
+#pragma once
+
+#include <chrono>
+#include <string>
+
+namespace tribo::app {
+
+class ProgressBar {
+ public:
+  ProgressBar(std::string label, double total, bool enabled);
+  // `done` in the same unit as `total` (simulated seconds here).
+  void Update(double done);
+  void Finish();
+
+ private:
+  std::string label_;
+  double total_;
+  bool enabled_;
+  bool terminal_;
+  int last_decile_ = -1;
+  std::chrono::steady_clock::time_point start_, last_draw_;
+};
+
+std::string FormatDuration(double seconds);
+
+}  // namespace tribo::app

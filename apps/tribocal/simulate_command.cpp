@@ -1,0 +1,224 @@
+// The simulate subcommand: build the packing, settle, vibrate, sample, and
+// write every result file atomically (staging folder, then rename).
+#include "simulate_command.hpp"
+
+#include <sys/resource.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <nlohmann/json.hpp>
+#include <vector>
+
+#include "progress.hpp"
+#include "tribo/dem/errors.hpp"
+#include "tribo/dem/hdf5_output.hpp"
+#include "tribo/dem/insertion.hpp"
+
+namespace tribo::app {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+// A hidden folder inside the output folder that is removed unless committed.
+class StagingFolder {
+ public:
+  explicit StagingFolder(const fs::path& target) : target_(target) {
+    std::error_code ec;
+    fs::create_directories(target_, ec);
+    if (ec) Unwritable(ec.message());
+    path_ = target_ / (".staging-" + std::to_string(getpid()));
+    fs::remove_all(path_, ec);
+    if (!fs::create_directory(path_, ec) || ec) Unwritable(ec ? ec.message() : "cannot create a folder in it");
+    std::ofstream probe(path_ / "probe");
+    if (!probe) Unwritable("cannot create files in it");
+    probe.close();
+    fs::remove(path_ / "probe", ec);
+  }
+  ~StagingFolder() {
+    std::error_code ec;
+    fs::remove_all(path_, ec);
+  }
+  fs::path File(const std::string& name) const { return path_ / name; }
+  // Moves every staged file into the target folder (same file system: rename).
+  void Commit() {
+    for (const auto& entry : fs::directory_iterator(path_)) {
+      fs::rename(entry.path(), target_ / entry.path().filename());
+    }
+  }
+
+ private:
+  [[noreturn]] void Unwritable(const std::string& why) const {
+    throw InputError("output.directory '" + target_.string() + "' is not writable: " + why);
+  }
+  fs::path target_, path_;
+};
+
+long PeakRssKiB() {
+  rusage usage{};
+  getrusage(RUSAGE_SELF, &usage);
+  return usage.ru_maxrss;
+}
+
+std::int64_t Steps(double time_s, double dt) { return std::llround(time_s / dt); }
+
+void WritePlot(const StagingFolder& staging) {
+  const fs::path script = staging.File("bed.gnuplot");
+  {
+    std::ofstream g(script);
+    g << "set terminal pngcairo size 900,700 noenhanced\n"
+      << "set output '" << staging.File("bed.png").string() << "'\n"
+      << "set datafile separator ','\n"
+      << "set multiplot layout 2,1 title 'tribocal simulate: vibrated bed (container frame)'\n"
+      << "set xlabel 'time t [s]'\nset grid\n"
+      << "set ylabel 'centre-of-mass height [mm]'\n"
+      << "plot '" << staging.File("timeseries.csv").string()
+      << "' using 1:($3*1e3) with lines lw 1.5 title 'z_cm'\n"
+      << "set ylabel 'kinetic energy per particle [J]'\nset logscale y\n"
+      << "plot '" << staging.File("timeseries.csv").string()
+      << "' using 1:4 with lines lw 1.5 title 'translational', '' using 1:5 with lines lw 1.5 title 'rotational'\n"
+      << "unset multiplot\n";
+  }
+  // Energies are totals in the CSV; the plot shows them per particle via the
+  // column in the script above only when the count is known, so keep totals.
+  const std::string command = "gnuplot '" + script.string() + "' > /dev/null 2>&1";
+  const int status = std::system(command.c_str());
+  std::error_code ec;
+  fs::remove(script, ec);
+  if (status != 0) {
+    fs::remove(staging.File("bed.png"), ec);
+    std::cerr << "tribocal: warning: gnuplot failed or is missing; bed.png not written\n";
+  }
+}
+
+}  // namespace
+
+SimulateReport RunSimulate(const SimulateConfig& config, const SimulateOverrides& overrides) {
+  dem::SimulationOptions options = config.simulation;
+  if (overrides.threads) {
+    if (*overrides.threads < 1)
+      throw ConfigError("--threads must be >= 1; got " + std::to_string(*overrides.threads));
+    options.num_threads = *overrides.threads;
+  }
+  const fs::path out_dir = overrides.output_directory.value_or(config.output.directory);
+
+  // All inputs first: packing, then the simulation (which checks the time
+  // step), then the output folder. Nothing is written before they pass.
+  dem::ParticleArrays particles =
+      config.insertion_method == "file"
+          ? dem::ReadParticleFile(config.particle_file, config.radius_m,
+                                  options.particle_material.density_kg_per_m3)
+          : dem::InsertRandomPacking(config.insertion, options.container,
+                                     options.particle_material.density_kg_per_m3);
+  dem::Simulation sim(options, std::move(particles));
+  StagingFolder staging(out_dir);
+
+  const double dt = options.time_step_s;
+  const std::int64_t settle_steps = Steps(config.settle_time_s, dt);
+  const std::int64_t vibration_steps = Steps(config.vibration_time_s, dt);
+  const std::int64_t sample_every = std::max<std::int64_t>(1, Steps(config.output.sample_interval_s, dt));
+  const std::int64_t snapshot_every =
+      config.output.snapshot_interval_s > 0 ? std::max<std::int64_t>(1, Steps(config.output.snapshot_interval_s, dt)) : 0;
+  const std::int64_t total_steps = settle_steps + vibration_steps;
+
+  dem::RunAttributes attributes = config.attributes;
+  attributes.emplace_back("tribocal.threads", std::to_string(options.num_threads));
+  attributes.emplace_back("tribocal.frame", "container frame; z_c(t) = A sin(omega t_vib), t_vib from the end of settling");
+
+  std::vector<dem::BedDiagnostics> samples;
+  samples.push_back(sim.Diagnostics());
+  dem::SnapshotWriter snapshots(staging.File("snapshots.h5").string(), staging.File("snapshots.xmf").string(),
+                                attributes);
+  if (snapshot_every) snapshots.Write(sim);
+
+  ProgressBar bar("simulate", static_cast<double>(total_steps), overrides.progress);
+  SimulateReport report;
+  long builds_before_vibration = 0;
+  using Clock = std::chrono::steady_clock;
+  auto phase_start = Clock::now();
+  for (std::int64_t step = 1; step <= total_steps; ++step) {
+    if (step == settle_steps + 1) {
+      report.settle_wall_s = std::chrono::duration<double>(Clock::now() - phase_start).count();
+      builds_before_vibration = sim.neighbor_list().builds();
+      sim.SetVibration(true);
+      phase_start = Clock::now();
+    }
+    sim.Step();
+    if (step % sample_every == 0 || step == total_steps) samples.push_back(sim.Diagnostics());
+    if (snapshot_every && (step % snapshot_every == 0 || step == total_steps)) snapshots.Write(sim);
+    if (step % 500 == 0) bar.Update(static_cast<double>(step));
+  }
+  if (settle_steps == total_steps) {
+    report.settle_wall_s = std::chrono::duration<double>(Clock::now() - phase_start).count();
+    builds_before_vibration = sim.neighbor_list().builds();
+  } else {
+    report.vibration_wall_s = std::chrono::duration<double>(Clock::now() - phase_start).count();
+  }
+  bar.Update(static_cast<double>(total_steps));
+  bar.Finish();
+  snapshots.Close();
+
+  report.output_directory = out_dir.string();
+  report.num_particles = static_cast<long>(sim.particles().size());
+  report.settle_steps = settle_steps;
+  report.vibration_steps = vibration_steps;
+  report.particle_steps_per_s =
+      report.vibration_wall_s > 0 ? static_cast<double>(report.num_particles) * vibration_steps / report.vibration_wall_s : 0.0;
+  report.neighbor_builds_vibration = sim.neighbor_list().builds() - builds_before_vibration;
+  report.memory_bytes = sim.MemoryBytes();
+  report.peak_rss_kib = PeakRssKiB();
+
+  dem::WriteTimeSeriesHdf5(staging.File("timeseries.h5").string(), samples, sim.particles().size(), attributes);
+  dem::WriteTimeSeriesCsv(staging.File("timeseries.csv").string(), samples);
+
+  const dem::BedDiagnostics last = samples.back();
+  nlohmann::json summary = {
+      {"config", config.source_path},
+      {"num_particles", report.num_particles},
+      {"threads", options.num_threads},
+      {"time_step_s", dt},
+      {"settle_steps", settle_steps},
+      {"vibration_steps", vibration_steps},
+      {"settle_wall_s", report.settle_wall_s},
+      {"vibration_wall_s", report.vibration_wall_s},
+      {"particle_steps_per_s", report.particle_steps_per_s},
+      {"neighbor_builds_vibration", report.neighbor_builds_vibration},
+      {"memory_bytes", report.memory_bytes},
+      {"peak_rss_kib", report.peak_rss_kib},
+      {"vibration_intensity_Gamma", options.vibration.Intensity(options.gravity_m_per_s2)},
+      {"final",
+       {{"time_s", last.time_s},
+        {"centre_of_mass_height_m", last.centre_of_mass_height_m},
+        {"translational_kinetic_energy_J", last.translational_kinetic_energy_J},
+        {"rotational_kinetic_energy_J", last.rotational_kinetic_energy_J},
+        {"base_contacts", last.wall_contacts[0]},
+        {"lid_contacts", last.wall_contacts[1]},
+        {"side_contacts", last.wall_contacts[2]},
+        {"particle_contacts", last.particle_contacts},
+        {"particle_impacts_total", last.collisions.particle_impacts},
+        {"wall_impacts_total", last.collisions.wall_impacts[0] + last.collisions.wall_impacts[1] +
+                                   last.collisions.wall_impacts[2]},
+        {"max_impact_speed_m_per_s", last.collisions.max_impact_speed_m_per_s}}},
+  };
+  {
+    std::ofstream j(staging.File("summary.json"));
+    j << summary.dump(2) << "\n";
+    if (!j) throw InputError(staging.File("summary.json").string() + ": write failed");
+  }
+  if (config.output.plot && overrides.plot) WritePlot(staging);
+  if (last.collisions.max_impact_speed_m_per_s > options.max_impact_speed_m_per_s) {
+    std::cerr << "tribocal: warning: an impact at " << last.collisions.max_impact_speed_m_per_s
+              << " m/s exceeded run.max_impact_speed_m_per_s = " << options.max_impact_speed_m_per_s
+              << "; the time-step check assumed the lower speed\n";
+  }
+  staging.Commit();
+  return report;
+}
+
+}  // namespace tribo::app

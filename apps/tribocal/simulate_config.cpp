@@ -1,0 +1,258 @@
+// TOML reader for `tribocal simulate`: a schema of the allowed keys per table,
+// type checks with file:line messages, then the library's own Validate().
+#include "simulate_config.hpp"
+
+#include <omp.h>
+
+#include <filesystem>
+#include <map>
+#include <set>
+#include <sstream>
+#include <toml++/toml.h>
+#include <vector>
+
+#include "tribo/dem/errors.hpp"
+
+namespace tribo::app {
+
+namespace {
+
+// The tables and keys a simulate config may hold.
+const std::map<std::string, std::set<std::string>>& Schema() {
+  static const std::map<std::string, std::set<std::string>> schema = {
+      {"particles",
+       {"count", "radius_m", "radius_min_m", "radius_max_m", "density_kg_per_m3",
+        "young_modulus_Pa", "poisson_ratio"}},
+      {"wall", {"young_modulus_Pa", "poisson_ratio"}},
+      {"contact.particle_particle", {"restitution", "friction"}},
+      {"contact.particle_wall", {"restitution", "friction"}},
+      {"container", {"radius_m", "height_m"}},
+      {"vibration", {"amplitude_m", "frequency_Hz"}},
+      {"run",
+       {"time_step_s", "settle_time_s", "vibration_time_s", "gravity_m_per_s2", "skin_m",
+        "max_impact_speed_m_per_s", "max_time_step_fraction", "threads"}},
+      {"insertion",
+       {"method", "file", "z_min_m", "z_max_m", "wall_clearance_m", "min_gap_m", "seed",
+        "max_attempts"}},
+      {"output", {"directory", "sample_interval_s", "snapshot_interval_s", "plot"}},
+  };
+  return schema;
+}
+
+std::string Join(const std::set<std::string>& names) {
+  std::string s;
+  for (const auto& n : names) s += (s.empty() ? "" : ", ") + n;
+  return s;
+}
+
+class Reader {
+ public:
+  Reader(std::string file, toml::table root) : file_(std::move(file)), root_(std::move(root)) {}
+
+  std::string Where(const toml::node* node) const {
+    std::ostringstream out;
+    out << file_;
+    if (node && node->source().begin.line > 0) out << ":" << node->source().begin.line;
+    return out.str();
+  }
+
+  [[noreturn]] void Fail(const std::string& dotted, const std::string& message) const {
+    throw ConfigError(Where(Find(dotted)) + ": " + message);
+  }
+
+  const toml::node* Find(const std::string& dotted) const {
+    return root_.at_path(dotted).node();
+  }
+
+  // Rejects unknown tables and keys.
+  void CheckKeys() const {
+    std::set<std::string> tables;
+    for (const auto& [name, keys] : Schema()) tables.insert(name);
+    for (auto&& [key, node] : root_) {
+      const std::string k(key.str());
+      if (k == "contact") {
+        const toml::table* contact = node.as_table();
+        if (!contact) Fail(k, "'contact' must be a table with [contact.particle_particle] and [contact.particle_wall]");
+        for (auto&& [sub, subnode] : *contact) CheckTable("contact." + std::string(sub.str()), subnode, tables);
+      } else {
+        CheckTable(k, node, tables);
+      }
+    }
+  }
+
+  template <typename T>
+  T Get(const std::string& dotted, T fallback) {
+    const toml::node* node = Find(dotted);
+    if (!node) return fallback;
+    Record(dotted, *node);
+    if constexpr (std::is_same_v<T, bool>) {
+      if (auto v = node->value_exact<bool>()) return *v;
+      Fail(dotted, dotted + " must be true or false");
+    } else if constexpr (std::is_same_v<T, std::string>) {
+      if (auto v = node->value_exact<std::string>()) return *v;
+      Fail(dotted, dotted + " must be a string");
+    } else if constexpr (std::is_integral_v<T>) {
+      if (auto v = node->value_exact<std::int64_t>()) return static_cast<T>(*v);
+      Fail(dotted, dotted + " must be an integer; got " + Text(*node));
+    } else {
+      if (node->is_integer() || node->is_floating_point()) return *node->value<double>();
+      Fail(dotted, dotted + " must be a number; got " + Text(*node));
+    }
+  }
+
+  const dem::RunAttributes& attributes() const { return attributes_; }
+
+ private:
+  void CheckTable(const std::string& name, const toml::node& node,
+                  const std::set<std::string>& tables) const {
+    const auto it = Schema().find(name);
+    if (it == Schema().end()) {
+      throw ConfigError(Where(&node) + ": unknown table [" + name + "]; allowed: " + Join(tables));
+    }
+    const toml::table* t = node.as_table();
+    if (!t) throw ConfigError(Where(&node) + ": '" + name + "' must be a table [" + name + "]");
+    for (auto&& [key, value] : *t) {
+      if (!it->second.count(std::string(key.str()))) {
+        throw ConfigError(Where(&value) + ": unknown key '" + std::string(key.str()) + "' in [" +
+                          name + "]; allowed: " + Join(it->second));
+      }
+    }
+  }
+
+  static std::string Text(const toml::node& node) {
+    std::ostringstream out;
+    node.visit([&](auto&& v) { out << v; });
+    return out.str();
+  }
+
+  void Record(const std::string& dotted, const toml::node& node) {
+    attributes_.emplace_back("config." + dotted, Text(node));
+  }
+
+  std::string file_;
+  toml::table root_;
+  dem::RunAttributes attributes_;
+};
+
+}  // namespace
+
+SimulateConfig ReadSimulateConfig(const std::string& path) {
+  toml::table root;
+  try {
+    root = toml::parse_file(path);
+  } catch (const toml::parse_error& e) {
+    std::ostringstream out;
+    out << path;
+    if (e.source().begin.line > 0) out << ":" << e.source().begin.line;
+    out << ": not valid TOML: " << e.description();
+    throw ConfigError(out.str());
+  } catch (const std::exception& e) {
+    throw ConfigError(path + ": cannot read the config: " + e.what());
+  }
+  Reader in(path, std::move(root));
+  in.CheckKeys();
+
+  SimulateConfig c;
+  c.source_path = path;
+  auto& s = c.simulation;
+  auto& ins = c.insertion;
+
+  ins.count = in.Get<std::int64_t>("particles.count", ins.count);
+  const bool has_radius = in.Find("particles.radius_m") != nullptr;
+  const bool has_range =
+      in.Find("particles.radius_min_m") != nullptr || in.Find("particles.radius_max_m") != nullptr;
+  if (has_radius && has_range)
+    in.Fail("particles.radius_m",
+            "give either particles.radius_m (monodisperse) or particles.radius_min_m and "
+            "particles.radius_max_m (polydisperse), not both");
+  c.radius_m = in.Get<double>("particles.radius_m", c.radius_m);
+  ins.radius_min_m = in.Get<double>("particles.radius_min_m", c.radius_m);
+  ins.radius_max_m = in.Get<double>("particles.radius_max_m", has_range ? ins.radius_min_m : c.radius_m);
+  if (has_range) c.radius_m = ins.radius_max_m;
+  s.particle_material.density_kg_per_m3 =
+      in.Get<double>("particles.density_kg_per_m3", s.particle_material.density_kg_per_m3);
+  s.particle_material.young_modulus_Pa =
+      in.Get<double>("particles.young_modulus_Pa", s.particle_material.young_modulus_Pa);
+  s.particle_material.poisson_ratio =
+      in.Get<double>("particles.poisson_ratio", s.particle_material.poisson_ratio);
+  s.wall_material.young_modulus_Pa = in.Get<double>("wall.young_modulus_Pa", s.wall_material.young_modulus_Pa);
+  s.wall_material.poisson_ratio = in.Get<double>("wall.poisson_ratio", s.wall_material.poisson_ratio);
+  s.particle_particle.restitution =
+      in.Get<double>("contact.particle_particle.restitution", s.particle_particle.restitution);
+  s.particle_particle.friction =
+      in.Get<double>("contact.particle_particle.friction", s.particle_particle.friction);
+  s.particle_wall.restitution =
+      in.Get<double>("contact.particle_wall.restitution", s.particle_wall.restitution);
+  s.particle_wall.friction = in.Get<double>("contact.particle_wall.friction", s.particle_wall.friction);
+  s.container.radius_m = in.Get<double>("container.radius_m", s.container.radius_m);
+  s.container.height_m = in.Get<double>("container.height_m", s.container.height_m);
+  s.vibration.amplitude_m = in.Get<double>("vibration.amplitude_m", s.vibration.amplitude_m);
+  s.vibration.frequency_Hz = in.Get<double>("vibration.frequency_Hz", s.vibration.frequency_Hz);
+  s.time_step_s = in.Get<double>("run.time_step_s", s.time_step_s);
+  c.settle_time_s = in.Get<double>("run.settle_time_s", c.settle_time_s);
+  c.vibration_time_s = in.Get<double>("run.vibration_time_s", c.vibration_time_s);
+  s.gravity_m_per_s2 = in.Get<double>("run.gravity_m_per_s2", s.gravity_m_per_s2);
+  s.skin_m = in.Get<double>("run.skin_m", s.skin_m);
+  s.max_impact_speed_m_per_s = in.Get<double>("run.max_impact_speed_m_per_s", s.max_impact_speed_m_per_s);
+  s.max_time_step_fraction = in.Get<double>("run.max_time_step_fraction", s.max_time_step_fraction);
+  const int threads = in.Get<int>("run.threads", 0);
+  if (threads < 0) in.Fail("run.threads", "run.threads must be >= 0 (0: all cores); got " + std::to_string(threads));
+  s.num_threads = threads == 0 ? omp_get_max_threads() : threads;
+
+  c.insertion_method = in.Get<std::string>("insertion.method", c.insertion_method);
+  if (c.insertion_method != "random" && c.insertion_method != "file")
+    in.Fail("insertion.method", "insertion.method must be \"random\" or \"file\"; got \"" + c.insertion_method + "\"");
+  c.particle_file = in.Get<std::string>("insertion.file", "");
+  if (c.insertion_method == "file") {
+    if (c.particle_file.empty()) in.Fail("insertion.method", "insertion.method = \"file\" needs insertion.file");
+    if (has_range) in.Fail("particles.radius_min_m", "a particle file sets its own radii: use particles.radius_m");
+    const std::filesystem::path file(c.particle_file);
+    if (file.is_relative())
+      c.particle_file = (std::filesystem::path(path).parent_path() / file).lexically_normal().string();
+  }
+  ins.z_min_m = in.Get<double>("insertion.z_min_m", ins.z_min_m);
+  ins.z_max_m = in.Get<double>("insertion.z_max_m", ins.z_max_m);
+  ins.wall_clearance_m = in.Get<double>("insertion.wall_clearance_m", ins.wall_clearance_m);
+  ins.min_gap_m = in.Get<double>("insertion.min_gap_m", ins.min_gap_m);
+  const auto seed = in.Get<std::int64_t>("insertion.seed", static_cast<std::int64_t>(ins.seed));
+  if (seed < 0) in.Fail("insertion.seed", "insertion.seed must be >= 0; got " + std::to_string(seed));
+  ins.seed = static_cast<std::uint64_t>(seed);
+  ins.max_attempts = in.Get<std::int64_t>("insertion.max_attempts", ins.max_attempts);
+
+  c.output.directory = in.Get<std::string>("output.directory", c.output.directory);
+  c.output.sample_interval_s = in.Get<double>("output.sample_interval_s", c.output.sample_interval_s);
+  c.output.snapshot_interval_s = in.Get<double>("output.snapshot_interval_s", c.output.snapshot_interval_s);
+  c.output.plot = in.Get<bool>("output.plot", c.output.plot);
+  if (!std::filesystem::path(c.output.directory).is_absolute())
+    c.output.directory = (std::filesystem::path(path).parent_path() / c.output.directory).lexically_normal().string();
+
+  // Range checks: the library's messages start with the dotted key, which
+  // locates the line in the file.
+  std::string message = s.Validate();
+  if (message.empty() && c.insertion_method == "random") message = ins.Validate(s.container);
+  if (message.empty() && !(c.radius_m > 0.0))
+    message = "particles.radius_m must be > 0; got " + std::to_string(c.radius_m);
+  auto range = [&](const char* key, double value, bool ok, const char* allowed) {
+    if (message.empty() && !ok) {
+      std::ostringstream out;
+      out << key << " must be " << allowed << "; got " << value;
+      message = out.str();
+    }
+  };
+  range("run.settle_time_s", c.settle_time_s, c.settle_time_s >= 0.0, ">= 0");
+  range("run.vibration_time_s", c.vibration_time_s, c.vibration_time_s >= 0.0, ">= 0");
+  range("output.sample_interval_s", c.output.sample_interval_s,
+        c.output.sample_interval_s >= s.time_step_s, ">= run.time_step_s");
+  range("output.snapshot_interval_s", c.output.snapshot_interval_s,
+        c.output.snapshot_interval_s == 0.0 || c.output.snapshot_interval_s >= s.time_step_s,
+        "0 (none) or >= run.time_step_s");
+  if (!message.empty()) {
+    const std::string key = message.substr(0, message.find(' '));
+    in.Fail(key, message);
+  }
+  c.attributes = in.attributes();
+  c.attributes.emplace_back("config.source_path", path);
+  return c;
+}
+
+}  // namespace tribo::app

@@ -1,0 +1,37 @@
+// Reading a `tribocal simulate` TOML config into the DEM core's plain structs.
+// Every error names the file, the line (when the key is in the file), the key,
+// the allowed range and the value received.
+#pragma once
+
+#include <string>
+
+#include "tribo/dem/hdf5_output.hpp"
+#include "tribo/dem/insertion.hpp"
+#include "tribo/dem/simulation.hpp"
+
+namespace tribo::app {
+
+struct OutputOptions {
+  std::string directory = "results/simulate";  // created if missing; must be writable
+  double sample_interval_s = 4.0e-4;           // time-series sampling, >= time step
+  double snapshot_interval_s = 0.01;           // particle snapshots; 0 = none
+  bool plot = true;                            // write bed.png with gnuplot
+};
+
+struct SimulateConfig {
+  std::string source_path;                 // the TOML file read
+  dem::SimulationOptions simulation;
+  dem::InsertionOptions insertion;
+  std::string insertion_method = "random";  // "random" or "file"
+  std::string particle_file;               // for method = "file", relative to the config
+  double radius_m = 0.5e-3;                // for a monodisperse bed and for files without radii
+  double settle_time_s = 0.05;             // vibration off, >= 0
+  double vibration_time_s = 0.1;           // vibration on, >= 0
+  OutputOptions output;
+  dem::RunAttributes attributes;           // every key as given, for the result files
+};
+
+// Throws ConfigError.
+SimulateConfig ReadSimulateConfig(const std::string& path);
+
+}  // namespace tribo::app

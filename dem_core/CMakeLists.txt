@@ -1,0 +1,19 @@
+# tribo::dem_core: particles, contacts, walls, neighbour search, integrator
+# and HDF5 output of the vibrated-bed DEM. Knows nothing of calibration.
+add_library(tribo_dem_core
+  src/cell_list.cpp
+  src/container.cpp
+  src/hdf5_output.cpp
+  src/insertion.cpp
+  src/material.cpp
+  src/neighbor_list.cpp
+  src/particles.cpp
+  src/simulation.cpp
+  src/vibration.cpp
+)
+add_library(tribo::dem_core ALIAS tribo_dem_core)
+target_include_directories(tribo_dem_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_compile_features(tribo_dem_core PUBLIC cxx_std_20)
+target_link_libraries(tribo_dem_core
+  PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX
+  PRIVATE hdf5::hdf5_cpp hdf5::hdf5)

@@ -1,0 +1,34 @@
+// The particles of a bed as a structure of arrays, one array per property,
+// with the unit in every name. Index i is the same particle in every array.
+#pragma once
+
+#include <cstddef>
+#include <vector>
+
+#include "tribo/dem/types.hpp"
+
+namespace tribo::dem {
+
+struct ParticleArrays {
+  std::vector<Vec3> position_m;
+  std::vector<Vec3> velocity_m_per_s;            // container frame
+  std::vector<Vec3> angular_velocity_rad_per_s;
+  std::vector<Vec3> force_N;                      // total force of the last force evaluation
+  std::vector<Vec3> torque_N_m;
+  std::vector<double> radius_m;
+  std::vector<double> mass_kg;
+  std::vector<double> moment_of_inertia_kg_m2;   // 2/5 m r^2 (solid sphere)
+
+  std::size_t size() const { return position_m.size(); }
+
+  // Appends a solid sphere at rest.
+  void Add(const Vec3& position, double radius, double density_kg_per_m3);
+
+  double TotalMass_kg() const;
+  double MaxRadius_m() const;
+  double MinRadius_m() const;
+  // Heap bytes held by the arrays (capacity, not size).
+  std::size_t MemoryBytes() const;
+};
+
+}  // namespace tribo::dem

@@ -1,0 +1,122 @@
+// One vibrated bed: spheres in the closed cylinder, Hertz-Mindlin contacts,
+// velocity-Verlet steps in the container frame (paper eqs. 1-7).
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "tribo/dem/container.hpp"
+#include "tribo/dem/material.hpp"
+#include "tribo/dem/neighbor_list.hpp"
+#include "tribo/dem/particles.hpp"
+#include "tribo/dem/vibration.hpp"
+
+namespace tribo::dem {
+
+struct SimulationOptions {
+  Material particle_material;                                    // the spheres (softened Y)
+  Material wall_material{6.3e10, 0.22, 2500.0};                  // glass
+  ContactLaw particle_particle;                                  // e, mu between spheres
+  ContactLaw particle_wall;                                      // e, mu sphere-glass
+  CylinderContainer container;
+  Vibration vibration;
+  double gravity_m_per_s2 = kStandardGravity_m_per_s2;           // g >= 0, along -z
+  double time_step_s = 2.0e-6;                                   // dt > 0
+  // The time step must be at most this fraction of the Hertz contact time of
+  // the stiffest contact at max_impact_speed_m_per_s; in (0, 1].
+  double max_time_step_fraction = 0.1;
+  double max_impact_speed_m_per_s = 1.0;                         // > 0
+  double skin_m = 1.0e-4;                                        // Verlet skin, > 0
+  int num_threads = 1;                                           // OpenMP threads, >= 1
+
+  // Empty when valid; else one message naming the field, range and value.
+  std::string Validate() const;
+};
+
+// The smallest Hertz contact time of the bed (sphere-wall or sphere-sphere,
+// smallest spheres) at the given impact speed.
+double ShortestContactTime_s(const SimulationOptions& options, double min_radius_m);
+
+// Impacts (contacts that began) since the start, split by partner.
+struct CollisionCounters {
+  std::int64_t particle_impacts = 0;
+  std::array<std::int64_t, kNumWalls> wall_impacts = {0, 0, 0};
+  double wall_impact_speed_sum_m_per_s = 0.0;  // normal approach speeds at first touch
+  double max_impact_speed_m_per_s = 0.0;       // over all impacts
+  void Add(const CollisionCounters& other);
+};
+
+// Instantaneous figures of the bed (container frame).
+struct BedDiagnostics {
+  double time_s = 0.0;             // since the start of the run (settling included)
+  double vibration_time_s = 0.0;   // since vibration began (0 while settling)
+  double centre_of_mass_height_m = 0.0;
+  double translational_kinetic_energy_J = 0.0;
+  double rotational_kinetic_energy_J = 0.0;
+  std::array<int, kNumWalls> wall_contacts = {0, 0, 0};  // spheres touching base, lid, side
+  int particle_contacts = 0;                              // touching pairs
+  CollisionCounters collisions;                           // cumulative
+};
+
+class Simulation {
+ public:
+  // Takes the particles by value; throws ConfigError for invalid options
+  // (including a time step too large for the contact time).
+  Simulation(const SimulationOptions& options, ParticleArrays particles);
+
+  // Advances one time step of options().time_step_s.
+  void Step();
+  void Run(std::int64_t steps) {
+    for (std::int64_t s = 0; s < steps; ++s) Step();
+  }
+
+  // Vibration off: settling under gravity. Turning it on starts the
+  // vibration clock at 0 (z_c = A sin(omega t_vib)).
+  void SetVibration(bool on);
+  bool vibrating() const { return vibrating_; }
+
+  BedDiagnostics Diagnostics() const;
+
+  const SimulationOptions& options() const { return options_; }
+  const ParticleArrays& particles() const { return particles_; }
+  ParticleArrays& mutable_particles() { return particles_; }
+  const NeighborList& neighbor_list() const { return neighbors_; }
+  double time_s() const { return time_s_; }
+  double vibration_time_s() const { return vibration_time_s_; }
+  std::int64_t step_count() const { return step_count_; }
+  // Heap bytes of the particle, neighbour and contact arrays.
+  std::size_t MemoryBytes() const;
+
+ private:
+  struct WallContactState {
+    Vec3 tangential_displacement_m = Vec3::Zero();
+    std::uint8_t in_contact = 0;
+  };
+  // Per-thread force accumulators for the half pair list (summed in thread order).
+  struct ThreadScratch {
+    std::vector<Vec3> force_N;
+    std::vector<Vec3> torque_N_m;
+    CollisionCounters collisions;
+  };
+
+  void ComputeForces();
+  void PairForces(ThreadScratch& scratch);
+  void RebuildNeighborsIfNeeded();
+  void CheckFinite() const;
+
+  SimulationOptions options_;
+  ParticleArrays particles_;
+  PairCoefficients pp_, pw_;
+  NeighborList neighbors_;
+  std::vector<std::array<WallContactState, kNumWalls>> wall_state_;
+  std::vector<ThreadScratch> scratch_;
+  CollisionCounters collisions_;
+  double time_s_ = 0.0;
+  double vibration_time_s_ = 0.0;
+  bool vibrating_ = false;
+  std::int64_t step_count_ = 0;
+};
+
+}  // namespace tribo::dem

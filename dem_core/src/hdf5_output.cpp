@@ -1,0 +1,193 @@
+// HDF5 time series and particle snapshots (with an XDMF index) of one bed.
+#include "tribo/dem/hdf5_output.hpp"
+
+#include <H5Cpp.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <iomanip>
+#include <sstream>
+
+#include "tribo/dem/errors.hpp"
+
+namespace tribo::dem {
+
+namespace {
+
+void StringAttribute(H5::H5Object& object, const std::string& name, const std::string& value) {
+  H5::StrType type(H5::PredType::C_S1, std::max<std::size_t>(1, value.size()));
+  H5::Attribute a = object.createAttribute(name, type, H5::DataSpace(H5S_SCALAR));
+  a.write(type, value.empty() ? std::string(" ") : value);
+}
+
+void DoubleAttribute(H5::H5Object& object, const std::string& name, double value) {
+  H5::Attribute a = object.createAttribute(name, H5::PredType::NATIVE_DOUBLE, H5::DataSpace(H5S_SCALAR));
+  a.write(H5::PredType::NATIVE_DOUBLE, &value);
+}
+
+void WriteVector(H5::Group& group, const std::string& name, const std::vector<double>& values,
+                 const std::string& units) {
+  const hsize_t dims[1] = {values.size()};
+  H5::DataSet d = group.createDataSet(name, H5::PredType::NATIVE_DOUBLE, H5::DataSpace(1, dims));
+  if (!values.empty()) d.write(values.data(), H5::PredType::NATIVE_DOUBLE);
+  StringAttribute(d, "units", units);
+}
+
+void WriteMatrix(H5::Group& group, const std::string& name, const std::vector<Vec3>& values,
+                 const std::string& units) {
+  const hsize_t dims[2] = {values.size(), 3};
+  std::vector<double> flat(values.size() * 3);
+  for (std::size_t i = 0; i < values.size(); ++i)
+    for (int d = 0; d < 3; ++d) flat[3 * i + d] = values[i][d];
+  H5::DataSet d = group.createDataSet(name, H5::PredType::NATIVE_DOUBLE, H5::DataSpace(2, dims));
+  if (!flat.empty()) d.write(flat.data(), H5::PredType::NATIVE_DOUBLE);
+  StringAttribute(d, "units", units);
+}
+
+// Columns shared by the HDF5 and CSV writers: name (with unit), unit, getter.
+struct Column {
+  const char* name;
+  const char* units;
+  std::function<double(const BedDiagnostics&)> get;
+};
+
+std::vector<Column> Columns() {
+  std::vector<Column> c = {
+      {"time_s", "s", [](const BedDiagnostics& d) { return d.time_s; }},
+      {"vibration_time_s", "s", [](const BedDiagnostics& d) { return d.vibration_time_s; }},
+      {"centre_of_mass_height_m", "m", [](const BedDiagnostics& d) { return d.centre_of_mass_height_m; }},
+      {"translational_kinetic_energy_J", "J",
+       [](const BedDiagnostics& d) { return d.translational_kinetic_energy_J; }},
+      {"rotational_kinetic_energy_J", "J",
+       [](const BedDiagnostics& d) { return d.rotational_kinetic_energy_J; }},
+      {"particle_contacts", "1", [](const BedDiagnostics& d) { return d.particle_contacts; }},
+      {"particle_impacts_total", "1",
+       [](const BedDiagnostics& d) { return static_cast<double>(d.collisions.particle_impacts); }},
+      {"max_impact_speed_m_per_s", "m/s",
+       [](const BedDiagnostics& d) { return d.collisions.max_impact_speed_m_per_s; }},
+  };
+  for (int w = 0; w < kNumWalls; ++w) {
+    static const std::string contacts[] = {"base_contacts", "lid_contacts", "side_contacts"};
+    static const std::string impacts[] = {"base_impacts_total", "lid_impacts_total",
+                                          "side_impacts_total"};
+    c.push_back({contacts[w].c_str(), "1", [w](const BedDiagnostics& d) { return d.wall_contacts[w]; }});
+    c.push_back({impacts[w].c_str(), "1", [w](const BedDiagnostics& d) {
+                   return static_cast<double>(d.collisions.wall_impacts[w]);
+                 }});
+  }
+  return c;
+}
+
+}  // namespace
+
+void WriteTimeSeriesHdf5(const std::string& path, const std::vector<BedDiagnostics>& samples,
+                         std::size_t num_particles, const RunAttributes& attributes) {
+  try {
+    H5::H5File file(path, H5F_ACC_TRUNC);
+    H5::Group root = file.openGroup("/");
+    for (const auto& [key, value] : attributes) StringAttribute(root, key, value);
+    H5::Group group = file.createGroup("/timeseries");
+    DoubleAttribute(group, "num_particles", static_cast<double>(num_particles));
+    StringAttribute(group, "frame", "container (velocities and energies relative to the vibrating walls)");
+    for (const Column& c : Columns()) {
+      std::vector<double> v;
+      v.reserve(samples.size());
+      for (const auto& s : samples) v.push_back(c.get(s));
+      WriteVector(group, c.name, v, c.units);
+    }
+  } catch (const H5::Exception& e) {
+    throw InputError(path + ": cannot write the HDF5 time series: " + e.getDetailMsg());
+  }
+}
+
+void WriteTimeSeriesCsv(const std::string& path, const std::vector<BedDiagnostics>& samples) {
+  std::ofstream out(path);
+  if (!out) throw InputError(path + ": cannot open for writing");
+  const auto columns = Columns();
+  for (std::size_t k = 0; k < columns.size(); ++k) out << (k ? "," : "") << columns[k].name;
+  out << "\n" << std::setprecision(10);
+  for (const auto& s : samples) {
+    for (std::size_t k = 0; k < columns.size(); ++k) out << (k ? "," : "") << columns[k].get(s);
+    out << "\n";
+  }
+  if (!out) throw InputError(path + ": write failed");
+}
+
+struct SnapshotWriter::File {
+  H5::H5File h5;
+  H5::Group group;
+};
+
+SnapshotWriter::SnapshotWriter(const std::string& h5_path, const std::string& xdmf_path,
+                               const RunAttributes& attributes)
+    : file_(std::make_unique<File>()), h5_path_(h5_path), xdmf_path_(xdmf_path) {
+  try {
+    file_->h5 = H5::H5File(h5_path, H5F_ACC_TRUNC);
+    H5::Group root = file_->h5.openGroup("/");
+    for (const auto& [key, value] : attributes) StringAttribute(root, key, value);
+    file_->group = file_->h5.createGroup("/snapshots");
+  } catch (const H5::Exception& e) {
+    throw InputError(h5_path + ": cannot create the snapshot file: " + e.getDetailMsg());
+  }
+}
+
+SnapshotWriter::~SnapshotWriter() {
+  try {
+    Close();
+  } catch (...) {
+  }
+}
+
+void SnapshotWriter::Write(const Simulation& sim) {
+  if (!file_) throw InputError(h5_path_ + ": snapshot file already closed");
+  const auto& p = sim.particles();
+  std::ostringstream name;
+  name << std::setw(6) << std::setfill('0') << times_s_.size();
+  H5::Group g = file_->group.createGroup(name.str());
+  DoubleAttribute(g, "time_s", sim.time_s());
+  DoubleAttribute(g, "vibration_time_s", sim.vibration_time_s());
+  WriteMatrix(g, "position_m", p.position_m, "m");
+  WriteMatrix(g, "velocity_m_per_s", p.velocity_m_per_s, "m/s");
+  WriteMatrix(g, "angular_velocity_rad_per_s", p.angular_velocity_rad_per_s, "rad/s");
+  WriteVector(g, "radius_m", p.radius_m, "m");
+  times_s_.push_back(sim.time_s());
+  num_particles_ = p.size();
+}
+
+void SnapshotWriter::Close() {
+  if (!file_) return;
+  file_->group.close();
+  file_->h5.close();
+  file_.reset();
+  const std::string h5_name = std::filesystem::path(h5_path_).filename().string();
+  std::ofstream x(xdmf_path_);
+  if (!x) throw InputError(xdmf_path_ + ": cannot open for writing");
+  x << "<?xml version=\"1.0\" ?>\n<Xdmf Version=\"3.0\">\n <Domain>\n"
+    << "  <Grid Name=\"particles\" GridType=\"Collection\" CollectionType=\"Temporal\">\n";
+  for (std::size_t k = 0; k < times_s_.size(); ++k) {
+    std::ostringstream name;
+    name << std::setw(6) << std::setfill('0') << k;
+    const std::string base = h5_name + ":/snapshots/" + name.str() + "/";
+    const std::string n = std::to_string(num_particles_);
+    x << "   <Grid Name=\"t" << name.str() << "\" GridType=\"Uniform\">\n"
+      << "    <Time Value=\"" << std::setprecision(10) << times_s_[k] << "\"/>\n"
+      << "    <Topology TopologyType=\"Polyvertex\" NumberOfElements=\"" << n << "\"/>\n"
+      << "    <Geometry GeometryType=\"XYZ\">\n"
+      << "     <DataItem Dimensions=\"" << n << " 3\" NumberType=\"Float\" Precision=\"8\" Format=\"HDF\">"
+      << base << "position_m</DataItem>\n    </Geometry>\n";
+    for (const char* field : {"velocity_m_per_s", "angular_velocity_rad_per_s"}) {
+      x << "    <Attribute Name=\"" << field << "\" AttributeType=\"Vector\" Center=\"Node\">\n"
+        << "     <DataItem Dimensions=\"" << n << " 3\" NumberType=\"Float\" Precision=\"8\" Format=\"HDF\">"
+        << base << field << "</DataItem>\n    </Attribute>\n";
+    }
+    x << "    <Attribute Name=\"radius_m\" AttributeType=\"Scalar\" Center=\"Node\">\n"
+      << "     <DataItem Dimensions=\"" << n << "\" NumberType=\"Float\" Precision=\"8\" Format=\"HDF\">"
+      << base << "radius_m</DataItem>\n    </Attribute>\n   </Grid>\n";
+  }
+  x << "  </Grid>\n </Domain>\n</Xdmf>\n";
+  if (!x) throw InputError(xdmf_path_ + ": write failed");
+}
+
+}  // namespace tribo::dem

@@ -1,0 +1,133 @@
+// Random sequential addition in a cylinder, and the plain-text particle reader.
+#include "tribo/dem/insertion.hpp"
+
+#include <cmath>
+#include <fstream>
+#include <random>
+#include <sstream>
+#include <unordered_map>
+#include <vector>
+
+#include "tribo/dem/errors.hpp"
+
+namespace tribo::dem {
+
+namespace {
+
+// Uniform double in [0, 1) from the raw 64-bit output; std::mt19937_64's
+// sequence is fixed by the standard, unlike the standard distributions.
+double Uniform(std::mt19937_64& rng) { return static_cast<double>(rng() >> 11) * 0x1.0p-53; }
+
+std::int64_t CellKey(std::int64_t cx, std::int64_t cy, std::int64_t cz) {
+  return (cz * 4096 + cy) * 4096 + cx;
+}
+
+}  // namespace
+
+std::string InsertionOptions::Validate(const CylinderContainer& c) const {
+  std::ostringstream out;
+  if (count < 1) out << "particles.count must be >= 1; got " << count;
+  else if (!(radius_min_m > 0.0)) out << "particles.radius_min_m must be > 0; got " << radius_min_m;
+  else if (!(radius_max_m >= radius_min_m))
+    out << "particles.radius_max_m must be >= radius_min_m (" << radius_min_m << "); got "
+        << radius_max_m;
+  else if (!(2.0 * radius_max_m < c.radius_m))
+    out << "particles.radius_max_m must be below half the container radius (" << 0.5 * c.radius_m
+        << " m); got " << radius_max_m;
+  else if (!(wall_clearance_m >= 0.0))
+    out << "insertion.wall_clearance_m must be >= 0; got " << wall_clearance_m;
+  else if (!(min_gap_m >= 0.0)) out << "insertion.min_gap_m must be >= 0; got " << min_gap_m;
+  else if (!(z_max_m > z_min_m) || z_max_m + radius_max_m > c.height_m)
+    out << "insertion.z_max_m must be above insertion.z_min_m (" << z_min_m
+        << " m) and at most container.height_m - radius_max_m (" << c.height_m - radius_max_m
+        << " m); got " << z_max_m;
+  else if (max_attempts < count)
+    out << "insertion.max_attempts must be >= particles.count (" << count << "); got "
+        << max_attempts;
+  return out.str();
+}
+
+ParticleArrays InsertRandomPacking(const InsertionOptions& o, const CylinderContainer& c,
+                                   double density) {
+  if (const std::string m = o.Validate(c); !m.empty()) throw ConfigError(m);
+  std::mt19937_64 rng(o.seed);
+  const double z_lo = o.z_min_m > 0.0 ? o.z_min_m : o.radius_max_m + o.wall_clearance_m;
+  const double cell = 2.0 * o.radius_max_m + o.min_gap_m;
+  std::unordered_map<std::int64_t, std::vector<std::uint32_t>> grid;
+  ParticleArrays p;
+  p.position_m.reserve(static_cast<std::size_t>(o.count));
+  auto key = [&](const Vec3& x, int dx, int dy, int dz) {
+    return CellKey(static_cast<std::int64_t>(std::floor((x.x() + c.radius_m) / cell)) + dx,
+                   static_cast<std::int64_t>(std::floor((x.y() + c.radius_m) / cell)) + dy,
+                   static_cast<std::int64_t>(std::floor(x.z() / cell)) + dz);
+  };
+  std::int64_t attempts = 0;
+  while (static_cast<std::int64_t>(p.size()) < o.count) {
+    if (++attempts > o.max_attempts) {
+      std::ostringstream out;
+      out << "could not place particles.count = " << o.count << " spheres (placed " << p.size()
+          << " after " << o.max_attempts << " attempts) between z = " << z_lo
+          << " m and insertion.z_max_m = " << o.z_max_m
+          << " m; raise insertion.z_max_m or lower particles.count";
+      throw ConfigError(out.str());
+    }
+    const double r = o.radius_min_m + (o.radius_max_m - o.radius_min_m) * Uniform(rng);
+    const double rho_max = c.radius_m - r - o.wall_clearance_m;
+    const double rho = rho_max * std::sqrt(Uniform(rng));
+    const double phi = 2.0 * kPi * Uniform(rng);
+    const double z_low = std::max(z_lo, r + o.wall_clearance_m);
+    const Vec3 x(rho * std::cos(phi), rho * std::sin(phi), z_low + (o.z_max_m - z_low) * Uniform(rng));
+    bool free = true;
+    for (int dz = -1; dz <= 1 && free; ++dz)
+      for (int dy = -1; dy <= 1 && free; ++dy)
+        for (int dx = -1; dx <= 1 && free; ++dx) {
+          const auto it = grid.find(key(x, dx, dy, dz));
+          if (it == grid.end()) continue;
+          for (std::uint32_t j : it->second) {
+            const double min_dist = r + p.radius_m[j] + o.min_gap_m;
+            if ((x - p.position_m[j]).squaredNorm() < min_dist * min_dist) {
+              free = false;
+              break;
+            }
+          }
+        }
+    if (!free) continue;
+    grid[key(x, 0, 0, 0)].push_back(static_cast<std::uint32_t>(p.size()));
+    p.Add(x, r, density);
+  }
+  return p;
+}
+
+ParticleArrays ReadParticleFile(const std::string& path, double default_radius_m, double density) {
+  std::ifstream in(path);
+  if (!in) throw InputError(path + ": cannot open the particle file");
+  ParticleArrays p;
+  std::string line;
+  int line_number = 0;
+  while (std::getline(in, line)) {
+    ++line_number;
+    if (const auto hash = line.find('#'); hash != std::string::npos) line.erase(hash);
+    std::istringstream fields(line);
+    std::string first;
+    if (!(fields >> first)) continue;
+    double x, y, z;
+    if (!(fields >> x >> y >> z) || !std::isfinite(x) || !std::isfinite(y) || !std::isfinite(z)) {
+      std::ostringstream out;
+      out << path << ":" << line_number << ": expected 'id x_m y_m z_m [radius_m]' with finite numbers; got '"
+          << line << "'";
+      throw InputError(out.str());
+    }
+    double r = default_radius_m;
+    if (fields >> r; fields.fail()) r = default_radius_m;
+    if (!(r > 0.0)) {
+      std::ostringstream out;
+      out << path << ":" << line_number << ": radius_m must be > 0; got " << r;
+      throw InputError(out.str());
+    }
+    p.Add(Vec3(x, y, z), r, density);
+  }
+  if (p.size() == 0) throw InputError(path + ": no particles in the file");
+  return p;
+}
+
+}  // namespace tribo::dem

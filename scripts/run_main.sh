@@ -1,0 +1,10 @@
+#!/usr/bin/env bash
+# The main job on the bundled default: installs what is missing, builds, and
+# runs `tribocal simulate` on data/configs/default_bed.toml, writing
+# results/default_bed/ (time series, snapshots, summary.json, bed.png).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+./scripts/install_deps.sh
+cmake --preset release > /dev/null
+cmake --build --preset release -j "$(nproc)"
+./build/release/apps/tribocal simulate data/configs/default_bed.toml "$@"

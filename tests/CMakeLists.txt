@@ -1,0 +1,33 @@
+# GoogleTest suites, one per header: tests/<library>/<concept>_test.cc.
+# Labels: unit (fast, analytic checks), integration (whole runs, under a
+# minute), slow (long physics runs; excluded by default: ctest -L slow).
+include(GoogleTest)
+
+# tribo_add_test(<name> <label> <sources...>)
+function(tribo_add_test name label)
+  add_executable(${name} ${ARGN})
+  target_link_libraries(${name} PRIVATE tribocal_app tribo::dem_core GTest::gtest_main)
+  target_compile_definitions(${name} PRIVATE
+    TRIBOCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+    TRIBOCAL_BINARY="$<TARGET_FILE:tribocal>")
+  add_dependencies(${name} tribocal)
+  gtest_discover_tests(${name} PROPERTIES LABELS ${label} DISCOVERY_TIMEOUT 60)
+endfunction()
+
+file(GLOB dem_unit_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/dem_core/*_test.cc)
+foreach(source ${dem_unit_tests})
+  get_filename_component(stem ${source} NAME_WE)
+  tribo_add_test(dem_${stem} unit ${source})
+endforeach()
+
+file(GLOB app_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/apps/*_test.cc)
+foreach(source ${app_tests})
+  get_filename_component(stem ${source} NAME_WE)
+  tribo_add_test(app_${stem} integration ${source})
+endforeach()
+
+file(GLOB slow_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/slow/*_test.cc)
+foreach(source ${slow_tests})
+  get_filename_component(stem ${source} NAME_WE)
+  tribo_add_test(slow_${stem} slow ${source})
+endforeach()
