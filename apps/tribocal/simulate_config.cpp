@@ -30,7 +30,7 @@ const std::map<std::string, std::set<std::string>>& Schema() {
       {"vibration", {"amplitude_m", "frequency_Hz"}},
       {"run",
        {"time_step_s", "settle_time_s", "vibration_time_s", "gravity_m_per_s2", "skin_m",
-        "max_impact_speed_m_per_s", "max_time_step_fraction", "threads"}},
+        "max_impact_speed_m_per_s", "max_time_step_fraction", "threads", "sort_every_builds"}},
       {"insertion",
        {"method", "file", "z_min_m", "z_max_m", "wall_clearance_m", "min_gap_m", "seed",
         "max_attempts"}},
@@ -100,6 +100,13 @@ class Reader {
     }
   }
 
+  // A key the config must give; `what` says what it is and its range.
+  template <typename T>
+  T Require(const std::string& dotted, const std::string& what) {
+    if (!Find(dotted)) throw ConfigError(file_ + ": missing key " + dotted + " (" + what + ")");
+    return Get<T>(dotted, T{});
+  }
+
   const dem::RunAttributes& attributes() const { return attributes_; }
 
  private:
@@ -157,7 +164,7 @@ SimulateConfig ReadSimulateConfig(const std::string& path) {
   auto& s = c.simulation;
   auto& ins = c.insertion;
 
-  ins.count = in.Get<std::int64_t>("particles.count", ins.count);
+  ins.count = in.Require<std::int64_t>("particles.count", "number of spheres, integer >= 1");
   const bool has_radius = in.Find("particles.radius_m") != nullptr;
   const bool has_range =
       in.Find("particles.radius_min_m") != nullptr || in.Find("particles.radius_max_m") != nullptr;
@@ -165,36 +172,38 @@ SimulateConfig ReadSimulateConfig(const std::string& path) {
     in.Fail("particles.radius_m",
             "give either particles.radius_m (monodisperse) or particles.radius_min_m and "
             "particles.radius_max_m (polydisperse), not both");
+  if (!has_radius && !has_range)
+    throw ConfigError(path + ": missing key particles.radius_m (sphere radius in m, > 0; or "
+                      "particles.radius_min_m and particles.radius_max_m for a polydisperse bed)");
   c.radius_m = in.Get<double>("particles.radius_m", c.radius_m);
   ins.radius_min_m = in.Get<double>("particles.radius_min_m", c.radius_m);
   ins.radius_max_m = in.Get<double>("particles.radius_max_m", has_range ? ins.radius_min_m : c.radius_m);
   if (has_range) c.radius_m = ins.radius_max_m;
   s.particle_material.density_kg_per_m3 =
-      in.Get<double>("particles.density_kg_per_m3", s.particle_material.density_kg_per_m3);
+      in.Require<double>("particles.density_kg_per_m3", "sphere density in kg/m^3, > 0");
   s.particle_material.young_modulus_Pa =
-      in.Get<double>("particles.young_modulus_Pa", s.particle_material.young_modulus_Pa);
-  s.particle_material.poisson_ratio =
-      in.Get<double>("particles.poisson_ratio", s.particle_material.poisson_ratio);
-  s.wall_material.young_modulus_Pa = in.Get<double>("wall.young_modulus_Pa", s.wall_material.young_modulus_Pa);
-  s.wall_material.poisson_ratio = in.Get<double>("wall.poisson_ratio", s.wall_material.poisson_ratio);
+      in.Require<double>("particles.young_modulus_Pa", "simulated Young's modulus in Pa, > 0");
+  s.particle_material.poisson_ratio = in.Require<double>("particles.poisson_ratio", "in [0, 0.5)");
+  s.wall_material.young_modulus_Pa = in.Require<double>("wall.young_modulus_Pa", "glass Young's modulus in Pa, > 0");
+  s.wall_material.poisson_ratio = in.Require<double>("wall.poisson_ratio", "in [0, 0.5)");
   s.particle_particle.restitution =
-      in.Get<double>("contact.particle_particle.restitution", s.particle_particle.restitution);
-  s.particle_particle.friction =
-      in.Get<double>("contact.particle_particle.friction", s.particle_particle.friction);
+      in.Require<double>("contact.particle_particle.restitution", "coefficient of restitution, in (0, 1]");
+  s.particle_particle.friction = in.Require<double>("contact.particle_particle.friction", "sliding friction, >= 0");
   s.particle_wall.restitution =
-      in.Get<double>("contact.particle_wall.restitution", s.particle_wall.restitution);
-  s.particle_wall.friction = in.Get<double>("contact.particle_wall.friction", s.particle_wall.friction);
-  s.container.radius_m = in.Get<double>("container.radius_m", s.container.radius_m);
-  s.container.height_m = in.Get<double>("container.height_m", s.container.height_m);
-  s.vibration.amplitude_m = in.Get<double>("vibration.amplitude_m", s.vibration.amplitude_m);
-  s.vibration.frequency_Hz = in.Get<double>("vibration.frequency_Hz", s.vibration.frequency_Hz);
-  s.time_step_s = in.Get<double>("run.time_step_s", s.time_step_s);
+      in.Require<double>("contact.particle_wall.restitution", "coefficient of restitution, in (0, 1]");
+  s.particle_wall.friction = in.Require<double>("contact.particle_wall.friction", "sliding friction, >= 0");
+  s.container.radius_m = in.Require<double>("container.radius_m", "inner radius in m, > 0");
+  s.container.height_m = in.Require<double>("container.height_m", "lid height in m, > 0");
+  s.vibration.amplitude_m = in.Require<double>("vibration.amplitude_m", "A in m, >= 0");
+  s.vibration.frequency_Hz = in.Require<double>("vibration.frequency_Hz", "f in Hz, > 0");
+  s.time_step_s = in.Require<double>("run.time_step_s", "in s, at most run.max_time_step_fraction of the Hertz contact time");
   c.settle_time_s = in.Get<double>("run.settle_time_s", c.settle_time_s);
-  c.vibration_time_s = in.Get<double>("run.vibration_time_s", c.vibration_time_s);
+  c.vibration_time_s = in.Require<double>("run.vibration_time_s", "simulated vibration time in s, >= 0");
   s.gravity_m_per_s2 = in.Get<double>("run.gravity_m_per_s2", s.gravity_m_per_s2);
   s.skin_m = in.Get<double>("run.skin_m", s.skin_m);
   s.max_impact_speed_m_per_s = in.Get<double>("run.max_impact_speed_m_per_s", s.max_impact_speed_m_per_s);
   s.max_time_step_fraction = in.Get<double>("run.max_time_step_fraction", s.max_time_step_fraction);
+  s.sort_every_builds = in.Get<int>("run.sort_every_builds", s.sort_every_builds);
   const int threads = in.Get<int>("run.threads", 0);
   if (threads < 0) in.Fail("run.threads", "run.threads must be >= 0 (0: all cores); got " + std::to_string(threads));
   s.num_threads = threads == 0 ? omp_get_max_threads() : threads;
@@ -219,7 +228,7 @@ SimulateConfig ReadSimulateConfig(const std::string& path) {
   ins.seed = static_cast<std::uint64_t>(seed);
   ins.max_attempts = in.Get<std::int64_t>("insertion.max_attempts", ins.max_attempts);
 
-  c.output.directory = in.Get<std::string>("output.directory", c.output.directory);
+  c.output.directory = in.Require<std::string>("output.directory", "results folder, relative to the config file");
   c.output.sample_interval_s = in.Get<double>("output.sample_interval_s", c.output.sample_interval_s);
   c.output.snapshot_interval_s = in.Get<double>("output.snapshot_interval_s", c.output.snapshot_interval_s);
   c.output.plot = in.Get<bool>("output.plot", c.output.plot);

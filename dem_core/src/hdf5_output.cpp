@@ -152,6 +152,12 @@ void SnapshotWriter::Write(const Simulation& sim) {
   WriteMatrix(g, "velocity_m_per_s", p.velocity_m_per_s, "m/s");
   WriteMatrix(g, "angular_velocity_rad_per_s", p.angular_velocity_rad_per_s, "rad/s");
   WriteVector(g, "radius_m", p.radius_m, "m");
+  {
+    const hsize_t dims[1] = {p.id.size()};
+    H5::DataSet d = g.createDataSet("id", H5::PredType::NATIVE_UINT32, H5::DataSpace(1, dims));
+    if (!p.id.empty()) d.write(p.id.data(), H5::PredType::NATIVE_UINT32);
+    StringAttribute(d, "units", "1 (index at creation; rows are reordered in space during a run)");
+  }
   times_s_.push_back(sim.time_s());
   num_particles_ = p.size();
 }
@@ -184,7 +190,10 @@ void SnapshotWriter::Close() {
     }
     x << "    <Attribute Name=\"radius_m\" AttributeType=\"Scalar\" Center=\"Node\">\n"
       << "     <DataItem Dimensions=\"" << n << "\" NumberType=\"Float\" Precision=\"8\" Format=\"HDF\">"
-      << base << "radius_m</DataItem>\n    </Attribute>\n   </Grid>\n";
+      << base << "radius_m</DataItem>\n    </Attribute>\n"
+      << "    <Attribute Name=\"id\" AttributeType=\"Scalar\" Center=\"Node\">\n"
+      << "     <DataItem Dimensions=\"" << n << "\" NumberType=\"UInt\" Precision=\"4\" Format=\"HDF\">"
+      << base << "id</DataItem>\n    </Attribute>\n   </Grid>\n";
   }
   x << "  </Grid>\n </Domain>\n</Xdmf>\n";
   if (!x) throw InputError(xdmf_path_ + ": write failed");

@@ -57,6 +57,8 @@ PairCoefficients MakePairCoefficients(const Material& a, const Material& b,
   c.effective_shear_modulus_Pa = EffectiveShearModulus(a, b);
   c.damping_prefactor = 2.0 * std::sqrt(5.0 / 6.0) * std::abs(DampingRatio(law.restitution));
   c.friction = law.friction;
+  c.tangential_damping_ratio =
+      std::sqrt(4.0 * c.effective_shear_modulus_Pa / c.effective_young_modulus_Pa);
   return c;
 }
 

@@ -1,6 +1,9 @@
-// Half Verlet list with a skin, built from the cell list in two passes
-// (count, then fill) so that the pair order does not depend on the threads.
+// Half Verlet list with a skin, built from the cell list in one pass into
+// per-thread buffers that are joined in row order, so the list does not
+// depend on the number of threads.
 #include "tribo/dem/neighbor_list.hpp"
+
+#include <omp.h>
 
 #include <algorithm>
 
@@ -8,28 +11,34 @@ namespace tribo::dem {
 
 namespace {
 
-// Calls visit(j) for every j > i in the 27 cells around particle i's cell
-// whose centre is closer than r_i + r_j + skin.
-template <typename Visit>
-void ForEachCandidate(const CellList& cells, std::span<const Vec3> x, std::span<const double> r,
-                      std::uint32_t i, double skin, Visit&& visit) {
+// Appends to `out` every j > i in the 27 cells around particle i's cell whose
+// centre is closer than r_i + r_j + skin; returns how many.
+std::uint32_t AppendCandidates(const CellList& cells, std::span<const Vec3> x,
+                               std::span<const double> r, std::uint32_t i, double skin,
+                               std::vector<std::uint32_t>& out) {
   const auto c = cells.CellOf(x[i]);
   const auto& dims = cells.dims();
   const auto start = cells.cell_start();
   const auto members = cells.cell_particle();
+  const Vec3 xi = x[i];
+  const double ri = r[i];
+  const std::size_t before = out.size();
   for (int cz = std::max(0, c[2] - 1); cz <= std::min(dims[2] - 1, c[2] + 1); ++cz) {
     for (int cy = std::max(0, c[1] - 1); cy <= std::min(dims[1] - 1, c[1] + 1); ++cy) {
-      for (int cx = std::max(0, c[0] - 1); cx <= std::min(dims[0] - 1, c[0] + 1); ++cx) {
-        const auto cell = cells.Index(cx, cy, cz);
-        for (std::uint32_t m = start[cell]; m < start[cell + 1]; ++m) {
-          const std::uint32_t j = members[m];
-          if (j <= i) continue;
-          const double cut = r[i] + r[j] + skin;
-          if ((x[i] - x[j]).squaredNorm() < cut * cut) visit(j);
-        }
+      const int cx_lo = std::max(0, c[0] - 1), cx_hi = std::min(dims[0] - 1, c[0] + 1);
+      // Cells cx_lo..cx_hi of a row are contiguous in the CSR.
+      const std::uint32_t first = start[cells.Index(cx_lo, cy, cz)];
+      const std::uint32_t last = start[cells.Index(cx_hi, cy, cz) + 1];
+      for (std::uint32_t m = first; m < last; ++m) {
+        const std::uint32_t j = members[m];
+        if (j <= i) continue;
+        const double cut = ri + r[j] + skin;
+        if ((xi - x[j]).squaredNorm() < cut * cut) out.push_back(j);
       }
     }
   }
+  std::sort(out.begin() + static_cast<std::ptrdiff_t>(before), out.end());
+  return static_cast<std::uint32_t>(out.size() - before);
 }
 
 }  // namespace
@@ -43,57 +52,132 @@ void NeighborList::Build(std::span<const Vec3> x, std::span<const double> r, con
 
   std::swap(old_row_begin_, row_begin_);
   std::swap(old_neighbor_, neighbor_);
-  std::swap(old_state_, state_);
+  std::swap(old_in_contact_, in_contact_);
+  std::swap(old_tangential_displacement_m_, tangential_displacement_m_);
   const bool has_old = old_row_begin_.size() == static_cast<std::size_t>(n) + 1;
 
   row_begin_.assign(static_cast<std::size_t>(n) + 1, 0);
-#pragma omp parallel for schedule(static) num_threads(num_threads)
-  for (std::int64_t ii = 0; ii < static_cast<std::int64_t>(n); ++ii) {
-    const auto i = static_cast<std::uint32_t>(ii);
-    std::uint32_t count = 0;
-    ForEachCandidate(cells_, x, r, i, skin_m, [&](std::uint32_t) { ++count; });
-    row_begin_[i + 1] = count;
+  thread_neighbors_.resize(static_cast<std::size_t>(num_threads));
+  std::vector<std::uint32_t> thread_first_row(static_cast<std::size_t>(num_threads) + 1, n);
+#pragma omp parallel num_threads(num_threads)
+  {
+    const int t = omp_get_thread_num();
+    auto& buffer = thread_neighbors_[static_cast<std::size_t>(t)];
+    buffer.clear();
+    const auto [lo, hi] = RowBlock(n, t, omp_get_num_threads());
+    thread_first_row[static_cast<std::size_t>(t)] = lo;
+    for (std::uint32_t i = lo; i < hi; ++i) {
+      row_begin_[i + 1] = AppendCandidates(cells_, x, r, i, skin_m, buffer);
+    }
   }
   for (std::uint32_t i = 0; i < n; ++i) row_begin_[i + 1] += row_begin_[i];
-  neighbor_.resize(row_begin_[n]);
-  state_.assign(row_begin_[n], PairContactState{});
+  const std::uint32_t num_pairs = row_begin_[n];
+  neighbor_.resize(num_pairs);
+  in_contact_.assign(num_pairs, 0);
+  tangential_displacement_m_.assign(num_pairs, Vec3::Zero());
 
-#pragma omp parallel for schedule(static) num_threads(num_threads)
-  for (std::int64_t ii = 0; ii < static_cast<std::int64_t>(n); ++ii) {
-    const auto i = static_cast<std::uint32_t>(ii);
-    std::uint32_t k = row_begin_[i];
-    ForEachCandidate(cells_, x, r, i, skin_m, [&](std::uint32_t j) { neighbor_[k++] = j; });
-    // Neighbours in ascending order: the same list whatever the binning.
-    std::sort(neighbor_.begin() + row_begin_[i], neighbor_.begin() + row_begin_[i + 1]);
-    if (!has_old) continue;
-    for (std::uint32_t m = row_begin_[i]; m < row_begin_[i + 1]; ++m) {
-      const auto old_first = old_neighbor_.begin() + old_row_begin_[i];
-      const auto old_last = old_neighbor_.begin() + old_row_begin_[i + 1];
-      const auto it = std::lower_bound(old_first, old_last, neighbor_[m]);
-      if (it != old_last && *it == neighbor_[m]) state_[m] = old_state_[it - old_neighbor_.begin()];
+#pragma omp parallel num_threads(num_threads)
+  {
+    const auto t = static_cast<std::size_t>(omp_get_thread_num());
+    const auto& buffer = thread_neighbors_[t];
+    if (!buffer.empty()) {
+      std::copy(buffer.begin(), buffer.end(),
+                neighbor_.begin() + row_begin_[thread_first_row[t]]);
+    }
+    if (has_old) {
+      const auto [lo, hi] = RowBlock(n, static_cast<int>(t), omp_get_num_threads());
+      for (std::uint32_t i = lo; i < hi; ++i) {
+        const auto old_first = old_neighbor_.begin() + old_row_begin_[i];
+        const auto old_last = old_neighbor_.begin() + old_row_begin_[i + 1];
+        for (std::uint32_t k = row_begin_[i]; k < row_begin_[i + 1]; ++k) {
+          const auto it = std::lower_bound(old_first, old_last, neighbor_[k]);
+          if (it == old_last || *it != neighbor_[k]) continue;
+          const auto old_k = it - old_neighbor_.begin();
+          if (!old_in_contact_[old_k]) continue;
+          in_contact_[k] = 1;
+          tangential_displacement_m_[k] = old_tangential_displacement_m_[old_k];
+        }
+      }
     }
   }
   position_at_build_m_.assign(x.begin(), x.end());
   ++builds_;
 }
 
+void NeighborList::Renumber(std::span<const std::uint32_t> old_index) {
+  const auto n = static_cast<std::uint32_t>(old_index.size());
+  std::vector<std::uint32_t> new_index(n);
+  for (std::uint32_t k = 0; k < n; ++k) new_index[old_index[k]] = k;
+  std::vector<std::uint32_t> count(static_cast<std::size_t>(n) + 1, 0);
+  for (std::uint32_t i = 0; i + 1 < row_begin_.size(); ++i) {
+    for (std::uint32_t k = row_begin_[i]; k < row_begin_[i + 1]; ++k) {
+      if (in_contact_[k]) ++count[std::min(new_index[i], new_index[neighbor_[k]]) + 1];
+    }
+  }
+  for (std::uint32_t i = 0; i < n; ++i) count[i + 1] += count[i];
+  std::vector<std::uint32_t> neighbor(count[n]);
+  std::vector<Vec3> history(count[n]);
+  std::vector<std::uint32_t> fill(count.begin(), count.end() - 1);
+  for (std::uint32_t i = 0; i + 1 < row_begin_.size(); ++i) {
+    for (std::uint32_t k = row_begin_[i]; k < row_begin_[i + 1]; ++k) {
+      if (!in_contact_[k]) continue;
+      // The pair keeps the same xi: it belongs to the ordered pair (lo, hi),
+      // so swapping the roles of i and j flips its sign.
+      const std::uint32_t a = new_index[i], b = new_index[neighbor_[k]];
+      const std::uint32_t slot = fill[std::min(a, b)]++;
+      neighbor[slot] = std::max(a, b);
+      history[slot] = a < b ? tangential_displacement_m_[k] : Vec3(-tangential_displacement_m_[k]);
+    }
+  }
+  // Sort each row by partner, carrying the history along.
+  for (std::uint32_t i = 0; i < n; ++i) {
+    std::vector<std::pair<std::uint32_t, Vec3>> row;
+    for (std::uint32_t k = count[i]; k < count[i + 1]; ++k) row.emplace_back(neighbor[k], history[k]);
+    if (row.size() < 2) continue;
+    std::sort(row.begin(), row.end(), [](const auto& x, const auto& y) { return x.first < y.first; });
+    for (std::uint32_t k = count[i]; k < count[i + 1]; ++k) {
+      neighbor[k] = row[k - count[i]].first;
+      history[k] = row[k - count[i]].second;
+    }
+  }
+  row_begin_.swap(count);
+  neighbor_.swap(neighbor);
+  tangential_displacement_m_.swap(history);
+  in_contact_.assign(neighbor_.size(), 1);
+  std::vector<Vec3> at_build(n);
+  for (std::uint32_t k = 0; k < n && k < position_at_build_m_.size(); ++k)
+    at_build[k] = position_at_build_m_[old_index[k]];
+  position_at_build_m_.swap(at_build);
+}
+
 bool NeighborList::NeedsRebuild(std::span<const Vec3> x) const {
   if (position_at_build_m_.size() != x.size()) return true;
-  const double limit2 = 0.25 * skin_m_ * skin_m_;
-  const auto n = static_cast<std::int64_t>(x.size());
-  for (std::int64_t i = 0; i < n; ++i) {
+  const double limit2 = RebuildThreshold_m2();
+  for (std::size_t i = 0; i < x.size(); ++i) {
     if ((x[i] - position_at_build_m_[i]).squaredNorm() > limit2) return true;
   }
   return false;
 }
 
+std::int64_t NeighborList::Find(std::uint32_t i, std::uint32_t j) const {
+  if (i >= num_particles()) return -1;
+  const auto first = neighbor_.begin() + row_begin_[i];
+  const auto last = neighbor_.begin() + row_begin_[i + 1];
+  const auto it = std::lower_bound(first, last, j);
+  return (it != last && *it == j) ? it - neighbor_.begin() : -1;
+}
+
 std::size_t NeighborList::MemoryBytes() const {
-  return cells_.MemoryBytes() +
+  std::size_t buffers = 0;
+  for (const auto& b : thread_neighbors_) buffers += b.capacity() * sizeof(std::uint32_t);
+  return cells_.MemoryBytes() + buffers +
          (row_begin_.capacity() + neighbor_.capacity() + old_row_begin_.capacity() +
           old_neighbor_.capacity()) *
              sizeof(std::uint32_t) +
-         (state_.capacity() + old_state_.capacity()) * sizeof(PairContactState) +
-         position_at_build_m_.capacity() * sizeof(Vec3);
+         in_contact_.capacity() + old_in_contact_.capacity() +
+         (tangential_displacement_m_.capacity() + old_tangential_displacement_m_.capacity() +
+          position_at_build_m_.capacity()) *
+             sizeof(Vec3);
 }
 
 std::vector<std::pair<std::uint32_t, std::uint32_t>> BruteForcePairs(

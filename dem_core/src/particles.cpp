@@ -16,6 +16,28 @@ void ParticleArrays::Add(const Vec3& position, double radius, double density_kg_
   radius_m.push_back(radius);
   mass_kg.push_back(mass);
   moment_of_inertia_kg_m2.push_back(0.4 * mass * radius * radius);
+  id.push_back(static_cast<std::uint32_t>(id.size()));
+}
+
+namespace {
+template <typename T>
+void Gather(std::vector<T>& values, std::span<const std::uint32_t> old_index) {
+  std::vector<T> out(values.size());
+  for (std::size_t k = 0; k < old_index.size(); ++k) out[k] = values[old_index[k]];
+  values.swap(out);
+}
+}  // namespace
+
+void ParticleArrays::Permute(std::span<const std::uint32_t> old_index) {
+  Gather(position_m, old_index);
+  Gather(velocity_m_per_s, old_index);
+  Gather(angular_velocity_rad_per_s, old_index);
+  Gather(force_N, old_index);
+  Gather(torque_N_m, old_index);
+  Gather(radius_m, old_index);
+  Gather(mass_kg, old_index);
+  Gather(moment_of_inertia_kg_m2, old_index);
+  Gather(id, old_index);
 }
 
 double ParticleArrays::TotalMass_kg() const {
@@ -35,7 +57,8 @@ std::size_t ParticleArrays::MemoryBytes() const {
           angular_velocity_rad_per_s.capacity() + force_N.capacity() + torque_N_m.capacity()) *
              sizeof(Vec3) +
          (radius_m.capacity() + mass_kg.capacity() + moment_of_inertia_kg_m2.capacity()) *
-             sizeof(double);
+             sizeof(double) +
+         id.capacity() * sizeof(std::uint32_t);
 }
 
 }  // namespace tribo::dem

@@ -42,6 +42,7 @@ std::string SimulationOptions::Validate() const {
     return Message("run.max_impact_speed_m_per_s", "> 0", max_impact_speed_m_per_s);
   if (!(skin_m > 0.0) || !std::isfinite(skin_m)) return Message("run.skin_m", "> 0", skin_m);
   if (num_threads < 1) return Message("run.threads", ">= 1", num_threads);
+  if (sort_every_builds < 0) return Message("run.sort_every_builds", ">= 0", sort_every_builds);
   return {};
 }
 
@@ -84,14 +85,20 @@ Simulation::Simulation(const SimulationOptions& options, ParticleArrays particle
                              options_.particle_particle);
   pw_ = MakePairCoefficients(options_.particle_material, options_.wall_material,
                              options_.particle_wall);
-  wall_state_.assign(particles_.size(), {});
+  const std::size_t n = particles_.size();
+  wall_contact_mask_.assign(n, 0);
+  wall_tangential_displacement_m_.assign(kNumWalls * n, Vec3::Zero());
   scratch_.resize(static_cast<std::size_t>(options_.num_threads));
-  for (auto& s : scratch_) {
-    s.force_N.assign(particles_.size(), Vec3::Zero());
-    s.torque_N_m.assign(particles_.size(), Vec3::Zero());
+  for (std::size_t t = 1; t < scratch_.size(); ++t) {
+    scratch_[t].force_N.assign(n, Vec3::Zero());
+    scratch_[t].torque_N_m.assign(n, Vec3::Zero());
   }
-  RebuildNeighborsIfNeeded();
-  ComputeForces();
+  // Forces at t = 0, so that the first step can kick.
+  RebuildNeighbors();
+  const double body = BodyAcceleration_m_per_s2();
+  for (std::size_t i = 0; i < n; ++i) BodyAndWallForces(i, body, scratch_[0].collisions);
+  PairForcesAndKick(false);
+  CollectCounters();
 }
 
 void Simulation::SetVibration(bool on) {
@@ -99,9 +106,46 @@ void Simulation::SetVibration(bool on) {
   vibrating_ = on;
 }
 
-void Simulation::RebuildNeighborsIfNeeded() {
-  if (!neighbors_.NeedsRebuild(particles_.position_m)) return;
+double Simulation::BodyAcceleration_m_per_s2() const {
+  return -options_.gravity_m_per_s2 +
+         (vibrating_ ? options_.vibration.FrameAcceleration_m_per_s2(vibration_time_s_) : 0.0);
+}
+
+void Simulation::SortParticlesSpatially() {
+  auto& p = particles_;
+  const auto n = static_cast<std::uint32_t>(p.size());
+  const auto& c = options_.container;
+  const double cell = 2.0 * p.MaxRadius_m() + options_.skin_m;
+  const auto cells_across = static_cast<std::int64_t>(std::ceil(2.0 * c.radius_m / cell)) + 3;
+  std::vector<std::int64_t> key(n);
+  for (std::uint32_t i = 0; i < n; ++i) {
+    const Vec3& x = p.position_m[i];
+    const auto cx = std::clamp<std::int64_t>(static_cast<std::int64_t>(std::floor((x.x() + c.radius_m) / cell)) + 1, 0, cells_across - 1);
+    const auto cy = std::clamp<std::int64_t>(static_cast<std::int64_t>(std::floor((x.y() + c.radius_m) / cell)) + 1, 0, cells_across - 1);
+    const auto cz = std::max<std::int64_t>(0, static_cast<std::int64_t>(std::floor(x.z() / cell)) + 1);
+    key[i] = (cz * cells_across + cy) * cells_across + cx;
+  }
+  std::vector<std::uint32_t> old_index(n);
+  for (std::uint32_t i = 0; i < n; ++i) old_index[i] = i;
+  std::stable_sort(old_index.begin(), old_index.end(),
+                   [&](std::uint32_t a, std::uint32_t b) { return key[a] < key[b]; });
+  p.Permute(old_index);
+  std::vector<std::uint8_t> mask(n);
+  std::vector<Vec3> wall_xi(wall_tangential_displacement_m_.size());
+  for (std::uint32_t k = 0; k < n; ++k) {
+    mask[k] = wall_contact_mask_[old_index[k]];
+    for (int w = 0; w < kNumWalls; ++w)
+      wall_xi[kNumWalls * k + w] = wall_tangential_displacement_m_[kNumWalls * old_index[k] + w];
+  }
+  wall_contact_mask_.swap(mask);
+  wall_tangential_displacement_m_.swap(wall_xi);
+  if (neighbors_.built()) neighbors_.Renumber(old_index);
+}
+
+void Simulation::RebuildNeighbors() {
   CheckFinite();
+  if (options_.sort_every_builds > 0 && neighbors_.builds() % options_.sort_every_builds == 0)
+    SortParticlesSpatially();
   const auto& c = options_.container;
   const double margin = particles_.MaxRadius_m();
   neighbors_.Build(particles_.position_m, particles_.radius_m,
@@ -121,42 +165,108 @@ void Simulation::CheckFinite() const {
   }
 }
 
-// Velocity Verlet (kick-drift-kick), as LAMMPS/LIGGGHTS nve/sphere:
-// v(t+dt/2) = v(t) + dt/2 F(t)/m, x(t+dt) = x(t) + dt v(t+dt/2),
-// F(t+dt) from x(t+dt) and v(t+dt/2), v(t+dt) = v(t+dt/2) + dt/2 F(t+dt)/m.
-void Simulation::Step() {
-  const double dt = options_.time_step_s;
-  const double half = 0.5 * dt;
-  const auto n = static_cast<std::int64_t>(particles_.size());
-  auto& p = particles_;
-#pragma omp parallel for schedule(static) num_threads(options_.num_threads)
-  for (std::int64_t i = 0; i < n; ++i) {
-    p.velocity_m_per_s[i] += (half / p.mass_kg[i]) * p.force_N[i];
-    p.angular_velocity_rad_per_s[i] += (half / p.moment_of_inertia_kg_m2[i]) * p.torque_N_m[i];
-    p.position_m[i] += dt * p.velocity_m_per_s[i];
-  }
-  time_s_ += dt;
-  if (vibrating_) vibration_time_s_ += dt;
-  ++step_count_;
-  RebuildNeighborsIfNeeded();
-  ComputeForces();
-#pragma omp parallel for schedule(static) num_threads(options_.num_threads)
-  for (std::int64_t i = 0; i < n; ++i) {
-    p.velocity_m_per_s[i] += (half / p.mass_kg[i]) * p.force_N[i];
-    p.angular_velocity_rad_per_s[i] += (half / p.moment_of_inertia_kg_m2[i]) * p.torque_N_m[i];
+void Simulation::CollectCounters() {
+  for (auto& s : scratch_) {
+    collisions_.Add(s.collisions);
+    s.collisions = CollisionCounters{};
   }
 }
 
-void Simulation::PairForces(ThreadScratch& s) {
-  const auto& p = particles_;
+// Velocity Verlet (kick-drift-kick), as LAMMPS/LIGGGHTS nve/sphere:
+// v(t+dt/2) = v(t) + dt/2 F(t)/m, x(t+dt) = x(t) + dt v(t+dt/2),
+// F(t+dt) from x(t+dt) and v(t+dt/2), v(t+dt) = v(t+dt/2) + dt/2 F(t+dt)/m.
+// The passes are fused: kick, drift, body and wall forces, displacement
+// check in one; pair forces and the second kick in the other.
+void Simulation::Step() {
+  const double dt = options_.time_step_s;
+  const double half = 0.5 * dt;
+  const auto n = static_cast<std::uint32_t>(particles_.size());
+  auto& p = particles_;
+  time_s_ += dt;
+  if (vibrating_) vibration_time_s_ += dt;
+  ++step_count_;
+  const double body = BodyAcceleration_m_per_s2();
+  const int threads = options_.num_threads;
+
+#pragma omp parallel num_threads(threads)
+  {
+    const int t = omp_get_thread_num();
+    ThreadScratch& mine = scratch_[static_cast<std::size_t>(t)];
+    const auto [first, last] = RowBlock(n, t, omp_get_num_threads());
+    double max_d2 = 0.0;
+    for (std::uint32_t i = first; i < last; ++i) {
+      p.velocity_m_per_s[i] += (half / p.mass_kg[i]) * p.force_N[i];
+      p.angular_velocity_rad_per_s[i] += (half / p.moment_of_inertia_kg_m2[i]) * p.torque_N_m[i];
+      p.position_m[i] += dt * p.velocity_m_per_s[i];
+      BodyAndWallForces(i, body, mine.collisions);
+      max_d2 = std::max(max_d2, neighbors_.DisplacementSinceBuild_m2(i, p.position_m[i]));
+    }
+    mine.max_displacement_m2 = max_d2;
+  }
+  double max_d2 = 0.0;
+  for (const auto& s : scratch_) max_d2 = std::max(max_d2, s.max_displacement_m2);
+  if (!(max_d2 <= neighbors_.RebuildThreshold_m2())) RebuildNeighbors();  // NaN rebuilds (and throws)
+  PairForcesAndKick(true);
+  CollectCounters();
+}
+
+void Simulation::BodyAndWallForces(std::size_t i, double body_acceleration,
+                                   CollisionCounters& counters) {
+  auto& p = particles_;
+  const double dt = options_.time_step_s;
+  Vec3 force(0.0, 0.0, p.mass_kg[i] * body_acceleration);
+  Vec3 torque = Vec3::Zero();
+  const Vec3& x = p.position_m[i];
+  const double r = p.radius_m[i];
+  const auto& box = options_.container;
+  // Wall contacts: r* = r_i, m* = m_i (the wall is a rigid half-space).
+  const WallGap gaps[kNumWalls] = {BaseGap(x, r), LidGap(box, x, r), SideGap(box, x, r)};
+  std::uint8_t mask = wall_contact_mask_[i];
+  for (int w = 0; w < kNumWalls; ++w) {
+    const std::uint8_t bit = static_cast<std::uint8_t>(1u << w);
+    Vec3& xi = wall_tangential_displacement_m_[kNumWalls * i + static_cast<std::size_t>(w)];
+    if (gaps[w].overlap_m <= 0.0) {
+      if (mask & bit) {
+        mask = static_cast<std::uint8_t>(mask & ~bit);
+        xi.setZero();
+      }
+      continue;
+    }
+    ContactKinematics kin;
+    kin.overlap_m = gaps[w].overlap_m;
+    kin.normal = gaps[w].normal;
+    const double lever = r - kin.overlap_m;
+    kin.relative_velocity_m_per_s =
+        p.velocity_m_per_s[i] - lever * p.angular_velocity_rad_per_s[i].cross(kin.normal);
+    kin.effective_radius_m = r;
+    kin.effective_mass_kg = p.mass_kg[i];
+    if (!(mask & bit)) {
+      mask |= bit;
+      const double speed = -kin.relative_velocity_m_per_s.dot(kin.normal);
+      ++counters.wall_impacts[w];
+      counters.wall_impact_speed_sum_m_per_s += speed;
+      counters.max_impact_speed_m_per_s = std::max(counters.max_impact_speed_m_per_s, speed);
+    }
+    const ContactForce f = HertzMindlinForce(pw_, kin, dt, xi);
+    force += f.normal_force_N * kin.normal + f.tangential_force_N;
+    torque += lever * (-kin.normal.cross(f.tangential_force_N));
+  }
+  wall_contact_mask_[i] = mask;
+  p.force_N[i] = force;
+  p.torque_N_m[i] = torque;
+}
+
+void Simulation::PairForces(std::uint32_t first, std::uint32_t last, ThreadScratch& s,
+                            bool own_arrays) {
+  auto& p = particles_;
   const double dt = options_.time_step_s;
   const auto row = neighbors_.row_begin();
   const auto nbr = neighbors_.neighbor();
-  const auto state = neighbors_.state();
-  const auto n = static_cast<std::int64_t>(p.size());
-#pragma omp for schedule(static)
-  for (std::int64_t ii = 0; ii < n; ++ii) {
-    const auto i = static_cast<std::uint32_t>(ii);
+  const auto touching = neighbors_.in_contact();
+  const auto history = neighbors_.tangential_displacement_m();
+  Vec3* const force = own_arrays ? p.force_N.data() : s.force_N.data();
+  Vec3* const torque = own_arrays ? p.torque_N_m.data() : s.torque_N_m.data();
+  for (std::uint32_t i = first; i < last; ++i) {
     const Vec3 xi = p.position_m[i];
     const double ri = p.radius_m[i];
     for (std::uint32_t k = row[i]; k < row[i + 1]; ++k) {
@@ -164,16 +274,18 @@ void Simulation::PairForces(ThreadScratch& s) {
       const Vec3 d = xi - p.position_m[j];
       const double rsum = ri + p.radius_m[j];
       const double dist2 = d.squaredNorm();
-      PairContactState& st = state[k];
       if (dist2 >= rsum * rsum) {
-        if (st.in_contact) st = PairContactState{};
+        if (touching[k]) {
+          touching[k] = 0;
+          history[k].setZero();
+        }
         continue;
       }
       const double rj = p.radius_m[j];
       const double dist = std::sqrt(dist2);
       ContactKinematics kin;
       kin.overlap_m = rsum - dist;
-      kin.normal = d / dist;
+      kin.normal = d * (1.0 / dist);
       const double lever_i = ri - 0.5 * kin.overlap_m;
       const double lever_j = rj - 0.5 * kin.overlap_m;
       kin.relative_velocity_m_per_s =
@@ -183,85 +295,52 @@ void Simulation::PairForces(ThreadScratch& s) {
       kin.effective_radius_m = ri * rj / rsum;
       const double mi = p.mass_kg[i], mj = p.mass_kg[j];
       kin.effective_mass_kg = mi * mj / (mi + mj);
-      if (!st.in_contact) {
-        st.in_contact = 1;
+      if (!touching[k]) {
+        touching[k] = 1;
         ++s.collisions.particle_impacts;
         const double speed = -kin.relative_velocity_m_per_s.dot(kin.normal);
         s.collisions.max_impact_speed_m_per_s = std::max(s.collisions.max_impact_speed_m_per_s, speed);
       }
-      const ContactForce f = HertzMindlinForce(pp_, kin, dt, st.tangential_displacement_m);
-      const Vec3 force = f.normal_force_N * kin.normal + f.tangential_force_N;
+      const ContactForce f = HertzMindlinForce(pp_, kin, dt, history[k]);
+      const Vec3 fij = f.normal_force_N * kin.normal + f.tangential_force_N;
       const Vec3 lever_torque = -kin.normal.cross(f.tangential_force_N);  // T = R x F_t, R = -lever n
-      s.force_N[i] += force;
-      s.force_N[j] -= force;
-      s.torque_N_m[i] += lever_i * lever_torque;
-      s.torque_N_m[j] += lever_j * lever_torque;
+      force[i] += fij;
+      force[j] -= fij;
+      torque[i] += lever_i * lever_torque;
+      torque[j] += lever_j * lever_torque;
     }
   }
 }
 
-void Simulation::ComputeForces() {
+void Simulation::PairForcesAndKick(bool kick) {
   auto& p = particles_;
-  const auto n = static_cast<std::int64_t>(p.size());
-  const double dt = options_.time_step_s;
-  const double body_acceleration =
-      -options_.gravity_m_per_s2 +
-      (vibrating_ ? options_.vibration.FrameAcceleration_m_per_s2(vibration_time_s_) : 0.0);
-  const auto& box = options_.container;
+  const auto n = static_cast<std::uint32_t>(p.size());
+  const double half = 0.5 * options_.time_step_s;
   const int threads = options_.num_threads;
-
 #pragma omp parallel num_threads(threads)
   {
-    ThreadScratch& mine = scratch_[static_cast<std::size_t>(omp_get_thread_num())];
-    std::fill(mine.force_N.begin(), mine.force_N.end(), Vec3::Zero());
-    std::fill(mine.torque_N_m.begin(), mine.torque_N_m.end(), Vec3::Zero());
-    PairForces(mine);  // ends with the implicit barrier of its omp for
-
-#pragma omp for schedule(static)
-    for (std::int64_t i = 0; i < n; ++i) {
-      Vec3 force = Vec3(0.0, 0.0, p.mass_kg[i] * body_acceleration);
-      Vec3 torque = Vec3::Zero();
-      for (const ThreadScratch& s : scratch_) {
-        force += s.force_N[i];
-        torque += s.torque_N_m[i];
-      }
-      // Wall contacts: r* = r_i, m* = m_i (the wall is a rigid half-space).
-      const Vec3& x = p.position_m[i];
-      const double r = p.radius_m[i];
-      const WallGap gaps[kNumWalls] = {BaseGap(x, r), LidGap(box, x, r), SideGap(box, x, r)};
-      for (int w = 0; w < kNumWalls; ++w) {
-        WallContactState& st = wall_state_[i][w];
-        if (gaps[w].overlap_m <= 0.0) {
-          if (st.in_contact) st = WallContactState{};
-          continue;
-        }
-        ContactKinematics kin;
-        kin.overlap_m = gaps[w].overlap_m;
-        kin.normal = gaps[w].normal;
-        const double lever = r - kin.overlap_m;
-        kin.relative_velocity_m_per_s =
-            p.velocity_m_per_s[i] - lever * p.angular_velocity_rad_per_s[i].cross(kin.normal);
-        kin.effective_radius_m = r;
-        kin.effective_mass_kg = p.mass_kg[i];
-        if (!st.in_contact) {
-          st.in_contact = 1;
-          const double speed = -kin.relative_velocity_m_per_s.dot(kin.normal);
-          ++mine.collisions.wall_impacts[w];
-          mine.collisions.wall_impact_speed_sum_m_per_s += speed;
-          mine.collisions.max_impact_speed_m_per_s =
-              std::max(mine.collisions.max_impact_speed_m_per_s, speed);
-        }
-        const ContactForce f = HertzMindlinForce(pw_, kin, dt, st.tangential_displacement_m);
-        force += f.normal_force_N * kin.normal + f.tangential_force_N;
-        torque += lever * (-kin.normal.cross(f.tangential_force_N));
-      }
-      p.force_N[i] = force;
-      p.torque_N_m[i] = torque;
+    const int t = omp_get_thread_num();
+    const int num = omp_get_num_threads();
+    ThreadScratch& mine = scratch_[static_cast<std::size_t>(t)];
+    const auto [first, last] = RowBlock(n, t, num);
+    // Thread t > 0 touches only particles >= first (partners j > i).
+    if (t > 0) {
+      std::fill(mine.force_N.begin() + first, mine.force_N.end(), Vec3::Zero());
+      std::fill(mine.torque_N_m.begin() + first, mine.torque_N_m.end(), Vec3::Zero());
     }
-  }
-  for (auto& s : scratch_) {
-    collisions_.Add(s.collisions);
-    s.collisions = CollisionCounters{};
+    PairForces(first, last, mine, t == 0);
+#pragma omp barrier
+    for (std::uint32_t i = first; i < last; ++i) {
+      // Threads whose rows start at or below i may have written to it.
+      for (int u = 1; u < num && RowBlock(n, u, num).first <= i; ++u) {
+        p.force_N[i] += scratch_[static_cast<std::size_t>(u)].force_N[i];
+        p.torque_N_m[i] += scratch_[static_cast<std::size_t>(u)].torque_N_m[i];
+      }
+      if (kick) {
+        p.velocity_m_per_s[i] += (half / p.mass_kg[i]) * p.force_N[i];
+        p.angular_velocity_rad_per_s[i] += (half / p.moment_of_inertia_kg_m2[i]) * p.torque_N_m[i];
+      }
+    }
   }
 }
 
@@ -277,17 +356,18 @@ BedDiagnostics Simulation::Diagnostics() const {
     d.translational_kinetic_energy_J += 0.5 * p.mass_kg[i] * p.velocity_m_per_s[i].squaredNorm();
     d.rotational_kinetic_energy_J +=
         0.5 * p.moment_of_inertia_kg_m2[i] * p.angular_velocity_rad_per_s[i].squaredNorm();
-    for (int w = 0; w < kNumWalls; ++w) d.wall_contacts[w] += wall_state_[i][w].in_contact;
+    for (int w = 0; w < kNumWalls; ++w) d.wall_contacts[w] += (wall_contact_mask_[i] >> w) & 1;
   }
   d.centre_of_mass_height_m = mz / mass;
-  for (const auto& st : neighbors_.state()) d.particle_contacts += st.in_contact;
+  for (const std::uint8_t touching : neighbors_.in_contact()) d.particle_contacts += touching;
   d.collisions = collisions_;
   return d;
 }
 
 std::size_t Simulation::MemoryBytes() const {
   std::size_t bytes = particles_.MemoryBytes() + neighbors_.MemoryBytes() +
-                      wall_state_.capacity() * sizeof(wall_state_[0]);
+                      wall_contact_mask_.capacity() +
+                      wall_tangential_displacement_m_.capacity() * sizeof(Vec3);
   for (const auto& s : scratch_)
     bytes += (s.force_N.capacity() + s.torque_N_m.capacity()) * sizeof(Vec3);
   return bytes;

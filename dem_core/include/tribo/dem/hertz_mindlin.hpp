@@ -32,39 +32,49 @@ struct ContactForce {
 //   F_t = -S_t xi - gamma_t v_t,  S_t = 8 G* a,  capped at mu |F_n| (spring only, no damping, while sliding)
 // with a = sqrt(r* delta). Before the increment, xi is rotated onto the
 // current tangent plane with its length kept.
-inline ContactForce HertzMindlinForce(const PairCoefficients& c, const ContactKinematics& k,
-                                      double time_step_s, Vec3& tangential_displacement_m) {
+#if defined(__GNUC__)
+#define TRIBO_ALWAYS_INLINE inline __attribute__((always_inline))
+#else
+#define TRIBO_ALWAYS_INLINE inline
+#endif
+
+TRIBO_ALWAYS_INLINE ContactForce HertzMindlinForce(const PairCoefficients& c,
+                                                   const ContactKinematics& k, double time_step_s,
+                                                   Vec3& tangential_displacement_m) {
   const double a = std::sqrt(k.effective_radius_m * k.overlap_m);  // contact radius
   const double normal_stiffness = 2.0 * c.effective_young_modulus_Pa * a;     // S_n
   const double tangential_stiffness = 8.0 * c.effective_shear_modulus_Pa * a; // S_t
   const double v_n = k.relative_velocity_m_per_s.dot(k.normal);
   const Vec3 v_t = k.relative_velocity_m_per_s - v_n * k.normal;
+  // gamma_n; gamma_t = gamma_n sqrt(S_t / S_n) with the ratio fixed per pair.
+  const double gamma_n = c.damping_prefactor * std::sqrt(normal_stiffness * k.effective_mass_kg);
 
   ContactForce f;
-  f.normal_force_N = (4.0 / 3.0) * c.effective_young_modulus_Pa * a * k.overlap_m -
-                     c.damping_prefactor * std::sqrt(normal_stiffness * k.effective_mass_kg) * v_n;
+  f.normal_force_N = (4.0 / 3.0) * c.effective_young_modulus_Pa * a * k.overlap_m - gamma_n * v_n;
 
   Vec3& xi = tangential_displacement_m;
-  const double xi_norm2_before = xi.squaredNorm();
-  if (xi_norm2_before > 0.0) {
-    xi -= xi.dot(k.normal) * k.normal;
-    const double xi_norm2_after = xi.squaredNorm();
-    if (xi_norm2_after > 0.0) xi *= std::sqrt(xi_norm2_before / xi_norm2_after);
+  const double xi_norm2 = xi.squaredNorm();
+  if (xi_norm2 > 0.0) {
+    // Rotate xi onto the tangent plane: project out the normal part, then
+    // restore the length, |xi| / |xi_t| = 1 / sqrt(1 - s), s = (xi.n)^2/|xi|^2.
+    const double xi_n = xi.dot(k.normal);
+    const double s = xi_n * xi_n / xi_norm2;
+    xi -= xi_n * k.normal;
+    // For small s the series 1 + s/2 + 3s^2/8 is exact to rounding (error ~ s^3).
+    if (s < 1e-6) xi *= 1.0 + s * (0.5 + 0.375 * s);
+    else if (s < 1.0) xi *= 1.0 / std::sqrt(1.0 - s);
   }
   xi += v_t * time_step_s;
 
   const Vec3 spring = -tangential_stiffness * xi;
-  const double spring_norm = spring.norm();
+  const double spring_norm2 = spring.squaredNorm();
   const double coulomb_limit = c.friction * std::abs(f.normal_force_N);
-  if (spring_norm > coulomb_limit) {
+  if (spring_norm2 > coulomb_limit * coulomb_limit) {
     f.sliding = true;
-    if (spring_norm > 0.0) {
-      f.tangential_force_N = spring * (coulomb_limit / spring_norm);
-      xi = -f.tangential_force_N / tangential_stiffness;
-    }
+    f.tangential_force_N = spring * (coulomb_limit / std::sqrt(spring_norm2));
+    xi = -f.tangential_force_N / tangential_stiffness;
   } else {
-    f.tangential_force_N =
-        spring - c.damping_prefactor * std::sqrt(tangential_stiffness * k.effective_mass_kg) * v_t;
+    f.tangential_force_N = spring - (c.tangential_damping_ratio * gamma_n) * v_t;
   }
   return f;
 }

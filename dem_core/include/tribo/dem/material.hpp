@@ -31,6 +31,8 @@ struct PairCoefficients {
   // damping coefficient is this times sqrt(S m*).
   double damping_prefactor = 0.0;
   double friction = 0.0;                    // mu_s
+  // sqrt(S_t / S_n) = sqrt(4 G* / Y*): gamma_t = tangential_damping_ratio * gamma_n.
+  double tangential_damping_ratio = 0.0;
 };
 
 // Y* from 1/Y* = (1-nu_i^2)/Y_i + (1-nu_j^2)/Y_j (eq. 5).

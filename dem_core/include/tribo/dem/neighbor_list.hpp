@@ -13,43 +13,72 @@
 
 namespace tribo::dem {
 
-// History of one particle pair, zero while the spheres do not touch.
-struct PairContactState {
-  Vec3 tangential_displacement_m = Vec3::Zero();  // Mindlin spring xi
-  std::uint8_t in_contact = 0;                    // 1 while the spheres overlap
-};
+// Rows [first, second) that thread t of num_threads handles, in the list
+// build and in the force loop (contiguous static blocks).
+inline std::pair<std::uint32_t, std::uint32_t> RowBlock(std::uint32_t n, int t, int num_threads) {
+  const auto lo = static_cast<std::uint64_t>(n) * static_cast<std::uint64_t>(t) /
+                  static_cast<std::uint64_t>(num_threads);
+  const auto hi = static_cast<std::uint64_t>(n) * static_cast<std::uint64_t>(t + 1) /
+                  static_cast<std::uint64_t>(num_threads);
+  return {static_cast<std::uint32_t>(lo), static_cast<std::uint32_t>(hi)};
+}
 
 class NeighborList {
  public:
   // Builds the list for the given positions and radii; pairs already in the
-  // previous list keep their PairContactState. `lower`/`upper` bound the
+  // previous list keep their contact history. `lower`/`upper` bound the
   // region the particles live in (the cell grid covers it).
   void Build(std::span<const Vec3> position_m, std::span<const double> radius_m,
              const Vec3& lower, const Vec3& upper, double skin_m, int num_threads);
 
+  // Follows a reordering of the particles (new index k was old_index[k]):
+  // the pairs in contact and their history are renumbered, so the next
+  // Build carries them over. Pairs not in contact are dropped; call Build
+  // before the list is used again.
+  void Renumber(std::span<const std::uint32_t> old_index);
+
   // True when some particle has moved more than skin/2 since the last build.
   bool NeedsRebuild(std::span<const Vec3> position_m) const;
+  // Squared displacement of particle i since the last build; the list is
+  // valid while every one stays below (skin/2)^2 = RebuildThreshold_m2().
+  double DisplacementSinceBuild_m2(std::size_t i, const Vec3& x) const {
+    return (x - position_at_build_m_[i]).squaredNorm();
+  }
+  double RebuildThreshold_m2() const { return 0.25 * skin_m_ * skin_m_; }
+  bool built() const { return !row_begin_.empty(); }
 
   std::size_t num_particles() const { return row_begin_.empty() ? 0 : row_begin_.size() - 1; }
   std::size_t num_pairs() const { return neighbor_.size(); }
   long builds() const { return builds_; }
   double skin_m() const { return skin_m_; }
 
-  // Pairs of particle i: entries row_begin()[i] .. row_begin()[i+1], each with
-  // partner neighbor()[k] > i and state()[k].
+  // Pairs of particle i: entries k = row_begin()[i] .. row_begin()[i+1] - 1,
+  // each with partner neighbor()[k] > i and its contact history: in_contact()[k]
+  // (1 while the spheres overlap) and tangential_displacement_m()[k] (the
+  // Mindlin spring xi, zero while they do not). The flag is kept apart from
+  // xi so that the force loop reads only one byte for pairs not in contact.
   std::span<const std::uint32_t> row_begin() const { return row_begin_; }
   std::span<const std::uint32_t> neighbor() const { return neighbor_; }
-  std::span<PairContactState> state() { return state_; }
-  std::span<const PairContactState> state() const { return state_; }
+  std::span<std::uint8_t> in_contact() { return in_contact_; }
+  std::span<const std::uint8_t> in_contact() const { return in_contact_; }
+  std::span<Vec3> tangential_displacement_m() { return tangential_displacement_m_; }
+  std::span<const Vec3> tangential_displacement_m() const { return tangential_displacement_m_; }
+  // Index of pair (i, j), i < j, or -1 when it is not in the list.
+  std::int64_t Find(std::uint32_t i, std::uint32_t j) const;
 
   std::size_t MemoryBytes() const;
 
  private:
   CellList cells_;
   std::vector<std::uint32_t> row_begin_, neighbor_;
-  std::vector<PairContactState> state_;
+  std::vector<std::uint8_t> in_contact_;
+  std::vector<Vec3> tangential_displacement_m_;
+  // The previous list, kept only to carry the history over a rebuild.
   std::vector<std::uint32_t> old_row_begin_, old_neighbor_;
-  std::vector<PairContactState> old_state_;
+  std::vector<std::uint8_t> old_in_contact_;
+  std::vector<Vec3> old_tangential_displacement_m_;
+  // Per-thread candidate buffers of the build.
+  std::vector<std::vector<std::uint32_t>> thread_neighbors_;
   std::vector<Vec3> position_at_build_m_;
   double skin_m_ = 0.0;
   long builds_ = 0;

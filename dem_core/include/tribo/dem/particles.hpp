@@ -3,6 +3,8 @@
 #pragma once
 
 #include <cstddef>
+#include <cstdint>
+#include <span>
 #include <vector>
 
 #include "tribo/dem/types.hpp"
@@ -18,11 +20,15 @@ struct ParticleArrays {
   std::vector<double> radius_m;
   std::vector<double> mass_kg;
   std::vector<double> moment_of_inertia_kg_m2;   // 2/5 m r^2 (solid sphere)
+  std::vector<std::uint32_t> id;                 // index at creation; kept when the arrays are reordered
 
   std::size_t size() const { return position_m.size(); }
 
   // Appends a solid sphere at rest.
   void Add(const Vec3& position, double radius, double density_kg_per_m3);
+
+  // Reorders every array: new index k holds the particle that was at old_index[k].
+  void Permute(std::span<const std::uint32_t> old_index);
 
   double TotalMass_kg() const;
   double MaxRadius_m() const;

@@ -30,6 +30,10 @@ struct SimulationOptions {
   double max_impact_speed_m_per_s = 1.0;                         // > 0
   double skin_m = 1.0e-4;                                        // Verlet skin, > 0
   int num_threads = 1;                                           // OpenMP threads, >= 1
+  // Reorder the particle arrays along the cell grid every this many
+  // neighbour builds, for memory locality (0: never). ParticleArrays::id
+  // keeps each particle's identity.
+  int sort_every_builds = 10;
 
   // Empty when valid; else one message naming the field, range and value.
   std::string Validate() const;
@@ -90,27 +94,38 @@ class Simulation {
   std::size_t MemoryBytes() const;
 
  private:
-  struct WallContactState {
-    Vec3 tangential_displacement_m = Vec3::Zero();
-    std::uint8_t in_contact = 0;
-  };
-  // Per-thread force accumulators for the half pair list (summed in thread order).
+  // Per-thread scratch: pair forces on particles outside the thread's own
+  // rows (thread 0 adds straight into the particle arrays), counters, and the
+  // largest displacement since the last neighbour build.
   struct ThreadScratch {
     std::vector<Vec3> force_N;
     std::vector<Vec3> torque_N_m;
     CollisionCounters collisions;
+    double max_displacement_m2 = 0.0;
   };
 
-  void ComputeForces();
-  void PairForces(ThreadScratch& scratch);
-  void RebuildNeighborsIfNeeded();
+  double BodyAcceleration_m_per_s2() const;
+  // Sets force_N[i] and torque_N_m[i] to gravity, the frame force and the wall contacts.
+  void BodyAndWallForces(std::size_t i, double body_acceleration, CollisionCounters& counters);
+  // Adds the pair forces of rows [first, last) (into `target`, or into the
+  // particle arrays for thread 0).
+  void PairForces(std::uint32_t first, std::uint32_t last, ThreadScratch& scratch, bool own_arrays);
+  // Pair forces of all rows, summed in thread order; then, if `kick`, the
+  // second half-kick of velocity Verlet.
+  void PairForcesAndKick(bool kick);
+  void RebuildNeighbors();
+  void SortParticlesSpatially();
   void CheckFinite() const;
+  void CollectCounters();
 
   SimulationOptions options_;
   ParticleArrays particles_;
   PairCoefficients pp_, pw_;
   NeighborList neighbors_;
-  std::vector<std::array<WallContactState, kNumWalls>> wall_state_;
+  // Bit w of wall_contact_mask_[i] is set while sphere i touches wall w;
+  // wall_tangential_displacement_m_[kNumWalls i + w] is that contact's xi.
+  std::vector<std::uint8_t> wall_contact_mask_;
+  std::vector<Vec3> wall_tangential_displacement_m_;
   std::vector<ThreadScratch> scratch_;
   CollisionCounters collisions_;
   double time_s_ = 0.0;
