@@ -2,6 +2,7 @@
 // write every result file atomically (staging folder, then rename).
 #include "simulate_command.hpp"
 
+#include <omp.h>
 #include <sys/resource.h>
 #include <unistd.h>
 
@@ -12,7 +13,9 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <memory>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <vector>
 
 #include "progress.hpp"
@@ -37,7 +40,10 @@ class StagingFolder {
     fs::remove_all(path_, ec);
     if (!fs::create_directory(path_, ec) || ec) Unwritable(ec ? ec.message() : "cannot create a folder in it");
     std::ofstream probe(path_ / "probe");
-    if (!probe) Unwritable("cannot create files in it");
+    if (!probe) {
+      fs::remove_all(path_, ec);
+      Unwritable("cannot create files in it");
+    }
     probe.close();
     fs::remove(path_ / "probe", ec);
   }
@@ -102,22 +108,41 @@ void WritePlot(const StagingFolder& staging) {
 SimulateReport RunSimulate(const SimulateConfig& config, const SimulateOverrides& overrides) {
   dem::SimulationOptions options = config.simulation;
   if (overrides.threads) {
-    if (*overrides.threads < 1)
-      throw ConfigError("--threads must be >= 1; got " + std::to_string(*overrides.threads));
-    options.num_threads = *overrides.threads;
+    if (*overrides.threads < 0)
+      throw ConfigError("--threads must be >= 0 (0: all cores); got " + std::to_string(*overrides.threads));
+    options.num_threads = *overrides.threads == 0 ? omp_get_max_threads() : *overrides.threads;
   }
   const fs::path out_dir = overrides.output_directory.value_or(config.output.directory);
 
   // All inputs first: packing, then the simulation (which checks the time
   // step), then the output folder. Nothing is written before they pass.
-  dem::ParticleArrays particles =
-      config.insertion_method == "file"
-          ? dem::ReadParticleFile(config.particle_file, config.radius_m,
-                                  options.particle_material.density_kg_per_m3)
-          : dem::InsertRandomPacking(config.insertion, options.container,
-                                     options.particle_material.density_kg_per_m3);
-  dem::Simulation sim(options, std::move(particles));
-  StagingFolder staging(out_dir);
+  // Errors found here are located in the config by the key they name.
+  dem::ParticleArrays particles;
+  std::unique_ptr<dem::Simulation> simulation;
+  try {
+    if (config.insertion_method == "file") {
+      try {
+        particles = dem::ReadParticleFile(config.particle_file, config.radius_m,
+                                          options.particle_material.density_kg_per_m3, &options.container);
+      } catch (const InputError& e) {
+        throw InputError(config.Where("insertion.file") + ": insertion.file: " + e.what());
+      }
+    } else {
+      particles = dem::InsertRandomPacking(config.insertion, options.container,
+                                           options.particle_material.density_kg_per_m3);
+    }
+    simulation = std::make_unique<dem::Simulation>(options, std::move(particles));
+  } catch (const ConfigError& e) {
+    throw ConfigError(config.Locate(e.what()));
+  }
+  dem::Simulation& sim = *simulation;
+  std::optional<StagingFolder> staging_holder;
+  try {
+    staging_holder.emplace(out_dir);
+  } catch (const InputError& e) {
+    throw InputError(overrides.output_directory ? std::string("--output: ") + e.what() : config.Locate(e.what()));
+  }
+  StagingFolder& staging = *staging_holder;
 
   const double dt = options.time_step_s;
   const std::int64_t settle_steps = Steps(config.settle_time_s, dt);
@@ -178,6 +203,13 @@ SimulateReport RunSimulate(const SimulateConfig& config, const SimulateOverrides
   dem::WriteTimeSeriesCsv(staging.File("timeseries.csv").string(), samples);
 
   const dem::BedDiagnostics last = samples.back();
+  for (const auto& d : samples) {
+    if (!std::isfinite(d.centre_of_mass_height_m) || !std::isfinite(d.translational_kinetic_energy_J) ||
+        !std::isfinite(d.rotational_kinetic_energy_J)) {
+      throw NumericalError("the bed state became non-finite by t = " + std::to_string(d.time_s) +
+                           " s (overlapping or escaping spheres?); no results written");
+    }
+  }
   nlohmann::json summary = {
       {"config", config.source_path},
       {"num_particles", report.num_particles},

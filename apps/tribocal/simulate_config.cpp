@@ -4,7 +4,9 @@
 
 #include <omp.h>
 
+#include <cmath>
 #include <filesystem>
+#include <limits>
 #include <map>
 #include <set>
 #include <sstream>
@@ -92,7 +94,13 @@ class Reader {
       if (auto v = node->value_exact<std::string>()) return *v;
       Fail(dotted, dotted + " must be a string");
     } else if constexpr (std::is_integral_v<T>) {
-      if (auto v = node->value_exact<std::int64_t>()) return static_cast<T>(*v);
+      if (auto v = node->value_exact<std::int64_t>()) {
+        if (*v < static_cast<std::int64_t>(std::numeric_limits<T>::min()) ||
+            *v > static_cast<std::int64_t>(std::numeric_limits<T>::max()))
+          Fail(dotted, dotted + " must be an integer in [" + std::to_string(std::numeric_limits<T>::min()) +
+                           ", " + std::to_string(std::numeric_limits<T>::max()) + "]; got " + Text(*node));
+        return static_cast<T>(*v);
+      }
       Fail(dotted, dotted + " must be an integer; got " + Text(*node));
     } else {
       if (node->is_integer() || node->is_floating_point()) return *node->value<double>();
@@ -108,6 +116,7 @@ class Reader {
   }
 
   const dem::RunAttributes& attributes() const { return attributes_; }
+  const std::map<std::string, int>& key_lines() const { return key_lines_; }
 
  private:
   void CheckTable(const std::string& name, const toml::node& node,
@@ -134,16 +143,22 @@ class Reader {
 
   void Record(const std::string& dotted, const toml::node& node) {
     attributes_.emplace_back("config." + dotted, Text(node));
+    if (node.source().begin.line > 0) key_lines_[dotted] = static_cast<int>(node.source().begin.line);
   }
 
   std::string file_;
   toml::table root_;
   dem::RunAttributes attributes_;
+  std::map<std::string, int> key_lines_;
 };
 
 }  // namespace
 
 SimulateConfig ReadSimulateConfig(const std::string& path) {
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(path, ec))
+    throw ConfigError(path + ": cannot open the config file (" +
+                      (std::filesystem::exists(path, ec) ? "not a regular file" : "no such file") + ")");
   toml::table root;
   try {
     root = toml::parse_file(path);
@@ -237,10 +252,7 @@ SimulateConfig ReadSimulateConfig(const std::string& path) {
 
   // Range checks: the library's messages start with the dotted key, which
   // locates the line in the file.
-  std::string message = s.Validate();
-  if (message.empty() && c.insertion_method == "random") message = ins.Validate(s.container);
-  if (message.empty() && !(c.radius_m > 0.0))
-    message = "particles.radius_m must be > 0; got " + std::to_string(c.radius_m);
+  std::string message;
   auto range = [&](const char* key, double value, bool ok, const char* allowed) {
     if (message.empty() && !ok) {
       std::ostringstream out;
@@ -248,20 +260,57 @@ SimulateConfig ReadSimulateConfig(const std::string& path) {
       message = out.str();
     }
   };
-  range("run.settle_time_s", c.settle_time_s, c.settle_time_s >= 0.0, ">= 0");
-  range("run.vibration_time_s", c.vibration_time_s, c.vibration_time_s >= 0.0, ">= 0");
+  // Durations become step counts: finite and at most 1e12 steps.
+  const double max_time = 1e12 * s.time_step_s;
+  range("particles.radius_m", c.radius_m, c.radius_m > 0.0 && std::isfinite(c.radius_m), "> 0");
+  if (message.empty()) message = s.Validate();
+  if (message.empty() && c.insertion_method == "random") {
+    message = ins.Validate(s.container);
+    // A monodisperse bed gives radius_m only: report it under that name.
+    if (!has_range) {
+      for (const char* derived : {"particles.radius_min_m", "particles.radius_max_m"}) {
+        for (auto at = message.find(derived); at != std::string::npos; at = message.find(derived))
+          message.replace(at, std::string(derived).size(), "particles.radius_m");
+      }
+    }
+  }
+  range("run.settle_time_s", c.settle_time_s, c.settle_time_s >= 0.0 && c.settle_time_s <= max_time,
+        "finite, >= 0 and at most 1e12 time steps");
+  range("run.vibration_time_s", c.vibration_time_s,
+        c.vibration_time_s >= 0.0 && c.vibration_time_s <= max_time,
+        "finite, >= 0 and at most 1e12 time steps");
   range("output.sample_interval_s", c.output.sample_interval_s,
-        c.output.sample_interval_s >= s.time_step_s, ">= run.time_step_s");
+        c.output.sample_interval_s >= s.time_step_s && std::isfinite(c.output.sample_interval_s),
+        "finite and >= run.time_step_s");
   range("output.snapshot_interval_s", c.output.snapshot_interval_s,
-        c.output.snapshot_interval_s == 0.0 || c.output.snapshot_interval_s >= s.time_step_s,
-        "0 (none) or >= run.time_step_s");
+        c.output.snapshot_interval_s == 0.0 ||
+            (c.output.snapshot_interval_s >= s.time_step_s && std::isfinite(c.output.snapshot_interval_s)),
+        "0 (none) or finite and >= run.time_step_s");
   if (!message.empty()) {
     const std::string key = message.substr(0, message.find(' '));
     in.Fail(key, message);
   }
   c.attributes = in.attributes();
+  c.key_lines = in.key_lines();
   c.attributes.emplace_back("config.source_path", path);
   return c;
+}
+
+std::string SimulateConfig::Where(const std::string& dotted_key) const {
+  const auto it = key_lines.find(dotted_key);
+  return it == key_lines.end() ? source_path : source_path + ":" + std::to_string(it->second);
+}
+
+std::string SimulateConfig::Locate(const std::string& message) const {
+  // The key is the first word that looks like table.key (e.g. "run.time_step_s").
+  std::istringstream words(message);
+  std::string word;
+  while (words >> word) {
+    while (!word.empty() && !std::isalnum(static_cast<unsigned char>(word.back())) && word.back() != '_')
+      word.pop_back();
+    if (word.find('.') != std::string::npos && key_lines.count(word)) return Where(word) + ": " + message;
+  }
+  return source_path + ": " + message;
 }
 
 }  // namespace tribo::app

@@ -3,6 +3,7 @@
 // the allowed range and the value received.
 #pragma once
 
+#include <map>
 #include <string>
 
 #include "tribo/dem/hdf5_output.hpp"
@@ -29,6 +30,12 @@ struct SimulateConfig {
   double vibration_time_s = 0.1;           // vibration on, >= 0
   OutputOptions output;
   dem::RunAttributes attributes;           // every key as given, for the result files
+  std::map<std::string, int> key_lines;    // line of each dotted key given in the file
+
+  // "file:line" of a dotted key (just "file" when the key was not given).
+  std::string Where(const std::string& dotted_key) const;
+  // `message` prefixed with the location of the dotted key it starts with.
+  std::string Locate(const std::string& message) const;
 };
 
 // Throws ConfigError.

@@ -65,8 +65,8 @@ ParticleArrays InsertRandomPacking(const InsertionOptions& o, const CylinderCont
   while (static_cast<std::int64_t>(p.size()) < o.count) {
     if (++attempts > o.max_attempts) {
       std::ostringstream out;
-      out << "could not place particles.count = " << o.count << " spheres (placed " << p.size()
-          << " after " << o.max_attempts << " attempts) between z = " << z_lo
+      out << "particles.count = " << o.count << " spheres do not fit: placed " << p.size()
+          << " after insertion.max_attempts = " << o.max_attempts << " attempts between z = " << z_lo
           << " m and insertion.z_max_m = " << o.z_max_m
           << " m; raise insertion.z_max_m or lower particles.count";
       throw ConfigError(out.str());
@@ -98,7 +98,8 @@ ParticleArrays InsertRandomPacking(const InsertionOptions& o, const CylinderCont
   return p;
 }
 
-ParticleArrays ReadParticleFile(const std::string& path, double default_radius_m, double density) {
+ParticleArrays ReadParticleFile(const std::string& path, double default_radius_m, double density,
+                                const CylinderContainer* container) {
   std::ifstream in(path);
   if (!in) throw InputError(path + ": cannot open the particle file");
   ParticleArrays p;
@@ -118,11 +119,35 @@ ParticleArrays ReadParticleFile(const std::string& path, double default_radius_m
       throw InputError(out.str());
     }
     double r = default_radius_m;
-    if (fields >> r; fields.fail()) r = default_radius_m;
-    if (!(r > 0.0)) {
+    std::string radius_text, extra;
+    if (fields >> radius_text) {
+      std::size_t used = 0;
+      try {
+        r = std::stod(radius_text, &used);
+      } catch (const std::exception&) {
+        used = 0;
+      }
+      if (used != radius_text.size() || (fields >> extra)) {
+        std::ostringstream out;
+        out << path << ":" << line_number
+            << ": expected 'id x_m y_m z_m [radius_m]'; got '" << line << "'";
+        throw InputError(out.str());
+      }
+    }
+    if (!(r > 0.0) || !std::isfinite(r)) {
       std::ostringstream out;
       out << path << ":" << line_number << ": radius_m must be > 0; got " << r;
       throw InputError(out.str());
+    }
+    if (container) {
+      const double rho = std::hypot(x, y);
+      if (z - r < 0.0 || z + r > container->height_m || rho + r > container->radius_m) {
+        std::ostringstream out;
+        out << path << ":" << line_number << ": the sphere at (" << x << ", " << y << ", " << z
+            << ") m with radius " << r << " m is not inside the container (radius_m = "
+            << container->radius_m << ", height_m = " << container->height_m << ")";
+        throw InputError(out.str());
+      }
     }
     p.Add(Vec3(x, y, z), r, density);
   }

@@ -154,7 +154,7 @@ bool NeighborList::NeedsRebuild(std::span<const Vec3> x) const {
   if (position_at_build_m_.size() != x.size()) return true;
   const double limit2 = RebuildThreshold_m2();
   for (std::size_t i = 0; i < x.size(); ++i) {
-    if ((x[i] - position_at_build_m_[i]).squaredNorm() > limit2) return true;
+    if (!((x[i] - position_at_build_m_[i]).squaredNorm() <= limit2)) return true;  // NaN too
   }
   return false;
 }

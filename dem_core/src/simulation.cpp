@@ -199,7 +199,8 @@ void Simulation::Step() {
       p.angular_velocity_rad_per_s[i] += (half / p.moment_of_inertia_kg_m2[i]) * p.torque_N_m[i];
       p.position_m[i] += dt * p.velocity_m_per_s[i];
       BodyAndWallForces(i, body, mine.collisions);
-      max_d2 = std::max(max_d2, neighbors_.DisplacementSinceBuild_m2(i, p.position_m[i]));
+      const double d2 = neighbors_.DisplacementSinceBuild_m2(i, p.position_m[i]);
+      if (!(d2 <= max_d2)) max_d2 = std::isnan(d2) ? HUGE_VAL : d2;  // NaN forces a rebuild, which reports it
     }
     mine.max_displacement_m2 = max_d2;
   }

@@ -31,8 +31,10 @@ ParticleArrays InsertRandomPacking(const InsertionOptions& options,
 
 // Reads "id x y z [radius]" lines (metres; '#' starts a comment) as written by
 // ../shared/peers/liggghts/gen_init.py. Without a radius column every sphere
-// gets default_radius_m. Throws InputError naming the file and line.
+// gets default_radius_m. With a container, every sphere must lie inside it.
+// Throws InputError naming the file and line.
 ParticleArrays ReadParticleFile(const std::string& path, double default_radius_m,
-                                double density_kg_per_m3);
+                                double density_kg_per_m3,
+                                const CylinderContainer* container = nullptr);
 
 }  // namespace tribo::dem

@@ -1,0 +1,385 @@
+// ReadSimulateConfig: every bad config is one tribo::ConfigError whose text
+// names the file, the line (when the key is in the file), the key, the
+// allowed range and the value received. Exact texts are checked here; the
+// exit codes and the absence of output are checked in simulate_cli_test.cc.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <string>
+
+#include "simulate_test_support.hpp"
+#include "tribo/dem/errors.hpp"
+#include "tribocal/simulate_config.hpp"
+
+namespace tribo::app::testing {
+namespace {
+
+// The ConfigError text for `config`, or "" (and a test failure) when it reads.
+std::string ErrorOf(const TempFolder& tmp, const ConfigText& config) {
+  WriteText(tmp.config(), config.Render());
+  try {
+    ReadSimulateConfig(tmp.config().string());
+  } catch (const ConfigError& e) {
+    return e.what();
+  } catch (const std::exception& e) {
+    ADD_FAILURE() << "expected tribo::ConfigError, got another exception: " << e.what();
+    return "";
+  }
+  ADD_FAILURE() << "the config was accepted:\n" << config.Render();
+  return "";
+}
+
+std::string At(const TempFolder& tmp, int line) { return tmp.config().string() + ":" + std::to_string(line) + ": "; }
+
+TEST(ReadSimulateConfig, ReadsTheSmallConfig) {
+  TempFolder tmp;
+  WriteText(tmp.config(), ConfigText::Small().Render());
+  const SimulateConfig c = ReadSimulateConfig(tmp.config().string());
+  EXPECT_EQ(c.source_path, tmp.config().string());
+  EXPECT_EQ(c.insertion.count, 30);
+  EXPECT_DOUBLE_EQ(c.radius_m, 0.5e-3);
+  EXPECT_DOUBLE_EQ(c.insertion.radius_min_m, 0.5e-3);
+  EXPECT_DOUBLE_EQ(c.insertion.radius_max_m, 0.5e-3);
+  EXPECT_DOUBLE_EQ(c.simulation.particle_material.density_kg_per_m3, 950.0);
+  EXPECT_DOUBLE_EQ(c.simulation.particle_material.poisson_ratio, 0.4);
+  EXPECT_DOUBLE_EQ(c.simulation.wall_material.young_modulus_Pa, 6.3e10);
+  EXPECT_DOUBLE_EQ(c.simulation.particle_wall.friction, 0.3);
+  EXPECT_DOUBLE_EQ(c.simulation.container.height_m, 0.015);
+  EXPECT_DOUBLE_EQ(c.simulation.vibration.frequency_Hz, 20.0);
+  EXPECT_DOUBLE_EQ(c.simulation.time_step_s, 2.0e-6);
+  EXPECT_DOUBLE_EQ(c.settle_time_s, 0.001);
+  EXPECT_DOUBLE_EQ(c.vibration_time_s, 0.002);
+  EXPECT_EQ(c.simulation.num_threads, 1);
+  EXPECT_EQ(c.insertion_method, "random");
+  EXPECT_EQ(c.insertion.seed, 1u);
+  EXPECT_DOUBLE_EQ(c.output.sample_interval_s, 1.0e-4);
+  EXPECT_FALSE(c.output.plot);
+  // Relative to the config's folder, not to the working directory.
+  EXPECT_EQ(fs::path(c.output.directory), tmp.case_dir() / "out");
+}
+
+TEST(ReadSimulateConfig, RelativeParticleFileIsRelativeToTheConfigFolder) {
+  TempFolder tmp;
+  auto config = ConfigText::Small();
+  config.Set("insertion", "method", "\"file\"").Set("insertion", "file", "\"../packings/p.txt\"");
+  WriteText(tmp.config(), config.Render());
+  const SimulateConfig c = ReadSimulateConfig(tmp.config().string());
+  EXPECT_EQ(c.insertion_method, "file");
+  EXPECT_EQ(fs::path(c.particle_file), tmp.root() / "packings" / "p.txt");
+}
+
+TEST(ReadSimulateConfig, AbsoluteOutputDirectoryIsKept) {
+  TempFolder tmp;
+  auto config = ConfigText::Small();
+  const fs::path out = tmp.root() / "elsewhere";
+  config.Set("output", "directory", TomlString(out.string()));
+  WriteText(tmp.config(), config.Render());
+  EXPECT_EQ(fs::path(ReadSimulateConfig(tmp.config().string()).output.directory), out);
+}
+
+TEST(ReadSimulateConfig, UnknownKeyNamesTheKeyTheTableAndTheAllowedKeys) {
+  TempFolder tmp;
+  auto config = ConfigText::Small();
+  config.Set("particles", "colour", "1");
+  EXPECT_EQ(ErrorOf(tmp, config),
+            At(tmp, config.LineOf("particles", "colour")) +
+                "unknown key 'colour' in [particles]; allowed: count, density_kg_per_m3, poisson_ratio, "
+                "radius_m, radius_max_m, radius_min_m, young_modulus_Pa");
+}
+
+TEST(ReadSimulateConfig, UnknownKeyInASubTable) {
+  TempFolder tmp;
+  auto config = ConfigText::Small();
+  config.Set("wall", "density_kg_per_m3", "2500.0");  // the wall's density is not an input
+  EXPECT_EQ(ErrorOf(tmp, config), At(tmp, config.LineOf("wall", "density_kg_per_m3")) +
+                                      "unknown key 'density_kg_per_m3' in [wall]; allowed: poisson_ratio, "
+                                      "young_modulus_Pa");
+  auto contact = ConfigText::Small();
+  contact.Set("contact.particle_wall", "rolling_friction", "0.1");
+  EXPECT_EQ(ErrorOf(tmp, contact), At(tmp, contact.LineOf("contact.particle_wall", "rolling_friction")) +
+                                       "unknown key 'rolling_friction' in [contact.particle_wall]; allowed: "
+                                       "friction, restitution");
+}
+
+TEST(ReadSimulateConfig, UnknownTableNamesTheTableAndTheAllowedTables) {
+  TempFolder tmp;
+  auto config = ConfigText::Small();
+  config.Set("foo", "x", "1");
+  EXPECT_EQ(ErrorOf(tmp, config),
+            At(tmp, config.LineOf("foo")) +
+                "unknown table [foo]; allowed: contact.particle_particle, contact.particle_wall, container, "
+                "insertion, output, particles, run, vibration, wall");
+  auto contact = ConfigText::Small();
+  contact.Set("contact.particle_lid", "friction", "0.3");
+  EXPECT_NE(ErrorOf(tmp, contact).find("unknown table [contact.particle_lid]; allowed: "), std::string::npos);
+}
+
+TEST(ReadSimulateConfig, MissingKeyNamesTheKeyAndWhatItIs) {
+  TempFolder tmp;
+  auto config = ConfigText::Small();
+  config.Remove("particles", "count");
+  EXPECT_EQ(ErrorOf(tmp, config),
+            tmp.config().string() + ": missing key particles.count (number of spheres, integer >= 1)");
+}
+
+// Every key without a default is required.
+TEST(ReadSimulateConfig, EveryRequiredKeyIsReportedWhenMissing) {
+  const std::vector<std::pair<std::string, std::string>> required = {
+      {"particles", "count"},
+      {"particles", "density_kg_per_m3"},
+      {"particles", "young_modulus_Pa"},
+      {"particles", "poisson_ratio"},
+      {"wall", "young_modulus_Pa"},
+      {"wall", "poisson_ratio"},
+      {"contact.particle_particle", "restitution"},
+      {"contact.particle_particle", "friction"},
+      {"contact.particle_wall", "restitution"},
+      {"contact.particle_wall", "friction"},
+      {"container", "radius_m"},
+      {"container", "height_m"},
+      {"vibration", "amplitude_m"},
+      {"vibration", "frequency_Hz"},
+      {"run", "time_step_s"},
+      {"run", "vibration_time_s"},
+      {"output", "directory"},
+  };
+  TempFolder tmp;
+  for (const auto& [table, key] : required) {
+    auto config = ConfigText::Small();
+    config.Remove(table, key);
+    const std::string message = ErrorOf(tmp, config);
+    EXPECT_EQ(message.rfind(tmp.config().string() + ": missing key " + table + "." + key + " (", 0), 0u)
+        << message;
+  }
+  auto no_radius = ConfigText::Small();
+  no_radius.Remove("particles", "radius_m");
+  EXPECT_NE(ErrorOf(tmp, no_radius).find(": missing key particles.radius_m (sphere radius in m, > 0"),
+            std::string::npos);
+}
+
+struct RangeCase {
+  std::string table, key, value;
+  std::string expected;  // the text after "file:line: "
+};
+
+void PrintTo(const RangeCase& c, std::ostream* os) { *os << c.table << "." << c.key << " = " << c.value; }
+
+class OutOfRange : public ::testing::TestWithParam<RangeCase> {};
+
+TEST_P(OutOfRange, NamesFileLineKeyRangeAndValue) {
+  const RangeCase& p = GetParam();
+  TempFolder tmp;
+  auto config = ConfigText::Small();
+  config.Set(p.table, p.key, p.value);
+  EXPECT_EQ(ErrorOf(tmp, config), At(tmp, config.LineOf(p.table, p.key)) + p.expected);
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Keys, OutOfRange,
+    ::testing::Values(
+        RangeCase{"particles", "poisson_ratio", "0.7", "particles.poisson_ratio must be in [0, 0.5); got 0.7"},
+        RangeCase{"particles", "poisson_ratio", "-0.1", "particles.poisson_ratio must be in [0, 0.5); got -0.1"},
+        RangeCase{"particles", "young_modulus_Pa", "0.0", "particles.young_modulus_Pa must be > 0; got 0"},
+        RangeCase{"particles", "density_kg_per_m3", "-950.0", "particles.density_kg_per_m3 must be > 0; got -950"},
+        RangeCase{"particles", "count", "0", "particles.count must be >= 1; got 0"},
+        RangeCase{"wall", "poisson_ratio", "0.5", "wall.poisson_ratio must be in [0, 0.5); got 0.5"},
+        RangeCase{"wall", "young_modulus_Pa", "-1.0", "wall.young_modulus_Pa must be > 0; got -1"},
+        RangeCase{"contact.particle_particle", "restitution", "0.0",
+                  "contact.particle_particle.restitution must be in (0, 1]; got 0"},
+        RangeCase{"contact.particle_wall", "restitution", "1.5",
+                  "contact.particle_wall.restitution must be in (0, 1]; got 1.5"},
+        RangeCase{"contact.particle_wall", "friction", "-0.1", "contact.particle_wall.friction must be >= 0; got -0.1"},
+        RangeCase{"container", "radius_m", "0.0", "container.radius_m must be > 0; got 0"},
+        RangeCase{"container", "height_m", "-0.015", "container.height_m must be > 0; got -0.015"},
+        RangeCase{"vibration", "amplitude_m", "-1.5e-3", "vibration.amplitude_m must be >= 0; got -0.0015"},
+        RangeCase{"vibration", "frequency_Hz", "0.0", "vibration.frequency_Hz must be > 0; got 0"},
+        RangeCase{"run", "time_step_s", "0.0", "run.time_step_s must be > 0; got 0"},
+        RangeCase{"run", "gravity_m_per_s2", "-9.81", "run.gravity_m_per_s2 must be >= 0; got -9.81"},
+        RangeCase{"run", "max_time_step_fraction", "1.5", "run.max_time_step_fraction must be in (0, 1]; got 1.5"},
+        RangeCase{"run", "max_impact_speed_m_per_s", "0.0", "run.max_impact_speed_m_per_s must be > 0; got 0"},
+        RangeCase{"run", "skin_m", "0.0", "run.skin_m must be > 0; got 0"},
+        RangeCase{"run", "threads", "-1", "run.threads must be >= 0 (0: all cores); got -1"},
+        RangeCase{"run", "settle_time_s", "-0.001", "run.settle_time_s must be finite, >= 0 and at most 1e12 time steps; got -0.001"},
+        RangeCase{"run", "vibration_time_s", "-1.0", "run.vibration_time_s must be finite, >= 0 and at most 1e12 time steps; got -1"},
+        RangeCase{"insertion", "method", "\"grid\"", "insertion.method must be \"random\" or \"file\"; got \"grid\""},
+        RangeCase{"insertion", "seed", "-1", "insertion.seed must be >= 0; got -1"},
+        RangeCase{"insertion", "wall_clearance_m", "-1e-5", "insertion.wall_clearance_m must be >= 0; got -1e-05"},
+        RangeCase{"insertion", "min_gap_m", "-1e-5", "insertion.min_gap_m must be >= 0; got -1e-05"},
+        RangeCase{"insertion", "z_max_m", "0.02",
+                  "insertion.z_max_m must be above insertion.z_min_m (0 m) and at most container.height_m - "
+                  "radius_max_m (0.0145 m); got 0.02"},
+        RangeCase{"insertion", "max_attempts", "10", "insertion.max_attempts must be >= particles.count (30); got 10"},
+        RangeCase{"output", "sample_interval_s", "1e-7", "output.sample_interval_s must be finite and >= run.time_step_s; got 1e-07"},
+        RangeCase{"output", "snapshot_interval_s", "1e-7",
+                  "output.snapshot_interval_s must be 0 (none) or finite and >= run.time_step_s; got 1e-07"}),
+    [](const auto& info) {
+      std::string name = info.param.table + "_" + info.param.key + "_" + std::to_string(info.index);
+      for (char& ch : name)
+        if (!std::isalnum(static_cast<unsigned char>(ch))) ch = '_';
+      return name;
+    });
+
+TEST(ReadSimulateConfig, SnapshotIntervalZeroMeansNoSnapshots) {
+  TempFolder tmp;
+  auto config = ConfigText::Small();
+  config.Set("output", "snapshot_interval_s", "0.0");
+  WriteText(tmp.config(), config.Render());
+  EXPECT_EQ(ReadSimulateConfig(tmp.config().string()).output.snapshot_interval_s, 0.0);
+}
+
+struct TypeCase {
+  std::string table, key, value;
+  std::string expected;
+};
+
+void PrintTo(const TypeCase& c, std::ostream* os) { *os << c.table << "." << c.key << " = " << c.value; }
+
+class WrongType : public ::testing::TestWithParam<TypeCase> {};
+
+TEST_P(WrongType, NamesFileLineKeyAndExpectedType) {
+  const TypeCase& p = GetParam();
+  TempFolder tmp;
+  auto config = ConfigText::Small();
+  config.Set(p.table, p.key, p.value);
+  EXPECT_EQ(ErrorOf(tmp, config), At(tmp, config.LineOf(p.table, p.key)) + p.expected);
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Keys, WrongType,
+    ::testing::Values(
+        TypeCase{"particles", "density_kg_per_m3", "\"heavy\"", "particles.density_kg_per_m3 must be a number; got 'heavy'"},
+        TypeCase{"particles", "count", "\"30\"", "particles.count must be an integer; got '30'"},
+        TypeCase{"particles", "count", "30.5", "particles.count must be an integer; got 30.5"},
+        TypeCase{"run", "threads", "true", "run.threads must be an integer; got true"},
+        TypeCase{"run", "time_step_s", "[1, 2]", "run.time_step_s must be a number; got [ 1, 2 ]"},
+        TypeCase{"output", "plot", "1", "output.plot must be true or false"},
+        TypeCase{"output", "directory", "5", "output.directory must be a string"},
+        TypeCase{"insertion", "method", "1", "insertion.method must be a string"}),
+    [](const auto& info) { return info.param.key + "_" + std::to_string(info.index); });
+
+TEST(ReadSimulateConfig, IntegersAreAcceptedForNumbers) {
+  TempFolder tmp;
+  auto config = ConfigText::Small();
+  config.Set("particles", "density_kg_per_m3", "950");
+  WriteText(tmp.config(), config.Render());
+  EXPECT_DOUBLE_EQ(ReadSimulateConfig(tmp.config().string()).simulation.particle_material.density_kg_per_m3, 950.0);
+}
+
+TEST(ReadSimulateConfig, InvalidTomlNamesFileAndLine) {
+  TempFolder tmp;
+  auto config = ConfigText::Small();
+  config.Set("contact.particle_particle", "friction", "= 0.3");
+  const std::string message = ErrorOf(tmp, config);
+  EXPECT_EQ(message.rfind(At(tmp, config.LineOf("contact.particle_particle", "friction")) + "not valid TOML: ", 0), 0u)
+      << message;
+
+  auto unterminated = ConfigText::Small();
+  unterminated.Set("output", "directory", "\"out");
+  const std::string message2 = ErrorOf(tmp, unterminated);
+  EXPECT_EQ(message2.rfind(At(tmp, unterminated.LineOf("output", "directory")) + "not valid TOML: ", 0), 0u)
+      << message2;
+}
+
+TEST(ReadSimulateConfig, DuplicateKeyIsInvalidToml) {
+  TempFolder tmp;
+  WriteText(tmp.config(), ConfigText::Small().Render() + "[particles]\ncount = 40\n");
+  try {
+    ReadSimulateConfig(tmp.config().string());
+    FAIL() << "accepted a config with [particles] twice";
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find(tmp.config().string() + ":"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("not valid TOML"), std::string::npos) << e.what();
+  }
+}
+
+TEST(ReadSimulateConfig, MissingConfigFileNamesThePath) {
+  TempFolder tmp;
+  const fs::path missing = tmp.case_dir() / "no_such.toml";
+  try {
+    ReadSimulateConfig(missing.string());
+    FAIL() << "read a missing file";
+  } catch (const ConfigError& e) {
+    EXPECT_EQ(std::string(e.what()).rfind(missing.string() + ": ", 0), 0u) << e.what();
+  }
+}
+
+TEST(ReadSimulateConfig, RadiusAndRadiusRangeAreExclusive) {
+  TempFolder tmp;
+  auto config = ConfigText::Small();
+  config.Set("particles", "radius_min_m", "0.4e-3").Set("particles", "radius_max_m", "0.6e-3");
+  EXPECT_EQ(ErrorOf(tmp, config), At(tmp, config.LineOf("particles", "radius_m")) +
+                                      "give either particles.radius_m (monodisperse) or particles.radius_min_m and "
+                                      "particles.radius_max_m (polydisperse), not both");
+}
+
+TEST(ReadSimulateConfig, PolydisperseRange) {
+  TempFolder tmp;
+  auto config = ConfigText::Small();
+  config.Remove("particles", "radius_m").Set("particles", "radius_min_m", "0.4e-3").Set("particles", "radius_max_m", "0.6e-3");
+  WriteText(tmp.config(), config.Render());
+  const SimulateConfig c = ReadSimulateConfig(tmp.config().string());
+  EXPECT_DOUBLE_EQ(c.insertion.radius_min_m, 0.4e-3);
+  EXPECT_DOUBLE_EQ(c.insertion.radius_max_m, 0.6e-3);
+
+  auto reversed = ConfigText::Small();
+  reversed.Remove("particles", "radius_m").Set("particles", "radius_min_m", "0.6e-3").Set("particles", "radius_max_m", "0.4e-3");
+  EXPECT_EQ(ErrorOf(tmp, reversed), At(tmp, reversed.LineOf("particles", "radius_max_m")) +
+                                        "particles.radius_max_m must be >= radius_min_m (0.0006); got 0.0004");
+}
+
+TEST(ReadSimulateConfig, FileMethodNeedsAFileAndAMonodisperseRadius) {
+  TempFolder tmp;
+  auto config = ConfigText::Small();
+  config.Set("insertion", "method", "\"file\"");
+  EXPECT_EQ(ErrorOf(tmp, config),
+            At(tmp, config.LineOf("insertion", "method")) + "insertion.method = \"file\" needs insertion.file");
+}
+
+// Regression: particles.radius_m = 0 was reported as
+// "particles.radius_min_m must be > 0; got 0" without a line number, because
+// InsertionOptions::Validate runs before the radius_m check and names the
+// derived key radius_min_m, which is not in the file.
+TEST(ReadSimulateConfig, ZeroRadiusNamesTheKeyInTheFile) {
+  TempFolder tmp;
+  auto config = ConfigText::Small();
+  config.Set("particles", "radius_m", "0.0");
+  EXPECT_EQ(ErrorOf(tmp, config), At(tmp, config.LineOf("particles", "radius_m")) + "particles.radius_m must be > 0; got 0");
+}
+
+// Regression: the same for a radius too large for the container:
+// "particles.radius_max_m must be below half the container radius" without a line.
+TEST(ReadSimulateConfig, TooLargeRadiusNamesTheKeyInTheFile) {
+  TempFolder tmp;
+  auto config = ConfigText::Small();
+  config.Set("particles", "radius_m", "0.003");
+  const std::string message = ErrorOf(tmp, config);
+  EXPECT_NE(message.find(At(tmp, config.LineOf("particles", "radius_m")) + "particles.radius_m must be"),
+            std::string::npos)
+      << message;
+}
+
+// Regression: infinite (or overflowing) durations and intervals were
+// accepted; RunSimulate then turned them into std::llround(inf) =
+// INT64_MIN steps and "succeeded" with negative step counts.
+TEST(ReadSimulateConfig, InfiniteTimesAreRejected) {
+  TempFolder tmp;
+  for (const auto& [key, expected] : std::vector<std::pair<std::string, std::string>>{
+           {"settle_time_s", "run.settle_time_s must be"},
+           {"vibration_time_s", "run.vibration_time_s must be"}}) {
+    auto config = ConfigText::Small();
+    config.Set("run", key, "inf");
+    const std::string message = ErrorOf(tmp, config);
+    EXPECT_NE(message.find(At(tmp, config.LineOf("run", key)) + expected), std::string::npos) << message;
+  }
+  for (const auto& key : {"sample_interval_s", "snapshot_interval_s"}) {
+    auto config = ConfigText::Small();
+    config.Set("output", key, "inf");
+    const std::string message = ErrorOf(tmp, config);
+    EXPECT_NE(message.find(At(tmp, config.LineOf("output", key)) + "output." + key + " must be"), std::string::npos)
+        << message;
+  }
+}
+
+}  // namespace
+}  // namespace tribo::app::testing
