@@ -88,6 +88,7 @@ Simulation::Simulation(const SimulationOptions& options, ParticleArrays particle
   const std::size_t n = particles_.size();
   wall_contact_mask_.assign(n, 0);
   wall_tangential_displacement_m_.assign(kNumWalls * n, Vec3::Zero());
+  CacheInverseMasses();
   scratch_.resize(static_cast<std::size_t>(options_.num_threads));
   for (std::size_t t = 1; t < scratch_.size(); ++t) {
     scratch_[t].force_N.assign(n, Vec3::Zero());
@@ -99,6 +100,16 @@ Simulation::Simulation(const SimulationOptions& options, ParticleArrays particle
   for (std::size_t i = 0; i < n; ++i) BodyAndWallForces(i, body, scratch_[0].collisions);
   PairForcesAndKick(false);
   CollectCounters();
+}
+
+void Simulation::CacheInverseMasses() {
+  const std::size_t n = particles_.size();
+  inverse_mass_per_kg_.resize(n);
+  inverse_moment_of_inertia_per_kg_m2_.resize(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    inverse_mass_per_kg_[i] = 1.0 / particles_.mass_kg[i];
+    inverse_moment_of_inertia_per_kg_m2_[i] = 1.0 / particles_.moment_of_inertia_kg_m2[i];
+  }
 }
 
 void Simulation::SetVibration(bool on) {
@@ -139,6 +150,7 @@ void Simulation::SortParticlesSpatially() {
   }
   wall_contact_mask_.swap(mask);
   wall_tangential_displacement_m_.swap(wall_xi);
+  CacheInverseMasses();
   if (neighbors_.built()) neighbors_.Renumber(old_index);
 }
 
@@ -195,8 +207,9 @@ void Simulation::Step() {
     const auto [first, last] = RowBlock(n, t, omp_get_num_threads());
     double max_d2 = 0.0;
     for (std::uint32_t i = first; i < last; ++i) {
-      p.velocity_m_per_s[i] += (half / p.mass_kg[i]) * p.force_N[i];
-      p.angular_velocity_rad_per_s[i] += (half / p.moment_of_inertia_kg_m2[i]) * p.torque_N_m[i];
+      p.velocity_m_per_s[i] += (half * inverse_mass_per_kg_[i]) * p.force_N[i];
+      p.angular_velocity_rad_per_s[i] +=
+          (half * inverse_moment_of_inertia_per_kg_m2_[i]) * p.torque_N_m[i];
       p.position_m[i] += dt * p.velocity_m_per_s[i];
       BodyAndWallForces(i, body, mine.collisions);
       const double d2 = neighbors_.DisplacementSinceBuild_m2(i, p.position_m[i]);
@@ -214,14 +227,31 @@ void Simulation::Step() {
 void Simulation::BodyAndWallForces(std::size_t i, double body_acceleration,
                                    CollisionCounters& counters) {
   auto& p = particles_;
-  const double dt = options_.time_step_s;
-  Vec3 force(0.0, 0.0, p.mass_kg[i] * body_acceleration);
-  Vec3 torque = Vec3::Zero();
+  p.force_N[i] = Vec3(0.0, 0.0, p.mass_kg[i] * body_acceleration);
+  p.torque_N_m[i].setZero();
   const Vec3& x = p.position_m[i];
   const double r = p.radius_m[i];
   const auto& box = options_.container;
+  const double base = r - x.z();
+  const double lid = x.z() + r - box.height_m;
+  const double inner = box.radius_m - r;
+  const bool near_side = x.x() * x.x() + x.y() * x.y() > inner * inner;
+  if (base > 0.0 || lid > 0.0 || near_side || wall_contact_mask_[i] != 0)
+    WallContacts(i, base, lid, counters);
+}
+
+void Simulation::WallContacts(std::size_t i, double base_overlap_m, double lid_overlap_m,
+                              CollisionCounters& counters) {
+  auto& p = particles_;
+  const double dt = options_.time_step_s;
+  const Vec3& x = p.position_m[i];
+  const double r = p.radius_m[i];
   // Wall contacts: r* = r_i, m* = m_i (the wall is a rigid half-space).
-  const WallGap gaps[kNumWalls] = {BaseGap(x, r), LidGap(box, x, r), SideGap(box, x, r)};
+  const WallGap gaps[kNumWalls] = {{base_overlap_m, Vec3::UnitZ()},
+                                   {lid_overlap_m, -Vec3::UnitZ()},
+                                   SideGap(options_.container, x, r)};
+  Vec3 force = Vec3::Zero();
+  Vec3 torque = Vec3::Zero();
   std::uint8_t mask = wall_contact_mask_[i];
   for (int w = 0; w < kNumWalls; ++w) {
     const std::uint8_t bit = static_cast<std::uint8_t>(1u << w);
@@ -253,8 +283,8 @@ void Simulation::BodyAndWallForces(std::size_t i, double body_acceleration,
     torque += lever * (-kin.normal.cross(f.tangential_force_N));
   }
   wall_contact_mask_[i] = mask;
-  p.force_N[i] = force;
-  p.torque_N_m[i] = torque;
+  p.force_N[i] += force;
+  p.torque_N_m[i] += torque;
 }
 
 void Simulation::PairForces(std::uint32_t first, std::uint32_t last, ThreadScratch& s,
@@ -338,8 +368,9 @@ void Simulation::PairForcesAndKick(bool kick) {
         p.torque_N_m[i] += scratch_[static_cast<std::size_t>(u)].torque_N_m[i];
       }
       if (kick) {
-        p.velocity_m_per_s[i] += (half / p.mass_kg[i]) * p.force_N[i];
-        p.angular_velocity_rad_per_s[i] += (half / p.moment_of_inertia_kg_m2[i]) * p.torque_N_m[i];
+        p.velocity_m_per_s[i] += (half * inverse_mass_per_kg_[i]) * p.force_N[i];
+        p.angular_velocity_rad_per_s[i] +=
+            (half * inverse_moment_of_inertia_per_kg_m2_[i]) * p.torque_N_m[i];
       }
     }
   }

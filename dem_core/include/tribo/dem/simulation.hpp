@@ -105,8 +105,12 @@ class Simulation {
   };
 
   double BodyAcceleration_m_per_s2() const;
-  // Sets force_N[i] and torque_N_m[i] to gravity, the frame force and the wall contacts.
+  // Sets force_N[i] and torque_N_m[i] to gravity, the frame force and the
+  // wall contacts; the common case (no wall near, none touched before) is
+  // handled inline, WallContacts does the rest.
   void BodyAndWallForces(std::size_t i, double body_acceleration, CollisionCounters& counters);
+  void WallContacts(std::size_t i, double base_overlap_m, double lid_overlap_m,
+                    CollisionCounters& counters);
   // Adds the pair forces of rows [first, last) (into `target`, or into the
   // particle arrays for thread 0).
   void PairForces(std::uint32_t first, std::uint32_t last, ThreadScratch& scratch, bool own_arrays);
@@ -125,6 +129,11 @@ class Simulation {
   // Bit w of wall_contact_mask_[i] is set while sphere i touches wall w;
   // wall_tangential_displacement_m_[kNumWalls i + w] is that contact's xi.
   std::vector<std::uint8_t> wall_contact_mask_;
+  // 1/m and 1/I per particle (kept in step with the particle order), so the
+  // kicks multiply instead of divide.
+  std::vector<double> inverse_mass_per_kg_;
+  std::vector<double> inverse_moment_of_inertia_per_kg_m2_;
+  void CacheInverseMasses();
   std::vector<Vec3> wall_tangential_displacement_m_;
   std::vector<ThreadScratch> scratch_;
   CollisionCounters collisions_;
