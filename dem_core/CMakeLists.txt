@@ -2,6 +2,7 @@
 # and HDF5 output of the vibrated-bed DEM. Knows nothing of calibration.
 add_library(tribo_dem_core
   src/cell_list.cpp
+  src/charge_transfer.cpp
   src/container.cpp
   src/hdf5_output.cpp
   src/insertion.cpp
@@ -10,6 +11,7 @@ add_library(tribo_dem_core
   src/particles.cpp
   src/simulation.cpp
   src/vibration.cpp
+  src/wall_charge.cpp
 )
 add_library(tribo::dem_core ALIAS tribo_dem_core)
 target_include_directories(tribo_dem_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)

@@ -3,7 +3,7 @@
 // depend on the number of threads.
 #include "tribo/dem/neighbor_list.hpp"
 
-#include <omp.h>
+#include "parallel.hpp"
 
 #include <algorithm>
 
@@ -54,38 +54,39 @@ void NeighborList::Build(std::span<const Vec3> x, std::span<const double> r, con
   std::swap(old_neighbor_, neighbor_);
   std::swap(old_in_contact_, in_contact_);
   std::swap(old_tangential_displacement_m_, tangential_displacement_m_);
+  std::swap(old_contact_area_m2_, contact_area_m2_);
+  std::swap(old_max_contact_area_m2_, max_contact_area_m2_);
   const bool has_old = old_row_begin_.size() == static_cast<std::size_t>(n) + 1;
 
   row_begin_.assign(static_cast<std::size_t>(n) + 1, 0);
   thread_neighbors_.resize(static_cast<std::size_t>(num_threads));
   std::vector<std::uint32_t> thread_first_row(static_cast<std::size_t>(num_threads) + 1, n);
-#pragma omp parallel num_threads(num_threads)
-  {
-    const int t = omp_get_thread_num();
+  detail::RunOnThreads(num_threads, n, [&](int t, int num) {
     auto& buffer = thread_neighbors_[static_cast<std::size_t>(t)];
     buffer.clear();
-    const auto [lo, hi] = RowBlock(n, t, omp_get_num_threads());
+    const auto [lo, hi] = RowBlock(n, t, num);
     thread_first_row[static_cast<std::size_t>(t)] = lo;
     for (std::uint32_t i = lo; i < hi; ++i) {
       row_begin_[i + 1] = AppendCandidates(cells_, x, r, i, skin_m, buffer);
     }
-  }
+  });
   for (std::uint32_t i = 0; i < n; ++i) row_begin_[i + 1] += row_begin_[i];
   const std::uint32_t num_pairs = row_begin_[n];
   neighbor_.resize(num_pairs);
   in_contact_.assign(num_pairs, 0);
   tangential_displacement_m_.assign(num_pairs, Vec3::Zero());
+  contact_area_m2_.assign(num_pairs, 0.0);
+  max_contact_area_m2_.assign(num_pairs, 0.0);
 
-#pragma omp parallel num_threads(num_threads)
-  {
-    const auto t = static_cast<std::size_t>(omp_get_thread_num());
+  detail::RunOnThreads(num_threads, n, [&](int thread, int num) {
+    const auto t = static_cast<std::size_t>(thread);
     const auto& buffer = thread_neighbors_[t];
     if (!buffer.empty()) {
       std::copy(buffer.begin(), buffer.end(),
                 neighbor_.begin() + row_begin_[thread_first_row[t]]);
     }
     if (has_old) {
-      const auto [lo, hi] = RowBlock(n, static_cast<int>(t), omp_get_num_threads());
+      const auto [lo, hi] = RowBlock(n, thread, num);
       for (std::uint32_t i = lo; i < hi; ++i) {
         const auto old_first = old_neighbor_.begin() + old_row_begin_[i];
         const auto old_last = old_neighbor_.begin() + old_row_begin_[i + 1];
@@ -96,10 +97,12 @@ void NeighborList::Build(std::span<const Vec3> x, std::span<const double> r, con
           if (!old_in_contact_[old_k]) continue;
           in_contact_[k] = 1;
           tangential_displacement_m_[k] = old_tangential_displacement_m_[old_k];
+          contact_area_m2_[k] = old_contact_area_m2_[old_k];
+          max_contact_area_m2_[k] = old_max_contact_area_m2_[old_k];
         }
       }
     }
-  }
+  });
   position_at_build_m_.assign(x.begin(), x.end());
   ++builds_;
 }
@@ -117,6 +120,7 @@ void NeighborList::Renumber(std::span<const std::uint32_t> old_index) {
   for (std::uint32_t i = 0; i < n; ++i) count[i + 1] += count[i];
   std::vector<std::uint32_t> neighbor(count[n]);
   std::vector<Vec3> history(count[n]);
+  std::vector<double> area(count[n]), max_area(count[n]);
   std::vector<std::uint32_t> fill(count.begin(), count.end() - 1);
   for (std::uint32_t i = 0; i + 1 < row_begin_.size(); ++i) {
     for (std::uint32_t k = row_begin_[i]; k < row_begin_[i + 1]; ++k) {
@@ -127,22 +131,37 @@ void NeighborList::Renumber(std::span<const std::uint32_t> old_index) {
       const std::uint32_t slot = fill[std::min(a, b)]++;
       neighbor[slot] = std::max(a, b);
       history[slot] = a < b ? tangential_displacement_m_[k] : Vec3(-tangential_displacement_m_[k]);
+      area[slot] = contact_area_m2_[k];
+      max_area[slot] = max_contact_area_m2_[k];
     }
   }
   // Sort each row by partner, carrying the history along.
   for (std::uint32_t i = 0; i < n; ++i) {
-    std::vector<std::pair<std::uint32_t, Vec3>> row;
-    for (std::uint32_t k = count[i]; k < count[i + 1]; ++k) row.emplace_back(neighbor[k], history[k]);
-    if (row.size() < 2) continue;
-    std::sort(row.begin(), row.end(), [](const auto& x, const auto& y) { return x.first < y.first; });
-    for (std::uint32_t k = count[i]; k < count[i + 1]; ++k) {
-      neighbor[k] = row[k - count[i]].first;
-      history[k] = row[k - count[i]].second;
+    if (count[i + 1] - count[i] < 2) continue;
+    std::vector<std::uint32_t> order(count[i + 1] - count[i]);
+    for (std::uint32_t k = 0; k < order.size(); ++k) order[k] = count[i] + k;
+    std::sort(order.begin(), order.end(), [&](auto x, auto y) { return neighbor[x] < neighbor[y]; });
+    std::vector<std::uint32_t> nb;
+    std::vector<Vec3> h;
+    std::vector<double> a, ma;
+    for (const auto k : order) {
+      nb.push_back(neighbor[k]);
+      h.push_back(history[k]);
+      a.push_back(area[k]);
+      ma.push_back(max_area[k]);
+    }
+    for (std::uint32_t k = 0; k < order.size(); ++k) {
+      neighbor[count[i] + k] = nb[k];
+      history[count[i] + k] = h[k];
+      area[count[i] + k] = a[k];
+      max_area[count[i] + k] = ma[k];
     }
   }
   row_begin_.swap(count);
   neighbor_.swap(neighbor);
   tangential_displacement_m_.swap(history);
+  contact_area_m2_.swap(area);
+  max_contact_area_m2_.swap(max_area);
   in_contact_.assign(neighbor_.size(), 1);
   std::vector<Vec3> at_build(n);
   for (std::uint32_t k = 0; k < n && k < position_at_build_m_.size(); ++k)
@@ -177,7 +196,10 @@ std::size_t NeighborList::MemoryBytes() const {
          in_contact_.capacity() + old_in_contact_.capacity() +
          (tangential_displacement_m_.capacity() + old_tangential_displacement_m_.capacity() +
           position_at_build_m_.capacity()) *
-             sizeof(Vec3);
+             sizeof(Vec3) +
+         (contact_area_m2_.capacity() + max_contact_area_m2_.capacity() +
+          old_contact_area_m2_.capacity() + old_max_contact_area_m2_.capacity()) *
+             sizeof(double);
 }
 
 std::vector<std::pair<std::uint32_t, std::uint32_t>> BruteForcePairs(

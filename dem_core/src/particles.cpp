@@ -16,6 +16,7 @@ void ParticleArrays::Add(const Vec3& position, double radius, double density_kg_
   radius_m.push_back(radius);
   mass_kg.push_back(mass);
   moment_of_inertia_kg_m2.push_back(0.4 * mass * radius * radius);
+  charge_C.push_back(0.0);
   id.push_back(static_cast<std::uint32_t>(id.size()));
 }
 
@@ -37,6 +38,7 @@ void ParticleArrays::Permute(std::span<const std::uint32_t> old_index) {
   Gather(radius_m, old_index);
   Gather(mass_kg, old_index);
   Gather(moment_of_inertia_kg_m2, old_index);
+  Gather(charge_C, old_index);
   Gather(id, old_index);
 }
 
@@ -56,7 +58,8 @@ std::size_t ParticleArrays::MemoryBytes() const {
   return (position_m.capacity() + velocity_m_per_s.capacity() +
           angular_velocity_rad_per_s.capacity() + force_N.capacity() + torque_N_m.capacity()) *
              sizeof(Vec3) +
-         (radius_m.capacity() + mass_kg.capacity() + moment_of_inertia_kg_m2.capacity()) *
+         (radius_m.capacity() + mass_kg.capacity() + moment_of_inertia_kg_m2.capacity() +
+          charge_C.capacity()) *
              sizeof(double) +
          id.capacity() * sizeof(std::uint32_t);
 }

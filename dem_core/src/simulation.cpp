@@ -2,14 +2,13 @@
 // with per-thread accumulators, wall contacts, container-frame body force.
 #include "tribo/dem/simulation.hpp"
 
-#include <omp.h>
-
 #include <algorithm>
 #include <cmath>
 #include <sstream>
 
 #include "tribo/dem/errors.hpp"
 #include "tribo/dem/hertz_mindlin.hpp"
+#include "parallel.hpp"
 
 namespace tribo::dem {
 
@@ -29,7 +28,7 @@ std::string SimulationOptions::Validate() const {
        {particle_material.Validate("particles"), wall_material.Validate("wall"),
         particle_particle.Validate("contact.particle_particle"),
         particle_wall.Validate("contact.particle_wall"), container.Validate("container"),
-        vibration.Validate("vibration")}) {
+        vibration.Validate("vibration"), charging.Validate(), wall_mesh.Validate()}) {
     if (!m.empty()) return m;
   }
   if (!(gravity_m_per_s2 >= 0.0) || !std::isfinite(gravity_m_per_s2))
@@ -89,6 +88,20 @@ Simulation::Simulation(const SimulationOptions& options, ParticleArrays particle
   wall_contact_mask_.assign(n, 0);
   wall_tangential_displacement_m_.assign(kNumWalls * n, Vec3::Zero());
   CacheInverseMasses();
+  if (options_.charging.enabled) {
+    const auto& ch = options_.charging;
+    wall_contact_area_m2_.assign(kNumWalls * n, 0.0);
+    wall_max_contact_area_m2_.assign(kNumWalls * n, 0.0);
+    wall_charge_ = std::make_unique<WallChargeMesh>(options_.container, options_.wall_mesh);
+    // c_A = (Y*_sim / Y*_real)^exponent per material pair (DESIGN.md 2.1).
+    Material particle_real = options_.particle_material, wall_real = options_.wall_material;
+    particle_real.young_modulus_Pa = ch.particle_real_young_modulus_Pa;
+    wall_real.young_modulus_Pa = ch.wall_real_young_modulus_Pa;
+    area_correction_pw_ = AreaCorrection(pw_.effective_young_modulus_Pa,
+                                         EffectiveYoungModulus(particle_real, wall_real), ch.area_exponent);
+    area_correction_pp_ = AreaCorrection(pp_.effective_young_modulus_Pa,
+                                         EffectiveYoungModulus(particle_real, particle_real), ch.area_exponent);
+  }
   scratch_.resize(static_cast<std::size_t>(options_.num_threads));
   for (std::size_t t = 1; t < scratch_.size(); ++t) {
     scratch_[t].force_N.assign(n, Vec3::Zero());
@@ -97,9 +110,63 @@ Simulation::Simulation(const SimulationOptions& options, ParticleArrays particle
   // Forces at t = 0, so that the first step can kick.
   RebuildNeighbors();
   const double body = BodyAcceleration_m_per_s2();
-  for (std::size_t i = 0; i < n; ++i) BodyAndWallForces(i, body, scratch_[0].collisions);
+  for (std::size_t i = 0; i < n; ++i) BodyAndWallForces(i, body, scratch_[0].collisions, &scratch_[0].charge_events);
   PairForcesAndKick(false);
+  ApplyChargeEvents();
   CollectCounters();
+}
+
+double Simulation::AreaIncrement(double area, double& last_area, double& max_area) const {
+  double increment;
+  if (options_.charging.only_new_area) {
+    increment = area - max_area;
+    max_area = std::max(max_area, area);
+  } else {
+    increment = area - last_area;
+  }
+  last_area = area;
+  return increment > 0.0 ? increment : 0.0;
+}
+
+// The condenser model (DESIGN.md 2.2) for every recorded loading increment:
+// wall contacts dq_i = -eps0 c_A alpha dA (V_c/delta_c + E_n) with the wall
+// receiving -dq_i at the contact point; particle pairs exchange charge driven
+// by the field alone. E_n is taken along the outward normal at the contact
+// and holds the other particles' charges and the wall charge (direct sums).
+void Simulation::ApplyChargeEvents() {
+  if (!options_.charging.enabled) return;
+  const auto& ch = options_.charging;
+  auto& p = particles_;
+  const double beta = ch.ImageFactor();
+  const double k = 1.0 / (4.0 * kPi * kVacuumPermittivity_F_per_m);
+  for (auto& s : scratch_) {
+    for (const ChargeEvent& e : s.charge_events) {
+      Vec3 field = Vec3::Zero();
+      const std::size_t j = e.with_wall ? p.size() : e.partner;
+      if (ch.particle_field) field += PointChargeField_V_per_m(p.position_m, p.charge_C, e.contact_point_m, e.i, j);
+      if (ch.wall_charge_field) field += wall_charge_->Field_V_per_m(e.contact_point_m);
+      const double external_n = field.dot(e.outward_normal);
+      if (e.with_wall) {
+        const double r = p.radius_m[e.i];
+        const double transfer = area_correction_pw_ * ch.acceleration * e.area_increment_m2;
+        const double q_old = p.charge_C[e.i];
+        const double q_new = ImplicitChargeUpdate(q_old, transfer, ch.ContactField_V_per_m() + external_n,
+                                                  (1.0 + beta) * k / (r * r));
+        p.charge_C[e.i] = q_new;
+        if (!ch.grounded_wall)
+          wall_charge_->Deposit(wall_charge_->PatchAt(static_cast<Wall>(e.partner), e.contact_point_m),
+                                q_old - q_new);
+      } else {
+        const double transfer = area_correction_pp_ * ch.acceleration * e.area_increment_m2;
+        const double dq = PairChargeTransfer_C(p.charge_C[e.i], p.charge_C[j], p.radius_m[e.i],
+                                               p.radius_m[j], transfer, external_n);
+        p.charge_C[e.i] += dq;
+        p.charge_C[j] -= dq;
+      }
+      ++charge_transfers_;
+    }
+    s.charge_events.clear();
+  }
 }
 
 void Simulation::CacheInverseMasses() {
@@ -143,13 +210,22 @@ void Simulation::SortParticlesSpatially() {
   p.Permute(old_index);
   std::vector<std::uint8_t> mask(n);
   std::vector<Vec3> wall_xi(wall_tangential_displacement_m_.size());
+  std::vector<double> wall_area(wall_contact_area_m2_.size()), wall_max_area(wall_max_contact_area_m2_.size());
   for (std::uint32_t k = 0; k < n; ++k) {
     mask[k] = wall_contact_mask_[old_index[k]];
-    for (int w = 0; w < kNumWalls; ++w)
-      wall_xi[kNumWalls * k + w] = wall_tangential_displacement_m_[kNumWalls * old_index[k] + w];
+    for (std::size_t w = 0; w < kNumWalls; ++w) {
+      const std::size_t to = kNumWalls * k + w, from = kNumWalls * old_index[k] + w;
+      wall_xi[to] = wall_tangential_displacement_m_[from];
+      if (wall_charge_) {
+        wall_area[to] = wall_contact_area_m2_[from];
+        wall_max_area[to] = wall_max_contact_area_m2_[from];
+      }
+    }
   }
   wall_contact_mask_.swap(mask);
   wall_tangential_displacement_m_.swap(wall_xi);
+  wall_contact_area_m2_.swap(wall_area);
+  wall_max_contact_area_m2_.swap(wall_max_area);
   CacheInverseMasses();
   if (neighbors_.built()) neighbors_.Renumber(old_index);
 }
@@ -200,32 +276,31 @@ void Simulation::Step() {
   const double body = BodyAcceleration_m_per_s2();
   const int threads = options_.num_threads;
 
-#pragma omp parallel num_threads(threads)
-  {
-    const int t = omp_get_thread_num();
+  detail::RunOnThreads(threads, n, [&](int t, int num) {
     ThreadScratch& mine = scratch_[static_cast<std::size_t>(t)];
-    const auto [first, last] = RowBlock(n, t, omp_get_num_threads());
+    const auto [first, last] = RowBlock(n, t, num);
     double max_d2 = 0.0;
     for (std::uint32_t i = first; i < last; ++i) {
       p.velocity_m_per_s[i] += (half * inverse_mass_per_kg_[i]) * p.force_N[i];
       p.angular_velocity_rad_per_s[i] +=
           (half * inverse_moment_of_inertia_per_kg_m2_[i]) * p.torque_N_m[i];
       p.position_m[i] += dt * p.velocity_m_per_s[i];
-      BodyAndWallForces(i, body, mine.collisions);
+      BodyAndWallForces(i, body, mine.collisions, &mine.charge_events);
       const double d2 = neighbors_.DisplacementSinceBuild_m2(i, p.position_m[i]);
       if (!(d2 <= max_d2)) max_d2 = std::isnan(d2) ? HUGE_VAL : d2;  // NaN forces a rebuild, which reports it
     }
     mine.max_displacement_m2 = max_d2;
-  }
+  });
   double max_d2 = 0.0;
   for (const auto& s : scratch_) max_d2 = std::max(max_d2, s.max_displacement_m2);
   if (!(max_d2 <= neighbors_.RebuildThreshold_m2())) RebuildNeighbors();  // NaN rebuilds (and throws)
   PairForcesAndKick(true);
+  ApplyChargeEvents();
   CollectCounters();
 }
 
 void Simulation::BodyAndWallForces(std::size_t i, double body_acceleration,
-                                   CollisionCounters& counters) {
+                                   CollisionCounters& counters, std::vector<ChargeEvent>* events) {
   auto& p = particles_;
   p.force_N[i] = Vec3(0.0, 0.0, p.mass_kg[i] * body_acceleration);
   p.torque_N_m[i].setZero();
@@ -237,11 +312,11 @@ void Simulation::BodyAndWallForces(std::size_t i, double body_acceleration,
   const double inner = box.radius_m - r;
   const bool near_side = x.x() * x.x() + x.y() * x.y() > inner * inner;
   if (base > 0.0 || lid > 0.0 || near_side || wall_contact_mask_[i] != 0)
-    WallContacts(i, base, lid, counters);
+    WallContacts(i, base, lid, counters, events);
 }
 
 void Simulation::WallContacts(std::size_t i, double base_overlap_m, double lid_overlap_m,
-                              CollisionCounters& counters) {
+                              CollisionCounters& counters, std::vector<ChargeEvent>* events) {
   auto& p = particles_;
   const double dt = options_.time_step_s;
   const Vec3& x = p.position_m[i];
@@ -256,10 +331,12 @@ void Simulation::WallContacts(std::size_t i, double base_overlap_m, double lid_o
   for (int w = 0; w < kNumWalls; ++w) {
     const std::uint8_t bit = static_cast<std::uint8_t>(1u << w);
     Vec3& xi = wall_tangential_displacement_m_[kNumWalls * i + static_cast<std::size_t>(w)];
+    const std::size_t slot = kNumWalls * i + static_cast<std::size_t>(w);
     if (gaps[w].overlap_m <= 0.0) {
       if (mask & bit) {
         mask = static_cast<std::uint8_t>(mask & ~bit);
         xi.setZero();
+        if (wall_charge_) wall_contact_area_m2_[slot] = wall_max_contact_area_m2_[slot] = 0.0;
       }
       continue;
     }
@@ -281,6 +358,21 @@ void Simulation::WallContacts(std::size_t i, double base_overlap_m, double lid_o
     const ContactForce f = HertzMindlinForce(pw_, kin, dt, xi);
     force += f.normal_force_N * kin.normal + f.tangential_force_N;
     torque += lever * (-kin.normal.cross(f.tangential_force_N));
+    if (wall_charge_) {
+      const double increment =
+          AreaIncrement(HertzContactArea_m2(r, kin.overlap_m), wall_contact_area_m2_[slot],
+                        wall_max_contact_area_m2_[slot]);
+      if (increment > 0.0) {
+        ChargeEvent e;
+        e.i = static_cast<std::uint32_t>(i);
+        e.partner = static_cast<std::uint32_t>(w);
+        e.with_wall = true;
+        e.area_increment_m2 = increment;
+        e.contact_point_m = x - lever * kin.normal;  // on the wall surface
+        e.outward_normal = -kin.normal;
+        events->push_back(e);
+      }
+    }
   }
   wall_contact_mask_[i] = mask;
   p.force_N[i] += force;
@@ -295,6 +387,9 @@ void Simulation::PairForces(std::uint32_t first, std::uint32_t last, ThreadScrat
   const auto nbr = neighbors_.neighbor();
   const auto touching = neighbors_.in_contact();
   const auto history = neighbors_.tangential_displacement_m();
+  const bool charging = wall_charge_ != nullptr;
+  const auto area = neighbors_.contact_area_m2();
+  const auto max_area = neighbors_.max_contact_area_m2();
   Vec3* const force = own_arrays ? p.force_N.data() : s.force_N.data();
   Vec3* const torque = own_arrays ? p.torque_N_m.data() : s.torque_N_m.data();
   for (std::uint32_t i = first; i < last; ++i) {
@@ -309,6 +404,7 @@ void Simulation::PairForces(std::uint32_t first, std::uint32_t last, ThreadScrat
         if (touching[k]) {
           touching[k] = 0;
           history[k].setZero();
+          if (charging) area[k] = max_area[k] = 0.0;
         }
         continue;
       }
@@ -339,6 +435,19 @@ void Simulation::PairForces(std::uint32_t first, std::uint32_t last, ThreadScrat
       force[j] -= fij;
       torque[i] += lever_i * lever_torque;
       torque[j] += lever_j * lever_torque;
+      if (charging) {
+        const double increment = AreaIncrement(HertzContactArea_m2(kin.effective_radius_m, kin.overlap_m),
+                                               area[k], max_area[k]);
+        if (increment > 0.0) {
+          ChargeEvent e;
+          e.i = i;
+          e.partner = j;
+          e.area_increment_m2 = increment;
+          e.contact_point_m = xi - lever_i * kin.normal;
+          e.outward_normal = -kin.normal;
+          s.charge_events.push_back(e);
+        }
+      }
     }
   }
 }
@@ -348,10 +457,7 @@ void Simulation::PairForcesAndKick(bool kick) {
   const auto n = static_cast<std::uint32_t>(p.size());
   const double half = 0.5 * options_.time_step_s;
   const int threads = options_.num_threads;
-#pragma omp parallel num_threads(threads)
-  {
-    const int t = omp_get_thread_num();
-    const int num = omp_get_num_threads();
+  detail::RunOnThreads(threads, n, [&](int t, int num) {
     ThreadScratch& mine = scratch_[static_cast<std::size_t>(t)];
     const auto [first, last] = RowBlock(n, t, num);
     // Thread t > 0 touches only particles >= first (partners j > i).
@@ -360,7 +466,7 @@ void Simulation::PairForcesAndKick(bool kick) {
       std::fill(mine.torque_N_m.begin() + first, mine.torque_N_m.end(), Vec3::Zero());
     }
     PairForces(first, last, mine, t == 0);
-#pragma omp barrier
+    detail::ThreadBarrier(num);
     for (std::uint32_t i = first; i < last; ++i) {
       // Threads whose rows start at or below i may have written to it.
       for (int u = 1; u < num && RowBlock(n, u, num).first <= i; ++u) {
@@ -373,7 +479,7 @@ void Simulation::PairForcesAndKick(bool kick) {
             (half * inverse_moment_of_inertia_per_kg_m2_[i]) * p.torque_N_m[i];
       }
     }
-  }
+  });
 }
 
 BedDiagnostics Simulation::Diagnostics() const {
@@ -391,6 +497,16 @@ BedDiagnostics Simulation::Diagnostics() const {
     for (int w = 0; w < kNumWalls; ++w) d.wall_contacts[w] += (wall_contact_mask_[i] >> w) & 1;
   }
   d.centre_of_mass_height_m = mz / mass;
+  d.experiment_time_s = options_.charging.acceleration * d.vibration_time_s;
+  d.charge_transfers = charge_transfers_;
+  for (std::size_t i = 0; i < p.size(); ++i) {
+    d.particle_charge_C += p.charge_C[i];
+    if (options_.exclude_wall_held_from_collection && wall_contact_mask_[i] != 0) continue;
+    d.collected_charge_C += p.charge_C[i];
+    d.collected_mass_kg += p.mass_kg[i];
+  }
+  if (d.collected_mass_kg > 0.0) d.charge_per_mass_uC_per_kg = 1e6 * d.collected_charge_C / d.collected_mass_kg;
+  if (wall_charge_) d.wall_charge_C = wall_charge_->TotalCharge_C();
   for (const std::uint8_t touching : neighbors_.in_contact()) d.particle_contacts += touching;
   d.collisions = collisions_;
   return d;

@@ -13,6 +13,10 @@
 
 namespace tribo::dem {
 
+// Beds with no more particles than this run their parallel loops on one
+// thread: there a parallel region costs more than the work it shares.
+inline constexpr std::uint32_t kMinParticlesPerThread = 256;
+
 // Rows [first, second) that thread t of num_threads handles, in the list
 // build and in the force loop (contiguous static blocks).
 inline std::pair<std::uint32_t, std::uint32_t> RowBlock(std::uint32_t n, int t, int num_threads) {
@@ -63,6 +67,10 @@ class NeighborList {
   std::span<const std::uint8_t> in_contact() const { return in_contact_; }
   std::span<Vec3> tangential_displacement_m() { return tangential_displacement_m_; }
   std::span<const Vec3> tangential_displacement_m() const { return tangential_displacement_m_; }
+  // Charging history of the pair: the contact area of the last step and the
+  // largest area reached in the current contact (both 0 while apart).
+  std::span<double> contact_area_m2() { return contact_area_m2_; }
+  std::span<double> max_contact_area_m2() { return max_contact_area_m2_; }
   // Index of pair (i, j), i < j, or -1 when it is not in the list.
   std::int64_t Find(std::uint32_t i, std::uint32_t j) const;
 
@@ -73,10 +81,12 @@ class NeighborList {
   std::vector<std::uint32_t> row_begin_, neighbor_;
   std::vector<std::uint8_t> in_contact_;
   std::vector<Vec3> tangential_displacement_m_;
+  std::vector<double> contact_area_m2_, max_contact_area_m2_;
   // The previous list, kept only to carry the history over a rebuild.
   std::vector<std::uint32_t> old_row_begin_, old_neighbor_;
   std::vector<std::uint8_t> old_in_contact_;
   std::vector<Vec3> old_tangential_displacement_m_;
+  std::vector<double> old_contact_area_m2_, old_max_contact_area_m2_;
   // Per-thread candidate buffers of the build.
   std::vector<std::vector<std::uint32_t>> thread_neighbors_;
   std::vector<Vec3> position_at_build_m_;

@@ -20,6 +20,7 @@ struct ParticleArrays {
   std::vector<double> radius_m;
   std::vector<double> mass_kg;
   std::vector<double> moment_of_inertia_kg_m2;   // 2/5 m r^2 (solid sphere)
+  std::vector<double> charge_C;                  // particle charge q_i (0 at creation)
   std::vector<std::uint32_t> id;                 // index at creation; kept when the arrays are reordered
 
   std::size_t size() const { return position_m.size(); }

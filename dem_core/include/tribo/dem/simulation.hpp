@@ -7,11 +7,15 @@
 #include <string>
 #include <vector>
 
+#include <memory>
+
+#include "tribo/dem/charge_transfer.hpp"
 #include "tribo/dem/container.hpp"
 #include "tribo/dem/material.hpp"
 #include "tribo/dem/neighbor_list.hpp"
 #include "tribo/dem/particles.hpp"
 #include "tribo/dem/vibration.hpp"
+#include "tribo/dem/wall_charge.hpp"
 
 namespace tribo::dem {
 
@@ -34,6 +38,11 @@ struct SimulationOptions {
   // neighbour builds, for memory locality (0: never). ParticleArrays::id
   // keeps each particle's identity.
   int sort_every_builds = 10;
+  ChargingOptions charging;                                      // tribocharging (off by default)
+  WallMeshOptions wall_mesh;                                     // patches holding the wall charge
+  // Faraday cup: leave particles touching a wall at the measurement out of
+  // the collected charge and mass.
+  bool exclude_wall_held_from_collection = false;
 
   // Empty when valid; else one message naming the field, range and value.
   std::string Validate() const;
@@ -62,6 +71,14 @@ struct BedDiagnostics {
   std::array<int, kNumWalls> wall_contacts = {0, 0, 0};  // spheres touching base, lid, side
   int particle_contacts = 0;                              // touching pairs
   CollisionCounters collisions;                           // cumulative
+  // Charging (zero when off). Experiment time t_exp = alpha t_vib.
+  double experiment_time_s = 0.0;
+  double particle_charge_C = 0.0;        // sum over all particles
+  double wall_charge_C = 0.0;            // sum over the wall patches
+  double collected_charge_C = 0.0;       // Faraday cup: particles collected
+  double collected_mass_kg = 0.0;
+  double charge_per_mass_uC_per_kg = 0.0;  // collected_charge / collected_mass, in uC/kg
+  std::int64_t charge_transfers = 0;     // loading increments that moved charge (cumulative)
 };
 
 class Simulation {
@@ -87,6 +104,8 @@ class Simulation {
   const ParticleArrays& particles() const { return particles_; }
   ParticleArrays& mutable_particles() { return particles_; }
   const NeighborList& neighbor_list() const { return neighbors_; }
+  // The wall charge mesh, or nullptr when charging is off.
+  const WallChargeMesh* wall_charge() const { return wall_charge_.get(); }
   double time_s() const { return time_s_; }
   double vibration_time_s() const { return vibration_time_s_; }
   std::int64_t step_count() const { return step_count_; }
@@ -97,20 +116,33 @@ class Simulation {
   // Per-thread scratch: pair forces on particles outside the thread's own
   // rows (thread 0 adds straight into the particle arrays), counters, and the
   // largest displacement since the last neighbour build.
+  // A loading increment of a charging contact, recorded during the force
+  // passes and applied afterwards in a fixed order (deterministic, and the
+  // field it needs is not changing under it).
+  struct ChargeEvent {
+    std::uint32_t i = 0;
+    std::uint32_t partner = 0;           // particle j, or the wall index
+    bool with_wall = false;
+    double area_increment_m2 = 0.0;      // dA > 0 (before c_A and alpha)
+    Vec3 contact_point_m = Vec3::Zero();
+    Vec3 outward_normal = Vec3::UnitZ(); // from i's centre to the contact point
+  };
   struct ThreadScratch {
     std::vector<Vec3> force_N;
     std::vector<Vec3> torque_N_m;
     CollisionCounters collisions;
     double max_displacement_m2 = 0.0;
+    std::vector<ChargeEvent> charge_events;
   };
 
   double BodyAcceleration_m_per_s2() const;
   // Sets force_N[i] and torque_N_m[i] to gravity, the frame force and the
   // wall contacts; the common case (no wall near, none touched before) is
   // handled inline, WallContacts does the rest.
-  void BodyAndWallForces(std::size_t i, double body_acceleration, CollisionCounters& counters);
+  void BodyAndWallForces(std::size_t i, double body_acceleration, CollisionCounters& counters,
+                         std::vector<ChargeEvent>* events);
   void WallContacts(std::size_t i, double base_overlap_m, double lid_overlap_m,
-                    CollisionCounters& counters);
+                    CollisionCounters& counters, std::vector<ChargeEvent>* events);
   // Adds the pair forces of rows [first, last) (into `target`, or into the
   // particle arrays for thread 0).
   void PairForces(std::uint32_t first, std::uint32_t last, ThreadScratch& scratch, bool own_arrays);
@@ -121,6 +153,9 @@ class Simulation {
   void SortParticlesSpatially();
   void CheckFinite() const;
   void CollectCounters();
+  // dA of a contact whose area is now `area` (history in/out); 0 when not growing.
+  double AreaIncrement(double area_m2, double& last_area_m2, double& max_area_m2) const;
+  void ApplyChargeEvents();
 
   SimulationOptions options_;
   ParticleArrays particles_;
@@ -135,6 +170,11 @@ class Simulation {
   std::vector<double> inverse_moment_of_inertia_per_kg_m2_;
   void CacheInverseMasses();
   std::vector<Vec3> wall_tangential_displacement_m_;
+  // Charging history of the wall contacts (index kNumWalls i + w).
+  std::vector<double> wall_contact_area_m2_, wall_max_contact_area_m2_;
+  std::unique_ptr<WallChargeMesh> wall_charge_;
+  double area_correction_pw_ = 1.0, area_correction_pp_ = 1.0;  // c_A per material pair
+  std::int64_t charge_transfers_ = 0;
   std::vector<ThreadScratch> scratch_;
   CollisionCounters collisions_;
   double time_s_ = 0.0;

@@ -1,0 +1,96 @@
+// Condenser model of contact charging with field feedback (Laurentie et al.
+// 2013; DESIGN.md sec. 2.2): charge moves only while the contact area grows.
+#pragma once
+
+#include <cmath>
+#include <cstddef>
+#include <span>
+#include <string>
+
+#include "tribo/dem/types.hpp"
+
+namespace tribo::dem {
+
+inline constexpr double kVacuumPermittivity_F_per_m = 8.8541878128e-12;  // epsilon_0
+inline constexpr double kElementaryCharge_C = 1.602176634e-19;           // e
+
+struct ChargingOptions {
+  bool enabled = false;                       // off: mechanics only
+  // Delta phi = phi_particle - phi_wall in eV; > 0 charges the particle
+  // negatively (polyethylene against glass). Any finite value.
+  double work_function_difference_eV = 0.5;
+  double cutoff_distance_m = 500e-9;          // delta_c, > 0 (fixed: only V_c/delta_c is identifiable)
+  double acceleration = 1.0;                  // alpha >= 1; t_exp = alpha t_sim
+  double wall_relative_permittivity = 4.0;    // eps_r of the glass, >= 1 (beta = (eps_r-1)/(eps_r+1))
+  bool grounded_wall = false;                 // conductor: beta = 1, deposited charge carried away
+  double particle_real_young_modulus_Pa = 1.0e9;  // real Y of the particles, for c_A; > 0
+  double wall_real_young_modulus_Pa = 6.3e10;     // real Y of the wall, for c_A; > 0
+  // Exponent of c_A = (Y*_sim / Y*_real)^exponent: 2/5 for impacts at a
+  // given speed (delta_max ~ Y*^(-2/5)), 2/3 for lasting contacts under a
+  // given force (a^3 ~ F r / Y*). In (0, 1].
+  double area_exponent = 0.4;
+  // Move charge only on area beyond the largest area reached so far in the
+  // contact (instead of on every growth, as the paper's form does).
+  bool only_new_area = false;
+  bool wall_charge_field = true;              // deposited wall charge acts on later contacts
+  bool particle_field = true;                 // other particles' charges act on contacts
+
+  std::string Validate() const;
+
+  // V_c / delta_c = (Delta phi / e) / delta_c in V/m.
+  double ContactField_V_per_m() const { return work_function_difference_eV / cutoff_distance_m; }
+  // beta of the particle's image in the wall.
+  double ImageFactor() const {
+    return grounded_wall ? 1.0 : (wall_relative_permittivity - 1.0) / (wall_relative_permittivity + 1.0);
+  }
+};
+
+// c_A = (Y*_sim / Y*_real)^exponent: converts a softened-contact area
+// increment into the real one.
+inline double AreaCorrection(double effective_young_modulus_sim_Pa,
+                             double effective_young_modulus_real_Pa, double exponent) {
+  return std::pow(effective_young_modulus_sim_Pa / effective_young_modulus_real_Pa, exponent);
+}
+
+// Hertz contact area A = pi r* delta_n.
+inline double HertzContactArea_m2(double effective_radius_m, double overlap_m) {
+  return kPi * effective_radius_m * overlap_m;
+}
+
+// One loading increment of particle i's charge, solved implicitly in q:
+//   q_new = q_old - eps0 c_A alpha dA (V_c/delta_c + E_ext,n + s q_new),
+// with s = (1 + beta) / (4 pi eps0 r^2) the particle's own surface field
+// (with its wall image) per coulomb, along the outward normal at the contact.
+//   transfer_m2 = c_A alpha dA (>= 0), driving_field = V_c/delta_c + E_ext,n.
+inline double ImplicitChargeUpdate(double q_old_C, double transfer_m2, double driving_field_V_per_m,
+                                   double self_field_V_per_m_per_C) {
+  const double c = kVacuumPermittivity_F_per_m * transfer_m2;
+  return (q_old_C - c * driving_field_V_per_m) / (1.0 + c * self_field_V_per_m_per_C);
+}
+
+// Charge moved from j to i at one loading increment of a contact between two
+// spheres of the same material (V_c = 0, driven by the field alone), solved
+// implicitly: with n the unit vector from i's centre to the contact point,
+//   E_n = E_ext . n + (q_i'/r_i^2 - q_j'/r_j^2) / (4 pi eps0),  q_i' = q_i + dq, q_j' = q_j - dq,
+//   dq = -eps0 c_A alpha dA E_n. Returns dq (added to i, taken from j).
+inline double PairChargeTransfer_C(double q_i_C, double q_j_C, double r_i_m, double r_j_m,
+                                   double transfer_m2, double external_field_n_V_per_m) {
+  const double c = kVacuumPermittivity_F_per_m * transfer_m2;
+  const double k = 1.0 / (4.0 * kPi * kVacuumPermittivity_F_per_m);
+  const double own = k * (q_i_C / (r_i_m * r_i_m) - q_j_C / (r_j_m * r_j_m));
+  return -c * (external_field_n_V_per_m + own) /
+         (1.0 + c * k * (1.0 / (r_i_m * r_i_m) + 1.0 / (r_j_m * r_j_m)));
+}
+
+// Field at x of point charges q_k at y_k (all k except skip_a and skip_b).
+Vec3 PointChargeField_V_per_m(std::span<const Vec3> position_m, std::span<const double> charge_C,
+                              const Vec3& x, std::size_t skip_a, std::size_t skip_b);
+
+// Saturation charge of the self-limited model (no external field):
+// q_sat = -(V_c/delta_c) 4 pi eps0 r^2 / (1 + beta).
+inline double SaturationCharge_C(const ChargingOptions& o, double radius_m) {
+  return -o.ContactField_V_per_m() * 4.0 * kPi * kVacuumPermittivity_F_per_m * radius_m * radius_m /
+         (1.0 + o.ImageFactor());
+}
+
+}  // namespace tribo::dem

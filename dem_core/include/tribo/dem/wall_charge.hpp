@@ -1,0 +1,66 @@
+// Charge deposited on the container walls, stored on a mesh of patches
+// (base and lid: equal-area rings x sectors; side: bands x sectors). Each
+// patch is a uniformly charged flat square of the patch's area in the local
+// tangent plane, whose field is exact (not a point charge): it tends to
+// sigma / (2 eps0) at the surface and to q / (4 pi eps0 d^2) far away.
+#pragma once
+
+#include <cstdint>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "tribo/dem/container.hpp"
+#include "tribo/dem/types.hpp"
+
+namespace tribo::dem {
+
+struct WallMeshOptions {
+  double patch_size_m = 1.0e-3;  // target edge of a patch, > 0 (sets the ring, band and sector counts)
+  std::string Validate() const;
+};
+
+struct WallPatch {
+  Wall wall = Wall::kBase;
+  Vec3 centre_m = Vec3::Zero();
+  Vec3 normal = Vec3::UnitZ();   // into the container
+  Vec3 tangent_u = Vec3::UnitX();  // edges of the equivalent square
+  Vec3 tangent_v = Vec3::UnitY();
+  double area_m2 = 0.0;
+};
+
+class WallChargeMesh {
+ public:
+  WallChargeMesh(const CylinderContainer& container, const WallMeshOptions& options);
+
+  // The patch holding a point of wall `wall` (the point is projected onto it).
+  std::size_t PatchAt(Wall wall, const Vec3& point_m) const;
+  void Deposit(std::size_t patch, double charge_C) { charge_C_[patch] += charge_C; }
+
+  std::span<const WallPatch> patches() const { return patches_; }
+  std::span<const double> charge_C() const { return charge_C_; }
+  std::span<double> mutable_charge_C() { return charge_C_; }
+  double TotalCharge_C() const;
+  std::size_t size() const { return patches_.size(); }
+
+  // Field of patch k at a point (exact for the equivalent uniformly charged square).
+  Vec3 PatchField_V_per_m(std::size_t k, const Vec3& point_m) const;
+  // Field of all patches at a point (direct summation).
+  Vec3 Field_V_per_m(const Vec3& point_m) const;
+
+ private:
+  CylinderContainer container_;
+  int base_rings_ = 1, base_sectors_per_ring_unit_ = 1, side_bands_ = 1, side_sectors_ = 1;
+  std::vector<int> ring_first_patch_;   // base ring k starts at patch ring_first_patch_[k]
+  std::vector<int> ring_sectors_;
+  std::size_t lid_offset_ = 0, side_offset_ = 0;
+  std::vector<WallPatch> patches_;
+  std::vector<double> charge_C_;
+};
+
+// Field at `point` of a uniformly charged square (charge q, area A) centred
+// at `centre` in the plane spanned by the unit vectors u, v (normal u x v).
+Vec3 UniformSquareField_V_per_m(double charge_C, double area_m2, const Vec3& centre_m,
+                                const Vec3& u, const Vec3& v, const Vec3& point_m);
+
+}  // namespace tribo::dem

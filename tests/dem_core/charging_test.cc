@@ -1,0 +1,162 @@
+// Tribocharging in the DEM core against the condenser model's analytic
+// results (DESIGN.md 2.2): charge per impact, saturation, area correction,
+// conservation.
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "tribo/dem/charge_transfer.hpp"
+#include "tribo/dem/hertz_mindlin.hpp"
+#include "tribo/dem/simulation.hpp"
+
+namespace tribo::dem {
+namespace {
+
+constexpr double kRadius = 0.5e-3;
+constexpr double kDensity = 950.0;
+
+SimulationOptions ChargingBox(double young_modulus_Pa, double restitution) {
+  SimulationOptions o;
+  o.particle_material = {young_modulus_Pa, 0.4, kDensity};
+  o.particle_wall = {restitution, 0.0};
+  o.particle_particle = {restitution, 0.0};
+  o.gravity_m_per_s2 = 0.0;
+  o.container = {0.004, 0.003};
+  o.charging.enabled = true;
+  o.charging.work_function_difference_eV = 0.5;
+  o.charging.acceleration = 1.0;
+  o.charging.wall_relative_permittivity = 4.0;
+  o.wall_mesh.patch_size_m = 1e-3;
+  // A time step of 1/200 of the contact time at 0.3 m/s resolves the loading.
+  const double m = kDensity * 4.0 / 3.0 * kPi * std::pow(kRadius, 3);
+  const double y_star = EffectiveYoungModulus(o.particle_material, o.wall_material);
+  o.time_step_s = HertzContactTime(y_star, kRadius, m, 0.3) / 200.0;
+  o.max_impact_speed_m_per_s = 0.5;
+  return o;
+}
+
+// One sphere moving down at `speed`; returns the simulation after its first
+// base contact has ended.
+Simulation SingleImpact(const SimulationOptions& o, double speed) {
+  ParticleArrays p;
+  p.Add(Vec3(0.0, 0.0, kRadius + 1e-5), kRadius, kDensity);
+  p.velocity_m_per_s[0] = Vec3(0.0, 0.0, -speed);
+  Simulation sim(o, std::move(p));
+  bool touched = false;
+  for (int step = 0; step < 100000; ++step) {
+    sim.Step();
+    const int base = sim.Diagnostics().wall_contacts[0];
+    if (base) touched = true;
+    if (touched && !base) break;
+  }
+  EXPECT_TRUE(touched);
+  return sim;
+}
+
+double ExpectedImpactCharge(const SimulationOptions& o, double speed) {
+  const double m = kDensity * 4.0 / 3.0 * kPi * std::pow(kRadius, 3);
+  const double y_sim = EffectiveYoungModulus(o.particle_material, o.wall_material);
+  Material real = o.particle_material, wall_real = o.wall_material;
+  real.young_modulus_Pa = o.charging.particle_real_young_modulus_Pa;
+  wall_real.young_modulus_Pa = o.charging.wall_real_young_modulus_Pa;
+  const double c_a = AreaCorrection(y_sim, EffectiveYoungModulus(real, wall_real), o.charging.area_exponent);
+  const double a_max = HertzContactArea_m2(kRadius, HertzMaxOverlap(y_sim, kRadius, m, speed));
+  return -kVacuumPermittivity_F_per_m * c_a * a_max * o.charging.ContactField_V_per_m();
+}
+
+TEST(Charging, SingleImpactChargeMatchesHertzArea) {
+  // Tolerance 2 % (issue): the self field and the deposited charge change the
+  // result by ~1e-3; the time step resolves A_max to ~1e-4.
+  const auto o = ChargingBox(5e7, 1.0);
+  const Simulation sim = SingleImpact(o, 0.3);
+  const double expected = ExpectedImpactCharge(o, 0.3);
+  EXPECT_NEAR(sim.particles().charge_C[0], expected, 0.02 * std::abs(expected));
+  // Sign convention: Delta phi > 0 charges the particle negatively.
+  EXPECT_LT(sim.particles().charge_C[0], 0.0);
+  // Order of magnitude of DESIGN.md 2.7 for the real modulus: ~ -1.7e-14 C.
+  EXPECT_GT(expected, -3e-14);
+  EXPECT_LT(expected, -1e-14);
+}
+
+TEST(Charging, SofteningIsUndoneByTheAreaCorrection) {
+  // Tolerance 3 % (issue): Y = 5e7 and 2e8 Pa give the same charge per impact.
+  const double soft = SingleImpact(ChargingBox(5e7, 1.0), 0.3).particles().charge_C[0];
+  const double stiff = SingleImpact(ChargingBox(2e8, 1.0), 0.3).particles().charge_C[0];
+  EXPECT_NEAR(soft / stiff, 1.0, 0.03);
+  // Without the correction they would differ by (4)^(2/5) = 1.74.
+}
+
+// The sphere bounces between base and lid (gravity off, e = 1) until its
+// charge stops changing; returns its final charge.
+double BounceUntilSaturated(bool wall_field, double acceleration, int impacts,
+                            double patch_size_m = 1e-3) {
+  auto o = ChargingBox(5e7, 1.0);
+  o.wall_mesh.patch_size_m = patch_size_m;
+  o.container.height_m = 2.0 * kRadius + 2e-4;  // 0.2 mm of free flight between impacts
+  o.charging.wall_charge_field = wall_field;
+  o.charging.acceleration = acceleration;
+  ParticleArrays p;
+  p.Add(Vec3(0.0, 0.0, kRadius + 1e-4), kRadius, kDensity);
+  p.velocity_m_per_s[0] = Vec3(0.0, 0.0, -0.3);
+  Simulation sim(o, std::move(p));
+  while (sim.Diagnostics().collisions.wall_impacts[0] + sim.Diagnostics().collisions.wall_impacts[1] < impacts)
+    sim.Run(100);
+  return sim.particles().charge_C[0];
+}
+
+TEST(Charging, RepeatedImpactsSaturateAtTheSelfLimitedCharge) {
+  // Tolerance 1 % (issue). With alpha = 100 an impact moves ~10 % of the
+  // remaining charge, so 150 impacts are saturated to < 1e-6.
+  ChargingOptions ch;
+  ch.work_function_difference_eV = 0.5;
+  const double q_sat = SaturationCharge_C(ch, kRadius);
+  const double q = BounceUntilSaturated(false, 100.0, 150);
+  EXPECT_NEAR(q, q_sat, 0.01 * std::abs(q_sat));
+  // DESIGN.md 2.7: about -1.7e-11 C for this sphere.
+  EXPECT_NEAR(q_sat, -1.7e-11, 0.1e-11);
+}
+
+TEST(Charging, WallChargeFieldStopsChargingEarlierAndLower) {
+  // The charge left on the wall under the contact adds sigma/(2 eps0) against
+  // V_c/delta_c: an extra feedback, so the limit is lower and is approached
+  // faster. 0.5 mm patches make the effect large (the central base patch has
+  // about the sphere's cross-section).
+  const double without_20 = BounceUntilSaturated(false, 100.0, 20, 0.5e-3);
+  const double without = BounceUntilSaturated(false, 100.0, 150, 0.5e-3);
+  const double with_20 = BounceUntilSaturated(true, 100.0, 20, 0.5e-3);
+  const double with_wall = BounceUntilSaturated(true, 100.0, 150, 0.5e-3);
+  EXPECT_LT(std::abs(with_wall), 0.8 * std::abs(without));  // lower
+  // Earlier: a larger fraction of the own limit after 20 impacts.
+  EXPECT_GT(with_20 / with_wall, without_20 / without + 0.02);
+}
+
+TEST(Charging, TotalChargeIsConservedInAVibratedBed) {
+  SimulationOptions o;
+  o.container = {0.006, 0.02};
+  o.vibration = {1.5e-3, 20.0};
+  o.charging.enabled = true;
+  o.charging.acceleration = 100.0;
+  ParticleArrays p;
+  int n = 0;
+  for (int iz = 0; iz < 3; ++iz)
+    for (int ix = -4; ix <= 4; ++ix)
+      for (int iy = -4; iy <= 4; ++iy) {
+        const Vec3 x(ix * 1.1e-3 + 1e-5 * iz, iy * 1.1e-3, 0.6e-3 + iz * 1.1e-3);
+        if (std::hypot(x.x(), x.y()) > 0.0048) continue;
+        p.Add(x, kRadius, kDensity);
+        ++n;
+      }
+  Simulation sim(o, std::move(p));
+  sim.Run(2000);
+  sim.SetVibration(true);
+  sim.Run(8000);
+  const auto d = sim.Diagnostics();
+  EXPECT_GT(d.charge_transfers, 100) << "the test must exercise charging";
+  EXPECT_LT(d.particle_charge_C, 0.0);
+  // Tolerance: rounding of ~1e5 additions of charges ~1e-14 C.
+  EXPECT_NEAR(d.particle_charge_C + d.wall_charge_C, 0.0, 1e-9 * std::abs(d.particle_charge_C));
+  EXPECT_GT(n, 100);
+}
+
+}  // namespace
+}  // namespace tribo::dem

@@ -1,0 +1,92 @@
+// Tests of the wall charge mesh and the field of a uniformly charged patch.
+#include "tribo/dem/wall_charge.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "tribo/dem/charge_transfer.hpp"
+
+namespace tribo::dem {
+namespace {
+
+constexpr double kEps0 = kVacuumPermittivity_F_per_m;
+
+// Midpoint quadrature of Coulomb's law over the square, n x n cells.
+Vec3 QuadratureField(double q, double area, const Vec3& c, const Vec3& u, const Vec3& v,
+                     const Vec3& x, int n) {
+  const double s = std::sqrt(area);
+  Vec3 e = Vec3::Zero();
+  const double dq = q / (n * n);
+  for (int i = 0; i < n; ++i)
+    for (int j = 0; j < n; ++j) {
+      const Vec3 src = c + ((i + 0.5) / n - 0.5) * s * u + ((j + 0.5) / n - 0.5) * s * v;
+      const Vec3 d = x - src;
+      e += dq * d / (4.0 * kPi * kEps0 * std::pow(d.norm(), 3));
+    }
+  return e;
+}
+
+TEST(UniformSquareField, MatchesQuadratureOffThePlane) {
+  // Tolerance: 400x400 midpoint quadrature is accurate to ~1e-5 at these distances.
+  constexpr double kRelTol = 1e-4;
+  const double q = 1e-12, area = 1e-6;
+  const Vec3 c(0.001, -0.002, 0.0), u = Vec3::UnitX(), v = Vec3::UnitY();
+  for (const Vec3& x : {Vec3(0.0013, -0.0021, 0.0004), Vec3(0.003, 0.001, 0.0002),
+                        Vec3(0.0, -0.002, -0.0007), Vec3(0.0012, -0.0018, 0.002)}) {
+    const Vec3 exact = UniformSquareField_V_per_m(q, area, c, u, v, x);
+    const Vec3 quad = QuadratureField(q, area, c, u, v, x, 400);
+    EXPECT_LT((exact - quad).norm(), kRelTol * quad.norm()) << x.transpose();
+  }
+}
+
+TEST(UniformSquareField, TendsToSigmaOverTwoEps0AtTheSurface) {
+  // Tolerance: at z = 1e-4 s above the centre the exact value differs from
+  // sigma/(2 eps0) by about 2 z / (sqrt(2) s) ~ 1.3e-4 relative.
+  const double q = 3e-12, area = 4e-6;
+  const Vec3 e = UniformSquareField_V_per_m(q, area, Vec3::Zero(), Vec3::UnitX(), Vec3::UnitY(),
+                                            Vec3(0.0, 0.0, 2e-7));
+  const double sigma_over_2eps0 = q / area / (2.0 * kEps0);
+  EXPECT_NEAR(e.z(), sigma_over_2eps0, 2e-4 * sigma_over_2eps0);
+  EXPECT_NEAR(e.x(), 0.0, 1e-9 * sigma_over_2eps0);
+  // Exactly on the plane: the front (container) side.
+  const Vec3 on = UniformSquareField_V_per_m(q, area, Vec3::Zero(), Vec3::UnitX(), Vec3::UnitY(),
+                                             Vec3(1e-4, -2e-4, 0.0));
+  EXPECT_NEAR(on.z(), sigma_over_2eps0, 1e-6 * sigma_over_2eps0);
+}
+
+TEST(UniformSquareField, FarFieldIsThePointCharge) {
+  // Tolerance: the quadrupole correction at d = 50 s is ~ (s/d)^2 / 10 ~ 4e-5.
+  const double q = -2e-12, area = 1e-6;
+  const Vec3 x(0.03, 0.04, 0.02);
+  const Vec3 e = UniformSquareField_V_per_m(q, area, Vec3::Zero(), Vec3::UnitX(), Vec3::UnitY(), x);
+  const Vec3 point = q * x / (4.0 * kPi * kEps0 * std::pow(x.norm(), 3));
+  EXPECT_LT((e - point).norm(), 1e-4 * point.norm());
+}
+
+TEST(WallChargeMesh, PatchesTileTheWalls) {
+  const CylinderContainer c{0.015, 0.040};
+  const WallChargeMesh mesh(c, WallMeshOptions{1e-3});
+  double base = 0, lid = 0, side = 0;
+  for (const auto& p : mesh.patches()) {
+    (p.wall == Wall::kBase ? base : p.wall == Wall::kLid ? lid : side) += p.area_m2;
+  }
+  // Areas add up to the walls' areas to rounding.
+  EXPECT_NEAR(base, kPi * c.radius_m * c.radius_m, 1e-12);
+  EXPECT_NEAR(lid, kPi * c.radius_m * c.radius_m, 1e-12);
+  EXPECT_NEAR(side, 2 * kPi * c.radius_m * c.height_m, 1e-12);
+  // Each patch's own centre maps back to it.
+  for (std::size_t k = 0; k < mesh.size(); ++k) {
+    EXPECT_EQ(mesh.PatchAt(mesh.patches()[k].wall, mesh.patches()[k].centre_m), k);
+  }
+}
+
+TEST(WallChargeMesh, DepositsAddUp) {
+  WallChargeMesh mesh(CylinderContainer{0.01, 0.02}, WallMeshOptions{1e-3});
+  mesh.Deposit(mesh.PatchAt(Wall::kBase, Vec3(0.002, 0.001, 0.0)), 1e-12);
+  mesh.Deposit(mesh.PatchAt(Wall::kSide, Vec3(0.0, 0.01, 0.005)), -4e-12);
+  EXPECT_DOUBLE_EQ(mesh.TotalCharge_C(), -3e-12);
+}
+
+}  // namespace
+}  // namespace tribo::dem
