@@ -74,25 +74,30 @@ long PeakRssKiB() {
 
 std::int64_t Steps(double time_s, double dt) { return std::llround(time_s / dt); }
 
-void WritePlot(const StagingFolder& staging) {
+void WritePlot(const StagingFolder& staging, bool charging) {
   const fs::path script = staging.File("bed.gnuplot");
   {
     std::ofstream g(script);
     g << "set terminal pngcairo size 900,700 noenhanced\n"
       << "set output '" << staging.File("bed.png").string() << "'\n"
       << "set datafile separator ','\n"
-      << "set multiplot layout 2,1 title 'tribocal simulate: vibrated bed (container frame)'\n"
+      << "set multiplot layout " << (charging ? 3 : 2)
+      << ",1 title 'tribocal simulate: vibrated bed (container frame)'\n"
       << "set xlabel 'time t [s]'\nset grid\n"
       << "set ylabel 'centre-of-mass height [mm]'\n"
       << "plot '" << staging.File("timeseries.csv").string()
       << "' using 1:($3*1e3) with lines lw 1.5 title 'z_cm'\n"
-      << "set ylabel 'kinetic energy per particle [J]'\nset logscale y\n"
+      << "set ylabel 'kinetic energy (total) [J]'\nset logscale y\n"
       << "plot '" << staging.File("timeseries.csv").string()
-      << "' using 1:4 with lines lw 1.5 title 'translational', '' using 1:5 with lines lw 1.5 title 'rotational'\n"
-      << "unset multiplot\n";
+      << "' using 1:4 with lines lw 1.5 title 'translational', '' using 1:5 with lines lw 1.5 title 'rotational'\n";
+    if (charging) {
+      g << "unset logscale y\nset xlabel 'experiment time t_exp = alpha t_vib [s]'\n"
+        << "set ylabel 'q/m [uC/kg]'\n"
+        << "plot '" << staging.File("timeseries.csv").string()
+        << "' using 9:10 with lines lw 1.5 title 'Faraday cup q/m'\n";
+    }
+    g << "unset multiplot\n";
   }
-  // Energies are totals in the CSV; the plot shows them per particle via the
-  // column in the script above only when the count is known, so keep totals.
   const std::string command = "gnuplot '" + script.string() + "' > /dev/null 2>&1";
   const int status = std::system(command.c_str());
   std::error_code ec;
@@ -236,14 +241,18 @@ SimulateReport RunSimulate(const SimulateConfig& config, const SimulateOverrides
         {"particle_impacts_total", last.collisions.particle_impacts},
         {"wall_impacts_total", last.collisions.wall_impacts[0] + last.collisions.wall_impacts[1] +
                                    last.collisions.wall_impacts[2]},
-        {"max_impact_speed_m_per_s", last.collisions.max_impact_speed_m_per_s}}},
+        {"max_impact_speed_m_per_s", last.collisions.max_impact_speed_m_per_s},
+        {"experiment_time_s", last.experiment_time_s},
+        {"q_per_m_uC_per_kg", last.charge_per_mass_uC_per_kg},
+        {"particle_charge_C", last.particle_charge_C},
+        {"wall_charge_C", last.wall_charge_C}}},
   };
   {
     std::ofstream j(staging.File("summary.json"));
     j << summary.dump(2) << "\n";
     if (!j) throw InputError(staging.File("summary.json").string() + ": write failed");
   }
-  if (config.output.plot && overrides.plot) WritePlot(staging);
+  if (config.output.plot && overrides.plot) WritePlot(staging, options.charging.enabled);
   if (last.collisions.max_impact_speed_m_per_s > options.max_impact_speed_m_per_s) {
     std::cerr << "tribocal: warning: an impact at " << last.collisions.max_impact_speed_m_per_s
               << " m/s exceeded run.max_impact_speed_m_per_s = " << options.max_impact_speed_m_per_s

@@ -37,6 +37,11 @@ const std::map<std::string, std::set<std::string>>& Schema() {
        {"method", "file", "z_min_m", "z_max_m", "wall_clearance_m", "min_gap_m", "seed",
         "max_attempts"}},
       {"output", {"directory", "sample_interval_s", "snapshot_interval_s", "plot"}},
+      {"charging",
+       {"enabled", "work_function_difference_eV", "cutoff_distance_m", "acceleration",
+        "wall_relative_permittivity", "grounded_wall", "particle_real_young_modulus_Pa",
+        "wall_real_young_modulus_Pa", "area_exponent", "only_new_area", "wall_charge_field",
+        "particle_field", "wall_patch_size_m", "exclude_wall_held_from_collection"}},
   };
   return schema;
 }
@@ -222,6 +227,25 @@ SimulateConfig ReadSimulateConfig(const std::string& path) {
   const int threads = in.Get<int>("run.threads", 0);
   if (threads < 0) in.Fail("run.threads", "run.threads must be >= 0 (0: all cores); got " + std::to_string(threads));
   s.num_threads = threads == 0 ? omp_get_max_threads() : threads;
+
+  auto& ch = s.charging;
+  ch.enabled = in.Get<bool>("charging.enabled", ch.enabled);
+  ch.work_function_difference_eV = in.Get<double>("charging.work_function_difference_eV", ch.work_function_difference_eV);
+  ch.cutoff_distance_m = in.Get<double>("charging.cutoff_distance_m", ch.cutoff_distance_m);
+  ch.acceleration = in.Get<double>("charging.acceleration", ch.acceleration);
+  ch.wall_relative_permittivity = in.Get<double>("charging.wall_relative_permittivity", ch.wall_relative_permittivity);
+  ch.grounded_wall = in.Get<bool>("charging.grounded_wall", ch.grounded_wall);
+  ch.particle_real_young_modulus_Pa =
+      in.Get<double>("charging.particle_real_young_modulus_Pa", ch.particle_real_young_modulus_Pa);
+  ch.wall_real_young_modulus_Pa =
+      in.Get<double>("charging.wall_real_young_modulus_Pa", s.wall_material.young_modulus_Pa);
+  ch.area_exponent = in.Get<double>("charging.area_exponent", ch.area_exponent);
+  ch.only_new_area = in.Get<bool>("charging.only_new_area", ch.only_new_area);
+  ch.wall_charge_field = in.Get<bool>("charging.wall_charge_field", ch.wall_charge_field);
+  ch.particle_field = in.Get<bool>("charging.particle_field", ch.particle_field);
+  s.wall_mesh.patch_size_m = in.Get<double>("charging.wall_patch_size_m", s.wall_mesh.patch_size_m);
+  s.exclude_wall_held_from_collection =
+      in.Get<bool>("charging.exclude_wall_held_from_collection", s.exclude_wall_held_from_collection);
 
   c.insertion_method = in.Get<std::string>("insertion.method", c.insertion_method);
   if (c.insertion_method != "random" && c.insertion_method != "file")

@@ -67,6 +67,14 @@ std::vector<Column> Columns() {
        [](const BedDiagnostics& d) { return static_cast<double>(d.collisions.particle_impacts); }},
       {"max_impact_speed_m_per_s", "m/s",
        [](const BedDiagnostics& d) { return d.collisions.max_impact_speed_m_per_s; }},
+      {"experiment_time_s", "s", [](const BedDiagnostics& d) { return d.experiment_time_s; }},
+      {"q_per_m_uC_per_kg", "uC/kg", [](const BedDiagnostics& d) { return d.charge_per_mass_uC_per_kg; }},
+      {"particle_charge_C", "C", [](const BedDiagnostics& d) { return d.particle_charge_C; }},
+      {"wall_charge_C", "C", [](const BedDiagnostics& d) { return d.wall_charge_C; }},
+      {"collected_charge_C", "C", [](const BedDiagnostics& d) { return d.collected_charge_C; }},
+      {"collected_mass_kg", "kg", [](const BedDiagnostics& d) { return d.collected_mass_kg; }},
+      {"charge_transfers_total", "1",
+       [](const BedDiagnostics& d) { return static_cast<double>(d.charge_transfers); }},
   };
   for (int w = 0; w < kNumWalls; ++w) {
     static const std::string contacts[] = {"base_contacts", "lid_contacts", "side_contacts"};
@@ -152,6 +160,7 @@ void SnapshotWriter::Write(const Simulation& sim) {
   WriteMatrix(g, "velocity_m_per_s", p.velocity_m_per_s, "m/s");
   WriteMatrix(g, "angular_velocity_rad_per_s", p.angular_velocity_rad_per_s, "rad/s");
   WriteVector(g, "radius_m", p.radius_m, "m");
+  WriteVector(g, "charge_C", p.charge_C, "C");
   {
     const hsize_t dims[1] = {p.id.size()};
     H5::DataSet d = g.createDataSet("id", H5::PredType::NATIVE_UINT32, H5::DataSpace(1, dims));
@@ -188,9 +197,12 @@ void SnapshotWriter::Close() {
         << "     <DataItem Dimensions=\"" << n << " 3\" NumberType=\"Float\" Precision=\"8\" Format=\"HDF\">"
         << base << field << "</DataItem>\n    </Attribute>\n";
     }
-    x << "    <Attribute Name=\"radius_m\" AttributeType=\"Scalar\" Center=\"Node\">\n"
-      << "     <DataItem Dimensions=\"" << n << "\" NumberType=\"Float\" Precision=\"8\" Format=\"HDF\">"
-      << base << "radius_m</DataItem>\n    </Attribute>\n"
+    for (const char* field : {"radius_m", "charge_C"}) {
+      x << "    <Attribute Name=\"" << field << "\" AttributeType=\"Scalar\" Center=\"Node\">\n"
+        << "     <DataItem Dimensions=\"" << n << "\" NumberType=\"Float\" Precision=\"8\" Format=\"HDF\">"
+        << base << field << "</DataItem>\n    </Attribute>\n";
+    }
+    x
       << "    <Attribute Name=\"id\" AttributeType=\"Scalar\" Center=\"Node\">\n"
       << "     <DataItem Dimensions=\"" << n << "\" NumberType=\"UInt\" Precision=\"4\" Format=\"HDF\">"
       << base << "id</DataItem>\n    </Attribute>\n   </Grid>\n";

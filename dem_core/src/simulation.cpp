@@ -362,7 +362,7 @@ void Simulation::WallContacts(std::size_t i, double base_overlap_m, double lid_o
       const double increment =
           AreaIncrement(HertzContactArea_m2(r, kin.overlap_m), wall_contact_area_m2_[slot],
                         wall_max_contact_area_m2_[slot]);
-      if (increment > 0.0) {
+      if (increment > 0.0 && vibrating_) {  // settling only prepares the bed
         ChargeEvent e;
         e.i = static_cast<std::uint32_t>(i);
         e.partner = static_cast<std::uint32_t>(w);
@@ -438,7 +438,7 @@ void Simulation::PairForces(std::uint32_t first, std::uint32_t last, ThreadScrat
       if (charging) {
         const double increment = AreaIncrement(HertzContactArea_m2(kin.effective_radius_m, kin.overlap_m),
                                                area[k], max_area[k]);
-        if (increment > 0.0) {
+        if (increment > 0.0 && vibrating_) {  // settling only prepares the bed
           ChargeEvent e;
           e.i = i;
           e.partner = j;

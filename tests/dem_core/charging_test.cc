@@ -21,6 +21,7 @@ SimulationOptions ChargingBox(double young_modulus_Pa, double restitution) {
   o.particle_wall = {restitution, 0.0};
   o.particle_particle = {restitution, 0.0};
   o.gravity_m_per_s2 = 0.0;
+  o.vibration = {0.0, 20.0};  // charging runs on the vibration clock; no shaking here
   o.container = {0.004, 0.003};
   o.charging.enabled = true;
   o.charging.work_function_difference_eV = 0.5;
@@ -42,6 +43,7 @@ Simulation SingleImpact(const SimulationOptions& o, double speed) {
   p.Add(Vec3(0.0, 0.0, kRadius + 1e-5), kRadius, kDensity);
   p.velocity_m_per_s[0] = Vec3(0.0, 0.0, -speed);
   Simulation sim(o, std::move(p));
+  sim.SetVibration(true);
   bool touched = false;
   for (int step = 0; step < 100000; ++step) {
     sim.Step();
@@ -99,6 +101,7 @@ double BounceUntilSaturated(bool wall_field, double acceleration, int impacts,
   p.Add(Vec3(0.0, 0.0, kRadius + 1e-4), kRadius, kDensity);
   p.velocity_m_per_s[0] = Vec3(0.0, 0.0, -0.3);
   Simulation sim(o, std::move(p));
+  sim.SetVibration(true);
   while (sim.Diagnostics().collisions.wall_impacts[0] + sim.Diagnostics().collisions.wall_impacts[1] < impacts)
     sim.Run(100);
   return sim.particles().charge_C[0];
@@ -148,6 +151,7 @@ TEST(Charging, TotalChargeIsConservedInAVibratedBed) {
       }
   Simulation sim(o, std::move(p));
   sim.Run(2000);
+  EXPECT_EQ(sim.Diagnostics().charge_transfers, 0) << "no charging while settling";
   sim.SetVibration(true);
   sim.Run(8000);
   const auto d = sim.Diagnostics();

@@ -14,6 +14,7 @@ namespace tribo::dem {
 inline constexpr double kVacuumPermittivity_F_per_m = 8.8541878128e-12;  // epsilon_0
 inline constexpr double kElementaryCharge_C = 1.602176634e-19;           // e
 
+// Charge moves only while the bed vibrates: settling prepares the packing.
 struct ChargingOptions {
   bool enabled = false;                       // off: mechanics only
   // Delta phi = phi_particle - phi_wall in eV; > 0 charges the particle
