@@ -4,6 +4,7 @@ add_library(tribo_dem_core
   src/cell_list.cpp
   src/charge_transfer.cpp
   src/container.cpp
+  src/field_solver.cpp
   src/hdf5_output.cpp
   src/insertion.cpp
   src/material.cpp

@@ -1,0 +1,63 @@
+// Electric field of point charges: direct summation (the reference the tests
+// use) and a Barnes-Hut octree with quadrupole moments (the fast solver).
+#pragma once
+
+#include <cstdint>
+#include <limits>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "tribo/dem/types.hpp"
+
+namespace tribo::dem {
+
+inline constexpr std::size_t kNoSource = std::numeric_limits<std::size_t>::max();
+
+// E(x) = sum_k q_k (x - y_k) / (4 pi eps0 |x - y_k|^3) over all k except
+// skip_a and skip_b, by direct summation.
+Vec3 DirectField_V_per_m(std::span<const Vec3> position_m, std::span<const double> charge_C,
+                         const Vec3& x, std::size_t skip_a = kNoSource, std::size_t skip_b = kNoSource);
+
+class BarnesHutField {
+ public:
+  struct Options {
+    // A cell of edge s at distance d is used as a multipole when s / d < this;
+    // in (0, 1]. With quadrupoles the RMS relative error on a random bed of
+    // 2000 charges was 6e-3, 1.5e-3, 3.4e-4, 8e-5 at 0.7, 0.5, 0.35, 0.25.
+    double opening_angle = 0.4;
+    int leaf_size = 8;  // at most this many charges in a leaf cell, >= 1
+    std::string Validate() const;
+  };
+
+  explicit BarnesHutField(const Options& options);
+  // Builds the tree over the charges (copies them; zero charges are dropped).
+  void Build(std::span<const Vec3> position_m, std::span<const double> charge_C);
+  // Field at x of all charges except the sources skip_a and skip_b (indices
+  // into the arrays given to Build).
+  Vec3 FieldAt(const Vec3& x, std::size_t skip_a = kNoSource, std::size_t skip_b = kNoSource) const;
+  std::size_t num_nodes() const { return nodes_.size(); }
+
+ private:
+  struct Node {
+    Vec3 centre = Vec3::Zero();     // expansion centre: the cell's geometric centre
+    double edge_m = 0.0;
+    double charge_C = 0.0;          // monopole
+    Vec3 dipole = Vec3::Zero();     // sum q (y - c)
+    Eigen::Matrix3d quadrupole = Eigen::Matrix3d::Zero();  // sum q (3 d d^T - |d|^2 I)
+    std::uint32_t first = 0, last = 0;  // sources [first, last) in tree order
+    std::int32_t child[8] = {-1, -1, -1, -1, -1, -1, -1, -1};
+    bool leaf = true;
+  };
+  std::int32_t BuildNode(const Vec3& centre, double edge, std::uint32_t first, std::uint32_t last, int depth);
+  void Accumulate(std::int32_t node, const Vec3& x, std::uint32_t skip_a, std::uint32_t skip_b, Vec3& e) const;
+
+  Options options_;
+  std::vector<Node> nodes_;
+  std::vector<Vec3> position_m_;         // tree order
+  std::vector<double> charge_C_;
+  std::vector<std::size_t> source_of_;   // tree order -> index given to Build
+  std::vector<std::uint32_t> rank_of_;   // index given to Build -> tree order (or UINT32_MAX)
+};
+
+}  // namespace tribo::dem

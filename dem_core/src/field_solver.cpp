@@ -1,0 +1,173 @@
+// Direct-summation and Barnes-Hut (quadrupole) fields of point charges.
+#include "tribo/dem/field_solver.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+#include <sstream>
+
+#include "tribo/dem/charge_transfer.hpp"
+#include "tribo/dem/errors.hpp"
+
+namespace tribo::dem {
+
+namespace {
+constexpr double kCoulomb = 1.0 / (4.0 * kPi * kVacuumPermittivity_F_per_m);
+constexpr std::uint32_t kNotInTree = std::numeric_limits<std::uint32_t>::max();
+constexpr int kMaxDepth = 40;
+}  // namespace
+
+Vec3 DirectField_V_per_m(std::span<const Vec3> position_m, std::span<const double> charge_C,
+                         const Vec3& x, std::size_t skip_a, std::size_t skip_b) {
+  Vec3 e = Vec3::Zero();
+  for (std::size_t k = 0; k < position_m.size(); ++k) {
+    if (k == skip_a || k == skip_b || charge_C[k] == 0.0) continue;
+    const Vec3 d = x - position_m[k];
+    const double r2 = d.squaredNorm();
+    e += (charge_C[k] / (r2 * std::sqrt(r2))) * d;
+  }
+  return kCoulomb * e;
+}
+
+std::string BarnesHutField::Options::Validate() const {
+  std::ostringstream out;
+  if (!(opening_angle > 0.0 && opening_angle <= 1.0))
+    out << "field.opening_angle must be in (0, 1]; got " << opening_angle;
+  else if (leaf_size < 1)
+    out << "field.leaf_size must be >= 1; got " << leaf_size;
+  return out.str();
+}
+
+BarnesHutField::BarnesHutField(const Options& options) : options_(options) {
+  if (const std::string m = options_.Validate(); !m.empty()) throw ConfigError(m);
+}
+
+void BarnesHutField::Build(std::span<const Vec3> position_m, std::span<const double> charge_C) {
+  nodes_.clear();
+  position_m_.clear();
+  charge_C_.clear();
+  source_of_.clear();
+  rank_of_.assign(position_m.size(), kNotInTree);
+  for (std::size_t k = 0; k < position_m.size(); ++k) {
+    if (charge_C[k] == 0.0) continue;
+    source_of_.push_back(k);
+  }
+  if (source_of_.empty()) return;
+  Vec3 lo = position_m[source_of_[0]], hi = lo;
+  for (const std::size_t k : source_of_) {
+    lo = lo.cwiseMin(position_m[k]);
+    hi = hi.cwiseMax(position_m[k]);
+  }
+  for (const std::size_t k : source_of_) {
+    position_m_.push_back(position_m[k]);
+    charge_C_.push_back(charge_C[k]);
+  }
+  const double edge = std::max((hi - lo).maxCoeff(), 1e-12) * (1.0 + 1e-9);
+  BuildNode(0.5 * (lo + hi), edge, 0, static_cast<std::uint32_t>(source_of_.size()), 0);
+  for (std::uint32_t t = 0; t < source_of_.size(); ++t) rank_of_[source_of_[t]] = t;
+}
+
+std::int32_t BarnesHutField::BuildNode(const Vec3& centre, double edge, std::uint32_t first,
+                                       std::uint32_t last, int depth) {
+  const auto index = static_cast<std::int32_t>(nodes_.size());
+  nodes_.emplace_back();
+  {
+    Node& n = nodes_.back();
+    n.centre = centre;
+    n.edge_m = edge;
+    n.first = first;
+    n.last = last;
+    for (std::uint32_t t = first; t < last; ++t) {
+      const Vec3 d = position_m_[t] - centre;
+      const double q = charge_C_[t];
+      n.charge_C += q;
+      n.dipole += q * d;
+      n.quadrupole += q * (3.0 * d * d.transpose() - d.squaredNorm() * Eigen::Matrix3d::Identity());
+    }
+  }
+  if (last - first <= static_cast<std::uint32_t>(options_.leaf_size) || depth >= kMaxDepth) return index;
+  // Partition [first, last) into the 8 octants (stable, so the order is reproducible).
+  std::uint32_t bounds[9];
+  bounds[0] = first;
+  std::vector<std::uint32_t> order(last - first);
+  std::iota(order.begin(), order.end(), first);
+  auto octant = [&](std::uint32_t t) {
+    const Vec3& y = position_m_[t];
+    return (y.x() >= centre.x() ? 1 : 0) | (y.y() >= centre.y() ? 2 : 0) | (y.z() >= centre.z() ? 4 : 0);
+  };
+  std::stable_sort(order.begin(), order.end(), [&](auto a, auto b) { return octant(a) < octant(b); });
+  {
+    std::vector<Vec3> pos(order.size());
+    std::vector<double> q(order.size());
+    std::vector<std::size_t> src(order.size());
+    for (std::size_t k = 0; k < order.size(); ++k) {
+      pos[k] = position_m_[order[k]];
+      q[k] = charge_C_[order[k]];
+      src[k] = source_of_[order[k]];
+    }
+    std::copy(pos.begin(), pos.end(), position_m_.begin() + first);
+    std::copy(q.begin(), q.end(), charge_C_.begin() + first);
+    std::copy(src.begin(), src.end(), source_of_.begin() + first);
+  }
+  std::uint32_t t = first;
+  for (int o = 0; o < 8; ++o) {
+    while (t < last && octant(t) == o) ++t;
+    bounds[o + 1] = t;
+  }
+  nodes_[static_cast<std::size_t>(index)].leaf = false;
+  for (int o = 0; o < 8; ++o) {
+    if (bounds[o + 1] == bounds[o]) continue;
+    const Vec3 offset(o & 1 ? 0.25 : -0.25, o & 2 ? 0.25 : -0.25, o & 4 ? 0.25 : -0.25);
+    const std::int32_t child = BuildNode(centre + edge * offset, 0.5 * edge, bounds[o], bounds[o + 1], depth + 1);
+    nodes_[static_cast<std::size_t>(index)].child[o] = child;
+  }
+  return index;
+}
+
+Vec3 BarnesHutField::FieldAt(const Vec3& x, std::size_t skip_a, std::size_t skip_b) const {
+  Vec3 e = Vec3::Zero();
+  if (nodes_.empty()) return e;
+  const std::uint32_t a = skip_a < rank_of_.size() ? rank_of_[skip_a] : kNotInTree;
+  const std::uint32_t b = skip_b < rank_of_.size() ? rank_of_[skip_b] : kNotInTree;
+  Accumulate(0, x, a, b, e);
+  return kCoulomb * e;
+}
+
+void BarnesHutField::Accumulate(std::int32_t index, const Vec3& x, std::uint32_t skip_a,
+                                std::uint32_t skip_b, Vec3& e) const {
+  const Node& n = nodes_[static_cast<std::size_t>(index)];
+  const Vec3 r = x - n.centre;
+  const double r2 = r.squaredNorm();
+  const bool holds_skipped = (skip_a >= n.first && skip_a < n.last) || (skip_b >= n.first && skip_b < n.last);
+  // Far: s/d < theta, and d beyond the cell's half-diagonal (x outside it).
+  const double s = n.edge_m;
+  if (!holds_skipped && s * s < options_.opening_angle * options_.opening_angle * r2 && r2 > 0.75 * s * s) {
+    // Monopole, dipole and quadrupole of the cell about its centre:
+    // phi = Q/R + p.r/R^3 + r^T Theta r / (2 R^5); E = -grad phi.
+    const double inv_r2 = 1.0 / r2;
+    const double inv_r = std::sqrt(inv_r2);
+    const double inv_r3 = inv_r * inv_r2;
+    const double inv_r5 = inv_r3 * inv_r2;
+    const double pr = n.dipole.dot(r);
+    const Vec3 theta_r = n.quadrupole * r;
+    const double r_theta_r = r.dot(theta_r);
+    e += n.charge_C * inv_r3 * r + (3.0 * pr * inv_r5) * r - inv_r3 * n.dipole - inv_r5 * theta_r +
+         (2.5 * r_theta_r * inv_r5 * inv_r2) * r;
+    return;
+  }
+  if (n.leaf) {
+    for (std::uint32_t t = n.first; t < n.last; ++t) {
+      if (t == skip_a || t == skip_b) continue;
+      const Vec3 d = x - position_m_[t];
+      const double d2 = d.squaredNorm();
+      if (d2 == 0.0) continue;
+      e += (charge_C_[t] / (d2 * std::sqrt(d2))) * d;
+    }
+    return;
+  }
+  for (const std::int32_t c : n.child) {
+    if (c >= 0) Accumulate(c, x, skip_a, skip_b, e);
+  }
+}
+
+}  // namespace tribo::dem
