@@ -57,7 +57,7 @@ def liggghts_run(work, tag, ranks, nvib):
     with open(os.path.join(work, "log." + tag)) as f:
         text = f.read()
     loops = re.findall(r"Loop time of ([0-9.eE+-]+) on (\d+) procs for (\d+) steps with (\d+) atoms", text)
-    loop_s, _, steps, atoms = loops[-1]
+    loop_s, _, steps, atoms = loops[1]  # settle, vibrate (timed), then "run 0" for the final figures
     periods = []
     with open(os.path.join(work, "avg_%s.txt" % tag)) as f:
         for line in f:
@@ -146,6 +146,8 @@ def main():
         print("bench: liggghts not found (TRIBOCAL_WITH_PEERS=1 scripts/install_deps.sh); tribocal only")
 
     print("machine: %d cores, load %s, %s" % (os.cpu_count(), load(), time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())))
+    if float(load().split()[0]) > 0.5:
+        print("bench: warning: the machine is busy; 2-thread/2-rank figures suffer most when a core is taken")
     config = tribocal_config(work, "tribocal_4k", particle_file=os.path.join(work, "init_4000.xyz"), nvib=args.nvib)
     runs = []
     for k in range(args.rounds):
