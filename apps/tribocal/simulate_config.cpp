@@ -41,7 +41,8 @@ const std::map<std::string, std::set<std::string>>& Schema() {
        {"enabled", "work_function_difference_eV", "cutoff_distance_m", "acceleration",
         "wall_relative_permittivity", "grounded_wall", "particle_real_young_modulus_Pa",
         "wall_real_young_modulus_Pa", "area_exponent", "only_new_area", "wall_charge_field",
-        "particle_field", "wall_patch_size_m", "exclude_wall_held_from_collection"}},
+        "particle_field", "wall_patch_size_m", "exclude_wall_held_from_collection",
+        "electrostatic_forces", "field_update_interval_steps"}},
   };
   return schema;
 }
@@ -243,6 +244,9 @@ SimulateConfig ReadSimulateConfig(const std::string& path) {
   ch.only_new_area = in.Get<bool>("charging.only_new_area", ch.only_new_area);
   ch.wall_charge_field = in.Get<bool>("charging.wall_charge_field", ch.wall_charge_field);
   ch.particle_field = in.Get<bool>("charging.particle_field", ch.particle_field);
+  ch.electrostatic_forces = in.Get<bool>("charging.electrostatic_forces", ch.electrostatic_forces);
+  ch.field_update_interval_steps =
+      in.Get<int>("charging.field_update_interval_steps", ch.field_update_interval_steps);
   s.wall_mesh.patch_size_m = in.Get<double>("charging.wall_patch_size_m", s.wall_mesh.patch_size_m);
   s.exclude_wall_held_from_collection =
       in.Get<bool>("charging.exclude_wall_held_from_collection", s.exclude_wall_held_from_collection);

@@ -1,5 +1,4 @@
-// Validation of the charging options and the direct-summation field of the
-// particle charges (the reference solver).
+// Validation of the charging options.
 #include "tribo/dem/charge_transfer.hpp"
 
 #include <sstream>
@@ -22,19 +21,9 @@ std::string ChargingOptions::Validate() const {
     out << "charging.wall_real_young_modulus_Pa must be > 0; got " << wall_real_young_modulus_Pa;
   else if (!(area_exponent > 0.0 && area_exponent <= 1.0))
     out << "charging.area_exponent must be in (0, 1]; got " << area_exponent;
+  else if (field_update_interval_steps < 1)
+    out << "charging.field_update_interval_steps must be >= 1; got " << field_update_interval_steps;
   return out.str();
-}
-
-Vec3 PointChargeField_V_per_m(std::span<const Vec3> position_m, std::span<const double> charge_C,
-                              const Vec3& x, std::size_t skip_a, std::size_t skip_b) {
-  Vec3 e = Vec3::Zero();
-  for (std::size_t k = 0; k < position_m.size(); ++k) {
-    if (k == skip_a || k == skip_b || charge_C[k] == 0.0) continue;
-    const Vec3 d = x - position_m[k];
-    const double r2 = d.squaredNorm();
-    e += (charge_C[k] / (r2 * std::sqrt(r2))) * d;
-  }
-  return e / (4.0 * kPi * kVacuumPermittivity_F_per_m);
 }
 
 }  // namespace tribo::dem

@@ -42,10 +42,12 @@ BarnesHutField::BarnesHutField(const Options& options) : options_(options) {
   if (const std::string m = options_.Validate(); !m.empty()) throw ConfigError(m);
 }
 
-void BarnesHutField::Build(std::span<const Vec3> position_m, std::span<const double> charge_C) {
+void BarnesHutField::Build(std::span<const Vec3> position_m, std::span<const double> charge_C,
+                           std::span<const double> extent_m) {
   nodes_.clear();
   position_m_.clear();
   charge_C_.clear();
+  extent_m_.clear();
   source_of_.clear();
   rank_of_.assign(position_m.size(), kNotInTree);
   for (std::size_t k = 0; k < position_m.size(); ++k) {
@@ -61,6 +63,7 @@ void BarnesHutField::Build(std::span<const Vec3> position_m, std::span<const dou
   for (const std::size_t k : source_of_) {
     position_m_.push_back(position_m[k]);
     charge_C_.push_back(charge_C[k]);
+    extent_m_.push_back(extent_m.empty() ? 0.0 : extent_m[k]);
   }
   const double edge = std::max((hi - lo).maxCoeff(), 1e-12) * (1.0 + 1e-9);
   BuildNode(0.5 * (lo + hi), edge, 0, static_cast<std::uint32_t>(source_of_.size()), 0);
@@ -77,6 +80,7 @@ std::int32_t BarnesHutField::BuildNode(const Vec3& centre, double edge, std::uin
     n.edge_m = edge;
     n.first = first;
     n.last = last;
+    for (std::uint32_t t = first; t < last; ++t) n.edge_m = std::max(n.edge_m, extent_m_[t]);
     for (std::uint32_t t = first; t < last; ++t) {
       const Vec3 d = position_m_[t] - centre;
       const double q = charge_C_[t];
@@ -99,14 +103,17 @@ std::int32_t BarnesHutField::BuildNode(const Vec3& centre, double edge, std::uin
   {
     std::vector<Vec3> pos(order.size());
     std::vector<double> q(order.size());
+    std::vector<double> ext(order.size());
     std::vector<std::size_t> src(order.size());
     for (std::size_t k = 0; k < order.size(); ++k) {
       pos[k] = position_m_[order[k]];
       q[k] = charge_C_[order[k]];
+      ext[k] = extent_m_[order[k]];
       src[k] = source_of_[order[k]];
     }
     std::copy(pos.begin(), pos.end(), position_m_.begin() + first);
     std::copy(q.begin(), q.end(), charge_C_.begin() + first);
+    std::copy(ext.begin(), ext.end(), extent_m_.begin() + first);
     std::copy(src.begin(), src.end(), source_of_.begin() + first);
   }
   std::uint32_t t = first;
@@ -124,22 +131,25 @@ std::int32_t BarnesHutField::BuildNode(const Vec3& centre, double edge, std::uin
   return index;
 }
 
-Vec3 BarnesHutField::FieldAt(const Vec3& x, std::size_t skip_a, std::size_t skip_b) const {
+Vec3 BarnesHutField::FieldAt(const Vec3& x, std::size_t skip_a, std::size_t skip_b,
+                             const ExtendedSourceField* extended) const {
   Vec3 e = Vec3::Zero();
   if (nodes_.empty()) return e;
   const std::uint32_t a = skip_a < rank_of_.size() ? rank_of_[skip_a] : kNotInTree;
   const std::uint32_t b = skip_b < rank_of_.size() ? rank_of_[skip_b] : kNotInTree;
-  Accumulate(0, x, a, b, e);
+  Accumulate(0, x, a, b, extended, e);
   return kCoulomb * e;
 }
 
 void BarnesHutField::Accumulate(std::int32_t index, const Vec3& x, std::uint32_t skip_a,
-                                std::uint32_t skip_b, Vec3& e) const {
+                                std::uint32_t skip_b, const ExtendedSourceField* extended,
+                                Vec3& e) const {
   const Node& n = nodes_[static_cast<std::size_t>(index)];
   const Vec3 r = x - n.centre;
   const double r2 = r.squaredNorm();
   const bool holds_skipped = (skip_a >= n.first && skip_a < n.last) || (skip_b >= n.first && skip_b < n.last);
-  // Far: s/d < theta, and d beyond the cell's half-diagonal (x outside it).
+  // Far: s/d < theta, and d beyond the cell's half-diagonal (x outside it);
+  // s covers the extent of extended sources too.
   const double s = n.edge_m;
   if (!holds_skipped && s * s < options_.opening_angle * options_.opening_angle * r2 && r2 > 0.75 * s * s) {
     // Monopole, dipole and quadrupole of the cell about its centre:
@@ -158,6 +168,10 @@ void BarnesHutField::Accumulate(std::int32_t index, const Vec3& x, std::uint32_t
   if (n.leaf) {
     for (std::uint32_t t = n.first; t < n.last; ++t) {
       if (t == skip_a || t == skip_b) continue;
+      if (extended && extent_m_[t] > 0.0) {
+        e += (*extended)(source_of_[t], x) / kCoulomb;  // accumulated in units of 1/k
+        continue;
+      }
       const Vec3 d = x - position_m_[t];
       const double d2 = d.squaredNorm();
       if (d2 == 0.0) continue;
@@ -166,7 +180,7 @@ void BarnesHutField::Accumulate(std::int32_t index, const Vec3& x, std::uint32_t
     return;
   }
   for (const std::int32_t c : n.child) {
-    if (c >= 0) Accumulate(c, x, skip_a, skip_b, e);
+    if (c >= 0) Accumulate(c, x, skip_a, skip_b, extended, e);
   }
 }
 

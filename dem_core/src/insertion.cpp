@@ -63,37 +63,43 @@ ParticleArrays InsertRandomPacking(const InsertionOptions& o, const CylinderCont
   };
   std::int64_t attempts = 0;
   while (static_cast<std::int64_t>(p.size()) < o.count) {
-    if (++attempts > o.max_attempts) {
-      std::ostringstream out;
-      out << "particles.count = " << o.count << " spheres do not fit: placed " << p.size()
-          << " after insertion.max_attempts = " << o.max_attempts << " attempts between z = " << z_lo
-          << " m and insertion.z_max_m = " << o.z_max_m
-          << " m; raise insertion.z_max_m or lower particles.count";
-      throw ConfigError(out.str());
-    }
+    // The radius is drawn once per sphere (then positions are tried), so
+    // large spheres are not rejected more often than small ones.
     const double r = o.radius_min_m + (o.radius_max_m - o.radius_min_m) * Uniform(rng);
     const double rho_max = c.radius_m - r - o.wall_clearance_m;
-    const double rho = rho_max * std::sqrt(Uniform(rng));
-    const double phi = 2.0 * kPi * Uniform(rng);
     const double z_low = std::max(z_lo, r + o.wall_clearance_m);
-    const Vec3 x(rho * std::cos(phi), rho * std::sin(phi), z_low + (o.z_max_m - z_low) * Uniform(rng));
-    bool free = true;
-    for (int dz = -1; dz <= 1 && free; ++dz)
-      for (int dy = -1; dy <= 1 && free; ++dy)
-        for (int dx = -1; dx <= 1 && free; ++dx) {
-          const auto it = grid.find(key(x, dx, dy, dz));
-          if (it == grid.end()) continue;
-          for (std::uint32_t j : it->second) {
-            const double min_dist = r + p.radius_m[j] + o.min_gap_m;
-            if ((x - p.position_m[j]).squaredNorm() < min_dist * min_dist) {
-              free = false;
-              break;
+    bool placed = false;
+    while (!placed) {
+      if (++attempts > o.max_attempts) {
+        std::ostringstream out;
+        out << "particles.count = " << o.count << " spheres do not fit: placed " << p.size()
+            << " after insertion.max_attempts = " << o.max_attempts << " attempts between z = " << z_lo
+            << " m and insertion.z_max_m = " << o.z_max_m
+            << " m; raise insertion.z_max_m or lower particles.count";
+        throw ConfigError(out.str());
+      }
+      const double rho = rho_max * std::sqrt(Uniform(rng));
+      const double phi = 2.0 * kPi * Uniform(rng);
+      const Vec3 x(rho * std::cos(phi), rho * std::sin(phi), z_low + (o.z_max_m - z_low) * Uniform(rng));
+      bool free = true;
+      for (int dz = -1; dz <= 1 && free; ++dz)
+        for (int dy = -1; dy <= 1 && free; ++dy)
+          for (int dx = -1; dx <= 1 && free; ++dx) {
+            const auto it = grid.find(key(x, dx, dy, dz));
+            if (it == grid.end()) continue;
+            for (std::uint32_t j : it->second) {
+              const double min_dist = r + p.radius_m[j] + o.min_gap_m;
+              if ((x - p.position_m[j]).squaredNorm() < min_dist * min_dist) {
+                free = false;
+                break;
+              }
             }
           }
-        }
-    if (!free) continue;
-    grid[key(x, 0, 0, 0)].push_back(static_cast<std::uint32_t>(p.size()));
-    p.Add(x, r, density);
+      if (!free) continue;
+      grid[key(x, 0, 0, 0)].push_back(static_cast<std::uint32_t>(p.size()));
+      p.Add(x, r, density);
+      placed = true;
+    }
   }
   return p;
 }

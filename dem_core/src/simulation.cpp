@@ -7,6 +7,7 @@
 #include <sstream>
 
 #include "tribo/dem/errors.hpp"
+#include "tribo/dem/field_solver.hpp"
 #include "tribo/dem/hertz_mindlin.hpp"
 #include "parallel.hpp"
 
@@ -68,6 +69,20 @@ Simulation::Simulation(const SimulationOptions& options, ParticleArrays particle
   if (particles_.size() == 0) throw ConfigError("particles.count must be >= 1; got 0");
   if (particles_.size() >= (std::size_t{1} << 32))
     throw ConfigError(Message("particles.count", "< 2^32", particles_.size()));
+  {
+    const auto& q = particles_;
+    const std::size_t n = q.size();
+    for (const std::size_t size :
+         {q.velocity_m_per_s.size(), q.angular_velocity_rad_per_s.size(), q.force_N.size(), q.torque_N_m.size(),
+          q.radius_m.size(), q.mass_kg.size(), q.moment_of_inertia_kg_m2.size(), q.charge_C.size(), q.id.size()}) {
+      if (size != n) {
+        std::ostringstream out;
+        out << "particles: every ParticleArrays vector must hold " << n
+            << " entries (as many as position_m); one holds " << size;
+        throw ConfigError(out.str());
+      }
+    }
+  }
 
   const double contact_time = ShortestContactTime_s(options_, particles_.MinRadius_m());
   const double limit = options_.max_time_step_fraction * contact_time;
@@ -101,6 +116,10 @@ Simulation::Simulation(const SimulationOptions& options, ParticleArrays particle
                                          EffectiveYoungModulus(particle_real, wall_real), ch.area_exponent);
     area_correction_pp_ = AreaCorrection(pp_.effective_young_modulus_Pa,
                                          EffectiveYoungModulus(particle_real, particle_real), ch.area_exponent);
+    if (ch.electrostatic_forces) {
+      electrostatic_force_N_.assign(n, Vec3::Zero());
+      UpdateElectrostaticForces();
+    }
   }
   scratch_.resize(static_cast<std::size_t>(options_.num_threads));
   for (std::size_t t = 1; t < scratch_.size(); ++t) {
@@ -143,7 +162,7 @@ void Simulation::ApplyChargeEvents() {
     for (const ChargeEvent& e : s.charge_events) {
       Vec3 field = Vec3::Zero();
       const std::size_t j = e.with_wall ? p.size() : e.partner;
-      if (ch.particle_field) field += PointChargeField_V_per_m(p.position_m, p.charge_C, e.contact_point_m, e.i, j);
+      if (ch.particle_field) field += DirectField_V_per_m(p.position_m, p.charge_C, e.contact_point_m, e.i, j);
       if (ch.wall_charge_field) field += wall_charge_->Field_V_per_m(e.contact_point_m);
       const double external_n = field.dot(e.outward_normal);
       if (e.with_wall) {
@@ -180,7 +199,10 @@ void Simulation::CacheInverseMasses() {
 }
 
 void Simulation::SetVibration(bool on) {
-  if (on && !vibrating_) vibration_time_s_ = 0.0;
+  if (on && !vibrating_) {
+    vibration_time_s_ = 0.0;
+    vibration_start_step_ = step_count_;
+  }
   vibrating_ = on;
 }
 
@@ -226,6 +248,11 @@ void Simulation::SortParticlesSpatially() {
   wall_tangential_displacement_m_.swap(wall_xi);
   wall_contact_area_m2_.swap(wall_area);
   wall_max_contact_area_m2_.swap(wall_max_area);
+  if (!electrostatic_force_N_.empty()) {
+    std::vector<Vec3> f(n);
+    for (std::uint32_t k = 0; k < n; ++k) f[k] = electrostatic_force_N_[old_index[k]];
+    electrostatic_force_N_.swap(f);
+  }
   CacheInverseMasses();
   if (neighbors_.built()) neighbors_.Renumber(old_index);
 }
@@ -270,11 +297,18 @@ void Simulation::Step() {
   const double half = 0.5 * dt;
   const auto n = static_cast<std::uint32_t>(particles_.size());
   auto& p = particles_;
-  time_s_ += dt;
-  if (vibrating_) vibration_time_s_ += dt;
+  if (derived_state_stale_) {
+    CacheInverseMasses();
+    derived_state_stale_ = false;
+  }
   ++step_count_;
+  // Times from step counts, so they carry no accumulated rounding.
+  time_s_ = static_cast<double>(step_count_) * dt;
+  if (vibrating_) vibration_time_s_ = static_cast<double>(step_count_ - vibration_start_step_) * dt;
   const double body = BodyAcceleration_m_per_s2();
   const int threads = options_.num_threads;
+  if (!electrostatic_force_N_.empty() && step_count_ % options_.charging.field_update_interval_steps == 0)
+    UpdateElectrostaticForces();
 
   detail::RunOnThreads(threads, n, [&](int t, int num) {
     ThreadScratch& mine = scratch_[static_cast<std::size_t>(t)];
@@ -311,6 +345,7 @@ void Simulation::BodyAndWallForces(std::size_t i, double body_acceleration,
   const double lid = x.z() + r - box.height_m;
   const double inner = box.radius_m - r;
   const bool near_side = x.x() * x.x() + x.y() * x.y() > inner * inner;
+  if (!electrostatic_force_N_.empty()) p.force_N[i] += electrostatic_force_N_[i];
   if (base > 0.0 || lid > 0.0 || near_side || wall_contact_mask_[i] != 0)
     WallContacts(i, base, lid, counters, events);
 }
@@ -478,6 +513,57 @@ void Simulation::PairForcesAndKick(bool kick) {
         p.angular_velocity_rad_per_s[i] +=
             (half * inverse_moment_of_inertia_per_kg_m2_[i]) * p.torque_N_m[i];
       }
+    }
+  });
+}
+
+void Simulation::UpdateElectrostaticForces() {
+  const auto& p = particles_;
+  const auto n = static_cast<std::uint32_t>(p.size());
+  const auto patches = wall_charge_->patches();
+  // Sources: the particles (points) and the wall patches (extended squares).
+  std::vector<Vec3> position(p.position_m);
+  std::vector<double> charge(p.charge_C);
+  std::vector<double> extent(n, 0.0);
+  for (std::size_t k = 0; k < patches.size(); ++k) {
+    position.push_back(patches[k].centre_m);
+    charge.push_back(wall_charge_->charge_C()[k]);
+    extent.push_back(std::sqrt(patches[k].area_m2));
+  }
+  BarnesHutField tree(BarnesHutField::Options{});
+  tree.Build(position, charge, extent);
+  const BarnesHutField::ExtendedSourceField patch_field = [&](std::size_t k, const Vec3& x) {
+    return wall_charge_->PatchField_V_per_m(k - n, x);
+  };
+  const double beta = options_.charging.ImageFactor();
+  const auto& box = options_.container;
+  const double k_coulomb = 1.0 / (4.0 * kPi * kVacuumPermittivity_F_per_m);
+  detail::RunOnThreads(options_.num_threads, n, [&](int t, int num) {
+    const auto [first, last] = RowBlock(n, t, num);
+    for (std::uint32_t i = first; i < last; ++i) {
+      const double q = p.charge_C[i];
+      if (q == 0.0) {
+        electrostatic_force_N_[i].setZero();
+        continue;
+      }
+      const Vec3& x = p.position_m[i];
+      Vec3 f = q * tree.FieldAt(x, i, kNoSource, &patch_field);
+      // Image attraction to the nearest wall: charge -beta q at the mirror
+      // point, F = beta q^2 / (4 pi eps0 (2h)^2) towards the wall.
+      const double rho = std::hypot(x.x(), x.y());
+      const double h_base = x.z(), h_lid = box.height_m - x.z(), h_side = box.radius_m - rho;
+      double h = h_base;
+      Vec3 towards = -Vec3::UnitZ();
+      if (h_lid < h) {
+        h = h_lid;
+        towards = Vec3::UnitZ();
+      }
+      if (h_side < h && rho > 0.0) {
+        h = h_side;
+        towards = Vec3(x.x() / rho, x.y() / rho, 0.0);
+      }
+      if (h > 0.0) f += (beta * k_coulomb * q * q / (4.0 * h * h)) * towards;
+      electrostatic_force_N_[i] = f;
     }
   });
 }

@@ -260,7 +260,7 @@ std::vector<BadInput> BadInputs() {
         "allowed: count, density_kg_per_m3, poisson_ratio, radius_m, radius_max_m, radius_min_m, young_modulus_Pa"},
        {"particles", "colour"}},
       {"UnknownTable", [](ConfigText& c, const TempFolder&) { c.Set("foo", "x", "1"); return true; },
-       {"unknown table [foo]; allowed: contact.particle_particle"}, {"foo", ""}},
+       {"unknown table [foo]; allowed: charging, contact.particle_particle"}, {"foo", ""}},
       {"MissingCount", [](ConfigText& c, const TempFolder&) { c.Remove("particles", "count"); return true; },
        {"missing key particles.count", "integer >= 1"}, {}},
       {"PoissonRatioOutOfRange",

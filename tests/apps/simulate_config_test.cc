@@ -108,7 +108,7 @@ TEST(ReadSimulateConfig, UnknownTableNamesTheTableAndTheAllowedTables) {
   config.Set("foo", "x", "1");
   EXPECT_EQ(ErrorOf(tmp, config),
             At(tmp, config.LineOf("foo")) +
-                "unknown table [foo]; allowed: contact.particle_particle, contact.particle_wall, container, "
+                "unknown table [foo]; allowed: charging, contact.particle_particle, contact.particle_wall, container, "
                 "insertion, output, particles, run, vibration, wall");
   auto contact = ConfigText::Small();
   contact.Set("contact.particle_lid", "friction", "0.3");

@@ -162,5 +162,45 @@ TEST(Charging, TotalChargeIsConservedInAVibratedBed) {
   EXPECT_GT(n, 100);
 }
 
+// Electrostatic forces: two charges in the middle of a large container.
+TEST(ElectrostaticForces, CoulombForceBetweenTwoChargedSpheres) {
+  SimulationOptions o;
+  o.gravity_m_per_s2 = 0.0;
+  o.container = {0.05, 0.1};
+  o.charging.enabled = true;
+  o.charging.electrostatic_forces = true;
+  ParticleArrays p;
+  const double d = 0.004;
+  p.Add(Vec3(0.0, 0.0, 0.05), kRadius, kDensity);
+  p.Add(Vec3(d, 0.0, 0.05), kRadius, kDensity);
+  p.charge_C = {-1e-11, 2e-11};
+  Simulation sim(o, std::move(p));
+  const std::size_t first = sim.particles().id[0] == 0 ? 0 : 1;
+  const double expected = 2e-22 / (4 * kPi * kVacuumPermittivity_F_per_m * d * d);
+  const Vec3 f = sim.ElectrostaticForce_N(first);
+  // Tolerance 1 %: the images in walls 50 mm away add (d / 2h)^2 ~ 0.2 %.
+  EXPECT_NEAR(f.x(), expected, 0.01 * expected);  // attraction towards the second sphere
+  EXPECT_NEAR(f.y(), 0.0, 1e-6 * expected);
+}
+
+TEST(ElectrostaticForces, ImageAttractionToTheBase) {
+  SimulationOptions o;
+  o.gravity_m_per_s2 = 0.0;
+  o.container = {0.05, 0.1};
+  o.charging.enabled = true;
+  o.charging.electrostatic_forces = true;
+  ParticleArrays p;
+  const double h = 0.002, q = -1.7e-11;
+  p.Add(Vec3(0.0, 0.0, h), kRadius, kDensity);
+  p.charge_C = {q};
+  Simulation sim(o, std::move(p));
+  const double beta = o.charging.ImageFactor();
+  const double expected = -beta * q * q / (4 * kPi * kVacuumPermittivity_F_per_m * 4 * h * h);
+  EXPECT_NEAR(sim.ElectrostaticForce_N(0).z(), expected, 1e-9 * std::abs(expected));
+  // Order of magnitude: compared with the weight m g of the sphere.
+  const double weight = sim.particles().mass_kg[0] * 9.81;
+  EXPECT_GT(std::abs(expected), 0.01 * weight);
+}
+
 }  // namespace
 }  // namespace tribo::dem

@@ -35,6 +35,12 @@ struct ChargingOptions {
   bool only_new_area = false;
   bool wall_charge_field = true;              // deposited wall charge acts on later contacts
   bool particle_field = true;                 // other particles' charges act on contacts
+  // Electrostatic forces on the particles: q_i E(x_i) (other particles and
+  // the wall charge, Barnes-Hut) plus the image attraction to the nearest
+  // wall. Recomputed every field_update_interval_steps steps and held in
+  // between (charges and positions change little over that many steps).
+  bool electrostatic_forces = false;
+  int field_update_interval_steps = 100;      // >= 1
 
   std::string Validate() const;
 
@@ -82,10 +88,6 @@ inline double PairChargeTransfer_C(double q_i_C, double q_j_C, double r_i_m, dou
   return -c * (external_field_n_V_per_m + own) /
          (1.0 + c * k * (1.0 / (r_i_m * r_i_m) + 1.0 / (r_j_m * r_j_m)));
 }
-
-// Field at x of point charges q_k at y_k (all k except skip_a and skip_b).
-Vec3 PointChargeField_V_per_m(std::span<const Vec3> position_m, std::span<const double> charge_C,
-                              const Vec3& x, std::size_t skip_a, std::size_t skip_b);
 
 // Saturation charge of the self-limited model (no external field):
 // q_sat = -(V_c/delta_c) 4 pi eps0 r^2 / (1 + beta).

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <limits>
 #include <span>
 #include <string>
@@ -30,18 +31,27 @@ class BarnesHutField {
     std::string Validate() const;
   };
 
+  // Exact field of an extended source k (index given to Build) at x, used
+  // where the source is too close to be a point charge.
+  using ExtendedSourceField = std::function<Vec3(std::size_t k, const Vec3& x)>;
+
   explicit BarnesHutField(const Options& options);
   // Builds the tree over the charges (copies them; zero charges are dropped).
-  void Build(std::span<const Vec3> position_m, std::span<const double> charge_C);
+  // extent_m (optional): the size of extended sources (0 for point charges);
+  // a cell holding them is used as a multipole only beyond extent / theta.
+  void Build(std::span<const Vec3> position_m, std::span<const double> charge_C,
+             std::span<const double> extent_m = {});
   // Field at x of all charges except the sources skip_a and skip_b (indices
-  // into the arrays given to Build).
-  Vec3 FieldAt(const Vec3& x, std::size_t skip_a = kNoSource, std::size_t skip_b = kNoSource) const;
+  // into the arrays given to Build). Extended sources reached one by one
+  // use `extended` when given (else they count as point charges).
+  Vec3 FieldAt(const Vec3& x, std::size_t skip_a = kNoSource, std::size_t skip_b = kNoSource,
+               const ExtendedSourceField* extended = nullptr) const;
   std::size_t num_nodes() const { return nodes_.size(); }
 
  private:
   struct Node {
     Vec3 centre = Vec3::Zero();     // expansion centre: the cell's geometric centre
-    double edge_m = 0.0;
+    double edge_m = 0.0;            // for the opening test: max(cell edge, largest source extent)
     double charge_C = 0.0;          // monopole
     Vec3 dipole = Vec3::Zero();     // sum q (y - c)
     Eigen::Matrix3d quadrupole = Eigen::Matrix3d::Zero();  // sum q (3 d d^T - |d|^2 I)
@@ -50,12 +60,14 @@ class BarnesHutField {
     bool leaf = true;
   };
   std::int32_t BuildNode(const Vec3& centre, double edge, std::uint32_t first, std::uint32_t last, int depth);
-  void Accumulate(std::int32_t node, const Vec3& x, std::uint32_t skip_a, std::uint32_t skip_b, Vec3& e) const;
+  void Accumulate(std::int32_t node, const Vec3& x, std::uint32_t skip_a, std::uint32_t skip_b,
+                  const ExtendedSourceField* extended, Vec3& e) const;
 
   Options options_;
   std::vector<Node> nodes_;
   std::vector<Vec3> position_m_;         // tree order
   std::vector<double> charge_C_;
+  std::vector<double> extent_m_;
   std::vector<std::size_t> source_of_;   // tree order -> index given to Build
   std::vector<std::uint32_t> rank_of_;   // index given to Build -> tree order (or UINT32_MAX)
 };

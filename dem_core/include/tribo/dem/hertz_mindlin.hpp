@@ -29,7 +29,7 @@ struct ContactForce {
 // contact's history, in/out) by one step of length `time_step_s` and returns
 // the contact force of eqs. 3-4.
 //   F_n = 4/3 Y* sqrt(r*) delta^{3/2} - gamma_n v_n,  gamma_n = 2 sqrt(5/6)|beta| sqrt(S_n m*), S_n = 2 Y* a
-//   F_t = -S_t xi - gamma_t v_t,  S_t = 8 G* a,  capped at mu |F_n| (spring only, no damping, while sliding)
+//   F_t = -S_t xi - gamma_t v_t,  S_t = 8 G* a;  |F_t| is capped at mu |F_n| (eq. 4), along -xi
 // with a = sqrt(r* delta). Before the increment, xi is rotated onto the
 // current tangent plane with its length kept.
 #if defined(__GNUC__)
@@ -66,15 +66,20 @@ TRIBO_ALWAYS_INLINE ContactForce HertzMindlinForce(const PairCoefficients& c,
   }
   xi += v_t * time_step_s;
 
+  // Eq. 4: spring plus damping while |F_t| < mu |F_n|; at the limit the
+  // force is mu |F_n| along -xi, and xi is shortened so the spring alone
+  // carries it (the damping is dropped while sliding).
   const Vec3 spring = -tangential_stiffness * xi;
-  const double spring_norm2 = spring.squaredNorm();
+  const Vec3 trial = spring - (c.tangential_damping_ratio * gamma_n) * v_t;
   const double coulomb_limit = c.friction * std::abs(f.normal_force_N);
-  if (spring_norm2 > coulomb_limit * coulomb_limit) {
+  if (trial.squaredNorm() > coulomb_limit * coulomb_limit) {
     f.sliding = true;
-    f.tangential_force_N = spring * (coulomb_limit / std::sqrt(spring_norm2));
+    const double spring_norm = spring.norm();
+    const Vec3 direction = spring_norm > 0.0 ? Vec3(spring / spring_norm) : Vec3(-v_t.normalized());
+    f.tangential_force_N = coulomb_limit * direction;
     xi = -f.tangential_force_N / tangential_stiffness;
   } else {
-    f.tangential_force_N = spring - (c.tangential_damping_ratio * gamma_n) * v_t;
+    f.tangential_force_N = trial;
   }
   return f;
 }

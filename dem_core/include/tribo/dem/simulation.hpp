@@ -102,8 +102,17 @@ class Simulation {
 
   const SimulationOptions& options() const { return options_; }
   const ParticleArrays& particles() const { return particles_; }
-  ParticleArrays& mutable_particles() { return particles_; }
+  // For changing particle state between steps; the derived per-particle
+  // caches (1/m, 1/I) are refreshed before the next step.
+  ParticleArrays& mutable_particles() {
+    derived_state_stale_ = true;
+    return particles_;
+  }
   const NeighborList& neighbor_list() const { return neighbors_; }
+  // Electrostatic force on particle i as last computed (zero when off).
+  Vec3 ElectrostaticForce_N(std::size_t i) const {
+    return electrostatic_force_N_.empty() ? Vec3::Zero() : electrostatic_force_N_[i];
+  }
   // The wall charge mesh, or nullptr when charging is off.
   const WallChargeMesh* wall_charge() const { return wall_charge_.get(); }
   double time_s() const { return time_s_; }
@@ -156,6 +165,8 @@ class Simulation {
   // dA of a contact whose area is now `area` (history in/out); 0 when not growing.
   double AreaIncrement(double area_m2, double& last_area_m2, double& max_area_m2) const;
   void ApplyChargeEvents();
+  // q_i E(x_i) + image force for every particle (charging.electrostatic_forces).
+  void UpdateElectrostaticForces();
 
   SimulationOptions options_;
   ParticleArrays particles_;
@@ -175,12 +186,15 @@ class Simulation {
   std::unique_ptr<WallChargeMesh> wall_charge_;
   double area_correction_pw_ = 1.0, area_correction_pp_ = 1.0;  // c_A per material pair
   std::int64_t charge_transfers_ = 0;
+  std::vector<Vec3> electrostatic_force_N_;  // empty unless electrostatic forces are on
   std::vector<ThreadScratch> scratch_;
   CollisionCounters collisions_;
   double time_s_ = 0.0;
   double vibration_time_s_ = 0.0;
   bool vibrating_ = false;
   std::int64_t step_count_ = 0;
+  std::int64_t vibration_start_step_ = 0;
+  bool derived_state_stale_ = false;
 };
 
 }  // namespace tribo::dem
