@@ -5,7 +5,6 @@
 #include <fstream>
 #include <random>
 #include <sstream>
-#include <unordered_map>
 #include <vector>
 
 #include "tribo/dem/errors.hpp"
@@ -17,10 +16,6 @@ namespace {
 // Uniform double in [0, 1) from the raw 64-bit output; std::mt19937_64's
 // sequence is fixed by the standard, unlike the standard distributions.
 double Uniform(std::mt19937_64& rng) { return static_cast<double>(rng() >> 11) * 0x1.0p-53; }
-
-std::int64_t CellKey(std::int64_t cx, std::int64_t cy, std::int64_t cz) {
-  return (cz * 4096 + cy) * 4096 + cx;
-}
 
 }  // namespace
 
@@ -53,13 +48,22 @@ ParticleArrays InsertRandomPacking(const InsertionOptions& o, const CylinderCont
   std::mt19937_64 rng(o.seed);
   const double z_lo = o.z_min_m > 0.0 ? o.z_min_m : o.radius_max_m + o.wall_clearance_m;
   const double cell = 2.0 * o.radius_max_m + o.min_gap_m;
-  std::unordered_map<std::int64_t, std::vector<std::uint32_t>> grid;
+  // Linked cells over the insertion region: head[cell] -> first sphere,
+  // next[sphere] -> the next one in the same cell (-1 ends a list).
+  const int nxy = static_cast<int>(std::ceil(2.0 * c.radius_m / cell)) + 1;
+  const int nz = static_cast<int>(std::ceil((o.z_max_m + o.radius_max_m) / cell)) + 1;
+  std::vector<std::int32_t> head(static_cast<std::size_t>(nxy) * nxy * nz, -1);
+  std::vector<std::int32_t> next;
+  next.reserve(static_cast<std::size_t>(o.count));
   ParticleArrays p;
   p.position_m.reserve(static_cast<std::size_t>(o.count));
-  auto key = [&](const Vec3& x, int dx, int dy, int dz) {
-    return CellKey(static_cast<std::int64_t>(std::floor((x.x() + c.radius_m) / cell)) + dx,
-                   static_cast<std::int64_t>(std::floor((x.y() + c.radius_m) / cell)) + dy,
-                   static_cast<std::int64_t>(std::floor(x.z() / cell)) + dz);
+  auto cell_of = [&](const Vec3& x, int axis) {
+    const double u = axis == 2 ? x.z() / cell : (x[axis] + c.radius_m) / cell;
+    return static_cast<int>(std::floor(u));
+  };
+  auto cell_index = [&](int cx, int cy, int cz) -> std::int64_t {
+    if (cx < 0 || cy < 0 || cz < 0 || cx >= nxy || cy >= nxy || cz >= nz) return -1;
+    return (static_cast<std::int64_t>(cz) * nxy + cy) * nxy + cx;
   };
   std::int64_t attempts = 0;
   while (static_cast<std::int64_t>(p.size()) < o.count) {
@@ -82,21 +86,22 @@ ParticleArrays InsertRandomPacking(const InsertionOptions& o, const CylinderCont
       const double phi = 2.0 * kPi * Uniform(rng);
       const Vec3 x(rho * std::cos(phi), rho * std::sin(phi), z_low + (o.z_max_m - z_low) * Uniform(rng));
       bool free = true;
+      const int cx = cell_of(x, 0), cy = cell_of(x, 1), cz = cell_of(x, 2);
       for (int dz = -1; dz <= 1 && free; ++dz)
         for (int dy = -1; dy <= 1 && free; ++dy)
           for (int dx = -1; dx <= 1 && free; ++dx) {
-            const auto it = grid.find(key(x, dx, dy, dz));
-            if (it == grid.end()) continue;
-            for (std::uint32_t j : it->second) {
-              const double min_dist = r + p.radius_m[j] + o.min_gap_m;
-              if ((x - p.position_m[j]).squaredNorm() < min_dist * min_dist) {
-                free = false;
-                break;
-              }
+            const std::int64_t cell_k = cell_index(cx + dx, cy + dy, cz + dz);
+            if (cell_k < 0) continue;
+            for (std::int32_t j = head[static_cast<std::size_t>(cell_k)]; j >= 0 && free;
+                 j = next[static_cast<std::size_t>(j)]) {
+              const double min_dist = r + p.radius_m[static_cast<std::size_t>(j)] + o.min_gap_m;
+              if ((x - p.position_m[static_cast<std::size_t>(j)]).squaredNorm() < min_dist * min_dist) free = false;
             }
           }
       if (!free) continue;
-      grid[key(x, 0, 0, 0)].push_back(static_cast<std::uint32_t>(p.size()));
+      const auto own = static_cast<std::size_t>(cell_index(cx, cy, cz));
+      next.push_back(head[own]);
+      head[own] = static_cast<std::int32_t>(p.size());
       p.Add(x, r, density);
       placed = true;
     }

@@ -44,19 +44,35 @@ std::uint32_t AppendCandidates(const CellList& cells, std::span<const Vec3> x,
 }  // namespace
 
 void NeighborList::Build(std::span<const Vec3> x, std::span<const double> r, const Vec3& lower,
-                         const Vec3& upper, double skin_m, int num_threads) {
+                         const Vec3& upper, double skin_m, int num_threads, bool track_area) {
   skin_m_ = skin_m;
   const auto n = static_cast<std::uint32_t>(x.size());
   const double max_radius = r.empty() ? 0.0 : *std::max_element(r.begin(), r.end());
   cells_.Bin(x, lower, upper, 2.0 * max_radius + skin_m);
 
-  std::swap(old_row_begin_, row_begin_);
-  std::swap(old_neighbor_, neighbor_);
-  std::swap(old_in_contact_, in_contact_);
-  std::swap(old_tangential_displacement_m_, tangential_displacement_m_);
-  std::swap(old_contact_area_m2_, contact_area_m2_);
-  std::swap(old_max_contact_area_m2_, max_contact_area_m2_);
-  const bool has_old = old_row_begin_.size() == static_cast<std::size_t>(n) + 1;
+  // Keep only the pairs in contact of the current list, to carry their
+  // history over (the new list reuses the current arrays' memory).
+  const bool has_old = row_begin_.size() == static_cast<std::size_t>(n) + 1;
+  old_row_begin_.assign(has_old ? static_cast<std::size_t>(n) + 1 : 0, 0);
+  old_neighbor_.clear();
+  old_tangential_displacement_m_.clear();
+  old_contact_area_m2_.clear();
+  old_max_contact_area_m2_.clear();
+  if (has_old) {
+    const bool areas = !contact_area_m2_.empty();
+    for (std::uint32_t i = 0; i < n; ++i) {
+      for (std::uint32_t k = row_begin_[i]; k < row_begin_[i + 1]; ++k) {
+        if (!in_contact_[k]) continue;
+        old_neighbor_.push_back(neighbor_[k]);
+        old_tangential_displacement_m_.push_back(tangential_displacement_m_[k]);
+        if (areas) {
+          old_contact_area_m2_.push_back(contact_area_m2_[k]);
+          old_max_contact_area_m2_.push_back(max_contact_area_m2_[k]);
+        }
+      }
+      old_row_begin_[i + 1] = static_cast<std::uint32_t>(old_neighbor_.size());
+    }
+  }
 
   row_begin_.assign(static_cast<std::size_t>(n) + 1, 0);
   thread_neighbors_.resize(static_cast<std::size_t>(num_threads));
@@ -75,8 +91,9 @@ void NeighborList::Build(std::span<const Vec3> x, std::span<const double> r, con
   neighbor_.resize(num_pairs);
   in_contact_.assign(num_pairs, 0);
   tangential_displacement_m_.assign(num_pairs, Vec3::Zero());
-  contact_area_m2_.assign(num_pairs, 0.0);
-  max_contact_area_m2_.assign(num_pairs, 0.0);
+  contact_area_m2_.assign(track_area ? num_pairs : 0, 0.0);
+  max_contact_area_m2_.assign(track_area ? num_pairs : 0, 0.0);
+  const bool carry_area = track_area && !old_contact_area_m2_.empty();
 
   detail::RunOnThreads(num_threads, n, [&](int thread, int num) {
     const auto t = static_cast<std::size_t>(thread);
@@ -94,11 +111,12 @@ void NeighborList::Build(std::span<const Vec3> x, std::span<const double> r, con
           const auto it = std::lower_bound(old_first, old_last, neighbor_[k]);
           if (it == old_last || *it != neighbor_[k]) continue;
           const auto old_k = it - old_neighbor_.begin();
-          if (!old_in_contact_[old_k]) continue;
           in_contact_[k] = 1;
           tangential_displacement_m_[k] = old_tangential_displacement_m_[old_k];
-          contact_area_m2_[k] = old_contact_area_m2_[old_k];
-          max_contact_area_m2_[k] = old_max_contact_area_m2_[old_k];
+          if (carry_area) {
+            contact_area_m2_[k] = old_contact_area_m2_[old_k];
+            max_contact_area_m2_[k] = old_max_contact_area_m2_[old_k];
+          }
         }
       }
     }
@@ -120,7 +138,8 @@ void NeighborList::Renumber(std::span<const std::uint32_t> old_index) {
   for (std::uint32_t i = 0; i < n; ++i) count[i + 1] += count[i];
   std::vector<std::uint32_t> neighbor(count[n]);
   std::vector<Vec3> history(count[n]);
-  std::vector<double> area(count[n]), max_area(count[n]);
+  const bool areas = !contact_area_m2_.empty();
+  std::vector<double> area(areas ? count[n] : 0), max_area(areas ? count[n] : 0);
   std::vector<std::uint32_t> fill(count.begin(), count.end() - 1);
   for (std::uint32_t i = 0; i + 1 < row_begin_.size(); ++i) {
     for (std::uint32_t k = row_begin_[i]; k < row_begin_[i + 1]; ++k) {
@@ -131,8 +150,10 @@ void NeighborList::Renumber(std::span<const std::uint32_t> old_index) {
       const std::uint32_t slot = fill[std::min(a, b)]++;
       neighbor[slot] = std::max(a, b);
       history[slot] = a < b ? tangential_displacement_m_[k] : Vec3(-tangential_displacement_m_[k]);
-      area[slot] = contact_area_m2_[k];
-      max_area[slot] = max_contact_area_m2_[k];
+      if (areas) {
+        area[slot] = contact_area_m2_[k];
+        max_area[slot] = max_contact_area_m2_[k];
+      }
     }
   }
   // Sort each row by partner, carrying the history along.
@@ -147,14 +168,18 @@ void NeighborList::Renumber(std::span<const std::uint32_t> old_index) {
     for (const auto k : order) {
       nb.push_back(neighbor[k]);
       h.push_back(history[k]);
-      a.push_back(area[k]);
-      ma.push_back(max_area[k]);
+      if (areas) {
+        a.push_back(area[k]);
+        ma.push_back(max_area[k]);
+      }
     }
     for (std::uint32_t k = 0; k < order.size(); ++k) {
       neighbor[count[i] + k] = nb[k];
       history[count[i] + k] = h[k];
-      area[count[i] + k] = a[k];
-      max_area[count[i] + k] = ma[k];
+      if (areas) {
+        area[count[i] + k] = a[k];
+        max_area[count[i] + k] = ma[k];
+      }
     }
   }
   row_begin_.swap(count);
@@ -193,7 +218,7 @@ std::size_t NeighborList::MemoryBytes() const {
          (row_begin_.capacity() + neighbor_.capacity() + old_row_begin_.capacity() +
           old_neighbor_.capacity()) *
              sizeof(std::uint32_t) +
-         in_contact_.capacity() + old_in_contact_.capacity() +
+         in_contact_.capacity() +
          (tangential_displacement_m_.capacity() + old_tangential_displacement_m_.capacity() +
           position_at_build_m_.capacity()) *
              sizeof(Vec3) +

@@ -223,7 +223,9 @@ void Simulation::SortParticlesSpatially() {
     const auto cx = std::clamp<std::int64_t>(static_cast<std::int64_t>(std::floor((x.x() + c.radius_m) / cell)) + 1, 0, cells_across - 1);
     const auto cy = std::clamp<std::int64_t>(static_cast<std::int64_t>(std::floor((x.y() + c.radius_m) / cell)) + 1, 0, cells_across - 1);
     const auto cz = std::max<std::int64_t>(0, static_cast<std::int64_t>(std::floor(x.z() / cell)) + 1);
-    key[i] = (cz * cells_across + cy) * cells_across + cx;
+    // x slowest: the threads' contiguous row blocks are then slabs across x,
+    // which see the same share of base contacts (z-major blocks would not).
+    key[i] = (cx * cells_across + cy) * (cells_across * 64) + cz;
   }
   std::vector<std::uint32_t> old_index(n);
   for (std::uint32_t i = 0; i < n; ++i) old_index[i] = i;
@@ -266,7 +268,7 @@ void Simulation::RebuildNeighbors() {
   neighbors_.Build(particles_.position_m, particles_.radius_m,
                    Vec3(-c.radius_m - margin, -c.radius_m - margin, -margin),
                    Vec3(c.radius_m + margin, c.radius_m + margin, c.height_m + margin),
-                   options_.skin_m, options_.num_threads);
+                   options_.skin_m, options_.num_threads, wall_charge_ != nullptr);
 }
 
 void Simulation::CheckFinite() const {

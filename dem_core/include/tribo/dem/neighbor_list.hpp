@@ -32,8 +32,11 @@ class NeighborList {
   // Builds the list for the given positions and radii; pairs already in the
   // previous list keep their contact history. `lower`/`upper` bound the
   // region the particles live in (the cell grid covers it).
+  // track_contact_area: keep the charging history (contact_area_m2,
+  // max_contact_area_m2); without it those spans are empty.
   void Build(std::span<const Vec3> position_m, std::span<const double> radius_m,
-             const Vec3& lower, const Vec3& upper, double skin_m, int num_threads);
+             const Vec3& lower, const Vec3& upper, double skin_m, int num_threads,
+             bool track_contact_area = false);
 
   // Follows a reordering of the particles (new index k was old_index[k]):
   // the pairs in contact and their history are renumbered, so the next
@@ -82,9 +85,8 @@ class NeighborList {
   std::vector<std::uint8_t> in_contact_;
   std::vector<Vec3> tangential_displacement_m_;
   std::vector<double> contact_area_m2_, max_contact_area_m2_;
-  // The previous list, kept only to carry the history over a rebuild.
+  // The pairs in contact of the previous list, to carry their history over a rebuild.
   std::vector<std::uint32_t> old_row_begin_, old_neighbor_;
-  std::vector<std::uint8_t> old_in_contact_;
   std::vector<Vec3> old_tangential_displacement_m_;
   std::vector<double> old_contact_area_m2_, old_max_contact_area_m2_;
   // Per-thread candidate buffers of the build.
