@@ -162,13 +162,20 @@ TEST(Charging, TotalChargeIsConservedInAVibratedBed) {
   EXPECT_GT(n, 100);
 }
 
-// Electrostatic forces: two charges in the middle of a large container.
-TEST(ElectrostaticForces, CoulombForceBetweenTwoChargedSpheres) {
+// A container large enough that only the nearest wall's image matters;
+// electrostatic forces on, gravity off.
+SimulationOptions LargeChargedBox() {
   SimulationOptions o;
   o.gravity_m_per_s2 = 0.0;
   o.container = {0.05, 0.1};
   o.charging.enabled = true;
   o.charging.electrostatic_forces = true;
+  return o;
+}
+
+// Electrostatic forces: two charges in the middle of a large container.
+TEST(ElectrostaticForces, CoulombForceBetweenTwoChargedSpheres) {
+  const SimulationOptions o = LargeChargedBox();
   ParticleArrays p;
   const double d = 0.004;
   p.Add(Vec3(0.0, 0.0, 0.05), kRadius, kDensity);
@@ -184,11 +191,7 @@ TEST(ElectrostaticForces, CoulombForceBetweenTwoChargedSpheres) {
 }
 
 TEST(ElectrostaticForces, ImageAttractionToTheBase) {
-  SimulationOptions o;
-  o.gravity_m_per_s2 = 0.0;
-  o.container = {0.05, 0.1};
-  o.charging.enabled = true;
-  o.charging.electrostatic_forces = true;
+  const SimulationOptions o = LargeChargedBox();
   ParticleArrays p;
   const double h = 0.002, q = -1.7e-11;
   p.Add(Vec3(0.0, 0.0, h), kRadius, kDensity);
