@@ -147,9 +147,20 @@ Vec3 WallChargeMesh::PatchField_V_per_m(std::size_t k, const Vec3& x) const {
 }
 
 Vec3 WallChargeMesh::Field_V_per_m(const Vec3& x) const {
+  // Patches farther than kExactWithin edges act as point charges (their
+  // quadrupole would change the field by < ~1e-3 of a single patch's).
+  constexpr double kExactWithin = 12.0;
+  constexpr double k = 1.0 / (4.0 * kPi * kVacuumPermittivity_F_per_m);
   Vec3 e = Vec3::Zero();
-  for (std::size_t k = 0; k < patches_.size(); ++k) {
-    if (charge_C_[k] != 0.0) e += PatchField_V_per_m(k, x);
+  for (std::size_t p = 0; p < patches_.size(); ++p) {
+    if (charge_C_[p] == 0.0) continue;
+    const Vec3 d = x - patches_[p].centre_m;
+    const double d2 = d.squaredNorm();
+    if (d2 > kExactWithin * kExactWithin * patches_[p].area_m2) {
+      e += (k * charge_C_[p] / (d2 * std::sqrt(d2))) * d;
+    } else {
+      e += PatchField_V_per_m(p, x);
+    }
   }
   return e;
 }

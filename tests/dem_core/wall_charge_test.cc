@@ -88,5 +88,24 @@ TEST(WallChargeMesh, DepositsAddUp) {
   EXPECT_DOUBLE_EQ(mesh.TotalCharge_C(), -3e-12);
 }
 
+TEST(WallChargeMesh, FieldOfAChargedMeshMatchesThePatchByPatchSum) {
+  // Field_V_per_m treats far patches as point charges. The total field inside
+  // the container largely cancels, so the error is measured against the scale
+  // of the contributions, sum_k |E_k|: tolerance 1e-3 of it.
+  WallChargeMesh mesh(CylinderContainer{0.015, 0.04}, WallMeshOptions{1e-3});
+  for (std::size_t k = 0; k < mesh.size(); k += 3) mesh.Deposit(k, 1e-13 * (1.0 + static_cast<double>(k % 5)));
+  // On the base (a contact point), near the side wall, and mid-container.
+  for (const Vec3& x : {Vec3(0.001, 0.002, 0.0), Vec3(0.0, 0.0145, 0.003), Vec3(0.005, -0.003, 0.02)}) {
+    Vec3 exact = Vec3::Zero();
+    double scale = 0.0;
+    for (std::size_t k = 0; k < mesh.size(); ++k) {
+      const Vec3 e = mesh.PatchField_V_per_m(k, x);
+      exact += e;
+      scale += e.norm();
+    }
+    EXPECT_LT((mesh.Field_V_per_m(x) - exact).norm(), 1e-3 * scale) << x.transpose();
+  }
+}
+
 }  // namespace
 }  // namespace tribo::dem
