@@ -343,8 +343,8 @@ void Simulation::BodyAndWallForces(std::size_t i, double body_acceleration,
   const Vec3& x = p.position_m[i];
   const double r = p.radius_m[i];
   const auto& box = options_.container;
-  const double base = r - x.z();
-  const double lid = x.z() + r - box.height_m;
+  const double base = BaseGap(x, r).overlap_m;
+  const double lid = LidGap(box, x, r).overlap_m;
   const double inner = box.radius_m - r;
   const bool near_side = x.x() * x.x() + x.y() * x.y() > inner * inner;
   if (!electrostatic_force_N_.empty()) p.force_N[i] += electrostatic_force_N_[i];
