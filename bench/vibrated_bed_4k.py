@@ -109,6 +109,25 @@ def tribocal_run(work, config, tag, threads, binary):
             "rate": summary["particle_steps_per_s"], "periods": periods, "summary": summary}
 
 
+def peer_packing(work, peer, n, radius_m):
+    """A copy of the peer's gen_init.py and deck for n spheres in a cylinder of radius_m (same density)."""
+    d = os.path.join(work, "peer_%d" % n)
+    os.makedirs(d, exist_ok=True)
+    with open(os.path.join(peer, "gen_init.py")) as f:
+        gen = f.read()
+    gen = re.sub(r"(?m)^N = \d+", "N = %d" % n, gen)
+    gen = re.sub(r"(?m)^RCYL = [0-9.e-]+", "RCYL = %r" % radius_m, gen)
+    with open(os.path.join(d, "gen_init.py"), "w") as f:
+        f.write(gen)
+    with open(os.path.join(peer, "in.vibrated_bed_4k")) as f:
+        deck = f.read().replace("zcylinder 0.015", "zcylinder %r" % radius_m)
+    with open(os.path.join(d, "in.vibrated_bed_4k"), "w") as f:
+        f.write(deck)
+    if not os.path.exists(os.path.join(d, "init_4000.xyz")):
+        run([sys.executable, "gen_init.py"], d, log=os.path.join(d, "gen_init.log"))
+    return d
+
+
 def print_runs(runs):
     print("%-12s %-9s %5s %9s %14s" % ("tag", "code", "par", "loop_s", "particle-steps/s"))
     for r in runs:
@@ -130,6 +149,9 @@ def main():
     ap.add_argument("--skip-peer", action="store_true", help="tribocal only (no LIGGGHTS runs)")
     ap.add_argument("--scaling", action="store_true", help="also run 4k/16k/64k scaling")
     ap.add_argument("--scaling-nvib", type=int, default=10000)
+    ap.add_argument("--scaling-peer", action="store_true",
+                    help="scaling of both codes from the same packings (gen_init.py at 4k/16k/64k), 1 thread/rank")
+    ap.add_argument("--scaling-nsettle", type=int, default=15000)
     args = ap.parse_args()
 
     work = os.path.abspath(args.work)
@@ -161,34 +183,35 @@ def main():
             else:
                 runs.append(tribocal_run(work, config, tag, par, args.binary))
 
-    print("\n== throughput (timed vibration phase, %d steps, 4000 particles)" % args.nvib)
-    print_runs(runs)
-    print("\nmedians:")
-    for par in (1, 2):
-        t = median_rate(runs, "tribocal", par)
-        line = "  %d thread(s)/rank(s): tribocal %.4e" % (par, t)
-        if use_peer:
-            lg = median_rate(runs, "LIGGGHTS", par)
-            line += "  LIGGGHTS %.4e  ratio tribocal/LIGGGHTS = %.2f" % (lg, t / lg)
-        print(line)
+    if runs:
+        print("\n== throughput (timed vibration phase, %d steps, 4000 particles)" % args.nvib)
+        print_runs(runs)
+        print("\nmedians:")
+        for par in (1, 2):
+            t = median_rate(runs, "tribocal", par)
+            line = "  %d thread(s)/rank(s): tribocal %.4e" % (par, t)
+            if use_peer:
+                lg = median_rate(runs, "LIGGGHTS", par)
+                line += "  LIGGGHTS %.4e  ratio tribocal/LIGGGHTS = %.2f" % (lg, t / lg)
+            print(line)
 
-    print("\n== physics: per-period averages (container frame)")
-    print("%-12s %6s %12s %14s %12s" % ("tag", "period", "mean z [mm]", "KE/particle [J]", "wall contacts"))
-    for r in runs:
-        for p, v in enumerate(r["periods"]):
-            print("%-12s %6d %12.4f %14.4e %12.1f" % (r["tag"], p + 1, v["zmean_mm"], v["ke_J"], v["wall_contacts"]))
-    if use_peer:
-        ref = next(r for r in runs if r["code"] == "LIGGGHTS" and r["par"] == 1)
-        print("\nrelative to %s:" % ref["tag"])
+        print("\n== physics: per-period averages (container frame)")
+        print("%-12s %6s %12s %14s %12s" % ("tag", "period", "mean z [mm]", "KE/particle [J]", "wall contacts"))
         for r in runs:
-            if r["code"] != "tribocal":
-                continue
-            diffs = []
-            for p, v in enumerate(r["periods"][:len(ref["periods"])]):
-                q = ref["periods"][p]
-                diffs.append("P%d z %+.2f %% KE %+.2f %%" % (p + 1, 100 * (v["zmean_mm"] / q["zmean_mm"] - 1),
-                                                          100 * (v["ke_J"] / q["ke_J"] - 1)))
-            print("  %-12s %s" % (r["tag"], "; ".join(diffs)))
+            for p, v in enumerate(r["periods"]):
+                print("%-12s %6d %12.4f %14.4e %12.1f" % (r["tag"], p + 1, v["zmean_mm"], v["ke_J"], v["wall_contacts"]))
+        if use_peer:
+            ref = next(r for r in runs if r["code"] == "LIGGGHTS" and r["par"] == 1)
+            print("\nrelative to %s:" % ref["tag"])
+            for r in runs:
+                if r["code"] != "tribocal":
+                    continue
+                diffs = []
+                for p, v in enumerate(r["periods"][:len(ref["periods"])]):
+                    q = ref["periods"][p]
+                    diffs.append("P%d z %+.2f %% KE %+.2f %%" % (p + 1, 100 * (v["zmean_mm"] / q["zmean_mm"] - 1),
+                                                              100 * (v["ke_J"] / q["ke_J"] - 1)))
+                print("  %-12s %s" % (r["tag"], "; ".join(diffs)))
 
     if args.scaling:
         print("\n== scaling (tribocal, same bed density, container radius x sqrt(N/4000), %d timed steps)" % args.scaling_nvib)
@@ -210,6 +233,24 @@ def main():
                     print("%8s peak RSS growth 4k -> 64k: %.0f B per added particle" %
                           ("", (s["peak_rss_kib"] - base_rss) * 1024.0 / (64000 - 4000)))
         print("(ns/p-step is core-time: wall time x threads / particle-steps)")
+
+    if args.scaling_peer and use_peer:
+        print("\n== scaling, both codes, same packings (gen_init.py), 1 thread/rank, %d settling + %d timed steps"
+              % (args.scaling_nsettle, args.scaling_nvib))
+        print("%8s %16s %10s %16s %10s %7s" % ("N", "tribocal p-s/s", "ns/p-s", "LIGGGHTS p-s/s", "ns/p-s", "ratio"))
+        for n, radius in ((4000, 0.015), (16000, 0.030), (64000, 0.060)):
+            d = peer_packing(work, peer, n, radius)
+            cfg = tribocal_config(work, "peer_scale_%d" % n, particle_file=os.path.join(d, "init_4000.xyz"),
+                                  count=n, radius_m=radius, nvib=args.scaling_nvib, nsettle=args.scaling_nsettle)
+            t = tribocal_run(work, cfg, "peer_scale_%d" % n, 1, args.binary)
+            env = dict(os.environ)
+            run(["liggghts", "-in", "in.vibrated_bed_4k", "-var", "nsettle", str(args.scaling_nsettle), "-var", "nvib",
+                 str(args.scaling_nvib), "-var", "tag", "s", "-log", "log.s"], d, env, os.path.join(d, "stdout.s"))
+            with open(os.path.join(d, "log.s")) as f:
+                loop_s = float(re.findall(r"Loop time of ([0-9.eE+-]+) on", f.read())[1])
+            lig = n * args.scaling_nvib / loop_s
+            print("%8d %16.4e %10.1f %16.4e %10.1f %7.2f" % (n, t["rate"], 1e9 / t["rate"], lig, 1e9 / lig, t["rate"] / lig),
+                  flush=True)
 
 
 if __name__ == "__main__":
