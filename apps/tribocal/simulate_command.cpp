@@ -78,23 +78,24 @@ void WritePlot(const StagingFolder& staging, bool charging) {
   const fs::path script = staging.File("bed.gnuplot");
   {
     std::ofstream g(script);
+    // Columns by name, so the plot follows the CSV header.
     g << "set terminal pngcairo size 900,700 noenhanced\n"
       << "set output '" << staging.File("bed.png").string() << "'\n"
-      << "set datafile separator ','\n"
+      << "set datafile separator ','\nset datafile columnheaders\n"
       << "set multiplot layout " << (charging ? 3 : 2)
       << ",1 title 'tribocal simulate: vibrated bed (container frame)'\n"
       << "set xlabel 'time t [s]'\nset grid\n"
       << "set ylabel 'centre-of-mass height [mm]'\n"
       << "plot '" << staging.File("timeseries.csv").string()
-      << "' using 1:($3*1e3) with lines lw 1.5 title 'z_cm'\n"
+      << "' using 'time_s':(column('centre_of_mass_height_m')*1e3) with lines lw 1.5 title 'z_cm'\n"
       << "set ylabel 'kinetic energy (total) [J]'\nset logscale y\n"
       << "plot '" << staging.File("timeseries.csv").string()
-      << "' using 1:4 with lines lw 1.5 title 'translational', '' using 1:5 with lines lw 1.5 title 'rotational'\n";
+      << "' using 'time_s':'translational_kinetic_energy_J' with lines lw 1.5 title 'translational', '' using 'time_s':'rotational_kinetic_energy_J' with lines lw 1.5 title 'rotational'\n";
     if (charging) {
       g << "unset logscale y\nset xlabel 'experiment time t_exp = alpha t_vib [s]'\n"
         << "set ylabel 'q/m [uC/kg]'\n"
         << "plot '" << staging.File("timeseries.csv").string()
-        << "' using 9:10 with lines lw 1.5 title 'Faraday cup q/m'\n";
+        << "' using 'experiment_time_s':'q_per_m_uC_per_kg' with lines lw 1.5 title 'Faraday cup q/m'\n";
     }
     g << "unset multiplot\n";
   }

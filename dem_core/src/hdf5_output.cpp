@@ -65,6 +65,12 @@ std::vector<Column> Columns() {
       {"particle_contacts", "1", [](const BedDiagnostics& d) { return d.particle_contacts; }},
       {"particle_impacts_total", "1",
        [](const BedDiagnostics& d) { return static_cast<double>(d.collisions.particle_impacts); }},
+      {"mean_wall_impact_speed_m_per_s", "m/s",
+       [](const BedDiagnostics& d) {
+         const auto& c = d.collisions;
+         const double n = static_cast<double>(c.wall_impacts[0] + c.wall_impacts[1] + c.wall_impacts[2]);
+         return n > 0 ? c.wall_impact_speed_sum_m_per_s / n : 0.0;
+       }},
       {"max_impact_speed_m_per_s", "m/s",
        [](const BedDiagnostics& d) { return d.collisions.max_impact_speed_m_per_s; }},
       {"experiment_time_s", "s", [](const BedDiagnostics& d) { return d.experiment_time_s; }},

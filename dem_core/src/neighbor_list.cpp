@@ -76,12 +76,10 @@ void NeighborList::Build(std::span<const Vec3> x, std::span<const double> r, con
 
   row_begin_.assign(static_cast<std::size_t>(n) + 1, 0);
   thread_neighbors_.resize(static_cast<std::size_t>(num_threads));
-  std::vector<std::uint32_t> thread_first_row(static_cast<std::size_t>(num_threads) + 1, n);
   detail::RunOnThreads(num_threads, n, [&](int t, int num) {
     auto& buffer = thread_neighbors_[static_cast<std::size_t>(t)];
     buffer.clear();
     const auto [lo, hi] = RowBlock(n, t, num);
-    thread_first_row[static_cast<std::size_t>(t)] = lo;
     for (std::uint32_t i = lo; i < hi; ++i) {
       row_begin_[i + 1] = AppendCandidates(cells_, x, r, i, skin_m, buffer);
     }
@@ -100,7 +98,7 @@ void NeighborList::Build(std::span<const Vec3> x, std::span<const double> r, con
     const auto& buffer = thread_neighbors_[t];
     if (!buffer.empty()) {
       std::copy(buffer.begin(), buffer.end(),
-                neighbor_.begin() + row_begin_[thread_first_row[t]]);
+                neighbor_.begin() + row_begin_[RowBlock(n, thread, num).first]);
     }
     if (has_old) {
       const auto [lo, hi] = RowBlock(n, thread, num);

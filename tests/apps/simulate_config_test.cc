@@ -158,17 +158,20 @@ TEST(ReadSimulateConfig, EveryRequiredKeyIsReportedWhenMissing) {
             std::string::npos);
 }
 
-struct RangeCase {
+// A key set to a bad value, and the message expected after "file:line: ".
+struct BadValueCase {
   std::string table, key, value;
-  std::string expected;  // the text after "file:line: "
+  std::string expected;
 };
+using RangeCase = BadValueCase;
+using TypeCase = BadValueCase;
 
-void PrintTo(const RangeCase& c, std::ostream* os) { *os << c.table << "." << c.key << " = " << c.value; }
+void PrintTo(const BadValueCase& c, std::ostream* os) { *os << c.table << "." << c.key << " = " << c.value; }
 
-class OutOfRange : public ::testing::TestWithParam<RangeCase> {};
+class BadValue : public ::testing::TestWithParam<BadValueCase> {};
 
-TEST_P(OutOfRange, NamesFileLineKeyRangeAndValue) {
-  const RangeCase& p = GetParam();
+TEST_P(BadValue, NamesFileLineKeyAndWhatIsAllowed) {
+  const BadValueCase& p = GetParam();
   TempFolder tmp;
   auto config = ConfigText::Small();
   config.Set(p.table, p.key, p.value);
@@ -176,7 +179,7 @@ TEST_P(OutOfRange, NamesFileLineKeyRangeAndValue) {
 }
 
 INSTANTIATE_TEST_SUITE_P(
-    Keys, OutOfRange,
+    OutOfRange, BadValue,
     ::testing::Values(
         RangeCase{"particles", "poisson_ratio", "0.7", "particles.poisson_ratio must be in [0, 0.5); got 0.7"},
         RangeCase{"particles", "poisson_ratio", "-0.1", "particles.poisson_ratio must be in [0, 0.5); got -0.1"},
@@ -228,25 +231,8 @@ TEST(ReadSimulateConfig, SnapshotIntervalZeroMeansNoSnapshots) {
   EXPECT_EQ(ReadSimulateConfig(tmp.config().string()).output.snapshot_interval_s, 0.0);
 }
 
-struct TypeCase {
-  std::string table, key, value;
-  std::string expected;
-};
-
-void PrintTo(const TypeCase& c, std::ostream* os) { *os << c.table << "." << c.key << " = " << c.value; }
-
-class WrongType : public ::testing::TestWithParam<TypeCase> {};
-
-TEST_P(WrongType, NamesFileLineKeyAndExpectedType) {
-  const TypeCase& p = GetParam();
-  TempFolder tmp;
-  auto config = ConfigText::Small();
-  config.Set(p.table, p.key, p.value);
-  EXPECT_EQ(ErrorOf(tmp, config), At(tmp, config.LineOf(p.table, p.key)) + p.expected);
-}
-
 INSTANTIATE_TEST_SUITE_P(
-    Keys, WrongType,
+    WrongType, BadValue,
     ::testing::Values(
         TypeCase{"particles", "density_kg_per_m3", "\"heavy\"", "particles.density_kg_per_m3 must be a number; got 'heavy'"},
         TypeCase{"particles", "count", "\"30\"", "particles.count must be an integer; got '30'"},
