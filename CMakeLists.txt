@@ -12,6 +12,7 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
 endif()
 
 option(TRIBOCAL_BUILD_TESTS "Build the GoogleTest suites" ON)
+option(TRIBOCAL_BUILD_BENCH "Build the benchmark programs under bench/" ON)
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(OpenMP REQUIRED COMPONENTS CXX)
@@ -22,6 +23,9 @@ find_package(nlohmann_json 3 REQUIRED)
 
 add_subdirectory(dem_core)
 add_subdirectory(apps)
+if(TRIBOCAL_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()
 
 if(TRIBOCAL_BUILD_TESTS)
   find_package(GTest REQUIRED)

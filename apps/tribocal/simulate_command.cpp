@@ -181,7 +181,10 @@ SimulateReport RunSimulate(const SimulateConfig& config, const SimulateOverrides
       phase_start = Clock::now();
     }
     sim.Step();
-    if (step % sample_every == 0 || step == total_steps) samples.push_back(sim.Diagnostics());
+    if (step % sample_every == 0 || step == total_steps) {
+      sim.CommitChargeTransfers();
+      samples.push_back(sim.Diagnostics());
+    }
     if (snapshot_every && (step % snapshot_every == 0 || step == total_steps)) snapshots.Write(sim);
     if (step % 500 == 0) bar.Update(static_cast<double>(step));
   }

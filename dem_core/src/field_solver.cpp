@@ -137,13 +137,26 @@ Vec3 BarnesHutField::FieldAt(const Vec3& x, std::size_t skip_a, std::size_t skip
   if (nodes_.empty()) return e;
   const std::uint32_t a = skip_a < rank_of_.size() ? rank_of_[skip_a] : kNotInTree;
   const std::uint32_t b = skip_b < rank_of_.size() ? rank_of_[skip_b] : kNotInTree;
-  Accumulate(0, x, a, b, extended, e);
+  Accumulate<false>(0, x, a, b, extended, e, nullptr);
   return kCoulomb * e;
 }
 
+Vec3 BarnesHutField::FieldAndGradientAt(const Vec3& x, Eigen::Matrix3d& gradient, std::size_t skip_a,
+                                        std::size_t skip_b, const ExtendedSourceField* extended) const {
+  Vec3 e = Vec3::Zero();
+  gradient.setZero();
+  if (nodes_.empty()) return e;
+  const std::uint32_t a = skip_a < rank_of_.size() ? rank_of_[skip_a] : kNotInTree;
+  const std::uint32_t b = skip_b < rank_of_.size() ? rank_of_[skip_b] : kNotInTree;
+  Accumulate<true>(0, x, a, b, extended, e, &gradient);
+  gradient *= kCoulomb;
+  return kCoulomb * e;
+}
+
+template <bool kGradient>
 void BarnesHutField::Accumulate(std::int32_t index, const Vec3& x, std::uint32_t skip_a,
                                 std::uint32_t skip_b, const ExtendedSourceField* extended,
-                                Vec3& e) const {
+                                Vec3& e, Eigen::Matrix3d* gradient) const {
   const Node& n = nodes_[static_cast<std::size_t>(index)];
   const Vec3 r = x - n.centre;
   const double r2 = r.squaredNorm();
@@ -163,24 +176,34 @@ void BarnesHutField::Accumulate(std::int32_t index, const Vec3& x, std::uint32_t
     const double r_theta_r = r.dot(theta_r);
     e += n.charge_C * inv_r3 * r + (3.0 * pr * inv_r5) * r - inv_r3 * n.dipole - inv_r5 * theta_r +
          (2.5 * r_theta_r * inv_r5 * inv_r2) * r;
+    if constexpr (kGradient) {
+      // Monopole: Q (I/R^3 - 3 r r^T/R^5); dipole:
+      // 3 (p r^T + r p^T + (p.r) I)/R^5 - 15 (p.r) r r^T/R^7.
+      const Eigen::Matrix3d rr = r * r.transpose();
+      *gradient += n.charge_C * (inv_r3 * Eigen::Matrix3d::Identity() - 3.0 * inv_r5 * rr) +
+                   3.0 * inv_r5 * (n.dipole * r.transpose() + r * n.dipole.transpose() +
+                                   pr * Eigen::Matrix3d::Identity()) -
+                   (15.0 * pr * inv_r5 * inv_r2) * rr;
+    }
     return;
   }
   if (n.leaf) {
     for (std::uint32_t t = n.first; t < n.last; ++t) {
       if (t == skip_a || t == skip_b) continue;
-      if (extended && extent_m_[t] > 0.0) {
-        e += (*extended)(source_of_[t], x) / kCoulomb;  // accumulated in units of 1/k
-        continue;
-      }
       const Vec3 d = x - position_m_[t];
       const double d2 = d.squaredNorm();
-      if (d2 == 0.0) continue;
-      e += (charge_C_[t] / (d2 * std::sqrt(d2))) * d;
+      const bool exact = extended && extent_m_[t] > 0.0;
+      if (exact) e += (*extended)(source_of_[t], x) / kCoulomb;  // accumulated in units of 1/k
+      if (d2 == 0.0 || (exact && !kGradient)) continue;
+      const double inv_d3 = 1.0 / (d2 * std::sqrt(d2));
+      if (!exact) e += (charge_C_[t] * inv_d3) * d;
+      if constexpr (kGradient)
+        *gradient += charge_C_[t] * inv_d3 * (Eigen::Matrix3d::Identity() - (3.0 / d2) * d * d.transpose());
     }
     return;
   }
   for (const std::int32_t c : n.child) {
-    if (c >= 0) Accumulate(c, x, skip_a, skip_b, extended, e);
+    if (c >= 0) Accumulate<kGradient>(c, x, skip_a, skip_b, extended, e, gradient);
   }
 }
 

@@ -91,6 +91,7 @@ void NeighborList::Build(std::span<const Vec3> x, std::span<const double> r, con
   tangential_displacement_m_.assign(num_pairs, Vec3::Zero());
   contact_area_m2_.assign(track_area ? num_pairs : 0, 0.0);
   max_contact_area_m2_.assign(track_area ? num_pairs : 0, 0.0);
+  pending_area_m2_.assign(track_area ? num_pairs : 0, 0.0);
   const bool carry_area = track_area && !old_contact_area_m2_.empty();
 
   detail::RunOnThreads(num_threads, n, [&](int thread, int num) {
@@ -221,7 +222,7 @@ std::size_t NeighborList::MemoryBytes() const {
           position_at_build_m_.capacity()) *
              sizeof(Vec3) +
          (contact_area_m2_.capacity() + max_contact_area_m2_.capacity() +
-          old_contact_area_m2_.capacity() + old_max_contact_area_m2_.capacity()) *
+          pending_area_m2_.capacity() + old_contact_area_m2_.capacity() + old_max_contact_area_m2_.capacity()) *
              sizeof(double);
 }
 

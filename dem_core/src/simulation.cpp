@@ -43,6 +43,12 @@ std::string SimulationOptions::Validate() const {
   if (!(skin_m > 0.0) || !std::isfinite(skin_m)) return Message("run.skin_m", "> 0", skin_m);
   if (num_threads < 1) return Message("run.threads", ">= 1", num_threads);
   if (sort_every_builds < 0) return Message("run.sort_every_builds", ">= 0", sort_every_builds);
+  if (charging.enabled && !(charging.near_field_margin_m >= 2.0 * skin_m)) {
+    std::ostringstream out;
+    out << "charging.near_field_margin_m must be >= 2 run.skin_m (" << 2.0 * skin_m << " m); got "
+        << charging.near_field_margin_m;
+    return out.str();
+  }
   return {};
 }
 
@@ -107,6 +113,7 @@ Simulation::Simulation(const SimulationOptions& options, ParticleArrays particle
     const auto& ch = options_.charging;
     wall_contact_area_m2_.assign(kNumWalls * n, 0.0);
     wall_max_contact_area_m2_.assign(kNumWalls * n, 0.0);
+    wall_pending_area_m2_.assign(kNumWalls * n, 0.0);
     wall_charge_ = std::make_unique<WallChargeMesh>(options_.container, options_.wall_mesh);
     // c_A = (Y*_sim / Y*_real)^exponent per material pair (DESIGN.md 2.1).
     Material particle_real = options_.particle_material, wall_real = options_.wall_material;
@@ -116,9 +123,11 @@ Simulation::Simulation(const SimulationOptions& options, ParticleArrays particle
                                          EffectiveYoungModulus(particle_real, wall_real), ch.area_exponent);
     area_correction_pp_ = AreaCorrection(pp_.effective_young_modulus_Pa,
                                          EffectiveYoungModulus(particle_real, particle_real), ch.area_exponent);
-    if (ch.electrostatic_forces) {
-      electrostatic_force_N_.assign(n, Vec3::Zero());
-      UpdateElectrostaticForces();
+    if (ch.electrostatic_forces) electrostatic_force_N_.assign(n, Vec3::Zero());
+    if (ch.particle_field || ch.wall_charge_field || ch.electrostatic_forces) {
+      ContactFieldOptions field;
+      field.near_margin_m = ch.near_field_margin_m;
+      contact_field_ = std::make_unique<ContactField>(options_.container, field);
     }
   }
   scratch_.resize(static_cast<std::size_t>(options_.num_threads));
@@ -126,12 +135,13 @@ Simulation::Simulation(const SimulationOptions& options, ParticleArrays particle
     scratch_[t].force_N.assign(n, Vec3::Zero());
     scratch_[t].torque_N_m.assign(n, Vec3::Zero());
   }
-  // Forces at t = 0, so that the first step can kick.
+  // Forces at t = 0, so that the first step can kick (the build refreshes
+  // the contact field and the electrostatic forces).
   RebuildNeighbors();
   const double body = BodyAcceleration_m_per_s2();
   for (std::size_t i = 0; i < n; ++i) BodyAndWallForces(i, body, scratch_[0].collisions, &scratch_[0].charge_events);
   PairForcesAndKick(false);
-  ApplyChargeEvents();
+  CommitChargeTransfers();
   CollectCounters();
 }
 
@@ -147,45 +157,80 @@ double Simulation::AreaIncrement(double area, double& last_area, double& max_are
   return increment > 0.0 ? increment : 0.0;
 }
 
-// The condenser model (DESIGN.md 2.2) for every recorded loading increment:
+// The condenser model (DESIGN.md 2.2) for every contact with pending area:
 // wall contacts dq_i = -eps0 c_A alpha dA (V_c/delta_c + E_n) with the wall
 // receiving -dq_i at the contact point; particle pairs exchange charge driven
-// by the field alone. E_n is taken along the outward normal at the contact
-// and holds the other particles' charges and the wall charge (direct sums).
-void Simulation::ApplyChargeEvents() {
-  if (!options_.charging.enabled) return;
+// by the field alone. dA is the sum of the increments since the last commit;
+// the contact point, the normal and E_n (other particles and wall charge, from
+// the contact field) are taken at the commit, from the current positions.
+void Simulation::CommitChargeTransfers() {
+  if (!wall_charge_) return;
   const auto& ch = options_.charging;
   auto& p = particles_;
   const double beta = ch.ImageFactor();
   const double k = 1.0 / (4.0 * kPi * kVacuumPermittivity_F_per_m);
+  const auto pair_pending = neighbors_.pending_area_m2();
+  const ContactField* field = contact_field_.get();
   for (auto& s : scratch_) {
     for (const ChargeEvent& e : s.charge_events) {
-      Vec3 field = Vec3::Zero();
-      const std::size_t j = e.with_wall ? p.size() : e.partner;
-      if (ch.particle_field) field += DirectField_V_per_m(p.position_m, p.charge_C, e.contact_point_m, e.i, j);
-      if (ch.wall_charge_field) field += wall_charge_->Field_V_per_m(e.contact_point_m);
-      const double external_n = field.dot(e.outward_normal);
+      const std::size_t i = e.i;
+      const Vec3& x = p.position_m[i];
+      const double r = p.radius_m[i];
+      Vec3 contact, outward;
+      double area;
       if (e.with_wall) {
-        const double r = p.radius_m[e.i];
-        const double transfer = area_correction_pw_ * ch.acceleration * e.area_increment_m2;
-        const double q_old = p.charge_C[e.i];
+        area = wall_pending_area_m2_[e.slot];
+        wall_pending_area_m2_[e.slot] = 0.0;
+        const auto& box = options_.container;
+        const WallGap gap = e.partner == static_cast<std::uint32_t>(Wall::kBase)  ? BaseGap(x, r)
+                            : e.partner == static_cast<std::uint32_t>(Wall::kLid) ? LidGap(box, x, r)
+                                                                                   : SideGap(box, x, r);
+        // A contact that has ended since: its wall point below the centre.
+        const Vec3 normal = gap.normal.squaredNorm() > 0.0 ? gap.normal : Vec3::UnitZ();
+        outward = -normal;
+        contact = x - (r - gap.overlap_m) * normal;
+      } else {
+        area = pair_pending[e.slot];
+        pair_pending[e.slot] = 0.0;
+        const Vec3 d = p.position_m[e.partner] - x;
+        const double dist = d.norm();
+        outward = dist > 0.0 ? Vec3(d / dist) : Vec3::UnitZ();
+        const double overlap = r + p.radius_m[e.partner] - dist;
+        contact = x + (r - 0.5 * overlap) * outward;
+      }
+      if (!(area > 0.0)) continue;
+      Vec3 external = Vec3::Zero();
+      if (field) {
+        if (ch.particle_field)
+          external += field->ParticleField_V_per_m(p, i, contact, e.with_wall ? kNoSource : e.partner);
+        if (ch.wall_charge_field) external += field->WallField_V_per_m(*wall_charge_, i, contact);
+      }
+      const double external_n = external.dot(outward);
+      if (e.with_wall) {
+        const double transfer = area_correction_pw_ * ch.acceleration * area;
+        const double q_old = p.charge_C[i];
         const double q_new = ImplicitChargeUpdate(q_old, transfer, ch.ContactField_V_per_m() + external_n,
                                                   (1.0 + beta) * k / (r * r));
-        p.charge_C[e.i] = q_new;
+        p.charge_C[i] = q_new;
         if (!ch.grounded_wall)
-          wall_charge_->Deposit(wall_charge_->PatchAt(static_cast<Wall>(e.partner), e.contact_point_m),
-                                q_old - q_new);
+          wall_charge_->Deposit(wall_charge_->PatchAt(static_cast<Wall>(e.partner), contact), q_old - q_new);
       } else {
-        const double transfer = area_correction_pp_ * ch.acceleration * e.area_increment_m2;
-        const double dq = PairChargeTransfer_C(p.charge_C[e.i], p.charge_C[j], p.radius_m[e.i],
-                                               p.radius_m[j], transfer, external_n);
-        p.charge_C[e.i] += dq;
+        const std::size_t j = e.partner;
+        const double transfer = area_correction_pp_ * ch.acceleration * area;
+        const double dq = PairChargeTransfer_C(p.charge_C[i], p.charge_C[j], r, p.radius_m[j], transfer, external_n);
+        p.charge_C[i] += dq;
         p.charge_C[j] -= dq;
       }
       ++charge_transfers_;
     }
     s.charge_events.clear();
   }
+}
+
+void Simulation::RefreshField() {
+  contact_field_->Refresh(particles_, wall_charge_.get(), options_.num_threads);
+  ++field_refreshes_;
+  if (!electrostatic_force_N_.empty()) UpdateElectrostaticForces();
 }
 
 void Simulation::CacheInverseMasses() {
@@ -234,7 +279,8 @@ void Simulation::SortParticlesSpatially() {
   p.Permute(old_index);
   std::vector<std::uint8_t> mask(n);
   std::vector<Vec3> wall_xi(wall_tangential_displacement_m_.size());
-  std::vector<double> wall_area(wall_contact_area_m2_.size()), wall_max_area(wall_max_contact_area_m2_.size());
+  std::vector<double> wall_area(wall_contact_area_m2_.size()), wall_max_area(wall_max_contact_area_m2_.size()),
+      wall_pending(wall_pending_area_m2_.size());
   for (std::uint32_t k = 0; k < n; ++k) {
     mask[k] = wall_contact_mask_[old_index[k]];
     for (std::size_t w = 0; w < kNumWalls; ++w) {
@@ -243,6 +289,7 @@ void Simulation::SortParticlesSpatially() {
       if (wall_charge_) {
         wall_area[to] = wall_contact_area_m2_[from];
         wall_max_area[to] = wall_max_contact_area_m2_[from];
+        wall_pending[to] = wall_pending_area_m2_[from];
       }
     }
   }
@@ -250,6 +297,7 @@ void Simulation::SortParticlesSpatially() {
   wall_tangential_displacement_m_.swap(wall_xi);
   wall_contact_area_m2_.swap(wall_area);
   wall_max_contact_area_m2_.swap(wall_max_area);
+  wall_pending_area_m2_.swap(wall_pending);
   if (!electrostatic_force_N_.empty()) {
     std::vector<Vec3> f(n);
     for (std::uint32_t k = 0; k < n; ++k) f[k] = electrostatic_force_N_[old_index[k]];
@@ -261,14 +309,25 @@ void Simulation::SortParticlesSpatially() {
 
 void Simulation::RebuildNeighbors() {
   CheckFinite();
-  if (options_.sort_every_builds > 0 && neighbors_.builds() % options_.sort_every_builds == 0)
-    SortParticlesSpatially();
+  // Pending charge sits in slots of the old list and the old particle order.
+  CommitChargeTransfers();
+  const bool sort = options_.sort_every_builds > 0 && neighbors_.builds() % options_.sort_every_builds == 0;
+  if (sort) SortParticlesSpatially();
   const auto& c = options_.container;
   const double margin = particles_.MaxRadius_m();
   neighbors_.Build(particles_.position_m, particles_.radius_m,
                    Vec3(-c.radius_m - margin, -c.radius_m - margin, -margin),
                    Vec3(c.radius_m + margin, c.radius_m + margin, c.height_m + margin),
                    options_.skin_m, options_.num_threads, wall_charge_ != nullptr);
+  if (contact_field_) {
+    // The near sets hold every partner until the next build as long as no
+    // particle moves margin/2 since the refresh; until then each moves less
+    // than skin/2 beyond where it is now.
+    const double moved = contact_field_->refreshed()
+                             ? contact_field_->MaxDisplacementSinceRefresh_m(particles_.position_m)
+                             : HUGE_VAL;
+    if (sort || !(2.0 * (moved + 0.5 * options_.skin_m) < options_.charging.near_field_margin_m)) RefreshField();
+  }
 }
 
 void Simulation::CheckFinite() const {
@@ -309,8 +368,7 @@ void Simulation::Step() {
   if (vibrating_) vibration_time_s_ = static_cast<double>(step_count_ - vibration_start_step_) * dt;
   const double body = BodyAcceleration_m_per_s2();
   const int threads = options_.num_threads;
-  if (!electrostatic_force_N_.empty() && step_count_ % options_.charging.field_update_interval_steps == 0)
-    UpdateElectrostaticForces();
+  if (contact_field_ && step_count_ % options_.charging.field_update_interval_steps == 0) RefreshField();
 
   detail::RunOnThreads(threads, n, [&](int t, int num) {
     ThreadScratch& mine = scratch_[static_cast<std::size_t>(t)];
@@ -331,7 +389,7 @@ void Simulation::Step() {
   for (const auto& s : scratch_) max_d2 = std::max(max_d2, s.max_displacement_m2);
   if (!(max_d2 <= neighbors_.RebuildThreshold_m2())) RebuildNeighbors();  // NaN rebuilds (and throws)
   PairForcesAndKick(true);
-  ApplyChargeEvents();
+  if (wall_charge_ && step_count_ % options_.charging.charge_update_interval_steps == 0) CommitChargeTransfers();
   CollectCounters();
 }
 
@@ -400,14 +458,10 @@ void Simulation::WallContacts(std::size_t i, double base_overlap_m, double lid_o
           AreaIncrement(HertzContactArea_m2(r, kin.overlap_m), wall_contact_area_m2_[slot],
                         wall_max_contact_area_m2_[slot]);
       if (increment > 0.0 && vibrating_) {  // settling only prepares the bed
-        ChargeEvent e;
-        e.i = static_cast<std::uint32_t>(i);
-        e.partner = static_cast<std::uint32_t>(w);
-        e.with_wall = true;
-        e.area_increment_m2 = increment;
-        e.contact_point_m = x - lever * kin.normal;  // on the wall surface
-        e.outward_normal = -kin.normal;
-        events->push_back(e);
+        if (wall_pending_area_m2_[slot] == 0.0)
+          events->push_back(ChargeEvent{static_cast<std::uint32_t>(i), static_cast<std::uint32_t>(w), true,
+                                        static_cast<std::uint32_t>(slot)});
+        wall_pending_area_m2_[slot] += increment;
       }
     }
   }
@@ -427,6 +481,7 @@ void Simulation::PairForces(std::uint32_t first, std::uint32_t last, ThreadScrat
   const bool charging = wall_charge_ != nullptr;
   const auto area = neighbors_.contact_area_m2();
   const auto max_area = neighbors_.max_contact_area_m2();
+  const auto pending = neighbors_.pending_area_m2();
   Vec3* const force = own_arrays ? p.force_N.data() : s.force_N.data();
   Vec3* const torque = own_arrays ? p.torque_N_m.data() : s.torque_N_m.data();
   for (std::uint32_t i = first; i < last; ++i) {
@@ -476,13 +531,8 @@ void Simulation::PairForces(std::uint32_t first, std::uint32_t last, ThreadScrat
         const double increment = AreaIncrement(HertzContactArea_m2(kin.effective_radius_m, kin.overlap_m),
                                                area[k], max_area[k]);
         if (increment > 0.0 && vibrating_) {  // settling only prepares the bed
-          ChargeEvent e;
-          e.i = i;
-          e.partner = j;
-          e.area_increment_m2 = increment;
-          e.contact_point_m = xi - lever_i * kin.normal;
-          e.outward_normal = -kin.normal;
-          s.charge_events.push_back(e);
+          if (pending[k] == 0.0) s.charge_events.push_back(ChargeEvent{i, j, false, k});
+          pending[k] += increment;
         }
       }
     }
@@ -522,21 +572,6 @@ void Simulation::PairForcesAndKick(bool kick) {
 void Simulation::UpdateElectrostaticForces() {
   const auto& p = particles_;
   const auto n = static_cast<std::uint32_t>(p.size());
-  const auto patches = wall_charge_->patches();
-  // Sources: the particles (points) and the wall patches (extended squares).
-  std::vector<Vec3> position(p.position_m);
-  std::vector<double> charge(p.charge_C);
-  std::vector<double> extent(n, 0.0);
-  for (std::size_t k = 0; k < patches.size(); ++k) {
-    position.push_back(patches[k].centre_m);
-    charge.push_back(wall_charge_->charge_C()[k]);
-    extent.push_back(std::sqrt(patches[k].area_m2));
-  }
-  BarnesHutField tree(BarnesHutField::Options{});
-  tree.Build(position, charge, extent);
-  const BarnesHutField::ExtendedSourceField patch_field = [&](std::size_t k, const Vec3& x) {
-    return wall_charge_->PatchField_V_per_m(k - n, x);
-  };
   const double beta = options_.charging.ImageFactor();
   const auto& box = options_.container;
   const double k_coulomb = 1.0 / (4.0 * kPi * kVacuumPermittivity_F_per_m);
@@ -549,7 +584,7 @@ void Simulation::UpdateElectrostaticForces() {
         continue;
       }
       const Vec3& x = p.position_m[i];
-      Vec3 f = q * tree.FieldAt(x, i, kNoSource, &patch_field);
+      Vec3 f = q * contact_field_->CentreField_V_per_m(i);
       // Image attraction to the nearest wall: charge -beta q at the mirror
       // point, F = beta q^2 / (4 pi eps0 (2h)^2) towards the wall.
       const double rho = std::hypot(x.x(), x.y());

@@ -96,6 +96,15 @@ WallChargeMesh::WallChargeMesh(const CylinderContainer& c, const WallMeshOptions
         p.tangent_u = Vec3(std::cos(phi), std::sin(phi), 0.0);
         p.tangent_v = normal.cross(p.tangent_u);
         p.area_m2 = area;
+        // Farthest point of the annular sector from its centroid: one of its
+        // four corners (the whole rim for the central disk).
+        p.extent_m = r1;
+        if (k > 0) {
+          p.extent_m = 0.0;
+          for (const double rr : {r0, r1})
+            for (const double dphi : {-kPi / m, kPi / m})
+              p.extent_m = std::max(p.extent_m, std::hypot(rr * std::cos(dphi) - rc, rr * std::sin(dphi)));
+        }
         patches_.push_back(p);
       }
     }
@@ -115,6 +124,11 @@ WallChargeMesh::WallChargeMesh(const CylinderContainer& c, const WallMeshOptions
       p.tangent_u = Vec3::UnitZ();
       p.tangent_v = p.normal.cross(p.tangent_u);
       p.area_m2 = (2.0 * kPi * c.radius_m / side_sectors_) * (c.height_m / side_bands_);
+      // Half the diagonal of the band's chord rectangle (the arc bulges by
+      // less than R (1 - cos(pi/sectors)), added too).
+      const double chord = 2.0 * c.radius_m * std::sin(kPi / side_sectors_);
+      p.extent_m = 0.5 * std::hypot(chord, c.height_m / side_bands_) +
+                   c.radius_m * (1.0 - std::cos(kPi / side_sectors_));
       patches_.push_back(p);
     }
   }

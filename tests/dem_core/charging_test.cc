@@ -52,6 +52,7 @@ Simulation SingleImpact(const SimulationOptions& o, double speed) {
     if (touched && !base) break;
   }
   EXPECT_TRUE(touched);
+  sim.CommitChargeTransfers();
   return sim;
 }
 

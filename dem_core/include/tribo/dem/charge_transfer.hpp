@@ -37,10 +37,22 @@ struct ChargingOptions {
   bool particle_field = true;                 // other particles' charges act on contacts
   // Electrostatic forces on the particles: q_i E(x_i) (other particles and
   // the wall charge, Barnes-Hut) plus the image attraction to the nearest
-  // wall. Recomputed every field_update_interval_steps steps and held in
-  // between (charges and positions change little over that many steps).
+  // wall. Recomputed at every refresh of the far field and held in between.
   bool electrostatic_forces = false;
-  int field_update_interval_steps = 100;      // >= 1
+  // The field at contacts (ContactField): sources within near_field_margin_m
+  // of a particle are summed exactly at every use; the far part comes from
+  // Barnes-Hut trees refreshed every field_update_interval_steps steps, and
+  // sooner when a particle has moved so far that its near set could miss a
+  // contact partner. The margin must be at least 2 run.skin_m.
+  int field_update_interval_steps = 500;      // >= 1
+  double near_field_margin_m = 5.0e-4;        // > 0
+  // Area increments are summed per contact and turned into charge every
+  // charge_update_interval_steps steps (and before each neighbour build, and
+  // at the end of Simulation::Run). One implicit update over the summed
+  // increment equals the step-by-step updates to first order in
+  // eps0 c_A alpha dA (1 + beta) / (4 pi eps0 r^2), which is < 1e-2 for a
+  // whole impact at alpha = 100; the field is the one at the commit.
+  int charge_update_interval_steps = 50;      // >= 1
 
   std::string Validate() const;
 

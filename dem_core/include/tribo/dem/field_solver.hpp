@@ -46,6 +46,13 @@ class BarnesHutField {
   // use `extended` when given (else they count as point charges).
   Vec3 FieldAt(const Vec3& x, std::size_t skip_a = kNoSource, std::size_t skip_b = kNoSource,
                const ExtendedSourceField* extended = nullptr) const;
+  // The field and its gradient G_ab = dE_a/dx_b at x, for the far field
+  // near a point: E(x + d) ~ E + G d. The gradient of a multipole cell comes
+  // from its monopole and dipole (one order below its field); extended
+  // sources reached one by one give their exact field but a point charge's
+  // gradient.
+  Vec3 FieldAndGradientAt(const Vec3& x, Eigen::Matrix3d& gradient, std::size_t skip_a = kNoSource,
+                          std::size_t skip_b = kNoSource, const ExtendedSourceField* extended = nullptr) const;
   std::size_t num_nodes() const { return nodes_.size(); }
 
  private:
@@ -60,8 +67,9 @@ class BarnesHutField {
     bool leaf = true;
   };
   std::int32_t BuildNode(const Vec3& centre, double edge, std::uint32_t first, std::uint32_t last, int depth);
+  template <bool kGradient>
   void Accumulate(std::int32_t node, const Vec3& x, std::uint32_t skip_a, std::uint32_t skip_b,
-                  const ExtendedSourceField* extended, Vec3& e) const;
+                  const ExtendedSourceField* extended, Vec3& e, Eigen::Matrix3d* gradient) const;
 
   Options options_;
   std::vector<Node> nodes_;

@@ -74,6 +74,9 @@ class NeighborList {
   // largest area reached in the current contact (both 0 while apart).
   std::span<double> contact_area_m2() { return contact_area_m2_; }
   std::span<double> max_contact_area_m2() { return max_contact_area_m2_; }
+  // Area increments of the pair not yet turned into charge (zero after every
+  // build: the simulation commits them before it rebuilds).
+  std::span<double> pending_area_m2() { return pending_area_m2_; }
   // Index of pair (i, j), i < j, or -1 when it is not in the list.
   std::int64_t Find(std::uint32_t i, std::uint32_t j) const;
 
@@ -84,7 +87,7 @@ class NeighborList {
   std::vector<std::uint32_t> row_begin_, neighbor_;
   std::vector<std::uint8_t> in_contact_;
   std::vector<Vec3> tangential_displacement_m_;
-  std::vector<double> contact_area_m2_, max_contact_area_m2_;
+  std::vector<double> contact_area_m2_, max_contact_area_m2_, pending_area_m2_;
   // The pairs in contact of the previous list, to carry their history over a rebuild.
   std::vector<std::uint32_t> old_row_begin_, old_neighbor_;
   std::vector<Vec3> old_tangential_displacement_m_;

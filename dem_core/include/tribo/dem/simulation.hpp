@@ -10,6 +10,7 @@
 #include <memory>
 
 #include "tribo/dem/charge_transfer.hpp"
+#include "tribo/dem/contact_field.hpp"
 #include "tribo/dem/container.hpp"
 #include "tribo/dem/material.hpp"
 #include "tribo/dem/neighbor_list.hpp"
@@ -89,9 +90,15 @@ class Simulation {
 
   // Advances one time step of options().time_step_s.
   void Step();
+  // Steps, then commits the pending charge transfers.
   void Run(std::int64_t steps) {
     for (std::int64_t s = 0; s < steps; ++s) Step();
+    CommitChargeTransfers();
   }
+  // Turns the area increments summed since the last commit into charge
+  // (charging.charge_update_interval_steps). Step() does this on its own
+  // schedule; call it before reading charges after single Step()s.
+  void CommitChargeTransfers();
 
   // Vibration off: settling under gravity. Turning it on starts the
   // vibration clock at 0 (z_c = A sin(omega t_vib)).
@@ -115,6 +122,10 @@ class Simulation {
   }
   // The wall charge mesh, or nullptr when charging is off.
   const WallChargeMesh* wall_charge() const { return wall_charge_.get(); }
+  // The field at contacts, or nullptr when charging is off or no field acts.
+  const ContactField* contact_field() const { return contact_field_.get(); }
+  // Refreshes of the contact field so far.
+  std::int64_t field_refreshes() const { return field_refreshes_; }
   double time_s() const { return time_s_; }
   double vibration_time_s() const { return vibration_time_s_; }
   std::int64_t step_count() const { return step_count_; }
@@ -125,16 +136,15 @@ class Simulation {
   // Per-thread scratch: pair forces on particles outside the thread's own
   // rows (thread 0 adds straight into the particle arrays), counters, and the
   // largest displacement since the last neighbour build.
-  // A loading increment of a charging contact, recorded during the force
-  // passes and applied afterwards in a fixed order (deterministic, and the
-  // field it needs is not changing under it).
+  // A charging contact with area increments pending: recorded during the
+  // force passes when its first increment since the last commit arrives, and
+  // committed in a fixed order (deterministic, and the field it needs is not
+  // changing under it). The increments sum in the contact's pending slot.
   struct ChargeEvent {
     std::uint32_t i = 0;
     std::uint32_t partner = 0;           // particle j, or the wall index
     bool with_wall = false;
-    double area_increment_m2 = 0.0;      // dA > 0 (before c_A and alpha)
-    Vec3 contact_point_m = Vec3::Zero();
-    Vec3 outward_normal = Vec3::UnitZ(); // from i's centre to the contact point
+    std::uint32_t slot = 0;              // pair index in the neighbour list, or kNumWalls i + w
   };
   struct ThreadScratch {
     std::vector<Vec3> force_N;
@@ -164,9 +174,11 @@ class Simulation {
   void CollectCounters();
   // dA of a contact whose area is now `area` (history in/out); 0 when not growing.
   double AreaIncrement(double area_m2, double& last_area_m2, double& max_area_m2) const;
-  void ApplyChargeEvents();
-  // q_i E(x_i) + image force for every particle (charging.electrostatic_forces).
+  // q_i E(x_i) + image force for every particle (charging.electrostatic_forces),
+  // from the contact field's centre fields.
   void UpdateElectrostaticForces();
+  // Refreshes the contact field (and the electrostatic forces).
+  void RefreshField();
 
   SimulationOptions options_;
   ParticleArrays particles_;
@@ -182,8 +194,10 @@ class Simulation {
   void CacheInverseMasses();
   std::vector<Vec3> wall_tangential_displacement_m_;
   // Charging history of the wall contacts (index kNumWalls i + w).
-  std::vector<double> wall_contact_area_m2_, wall_max_contact_area_m2_;
+  std::vector<double> wall_contact_area_m2_, wall_max_contact_area_m2_, wall_pending_area_m2_;
   std::unique_ptr<WallChargeMesh> wall_charge_;
+  std::unique_ptr<ContactField> contact_field_;
+  std::int64_t field_refreshes_ = 0;
   double area_correction_pw_ = 1.0, area_correction_pp_ = 1.0;  // c_A per material pair
   std::int64_t charge_transfers_ = 0;
   std::vector<Vec3> electrostatic_force_N_;  // empty unless electrostatic forces are on

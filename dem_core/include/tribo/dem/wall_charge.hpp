@@ -27,6 +27,7 @@ struct WallPatch {
   Vec3 tangent_u = Vec3::UnitX();  // edges of the equivalent square
   Vec3 tangent_v = Vec3::UnitY();
   double area_m2 = 0.0;
+  double extent_m = 0.0;         // every point of the patch lies within this distance of centre_m
 };
 
 class WallChargeMesh {

@@ -1,0 +1,4 @@
+# Benchmarks: programs that print their figures and ratios (never timed tests).
+# bench/vibrated_bed_4k.py (mechanics against LIGGGHTS) drives the tribocal binary.
+add_executable(charging_bench charging_bench.cpp)
+target_link_libraries(charging_bench PRIVATE tribocal_app tribo::dem_core)

@@ -1,0 +1,210 @@
+// Benchmark of tribocharging on vibrated-bed-4k (issue: "charging with
+// fields adds at most 30 % to a mechanics step at 4k particles; the fast
+// solver scales no worse than N log N").
+//
+// Part 1: one settled packing of the config, then interleaved rounds of
+//   mechanics only | charging (contact field) | charging + electrostatic forces,
+//   each vibrated for --warmup steps and then timed over --steps steps.
+//   Prints the time per step of each, medians over rounds, and the ratios to
+//   mechanics alone in the same round.
+// Part 2: the field solver on random beds of N = 1k, 4k, 16k charges: the
+//   field at every charge by direct summation (O(N^2)) and by Barnes-Hut
+//   (tree build + N evaluations), with the cost per N log2 N.
+//
+//   build/release/bench/charging_bench [--config data/configs/vibrated_bed_4k.toml]
+//       [--rounds 3] [--warmup 2000] [--steps 5000] [--threads 1] [--skip-solver]
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "tribo/dem/field_solver.hpp"
+#include "tribo/dem/insertion.hpp"
+#include "tribo/dem/simulation.hpp"
+#include "tribocal/simulate_config.hpp"
+
+namespace {
+
+using namespace tribo;
+using Clock = std::chrono::steady_clock;
+
+double Seconds(Clock::time_point a, Clock::time_point b) { return std::chrono::duration<double>(b - a).count(); }
+
+double Median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  const std::size_t n = v.size();
+  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+struct Args {
+  std::string config = "data/configs/vibrated_bed_4k.toml";
+  int rounds = 3;
+  long warmup = 2000;
+  long steps = 5000;
+  int threads = 1;
+  bool solver = true;
+  bool bed = true;
+};
+
+Args Parse(int argc, char** argv) {
+  Args a;
+  for (int k = 1; k < argc; ++k) {
+    const std::string s = argv[k];
+    auto next = [&]() -> std::string {
+      if (k + 1 >= argc) {
+        std::fprintf(stderr, "charging_bench: %s needs a value\n", s.c_str());
+        std::exit(2);
+      }
+      return argv[++k];
+    };
+    if (s == "--config") a.config = next();
+    else if (s == "--rounds") a.rounds = std::stoi(next());
+    else if (s == "--warmup") a.warmup = std::stol(next());
+    else if (s == "--steps") a.steps = std::stol(next());
+    else if (s == "--threads") a.threads = std::stoi(next());
+    else if (s == "--skip-solver") a.solver = false;
+    else if (s == "--skip-bed") a.bed = false;
+    else {
+      std::fprintf(stderr, "charging_bench: unknown argument %s\n", s.c_str());
+      std::exit(2);
+    }
+  }
+  return a;
+}
+
+struct Variant {
+  const char* name;
+  bool charging;
+  bool forces;
+};
+
+void BedBenchmark(const Args& args) {
+  const app::SimulateConfig config = app::ReadSimulateConfig(args.config);
+  dem::SimulationOptions base = config.simulation;
+  base.num_threads = args.threads;
+  dem::ParticleArrays particles = dem::InsertRandomPacking(config.insertion, base.container,
+                                                           base.particle_material.density_kg_per_m3);
+  const double dt = base.time_step_s;
+  {
+    dem::SimulationOptions settle = base;
+    settle.charging.enabled = false;
+    dem::Simulation sim(settle, particles);
+    sim.Run(static_cast<std::int64_t>(std::llround(config.settle_time_s / dt)));
+    particles = sim.particles();
+  }
+  const std::size_t n = particles.size();
+  std::printf("# vibrated bed: %s, %zu particles, %d thread(s), warm-up %ld + timed %ld steps, %d rounds\n",
+              args.config.c_str(), n, args.threads, args.warmup, args.steps, args.rounds);
+  const Variant variants[] = {{"mechanics", false, false},
+                              {"charging", true, false},
+                              {"charging+forces", true, true}};
+  constexpr int kVariants = 3;
+  std::vector<double> per_step[kVariants], ratio[kVariants];
+  double events_per_step[kVariants] = {0, 0, 0};
+  double q_per_m[kVariants] = {0, 0, 0};
+  double refreshes[kVariants] = {0, 0, 0};
+  for (int round = 0; round < args.rounds; ++round) {
+    double t_round[kVariants];
+    for (int v = 0; v < kVariants; ++v) {
+      dem::SimulationOptions o = base;
+      o.charging.enabled = variants[v].charging;
+      o.charging.electrostatic_forces = variants[v].forces;
+      if (variants[v].charging && o.charging.acceleration < 100.0) o.charging.acceleration = 100.0;
+      dem::Simulation sim(o, particles);
+      sim.SetVibration(true);
+      sim.Run(args.warmup);
+      const std::int64_t transfers_before = sim.Diagnostics().charge_transfers;
+      const std::int64_t refreshes_before = sim.field_refreshes();
+      const auto start = Clock::now();
+      sim.Run(args.steps);
+      const auto stop = Clock::now();
+      const dem::BedDiagnostics d = sim.Diagnostics();
+      t_round[v] = Seconds(start, stop) / static_cast<double>(args.steps);
+      events_per_step[v] = static_cast<double>(d.charge_transfers - transfers_before) / static_cast<double>(args.steps);
+      q_per_m[v] = d.charge_per_mass_uC_per_kg;
+      refreshes[v] = static_cast<double>(sim.field_refreshes() - refreshes_before);
+      per_step[v].push_back(t_round[v]);
+    }
+    for (int v = 0; v < kVariants; ++v) ratio[v].push_back(t_round[v] / t_round[0]);
+    std::printf("round %d:", round + 1);
+    for (int v = 0; v < kVariants; ++v) std::printf("  %s %.1f us/step (x%.3f)", variants[v].name, 1e6 * t_round[v], t_round[v] / t_round[0]);
+    std::printf("\n");
+  }
+  std::printf("\n%-18s %10s %16s %18s %18s %16s %12s\n", "variant", "us/step", "particle-steps/s",
+              "ratio to mechanics", "charge events/step", "field refreshes", "q/m uC/kg");
+  for (int v = 0; v < kVariants; ++v) {
+    const double t = Median(per_step[v]);
+    std::printf("%-18s %10.1f %16.3e %18.3f %18.1f %16.0f %12.4g\n", variants[v].name, 1e6 * t,
+                static_cast<double>(n) / t, Median(ratio[v]), events_per_step[v], refreshes[v], q_per_m[v]);
+  }
+  std::printf("(medians over %d rounds; ratios taken within each round, then the median)\n\n", args.rounds);
+}
+
+void SolverBenchmark() {
+  std::printf("# field solver: field at every one of N random charges (bed-like slab, mostly negative)\n");
+  std::printf("%8s %14s %14s %12s %18s %14s\n", "N", "direct s", "Barnes-Hut s", "speed-up", "BH ns/(N log2 N)",
+              "BH RMS error");
+  std::mt19937_64 rng(7);
+  auto uniform = [&]() { return static_cast<double>(rng() >> 11) * 0x1.0p-53; };
+  double previous_bh = 0.0, previous_n = 0.0;
+  for (const int n : {1000, 4000, 16000}) {
+    // Same density as the 4k bed (a slab 30 mm wide at N = 4k, 10 mm deep).
+    const double width = 0.03 * std::sqrt(n / 4000.0);
+    std::vector<tribo::dem::Vec3> x(n);
+    std::vector<double> q(n);
+    for (int k = 0; k < n; ++k) {
+      x[k] = tribo::dem::Vec3(width * (uniform() - 0.5), width * (uniform() - 0.5), 0.01 * uniform());
+      q[k] = -1e-11 * (0.2 + uniform()) + (k % 7 == 0 ? 1.5e-11 : 0.0);
+    }
+    std::vector<tribo::dem::Vec3> direct(n), fast(n);
+    // Direct summation: repeat small N to get a measurable time.
+    const int repeats_direct = n <= 1000 ? 5 : 1;
+    auto t0 = Clock::now();
+    for (int r = 0; r < repeats_direct; ++r)
+      for (int k = 0; k < n; ++k) direct[k] = tribo::dem::DirectField_V_per_m(x, q, x[k], static_cast<std::size_t>(k));
+    auto t1 = Clock::now();
+    const double t_direct = Seconds(t0, t1) / repeats_direct;
+    const int repeats_bh = 5;
+    std::vector<double> t_bh;
+    for (int r = 0; r < repeats_bh; ++r) {
+      t0 = Clock::now();
+      tribo::dem::BarnesHutField tree(tribo::dem::BarnesHutField::Options{});
+      tree.Build(x, q);
+      for (int k = 0; k < n; ++k) fast[k] = tree.FieldAt(x[k], static_cast<std::size_t>(k));
+      t1 = Clock::now();
+      t_bh.push_back(Seconds(t0, t1));
+    }
+    const double bh = Median(t_bh);
+    double e2 = 0, r2 = 0;
+    for (int k = 0; k < n; ++k) {
+      e2 += (fast[k] - direct[k]).squaredNorm();
+      r2 += direct[k].squaredNorm();
+    }
+    std::printf("%8d %14.4e %14.4e %12.1f %18.2f %14.2e", n, t_direct, bh, t_direct / bh,
+                1e9 * bh / (n * std::log2(static_cast<double>(n))), std::sqrt(e2 / r2));
+    if (previous_n > 0)
+      std::printf("   growth x%.2f for N x%.0f (N log N: x%.2f)", bh / previous_bh, n / previous_n,
+                  n * std::log2(static_cast<double>(n)) / (previous_n * std::log2(previous_n)));
+    std::printf("\n");
+    previous_bh = bh;
+    previous_n = n;
+  }
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const Args args = Parse(argc, argv);
+  try {
+    if (args.bed) BedBenchmark(args);
+    if (args.solver) SolverBenchmark();
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "charging_bench: %s\n", e.what());
+    return 2;
+  }
+  return 0;
+}

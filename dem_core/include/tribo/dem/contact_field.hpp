@@ -1,0 +1,105 @@
+// The electric field at charging contacts, fast: a near part summed exactly
+// at the contact point from the current positions and charges, and a far part
+// from Barnes-Hut trees, evaluated once per particle when the cache is
+// refreshed and held until the next refresh.
+//
+// Which sources are near is fixed at the refresh: for particle i, the
+// particles j with |x_i - x_j| < r_i + r_j + margin and the wall patches that
+// any point within r_i + margin/2 of x_i can lie on. The far part of i is the
+// tree field minus those near sources, so every source is counted exactly
+// once however the particles move afterwards. The caller refreshes before
+// any particle has moved margin/2, so every contact partner of i (and the
+// wall patch under every wall contact) stays in i's near set.
+//
+// The far particle field is kept at the particle centre with its gradient,
+// E_far(c) = E_far(x_i) + G_i (c - x_i), so its error is second order in
+// r_i / (distance to the nearest far source). The far wall field of a
+// particle near walls is kept at the centre and at its projection onto each
+// wall it has near patches on (its anchors), and interpolated linearly in the
+// height above the wall nearest to the evaluation point: the charged wall
+// with the near patches cut out has a normal field that grows from 0 at the
+// wall on the scale of the hole. Its in-plane variation is not followed (a
+// gradient from point-charge patches is worse than none this close).
+#pragma once
+
+#include <cstdint>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "tribo/dem/container.hpp"
+#include "tribo/dem/field_solver.hpp"
+#include "tribo/dem/particles.hpp"
+#include "tribo/dem/types.hpp"
+#include "tribo/dem/wall_charge.hpp"
+
+namespace tribo::dem {
+
+struct ContactFieldOptions {
+  double near_margin_m = 5.0e-4;        // > 0; see above
+  BarnesHutField::Options tree;         // for the far parts
+  std::string Validate() const;
+};
+
+class ContactField {
+ public:
+  ContactField(const CylinderContainer& container, const ContactFieldOptions& options);
+
+  // Rebuilds the near sets and far fields from the current state.
+  void Refresh(const ParticleArrays& particles, const WallChargeMesh* wall, int num_threads);
+  bool refreshed() const { return !far_particle_field_.empty(); }
+  std::size_t num_particles() const { return position_at_refresh_m_.size(); }
+  // The largest distance a particle has moved since the refresh.
+  double MaxDisplacementSinceRefresh_m(std::span<const Vec3> position_m) const;
+  double near_margin_m() const { return options_.near_margin_m; }
+
+  // Field at point c near particle i (its contact point) of every particle
+  // except i and `partner` (kNoSource: none).
+  Vec3 ParticleField_V_per_m(const ParticleArrays& particles, std::size_t i, const Vec3& c,
+                             std::size_t partner = kNoSource) const;
+  // Field at point c near particle i of the charge on the wall patches.
+  Vec3 WallField_V_per_m(const WallChargeMesh& wall, std::size_t i, const Vec3& c) const;
+  // Field at particle i's centre at the refresh, of all other particles and
+  // the wall charge (for the electrostatic force).
+  const Vec3& CentreField_V_per_m(std::size_t i) const { return centre_field_[i]; }
+
+  // Near sets, for tests: particles and patches of particle i.
+  std::span<const std::uint32_t> NearParticles(std::size_t i) const {
+    return {near_particle_.data() + near_particle_begin_[i], near_particle_.data() + near_particle_begin_[i + 1]};
+  }
+  std::span<const std::uint32_t> NearPatches(std::size_t i) const {
+    return {near_patch_.data() + near_patch_begin_[i], near_patch_.data() + near_patch_begin_[i + 1]};
+  }
+  std::size_t MemoryBytes() const;
+
+ private:
+  // Patches whose centre is within `radius` of x (a static grid over the mesh).
+  void PatchesNear(const Vec3& x, double radius, std::vector<std::uint32_t>& out) const;
+  void BuildPatchGrid(const WallChargeMesh& wall);
+  // The point of wall w closest to x, and the wall's normal there (into the container).
+  void WallPoint(Wall w, const Vec3& x, Vec3& point, Vec3& normal) const;
+
+  struct Anchor {
+    Vec3 point_m, normal, far_field_V_per_m;
+  };
+
+  CylinderContainer container_;
+  ContactFieldOptions options_;
+  std::vector<Vec3> position_at_refresh_m_;
+  std::vector<std::uint32_t> near_particle_begin_, near_particle_;
+  std::vector<std::uint32_t> near_patch_begin_, near_patch_;
+  std::vector<Vec3> far_particle_field_;     // at the centre
+  std::vector<Eigen::Matrix3d> far_particle_gradient_;  // its gradient there
+  std::vector<Vec3> far_wall_field_centre_;  // at the centre
+  std::vector<std::uint32_t> anchor_begin_;  // anchors of particle i: anchor_[anchor_begin_[i] ..)
+  std::vector<Anchor> anchor_;
+  std::vector<Vec3> centre_field_;
+  // Patch grid: cells of edge patch_cell_m_ over the container's bounding box.
+  const WallChargeMesh* patch_grid_mesh_ = nullptr;
+  double patch_cell_m_ = 0.0, max_patch_extent_m_ = 0.0;
+  std::array<int, 3> patch_dims_ = {0, 0, 0};
+  Vec3 patch_lower_ = Vec3::Zero();
+  std::vector<std::uint32_t> patch_cell_begin_, patch_cell_index_;
+};
+
+}  // namespace tribo::dem

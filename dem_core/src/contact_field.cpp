@@ -1,0 +1,290 @@
+// Near/far split of the field at charging contacts (see contact_field.hpp).
+#include "tribo/dem/contact_field.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <sstream>
+
+#include "tribo/dem/cell_list.hpp"
+#include "tribo/dem/charge_transfer.hpp"
+#include "tribo/dem/errors.hpp"
+#include "parallel.hpp"
+
+namespace tribo::dem {
+
+namespace {
+
+constexpr double kCoulomb = 1.0 / (4.0 * kPi * kVacuumPermittivity_F_per_m);
+
+Vec3 PointChargeField(double q, const Vec3& source, const Vec3& x) {
+  const Vec3 d = x - source;
+  const double d2 = d.squaredNorm();
+  if (d2 == 0.0) return Vec3::Zero();
+  return (kCoulomb * q / (d2 * std::sqrt(d2))) * d;
+}
+
+}  // namespace
+
+std::string ContactFieldOptions::Validate() const {
+  if (!(near_margin_m > 0.0) || !std::isfinite(near_margin_m)) {
+    std::ostringstream out;
+    out << "charging.near_field_margin_m must be > 0; got " << near_margin_m;
+    return out.str();
+  }
+  return tree.Validate();
+}
+
+ContactField::ContactField(const CylinderContainer& container, const ContactFieldOptions& options)
+    : container_(container), options_(options) {
+  if (const std::string m = options_.Validate(); !m.empty()) throw ConfigError(m);
+}
+
+void ContactField::BuildPatchGrid(const WallChargeMesh& wall) {
+  patch_grid_mesh_ = &wall;
+  const auto patches = wall.patches();
+  max_patch_extent_m_ = 0.0;
+  for (const WallPatch& p : patches) max_patch_extent_m_ = std::max(max_patch_extent_m_, p.extent_m);
+  // Cells about as large as a query radius, so that a query visits few cells.
+  patch_cell_m_ = std::max(2.0 * max_patch_extent_m_, 1e-6);
+  const double r = container_.radius_m;
+  patch_lower_ = Vec3(-r, -r, 0.0) - Vec3::Constant(patch_cell_m_);
+  const Vec3 upper = Vec3(r, r, container_.height_m) + Vec3::Constant(patch_cell_m_);
+  for (int a = 0; a < 3; ++a)
+    patch_dims_[a] = std::max(1, static_cast<int>(std::ceil((upper[a] - patch_lower_[a]) / patch_cell_m_)));
+  const std::size_t cells = static_cast<std::size_t>(patch_dims_[0]) * patch_dims_[1] * patch_dims_[2];
+  auto cell_of = [&](const Vec3& x) {
+    int c[3];
+    for (int a = 0; a < 3; ++a)
+      c[a] = std::clamp(static_cast<int>((x[a] - patch_lower_[a]) / patch_cell_m_), 0, patch_dims_[a] - 1);
+    return (static_cast<std::size_t>(c[2]) * patch_dims_[1] + c[1]) * patch_dims_[0] + c[0];
+  };
+  patch_cell_begin_.assign(cells + 1, 0);
+  for (const WallPatch& p : patches) ++patch_cell_begin_[cell_of(p.centre_m) + 1];
+  for (std::size_t c = 0; c < cells; ++c) patch_cell_begin_[c + 1] += patch_cell_begin_[c];
+  patch_cell_index_.assign(patches.size(), 0);
+  std::vector<std::uint32_t> fill(patch_cell_begin_.begin(), patch_cell_begin_.end() - 1);
+  for (std::uint32_t k = 0; k < patches.size(); ++k) patch_cell_index_[fill[cell_of(patches[k].centre_m)]++] = k;
+}
+
+void ContactField::PatchesNear(const Vec3& x, double radius, std::vector<std::uint32_t>& out) const {
+  const auto patches = patch_grid_mesh_->patches();
+  int lo[3], hi[3];
+  for (int a = 0; a < 3; ++a) {
+    lo[a] = std::clamp(static_cast<int>(std::floor((x[a] - radius - patch_lower_[a]) / patch_cell_m_)), 0, patch_dims_[a] - 1);
+    hi[a] = std::clamp(static_cast<int>(std::floor((x[a] + radius - patch_lower_[a]) / patch_cell_m_)), 0, patch_dims_[a] - 1);
+  }
+  for (int cz = lo[2]; cz <= hi[2]; ++cz)
+    for (int cy = lo[1]; cy <= hi[1]; ++cy)
+      for (int cx = lo[0]; cx <= hi[0]; ++cx) {
+        const std::size_t c = (static_cast<std::size_t>(cz) * patch_dims_[1] + cy) * patch_dims_[0] + cx;
+        for (std::uint32_t s = patch_cell_begin_[c]; s < patch_cell_begin_[c + 1]; ++s) {
+          const std::uint32_t k = patch_cell_index_[s];
+          const double reach = radius + patches[k].extent_m;
+          if ((patches[k].centre_m - x).squaredNorm() < reach * reach) out.push_back(k);
+        }
+      }
+  std::sort(out.begin(), out.end());
+}
+
+void ContactField::WallPoint(Wall w, const Vec3& x, Vec3& point, Vec3& normal) const {
+  if (w == Wall::kBase) {
+    normal = Vec3::UnitZ();
+    point = Vec3(x.x(), x.y(), 0.0);
+  } else if (w == Wall::kLid) {
+    normal = -Vec3::UnitZ();
+    point = Vec3(x.x(), x.y(), container_.height_m);
+  } else {
+    const double rho = std::hypot(x.x(), x.y());
+    const Vec3 radial = rho > 0.0 ? Vec3(x.x() / rho, x.y() / rho, 0.0) : Vec3::UnitX();
+    normal = -radial;
+    point = Vec3(radial.x() * container_.radius_m, radial.y() * container_.radius_m, x.z());
+  }
+}
+
+void ContactField::Refresh(const ParticleArrays& p, const WallChargeMesh* wall, int num_threads) {
+  const auto n = static_cast<std::uint32_t>(p.size());
+  const double margin = options_.near_margin_m;
+  position_at_refresh_m_ = p.position_m;
+
+  // Near particles: a cell list with cells wide enough for the largest pair.
+  const double cutoff_max = 2.0 * p.MaxRadius_m() + margin;
+  CellList cells;
+  {
+    Vec3 lo = p.position_m[0], hi = p.position_m[0];
+    for (const Vec3& x : p.position_m) {
+      lo = lo.cwiseMin(x);
+      hi = hi.cwiseMax(x);
+    }
+    cells.Bin(p.position_m, lo, hi, cutoff_max);
+  }
+  const auto dims = cells.dims();
+  const auto cell_start = cells.cell_start();
+  const auto cell_particle = cells.cell_particle();
+  auto for_each_candidate = [&](std::uint32_t i, auto&& visit) {
+    const auto c = cells.CellOf(p.position_m[i]);
+    for (int dz = -1; dz <= 1; ++dz)
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dx = -1; dx <= 1; ++dx) {
+          const int x = c[0] + dx, y = c[1] + dy, z = c[2] + dz;
+          if (x < 0 || y < 0 || z < 0 || x >= dims[0] || y >= dims[1] || z >= dims[2]) continue;
+          const std::int64_t cell = cells.Index(x, y, z);
+          for (std::uint32_t s = cell_start[cell]; s < cell_start[cell + 1]; ++s) {
+            const std::uint32_t j = cell_particle[s];
+            if (j == i) continue;
+            const double reach = p.radius_m[i] + p.radius_m[j] + margin;
+            if ((p.position_m[i] - p.position_m[j]).squaredNorm() < reach * reach) visit(j);
+          }
+        }
+  };
+  near_particle_begin_.assign(n + 1, 0);
+  detail::RunOnThreads(num_threads, n, [&](int t, int num) {
+    const auto [first, last] = RowBlock(n, t, num);
+    for (std::uint32_t i = first; i < last; ++i) {
+      std::uint32_t count = 0;
+      for_each_candidate(i, [&](std::uint32_t) { ++count; });
+      near_particle_begin_[i + 1] = count;
+    }
+  });
+  for (std::uint32_t i = 0; i < n; ++i) near_particle_begin_[i + 1] += near_particle_begin_[i];
+  near_particle_.resize(near_particle_begin_[n]);
+  detail::RunOnThreads(num_threads, n, [&](int t, int num) {
+    const auto [first, last] = RowBlock(n, t, num);
+    for (std::uint32_t i = first; i < last; ++i) {
+      std::uint32_t at = near_particle_begin_[i];
+      for_each_candidate(i, [&](std::uint32_t j) { near_particle_[at++] = j; });
+      std::sort(near_particle_.begin() + near_particle_begin_[i], near_particle_.begin() + at);
+    }
+  });
+
+  // Near patches: those a point within r_i + margin/2 of x_i can lie on.
+  near_patch_begin_.assign(n + 1, 0);
+  near_patch_.clear();
+  anchor_begin_.assign(n + 1, 0);
+  anchor_.clear();
+  if (wall != nullptr) {
+    if (patch_grid_mesh_ != wall) BuildPatchGrid(*wall);
+    std::vector<std::uint32_t> found;
+    for (std::uint32_t i = 0; i < n; ++i) {
+      const Vec3& x = p.position_m[i];
+      const double reach = p.radius_m[i] + 0.5 * margin;
+      const double rho = std::hypot(x.x(), x.y());
+      const double gap = std::min({x.z(), container_.height_m - x.z(), container_.radius_m - rho});
+      found.clear();
+      if (gap < reach + max_patch_extent_m_) PatchesNear(x, reach, found);
+      near_patch_.insert(near_patch_.end(), found.begin(), found.end());
+      near_patch_begin_[i + 1] = static_cast<std::uint32_t>(near_patch_.size());
+      bool on_wall[kNumWalls] = {false, false, false};
+      for (const std::uint32_t k : found) on_wall[static_cast<int>(wall->patches()[k].wall)] = true;
+      for (int w = 0; w < kNumWalls; ++w) {
+        if (!on_wall[w]) continue;
+        Anchor a;
+        WallPoint(static_cast<Wall>(w), x, a.point_m, a.normal);
+        a.far_field_V_per_m = Vec3::Zero();
+        anchor_.push_back(a);
+      }
+      anchor_begin_[i + 1] = static_cast<std::uint32_t>(anchor_.size());
+    }
+  }
+
+  // Far fields from the trees, minus the near sources.
+  BarnesHutField particle_tree(options_.tree);
+  particle_tree.Build(p.position_m, p.charge_C);
+  BarnesHutField wall_tree(options_.tree);
+  BarnesHutField::ExtendedSourceField patch_field;
+  if (wall != nullptr) {
+    std::vector<Vec3> centre;
+    std::vector<double> extent;
+    for (const WallPatch& patch : wall->patches()) {
+      centre.push_back(patch.centre_m);
+      extent.push_back(patch.extent_m);
+    }
+    wall_tree.Build(centre, wall->charge_C(), extent);
+    patch_field = [wall](std::size_t k, const Vec3& x) { return wall->PatchField_V_per_m(k, x); };
+  }
+  far_particle_field_.assign(n, Vec3::Zero());
+  far_particle_gradient_.assign(n, Eigen::Matrix3d::Zero());
+  far_wall_field_centre_.assign(n, Vec3::Zero());
+  centre_field_.assign(n, Vec3::Zero());
+  detail::RunOnThreads(num_threads, n, [&](int t, int num) {
+    const auto [first, last] = RowBlock(n, t, num);
+    for (std::uint32_t i = first; i < last; ++i) {
+      const Vec3& x = p.position_m[i];
+      Eigen::Matrix3d gradient;
+      const Vec3 tree_particles = particle_tree.FieldAndGradientAt(x, gradient, i);
+      Vec3 near = Vec3::Zero();
+      for (const std::uint32_t j : NearParticles(i)) {
+        const Vec3 d = x - p.position_m[j];
+        const double d2 = d.squaredNorm();
+        if (d2 == 0.0) continue;
+        const double kq_d3 = kCoulomb * p.charge_C[j] / (d2 * std::sqrt(d2));
+        near += kq_d3 * d;
+        gradient -= kq_d3 * (Eigen::Matrix3d::Identity() - (3.0 / d2) * d * d.transpose());
+      }
+      far_particle_field_[i] = tree_particles - near;
+      far_particle_gradient_[i] = gradient;
+      centre_field_[i] = tree_particles;
+      if (wall == nullptr) continue;
+      auto far_wall = [&](const Vec3& at) {
+        Vec3 f = wall_tree.FieldAt(at, kNoSource, kNoSource, &patch_field);
+        for (const std::uint32_t k : NearPatches(i)) f -= wall->PatchField_V_per_m(k, at);
+        return f;
+      };
+      centre_field_[i] += wall_tree.FieldAt(x, kNoSource, kNoSource, &patch_field);
+      far_wall_field_centre_[i] = far_wall(x);
+      for (std::uint32_t s = anchor_begin_[i]; s < anchor_begin_[i + 1]; ++s)
+        anchor_[s].far_field_V_per_m = far_wall(anchor_[s].point_m);
+    }
+  });
+}
+
+double ContactField::MaxDisplacementSinceRefresh_m(std::span<const Vec3> x) const {
+  double d2 = 0.0;
+  for (std::size_t i = 0; i < x.size() && i < position_at_refresh_m_.size(); ++i)
+    d2 = std::max(d2, (x[i] - position_at_refresh_m_[i]).squaredNorm());
+  return std::sqrt(d2);
+}
+
+Vec3 ContactField::ParticleField_V_per_m(const ParticleArrays& p, std::size_t i, const Vec3& c,
+                                         std::size_t partner) const {
+  Vec3 e = far_particle_field_[i] + far_particle_gradient_[i] * (c - position_at_refresh_m_[i]);
+  for (const std::uint32_t j : NearParticles(i)) {
+    if (j == partner) continue;
+    e += PointChargeField(p.charge_C[j], p.position_m[j], c);
+  }
+  return e;
+}
+
+Vec3 ContactField::WallField_V_per_m(const WallChargeMesh& wall, std::size_t i, const Vec3& c) const {
+  Vec3 e = far_wall_field_centre_[i];
+  // The anchor of the wall nearest to c; linear in the height above it,
+  // between the anchor (0) and the centre (h_i), extrapolated up to 2 h_i.
+  const Anchor* nearest = nullptr;
+  double h_c = HUGE_VAL;
+  for (std::uint32_t s = anchor_begin_[i]; s < anchor_begin_[i + 1]; ++s) {
+    const double h = (c - anchor_[s].point_m).dot(anchor_[s].normal);
+    if (h < h_c) {
+      h_c = h;
+      nearest = &anchor_[s];
+    }
+  }
+  if (nearest != nullptr) {
+    const double h_centre = (position_at_refresh_m_[i] - nearest->point_m).dot(nearest->normal);
+    const double s = h_centre > 0.0 ? std::clamp(h_c / h_centre, 0.0, 2.0) : 0.0;
+    e = nearest->far_field_V_per_m + s * (far_wall_field_centre_[i] - nearest->far_field_V_per_m);
+  }
+  for (const std::uint32_t k : NearPatches(i)) e += wall.PatchField_V_per_m(k, c);
+  return e;
+}
+
+std::size_t ContactField::MemoryBytes() const {
+  return (near_particle_begin_.capacity() + near_particle_.capacity() + near_patch_begin_.capacity() +
+          near_patch_.capacity() + patch_cell_begin_.capacity() + patch_cell_index_.capacity() +
+          anchor_begin_.capacity()) *
+             sizeof(std::uint32_t) +
+         anchor_.capacity() * sizeof(Anchor) + far_particle_gradient_.capacity() * sizeof(Eigen::Matrix3d) +
+         (position_at_refresh_m_.capacity() + far_particle_field_.capacity() + far_wall_field_centre_.capacity() +
+          centre_field_.capacity()) *
+             sizeof(Vec3);
+}
+
+}  // namespace tribo::dem

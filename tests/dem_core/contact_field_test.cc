@@ -1,0 +1,182 @@
+// The near/far contact field against direct summation.
+#include "tribo/dem/contact_field.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+#include "tribo/dem/charge_transfer.hpp"
+#include "tribo/dem/insertion.hpp"
+#include "tribo/dem/neighbor_list.hpp"
+
+namespace tribo::dem {
+namespace {
+
+constexpr double kRadius = 0.5e-3;
+
+double Uniform(std::mt19937_64& rng) { return static_cast<double>(rng() >> 11) * 0x1.0p-53; }
+
+CylinderContainer Box() { return CylinderContainer{0.008, 0.012}; }
+
+// A packed random bed with tribocharged-looking charges (mostly negative,
+// 1e-11 C scale) and a charged wall.
+struct Bed {
+  ParticleArrays particles;
+  WallChargeMesh wall{Box(), WallMeshOptions{}};
+  explicit Bed(std::uint64_t seed) {
+    InsertionOptions o;
+    o.count = 600;
+    o.radius_min_m = o.radius_max_m = kRadius;
+    o.z_max_m = 0.008;
+    o.min_gap_m = 1e-5;
+    o.seed = seed;
+    particles = InsertRandomPacking(o, Box(), 950.0);
+    std::mt19937_64 rng(seed);
+    for (double& q : particles.charge_C) q = -1e-11 * (0.3 + Uniform(rng)) + (Uniform(rng) < 0.1 ? 1.2e-11 : 0.0);
+    auto wall_q = wall.mutable_charge_C();
+    for (std::size_t k = 0; k < wall.size(); ++k)
+      wall_q[k] = 1e-5 * wall.patches()[k].area_m2 * (0.5 + Uniform(rng));  // sigma ~ 1e-5 C/m^2
+  }
+};
+
+Vec3 RandomDirection(std::mt19937_64& rng) {
+  const double z = 2.0 * Uniform(rng) - 1.0, phi = 2.0 * kPi * Uniform(rng);
+  const double s = std::sqrt(1.0 - z * z);
+  return Vec3(s * std::cos(phi), s * std::sin(phi), z);
+}
+
+TEST(ContactField, NearSetsHoldEveryParticleWithinTheMargin) {
+  Bed bed(11);
+  ContactField field(Box(), ContactFieldOptions{});
+  field.Refresh(bed.particles, &bed.wall, 1);
+  const double margin = ContactFieldOptions{}.near_margin_m;
+  const auto pairs = BruteForcePairs(bed.particles.position_m, bed.particles.radius_m, margin);
+  std::size_t entries = 0;
+  for (std::size_t i = 0; i < bed.particles.size(); ++i) entries += field.NearParticles(i).size();
+  EXPECT_EQ(entries, 2 * pairs.size());  // both directions
+  for (const auto& [i, j] : pairs) {
+    const auto near = field.NearParticles(i);
+    EXPECT_TRUE(std::binary_search(near.begin(), near.end(), j)) << i << " " << j;
+  }
+}
+
+TEST(ContactField, ParticleFieldAtContactPointsMatchesDirectSummation) {
+  // Fresh refresh, contact points on the sphere surfaces. The far part is
+  // expanded to first order about the centre; what is left is second order
+  // in r / (distance to the nearest far source), large in a bed whose
+  // charges flip sign from sphere to sphere: measured RMS relative errors
+  // 1.6e-2 .. 1.7e-2 over three seeds (9e3 V/m, under 1 % of V_c/delta_c
+  // at 0.5 eV; without the gradient term 6 %, with a 1 mm margin 0.8 %).
+  // The test allows 2.5e-2.
+  for (const std::uint64_t seed : {1u, 2u, 3u}) {
+    Bed bed(seed);
+    ContactField field(Box(), ContactFieldOptions{});
+    field.Refresh(bed.particles, &bed.wall, 1);
+    std::mt19937_64 rng(seed + 100);
+    double err2 = 0.0, ref2 = 0.0;
+    for (std::size_t i = 0; i < bed.particles.size(); i += 3) {
+      const Vec3 c = bed.particles.position_m[i] + kRadius * RandomDirection(rng);
+      const auto near = field.NearParticles(i);
+      const std::size_t partner = near.empty() ? kNoSource : near[0];
+      const Vec3 ref = DirectField_V_per_m(bed.particles.position_m, bed.particles.charge_C, c, i, partner);
+      const Vec3 fast = field.ParticleField_V_per_m(bed.particles, i, c, partner);
+      err2 += (fast - ref).squaredNorm();
+      ref2 += ref.squaredNorm();
+    }
+    EXPECT_LT(std::sqrt(err2 / ref2), 2.5e-2) << "seed " << seed;
+  }
+}
+
+TEST(ContactField, WallFieldAtWallContactsMatchesDirectSummation) {
+  // Points on the walls under the particles near them (where wall contacts
+  // charge) and on the sphere surfaces elsewhere; reference: the patch sum.
+  Bed bed(5);
+  ContactField field(Box(), ContactFieldOptions{});
+  field.Refresh(bed.particles, &bed.wall, 1);
+  std::mt19937_64 rng(7);
+  double err2_wall = 0.0, ref2_wall = 0.0, err2_bulk = 0.0, ref2_bulk = 0.0;
+  int wall_points = 0, bulk_points = 0;
+  for (std::size_t i = 0; i < bed.particles.size(); ++i) {
+    const Vec3& x = bed.particles.position_m[i];
+    if (!field.NearPatches(i).empty() && x.z() < 2.0 * kRadius) {
+      const Vec3 c(x.x(), x.y(), 0.0);
+      const double ref = bed.wall.Field_V_per_m(c).z();
+      const double fast = field.WallField_V_per_m(bed.wall, i, c).z();
+      err2_wall += (fast - ref) * (fast - ref);
+      ref2_wall += ref * ref;
+      ++wall_points;
+    } else {
+      const Vec3 c = x + kRadius * RandomDirection(rng);
+      const Vec3 ref = bed.wall.Field_V_per_m(c), fast = field.WallField_V_per_m(bed.wall, i, c);
+      err2_bulk += (fast - ref).squaredNorm(); ++bulk_points;
+      ref2_bulk += ref.squaredNorm();
+    }
+  }
+  ASSERT_GT(wall_points, 20);
+  // The normal field at the base (what a base contact feels): the tree's
+  // error on the patches, measured 3.4e-3.
+  EXPECT_LT(std::sqrt(err2_wall / ref2_wall), 5e-3);
+  // Elsewhere, relative to sigma/(2 eps0) (the field inside a closed,
+  // uniformly charged container nearly cancels, so relative to itself means
+  // little): the in-plane field of the patches just outside the near set is
+  // not followed; with sigma jumping by +-50 % from patch to patch measured
+  // 7.9e-2 of sigma/(2 eps0).
+  const double scale = 1e-5 / (2.0 * kVacuumPermittivity_F_per_m);
+  EXPECT_LT(std::sqrt(err2_bulk / bulk_points) / scale, 0.1);
+}
+
+TEST(ContactField, NearSourcesFollowTheirCurrentPositionsAndCharges) {
+  // Only i's near particles carry charge, so the far part vanishes and the
+  // field after moving them (less than margin/2) and recharging them must be
+  // the direct sum to rounding.
+  Bed bed(9);
+  const std::size_t i = 300;
+  ContactField probe(Box(), ContactFieldOptions{});
+  probe.Refresh(bed.particles, &bed.wall, 1);
+  const auto near_before = probe.NearParticles(i);
+  std::vector<std::uint32_t> near(near_before.begin(), near_before.end());
+  ASSERT_GT(near.size(), 3u);
+  for (std::size_t k = 0; k < bed.particles.size(); ++k) bed.particles.charge_C[k] = 0.0;
+  for (const std::uint32_t j : near) bed.particles.charge_C[j] = -1e-11;
+  ContactField field(Box(), ContactFieldOptions{});
+  field.Refresh(bed.particles, nullptr, 1);
+  std::mt19937_64 rng(3);
+  for (const std::uint32_t j : near) {
+    bed.particles.position_m[j] += 0.4 * ContactFieldOptions{}.near_margin_m * 0.5 * RandomDirection(rng);
+    bed.particles.charge_C[j] = -2e-11 * Uniform(rng);
+  }
+  const Vec3 c = bed.particles.position_m[i] + kRadius * Vec3::UnitX();
+  const Vec3 ref = DirectField_V_per_m(bed.particles.position_m, bed.particles.charge_C, c, i, near[0]);
+  const Vec3 fast = field.ParticleField_V_per_m(bed.particles, i, c, near[0]);
+  EXPECT_LT((fast - ref).norm(), 1e-6 * ref.norm());
+}
+
+TEST(ContactField, OwnPatchGivesSigmaOverTwoEpsilonAtABaseContact) {
+  // A sphere resting on the base, one charged patch under it: E_z at the
+  // contact point is sigma / (2 eps0) (to the patch formula's rounding).
+  const CylinderContainer box = Box();
+  WallChargeMesh wall(box, WallMeshOptions{});
+  ParticleArrays p;
+  const Vec3 x(0.0031, 0.0017, kRadius);
+  p.Add(x, kRadius, 950.0);
+  const Vec3 c(x.x(), x.y(), 0.0);
+  const std::size_t k = wall.PatchAt(Wall::kBase, c);
+  wall.Deposit(k, 3e-11);
+  ContactField field(box, ContactFieldOptions{});
+  field.Refresh(p, &wall, 1);
+  const auto patches = field.NearPatches(0);
+  EXPECT_TRUE(std::binary_search(patches.begin(), patches.end(), static_cast<std::uint32_t>(k)));
+  const double sigma = 3e-11 / wall.patches()[k].area_m2;
+  const double e_z = field.WallField_V_per_m(wall, 0, c).z();
+  EXPECT_NEAR(e_z, sigma / (2.0 * kVacuumPermittivity_F_per_m), 1e-9 * sigma / kVacuumPermittivity_F_per_m);
+}
+
+TEST(ContactField, RejectsANonPositiveMargin) {
+  ContactFieldOptions o;
+  o.near_margin_m = 0.0;
+  EXPECT_NE(o.Validate().find("charging.near_field_margin_m must be > 0"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace tribo::dem
