@@ -6,6 +6,7 @@ add_library(tribo_dem_core
   src/container.cpp
   src/field_solver.cpp
   src/hdf5_output.cpp
+  src/humidity_curve.cpp
   src/insertion.cpp
   src/material.cpp
   src/neighbor_list.cpp
