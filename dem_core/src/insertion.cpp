@@ -42,6 +42,13 @@ std::string InsertionOptions::Validate(const CylinderContainer& c) const {
   return out.str();
 }
 
+double MeanSphereMass_kg(double radius_min_m, double radius_max_m, double density_kg_per_m3) {
+  // The factored form has no 0/0 when r_min = r_max.
+  const double a = radius_min_m, b = radius_max_m;
+  const double mean_r3 = 0.25 * (a + b) * (a * a + b * b);
+  return density_kg_per_m3 * 4.0 / 3.0 * kPi * mean_r3;
+}
+
 ParticleArrays InsertRandomPacking(const InsertionOptions& o, const CylinderContainer& c,
                                    double density) {
   if (const std::string m = o.Validate(c); !m.empty()) throw ConfigError(m);

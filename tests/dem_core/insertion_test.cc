@@ -97,6 +97,33 @@ TEST(InsertRandomPacking, PolydisperseRadiiSpanTheRange) {
   EXPECT_NEAR(MeanRadius_m(p), 0.5e-3, kMeanTol_m);
 }
 
+// particles.mass_loading_g divides by this mean; it must be the mean of the
+// distribution InsertRandomPacking draws from.
+TEST(MeanSphereMass, IsTheMeanOfTheUniformRadiusDistribution) {
+  const double rho = 950.0;
+  // Monodisperse: rho 4/3 pi r^3, to rounding.
+  const double r = 0.5e-3;
+  EXPECT_NEAR(MeanSphereMass_kg(r, r, rho), rho * 4.0 / 3.0 * kPi * r * r * r, 1e-15 * rho * r * r * r);
+  // Polydisperse: <r^3> = int_a^b r^3 dr / (b - a) = (b^4 - a^4) / (4 (b - a)),
+  // against a 10^5-point midpoint rule (error ~1e-11 relative).
+  const double a = 0.3e-3, b = 0.7e-3;
+  double mean_r3 = 0.0;
+  constexpr int kPoints = 100000;
+  for (int k = 0; k < kPoints; ++k) mean_r3 += std::pow(a + (b - a) * (k + 0.5) / kPoints, 3) / kPoints;
+  const double expected = rho * 4.0 / 3.0 * kPi * mean_r3;
+  EXPECT_NEAR(MeanSphereMass_kg(a, b, rho), expected, 1e-9 * expected);
+  EXPECT_NEAR(MeanSphereMass_kg(a, b, rho), rho * 4.0 / 3.0 * kPi * (b * b * b * b - a * a * a * a) / (4.0 * (b - a)),
+              1e-12 * expected);
+  // A sampled dilute bed: 3 sigma of the mean of 300 masses (sd of r^3 over
+  // its mean = 0.63, so 3 x 0.63 / sqrt(300) = 11 %).
+  const InsertionOptions o = PolydisperseBed(300, 0.025);
+  const ParticleArrays p = InsertRandomPacking(o, kContainer, rho);
+  const double sampled = p.TotalMass_kg() / static_cast<double>(p.size());
+  std::printf("[measured] mean sphere mass of 300 drawn: %.4e kg, of the distribution %.4e kg\n", sampled,
+              MeanSphereMass_kg(a, b, rho));
+  EXPECT_NEAR(sampled, MeanSphereMass_kg(a, b, rho), 0.11 * MeanSphereMass_kg(a, b, rho));
+}
+
 TEST(InsertRandomPacking, DensePolydispersePackingIsStillValid) {
   const InsertionOptions o = PolydisperseBed(600, 0.008);  // solid fraction 0.18
   ExpectValidPacking(InsertRandomPacking(o, kContainer, 950.0), o, kContainer);

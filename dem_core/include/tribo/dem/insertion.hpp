@@ -24,6 +24,13 @@ struct InsertionOptions {
   std::string Validate(const CylinderContainer& container) const;
 };
 
+// Mean mass of one sphere of the radius distribution InsertRandomPacking
+// draws (radii uniform by number in [r_min, r_max]):
+//   <m> = rho 4/3 pi <r^3>,  <r^3> = (r_max^4 - r_min^4) / (4 (r_max - r_min))
+//                                  = (r_min + r_max)(r_min^2 + r_max^2) / 4,
+// which is r^3 for a monodisperse bed (r_min = r_max).
+double MeanSphereMass_kg(double radius_min_m, double radius_max_m, double density_kg_per_m3);
+
 // Places options.count spheres one by one at uniform random positions,
 // rejecting overlaps. Throws ConfigError when they do not fit.
 ParticleArrays InsertRandomPacking(const InsertionOptions& options,
