@@ -2,6 +2,7 @@
 # and HDF5 output of the vibrated-bed DEM. Knows nothing of calibration.
 add_library(tribo_dem_core
   src/cell_list.cpp
+  src/charge_histogram.cpp
   src/charge_transfer.cpp
   src/container.cpp
   src/field_solver.cpp

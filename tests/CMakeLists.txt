@@ -6,7 +6,8 @@ include(GoogleTest)
 # tribo_add_test(<name> <label> <sources...>)
 function(tribo_add_test name label)
   add_executable(${name} ${ARGN})
-  target_link_libraries(${name} PRIVATE tribocal_app tribo::dem_core GTest::gtest_main)
+  # HDF5 so that the tests can read the result files back.
+  target_link_libraries(${name} PRIVATE tribocal_app tribo::dem_core GTest::gtest_main hdf5::hdf5_cpp hdf5::hdf5)
   target_compile_definitions(${name} PRIVATE
     TRIBOCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     TRIBOCAL_BINARY="$<TARGET_FILE:tribocal>")

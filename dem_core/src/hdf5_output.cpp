@@ -1,4 +1,5 @@
-// HDF5 time series and particle snapshots (with an XDMF index) of one bed.
+// HDF5 time series, particle snapshots (with an XDMF index), and charge
+// histograms with wall-charge maps of one bed.
 #include "tribo/dem/hdf5_output.hpp"
 
 #include <H5Cpp.h>
@@ -10,6 +11,7 @@
 #include <iomanip>
 #include <sstream>
 
+#include "tribo/dem/charge_histogram.hpp"
 #include "tribo/dem/errors.hpp"
 
 namespace tribo::dem {
@@ -45,6 +47,42 @@ void WriteMatrix(H5::Group& group, const std::string& name, const std::vector<Ve
   if (!flat.empty()) d.write(flat.data(), H5::PredType::NATIVE_DOUBLE);
   StringAttribute(d, "units", units);
 }
+
+// A dataset that grows by one row per frame: rank 1 (one value per frame)
+// when width = 0, else frames x width. Chunked with an unlimited first
+// dimension, so frames go to the file as they come.
+class GrowingDataset {
+ public:
+  GrowingDataset(H5::Group& group, const std::string& name, const H5::PredType& type, hsize_t width,
+                 const std::string& units)
+      : type_(&type), rank_(width == 0 ? 1 : 2), width_(width) {
+    const hsize_t dims[2] = {0, width}, max_dims[2] = {H5S_UNLIMITED, width};
+    const hsize_t chunk[2] = {width == 0 ? hsize_t{256} : hsize_t{1}, width};
+    H5::DSetCreatPropList properties;
+    properties.setChunk(rank_, chunk);
+    dataset_ = group.createDataSet(name, type, H5::DataSpace(rank_, dims, max_dims), properties);
+    StringAttribute(dataset_, "units", units);
+  }
+  // `row` holds max(width, 1) values of the dataset's type.
+  void Append(const void* row) {
+    const hsize_t dims[2] = {rows_ + 1, width_};
+    dataset_.extend(dims);
+    H5::DataSpace in_file = dataset_.getSpace();
+    const hsize_t start[2] = {rows_, 0}, count[2] = {1, width_};
+    in_file.selectHyperslab(H5S_SELECT_SET, count, start);
+    const H5::DataSpace in_memory(rank_, count);
+    dataset_.write(row, *type_, in_memory, in_file);
+    ++rows_;
+  }
+  void Close() { dataset_.close(); }
+
+ private:
+  H5::DataSet dataset_;
+  const H5::PredType* type_;
+  int rank_;
+  hsize_t width_;
+  hsize_t rows_ = 0;
+};
 
 // Columns shared by the HDF5 and CSV writers: name (with unit), unit, getter.
 struct Column {
@@ -127,6 +165,120 @@ void WriteTimeSeriesCsv(const std::string& path, const std::vector<BedDiagnostic
     out << "\n";
   }
   if (!out) throw InputError(path + ": write failed");
+}
+
+struct ChargeMapWriter::File {
+  H5::H5File h5;
+  std::vector<GrowingDataset> times;  // time_s, vibration_time_s, experiment_time_s
+  std::vector<GrowingDataset> histogram;  // counts, underflow, overflow
+  std::vector<GrowingDataset> wall;       // patch_charge_C, sigma, total_charge_C
+};
+
+ChargeMapWriter::ChargeMapWriter(const std::string& h5_path, const RunAttributes& attributes,
+                                 const Simulation& sim, std::vector<double> edges_C)
+    : h5_path_(h5_path), edges_C_(std::move(edges_C)) {
+  const WallChargeMesh* mesh = sim.wall_charge();
+  if (!mesh) throw ConfigError(h5_path + ": charge maps need charging.enabled = true");
+  if (const std::string m = ValidateChargeBinEdges(edges_C_); !m.empty()) throw ConfigError(h5_path + ": " + m);
+  const auto patches = mesh->patches();
+  inverse_area_per_m2_.reserve(patches.size());
+  for (const auto& p : patches) inverse_area_per_m2_.push_back(1.0 / p.area_m2);
+  try {
+    auto file = std::make_unique<File>();
+    file->h5 = H5::H5File(h5_path, H5F_ACC_TRUNC);
+    H5::Group root = file->h5.openGroup("/");
+    for (const auto& [key, value] : attributes) StringAttribute(root, key, value);
+    StringAttribute(root, "frames", "row k of every per-frame dataset is the state at /time_s[k]");
+    file->times.emplace_back(root, "time_s", H5::PredType::NATIVE_DOUBLE, 0, "s");
+    file->times.emplace_back(root, "vibration_time_s", H5::PredType::NATIVE_DOUBLE, 0, "s");
+    file->times.emplace_back(root, "experiment_time_s", H5::PredType::NATIVE_DOUBLE, 0,
+                             "s (alpha vibration_time_s)");
+
+    H5::Group h = file->h5.createGroup("/charge_histogram");
+    StringAttribute(h, "bins", "bin k holds bin_edges_C[k] <= q < bin_edges_C[k+1]; underflow: q < bin_edges_C[0] "
+                               "(or NaN); overflow: q >= bin_edges_C[last]; counts + underflow + overflow = "
+                               "number of particles");
+    DoubleAttribute(h, "num_particles", static_cast<double>(sim.particles().size()));
+    WriteVector(h, "bin_edges_C", edges_C_, "C");
+    const hsize_t bins = edges_C_.size() - 1;
+    file->histogram.emplace_back(h, "counts", H5::PredType::NATIVE_INT64, bins, "1 (particles per bin)");
+    file->histogram.emplace_back(h, "underflow", H5::PredType::NATIVE_INT64, 0, "1 (particles)");
+    file->histogram.emplace_back(h, "overflow", H5::PredType::NATIVE_INT64, 0, "1 (particles)");
+
+    H5::Group w = file->h5.createGroup("/wall_charge");
+    std::vector<Vec3> centre, normal;
+    std::vector<double> area;
+    std::vector<std::uint8_t> wall;
+    for (const auto& p : patches) {
+      centre.push_back(p.centre_m);
+      normal.push_back(p.normal);
+      area.push_back(p.area_m2);
+      wall.push_back(static_cast<std::uint8_t>(p.wall));
+    }
+    WriteMatrix(w, "patch_centre_m", centre, "m");
+    WriteMatrix(w, "patch_normal", normal, "1 (unit vector into the container)");
+    WriteVector(w, "patch_area_m2", area, "m^2");
+    {
+      const hsize_t dims[1] = {wall.size()};
+      H5::DataSet d = w.createDataSet("patch_wall", H5::PredType::NATIVE_UINT8, H5::DataSpace(1, dims));
+      if (!wall.empty()) d.write(wall.data(), H5::PredType::NATIVE_UINT8);
+      StringAttribute(d, "units", "1 (wall index)");
+      std::string names;
+      for (int k = 0; k < kNumWalls; ++k)
+        names += (k ? ", " : "") + std::to_string(k) + "=" + std::string(kWallNames[static_cast<std::size_t>(k)]);
+      StringAttribute(d, "wall_names", names);
+    }
+    file->wall.emplace_back(w, "patch_charge_C", H5::PredType::NATIVE_DOUBLE, patches.size(), "C");
+    file->wall.emplace_back(w, "patch_surface_charge_density_C_per_m2", H5::PredType::NATIVE_DOUBLE,
+                            patches.size(), "C/m^2");
+    file->wall.emplace_back(w, "total_charge_C", H5::PredType::NATIVE_DOUBLE, 0, "C");
+    file_ = std::move(file);
+  } catch (const H5::Exception& e) {
+    throw InputError(h5_path + ": cannot create the charge map file: " + e.getDetailMsg());
+  }
+}
+
+ChargeMapWriter::~ChargeMapWriter() {
+  try {
+    Close();
+  } catch (...) {
+  }
+}
+
+void ChargeMapWriter::Write(const Simulation& sim) {
+  if (!file_) throw InputError(h5_path_ + ": charge map file already closed");
+  const WallChargeMesh* mesh = sim.wall_charge();
+  if (!mesh || mesh->size() != inverse_area_per_m2_.size())
+    throw ConfigError(h5_path_ + ": the simulation's wall charge mesh is not the one the file was made for");
+  try {
+    const double times[3] = {sim.time_s(), sim.vibration_time_s(),
+                             sim.options().charging.acceleration * sim.vibration_time_s()};
+    for (int k = 0; k < 3; ++k) file_->times[static_cast<std::size_t>(k)].Append(&times[k]);
+
+    const ChargeHistogram h = HistogramOfCharges(sim.particles().charge_C, edges_C_);
+    file_->histogram[0].Append(h.counts.data());
+    file_->histogram[1].Append(&h.underflow);
+    file_->histogram[2].Append(&h.overflow);
+
+    const auto charge = mesh->charge_C();
+    std::vector<double> sigma(charge.size());
+    for (std::size_t k = 0; k < charge.size(); ++k) sigma[k] = charge[k] * inverse_area_per_m2_[k];
+    const double total = mesh->TotalCharge_C();
+    file_->wall[0].Append(charge.data());
+    file_->wall[1].Append(sigma.data());
+    file_->wall[2].Append(&total);
+  } catch (const H5::Exception& e) {
+    throw InputError(h5_path_ + ": cannot write a charge map frame: " + e.getDetailMsg());
+  }
+  ++frames_;
+}
+
+void ChargeMapWriter::Close() {
+  if (!file_) return;
+  for (auto* group : {&file_->times, &file_->histogram, &file_->wall})
+    for (auto& d : *group) d.Close();
+  file_->h5.close();
+  file_.reset();
 }
 
 struct SnapshotWriter::File {

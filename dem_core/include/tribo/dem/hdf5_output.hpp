@@ -1,6 +1,7 @@
 // HDF5 output of the DEM core: the bed's time series (one dataset per figure,
-// each with a "units" attribute) and particle snapshots with an XDMF index
-// that ParaView opens.
+// each with a "units" attribute), particle snapshots with an XDMF index
+// that ParaView opens, and the charge histograms and wall-charge maps of a
+// charging run.
 #pragma once
 
 #include <memory>
@@ -45,6 +46,43 @@ class SnapshotWriter {
   std::string h5_path_, xdmf_path_;
   std::vector<double> times_s_;
   std::size_t num_particles_ = 0;
+};
+
+// Charge histograms of the particles and maps of the wall charge, one frame
+// per Write(), in one HDF5 file (layout in README.md, "Outputs"):
+//   /time_s, /vibration_time_s, /experiment_time_s        (frames)
+//   /charge_histogram/bin_edges_C                           (bins + 1)
+//   /charge_histogram/{counts (frames x bins), underflow, overflow (frames)}
+//   /wall_charge/{patch_centre_m, patch_normal (patches x 3), patch_area_m2,
+//                 patch_wall (patches)}                     (geometry, once)
+//   /wall_charge/{patch_charge_C, patch_surface_charge_density_C_per_m2
+//                 (frames x patches), total_charge_C (frames)}
+// Frames are appended to chunked datasets, so a long run never holds them in
+// memory. Every dataset has a "units" attribute.
+class ChargeMapWriter {
+ public:
+  // `simulation` must have charging on (a wall charge mesh), else ConfigError;
+  // `histogram_edges_C` must pass ValidateChargeBinEdges (else ConfigError).
+  ChargeMapWriter(const std::string& h5_path, const RunAttributes& attributes, const Simulation& simulation,
+                  std::vector<double> histogram_edges_C);
+  ~ChargeMapWriter();
+  ChargeMapWriter(const ChargeMapWriter&) = delete;
+  ChargeMapWriter& operator=(const ChargeMapWriter&) = delete;
+
+  // Appends one frame: the histogram of particles().charge_C and the patch
+  // charges of wall_charge() now.
+  void Write(const Simulation& simulation);
+  // Flushes and closes the file; called by the destructor too.
+  void Close();
+  int count() const { return frames_; }
+
+ private:
+  struct File;
+  std::unique_ptr<File> file_;
+  std::string h5_path_;
+  std::vector<double> edges_C_;
+  std::vector<double> inverse_area_per_m2_;  // 1 / patch area, for sigma
+  int frames_ = 0;
 };
 
 }  // namespace tribo::dem
