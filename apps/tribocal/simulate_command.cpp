@@ -6,6 +6,7 @@
 #include <sys/resource.h>
 #include <unistd.h>
 
+#include <charconv>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -19,6 +20,7 @@
 #include <vector>
 
 #include "progress.hpp"
+#include "tribo/dem/charge_histogram.hpp"
 #include "tribo/dem/errors.hpp"
 #include "tribo/dem/hdf5_output.hpp"
 #include "tribo/dem/insertion.hpp"
@@ -52,8 +54,14 @@ class StagingFolder {
     fs::remove_all(path_, ec);
   }
   fs::path File(const std::string& name) const { return path_ / name; }
-  // Moves every staged file into the target folder (same file system: rename).
-  void Commit() {
+  // Moves every staged file into the target folder (same file system: rename),
+  // after removing `stale`: results of an earlier run that this run does not
+  // replace and that would not match the new ones.
+  void Commit(const std::vector<std::string>& stale = {}) {
+    for (const auto& name : stale) {
+      std::error_code ec;
+      if (!fs::exists(path_ / name, ec)) fs::remove(target_ / name, ec);
+    }
     for (const auto& entry : fs::directory_iterator(path_)) {
       fs::rename(entry.path(), target_ / entry.path().filename());
     }
@@ -73,6 +81,13 @@ long PeakRssKiB() {
 }
 
 std::int64_t Steps(double time_s, double dt) { return std::llround(time_s / dt); }
+
+// The shortest text that reads back as the same double, for the attributes.
+std::string RoundTripText(double value) {
+  char text[32];
+  const auto result = std::to_chars(text, text + sizeof(text), value);
+  return std::string(text, result.ptr);
+}
 
 void WritePlot(const StagingFolder& staging, bool charging) {
   const fs::path script = staging.File("bed.gnuplot");
@@ -158,15 +173,53 @@ SimulateReport RunSimulate(const SimulateConfig& config, const SimulateOverrides
       config.output.snapshot_interval_s > 0 ? std::max<std::int64_t>(1, Steps(config.output.snapshot_interval_s, dt)) : 0;
   const std::int64_t total_steps = settle_steps + vibration_steps;
 
+  // What the inputs became: the bed's mass, and Delta phi (from the RH curve
+  // when the config gives a relative humidity).
+  const std::size_t num_particles = sim.particles().size();
+  const double loaded_mass_kg = sim.particles().TotalMass_kg();
+  const double mean_sphere_mass_kg =
+      config.insertion_method == "random" ? config.mean_sphere_mass_kg : loaded_mass_kg / num_particles;
+  const auto& charging = options.charging;
   dem::RunAttributes attributes = config.attributes;
   attributes.emplace_back("tribocal.threads", std::to_string(options.num_threads));
   attributes.emplace_back("tribocal.frame", "container frame; z_c(t) = A sin(omega t_vib), t_vib from the end of settling");
+  attributes.emplace_back("tribocal.particle_count", std::to_string(num_particles));
+  attributes.emplace_back("tribocal.mean_sphere_mass_kg", RoundTripText(mean_sphere_mass_kg));
+  attributes.emplace_back("tribocal.loaded_mass_g", RoundTripText(1e3 * loaded_mass_kg));
+  if (charging.enabled) {
+    attributes.emplace_back("tribocal.work_function_difference_eV", RoundTripText(charging.work_function_difference_eV));
+    if (config.relative_humidity_percent)
+      attributes.emplace_back("tribocal.relative_humidity_percent", RoundTripText(*config.relative_humidity_percent));
+    attributes.emplace_back("tribocal.work_function_difference_source",
+                            config.relative_humidity_percent
+                                ? "charging.humidity_curve at charging.relative_humidity_percent (piecewise linear)"
+                                : "charging.work_function_difference_eV");
+  }
+  // Charge histogram edges (charging runs): fixed for the whole run, so the
+  // frames compare bin by bin.
+  double saturation_charge_C = 0.0, histogram_limit_C = 0.0;
+  if (charging.enabled) {
+    const double max_radius_m = sim.particles().MaxRadius_m();
+    saturation_charge_C = dem::SaturationCharge_C(charging, max_radius_m);
+    histogram_limit_C = config.output.charge_histogram_limit_C > 0.0
+                            ? config.output.charge_histogram_limit_C
+                            : dem::DefaultChargeHistogramLimit_C(charging, max_radius_m);
+  }
 
   std::vector<dem::BedDiagnostics> samples;
   samples.push_back(sim.Diagnostics());
   dem::SnapshotWriter snapshots(staging.File("snapshots.h5").string(), staging.File("snapshots.xmf").string(),
                                 attributes);
-  if (snapshot_every) snapshots.Write(sim);
+  std::optional<dem::ChargeMapWriter> charge_maps;
+  if (charging.enabled)
+    charge_maps.emplace(staging.File("charge.h5").string(), attributes, sim,
+                        dem::SymmetricChargeBinEdges_C(histogram_limit_C, config.output.charge_histogram_bins));
+  // Charge maps go with every snapshot, and at the end of a run without snapshots.
+  auto write_frame = [&](bool last_step) {
+    if (snapshot_every) snapshots.Write(sim);
+    if (charge_maps && (snapshot_every || last_step)) charge_maps->Write(sim);
+  };
+  if (snapshot_every || total_steps == 0) write_frame(total_steps == 0);
 
   ProgressBar bar("simulate", static_cast<double>(total_steps), overrides.progress);
   SimulateReport report;
@@ -182,7 +235,7 @@ SimulateReport RunSimulate(const SimulateConfig& config, const SimulateOverrides
     }
     sim.Step();
     if (step % sample_every == 0 || step == total_steps) samples.push_back(sim.Diagnostics());
-    if (snapshot_every && (step % snapshot_every == 0 || step == total_steps)) snapshots.Write(sim);
+    if (step == total_steps || (snapshot_every && step % snapshot_every == 0)) write_frame(step == total_steps);
     if (step % 500 == 0) bar.Update(static_cast<double>(step));
   }
   if (settle_steps == total_steps) {
@@ -194,6 +247,7 @@ SimulateReport RunSimulate(const SimulateConfig& config, const SimulateOverrides
   bar.Update(static_cast<double>(total_steps));
   bar.Finish();
   snapshots.Close();
+  if (charge_maps) charge_maps->Close();
 
   report.output_directory = out_dir.string();
   report.num_particles = static_cast<long>(sim.particles().size());
@@ -211,7 +265,8 @@ SimulateReport RunSimulate(const SimulateConfig& config, const SimulateOverrides
   const dem::BedDiagnostics last = samples.back();
   for (const auto& d : samples) {
     if (!std::isfinite(d.centre_of_mass_height_m) || !std::isfinite(d.translational_kinetic_energy_J) ||
-        !std::isfinite(d.rotational_kinetic_energy_J)) {
+        !std::isfinite(d.rotational_kinetic_energy_J) || !std::isfinite(d.particle_charge_C) ||
+        !std::isfinite(d.wall_charge_C)) {
       throw NumericalError("the bed state became non-finite by t = " + std::to_string(d.time_s) +
                            " s (overlapping or escaping spheres?); no results written");
     }
@@ -230,6 +285,14 @@ SimulateReport RunSimulate(const SimulateConfig& config, const SimulateOverrides
       {"memory_bytes", report.memory_bytes},
       {"peak_rss_kib", report.peak_rss_kib},
       {"vibration_intensity_Gamma", options.vibration.Intensity(options.gravity_m_per_s2)},
+      // nominal = count x mean sphere mass of the radius distribution; loaded =
+      // the sum of the inserted spheres' masses (equal for a monodisperse bed).
+      {"particles",
+       {{"count", report.num_particles},
+        {"mass_loading_g", config.mass_loading_g ? nlohmann::json(*config.mass_loading_g) : nlohmann::json()},
+        {"mean_sphere_mass_kg", mean_sphere_mass_kg},
+        {"nominal_mass_g", 1e3 * mean_sphere_mass_kg * static_cast<double>(num_particles)},
+        {"loaded_mass_g", 1e3 * loaded_mass_kg}}},
       {"final",
        {{"time_s", last.time_s},
         {"centre_of_mass_height_m", last.centre_of_mass_height_m},
@@ -248,6 +311,19 @@ SimulateReport RunSimulate(const SimulateConfig& config, const SimulateOverrides
         {"particle_charge_C", last.particle_charge_C},
         {"wall_charge_C", last.wall_charge_C}}},
   };
+  if (charging.enabled) {
+    summary["charging"] = {
+        {"relative_humidity_percent",
+         config.relative_humidity_percent ? nlohmann::json(*config.relative_humidity_percent) : nlohmann::json()},
+        {"work_function_difference_eV", charging.work_function_difference_eV},
+        {"work_function_difference_source",
+         config.relative_humidity_percent ? "charging.humidity_curve" : "charging.work_function_difference_eV"},
+        {"saturation_charge_C", saturation_charge_C},
+        {"charge_histogram_bins", config.output.charge_histogram_bins},
+        {"charge_histogram_limit_C", histogram_limit_C},
+        {"charge_map_frames", charge_maps ? charge_maps->count() : 0},
+    };
+  }
   {
     std::ofstream j(staging.File("summary.json"));
     j << summary.dump(2) << "\n";
@@ -259,7 +335,9 @@ SimulateReport RunSimulate(const SimulateConfig& config, const SimulateOverrides
               << " m/s exceeded run.max_impact_speed_m_per_s = " << options.max_impact_speed_m_per_s
               << "; the time-step check assumed the lower speed\n";
   }
-  staging.Commit();
+  // A mechanics-only run in the folder of an earlier charging run: that run's
+  // charge maps would sit beside time series they do not belong to.
+  staging.Commit({"charge.h5"});
   return report;
 }
 

@@ -4,10 +4,12 @@
 
 #include <omp.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <limits>
 #include <map>
+#include <optional>
 #include <set>
 #include <sstream>
 #include <toml++/toml.h>
@@ -23,7 +25,7 @@ namespace {
 const std::map<std::string, std::set<std::string>>& Schema() {
   static const std::map<std::string, std::set<std::string>> schema = {
       {"particles",
-       {"count", "radius_m", "radius_min_m", "radius_max_m", "density_kg_per_m3",
+       {"count", "mass_loading_g", "radius_m", "radius_min_m", "radius_max_m", "density_kg_per_m3",
         "young_modulus_Pa", "poisson_ratio"}},
       {"wall", {"young_modulus_Pa", "poisson_ratio"}},
       {"contact.particle_particle", {"restitution", "friction"}},
@@ -36,13 +38,18 @@ const std::map<std::string, std::set<std::string>>& Schema() {
       {"insertion",
        {"method", "file", "z_min_m", "z_max_m", "wall_clearance_m", "min_gap_m", "seed",
         "max_attempts"}},
-      {"output", {"directory", "sample_interval_s", "snapshot_interval_s", "plot"}},
+      {"output",
+       {"directory", "sample_interval_s", "snapshot_interval_s", "plot", "charge_histogram_bins",
+        "charge_histogram_limit_C"}},
       {"charging",
-       {"enabled", "work_function_difference_eV", "cutoff_distance_m", "acceleration",
+       {"enabled", "work_function_difference_eV", "relative_humidity_percent", "humidity_curve",
+        "cutoff_distance_m", "acceleration",
         "wall_relative_permittivity", "grounded_wall", "particle_real_young_modulus_Pa",
         "wall_real_young_modulus_Pa", "area_exponent", "only_new_area", "wall_charge_field",
         "particle_field", "wall_patch_size_m", "exclude_wall_held_from_collection",
         "electrostatic_forces", "field_update_interval_steps"}},
+      // A sub-table: its name is also a key of [charging].
+      {"charging.humidity_curve", {"rh_percent", "work_function_difference_eV"}},
   };
   return schema;
 }
@@ -114,6 +121,23 @@ class Reader {
     }
   }
 
+  // An array of numbers (integers accepted), or nullopt when the key is absent.
+  std::optional<std::vector<double>> GetNumbers(const std::string& dotted) {
+    const toml::node* node = Find(dotted);
+    if (!node) return std::nullopt;
+    Record(dotted, *node);
+    const toml::array* array = node->as_array();
+    if (!array) Fail(dotted, dotted + " must be an array of numbers; got " + Text(*node));
+    std::vector<double> values;
+    for (std::size_t k = 0; k < array->size(); ++k) {
+      const toml::node& v = (*array)[k];
+      if (!v.is_integer() && !v.is_floating_point())
+        Fail(dotted, dotted + " must be an array of numbers; got " + Text(v) + " (entry " + std::to_string(k + 1) + ")");
+      values.push_back(*v.value<double>());
+    }
+    return values;
+  }
+
   // A key the config must give; `what` says what it is and its range.
   template <typename T>
   T Require(const std::string& dotted, const std::string& what) {
@@ -138,6 +162,8 @@ class Reader {
         throw ConfigError(Where(&value) + ": unknown key '" + std::string(key.str()) + "' in [" +
                           name + "]; allowed: " + Join(it->second));
       }
+      const std::string sub = name + "." + std::string(key.str());
+      if (Schema().count(sub)) CheckTable(sub, value, tables);
     }
   }
 
@@ -157,6 +183,92 @@ class Reader {
   dem::RunAttributes attributes_;
   std::map<std::string, int> key_lines_;
 };
+
+// Delta phi directly (charging.work_function_difference_eV) or from the
+// relative humidity through a tabulated curve; exactly one of the two.
+void ReadWorkFunctionDifference(Reader& in, SimulateConfig& c) {
+  auto& ch = c.simulation.charging;
+  const bool has_dphi = in.Find("charging.work_function_difference_eV") != nullptr;
+  const bool has_rh = in.Find("charging.relative_humidity_percent") != nullptr;
+  const bool has_curve = in.Find("charging.humidity_curve") != nullptr;
+  if (has_dphi && has_rh)
+    in.Fail("charging.work_function_difference_eV",
+            "give either charging.work_function_difference_eV (Delta phi in eV) or "
+            "charging.relative_humidity_percent with a [charging.humidity_curve], not both");
+  if (has_rh && !has_curve)
+    in.Fail("charging.relative_humidity_percent",
+            "charging.relative_humidity_percent needs a [charging.humidity_curve] table with rh_percent and "
+            "work_function_difference_eV");
+  if (has_curve && !has_rh)
+    in.Fail("charging.humidity_curve",
+            "[charging.humidity_curve] is used only with charging.relative_humidity_percent; give the relative "
+            "humidity or remove the curve");
+  if (ch.enabled && !has_dphi && !has_rh)
+    in.Fail("charging.enabled",
+            "charging.enabled = true needs charging.work_function_difference_eV (Delta phi in eV) or "
+            "charging.relative_humidity_percent with a [charging.humidity_curve]");
+  if (has_dphi) {
+    ch.work_function_difference_eV = in.Get<double>("charging.work_function_difference_eV", 0.0);
+    return;
+  }
+  if (!has_rh) return;
+  const double rh = in.Get<double>("charging.relative_humidity_percent", 0.0);
+  if (!(rh >= 0.0 && rh <= 100.0)) {
+    std::ostringstream out;
+    out << "charging.relative_humidity_percent must be in [0, 100]; got " << rh;
+    in.Fail("charging.relative_humidity_percent", out.str());
+  }
+  const auto points = in.GetNumbers("charging.humidity_curve.rh_percent");
+  const auto values = in.GetNumbers("charging.humidity_curve.work_function_difference_eV");
+  if (!points)
+    in.Fail("charging.humidity_curve",
+            "missing key charging.humidity_curve.rh_percent (RH points in %, strictly increasing in [0, 100])");
+  if (!values)
+    in.Fail("charging.humidity_curve",
+            "missing key charging.humidity_curve.work_function_difference_eV (Delta phi in eV at each "
+            "rh_percent)");
+  if (const std::string m = dem::HumidityCurve::Validate(*points, *values); !m.empty())
+    in.Fail(m.substr(0, m.find(' ')), m);
+  dem::HumidityCurve curve(*points, *values);
+  try {
+    ch.work_function_difference_eV = curve.Evaluate(rh);
+  } catch (const ConfigError& e) {
+    in.Fail("charging.relative_humidity_percent", e.what());  // RH outside the tabulated range
+  }
+  c.relative_humidity_percent = rh;
+  c.humidity_curve = std::move(curve);
+}
+
+// insertion.count from particles.mass_loading_g: the nearest integer to the
+// mass over the mean sphere mass of the radius distribution, at least 1.
+void CountFromMass(Reader& in, SimulateConfig& c) {
+  const double density = c.simulation.particle_material.density_kg_per_m3;
+  const double r_min = c.insertion.radius_min_m, r_max = c.insertion.radius_max_m;
+  const bool valid = density > 0.0 && std::isfinite(density) && r_min > 0.0 && r_max >= r_min &&
+                     std::isfinite(r_max);
+  // An invalid density or radius is reported by the range checks that follow.
+  c.mean_sphere_mass_kg = valid ? dem::MeanSphereMass_kg(r_min, r_max, density) : 0.0;
+  if (!c.mass_loading_g) return;
+  const double mass_g = *c.mass_loading_g;
+  if (!(mass_g > 0.0) || !std::isfinite(mass_g)) {
+    std::ostringstream out;
+    out << "particles.mass_loading_g must be > 0 and finite; got " << mass_g;
+    in.Fail("particles.mass_loading_g", out.str());
+  }
+  if (!valid) {
+    c.insertion.count = 1;
+    return;
+  }
+  const double spheres = 1e-3 * mass_g / c.mean_sphere_mass_kg;
+  constexpr double kMaxSpheres = 4294967295.0;  // the simulation indexes spheres with 32 bits
+  if (!(spheres < kMaxSpheres + 0.5)) {
+    std::ostringstream out;
+    out << "particles.mass_loading_g must be at most " << kMaxSpheres * c.mean_sphere_mass_kg * 1e3
+        << " g (2^32 - 1 spheres of mean mass " << c.mean_sphere_mass_kg << " kg); got " << mass_g;
+    in.Fail("particles.mass_loading_g", out.str());
+  }
+  c.insertion.count = std::max<std::int64_t>(1, std::llround(spheres));
+}
 
 }  // namespace
 
@@ -185,7 +297,18 @@ SimulateConfig ReadSimulateConfig(const std::string& path) {
   auto& s = c.simulation;
   auto& ins = c.insertion;
 
-  ins.count = in.Require<std::int64_t>("particles.count", "number of spheres, integer >= 1");
+  // The bed is given by its number of spheres or by its mass (the count then
+  // follows from the radius distribution below).
+  const bool has_count = in.Find("particles.count") != nullptr;
+  const bool has_mass = in.Find("particles.mass_loading_g") != nullptr;
+  if (has_count && has_mass)
+    in.Fail("particles.count",
+            "give either particles.count (number of spheres) or particles.mass_loading_g (bed mass), not both");
+  if (!has_count && !has_mass)
+    throw ConfigError(path + ": missing key particles.count (number of spheres, integer >= 1; or "
+                      "particles.mass_loading_g, bed mass in g, > 0)");
+  if (has_count) ins.count = in.Get<std::int64_t>("particles.count", ins.count);
+  if (has_mass) c.mass_loading_g = in.Get<double>("particles.mass_loading_g", 0.0);
   const bool has_radius = in.Find("particles.radius_m") != nullptr;
   const bool has_range =
       in.Find("particles.radius_min_m") != nullptr || in.Find("particles.radius_max_m") != nullptr;
@@ -231,7 +354,7 @@ SimulateConfig ReadSimulateConfig(const std::string& path) {
 
   auto& ch = s.charging;
   ch.enabled = in.Get<bool>("charging.enabled", ch.enabled);
-  ch.work_function_difference_eV = in.Get<double>("charging.work_function_difference_eV", ch.work_function_difference_eV);
+  ReadWorkFunctionDifference(in, c);
   ch.cutoff_distance_m = in.Get<double>("charging.cutoff_distance_m", ch.cutoff_distance_m);
   ch.acceleration = in.Get<double>("charging.acceleration", ch.acceleration);
   ch.wall_relative_permittivity = in.Get<double>("charging.wall_relative_permittivity", ch.wall_relative_permittivity);
@@ -257,11 +380,16 @@ SimulateConfig ReadSimulateConfig(const std::string& path) {
   c.particle_file = in.Get<std::string>("insertion.file", "");
   if (c.insertion_method == "file") {
     if (c.particle_file.empty()) in.Fail("insertion.method", "insertion.method = \"file\" needs insertion.file");
+    if (has_mass)
+      in.Fail("particles.mass_loading_g",
+              "particles.mass_loading_g needs insertion.method = \"random\" (a particle file sets the spheres "
+              "itself; give particles.count)");
     if (has_range) in.Fail("particles.radius_min_m", "a particle file sets its own radii: use particles.radius_m");
     const std::filesystem::path file(c.particle_file);
     if (file.is_relative())
       c.particle_file = (std::filesystem::path(path).parent_path() / file).lexically_normal().string();
   }
+  if (c.insertion_method == "random") CountFromMass(in, c);
   ins.z_min_m = in.Get<double>("insertion.z_min_m", ins.z_min_m);
   ins.z_max_m = in.Get<double>("insertion.z_max_m", ins.z_max_m);
   ins.wall_clearance_m = in.Get<double>("insertion.wall_clearance_m", ins.wall_clearance_m);
@@ -275,6 +403,8 @@ SimulateConfig ReadSimulateConfig(const std::string& path) {
   c.output.sample_interval_s = in.Get<double>("output.sample_interval_s", c.output.sample_interval_s);
   c.output.snapshot_interval_s = in.Get<double>("output.snapshot_interval_s", c.output.snapshot_interval_s);
   c.output.plot = in.Get<bool>("output.plot", c.output.plot);
+  c.output.charge_histogram_bins = in.Get<int>("output.charge_histogram_bins", c.output.charge_histogram_bins);
+  c.output.charge_histogram_limit_C = in.Get<double>("output.charge_histogram_limit_C", c.output.charge_histogram_limit_C);
   if (!std::filesystem::path(c.output.directory).is_absolute())
     c.output.directory = (std::filesystem::path(path).parent_path() / c.output.directory).lexically_normal().string();
 
@@ -314,6 +444,12 @@ SimulateConfig ReadSimulateConfig(const std::string& path) {
         c.output.snapshot_interval_s == 0.0 ||
             (c.output.snapshot_interval_s >= s.time_step_s && std::isfinite(c.output.snapshot_interval_s)),
         "0 (none) or finite and >= run.time_step_s");
+  range("output.charge_histogram_bins", c.output.charge_histogram_bins,
+        c.output.charge_histogram_bins >= 1 && c.output.charge_histogram_bins <= 100000, "in [1, 100000]");
+  range("output.charge_histogram_limit_C", c.output.charge_histogram_limit_C,
+        c.output.charge_histogram_limit_C == 0.0 ||
+            (c.output.charge_histogram_limit_C > 0.0 && std::isfinite(c.output.charge_histogram_limit_C)),
+        "0 (automatic: 2 |q_sat| of the largest sphere) or finite and > 0");
   if (!message.empty()) {
     const std::string key = message.substr(0, message.find(' '));
     in.Fail(key, message);

@@ -4,9 +4,11 @@
 #pragma once
 
 #include <map>
+#include <optional>
 #include <string>
 
 #include "tribo/dem/hdf5_output.hpp"
+#include "tribo/dem/humidity_curve.hpp"
 #include "tribo/dem/insertion.hpp"
 #include "tribo/dem/simulation.hpp"
 
@@ -17,6 +19,10 @@ struct OutputOptions {
   double sample_interval_s = 4.0e-4;           // time-series sampling, >= time step
   double snapshot_interval_s = 0.01;           // particle snapshots; 0 = none
   bool plot = true;                            // write bed.png with gnuplot
+  // Charge histograms in charge.h5 (charging runs): this many equal bins over
+  // [-limit, +limit]; limit 0 means 2 |q_sat| of the largest sphere.
+  int charge_histogram_bins = 64;              // in [1, 100000]
+  double charge_histogram_limit_C = 0.0;       // 0 (automatic) or > 0
 };
 
 struct SimulateConfig {
@@ -26,6 +32,17 @@ struct SimulateConfig {
   std::string insertion_method = "random";  // "random" or "file"
   std::string particle_file;               // for method = "file", relative to the config
   double radius_m = 0.5e-3;                // for a monodisperse bed and for files without radii
+  // particles.mass_loading_g when the bed is given by mass: insertion.count is
+  // then the nearest integer (>= 1) to the mass over mean_sphere_mass_kg.
+  std::optional<double> mass_loading_g;
+  // Mean sphere mass of the radius distribution (random insertion; 0 for a
+  // particle file, whose spheres are known only when it is read).
+  double mean_sphere_mass_kg = 0.0;
+  // charging.relative_humidity_percent and the [charging.humidity_curve] that
+  // turned it into simulation.charging.work_function_difference_eV; both
+  // empty when Delta phi was given directly.
+  std::optional<double> relative_humidity_percent;
+  std::optional<dem::HumidityCurve> humidity_curve;
   double settle_time_s = 0.05;             // vibration off, >= 0
   double vibration_time_s = 0.1;           // vibration on, >= 0
   OutputOptions output;

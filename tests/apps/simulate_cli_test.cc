@@ -13,6 +13,7 @@
 #include <string>
 #include <vector>
 
+#include "../dem_core/hdf5_test_support.hpp"
 #include "simulate_test_support.hpp"
 
 namespace tribo::app::testing {
@@ -60,6 +61,7 @@ TEST(SimulateCommand, SmallBedWritesEveryResultFile) {
   const fs::path out = tmp.case_dir() / "out";
   ASSERT_TRUE(fs::is_directory(out));
   EXPECT_EQ(JoinNames(Entries(out)), JoinNames(kResultFiles));
+  EXPECT_FALSE(fs::exists(out / "charge.h5")) << "a mechanics-only run writes no charge maps";
   for (const auto& name : kResultFiles) EXPECT_GT(fs::file_size(out / name), 0u) << name;
   EXPECT_TRUE(Entries(tmp.log_dir()).size() == 2u) << "results written to the working directory? "
                                                    << JoinNames(Entries(tmp.log_dir()));
@@ -236,6 +238,137 @@ INSTANTIATE_TEST_SUITE_P(Threads, Determinism, ::testing::Values(1, 2),
                          [](const auto& info) { return std::to_string(info.param) + "thread"; });
 
 // ---------------------------------------------------------------------------
+// Charging runs: Delta phi from the RH curve, the bed by mass, charge.h5.
+
+// 50 spheres given by mass, packed low in a narrow cylinder so that they hit
+// the walls within the 2000 vibration steps; Delta phi from RH = 40 % (0.7 eV).
+ConfigText ChargingBed() {
+  auto config = ConfigText::Small();
+  config.Remove("particles", "count")
+      .Set("particles", "mass_loading_g", "0.0249")  // 50.06 spheres of 4.974e-4 g
+      .Set("container", "radius_m", "0.004")
+      .Set("insertion", "z_max_m", "0.003")
+      .Set("insertion", "wall_clearance_m", "0.0")
+      .Set("insertion", "min_gap_m", "0.0")
+      .Set("run", "settle_time_s", "0.002")
+      .Set("run", "vibration_time_s", "0.004")
+      .Set("output", "snapshot_interval_s", "0.002")
+      .Set("charging", "enabled", "true")
+      .Set("charging", "acceleration", "100.0")
+      .Set("charging", "relative_humidity_percent", "40.0")
+      .Set("charging.humidity_curve", "rh_percent", "[20.0, 50.0, 80.0]")
+      .Set("charging.humidity_curve", "work_function_difference_eV", "[0.9, 0.6, 0.2]");
+  return config;
+}
+
+TEST(SimulateCommand, ChargingRunWritesChargeMapsWithUnits) {
+  using test_support::ReadDataset;
+  using test_support::UnitsOf;
+  TempFolder tmp;
+  const fs::path out = RunOk(tmp, ChargingBed());
+  std::vector<std::string> expected = kResultFiles;
+  expected.push_back("charge.h5");
+  std::sort(expected.begin(), expected.end());
+  EXPECT_EQ(JoinNames(Entries(out)), JoinNames(expected));
+
+  const auto summary = nlohmann::json::parse(ReadText(out / "summary.json"));
+  const long n = summary.at("num_particles").get<long>();
+  EXPECT_EQ(n, 50);
+  // Delta phi = 0.9 + (40 - 20) / 30 x (0.6 - 0.9) = 0.7 eV.
+  const auto& charging = summary.at("charging");
+  EXPECT_EQ(charging.at("relative_humidity_percent").get<double>(), 40.0);
+  EXPECT_NEAR(charging.at("work_function_difference_eV").get<double>(), 0.7, 1e-12);
+  EXPECT_EQ(charging.at("work_function_difference_source").get<std::string>(), "charging.humidity_curve");
+  EXPECT_EQ(charging.at("charge_histogram_bins").get<int>(), 64);
+  EXPECT_NEAR(charging.at("charge_histogram_limit_C").get<double>(),
+              -2.0 * charging.at("saturation_charge_C").get<double>(), 1e-25);
+  // Mass: 50 spheres of rho 4/3 pi r^3 (nominal and loaded agree for one radius).
+  const auto& particles = summary.at("particles");
+  const double sphere_g = 1e3 * 950.0 * 4.0 / 3.0 * 3.141592653589793 * 1.25e-10;
+  EXPECT_EQ(particles.at("count").get<long>(), 50);
+  EXPECT_EQ(particles.at("mass_loading_g").get<double>(), 0.0249);
+  EXPECT_NEAR(particles.at("nominal_mass_g").get<double>(), 50 * sphere_g, 1e-12 * sphere_g);
+  EXPECT_NEAR(particles.at("loaded_mass_g").get<double>(), 50 * sphere_g, 1e-12 * sphere_g);
+
+  H5::H5File file((out / "charge.h5").string(), H5F_ACC_RDONLY);
+  // Frames: the snapshots at t = 0, 2, 4, 6 ms.
+  const auto time = ReadDataset<double>(file, "/time_s");
+  ASSERT_EQ(time.values.size(), 4u);
+  EXPECT_NEAR(time.values.back(), 0.006, 1e-12);
+  EXPECT_EQ(charging.at("charge_map_frames").get<int>(), 4);
+  const auto counts = ReadDataset<std::int64_t>(file, "/charge_histogram/counts");
+  const auto under = ReadDataset<std::int64_t>(file, "/charge_histogram/underflow");
+  const auto over = ReadDataset<std::int64_t>(file, "/charge_histogram/overflow");
+  ASSERT_EQ(counts.dims, (std::vector<hsize_t>{4, 64}));
+  for (std::size_t f = 0; f < 4; ++f) {
+    std::int64_t total = under.values[f] + over.values[f];
+    for (std::size_t b = 0; b < 64; ++b) total += counts.values[f * 64 + b];
+    EXPECT_EQ(total, n) << "frame " << f;
+  }
+  // The wall map's last total is the time series' final wall charge, and not zero.
+  const auto patch_charge = ReadDataset<double>(file, "/wall_charge/patch_charge_C");
+  const auto total = ReadDataset<double>(file, "/wall_charge/total_charge_C");
+  const std::size_t patches = patch_charge.dims.at(1);
+  double sum = 0.0;
+  for (std::size_t k = 0; k < patches; ++k) sum += patch_charge.values[3 * patches + k];
+  const double final_wall_C = summary.at("final").at("wall_charge_C").get<double>();
+  std::printf("[measured] charging bed: wall charge %.4e C, particle charge %.4e C, q/m %.4g uC/kg\n", final_wall_C,
+              summary.at("final").at("particle_charge_C").get<double>(),
+              summary.at("final").at("q_per_m_uC_per_kg").get<double>());
+  EXPECT_NE(final_wall_C, 0.0) << "no charge moved: the test bed does not touch the walls";
+  EXPECT_EQ(total.values.back(), final_wall_C);
+  EXPECT_EQ(sum, final_wall_C);
+  EXPECT_EQ(ReadDataset<double>(file, "/wall_charge/patch_area_m2").values.size(), patches);
+
+  for (const char* d : {"/time_s", "/vibration_time_s", "/experiment_time_s", "/charge_histogram/bin_edges_C",
+                        "/charge_histogram/counts", "/charge_histogram/underflow", "/charge_histogram/overflow",
+                        "/wall_charge/patch_centre_m", "/wall_charge/patch_normal", "/wall_charge/patch_area_m2",
+                        "/wall_charge/patch_wall", "/wall_charge/patch_charge_C",
+                        "/wall_charge/patch_surface_charge_density_C_per_m2", "/wall_charge/total_charge_C"})
+    EXPECT_NE(UnitsOf(file, d), "") << d << " has no units attribute";
+  EXPECT_EQ(test_support::StringAttribute(file.openDataSet("/wall_charge/patch_wall"), "wall_names"),
+            "0=base, 1=lid, 2=side");
+  // The run's inputs and what they became are root attributes.
+  const H5::Group root = file.openGroup("/");
+  EXPECT_EQ(test_support::StringAttribute(root, "config.charging.relative_humidity_percent"), "40.0");
+  EXPECT_NEAR(std::stod(test_support::StringAttribute(root, "tribocal.work_function_difference_eV")), 0.7, 1e-12);
+  EXPECT_EQ(test_support::StringAttribute(root, "tribocal.particle_count"), "50");
+  H5::H5File timeseries((out / "timeseries.h5").string(), H5F_ACC_RDONLY);
+  EXPECT_EQ(test_support::StringAttribute(timeseries.openGroup("/"), "tribocal.relative_humidity_percent"), "40");
+}
+
+// Without snapshots the charge maps hold one frame: the end of the run.
+TEST(SimulateCommand, ChargingRunWithoutSnapshotsWritesTheEndFrame) {
+  TempFolder tmp;
+  auto config = ChargingBed();
+  config.Set("output", "snapshot_interval_s", "0.0")
+      .Set("run", "vibration_time_s", "0.001")
+      .Set("output", "charge_histogram_bins", "16")
+      .Set("output", "charge_histogram_limit_C", "1e-11");
+  const fs::path out = RunOk(tmp, config);
+  H5::H5File file((out / "charge.h5").string(), H5F_ACC_RDONLY);
+  const auto time = test_support::ReadDataset<double>(file, "/time_s");
+  ASSERT_EQ(time.values.size(), 1u);
+  EXPECT_NEAR(time.values[0], 0.003, 1e-12);
+  const auto edges = test_support::ReadDataset<double>(file, "/charge_histogram/bin_edges_C");
+  ASSERT_EQ(edges.values.size(), 17u);
+  EXPECT_EQ(edges.values.front(), -1e-11);
+  EXPECT_EQ(edges.values.back(), 1e-11);
+}
+
+// A mechanics-only run into the folder of a charging run removes the old
+// charge maps, which would not belong to the new time series.
+TEST(SimulateCommand, MechanicsRunRemovesAnEarlierRunsChargeMaps) {
+  TempFolder tmp;
+  auto charging = ChargingBed();
+  charging.Set("run", "vibration_time_s", "0.0").Set("run", "settle_time_s", "0.0002");
+  const fs::path out = RunOk(tmp, charging);
+  ASSERT_TRUE(fs::exists(out / "charge.h5"));
+  RunOk(tmp, ConfigText::Small());
+  EXPECT_EQ(JoinNames(Entries(out)), JoinNames(kResultFiles));
+}
+
+// ---------------------------------------------------------------------------
 // Bad inputs: exit code 2, exactly one line on stderr, no result files.
 
 struct BadInput {
@@ -257,10 +390,11 @@ std::vector<BadInput> BadInputs() {
   return {
       {"UnknownKey", [](ConfigText& c, const TempFolder&) { c.Set("particles", "colour", "1"); return true; },
        {"tribocal: config error: ", "unknown key 'colour' in [particles]",
-        "allowed: count, density_kg_per_m3, poisson_ratio, radius_m, radius_max_m, radius_min_m, young_modulus_Pa"},
+        "allowed: count, density_kg_per_m3, mass_loading_g, poisson_ratio, radius_m, radius_max_m, radius_min_m, "
+        "young_modulus_Pa"},
        {"particles", "colour"}},
       {"UnknownTable", [](ConfigText& c, const TempFolder&) { c.Set("foo", "x", "1"); return true; },
-       {"unknown table [foo]; allowed: charging, contact.particle_particle"}, {"foo", ""}},
+       {"unknown table [foo]; allowed: charging, charging.humidity_curve, contact.particle_particle"}, {"foo", ""}},
       {"MissingCount", [](ConfigText& c, const TempFolder&) { c.Remove("particles", "count"); return true; },
        {"missing key particles.count", "integer >= 1"}, {}},
       {"PoissonRatioOutOfRange",
@@ -319,6 +453,21 @@ std::vector<BadInput> BadInputs() {
          return true;
        },
        {"tribocal: input error: ", "missing.txt", "cannot open the particle file"}, {"insertion", "file"}},
+      {"RelativeHumidityOutsideTheCurve",
+       [](ConfigText& c, const TempFolder&) {
+         c.Set("charging", "enabled", "true")
+             .Set("charging", "relative_humidity_percent", "85.0")
+             .Set("charging.humidity_curve", "rh_percent", "[20.0, 80.0]")
+             .Set("charging.humidity_curve", "work_function_difference_eV", "[0.9, 0.2]");
+         return true;
+       },
+       {"tribocal: config error: ", "charging.relative_humidity_percent must be within the range of "
+        "charging.humidity_curve.rh_percent, [20, 80]; got 85"},
+       {"charging", "relative_humidity_percent"}},
+      {"CountAndMassLoading",
+       [](ConfigText& c, const TempFolder&) { c.Set("particles", "mass_loading_g", "0.015"); return true; },
+       {"give either particles.count (number of spheres) or particles.mass_loading_g (bed mass), not both"},
+       {"particles", "count"}},
       {"ThreadsOverrideNegative",
        [](ConfigText&, const TempFolder&) { return true; },
        {"--threads must be >= 0 (0: all cores); got -1"}, {}, false, {"-t", "-1"}},

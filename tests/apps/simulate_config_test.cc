@@ -6,7 +6,10 @@
 
 #include <cmath>
 #include <filesystem>
+#include <sstream>
 #include <string>
+#include <tuple>
+#include <vector>
 
 #include "simulate_test_support.hpp"
 #include "tribo/dem/errors.hpp"
@@ -84,8 +87,8 @@ TEST(ReadSimulateConfig, UnknownKeyNamesTheKeyTheTableAndTheAllowedKeys) {
   config.Set("particles", "colour", "1");
   EXPECT_EQ(ErrorOf(tmp, config),
             At(tmp, config.LineOf("particles", "colour")) +
-                "unknown key 'colour' in [particles]; allowed: count, density_kg_per_m3, poisson_ratio, "
-                "radius_m, radius_max_m, radius_min_m, young_modulus_Pa");
+                "unknown key 'colour' in [particles]; allowed: count, density_kg_per_m3, mass_loading_g, "
+                "poisson_ratio, radius_m, radius_max_m, radius_min_m, young_modulus_Pa");
 }
 
 TEST(ReadSimulateConfig, UnknownKeyInASubTable) {
@@ -108,8 +111,8 @@ TEST(ReadSimulateConfig, UnknownTableNamesTheTableAndTheAllowedTables) {
   config.Set("foo", "x", "1");
   EXPECT_EQ(ErrorOf(tmp, config),
             At(tmp, config.LineOf("foo")) +
-                "unknown table [foo]; allowed: charging, contact.particle_particle, contact.particle_wall, container, "
-                "insertion, output, particles, run, vibration, wall");
+                "unknown table [foo]; allowed: charging, charging.humidity_curve, contact.particle_particle, "
+                "contact.particle_wall, container, insertion, output, particles, run, vibration, wall");
   auto contact = ConfigText::Small();
   contact.Set("contact.particle_lid", "friction", "0.3");
   EXPECT_NE(ErrorOf(tmp, contact).find("unknown table [contact.particle_lid]; allowed: "), std::string::npos);
@@ -119,8 +122,9 @@ TEST(ReadSimulateConfig, MissingKeyNamesTheKeyAndWhatItIs) {
   TempFolder tmp;
   auto config = ConfigText::Small();
   config.Remove("particles", "count");
-  EXPECT_EQ(ErrorOf(tmp, config),
-            tmp.config().string() + ": missing key particles.count (number of spheres, integer >= 1)");
+  EXPECT_EQ(ErrorOf(tmp, config), tmp.config().string() +
+                                      ": missing key particles.count (number of spheres, integer >= 1; or "
+                                      "particles.mass_loading_g, bed mass in g, > 0)");
 }
 
 // Every key without a default is required.
@@ -364,6 +368,251 @@ TEST(ReadSimulateConfig, InfiniteTimesAreRejected) {
     const std::string message = ErrorOf(tmp, config);
     EXPECT_NE(message.find(At(tmp, config.LineOf("output", key)) + "output." + key + " must be"), std::string::npos)
         << message;
+  }
+}
+
+// ---------------------------------------------------------------------------
+// Delta phi from the relative humidity through [charging.humidity_curve].
+
+// Charging on, Delta phi from RH = 40 % on a three-point curve.
+ConfigText HumidityConfig() {
+  auto config = ConfigText::Small();
+  config.Set("charging", "enabled", "true")
+      .Set("charging", "relative_humidity_percent", "40.0")
+      .Set("charging.humidity_curve", "rh_percent", "[20.0, 50.0, 80.0]")
+      .Set("charging.humidity_curve", "work_function_difference_eV", "[0.9, 0.6, 0.2]");
+  return config;
+}
+
+TEST(ReadSimulateConfig, RelativeHumidityGivesDeltaPhiOnTheCurve) {
+  // Tolerance 1e-12 eV: one linear interpolation in doubles.
+  constexpr double kTol_eV = 1e-12;
+  TempFolder tmp;
+  WriteText(tmp.config(), HumidityConfig().Render());
+  const SimulateConfig c = ReadSimulateConfig(tmp.config().string());
+  // 0.9 + (40 - 20) / (50 - 20) x (0.6 - 0.9) = 0.7
+  EXPECT_NEAR(c.simulation.charging.work_function_difference_eV, 0.7, kTol_eV);
+  ASSERT_TRUE(c.relative_humidity_percent.has_value());
+  EXPECT_EQ(*c.relative_humidity_percent, 40.0);
+  ASSERT_TRUE(c.humidity_curve.has_value());
+  EXPECT_EQ(c.humidity_curve->max_rh_percent(), 80.0);
+
+  // Second segment, integers in the arrays, the curve as an inline table.
+  auto inline_curve = ConfigText::Small();
+  inline_curve.Set("charging", "enabled", "true")
+      .Set("charging", "relative_humidity_percent", "65")
+      .Set("charging", "humidity_curve", "{ rh_percent = [20, 50, 80], work_function_difference_eV = [0.9, 0.6, 0.2] }");
+  WriteText(tmp.config(), inline_curve.Render());
+  // 0.6 + (65 - 50) / 30 x (0.2 - 0.6) = 0.4
+  EXPECT_NEAR(ReadSimulateConfig(tmp.config().string()).simulation.charging.work_function_difference_eV, 0.4, kTol_eV);
+
+  // At the end points of the table, exactly the tabulated values.
+  for (const auto& [rh, dphi] : std::vector<std::pair<std::string, double>>{{"20.0", 0.9}, {"80.0", 0.2}}) {
+    auto edge = HumidityConfig();
+    edge.Set("charging", "relative_humidity_percent", rh);
+    WriteText(tmp.config(), edge.Render());
+    EXPECT_EQ(ReadSimulateConfig(tmp.config().string()).simulation.charging.work_function_difference_eV, dphi) << rh;
+  }
+  // The inputs are recorded for the result files.
+  bool recorded = false;
+  for (const auto& [key, value] : ReadSimulateConfig(tmp.config().string()).attributes)
+    if (key == "config.charging.humidity_curve.rh_percent") recorded = true;
+  EXPECT_TRUE(recorded);
+}
+
+TEST(ReadSimulateConfig, DeltaPhiGivenDirectlyHasNoHumidity) {
+  TempFolder tmp;
+  auto config = ConfigText::Small();
+  config.Set("charging", "enabled", "true").Set("charging", "work_function_difference_eV", "0.35");
+  WriteText(tmp.config(), config.Render());
+  const SimulateConfig c = ReadSimulateConfig(tmp.config().string());
+  EXPECT_EQ(c.simulation.charging.work_function_difference_eV, 0.35);
+  EXPECT_FALSE(c.relative_humidity_percent.has_value());
+  EXPECT_FALSE(c.humidity_curve.has_value());
+  // Mechanics only: neither is needed.
+  WriteText(tmp.config(), ConfigText::Small().Render());
+  EXPECT_FALSE(ReadSimulateConfig(tmp.config().string()).simulation.charging.enabled);
+}
+
+TEST(ReadSimulateConfig, RelativeHumidityOutsideTheCurveNamesTheRange) {
+  TempFolder tmp;
+  for (const char* rh : {"90.0", "10"}) {
+    auto config = HumidityConfig();
+    config.Set("charging", "relative_humidity_percent", rh);
+    EXPECT_EQ(ErrorOf(tmp, config), At(tmp, config.LineOf("charging", "relative_humidity_percent")) +
+                                        "charging.relative_humidity_percent must be within the range of "
+                                        "charging.humidity_curve.rh_percent, [20, 80]; got " +
+                                        std::string(rh == std::string("10") ? "10" : "90"));
+  }
+  auto above_100 = HumidityConfig();
+  above_100.Set("charging", "relative_humidity_percent", "120.0");
+  EXPECT_EQ(ErrorOf(tmp, above_100), At(tmp, above_100.LineOf("charging", "relative_humidity_percent")) +
+                                         "charging.relative_humidity_percent must be in [0, 100]; got 120");
+}
+
+TEST(ReadSimulateConfig, InvalidHumidityCurveNamesTheArrayAndTheEntry) {
+  TempFolder tmp;
+  const std::string curve = "charging.humidity_curve";
+  struct Case {
+    std::string key, value, expected;
+  };
+  for (const Case& c : std::vector<Case>{
+           {"rh_percent", "[20.0, 50.0, 50.0]",
+            "charging.humidity_curve.rh_percent must be strictly increasing; got 50 after 50 (entries 2 and 3)"},
+           {"rh_percent", "[20.0, 80.0, 50.0]",
+            "charging.humidity_curve.rh_percent must be strictly increasing; got 50 after 80 (entries 2 and 3)"},
+           {"rh_percent", "[-10.0, 50.0, 80.0]",
+            "charging.humidity_curve.rh_percent must be in [0, 100]; got -10 (entry 1)"},
+           {"rh_percent", "[20.0, 50.0, 101.0]",
+            "charging.humidity_curve.rh_percent must be in [0, 100]; got 101 (entry 3)"},
+           {"work_function_difference_eV", "[0.9, 0.6]",
+            "charging.humidity_curve.work_function_difference_eV must hold as many points as "
+            "charging.humidity_curve.rh_percent (3); got 2"},
+           {"work_function_difference_eV", "[0.9, 0.6, 0.2, 0.1]",
+            "charging.humidity_curve.work_function_difference_eV must hold as many points as "
+            "charging.humidity_curve.rh_percent (3); got 4"},
+           {"rh_percent", "[40.0]", "charging.humidity_curve.rh_percent must hold at least 2 points; got 1"},
+           {"rh_percent", "[20.0, \"wet\", 80.0]",
+            "charging.humidity_curve.rh_percent must be an array of numbers; got 'wet' (entry 2)"},
+           {"rh_percent", "40.0", "charging.humidity_curve.rh_percent must be an array of numbers; got 40.0"},
+       }) {
+    auto config = HumidityConfig();
+    config.Set(curve, c.key, c.value);
+    if (c.value == "[40.0]") config.Set(curve, "work_function_difference_eV", "[0.5]");
+    EXPECT_EQ(ErrorOf(tmp, config), At(tmp, config.LineOf(curve, c.key)) + c.expected) << c.key << " = " << c.value;
+  }
+}
+
+TEST(ReadSimulateConfig, DeltaPhiAndRelativeHumidityAreExclusive) {
+  TempFolder tmp;
+  auto both = HumidityConfig();
+  both.Set("charging", "work_function_difference_eV", "0.5");
+  EXPECT_EQ(ErrorOf(tmp, both), At(tmp, both.LineOf("charging", "work_function_difference_eV")) +
+                                    "give either charging.work_function_difference_eV (Delta phi in eV) or "
+                                    "charging.relative_humidity_percent with a [charging.humidity_curve], not both");
+
+  auto neither = ConfigText::Small();
+  neither.Set("charging", "enabled", "true");
+  EXPECT_EQ(ErrorOf(tmp, neither), At(tmp, neither.LineOf("charging", "enabled")) +
+                                       "charging.enabled = true needs charging.work_function_difference_eV (Delta "
+                                       "phi in eV) or charging.relative_humidity_percent with a "
+                                       "[charging.humidity_curve]");
+
+  auto no_curve = ConfigText::Small();
+  no_curve.Set("charging", "enabled", "true").Set("charging", "relative_humidity_percent", "40.0");
+  EXPECT_EQ(ErrorOf(tmp, no_curve), At(tmp, no_curve.LineOf("charging", "relative_humidity_percent")) +
+                                        "charging.relative_humidity_percent needs a [charging.humidity_curve] table "
+                                        "with rh_percent and work_function_difference_eV");
+
+  auto no_rh = HumidityConfig();
+  no_rh.Remove("charging", "relative_humidity_percent").Set("charging", "work_function_difference_eV", "0.5");
+  EXPECT_EQ(ErrorOf(tmp, no_rh), At(tmp, no_rh.LineOf("charging.humidity_curve")) +
+                                     "[charging.humidity_curve] is used only with charging.relative_humidity_percent; "
+                                     "give the relative humidity or remove the curve");
+
+  auto half_curve = HumidityConfig();
+  half_curve.Remove("charging.humidity_curve", "rh_percent");
+  EXPECT_EQ(ErrorOf(tmp, half_curve), At(tmp, half_curve.LineOf("charging.humidity_curve")) +
+                                          "missing key charging.humidity_curve.rh_percent (RH points in %, strictly "
+                                          "increasing in [0, 100])");
+
+  auto unknown = HumidityConfig();
+  unknown.Set("charging.humidity_curve", "temperature_C", "[20, 20, 20]");
+  EXPECT_EQ(ErrorOf(tmp, unknown), At(tmp, unknown.LineOf("charging.humidity_curve", "temperature_C")) +
+                                       "unknown key 'temperature_C' in [charging.humidity_curve]; allowed: "
+                                       "rh_percent, work_function_difference_eV");
+}
+
+// ---------------------------------------------------------------------------
+// The bed by mass: particles.mass_loading_g instead of particles.count.
+
+double SphereMass_g(double radius_m) { return 1e3 * 950.0 * 4.0 / 3.0 * dem::kPi * radius_m * radius_m * radius_m; }
+
+TEST(ReadSimulateConfig, MassLoadingGivesTheNearestCount) {
+  TempFolder tmp;
+  // 0.5 mm spheres of 950 kg/m^3 weigh 4.974e-4 g each.
+  for (const auto& [spheres, expected] :
+       std::vector<std::pair<double, std::int64_t>>{{30.2, 30}, {30.6, 31}, {12.0, 12}, {0.2, 1}, {0.6, 1}}) {
+    auto config = ConfigText::Small();
+    config.Remove("particles", "count");
+    std::ostringstream mass;
+    mass.precision(17);
+    mass << spheres * SphereMass_g(0.5e-3);
+    config.Set("particles", "mass_loading_g", mass.str());
+    WriteText(tmp.config(), config.Render());
+    const SimulateConfig c = ReadSimulateConfig(tmp.config().string());
+    EXPECT_EQ(c.insertion.count, expected) << spheres << " spheres' mass";
+    ASSERT_TRUE(c.mass_loading_g.has_value());
+    EXPECT_NEAR(c.mean_sphere_mass_kg, 1e-3 * SphereMass_g(0.5e-3), 1e-12 * c.mean_sphere_mass_kg);
+  }
+}
+
+TEST(ReadSimulateConfig, MassLoadingOfAPolydisperseBedUsesTheMeanSphereMass) {
+  TempFolder tmp;
+  auto config = ConfigText::Small();
+  config.Remove("particles", "count")
+      .Remove("particles", "radius_m")
+      .Set("particles", "radius_min_m", "0.3e-3")
+      .Set("particles", "radius_max_m", "0.7e-3")
+      .Set("particles", "mass_loading_g", "0.02");
+  WriteText(tmp.config(), config.Render());
+  const SimulateConfig c = ReadSimulateConfig(tmp.config().string());
+  // <r^3> = (b^4 - a^4) / (4 (b - a)) = 1.45e-10 m^3 for radii uniform in [0.3, 0.7] mm,
+  // so <m> = 950 x 4/3 pi x 1.45e-10 = 5.770e-7 kg and 0.02 g is 34.66 spheres.
+  const double mean_mass = 950.0 * 4.0 / 3.0 * dem::kPi * 1.45e-10;
+  EXPECT_NEAR(c.mean_sphere_mass_kg, mean_mass, 1e-9 * mean_mass);
+  EXPECT_EQ(c.insertion.count, 35);
+}
+
+TEST(ReadSimulateConfig, CountAndMassLoadingAreExclusiveAndChecked) {
+  TempFolder tmp;
+  auto both = ConfigText::Small();
+  both.Set("particles", "mass_loading_g", "0.015");
+  EXPECT_EQ(ErrorOf(tmp, both), At(tmp, both.LineOf("particles", "count")) +
+                                    "give either particles.count (number of spheres) or particles.mass_loading_g "
+                                    "(bed mass), not both");
+  for (const char* bad : {"0.0", "-0.5", "inf", "nan"}) {
+    auto config = ConfigText::Small();
+    config.Remove("particles", "count").Set("particles", "mass_loading_g", bad);
+    const std::string got = std::string(bad) == "inf" ? "inf" : std::string(bad) == "nan" ? "nan" : std::string(bad) == "0.0" ? "0" : "-0.5";
+    EXPECT_EQ(ErrorOf(tmp, config), At(tmp, config.LineOf("particles", "mass_loading_g")) +
+                                        "particles.mass_loading_g must be > 0 and finite; got " + got);
+  }
+  auto huge = ConfigText::Small();
+  huge.Remove("particles", "count").Set("particles", "mass_loading_g", "1e9");
+  EXPECT_NE(ErrorOf(tmp, huge).find(At(tmp, huge.LineOf("particles", "mass_loading_g")) +
+                                    "particles.mass_loading_g must be at most "),
+            std::string::npos);
+  auto file = ConfigText::Small();
+  file.Remove("particles", "count")
+      .Set("particles", "mass_loading_g", "0.015")
+      .Set("insertion", "method", "\"file\"")
+      .Set("insertion", "file", "\"p.txt\"");
+  EXPECT_EQ(ErrorOf(tmp, file), At(tmp, file.LineOf("particles", "mass_loading_g")) +
+                                    "particles.mass_loading_g needs insertion.method = \"random\" (a particle file "
+                                    "sets the spheres itself; give particles.count)");
+  // A count from the mass that does not fit is reported like a count.
+  auto crowded = ConfigText::Small();
+  crowded.Remove("particles", "count").Set("particles", "mass_loading_g", "2.5").Set("insertion", "max_attempts", "1000");
+  EXPECT_NE(ErrorOf(tmp, crowded).find("insertion.max_attempts must be >= particles.count (5026)"), std::string::npos);
+}
+
+TEST(ReadSimulateConfig, ChargeHistogramOptions) {
+  TempFolder tmp;
+  auto config = ConfigText::Small();
+  config.Set("output", "charge_histogram_bins", "32").Set("output", "charge_histogram_limit_C", "5e-11");
+  WriteText(tmp.config(), config.Render());
+  const SimulateConfig c = ReadSimulateConfig(tmp.config().string());
+  EXPECT_EQ(c.output.charge_histogram_bins, 32);
+  EXPECT_EQ(c.output.charge_histogram_limit_C, 5e-11);
+  for (const auto& [key, value, expected] : std::vector<std::tuple<std::string, std::string, std::string>>{
+           {"charge_histogram_bins", "0", "output.charge_histogram_bins must be in [1, 100000]; got 0"},
+           {"charge_histogram_limit_C", "-1e-11",
+            "output.charge_histogram_limit_C must be 0 (automatic: 2 |q_sat| of the largest sphere) or finite and "
+            "> 0; got -1e-11"}}) {
+    auto bad = ConfigText::Small();
+    bad.Set("output", key, value);
+    EXPECT_EQ(ErrorOf(tmp, bad), At(tmp, bad.LineOf("output", key)) + expected);
   }
 }
 
