@@ -79,6 +79,7 @@ Args Parse(int argc, char** argv) {
 struct Variant {
   const char* name;
   bool charging;
+  bool field;   // field feedback at contacts (other particles, wall charge)
   bool forces;
 };
 
@@ -99,20 +100,22 @@ void BedBenchmark(const Args& args) {
   const std::size_t n = particles.size();
   std::printf("# vibrated bed: %s, %zu particles, %d thread(s), warm-up %ld + timed %ld steps, %d rounds\n",
               args.config.c_str(), n, args.threads, args.warmup, args.steps, args.rounds);
-  const Variant variants[] = {{"mechanics", false, false},
-                              {"charging", true, false},
-                              {"charging+forces", true, true}};
-  constexpr int kVariants = 3;
+  const Variant variants[] = {{"mechanics", false, false, false},
+                              {"charging, no field", true, false, false},
+                              {"charging", true, true, false},
+                              {"charging+forces", true, true, true}};
+  constexpr int kVariants = 4;
   std::vector<double> per_step[kVariants], ratio[kVariants];
-  double events_per_step[kVariants] = {0, 0, 0};
-  double q_per_m[kVariants] = {0, 0, 0};
-  double refreshes[kVariants] = {0, 0, 0};
+  double events_per_step[kVariants] = {};
+  double q_per_m[kVariants] = {};
+  double refreshes[kVariants] = {};
   for (int round = 0; round < args.rounds; ++round) {
     double t_round[kVariants];
     for (int v = 0; v < kVariants; ++v) {
       dem::SimulationOptions o = base;
       o.charging.enabled = variants[v].charging;
       o.charging.electrostatic_forces = variants[v].forces;
+      o.charging.particle_field = o.charging.wall_charge_field = variants[v].field;
       if (variants[v].charging && o.charging.acceleration < 100.0) o.charging.acceleration = 100.0;
       dem::Simulation sim(o, particles);
       sim.SetVibration(true);
@@ -138,7 +141,7 @@ void BedBenchmark(const Args& args) {
               "ratio to mechanics", "charge events/step", "field refreshes", "q/m uC/kg");
   for (int v = 0; v < kVariants; ++v) {
     const double t = Median(per_step[v]);
-    std::printf("%-18s %10.1f %16.3e %18.3f %18.1f %16.0f %12.4g\n", variants[v].name, 1e6 * t,
+    std::printf("%-20s %10.1f %16.3e %18.3f %18.1f %16.0f %12.4g\n", variants[v].name, 1e6 * t,
                 static_cast<double>(n) / t, Median(ratio[v]), events_per_step[v], refreshes[v], q_per_m[v]);
   }
   std::printf("(medians over %d rounds; ratios taken within each round, then the median)\n\n", args.rounds);

@@ -2,11 +2,13 @@
 # and HDF5 output of the vibrated-bed DEM. Knows nothing of calibration.
 add_library(tribo_dem_core
   src/cell_list.cpp
+  src/charge_histogram.cpp
   src/charge_transfer.cpp
   src/contact_field.cpp
   src/container.cpp
   src/field_solver.cpp
   src/hdf5_output.cpp
+  src/humidity_curve.cpp
   src/insertion.cpp
   src/material.cpp
   src/neighbor_list.cpp
