@@ -12,7 +12,8 @@
 //   (tree build + N evaluations), with the cost per N log2 N.
 //
 //   build/release/bench/charging_bench [--config data/configs/vibrated_bed_4k.toml]
-//       [--rounds 3] [--warmup 2000] [--steps 5000] [--threads 1] [--skip-solver]
+//       [--rounds 3] [--warmup 2000] [--steps 5000] [--threads 1] [--skip-solver] [--skip-bed]
+//       [--margin M (charging.near_field_margin_m)] [--field-interval N (charging.field_update_interval_steps)]
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -48,6 +49,8 @@ struct Args {
   int threads = 1;
   bool solver = true;
   bool bed = true;
+  double margin_m = 0.0;     // 0: the config's charging.near_field_margin_m
+  int field_interval = 0;    // 0: the config's charging.field_update_interval_steps
 };
 
 Args Parse(int argc, char** argv) {
@@ -67,6 +70,8 @@ Args Parse(int argc, char** argv) {
     else if (s == "--steps") a.steps = std::stol(next());
     else if (s == "--threads") a.threads = std::stoi(next());
     else if (s == "--skip-solver") a.solver = false;
+    else if (s == "--margin") a.margin_m = std::stod(next());
+    else if (s == "--field-interval") a.field_interval = std::stoi(next());
     else if (s == "--skip-bed") a.bed = false;
     else {
       std::fprintf(stderr, "charging_bench: unknown argument %s\n", s.c_str());
@@ -87,6 +92,8 @@ void BedBenchmark(const Args& args) {
   const app::SimulateConfig config = app::ReadSimulateConfig(args.config);
   dem::SimulationOptions base = config.simulation;
   base.num_threads = args.threads;
+  if (args.margin_m > 0.0) base.charging.near_field_margin_m = args.margin_m;
+  if (args.field_interval > 0) base.charging.field_update_interval_steps = args.field_interval;
   dem::ParticleArrays particles = dem::InsertRandomPacking(config.insertion, base.container,
                                                            base.particle_material.density_kg_per_m3);
   const double dt = base.time_step_s;
@@ -100,6 +107,9 @@ void BedBenchmark(const Args& args) {
   const std::size_t n = particles.size();
   std::printf("# vibrated bed: %s, %zu particles, %d thread(s), warm-up %ld + timed %ld steps, %d rounds\n",
               args.config.c_str(), n, args.threads, args.warmup, args.steps, args.rounds);
+  std::printf("# near_field_margin_m %g, field_update_interval_steps %d, charge_update_interval_steps %d\n",
+              base.charging.near_field_margin_m, base.charging.field_update_interval_steps,
+              base.charging.charge_update_interval_steps);
   const Variant variants[] = {{"mechanics", false, false, false},
                               {"charging, no field", true, false, false},
                               {"charging", true, true, false},
@@ -177,7 +187,7 @@ void SolverBenchmark() {
       t0 = Clock::now();
       tribo::dem::BarnesHutField tree(tribo::dem::BarnesHutField::Options{});
       tree.Build(x, q);
-      for (int k = 0; k < n; ++k) fast[k] = tree.FieldAt(x[k], static_cast<std::size_t>(k));
+      tree.FieldsAt(x, fast, {}, true);
       t1 = Clock::now();
       t_bh.push_back(Seconds(t0, t1));
     }

@@ -31,7 +31,8 @@ std::string ContactFieldOptions::Validate() const {
     out << "charging.near_field_margin_m must be > 0; got " << near_margin_m;
     return out.str();
   }
-  return tree.Validate();
+  if (const std::string m = particle_tree.Validate(); !m.empty()) return m;
+  return wall_tree.Validate();
 }
 
 ContactField::ContactField(const CylinderContainer& container, const ContactFieldOptions& options)
@@ -187,9 +188,9 @@ void ContactField::Refresh(const ParticleArrays& p, const WallChargeMesh* wall, 
   }
 
   // Far fields from the trees, minus the near sources.
-  BarnesHutField particle_tree(options_.tree);
+  BarnesHutField particle_tree(options_.particle_tree);
   particle_tree.Build(p.position_m, p.charge_C);
-  BarnesHutField wall_tree(options_.tree);
+  BarnesHutField wall_tree(options_.wall_tree);
   BarnesHutField::ExtendedSourceField patch_field;
   if (wall != nullptr) {
     std::vector<Vec3> centre;
@@ -205,34 +206,38 @@ void ContactField::Refresh(const ParticleArrays& p, const WallChargeMesh* wall, 
   far_particle_gradient_.assign(n, Eigen::Matrix3d::Zero());
   far_wall_field_centre_.assign(n, Vec3::Zero());
   centre_field_.assign(n, Vec3::Zero());
+  particle_tree.FieldsAt(p.position_m, far_particle_field_, far_particle_gradient_, true, nullptr, num_threads);
+  std::vector<Vec3> wall_at_centre, anchor_point, wall_at_anchor;
+  if (wall != nullptr) {
+    wall_at_centre.resize(n);
+    wall_tree.FieldsAt(p.position_m, wall_at_centre, {}, false, &patch_field, num_threads);
+    for (const Anchor& a : anchor_) anchor_point.push_back(a.point_m);
+    wall_at_anchor.resize(anchor_point.size());
+    wall_tree.FieldsAt(anchor_point, wall_at_anchor, {}, false, &patch_field, num_threads);
+  }
   detail::RunOnThreads(num_threads, n, [&](int t, int num) {
     const auto [first, last] = RowBlock(n, t, num);
     for (std::uint32_t i = first; i < last; ++i) {
       const Vec3& x = p.position_m[i];
-      Eigen::Matrix3d gradient;
-      const Vec3 tree_particles = particle_tree.FieldAndGradientAt(x, gradient, i);
-      Vec3 near = Vec3::Zero();
+      centre_field_[i] = far_particle_field_[i];
       for (const std::uint32_t j : NearParticles(i)) {
         const Vec3 d = x - p.position_m[j];
         const double d2 = d.squaredNorm();
         if (d2 == 0.0) continue;
         const double kq_d3 = kCoulomb * p.charge_C[j] / (d2 * std::sqrt(d2));
-        near += kq_d3 * d;
-        gradient -= kq_d3 * (Eigen::Matrix3d::Identity() - (3.0 / d2) * d * d.transpose());
+        far_particle_field_[i] -= kq_d3 * d;
+        far_particle_gradient_[i] -= kq_d3 * (Eigen::Matrix3d::Identity() - (3.0 / d2) * d * d.transpose());
       }
-      far_particle_field_[i] = tree_particles - near;
-      far_particle_gradient_[i] = gradient;
-      centre_field_[i] = tree_particles;
       if (wall == nullptr) continue;
-      auto far_wall = [&](const Vec3& at) {
-        Vec3 f = wall_tree.FieldAt(at, kNoSource, kNoSource, &patch_field);
-        for (const std::uint32_t k : NearPatches(i)) f -= wall->PatchField_V_per_m(k, at);
-        return f;
-      };
-      centre_field_[i] += wall_tree.FieldAt(x, kNoSource, kNoSource, &patch_field);
-      far_wall_field_centre_[i] = far_wall(x);
-      for (std::uint32_t s = anchor_begin_[i]; s < anchor_begin_[i + 1]; ++s)
-        anchor_[s].far_field_V_per_m = far_wall(anchor_[s].point_m);
+      centre_field_[i] += wall_at_centre[i];
+      Vec3 f = wall_at_centre[i];
+      for (const std::uint32_t k : NearPatches(i)) f -= wall->PatchField_V_per_m(k, x);
+      far_wall_field_centre_[i] = f;
+      for (std::uint32_t s = anchor_begin_[i]; s < anchor_begin_[i + 1]; ++s) {
+        Vec3 fa = wall_at_anchor[s];
+        for (const std::uint32_t k : NearPatches(i)) fa -= wall->PatchField_V_per_m(k, anchor_[s].point_m);
+        anchor_[s].far_field_V_per_m = fa;
+      }
     }
   });
 }

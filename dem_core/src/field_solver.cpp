@@ -8,12 +8,18 @@
 
 #include "tribo/dem/charge_transfer.hpp"
 #include "tribo/dem/errors.hpp"
+#include "parallel.hpp"
 
 namespace tribo::dem {
 
 namespace {
 constexpr double kCoulomb = 1.0 / (4.0 * kPi * kVacuumPermittivity_F_per_m);
 constexpr std::uint32_t kNotInTree = std::numeric_limits<std::uint32_t>::max();
+// An extended source reached one by one is summed exactly within this many
+// of its extents, and as a point charge beyond (the relative error of the
+// point charge there is below ~1e-2 of that source's own field; the wall
+// patch test of the contact field moved from 3.4e-3 to 4.8e-3).
+constexpr double kExactWithinExtents = 5.0;
 constexpr int kMaxDepth = 40;
 }  // namespace
 
@@ -192,7 +198,10 @@ void BarnesHutField::Accumulate(std::int32_t index, const Vec3& x, std::uint32_t
       if (t == skip_a || t == skip_b) continue;
       const Vec3 d = x - position_m_[t];
       const double d2 = d.squaredNorm();
-      const bool exact = extended && extent_m_[t] > 0.0;
+      // An extended source beyond kExactWithinExtents of its extent acts as
+      // a point charge (its own quadrupole, ~ q extent^2, is left out).
+      const bool exact = extended && extent_m_[t] > 0.0 &&
+                         d2 < kExactWithinExtents * kExactWithinExtents * extent_m_[t] * extent_m_[t];
       if (exact) e += (*extended)(source_of_[t], x) / kCoulomb;  // accumulated in units of 1/k
       if (d2 == 0.0 || (exact && !kGradient)) continue;
       const double inv_d3 = 1.0 / (d2 * std::sqrt(d2));
@@ -205,6 +214,20 @@ void BarnesHutField::Accumulate(std::int32_t index, const Vec3& x, std::uint32_t
   for (const std::int32_t c : n.child) {
     if (c >= 0) Accumulate<kGradient>(c, x, skip_a, skip_b, extended, e, gradient);
   }
+}
+
+void BarnesHutField::FieldsAt(std::span<const Vec3> targets, std::span<Vec3> field,
+                              std::span<Eigen::Matrix3d> gradient, bool targets_are_sources,
+                              const ExtendedSourceField* extended, int num_threads) const {
+  const auto n = static_cast<std::uint32_t>(targets.size());
+  detail::RunOnThreads(num_threads, n, [&](int t, int num) {
+    const auto [first, last] = RowBlock(n, t, num);
+    for (std::uint32_t k = first; k < last; ++k) {
+      const std::size_t self = targets_are_sources ? k : kNoSource;
+      field[k] = gradient.empty() ? FieldAt(targets[k], self, kNoSource, extended)
+                                  : FieldAndGradientAt(targets[k], gradient[k], self, kNoSource, extended);
+    }
+  });
 }
 
 }  // namespace tribo::dem

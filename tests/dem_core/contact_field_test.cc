@@ -64,11 +64,11 @@ TEST(ContactField, NearSetsHoldEveryParticleWithinTheMargin) {
 TEST(ContactField, ParticleFieldAtContactPointsMatchesDirectSummation) {
   // Fresh refresh, contact points on the sphere surfaces. The far part is
   // expanded to first order about the centre; what is left is second order
-  // in r / (distance to the nearest far source), large in a bed whose
-  // charges flip sign from sphere to sphere: measured RMS relative errors
-  // 1.6e-2 .. 1.7e-2 over three seeds (9e3 V/m, under 1 % of V_c/delta_c
-  // at 0.5 eV; without the gradient term 6 %, with a 1 mm margin 0.8 %).
-  // The test allows 2.5e-2.
+  // in r / (distance to the nearest far source) plus the tree's error at its
+  // opening angle (0.6), large in a bed whose charges flip sign from sphere
+  // to sphere: measured RMS relative errors 0.99e-2 .. 1.02e-2 over three
+  // seeds at the default 1 mm margin (1.6e-2 at 0.5 mm with theta 0.4, 6e-2
+  // there without the gradient term). The test allows 1.5e-2.
   for (const std::uint64_t seed : {1u, 2u, 3u}) {
     Bed bed(seed);
     ContactField field(Box(), ContactFieldOptions{});
@@ -84,7 +84,7 @@ TEST(ContactField, ParticleFieldAtContactPointsMatchesDirectSummation) {
       err2 += (fast - ref).squaredNorm();
       ref2 += ref.squaredNorm();
     }
-    EXPECT_LT(std::sqrt(err2 / ref2), 2.5e-2) << "seed " << seed;
+    EXPECT_LT(std::sqrt(err2 / ref2), 1.5e-2) << "seed " << seed;
   }
 }
 
@@ -115,13 +115,14 @@ TEST(ContactField, WallFieldAtWallContactsMatchesDirectSummation) {
   }
   ASSERT_GT(wall_points, 20);
   // The normal field at the base (what a base contact feels): the tree's
-  // error on the patches, measured 3.4e-3.
-  EXPECT_LT(std::sqrt(err2_wall / ref2_wall), 5e-3);
+  // error on the patches (patches beyond 5 extents as point charges),
+  // measured 4.8e-3.
+  EXPECT_LT(std::sqrt(err2_wall / ref2_wall), 7.5e-3);
   // Elsewhere, relative to sigma/(2 eps0) (the field inside a closed,
   // uniformly charged container nearly cancels, so relative to itself means
   // little): the in-plane field of the patches just outside the near set is
   // not followed; with sigma jumping by +-50 % from patch to patch measured
-  // 7.9e-2 of sigma/(2 eps0).
+  // 6.5e-2 of sigma/(2 eps0).
   const double scale = 1e-5 / (2.0 * kVacuumPermittivity_F_per_m);
   EXPECT_LT(std::sqrt(err2_bulk / bulk_points) / scale, 0.1);
 }

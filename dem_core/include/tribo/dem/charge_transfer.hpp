@@ -44,8 +44,8 @@ struct ChargingOptions {
   // Barnes-Hut trees refreshed every field_update_interval_steps steps, and
   // sooner when a particle has moved so far that its near set could miss a
   // contact partner. The margin must be at least 2 run.skin_m.
-  int field_update_interval_steps = 500;      // >= 1
-  double near_field_margin_m = 5.0e-4;        // > 0
+  int field_update_interval_steps = 2000;     // >= 1
+  double near_field_margin_m = 1.0e-3;        // > 0
   // Area increments are summed per contact and turned into charge every
   // charge_update_interval_steps steps (and before each neighbour build, and
   // at the end of Simulation::Run). One implicit update over the summed

@@ -36,8 +36,15 @@
 namespace tribo::dem {
 
 struct ContactFieldOptions {
-  double near_margin_m = 5.0e-4;        // > 0; see above
-  BarnesHutField::Options tree;         // for the far parts
+  double near_margin_m = 1.0e-3;        // > 0; see above
+  // Trees for the far parts. The particles' is wider than the solver's
+  // default (0.4): only sources beyond the near set are approximated, the
+  // gradient carries the error at the contact point further, and the
+  // refresh is the cost. The wall's keeps 0.4: the normal field at the wall
+  // is what a wall contact charges against (RMS error 4.8e-3 at 0.4, 1.3e-2
+  // at 0.6 in the contact-field test).
+  BarnesHutField::Options particle_tree{0.6, 8};
+  BarnesHutField::Options wall_tree{0.4, 8};
   std::string Validate() const;
 };
 

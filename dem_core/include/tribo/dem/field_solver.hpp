@@ -53,6 +53,14 @@ class BarnesHutField {
   // gradient.
   Vec3 FieldAndGradientAt(const Vec3& x, Eigen::Matrix3d& gradient, std::size_t skip_a = kNoSource,
                           std::size_t skip_b = kNoSource, const ExtendedSourceField* extended = nullptr) const;
+  // The field (and, when `gradient` is not empty, its gradient) at many
+  // targets, spread over num_threads OpenMP threads. targets_are_sources:
+  // targets[k] is source k given to Build and does not act on itself.
+  // (Sharing one interaction list among neighbouring targets was tried and
+  // was slower: the group's opening test opens too many cells.)
+  void FieldsAt(std::span<const Vec3> targets, std::span<Vec3> field, std::span<Eigen::Matrix3d> gradient,
+                bool targets_are_sources, const ExtendedSourceField* extended = nullptr,
+                int num_threads = 1) const;
   std::size_t num_nodes() const { return nodes_.size(); }
 
  private:
