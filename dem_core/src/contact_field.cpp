@@ -106,6 +106,7 @@ void ContactField::Refresh(const ParticleArrays& p, const WallChargeMesh* wall, 
   const auto n = static_cast<std::uint32_t>(p.size());
   const double margin = options_.near_margin_m;
   position_at_refresh_m_ = p.position_m;
+  mean_displacement_m_.setZero();
 
   // Near particles: a cell list with cells wide enough for the largest pair.
   const double cutoff_max = 2.0 * p.MaxRadius_m() + margin;
@@ -157,7 +158,7 @@ void ContactField::Refresh(const ParticleArrays& p, const WallChargeMesh* wall, 
     }
   });
 
-  // Near patches: those a point within r_i + margin/2 of x_i can lie on.
+  // Near patches: those a point within r_i + margin of x_i can lie on.
   near_patch_begin_.assign(n + 1, 0);
   near_patch_.clear();
   anchor_begin_.assign(n + 1, 0);
@@ -167,7 +168,7 @@ void ContactField::Refresh(const ParticleArrays& p, const WallChargeMesh* wall, 
     std::vector<std::uint32_t> found;
     for (std::uint32_t i = 0; i < n; ++i) {
       const Vec3& x = p.position_m[i];
-      const double reach = p.radius_m[i] + 0.5 * margin;
+      const double reach = p.radius_m[i] + margin;
       const double rho = std::hypot(x.x(), x.y());
       const double gap = std::min({x.z(), container_.height_m - x.z(), container_.radius_m - rho});
       found.clear();
@@ -249,9 +250,72 @@ double ContactField::MaxDisplacementSinceRefresh_m(std::span<const Vec3> x) cons
   return std::sqrt(d2);
 }
 
+namespace {
+
+// CSR rows reordered: new row k is old row old_index[k]; entries mapped by `map`.
+template <typename T, typename Map>
+void PermuteRows(std::vector<std::uint32_t>& begin, std::vector<T>& entries,
+                 std::span<const std::uint32_t> old_index, Map&& map) {
+  std::vector<std::uint32_t> new_begin(begin.size(), 0);
+  std::vector<T> new_entries;
+  new_entries.reserve(entries.size());
+  for (std::size_t k = 0; k < old_index.size(); ++k) {
+    for (std::uint32_t s = begin[old_index[k]]; s < begin[old_index[k] + 1]; ++s) new_entries.push_back(map(entries[s]));
+    new_begin[k + 1] = static_cast<std::uint32_t>(new_entries.size());
+  }
+  begin.swap(new_begin);
+  entries.swap(new_entries);
+}
+
+template <typename T>
+void PermuteValues(std::vector<T>& v, std::span<const std::uint32_t> old_index) {
+  if (v.empty()) return;
+  std::vector<T> out(v.size());
+  for (std::size_t k = 0; k < old_index.size(); ++k) out[k] = v[old_index[k]];
+  v.swap(out);
+}
+
+}  // namespace
+
+void ContactField::Renumber(std::span<const std::uint32_t> old_index) {
+  if (!refreshed()) return;
+  std::vector<std::uint32_t> new_index(old_index.size());
+  for (std::uint32_t k = 0; k < old_index.size(); ++k) new_index[old_index[k]] = k;
+  PermuteRows(near_particle_begin_, near_particle_, old_index, [&](std::uint32_t j) { return new_index[j]; });
+  for (std::size_t k = 0; k + 1 < near_particle_begin_.size(); ++k)
+    std::sort(near_particle_.begin() + near_particle_begin_[k], near_particle_.begin() + near_particle_begin_[k + 1]);
+  PermuteRows(near_patch_begin_, near_patch_, old_index, [](std::uint32_t k) { return k; });
+  PermuteRows(anchor_begin_, anchor_, old_index, [](const Anchor& a) { return a; });
+  PermuteValues(position_at_refresh_m_, old_index);
+  PermuteValues(far_particle_field_, old_index);
+  PermuteValues(far_particle_gradient_, old_index);
+  PermuteValues(far_wall_field_centre_, old_index);
+  PermuteValues(centre_field_, old_index);
+}
+
+bool ContactField::NearSetsHold(const ParticleArrays& p, double slack) {
+  const std::size_t n = p.size();
+  if (n != position_at_refresh_m_.size()) return false;
+  Vec3 mean = Vec3::Zero();
+  for (std::size_t i = 0; i < n; ++i) mean += p.position_m[i] - position_at_refresh_m_[i];
+  mean /= static_cast<double>(n);
+  mean_displacement_m_ = mean;
+  double relative2 = 0.0;
+  for (std::size_t i = 0; i < n; ++i) {
+    const Vec3 moved = p.position_m[i] - position_at_refresh_m_[i];
+    relative2 = std::max(relative2, (moved - mean).squaredNorm());
+    const Vec3& x = p.position_m[i];
+    const double r = p.radius_m[i];
+    const double gap = std::min({x.z() - r, container_.height_m - x.z() - r,
+                                 container_.radius_m - std::hypot(x.x(), x.y()) - r});
+    if (gap < slack && moved.norm() + slack >= options_.near_margin_m) return false;
+  }
+  return 2.0 * (std::sqrt(relative2) + slack) < options_.near_margin_m;
+}
+
 Vec3 ContactField::ParticleField_V_per_m(const ParticleArrays& p, std::size_t i, const Vec3& c,
                                          std::size_t partner) const {
-  Vec3 e = far_particle_field_[i] + far_particle_gradient_[i] * (c - position_at_refresh_m_[i]);
+  Vec3 e = far_particle_field_[i] + far_particle_gradient_[i] * (c - position_at_refresh_m_[i] - mean_displacement_m_);
   for (const std::uint32_t j : NearParticles(i)) {
     if (j == partner) continue;
     e += PointChargeField(p.charge_C[j], p.position_m[j], c);

@@ -200,7 +200,11 @@ void Simulation::CommitChargeTransfers() {
       }
       if (!(area > 0.0)) continue;
       Vec3 external = Vec3::Zero();
-      if (field) {
+      if (ch.direct_contact_field) {
+        if (ch.particle_field)
+          external += DirectField_V_per_m(p.position_m, p.charge_C, contact, i, e.with_wall ? kNoSource : e.partner);
+        if (ch.wall_charge_field) external += wall_charge_->Field_V_per_m(contact);
+      } else if (field) {
         if (ch.particle_field)
           external += field->ParticleField_V_per_m(p, i, contact, e.with_wall ? kNoSource : e.partner);
         if (ch.wall_charge_field) external += field->WallField_V_per_m(*wall_charge_, i, contact);
@@ -212,6 +216,7 @@ void Simulation::CommitChargeTransfers() {
         const double q_new = ImplicitChargeUpdate(q_old, transfer, ch.ContactField_V_per_m() + external_n,
                                                   (1.0 + beta) * k / (r * r));
         p.charge_C[i] = q_new;
+        charge_moved_since_refresh_C_ += (ch.grounded_wall ? 1.0 : 2.0) * std::abs(q_new - q_old);
         if (!ch.grounded_wall)
           wall_charge_->Deposit(wall_charge_->PatchAt(static_cast<Wall>(e.partner), contact), q_old - q_new);
       } else {
@@ -220,6 +225,7 @@ void Simulation::CommitChargeTransfers() {
         const double dq = PairChargeTransfer_C(p.charge_C[i], p.charge_C[j], r, p.radius_m[j], transfer, external_n);
         p.charge_C[i] += dq;
         p.charge_C[j] -= dq;
+        charge_moved_since_refresh_C_ += 2.0 * std::abs(dq);
       }
       ++charge_transfers_;
     }
@@ -227,9 +233,18 @@ void Simulation::CommitChargeTransfers() {
   }
 }
 
+bool Simulation::FarFieldChargesStale() const {
+  if (charge_moved_since_refresh_C_ == 0.0) return false;
+  double present = 0.0;
+  for (const double q : particles_.charge_C) present += std::abs(q);
+  for (const double q : wall_charge_->charge_C()) present += std::abs(q);
+  return charge_moved_since_refresh_C_ > options_.charging.field_refresh_charge_fraction * present;
+}
+
 void Simulation::RefreshField() {
   contact_field_->Refresh(particles_, wall_charge_.get(), options_.num_threads);
   ++field_refreshes_;
+  charge_moved_since_refresh_C_ = 0.0;
   if (!electrostatic_force_N_.empty()) UpdateElectrostaticForces();
 }
 
@@ -305,14 +320,15 @@ void Simulation::SortParticlesSpatially() {
   }
   CacheInverseMasses();
   if (neighbors_.built()) neighbors_.Renumber(old_index);
+  if (contact_field_) contact_field_->Renumber(old_index);
 }
 
 void Simulation::RebuildNeighbors() {
   CheckFinite();
   // Pending charge sits in slots of the old list and the old particle order.
   CommitChargeTransfers();
-  const bool sort = options_.sort_every_builds > 0 && neighbors_.builds() % options_.sort_every_builds == 0;
-  if (sort) SortParticlesSpatially();
+  if (options_.sort_every_builds > 0 && neighbors_.builds() % options_.sort_every_builds == 0)
+    SortParticlesSpatially();
   const auto& c = options_.container;
   const double margin = particles_.MaxRadius_m();
   neighbors_.Build(particles_.position_m, particles_.radius_m,
@@ -320,13 +336,10 @@ void Simulation::RebuildNeighbors() {
                    Vec3(c.radius_m + margin, c.radius_m + margin, c.height_m + margin),
                    options_.skin_m, options_.num_threads, wall_charge_ != nullptr);
   if (contact_field_) {
-    // The near sets hold every partner until the next build as long as no
-    // particle moves margin/2 since the refresh; until then each moves less
-    // than skin/2 beyond where it is now.
-    const double moved = contact_field_->refreshed()
-                             ? contact_field_->MaxDisplacementSinceRefresh_m(particles_.position_m)
-                             : HUGE_VAL;
-    if (sort || !(2.0 * (moved + 0.5 * options_.skin_m) < options_.charging.near_field_margin_m)) RefreshField();
+    // Until the next build each particle moves less than skin/2 beyond
+    // where it is now.
+    if (!contact_field_->refreshed() || !contact_field_->NearSetsHold(particles_, 0.5 * options_.skin_m))
+      RefreshField();
   }
 }
 
@@ -389,7 +402,10 @@ void Simulation::Step() {
   for (const auto& s : scratch_) max_d2 = std::max(max_d2, s.max_displacement_m2);
   if (!(max_d2 <= neighbors_.RebuildThreshold_m2())) RebuildNeighbors();  // NaN rebuilds (and throws)
   PairForcesAndKick(true);
-  if (wall_charge_ && step_count_ % options_.charging.charge_update_interval_steps == 0) CommitChargeTransfers();
+  if (wall_charge_ && step_count_ % options_.charging.charge_update_interval_steps == 0) {
+    CommitChargeTransfers();
+    if (contact_field_ && FarFieldChargesStale()) RefreshField();
+  }
   CollectCounters();
 }
 

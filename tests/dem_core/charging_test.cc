@@ -208,3 +208,73 @@ TEST(ElectrostaticForces, ImageAttractionToTheBase) {
 
 }  // namespace
 }  // namespace tribo::dem
+
+namespace tribo::dem {
+namespace {
+
+// A small bed (about 230 spheres in three layers) charged fast enough
+// (alpha = 2000) that the particles' and the wall's fields shape q/m.
+Simulation ChargedBed(const ChargingOptions& charging, std::int64_t vibration_steps) {
+  SimulationOptions o;
+  o.container = {0.006, 0.02};
+  o.vibration = {1.5e-3, 20.0};
+  o.charging = charging;
+  o.charging.enabled = true;
+  o.charging.acceleration = 2000.0;
+  ParticleArrays p;
+  for (int iz = 0; iz < 3; ++iz)
+    for (int ix = -4; ix <= 4; ++ix)
+      for (int iy = -4; iy <= 4; ++iy) {
+        const Vec3 x(ix * 1.1e-3 + 1e-5 * iz, iy * 1.1e-3, 0.6e-3 + iz * 1.1e-3);
+        if (std::hypot(x.x(), x.y()) > 0.0048) continue;
+        p.Add(x, kRadius, kDensity);
+      }
+  Simulation sim(o, std::move(p));
+  sim.Run(2000);
+  sim.SetVibration(true);
+  sim.Run(vibration_steps);
+  return sim;
+}
+
+double ChargePerMass(const Simulation& sim) { return sim.Diagnostics().charge_per_mass_uC_per_kg; }
+
+TEST(ContactFieldInABed, FastFieldGivesTheChargeOfDirectSummation) {
+  // The same bed with the contact field from the near/far split and from
+  // direct summation at every commit. Tolerance 1 %: the split's field error
+  // (about 1e-2 of the field, test contact_field_test) enters q/m diluted
+  // by the part of the driving field the feedback makes up. Measured
+  // -4.835 vs -4.826 uC/kg (0.2 %); particle field alone -6.910 vs -6.857,
+  // wall field alone -5.204 vs -5.214, no field -7.587. (Before the far
+  // field was refreshed on charge moved, the fast run caught only 65 % of
+  // the particle-field effect: with alpha = 2000 the charges grow by half
+  // between refreshes every 5000 steps.)
+  ChargingOptions fast, direct;
+  direct.direct_contact_field = true;
+  const Simulation a = ChargedBed(fast, 15000);
+  const Simulation b = ChargedBed(direct, 15000);
+  ChargingOptions none;
+  none.particle_field = none.wall_charge_field = false;
+  const Simulation c = ChargedBed(none, 15000);
+  const double q_fast = ChargePerMass(a), q_direct = ChargePerMass(b), q_none = ChargePerMass(c);
+  EXPECT_LT(q_direct, 0.0);
+  // The field feedback must matter here, or the comparison shows nothing.
+  EXPECT_GT(std::abs(q_none - q_direct), 0.1 * std::abs(q_direct)) << q_none << " vs " << q_direct;
+  EXPECT_NEAR(q_fast, q_direct, 0.01 * std::abs(q_direct));
+}
+
+TEST(ContactFieldInABed, CommittingEveryStepOrEvery50GivesTheSameCharge) {
+  // Summing a contact's area increments over up to 50 steps before one
+  // implicit update; tolerance 1 % (the first-order argument in
+  // charge_transfer.hpp, plus the field being taken at the commit).
+  ChargingOptions every_step, batched;
+  every_step.charge_update_interval_steps = 1;
+  every_step.direct_contact_field = batched.direct_contact_field = true;
+  batched.charge_update_interval_steps = 50;
+  const double q1 = ChargePerMass(ChargedBed(every_step, 15000));
+  const double q50 = ChargePerMass(ChargedBed(batched, 15000));
+  EXPECT_LT(q1, 0.0);
+  EXPECT_NEAR(q50, q1, 0.01 * std::abs(q1));
+}
+
+}  // namespace
+}  // namespace tribo::dem

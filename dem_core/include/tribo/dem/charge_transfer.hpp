@@ -44,7 +44,14 @@ struct ChargingOptions {
   // Barnes-Hut trees refreshed every field_update_interval_steps steps, and
   // sooner when a particle has moved so far that its near set could miss a
   // contact partner. The margin must be at least 2 run.skin_m.
-  int field_update_interval_steps = 2000;     // >= 1
+  int field_update_interval_steps = 5000;     // >= 1
+  // ... and when the charge moved since the refresh (sum of |dq| over
+  // particles and patches) exceeds this fraction of the charge present
+  // (sum of |q|): the far field holds the charges of the refresh. In (0, 1].
+  double field_refresh_charge_fraction = 0.02;
+  // The reference instead: direct summation over all particles and patches
+  // at every commit (O(N) per contact; for tests and checks).
+  bool direct_contact_field = false;
   double near_field_margin_m = 1.0e-3;        // > 0
   // Area increments are summed per contact and turned into charge every
   // charge_update_interval_steps steps (and before each neighbour build, and

@@ -5,14 +5,16 @@
 //
 // Which sources are near is fixed at the refresh: for particle i, the
 // particles j with |x_i - x_j| < r_i + r_j + margin and the wall patches that
-// any point within r_i + margin/2 of x_i can lie on. The far part of i is the
+// any point within r_i + margin of x_i can lie on. The far part of i is the
 // tree field minus those near sources, so every source is counted exactly
 // once however the particles move afterwards. The caller refreshes before
-// any particle has moved margin/2, so every contact partner of i (and the
-// wall patch under every wall contact) stays in i's near set.
+// a pair distance has changed by margin or a particle touching a wall has
+// moved margin (NearSetsHold), so every contact partner of i (and the wall
+// patch under every wall contact) stays in i's near set.
 //
 // The far particle field is kept at the particle centre with its gradient,
-// E_far(c) = E_far(x_i) + G_i (c - x_i), so its error is second order in
+// E_far(c) = E_far(x_i) + G_i (c - x_i - u), u the bed's mean displacement
+// since the refresh (the far sources move with it), so its error is second order in
 // r_i / (distance to the nearest far source). The far wall field of a
 // particle near walls is kept at the centre and at its projection onto each
 // wall it has near patches on (its anchors), and interpolated linearly in the
@@ -58,7 +60,17 @@ class ContactField {
   std::size_t num_particles() const { return position_at_refresh_m_.size(); }
   // The largest distance a particle has moved since the refresh.
   double MaxDisplacementSinceRefresh_m(std::span<const Vec3> position_m) const;
+  // Whether the near sets still hold every contact that can form while each
+  // particle moves less than `slack` more: pair distances have changed by at
+  // most twice the largest displacement relative to the bed's mean one, and
+  // every particle within slack of a wall is within margin of where it
+  // was. The bed moving as a whole (it does, twice per vibration period)
+  // thus keeps the particles' near sets. Records the mean displacement,
+  // which the far particle field follows.
+  bool NearSetsHold(const ParticleArrays& particles, double slack_m);
   double near_margin_m() const { return options_.near_margin_m; }
+  // Follows a reordering of the particles (new index k was old_index[k]).
+  void Renumber(std::span<const std::uint32_t> old_index);
 
   // Field at point c near particle i (its contact point) of every particle
   // except i and `partner` (kNoSource: none).
@@ -93,6 +105,7 @@ class ContactField {
   CylinderContainer container_;
   ContactFieldOptions options_;
   std::vector<Vec3> position_at_refresh_m_;
+  Vec3 mean_displacement_m_ = Vec3::Zero();  // of the bed since the refresh, at the last check
   std::vector<std::uint32_t> near_particle_begin_, near_particle_;
   std::vector<std::uint32_t> near_patch_begin_, near_patch_;
   std::vector<Vec3> far_particle_field_;     // at the centre
