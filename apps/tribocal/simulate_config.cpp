@@ -48,7 +48,7 @@ const std::map<std::string, std::set<std::string>>& Schema() {
         "wall_real_young_modulus_Pa", "area_exponent", "only_new_area", "wall_charge_field",
         "particle_field", "wall_patch_size_m", "exclude_wall_held_from_collection",
         "electrostatic_forces", "field_update_interval_steps", "near_field_margin_m",
-        "charge_update_interval_steps", "direct_contact_field", "field_refresh_charge_fraction"}},
+        "charge_update_interval_steps", "direct_contact_field", "field_refresh_charge_ratio"}},
       // A sub-table: its name is also a key of [charging].
       {"charging.humidity_curve", {"rh_percent", "work_function_difference_eV"}},
   };
@@ -375,8 +375,8 @@ SimulateConfig ReadSimulateConfig(const std::string& path) {
   ch.charge_update_interval_steps =
       in.Get<int>("charging.charge_update_interval_steps", ch.charge_update_interval_steps);
   ch.direct_contact_field = in.Get<bool>("charging.direct_contact_field", ch.direct_contact_field);
-  ch.field_refresh_charge_fraction =
-      in.Get<double>("charging.field_refresh_charge_fraction", ch.field_refresh_charge_fraction);
+  ch.field_refresh_charge_ratio =
+      in.Get<double>("charging.field_refresh_charge_ratio", ch.field_refresh_charge_ratio);
   s.wall_mesh.patch_size_m = in.Get<double>("charging.wall_patch_size_m", s.wall_mesh.patch_size_m);
   s.exclude_wall_held_from_collection =
       in.Get<bool>("charging.exclude_wall_held_from_collection", s.exclude_wall_held_from_collection);

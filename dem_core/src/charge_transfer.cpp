@@ -23,8 +23,8 @@ std::string ChargingOptions::Validate() const {
     out << "charging.area_exponent must be in (0, 1]; got " << area_exponent;
   else if (field_update_interval_steps < 1)
     out << "charging.field_update_interval_steps must be >= 1; got " << field_update_interval_steps;
-  else if (!(field_refresh_charge_fraction > 0.0 && field_refresh_charge_fraction <= 1.0))
-    out << "charging.field_refresh_charge_fraction must be in (0, 1]; got " << field_refresh_charge_fraction;
+  else if (!(field_refresh_charge_ratio > 1.0) || !std::isfinite(field_refresh_charge_ratio))
+    out << "charging.field_refresh_charge_ratio must be > 1; got " << field_refresh_charge_ratio;
   else if (charge_update_interval_steps < 1)
     out << "charging.charge_update_interval_steps must be >= 1; got " << charge_update_interval_steps;
   else if (!(near_field_margin_m > 0.0) || !std::isfinite(near_field_margin_m))

@@ -206,7 +206,14 @@ void ContactField::Refresh(const ParticleArrays& p, const WallChargeMesh* wall, 
   far_particle_field_.assign(n, Vec3::Zero());
   far_particle_gradient_.assign(n, Eigen::Matrix3d::Zero());
   far_wall_field_centre_.assign(n, Vec3::Zero());
-  centre_field_.assign(n, Vec3::Zero());
+  centre_particle_field_.assign(n, Vec3::Zero());
+  centre_wall_field_.assign(n, Vec3::Zero());
+  particle_scale_ = wall_scale_ = 1.0;
+  particle_charge_sum_at_refresh_C_ = 0.0;
+  for (const double q : p.charge_C) particle_charge_sum_at_refresh_C_ += q;
+  wall_charge_sum_at_refresh_C_ = 0.0;
+  if (wall != nullptr)
+    for (const double q : wall->charge_C()) wall_charge_sum_at_refresh_C_ += q;
   particle_tree.FieldsAt(p.position_m, far_particle_field_, far_particle_gradient_, true, nullptr, num_threads);
   std::vector<Vec3> wall_at_centre, anchor_point, wall_at_anchor;
   if (wall != nullptr) {
@@ -220,7 +227,7 @@ void ContactField::Refresh(const ParticleArrays& p, const WallChargeMesh* wall, 
     const auto [first, last] = RowBlock(n, t, num);
     for (std::uint32_t i = first; i < last; ++i) {
       const Vec3& x = p.position_m[i];
-      centre_field_[i] = far_particle_field_[i];
+      centre_particle_field_[i] = far_particle_field_[i];
       for (const std::uint32_t j : NearParticles(i)) {
         const Vec3 d = x - p.position_m[j];
         const double d2 = d.squaredNorm();
@@ -230,7 +237,7 @@ void ContactField::Refresh(const ParticleArrays& p, const WallChargeMesh* wall, 
         far_particle_gradient_[i] -= kq_d3 * (Eigen::Matrix3d::Identity() - (3.0 / d2) * d * d.transpose());
       }
       if (wall == nullptr) continue;
-      centre_field_[i] += wall_at_centre[i];
+      centre_wall_field_[i] = wall_at_centre[i];
       Vec3 f = wall_at_centre[i];
       for (const std::uint32_t k : NearPatches(i)) f -= wall->PatchField_V_per_m(k, x);
       far_wall_field_centre_[i] = f;
@@ -290,7 +297,8 @@ void ContactField::Renumber(std::span<const std::uint32_t> old_index) {
   PermuteValues(far_particle_field_, old_index);
   PermuteValues(far_particle_gradient_, old_index);
   PermuteValues(far_wall_field_centre_, old_index);
-  PermuteValues(centre_field_, old_index);
+  PermuteValues(centre_particle_field_, old_index);
+  PermuteValues(centre_wall_field_, old_index);
 }
 
 bool ContactField::NearSetsHold(const ParticleArrays& p, double slack) {
@@ -313,9 +321,24 @@ bool ContactField::NearSetsHold(const ParticleArrays& p, double slack) {
   return 2.0 * (std::sqrt(relative2) + slack) < options_.near_margin_m;
 }
 
+bool ContactField::SetChargeScales(double particle_sum, double wall_sum, double limit) {
+  auto scale = [limit](double now, double then, double& out) {
+    if (then == 0.0) {
+      out = 1.0;  // the far part is zero and stays so only while no charge appears
+      return now == 0.0;
+    }
+    out = now / then;
+    return out >= 1.0 / limit && out <= limit;
+  };
+  const bool particles_ok = scale(particle_sum, particle_charge_sum_at_refresh_C_, particle_scale_);
+  const bool wall_ok = scale(wall_sum, wall_charge_sum_at_refresh_C_, wall_scale_);
+  return particles_ok && wall_ok;
+}
+
 Vec3 ContactField::ParticleField_V_per_m(const ParticleArrays& p, std::size_t i, const Vec3& c,
                                          std::size_t partner) const {
-  Vec3 e = far_particle_field_[i] + far_particle_gradient_[i] * (c - position_at_refresh_m_[i] - mean_displacement_m_);
+  Vec3 e = particle_scale_ *
+           (far_particle_field_[i] + far_particle_gradient_[i] * (c - position_at_refresh_m_[i] - mean_displacement_m_));
   for (const std::uint32_t j : NearParticles(i)) {
     if (j == partner) continue;
     e += PointChargeField(p.charge_C[j], p.position_m[j], c);
@@ -341,6 +364,7 @@ Vec3 ContactField::WallField_V_per_m(const WallChargeMesh& wall, std::size_t i, 
     const double s = h_centre > 0.0 ? std::clamp(h_c / h_centre, 0.0, 2.0) : 0.0;
     e = nearest->far_field_V_per_m + s * (far_wall_field_centre_[i] - nearest->far_field_V_per_m);
   }
+  e *= wall_scale_;
   for (const std::uint32_t k : NearPatches(i)) e += wall.PatchField_V_per_m(k, c);
   return e;
 }
@@ -352,7 +376,7 @@ std::size_t ContactField::MemoryBytes() const {
              sizeof(std::uint32_t) +
          anchor_.capacity() * sizeof(Anchor) + far_particle_gradient_.capacity() * sizeof(Eigen::Matrix3d) +
          (position_at_refresh_m_.capacity() + far_particle_field_.capacity() + far_wall_field_centre_.capacity() +
-          centre_field_.capacity()) *
+          centre_particle_field_.capacity() + centre_wall_field_.capacity()) *
              sizeof(Vec3);
 }
 

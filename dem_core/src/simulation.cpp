@@ -216,7 +216,6 @@ void Simulation::CommitChargeTransfers() {
         const double q_new = ImplicitChargeUpdate(q_old, transfer, ch.ContactField_V_per_m() + external_n,
                                                   (1.0 + beta) * k / (r * r));
         p.charge_C[i] = q_new;
-        charge_moved_since_refresh_C_ += (ch.grounded_wall ? 1.0 : 2.0) * std::abs(q_new - q_old);
         if (!ch.grounded_wall)
           wall_charge_->Deposit(wall_charge_->PatchAt(static_cast<Wall>(e.partner), contact), q_old - q_new);
       } else {
@@ -225,7 +224,6 @@ void Simulation::CommitChargeTransfers() {
         const double dq = PairChargeTransfer_C(p.charge_C[i], p.charge_C[j], r, p.radius_m[j], transfer, external_n);
         p.charge_C[i] += dq;
         p.charge_C[j] -= dq;
-        charge_moved_since_refresh_C_ += 2.0 * std::abs(dq);
       }
       ++charge_transfers_;
     }
@@ -233,18 +231,18 @@ void Simulation::CommitChargeTransfers() {
   }
 }
 
-bool Simulation::FarFieldChargesStale() const {
-  if (charge_moved_since_refresh_C_ == 0.0) return false;
-  double present = 0.0;
-  for (const double q : particles_.charge_C) present += std::abs(q);
-  for (const double q : wall_charge_->charge_C()) present += std::abs(q);
-  return charge_moved_since_refresh_C_ > options_.charging.field_refresh_charge_fraction * present;
+void Simulation::FollowChargeGrowth() {
+  double particles = 0.0, wall = 0.0;
+  for (const double q : particles_.charge_C) particles += q;
+  for (const double q : wall_charge_->charge_C()) wall += q;
+  if (!contact_field_->SetChargeScales(particles, wall, options_.charging.field_refresh_charge_ratio))
+    RefreshField();
+  else if (!electrostatic_force_N_.empty())
+    UpdateElectrostaticForces();
 }
-
 void Simulation::RefreshField() {
   contact_field_->Refresh(particles_, wall_charge_.get(), options_.num_threads);
   ++field_refreshes_;
-  charge_moved_since_refresh_C_ = 0.0;
   if (!electrostatic_force_N_.empty()) UpdateElectrostaticForces();
 }
 
@@ -404,7 +402,7 @@ void Simulation::Step() {
   PairForcesAndKick(true);
   if (wall_charge_ && step_count_ % options_.charging.charge_update_interval_steps == 0) {
     CommitChargeTransfers();
-    if (contact_field_ && FarFieldChargesStale()) RefreshField();
+    if (contact_field_) FollowChargeGrowth();
   }
   CollectCounters();
 }

@@ -243,11 +243,10 @@ TEST(ContactFieldInABed, FastFieldGivesTheChargeOfDirectSummation) {
   // direct summation at every commit. Tolerance 1 %: the split's field error
   // (about 1e-2 of the field, test contact_field_test) enters q/m diluted
   // by the part of the driving field the feedback makes up. Measured
-  // -4.835 vs -4.826 uC/kg (0.2 %); particle field alone -6.910 vs -6.857,
-  // wall field alone -5.204 vs -5.214, no field -7.587. (Before the far
-  // field was refreshed on charge moved, the fast run caught only 65 % of
-  // the particle-field effect: with alpha = 2000 the charges grow by half
-  // between refreshes every 5000 steps.)
+  // -4.857 vs -4.826 uC/kg (0.66 %), no field -7.587. With alpha = 2000 the
+  // charges grow by half between refreshes every 5000 steps; without the
+  // charge scales (ContactField::SetChargeScales) the fast run caught only
+  // 65 % of the particle-field effect.
   ChargingOptions fast, direct;
   direct.direct_contact_field = true;
   const Simulation a = ChargedBed(fast, 15000);

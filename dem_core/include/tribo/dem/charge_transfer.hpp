@@ -45,10 +45,11 @@ struct ChargingOptions {
   // sooner when a particle has moved so far that its near set could miss a
   // contact partner. The margin must be at least 2 run.skin_m.
   int field_update_interval_steps = 5000;     // >= 1
-  // ... and when the charge moved since the refresh (sum of |dq| over
-  // particles and patches) exceeds this fraction of the charge present
-  // (sum of |q|): the far field holds the charges of the refresh. In (0, 1].
-  double field_refresh_charge_fraction = 0.02;
+  // Between refreshes the far field holds the charges of the refresh,
+  // scaled by the growth of the particles' (and the wall's) total charge
+  // since; it is refreshed when a total has grown or shrunk by more than
+  // this factor. > 1.
+  double field_refresh_charge_ratio = 1.2;
   // The reference instead: direct summation over all particles and patches
   // at every commit (O(N) per contact; for tests and checks).
   bool direct_contact_field = false;

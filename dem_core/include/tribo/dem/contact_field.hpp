@@ -78,9 +78,23 @@ class ContactField {
                              std::size_t partner = kNoSource) const;
   // Field at point c near particle i of the charge on the wall patches.
   Vec3 WallField_V_per_m(const WallChargeMesh& wall, std::size_t i, const Vec3& c) const;
-  // Field at particle i's centre at the refresh, of all other particles and
-  // the wall charge (for the electrostatic force).
-  const Vec3& CentreField_V_per_m(std::size_t i) const { return centre_field_[i]; }
+  // Field at particle i's centre, of all other particles and the wall
+  // charge, as at the refresh with the charge scales applied (for the
+  // electrostatic force).
+  Vec3 CentreField_V_per_m(std::size_t i) const {
+    return particle_scale_ * centre_particle_field_[i] + wall_scale_ * centre_wall_field_[i];
+  }
+
+  // Charging between refreshes: the far parts hold the charges of the
+  // refresh, scaled by (sum of particle charges now) / (sum at the refresh)
+  // and likewise for the wall. Exact while the charge pattern grows
+  // self-similarly, as it does while a bed charges up from neutral; the
+  // caller refreshes when a scale leaves [1/limit, limit].
+  // Returns false when a scale is undefined (zero sum at the refresh, some
+  // charge now) or out of bounds: then refresh.
+  bool SetChargeScales(double particle_charge_sum_C, double wall_charge_sum_C, double limit);
+  double particle_charge_scale() const { return particle_scale_; }
+  double wall_charge_scale() const { return wall_scale_; }
 
   // Near sets, for tests: particles and patches of particle i.
   std::span<const std::uint32_t> NearParticles(std::size_t i) const {
@@ -113,7 +127,9 @@ class ContactField {
   std::vector<Vec3> far_wall_field_centre_;  // at the centre
   std::vector<std::uint32_t> anchor_begin_;  // anchors of particle i: anchor_[anchor_begin_[i] ..)
   std::vector<Anchor> anchor_;
-  std::vector<Vec3> centre_field_;
+  std::vector<Vec3> centre_particle_field_, centre_wall_field_;
+  double particle_charge_sum_at_refresh_C_ = 0.0, wall_charge_sum_at_refresh_C_ = 0.0;
+  double particle_scale_ = 1.0, wall_scale_ = 1.0;
   // Patch grid: cells of edge patch_cell_m_ over the container's bounding box.
   const WallChargeMesh* patch_grid_mesh_ = nullptr;
   double patch_cell_m_ = 0.0, max_patch_extent_m_ = 0.0;

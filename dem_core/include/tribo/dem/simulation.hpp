@@ -179,9 +179,9 @@ class Simulation {
   void UpdateElectrostaticForces();
   // Refreshes the contact field (and the electrostatic forces).
   void RefreshField();
-  // Whether the charge committed since the refresh exceeds
-  // charging.field_refresh_charge_fraction of the charge present.
-  bool FarFieldChargesStale() const;
+  // Updates the contact field's charge scales after a commit; refreshes
+  // when they leave the allowed range (and updates the forces).
+  void FollowChargeGrowth();
 
   SimulationOptions options_;
   ParticleArrays particles_;
@@ -201,7 +201,6 @@ class Simulation {
   std::unique_ptr<WallChargeMesh> wall_charge_;
   std::unique_ptr<ContactField> contact_field_;
   std::int64_t field_refreshes_ = 0;
-  double charge_moved_since_refresh_C_ = 0.0;  // sum of |dq| committed since the refresh
   double area_correction_pw_ = 1.0, area_correction_pp_ = 1.0;  // c_A per material pair
   std::int64_t charge_transfers_ = 0;
   std::vector<Vec3> electrostatic_force_N_;  // empty unless electrostatic forces are on
