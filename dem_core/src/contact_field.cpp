@@ -31,8 +31,9 @@ std::string ContactFieldOptions::Validate() const {
     out << "charging.near_field_margin_m must be > 0; got " << near_margin_m;
     return out.str();
   }
-  if (const std::string m = particle_tree.Validate(); !m.empty()) return m;
-  return wall_tree.Validate();
+  for (const auto* t : {&particle_tree, &wall_tree, &wall_tree_at_walls})
+    if (const std::string m = t->Validate(); !m.empty()) return m;
+  return {};
 }
 
 ContactField::ContactField(const CylinderContainer& container, const ContactFieldOptions& options)
@@ -106,6 +107,7 @@ void ContactField::Refresh(const ParticleArrays& p, const WallChargeMesh* wall, 
   const auto n = static_cast<std::uint32_t>(p.size());
   const double margin = options_.near_margin_m;
   position_at_refresh_m_ = p.position_m;
+  charge_at_refresh_C_ = p.charge_C;
   mean_displacement_m_.setZero();
 
   // Near particles: a cell list with cells wide enough for the largest pair.
@@ -191,7 +193,7 @@ void ContactField::Refresh(const ParticleArrays& p, const WallChargeMesh* wall, 
   // Far fields from the trees, minus the near sources.
   BarnesHutField particle_tree(options_.particle_tree);
   particle_tree.Build(p.position_m, p.charge_C);
-  BarnesHutField wall_tree(options_.wall_tree);
+  BarnesHutField wall_tree(options_.wall_tree), wall_tree_at_walls(options_.wall_tree_at_walls);
   BarnesHutField::ExtendedSourceField patch_field;
   if (wall != nullptr) {
     std::vector<Vec3> centre;
@@ -201,6 +203,7 @@ void ContactField::Refresh(const ParticleArrays& p, const WallChargeMesh* wall, 
       extent.push_back(patch.extent_m);
     }
     wall_tree.Build(centre, wall->charge_C(), extent);
+    wall_tree_at_walls.Build(centre, wall->charge_C(), extent);
     patch_field = [wall](std::size_t k, const Vec3& x) { return wall->PatchField_V_per_m(k, x); };
   }
   far_particle_field_.assign(n, Vec3::Zero());
@@ -221,7 +224,7 @@ void ContactField::Refresh(const ParticleArrays& p, const WallChargeMesh* wall, 
     wall_tree.FieldsAt(p.position_m, wall_at_centre, {}, false, &patch_field, num_threads);
     for (const Anchor& a : anchor_) anchor_point.push_back(a.point_m);
     wall_at_anchor.resize(anchor_point.size());
-    wall_tree.FieldsAt(anchor_point, wall_at_anchor, {}, false, &patch_field, num_threads);
+    wall_tree_at_walls.FieldsAt(anchor_point, wall_at_anchor, {}, false, &patch_field, num_threads);
   }
   detail::RunOnThreads(num_threads, n, [&](int t, int num) {
     const auto [first, last] = RowBlock(n, t, num);
@@ -294,6 +297,7 @@ void ContactField::Renumber(std::span<const std::uint32_t> old_index) {
   PermuteRows(near_patch_begin_, near_patch_, old_index, [](std::uint32_t k) { return k; });
   PermuteRows(anchor_begin_, anchor_, old_index, [](const Anchor& a) { return a; });
   PermuteValues(position_at_refresh_m_, old_index);
+  PermuteValues(charge_at_refresh_C_, old_index);
   PermuteValues(far_particle_field_, old_index);
   PermuteValues(far_particle_gradient_, old_index);
   PermuteValues(far_wall_field_centre_, old_index);
@@ -318,7 +322,7 @@ bool ContactField::NearSetsHold(const ParticleArrays& p, double slack) {
                                  container_.radius_m - std::hypot(x.x(), x.y()) - r});
     if (gap < slack && moved.norm() + slack >= options_.near_margin_m) return false;
   }
-  return 2.0 * (std::sqrt(relative2) + slack) < options_.near_margin_m;
+  return std::sqrt(relative2) + slack < options_.near_margin_m;
 }
 
 bool ContactField::SetChargeScales(double particle_sum, double wall_sum, double limit) {
@@ -337,9 +341,22 @@ bool ContactField::SetChargeScales(double particle_sum, double wall_sum, double 
 
 Vec3 ContactField::ParticleField_V_per_m(const ParticleArrays& p, std::size_t i, const Vec3& c,
                                          std::size_t partner) const {
-  Vec3 e = particle_scale_ *
-           (far_particle_field_[i] + far_particle_gradient_[i] * (c - position_at_refresh_m_[i] - mean_displacement_m_));
-  for (const std::uint32_t j : NearParticles(i)) {
+  const Vec3 offset = c - position_at_refresh_m_[i] - mean_displacement_m_;
+  Vec3 far = far_particle_field_[i] + far_particle_gradient_[i] * offset;
+  const auto near = NearParticles(i);
+  if (partner != kNoSource && !std::binary_search(near.begin(), near.end(), static_cast<std::uint32_t>(partner))) {
+    // A partner that came closer than the near set allows since the
+    // refresh: its part of the far expansion (as of the refresh) is taken
+    // out, so that it is excluded as the caller asks.
+    const Vec3 d = position_at_refresh_m_[i] - position_at_refresh_m_[partner];
+    const double d2 = d.squaredNorm();
+    if (d2 > 0.0) {
+      const double kq_d3 = kCoulomb * charge_at_refresh_C_[partner] / (d2 * std::sqrt(d2));
+      far -= kq_d3 * d + kq_d3 * (offset - (3.0 * d.dot(offset) / d2) * d);
+    }
+  }
+  Vec3 e = particle_scale_ * far;
+  for (const std::uint32_t j : near) {
     if (j == partner) continue;
     e += PointChargeField(p.charge_C[j], p.position_m[j], c);
   }

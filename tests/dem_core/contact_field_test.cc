@@ -122,7 +122,7 @@ TEST(ContactField, WallFieldAtWallContactsMatchesDirectSummation) {
   // uniformly charged container nearly cancels, so relative to itself means
   // little): the in-plane field of the patches just outside the near set is
   // not followed; with sigma jumping by +-50 % from patch to patch measured
-  // 6.5e-2 of sigma/(2 eps0).
+  // 5.6e-2 of sigma/(2 eps0) (tree at 0.6 inside, 0.4 at the walls).
   const double scale = 1e-5 / (2.0 * kVacuumPermittivity_F_per_m);
   EXPECT_LT(std::sqrt(err2_bulk / bulk_points) / scale, 0.1);
 }

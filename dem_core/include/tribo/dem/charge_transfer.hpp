@@ -44,7 +44,7 @@ struct ChargingOptions {
   // Barnes-Hut trees refreshed every field_update_interval_steps steps, and
   // sooner when a particle has moved so far that its near set could miss a
   // contact partner. The margin must be at least 2 run.skin_m.
-  int field_update_interval_steps = 5000;     // >= 1
+  int field_update_interval_steps = 10000;    // >= 1
   // Between refreshes the far field holds the charges of the refresh,
   // scaled by the growth of the particles' (and the wall's) total charge
   // since; it is refreshed when a total has grown or shrunk by more than

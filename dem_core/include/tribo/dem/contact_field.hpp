@@ -8,9 +8,10 @@
 // any point within r_i + margin of x_i can lie on. The far part of i is the
 // tree field minus those near sources, so every source is counted exactly
 // once however the particles move afterwards. The caller refreshes before
-// a pair distance has changed by margin or a particle touching a wall has
-// moved margin (NearSetsHold), so every contact partner of i (and the wall
-// patch under every wall contact) stays in i's near set.
+// a particle touching a wall has moved margin (so the patch under every
+// wall contact is near) or any particle has moved margin relative to the
+// bed (NearSetsHold); a contact partner that is not near is taken out of
+// the far part by its own term.
 //
 // The far particle field is kept at the particle centre with its gradient,
 // E_far(c) = E_far(x_i) + G_i (c - x_i - u), u the bed's mean displacement
@@ -42,11 +43,13 @@ struct ContactFieldOptions {
   // Trees for the far parts. The particles' is wider than the solver's
   // default (0.4): only sources beyond the near set are approximated, the
   // gradient carries the error at the contact point further, and the
-  // refresh is the cost. The wall's keeps 0.4: the normal field at the wall
-  // is what a wall contact charges against (RMS error 4.8e-3 at 0.4, 1.3e-2
-  // at 0.6 in the contact-field test).
+  // refresh is the cost. The wall charge's field at the particle centres
+  // uses 0.6 too; at the anchors on the walls it keeps 0.4: the normal field
+  // at the wall is what a wall contact charges against (RMS error 4.8e-3 at
+  // 0.4, 1.3e-2 at 0.6 in the contact-field test).
   BarnesHutField::Options particle_tree{0.6, 8};
-  BarnesHutField::Options wall_tree{0.4, 8};
+  BarnesHutField::Options wall_tree{0.6, 8};
+  BarnesHutField::Options wall_tree_at_walls{0.4, 8};
   std::string Validate() const;
 };
 
@@ -61,10 +64,13 @@ class ContactField {
   // The largest distance a particle has moved since the refresh.
   double MaxDisplacementSinceRefresh_m(std::span<const Vec3> position_m) const;
   // Whether the near sets still hold every contact that can form while each
-  // particle moves less than `slack` more: pair distances have changed by at
-  // most twice the largest displacement relative to the bed's mean one, and
-  // every particle within slack of a wall is within margin of where it
-  // was. The bed moving as a whole (it does, twice per vibration period)
+  // particle moves less than `slack` more: every particle within slack of a
+  // wall is within margin of where it was, and no particle has moved more
+  // than margin relative to the bed's mean displacement (pair distances
+  // then have changed by at most 2 margin; a contact partner from outside
+  // the near set is taken out of the far part exactly, see
+  // ParticleField_V_per_m, so this bounds only how stale the far part of
+  // the other particles gets). The bed moving as a whole (it does, twice per vibration period)
   // thus keeps the particles' near sets. Records the mean displacement,
   // which the far particle field follows.
   bool NearSetsHold(const ParticleArrays& particles, double slack_m);
@@ -119,6 +125,7 @@ class ContactField {
   CylinderContainer container_;
   ContactFieldOptions options_;
   std::vector<Vec3> position_at_refresh_m_;
+  std::vector<double> charge_at_refresh_C_;
   Vec3 mean_displacement_m_ = Vec3::Zero();  // of the bed since the refresh, at the last check
   std::vector<std::uint32_t> near_particle_begin_, near_particle_;
   std::vector<std::uint32_t> near_patch_begin_, near_patch_;
