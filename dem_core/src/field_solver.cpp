@@ -154,7 +154,9 @@ Vec3 BarnesHutField::FieldAndGradientAt(const Vec3& x, Eigen::Matrix3d& gradient
   if (nodes_.empty()) return e;
   const std::uint32_t a = skip_a < rank_of_.size() ? rank_of_[skip_a] : kNotInTree;
   const std::uint32_t b = skip_b < rank_of_.size() ? rank_of_[skip_b] : kNotInTree;
-  Accumulate<true>(0, x, a, b, extended, e, &gradient);
+  double g[6] = {0, 0, 0, 0, 0, 0};
+  Accumulate<true>(0, x, a, b, extended, e, g);
+  gradient << g[0], g[3], g[4], g[3], g[1], g[5], g[4], g[5], g[2];
   gradient *= kCoulomb;
   return kCoulomb * e;
 }
@@ -162,7 +164,7 @@ Vec3 BarnesHutField::FieldAndGradientAt(const Vec3& x, Eigen::Matrix3d& gradient
 template <bool kGradient>
 void BarnesHutField::Accumulate(std::int32_t index, const Vec3& x, std::uint32_t skip_a,
                                 std::uint32_t skip_b, const ExtendedSourceField* extended,
-                                Vec3& e, Eigen::Matrix3d* gradient) const {
+                                Vec3& e, double* gradient) const {
   const Node& n = nodes_[static_cast<std::size_t>(index)];
   const Vec3 r = x - n.centre;
   const double r2 = r.squaredNorm();
@@ -185,11 +187,17 @@ void BarnesHutField::Accumulate(std::int32_t index, const Vec3& x, std::uint32_t
     if constexpr (kGradient) {
       // Monopole: Q (I/R^3 - 3 r r^T/R^5); dipole:
       // 3 (p r^T + r p^T + (p.r) I)/R^5 - 15 (p.r) r r^T/R^7.
-      const Eigen::Matrix3d rr = r * r.transpose();
-      *gradient += n.charge_C * (inv_r3 * Eigen::Matrix3d::Identity() - 3.0 * inv_r5 * rr) +
-                   3.0 * inv_r5 * (n.dipole * r.transpose() + r * n.dipole.transpose() +
-                                   pr * Eigen::Matrix3d::Identity()) -
-                   (15.0 * pr * inv_r5 * inv_r2) * rr;
+      // gradient holds xx, yy, zz, xy, xz, yz.
+      const double diag = n.charge_C * inv_r3 + 3.0 * pr * inv_r5;
+      const double rr = -3.0 * n.charge_C * inv_r5 - 15.0 * pr * inv_r5 * inv_r2;
+      const double p3 = 3.0 * inv_r5;
+      const Vec3& p = n.dipole;
+      gradient[0] += diag + rr * r.x() * r.x() + 2.0 * p3 * p.x() * r.x();
+      gradient[1] += diag + rr * r.y() * r.y() + 2.0 * p3 * p.y() * r.y();
+      gradient[2] += diag + rr * r.z() * r.z() + 2.0 * p3 * p.z() * r.z();
+      gradient[3] += rr * r.x() * r.y() + p3 * (p.x() * r.y() + p.y() * r.x());
+      gradient[4] += rr * r.x() * r.z() + p3 * (p.x() * r.z() + p.z() * r.x());
+      gradient[5] += rr * r.y() * r.z() + p3 * (p.y() * r.z() + p.z() * r.y());
     }
     return;
   }
@@ -206,8 +214,15 @@ void BarnesHutField::Accumulate(std::int32_t index, const Vec3& x, std::uint32_t
       if (d2 == 0.0 || (exact && !kGradient)) continue;
       const double inv_d3 = 1.0 / (d2 * std::sqrt(d2));
       if (!exact) e += (charge_C_[t] * inv_d3) * d;
-      if constexpr (kGradient)
-        *gradient += charge_C_[t] * inv_d3 * (Eigen::Matrix3d::Identity() - (3.0 / d2) * d * d.transpose());
+      if constexpr (kGradient) {
+        const double q_d3 = charge_C_[t] * inv_d3, rr = -3.0 * q_d3 / d2;
+        gradient[0] += q_d3 + rr * d.x() * d.x();
+        gradient[1] += q_d3 + rr * d.y() * d.y();
+        gradient[2] += q_d3 + rr * d.z() * d.z();
+        gradient[3] += rr * d.x() * d.y();
+        gradient[4] += rr * d.x() * d.z();
+        gradient[5] += rr * d.y() * d.z();
+      }
     }
     return;
   }

@@ -77,7 +77,7 @@ class BarnesHutField {
   std::int32_t BuildNode(const Vec3& centre, double edge, std::uint32_t first, std::uint32_t last, int depth);
   template <bool kGradient>
   void Accumulate(std::int32_t node, const Vec3& x, std::uint32_t skip_a, std::uint32_t skip_b,
-                  const ExtendedSourceField* extended, Vec3& e, Eigen::Matrix3d* gradient) const;
+                  const ExtendedSourceField* extended, Vec3& e, double* gradient) const;
 
   Options options_;
   std::vector<Node> nodes_;
