@@ -181,14 +181,19 @@ void Simulation::CommitChargeTransfers() {
       if (e.with_wall) {
         area = wall_pending_area_m2_[e.slot];
         wall_pending_area_m2_[e.slot] = 0.0;
+        // The point of the wall nearest to the centre (also for a contact
+        // that has ended since its last increment).
         const auto& box = options_.container;
-        const WallGap gap = e.partner == static_cast<std::uint32_t>(Wall::kBase)  ? BaseGap(x, r)
-                            : e.partner == static_cast<std::uint32_t>(Wall::kLid) ? LidGap(box, x, r)
-                                                                                   : SideGap(box, x, r);
-        // A contact that has ended since: its wall point below the centre.
-        const Vec3 normal = gap.normal.squaredNorm() > 0.0 ? gap.normal : Vec3::UnitZ();
-        outward = -normal;
-        contact = x - (r - gap.overlap_m) * normal;
+        const auto wall = static_cast<Wall>(e.partner);
+        if (wall == Wall::kSide) {
+          const double rho = std::hypot(x.x(), x.y());
+          const Vec3 radial = rho > 0.0 ? Vec3(x.x() / rho, x.y() / rho, 0.0) : Vec3::UnitX();
+          contact = Vec3(box.radius_m * radial.x(), box.radius_m * radial.y(), x.z());
+          outward = radial;
+        } else {
+          contact = Vec3(x.x(), x.y(), wall == Wall::kBase ? 0.0 : box.height_m);
+          outward = wall == Wall::kBase ? Vec3(-Vec3::UnitZ()) : Vec3(Vec3::UnitZ());
+        }
       } else {
         area = pair_pending[e.slot];
         pair_pending[e.slot] = 0.0;
