@@ -164,7 +164,7 @@ void SolverBenchmark() {
   std::mt19937_64 rng(7);
   auto uniform = [&]() { return static_cast<double>(rng() >> 11) * 0x1.0p-53; };
   double previous_bh = 0.0, previous_n = 0.0;
-  for (const int n : {1000, 4000, 16000}) {
+  for (const int n : {1000, 4000, 16000, 64000}) {
     // Same density as the 4k bed (a slab 30 mm wide at N = 4k, 10 mm deep).
     const double width = 0.03 * std::sqrt(n / 4000.0);
     std::vector<tribo::dem::Vec3> x(n);
@@ -174,13 +174,16 @@ void SolverBenchmark() {
       q[k] = -1e-11 * (0.2 + uniform()) + (k % 7 == 0 ? 1.5e-11 : 0.0);
     }
     std::vector<tribo::dem::Vec3> direct(n), fast(n);
-    // Direct summation: repeat small N to get a measurable time.
+    // Direct summation: repeat small N to get a measurable time; at 64k only
+    // every 16th target (the error sample), its time not reported.
+    const bool full_direct = n <= 16000;
     const int repeats_direct = n <= 1000 ? 5 : 1;
     auto t0 = Clock::now();
     for (int r = 0; r < repeats_direct; ++r)
-      for (int k = 0; k < n; ++k) direct[k] = tribo::dem::DirectField_V_per_m(x, q, x[k], static_cast<std::size_t>(k));
+      for (int k = 0; k < n; k += full_direct ? 1 : 16)
+        direct[k] = tribo::dem::DirectField_V_per_m(x, q, x[k], static_cast<std::size_t>(k));
     auto t1 = Clock::now();
-    const double t_direct = Seconds(t0, t1) / repeats_direct;
+    const double t_direct = full_direct ? Seconds(t0, t1) / repeats_direct : NAN;
     const int repeats_bh = 5;
     std::vector<double> t_bh;
     for (int r = 0; r < repeats_bh; ++r) {
@@ -193,7 +196,7 @@ void SolverBenchmark() {
     }
     const double bh = Median(t_bh);
     double e2 = 0, r2 = 0;
-    for (int k = 0; k < n; ++k) {
+    for (int k = 0; k < n; k += full_direct ? 1 : 16) {
       e2 += (fast[k] - direct[k]).squaredNorm();
       r2 += direct[k].squaredNorm();
     }
