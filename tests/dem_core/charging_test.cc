@@ -134,23 +134,34 @@ TEST(Charging, WallChargeFieldStopsChargingEarlierAndLower) {
   EXPECT_GT(with_20 / with_wall, without_20 / without + 0.02);
 }
 
-TEST(Charging, TotalChargeIsConservedInAVibratedBed) {
-  SimulationOptions o;
-  o.container = {0.006, 0.02};
-  o.vibration = {1.5e-3, 20.0};
-  o.charging.enabled = true;
-  o.charging.acceleration = 100.0;
+// Three square-lattice layers of spheres (about 230) in the cylinder R = 6 mm
+// of LatticeBedOptions.
+ParticleArrays LatticeBed() {
   ParticleArrays p;
-  int n = 0;
   for (int iz = 0; iz < 3; ++iz)
     for (int ix = -4; ix <= 4; ++ix)
       for (int iy = -4; iy <= 4; ++iy) {
         const Vec3 x(ix * 1.1e-3 + 1e-5 * iz, iy * 1.1e-3, 0.6e-3 + iz * 1.1e-3);
         if (std::hypot(x.x(), x.y()) > 0.0048) continue;
         p.Add(x, kRadius, kDensity);
-        ++n;
       }
-  Simulation sim(o, std::move(p));
+  return p;
+}
+
+SimulationOptions LatticeBedOptions(const ChargingOptions& charging, double alpha) {
+  SimulationOptions o;
+  o.container = {0.006, 0.02};
+  o.vibration = {1.5e-3, 20.0};
+  o.charging = charging;
+  o.charging.enabled = true;
+  o.charging.acceleration = alpha;
+  return o;
+}
+
+TEST(Charging, TotalChargeIsConservedInAVibratedBed) {
+  ParticleArrays p = LatticeBed();
+  const std::size_t n = p.size();
+  Simulation sim(LatticeBedOptions(ChargingOptions{}, 100.0), std::move(p));
   sim.Run(2000);
   EXPECT_EQ(sim.Diagnostics().charge_transfers, 0) << "no charging while settling";
   sim.SetVibration(true);
@@ -160,7 +171,7 @@ TEST(Charging, TotalChargeIsConservedInAVibratedBed) {
   EXPECT_LT(d.particle_charge_C, 0.0);
   // Tolerance: rounding of ~1e5 additions of charges ~1e-14 C.
   EXPECT_NEAR(d.particle_charge_C + d.wall_charge_C, 0.0, 1e-9 * std::abs(d.particle_charge_C));
-  EXPECT_GT(n, 100);
+  EXPECT_GT(n, 100u);
 }
 
 // A container large enough that only the nearest wall's image matters;
@@ -215,21 +226,7 @@ namespace {
 // A small bed (about 230 spheres in three layers) charged fast enough
 // (alpha = 2000) that the particles' and the wall's fields shape q/m.
 Simulation ChargedBed(const ChargingOptions& charging, std::int64_t vibration_steps) {
-  SimulationOptions o;
-  o.container = {0.006, 0.02};
-  o.vibration = {1.5e-3, 20.0};
-  o.charging = charging;
-  o.charging.enabled = true;
-  o.charging.acceleration = 2000.0;
-  ParticleArrays p;
-  for (int iz = 0; iz < 3; ++iz)
-    for (int ix = -4; ix <= 4; ++ix)
-      for (int iy = -4; iy <= 4; ++iy) {
-        const Vec3 x(ix * 1.1e-3 + 1e-5 * iz, iy * 1.1e-3, 0.6e-3 + iz * 1.1e-3);
-        if (std::hypot(x.x(), x.y()) > 0.0048) continue;
-        p.Add(x, kRadius, kDensity);
-      }
-  Simulation sim(o, std::move(p));
+  Simulation sim(LatticeBedOptions(charging, 2000.0), LatticeBed());
   sim.Run(2000);
   sim.SetVibration(true);
   sim.Run(vibration_steps);
