@@ -103,7 +103,14 @@ void ContactField::WallPoint(Wall w, const Vec3& x, Vec3& point, Vec3& normal) c
   }
 }
 
-void ContactField::Refresh(const ParticleArrays& p, const WallChargeMesh* wall, int num_threads) {
+void ContactField::Refresh(const ParticleArrays& p, const WallChargeMesh* wall, int num_threads, Parts parts) {
+  const auto n = static_cast<std::uint32_t>(p.size());
+  if (n != position_at_refresh_m_.size()) parts = Parts{true, true};  // first refresh, or a new bed
+  if (parts.particles) RefreshParticles(p, num_threads);
+  if (parts.wall) RefreshWall(p, wall, num_threads);
+}
+
+void ContactField::RefreshParticles(const ParticleArrays& p, int num_threads) {
   const auto n = static_cast<std::uint32_t>(p.size());
   const double margin = options_.near_margin_m;
   position_at_refresh_m_ = p.position_m;
@@ -160,6 +167,37 @@ void ContactField::Refresh(const ParticleArrays& p, const WallChargeMesh* wall, 
     }
   });
 
+  BarnesHutField particle_tree(options_.particle_tree);
+  particle_tree.Build(p.position_m, p.charge_C);
+  far_particle_field_.assign(n, Vec3::Zero());
+  far_particle_gradient_.assign(n, Eigen::Matrix3d::Zero());
+  centre_particle_field_.assign(n, Vec3::Zero());
+  particle_scale_ = 1.0;
+  particle_charge_sum_at_refresh_C_ = 0.0;
+  for (const double q : p.charge_C) particle_charge_sum_at_refresh_C_ += q;
+  particle_tree.FieldsAt(p.position_m, far_particle_field_, far_particle_gradient_, true, nullptr, num_threads);
+  // Far part: the tree's field and gradient minus the near particles'.
+  detail::RunOnThreads(num_threads, n, [&](int t, int num) {
+    const auto [first, last] = RowBlock(n, t, num);
+    for (std::uint32_t i = first; i < last; ++i) {
+      const Vec3& x = p.position_m[i];
+      centre_particle_field_[i] = far_particle_field_[i];
+      for (const std::uint32_t j : NearParticles(i)) {
+        const Vec3 d = x - p.position_m[j];
+        const double d2 = d.squaredNorm();
+        if (d2 == 0.0) continue;
+        const double kq_d3 = kCoulomb * p.charge_C[j] / (d2 * std::sqrt(d2));
+        far_particle_field_[i] -= kq_d3 * d;
+        far_particle_gradient_[i] -= kq_d3 * (Eigen::Matrix3d::Identity() - (3.0 / d2) * d * d.transpose());
+      }
+    }
+  });
+}
+
+void ContactField::RefreshWall(const ParticleArrays& p, const WallChargeMesh* wall, int num_threads) {
+  const auto n = static_cast<std::uint32_t>(p.size());
+  const double margin = options_.near_margin_m;
+  wall_position_at_refresh_m_ = p.position_m;
   // Near patches: those a point within r_i + margin of x_i can lie on.
   near_patch_begin_.assign(n + 1, 0);
   near_patch_.clear();
@@ -190,9 +228,7 @@ void ContactField::Refresh(const ParticleArrays& p, const WallChargeMesh* wall, 
     }
   }
 
-  // Far fields from the trees, minus the near sources.
-  BarnesHutField particle_tree(options_.particle_tree);
-  particle_tree.Build(p.position_m, p.charge_C);
+  // Far fields from the trees, minus the near patches.
   BarnesHutField wall_tree(options_.wall_tree), wall_tree_at_walls(options_.wall_tree_at_walls);
   BarnesHutField::ExtendedSourceField patch_field;
   if (wall != nullptr) {
@@ -206,18 +242,12 @@ void ContactField::Refresh(const ParticleArrays& p, const WallChargeMesh* wall, 
     wall_tree_at_walls.Build(centre, wall->charge_C(), extent);
     patch_field = [wall](std::size_t k, const Vec3& x) { return wall->PatchField_V_per_m(k, x); };
   }
-  far_particle_field_.assign(n, Vec3::Zero());
-  far_particle_gradient_.assign(n, Eigen::Matrix3d::Zero());
   far_wall_field_centre_.assign(n, Vec3::Zero());
-  centre_particle_field_.assign(n, Vec3::Zero());
   centre_wall_field_.assign(n, Vec3::Zero());
-  particle_scale_ = wall_scale_ = 1.0;
-  particle_charge_sum_at_refresh_C_ = 0.0;
-  for (const double q : p.charge_C) particle_charge_sum_at_refresh_C_ += q;
+  wall_scale_ = 1.0;
   wall_charge_sum_at_refresh_C_ = 0.0;
   if (wall != nullptr)
     for (const double q : wall->charge_C()) wall_charge_sum_at_refresh_C_ += q;
-  particle_tree.FieldsAt(p.position_m, far_particle_field_, far_particle_gradient_, true, nullptr, num_threads);
   std::vector<Vec3> wall_at_centre, anchor_point, wall_at_anchor;
   if (wall != nullptr) {
     wall_at_centre.resize(n);
@@ -230,15 +260,6 @@ void ContactField::Refresh(const ParticleArrays& p, const WallChargeMesh* wall, 
     const auto [first, last] = RowBlock(n, t, num);
     for (std::uint32_t i = first; i < last; ++i) {
       const Vec3& x = p.position_m[i];
-      centre_particle_field_[i] = far_particle_field_[i];
-      for (const std::uint32_t j : NearParticles(i)) {
-        const Vec3 d = x - p.position_m[j];
-        const double d2 = d.squaredNorm();
-        if (d2 == 0.0) continue;
-        const double kq_d3 = kCoulomb * p.charge_C[j] / (d2 * std::sqrt(d2));
-        far_particle_field_[i] -= kq_d3 * d;
-        far_particle_gradient_[i] -= kq_d3 * (Eigen::Matrix3d::Identity() - (3.0 / d2) * d * d.transpose());
-      }
       if (wall == nullptr) continue;
       centre_wall_field_[i] = wall_at_centre[i];
       Vec3 f = wall_at_centre[i];
@@ -297,6 +318,7 @@ void ContactField::Renumber(std::span<const std::uint32_t> old_index) {
   PermuteRows(near_patch_begin_, near_patch_, old_index, [](std::uint32_t k) { return k; });
   PermuteRows(anchor_begin_, anchor_, old_index, [](const Anchor& a) { return a; });
   PermuteValues(position_at_refresh_m_, old_index);
+  PermuteValues(wall_position_at_refresh_m_, old_index);
   PermuteValues(charge_at_refresh_C_, old_index);
   PermuteValues(far_particle_field_, old_index);
   PermuteValues(far_particle_gradient_, old_index);
@@ -305,27 +327,27 @@ void ContactField::Renumber(std::span<const std::uint32_t> old_index) {
   PermuteValues(centre_wall_field_, old_index);
 }
 
-bool ContactField::NearSetsHold(const ParticleArrays& p, double slack) {
+ContactField::Parts ContactField::StaleParts(const ParticleArrays& p, double slack) {
   const std::size_t n = p.size();
-  if (n != position_at_refresh_m_.size()) return false;
+  if (n != position_at_refresh_m_.size() || n != wall_position_at_refresh_m_.size()) return Parts{true, true};
   Vec3 mean = Vec3::Zero();
   for (std::size_t i = 0; i < n; ++i) mean += p.position_m[i] - position_at_refresh_m_[i];
   mean /= static_cast<double>(n);
   mean_displacement_m_ = mean;
   double relative2 = 0.0;
+  bool wall_stale = false;
   for (std::size_t i = 0; i < n; ++i) {
-    const Vec3 moved = p.position_m[i] - position_at_refresh_m_[i];
-    relative2 = std::max(relative2, (moved - mean).squaredNorm());
+    relative2 = std::max(relative2, (p.position_m[i] - position_at_refresh_m_[i] - mean).squaredNorm());
     const Vec3& x = p.position_m[i];
     const double r = p.radius_m[i];
     const double gap = std::min({x.z() - r, container_.height_m - x.z() - r,
                                  container_.radius_m - std::hypot(x.x(), x.y()) - r});
-    if (gap < slack && moved.norm() + slack >= options_.near_margin_m) return false;
+    if (gap < slack && (x - wall_position_at_refresh_m_[i]).norm() + slack >= options_.near_margin_m) wall_stale = true;
   }
-  return std::sqrt(relative2) + slack < options_.near_margin_m;
+  return Parts{!(std::sqrt(relative2) + slack < options_.near_margin_m), wall_stale};
 }
 
-bool ContactField::SetChargeScales(double particle_sum, double wall_sum, double limit) {
+ContactField::Parts ContactField::SetChargeScales(double particle_sum, double wall_sum, double limit) {
   auto scale = [limit](double now, double then, double& out) {
     if (then == 0.0) {
       out = 1.0;  // the far part is zero and stays so only while no charge appears
@@ -336,7 +358,7 @@ bool ContactField::SetChargeScales(double particle_sum, double wall_sum, double 
   };
   const bool particles_ok = scale(particle_sum, particle_charge_sum_at_refresh_C_, particle_scale_);
   const bool wall_ok = scale(wall_sum, wall_charge_sum_at_refresh_C_, wall_scale_);
-  return particles_ok && wall_ok;
+  return Parts{!particles_ok, !wall_ok};
 }
 
 Vec3 ContactField::ParticleField_V_per_m(const ParticleArrays& p, std::size_t i, const Vec3& c,
@@ -377,7 +399,7 @@ Vec3 ContactField::WallField_V_per_m(const WallChargeMesh& wall, std::size_t i, 
     }
   }
   if (nearest != nullptr) {
-    const double h_centre = (position_at_refresh_m_[i] - nearest->point_m).dot(nearest->normal);
+    const double h_centre = (wall_position_at_refresh_m_[i] - nearest->point_m).dot(nearest->normal);
     const double s = h_centre > 0.0 ? std::clamp(h_c / h_centre, 0.0, 2.0) : 0.0;
     e = nearest->far_field_V_per_m + s * (far_wall_field_centre_[i] - nearest->far_field_V_per_m);
   }
@@ -392,7 +414,7 @@ std::size_t ContactField::MemoryBytes() const {
           anchor_begin_.capacity()) *
              sizeof(std::uint32_t) +
          anchor_.capacity() * sizeof(Anchor) + far_particle_gradient_.capacity() * sizeof(Eigen::Matrix3d) +
-         (position_at_refresh_m_.capacity() + far_particle_field_.capacity() + far_wall_field_centre_.capacity() +
+         (position_at_refresh_m_.capacity() + wall_position_at_refresh_m_.capacity() + far_particle_field_.capacity() + far_wall_field_centre_.capacity() +
           centre_particle_field_.capacity() + centre_wall_field_.capacity()) *
              sizeof(Vec3);
 }

@@ -240,13 +240,15 @@ void Simulation::FollowChargeGrowth() {
   double particles = 0.0, wall = 0.0;
   for (const double q : particles_.charge_C) particles += q;
   for (const double q : wall_charge_->charge_C()) wall += q;
-  if (!contact_field_->SetChargeScales(particles, wall, options_.charging.field_refresh_charge_ratio))
-    RefreshField();
+  const ContactField::Parts stale =
+      contact_field_->SetChargeScales(particles, wall, options_.charging.field_refresh_charge_ratio);
+  if (stale.any())
+    RefreshField(stale);
   else if (!electrostatic_force_N_.empty())
     UpdateElectrostaticForces();
 }
-void Simulation::RefreshField() {
-  contact_field_->Refresh(particles_, wall_charge_.get(), options_.num_threads);
+void Simulation::RefreshField(ContactField::Parts parts) {
+  contact_field_->Refresh(particles_, wall_charge_.get(), options_.num_threads, parts);
   ++field_refreshes_;
   if (!electrostatic_force_N_.empty()) UpdateElectrostaticForces();
 }
@@ -341,8 +343,10 @@ void Simulation::RebuildNeighbors() {
   if (contact_field_) {
     // Until the next build each particle moves less than skin/2 beyond
     // where it is now.
-    if (!contact_field_->refreshed() || !contact_field_->NearSetsHold(particles_, 0.5 * options_.skin_m))
-      RefreshField();
+    const ContactField::Parts stale = contact_field_->refreshed()
+                                          ? contact_field_->StaleParts(particles_, 0.5 * options_.skin_m)
+                                          : ContactField::Parts{};
+    if (stale.any()) RefreshField(stale);
   }
 }
 

@@ -10,7 +10,7 @@
 // once however the particles move afterwards. The caller refreshes before
 // a particle touching a wall has moved margin (so the patch under every
 // wall contact is near) or any particle has moved margin relative to the
-// bed (NearSetsHold); a contact partner that is not near is taken out of
+// bed (StaleParts); a contact partner that is not near is taken out of
 // the far part by its own term.
 //
 // The far particle field is kept at the particle centre with its gradient,
@@ -53,27 +53,38 @@ struct ContactFieldOptions {
   std::string Validate() const;
 };
 
+// The two halves of the contact field's cache: the particles' near sets and
+// far field, and the wall's near patches, anchors and far field.
+struct ContactFieldParts {
+  bool particles = true;
+  bool wall = true;
+  bool any() const { return particles || wall; }
+};
+
 class ContactField {
  public:
   ContactField(const CylinderContainer& container, const ContactFieldOptions& options);
 
-  // Rebuilds the near sets and far fields from the current state.
-  void Refresh(const ParticleArrays& particles, const WallChargeMesh* wall, int num_threads);
+  using Parts = ContactFieldParts;
+  // Rebuilds the near sets and far fields of the given parts from the
+  // current state (both on the first call).
+  void Refresh(const ParticleArrays& particles, const WallChargeMesh* wall, int num_threads,
+               Parts parts = Parts{});
   bool refreshed() const { return !far_particle_field_.empty(); }
   std::size_t num_particles() const { return position_at_refresh_m_.size(); }
   // The largest distance a particle has moved since the refresh.
   double MaxDisplacementSinceRefresh_m(std::span<const Vec3> position_m) const;
-  // Whether the near sets still hold every contact that can form while each
-  // particle moves less than `slack` more: every particle within slack of a
-  // wall is within margin of where it was, and no particle has moved more
-  // than margin relative to the bed's mean displacement (pair distances
-  // then have changed by at most 2 margin; a contact partner from outside
-  // the near set is taken out of the far part exactly, see
-  // ParticleField_V_per_m, so this bounds only how stale the far part of
-  // the other particles gets). The bed moving as a whole (it does, twice per vibration period)
-  // thus keeps the particles' near sets. Records the mean displacement,
-  // which the far particle field follows.
-  bool NearSetsHold(const ParticleArrays& particles, double slack_m);
+  // The parts whose near sets may miss a contact that can form while each
+  // particle moves less than `slack` more. The wall part: a particle within
+  // slack of a wall has moved a margin since the wall part's refresh. The
+  // particle part: a particle has moved a margin relative to the bed's mean
+  // displacement (pair distances then have changed by at most 2 margin; a
+  // contact partner from outside the near set is taken out of the far part
+  // exactly, see ParticleField_V_per_m, so this bounds only how stale the
+  // far part of the other particles gets). The bed moving as a whole (it
+  // does, twice per vibration period) keeps the particle part. Records the
+  // mean displacement, which the far particle field follows.
+  Parts StaleParts(const ParticleArrays& particles, double slack_m);
   double near_margin_m() const { return options_.near_margin_m; }
   // Follows a reordering of the particles (new index k was old_index[k]).
   void Renumber(std::span<const std::uint32_t> old_index);
@@ -96,9 +107,9 @@ class ContactField {
   // and likewise for the wall. Exact while the charge pattern grows
   // self-similarly, as it does while a bed charges up from neutral; the
   // caller refreshes when a scale leaves [1/limit, limit].
-  // Returns false when a scale is undefined (zero sum at the refresh, some
-  // charge now) or out of bounds: then refresh.
-  bool SetChargeScales(double particle_charge_sum_C, double wall_charge_sum_C, double limit);
+  // Returns the parts whose scale is undefined (zero sum at the refresh,
+  // some charge now) or out of bounds: refresh those.
+  Parts SetChargeScales(double particle_charge_sum_C, double wall_charge_sum_C, double limit);
   double particle_charge_scale() const { return particle_scale_; }
   double wall_charge_scale() const { return wall_scale_; }
 
@@ -112,6 +123,8 @@ class ContactField {
   std::size_t MemoryBytes() const;
 
  private:
+  void RefreshParticles(const ParticleArrays& particles, int num_threads);
+  void RefreshWall(const ParticleArrays& particles, const WallChargeMesh* wall, int num_threads);
   // Patches whose centre is within `radius` of x (a static grid over the mesh).
   void PatchesNear(const Vec3& x, double radius, std::vector<std::uint32_t>& out) const;
   void BuildPatchGrid(const WallChargeMesh& wall);
@@ -126,6 +139,7 @@ class ContactField {
   ContactFieldOptions options_;
   std::vector<Vec3> position_at_refresh_m_;
   std::vector<double> charge_at_refresh_C_;
+  std::vector<Vec3> wall_position_at_refresh_m_;  // at the wall part's refresh
   Vec3 mean_displacement_m_ = Vec3::Zero();  // of the bed since the refresh, at the last check
   std::vector<std::uint32_t> near_particle_begin_, near_particle_;
   std::vector<std::uint32_t> near_patch_begin_, near_patch_;

@@ -124,7 +124,7 @@ class Simulation {
   const WallChargeMesh* wall_charge() const { return wall_charge_.get(); }
   // The field at contacts, or nullptr when charging is off or no field acts.
   const ContactField* contact_field() const { return contact_field_.get(); }
-  // Refreshes of the contact field so far.
+  // Refreshes of the contact field so far (of either part).
   std::int64_t field_refreshes() const { return field_refreshes_; }
   double time_s() const { return time_s_; }
   double vibration_time_s() const { return vibration_time_s_; }
@@ -177,8 +177,8 @@ class Simulation {
   // q_i E(x_i) + image force for every particle (charging.electrostatic_forces),
   // from the contact field's centre fields.
   void UpdateElectrostaticForces();
-  // Refreshes the contact field (and the electrostatic forces).
-  void RefreshField();
+  // Refreshes the given parts of the contact field (and the electrostatic forces).
+  void RefreshField(ContactField::Parts parts = ContactField::Parts{});
   // Updates the contact field's charge scales after a commit; refreshes
   // when they leave the allowed range (and updates the forces).
   void FollowChargeGrowth();
