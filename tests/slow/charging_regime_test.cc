@@ -85,7 +85,7 @@ TEST(ChargingRegime, ChargePerMassIsHigherAtLowerMassLoading) {
   // Three loadings (0.075, 0.15 and 0.30 g of 1 mm spheres: 150, 300 and 600),
   // the same Delta phi and 50 s of experiment time: |q/m| must fall with
   // the loading, by more than 5 % from each loading to the next. Measured
-  // -16.67, -12.18 and -7.54 uC/kg.
+  // -16.67, -12.18 and -7.55 uC/kg.
   const std::vector<int> counts = {150, 300, 600};
   std::vector<double> q_per_m;
   for (const int n : counts) {
