@@ -274,13 +274,6 @@ void ContactField::RefreshWall(const ParticleArrays& p, const WallChargeMesh* wa
   });
 }
 
-double ContactField::MaxDisplacementSinceRefresh_m(std::span<const Vec3> x) const {
-  double d2 = 0.0;
-  for (std::size_t i = 0; i < x.size() && i < position_at_refresh_m_.size(); ++i)
-    d2 = std::max(d2, (x[i] - position_at_refresh_m_[i]).squaredNorm());
-  return std::sqrt(d2);
-}
-
 namespace {
 
 // CSR rows reordered: new row k is old row old_index[k]; entries mapped by `map`.

@@ -37,13 +37,15 @@ struct ChargingOptions {
   bool particle_field = true;                 // other particles' charges act on contacts
   // Electrostatic forces on the particles: q_i E(x_i) (other particles and
   // the wall charge, Barnes-Hut) plus the image attraction to the nearest
-  // wall. Recomputed at every refresh of the far field and held in between.
+  // wall. From the contact field's centre fields: recomputed at every
+  // refresh and at every charge commit (with the charge scales).
   bool electrostatic_forces = false;
   // The field at contacts (ContactField): sources within near_field_margin_m
   // of a particle are summed exactly at every use; the far part comes from
   // Barnes-Hut trees refreshed every field_update_interval_steps steps, and
-  // sooner when a particle has moved so far that its near set could miss a
-  // contact partner. The margin must be at least 2 run.skin_m.
+  // sooner when the bed has moved so far that a near set could miss a
+  // contact (ContactField::StaleParts). The margin must be at least
+  // 2 run.skin_m.
   int field_update_interval_steps = 10000;    // >= 1
   // Between refreshes the far field holds the charges of the refresh,
   // scaled by the growth of the particles' (and the wall's) total charge
@@ -58,8 +60,10 @@ struct ChargingOptions {
   // charge_update_interval_steps steps (and before each neighbour build, and
   // at the end of Simulation::Run). One implicit update over the summed
   // increment equals the step-by-step updates to first order in
-  // eps0 c_A alpha dA (1 + beta) / (4 pi eps0 r^2), which is < 1e-2 for a
-  // whole impact at alpha = 100; the field is the one at the commit.
+  // eps0 c_A alpha dA (1 + beta) / (4 pi eps0 r^2), about 0.1 for a whole
+  // impact of a 1 mm sphere (Y = 50 MPa softened, 1 GPa real) at alpha = 100;
+  // the difference is second order in it (in a test bed at alpha = 2000, q/m
+  // moved by 0.65 %). The field is the one at the commit.
   int charge_update_interval_steps = 50;      // >= 1
 
   std::string Validate() const;

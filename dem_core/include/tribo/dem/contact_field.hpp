@@ -72,8 +72,6 @@ class ContactField {
                Parts parts = Parts{});
   bool refreshed() const { return !far_particle_field_.empty(); }
   std::size_t num_particles() const { return position_at_refresh_m_.size(); }
-  // The largest distance a particle has moved since the refresh.
-  double MaxDisplacementSinceRefresh_m(std::span<const Vec3> position_m) const;
   // The parts whose near sets may miss a contact that can form while each
   // particle moves less than `slack` more. The wall part: a particle within
   // slack of a wall has moved a margin since the wall part's refresh. The
