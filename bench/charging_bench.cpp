@@ -119,6 +119,7 @@ void BedBenchmark(const Args& args) {
   double events_per_step[kVariants] = {};
   double q_per_m[kVariants] = {};
   double refreshes[kVariants] = {};
+  dem::Simulation::FieldRefreshCounts why[kVariants] = {};
   for (int round = 0; round < args.rounds; ++round) {
     double t_round[kVariants];
     for (int v = 0; v < kVariants; ++v) {
@@ -132,6 +133,7 @@ void BedBenchmark(const Args& args) {
       sim.Run(args.warmup);
       const std::int64_t transfers_before = sim.Diagnostics().charge_transfers;
       const std::int64_t refreshes_before = sim.field_refreshes();
+      const dem::Simulation::FieldRefreshCounts why_before = sim.field_refresh_counts();
       const auto start = Clock::now();
       sim.Run(args.steps);
       const auto stop = Clock::now();
@@ -140,6 +142,10 @@ void BedBenchmark(const Args& args) {
       events_per_step[v] = static_cast<double>(d.charge_transfers - transfers_before) / static_cast<double>(args.steps);
       q_per_m[v] = d.charge_per_mass_uC_per_kg;
       refreshes[v] = static_cast<double>(sim.field_refreshes() - refreshes_before);
+      const auto& c = sim.field_refresh_counts();
+      why[v] = {c.interval - why_before.interval, c.particle_motion - why_before.particle_motion,
+                c.wall_motion - why_before.wall_motion, c.particle_charge - why_before.particle_charge,
+                c.wall_charge - why_before.wall_charge};
       per_step[v].push_back(t_round[v]);
     }
     for (int v = 0; v < kVariants; ++v) ratio[v].push_back(t_round[v] / t_round[0]);
@@ -154,7 +160,13 @@ void BedBenchmark(const Args& args) {
     std::printf("%-20s %10.1f %16.3e %18.3f %18.1f %16.0f %12.4g\n", variants[v].name, 1e6 * t,
                 static_cast<double>(n) / t, Median(ratio[v]), events_per_step[v], refreshes[v], q_per_m[v]);
   }
-  std::printf("(medians over %d rounds; ratios taken within each round, then the median)\n\n", args.rounds);
+  std::printf("(medians over %d rounds; ratios taken within each round, then the median)\n", args.rounds);
+  std::printf("refreshes of the last round by cause: interval / particle motion / wall motion / particle charge / wall charge\n");
+  for (int v = 0; v < kVariants; ++v)
+    std::printf("  %-20s %lld / %lld / %lld / %lld / %lld\n", variants[v].name, static_cast<long long>(why[v].interval),
+                static_cast<long long>(why[v].particle_motion), static_cast<long long>(why[v].wall_motion),
+                static_cast<long long>(why[v].particle_charge), static_cast<long long>(why[v].wall_charge));
+  std::printf("\n");
 }
 
 void SolverBenchmark() {

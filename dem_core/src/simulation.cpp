@@ -242,8 +242,11 @@ void Simulation::FollowChargeGrowth() {
   for (const double q : wall_charge_->charge_C()) wall += q;
   const ContactField::Parts stale =
       contact_field_->SetChargeScales(particles, wall, options_.charging.field_refresh_charge_ratio);
-  if (stale.any())
+  if (stale.any()) {
+    field_refresh_counts_.particle_charge += stale.particles ? 1 : 0;
+    field_refresh_counts_.wall_charge += stale.wall ? 1 : 0;
     RefreshField(stale);
+  }
   else if (!electrostatic_force_N_.empty())
     UpdateElectrostaticForces();
 }
@@ -346,7 +349,11 @@ void Simulation::RebuildNeighbors() {
     const ContactField::Parts stale = contact_field_->refreshed()
                                           ? contact_field_->StaleParts(particles_, 0.5 * options_.skin_m)
                                           : ContactField::Parts{};
-    if (stale.any()) RefreshField(stale);
+    if (stale.any()) {
+      field_refresh_counts_.particle_motion += stale.particles ? 1 : 0;
+      field_refresh_counts_.wall_motion += stale.wall ? 1 : 0;
+      RefreshField(stale);
+    }
   }
 }
 
@@ -388,7 +395,10 @@ void Simulation::Step() {
   if (vibrating_) vibration_time_s_ = static_cast<double>(step_count_ - vibration_start_step_) * dt;
   const double body = BodyAcceleration_m_per_s2();
   const int threads = options_.num_threads;
-  if (contact_field_ && step_count_ % options_.charging.field_update_interval_steps == 0) RefreshField();
+  if (contact_field_ && step_count_ % options_.charging.field_update_interval_steps == 0) {
+    ++field_refresh_counts_.interval;
+    RefreshField();
+  }
 
   detail::RunOnThreads(threads, n, [&](int t, int num) {
     ThreadScratch& mine = scratch_[static_cast<std::size_t>(t)];

@@ -124,8 +124,16 @@ class Simulation {
   const WallChargeMesh* wall_charge() const { return wall_charge_.get(); }
   // The field at contacts, or nullptr when charging is off or no field acts.
   const ContactField* contact_field() const { return contact_field_.get(); }
-  // Refreshes of the contact field so far (of either part).
+  // Refreshes of the contact field so far (of either part), and why.
+  struct FieldRefreshCounts {
+    std::int64_t interval = 0;            // field_update_interval_steps (both parts)
+    std::int64_t particle_motion = 0;     // particle part: relative motion (and the first refresh)
+    std::int64_t wall_motion = 0;         // wall part: a particle at a wall moved a margin
+    std::int64_t particle_charge = 0;     // particle part: total particle charge changed
+    std::int64_t wall_charge = 0;         // wall part: total wall charge changed
+  };
   std::int64_t field_refreshes() const { return field_refreshes_; }
+  const FieldRefreshCounts& field_refresh_counts() const { return field_refresh_counts_; }
   double time_s() const { return time_s_; }
   double vibration_time_s() const { return vibration_time_s_; }
   std::int64_t step_count() const { return step_count_; }
@@ -201,6 +209,7 @@ class Simulation {
   std::unique_ptr<WallChargeMesh> wall_charge_;
   std::unique_ptr<ContactField> contact_field_;
   std::int64_t field_refreshes_ = 0;
+  FieldRefreshCounts field_refresh_counts_;
   double area_correction_pw_ = 1.0, area_correction_pp_ = 1.0;  // c_A per material pair
   std::int64_t charge_transfers_ = 0;
   std::vector<Vec3> electrostatic_force_N_;  // empty unless electrostatic forces are on
