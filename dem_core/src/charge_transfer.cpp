@@ -27,8 +27,6 @@ std::string ChargingOptions::Validate() const {
     out << "charging.field_refresh_charge_ratio must be > 1; got " << field_refresh_charge_ratio;
   else if (charge_update_interval_steps < 1)
     out << "charging.charge_update_interval_steps must be >= 1; got " << charge_update_interval_steps;
-  else if (!(near_field_margin_m > 0.0) || !std::isfinite(near_field_margin_m))
-    out << "charging.near_field_margin_m must be > 0; got " << near_field_margin_m;
   return out.str();
 }
 

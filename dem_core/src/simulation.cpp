@@ -43,7 +43,8 @@ std::string SimulationOptions::Validate() const {
   if (!(skin_m > 0.0) || !std::isfinite(skin_m)) return Message("run.skin_m", "> 0", skin_m);
   if (num_threads < 1) return Message("run.threads", ">= 1", num_threads);
   if (sort_every_builds < 0) return Message("run.sort_every_builds", ">= 0", sort_every_builds);
-  if (charging.enabled && !(charging.near_field_margin_m >= 2.0 * skin_m)) {
+  if (charging.enabled &&
+      !(charging.near_field_margin_m >= 2.0 * skin_m && std::isfinite(charging.near_field_margin_m))) {
     std::ostringstream out;
     out << "charging.near_field_margin_m must be >= 2 run.skin_m (" << 2.0 * skin_m << " m); got "
         << charging.near_field_margin_m;
@@ -673,7 +674,13 @@ std::size_t Simulation::MemoryBytes() const {
                       wall_contact_mask_.capacity() +
                       wall_tangential_displacement_m_.capacity() * sizeof(Vec3);
   for (const auto& s : scratch_)
-    bytes += (s.force_N.capacity() + s.torque_N_m.capacity()) * sizeof(Vec3);
+    bytes += (s.force_N.capacity() + s.torque_N_m.capacity()) * sizeof(Vec3) +
+             s.charge_events.capacity() * sizeof(ChargeEvent);
+  bytes += (wall_contact_area_m2_.capacity() + wall_max_contact_area_m2_.capacity() +
+            wall_pending_area_m2_.capacity()) * sizeof(double) +
+           electrostatic_force_N_.capacity() * sizeof(Vec3);
+  if (wall_charge_) bytes += wall_charge_->size() * (sizeof(WallPatch) + sizeof(double));
+  if (contact_field_) bytes += contact_field_->MemoryBytes();
   return bytes;
 }
 

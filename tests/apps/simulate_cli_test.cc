@@ -320,11 +320,7 @@ TEST(SimulateCommand, ChargingRunWritesChargeMapsWithUnits) {
   EXPECT_EQ(sum, final_wall_C);
   EXPECT_EQ(ReadDataset<double>(file, "/wall_charge/patch_area_m2").values.size(), patches);
 
-  for (const char* d : {"/time_s", "/vibration_time_s", "/experiment_time_s", "/charge_histogram/bin_edges_C",
-                        "/charge_histogram/counts", "/charge_histogram/underflow", "/charge_histogram/overflow",
-                        "/wall_charge/patch_centre_m", "/wall_charge/patch_normal", "/wall_charge/patch_area_m2",
-                        "/wall_charge/patch_wall", "/wall_charge/patch_charge_C",
-                        "/wall_charge/patch_surface_charge_density_C_per_m2", "/wall_charge/total_charge_C"})
+  for (const char* d : test_support::kChargeFileDatasets)
     EXPECT_NE(UnitsOf(file, d), "") << d << " has no units attribute";
   EXPECT_EQ(test_support::StringAttribute(file.openDataSet("/wall_charge/patch_wall"), "wall_names"),
             "0=base, 1=lid, 2=side");

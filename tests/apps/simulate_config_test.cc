@@ -219,13 +219,32 @@ INSTANTIATE_TEST_SUITE_P(
         RangeCase{"insertion", "max_attempts", "10", "insertion.max_attempts must be >= particles.count (30); got 10"},
         RangeCase{"output", "sample_interval_s", "1e-7", "output.sample_interval_s must be finite and >= run.time_step_s; got 1e-07"},
         RangeCase{"output", "snapshot_interval_s", "1e-7",
-                  "output.snapshot_interval_s must be 0 (none) or finite and >= run.time_step_s; got 1e-07"}),
+                  "output.snapshot_interval_s must be 0 (none) or finite and >= run.time_step_s; got 1e-07"},
+        RangeCase{"charging", "field_update_interval_steps", "0",
+                  "charging.field_update_interval_steps must be >= 1; got 0"},
+        RangeCase{"charging", "charge_update_interval_steps", "0",
+                  "charging.charge_update_interval_steps must be >= 1; got 0"},
+        RangeCase{"charging", "field_refresh_charge_ratio", "1.0",
+                  "charging.field_refresh_charge_ratio must be > 1; got 1"}),
     [](const auto& info) {
       std::string name = info.param.table + "_" + info.param.key + "_" + std::to_string(info.index);
       for (char& ch : name)
         if (!std::isalnum(static_cast<unsigned char>(ch))) ch = '_';
       return name;
     });
+
+TEST(ReadSimulateConfig, NearFieldMarginBelowTwoSkinsIsRefused) {
+  // Checked where the skin is known (the whole run's options), for charging runs.
+  TempFolder tmp;
+  auto config = ConfigText::Small();
+  config.Set("charging", "enabled", "true")
+      .Set("charging", "work_function_difference_eV", "0.5")
+      .Set("charging", "near_field_margin_m", "1e-4");
+  EXPECT_NE(ErrorOf(tmp, config).find(At(tmp, config.LineOf("charging", "near_field_margin_m")) +
+                                      "charging.near_field_margin_m must be >= 2 run.skin_m"),
+            std::string::npos)
+      << ErrorOf(tmp, config);
+}
 
 TEST(ReadSimulateConfig, SnapshotIntervalZeroMeansNoSnapshots) {
   TempFolder tmp;

@@ -15,6 +15,9 @@ namespace {
 
 constexpr double kRadius = 0.5e-3;
 
+// Mean surface charge density of the test walls (the patches get 0.5 to 1.5 times it).
+constexpr double kWallSigma_C_per_m2 = 1e-5;
+
 double Uniform(std::mt19937_64& rng) { return static_cast<double>(rng() >> 11) * 0x1.0p-53; }
 
 CylinderContainer Box() { return CylinderContainer{0.008, 0.012}; }
@@ -36,7 +39,7 @@ struct Bed {
     for (double& q : particles.charge_C) q = -1e-11 * (0.3 + Uniform(rng)) + (Uniform(rng) < 0.1 ? 1.2e-11 : 0.0);
     auto wall_q = wall.mutable_charge_C();
     for (std::size_t k = 0; k < wall.size(); ++k)
-      wall_q[k] = 1e-5 * wall.patches()[k].area_m2 * (0.5 + Uniform(rng));  // sigma ~ 1e-5 C/m^2
+      wall_q[k] = kWallSigma_C_per_m2 * wall.patches()[k].area_m2 * (0.5 + Uniform(rng));
   }
 };
 
@@ -123,7 +126,7 @@ TEST(ContactField, WallFieldAtWallContactsMatchesDirectSummation) {
   // little): the in-plane field of the patches just outside the near set is
   // not followed; with sigma jumping by +-50 % from patch to patch measured
   // 5.6e-2 of sigma/(2 eps0) (tree at 0.6 inside, 0.4 at the walls).
-  const double scale = 1e-5 / (2.0 * kVacuumPermittivity_F_per_m);
+  const double scale = kWallSigma_C_per_m2 / (2.0 * kVacuumPermittivity_F_per_m);
   EXPECT_LT(std::sqrt(err2_bulk / bulk_points) / scale, 0.1);
 }
 

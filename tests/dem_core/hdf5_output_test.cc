@@ -141,11 +141,7 @@ TEST_F(ChargeMapFile, FramesHoldTheWallChargeAndTheHistogram) {
   const auto last = counts.values.begin() + 2 * 64;
   EXPECT_GT(std::accumulate(last, last + 32, std::int64_t{0}), 0);
 
-  for (const char* d : {"/time_s", "/vibration_time_s", "/experiment_time_s", "/charge_histogram/bin_edges_C",
-                        "/charge_histogram/counts", "/charge_histogram/underflow", "/charge_histogram/overflow",
-                        "/wall_charge/patch_centre_m", "/wall_charge/patch_normal", "/wall_charge/patch_area_m2",
-                        "/wall_charge/patch_wall", "/wall_charge/patch_charge_C",
-                        "/wall_charge/patch_surface_charge_density_C_per_m2", "/wall_charge/total_charge_C"})
+  for (const char* d : test_support::kChargeFileDatasets)
     EXPECT_NE(UnitsOf(file, d), "") << d << " has no units attribute";
   EXPECT_EQ(UnitsOf(file, "/wall_charge/patch_surface_charge_density_C_per_m2"), "C/m^2");
   EXPECT_EQ(UnitsOf(file, "/wall_charge/patch_charge_C"), "C");

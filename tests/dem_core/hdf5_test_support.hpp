@@ -11,6 +11,14 @@
 
 namespace tribo::test_support {
 
+// Every dataset of charge.h5 (each must carry a "units" attribute).
+inline constexpr const char* kChargeFileDatasets[] = {
+    "/time_s", "/vibration_time_s", "/experiment_time_s", "/charge_histogram/bin_edges_C",
+    "/charge_histogram/counts", "/charge_histogram/underflow", "/charge_histogram/overflow",
+    "/wall_charge/patch_centre_m", "/wall_charge/patch_normal", "/wall_charge/patch_area_m2",
+    "/wall_charge/patch_wall", "/wall_charge/patch_charge_C",
+    "/wall_charge/patch_surface_charge_density_C_per_m2", "/wall_charge/total_charge_C"};
+
 // Values of a dataset (converted to T) and its dimensions.
 template <typename T>
 struct DatasetValues {

@@ -55,7 +55,7 @@ struct ChargingOptions {
   // The reference instead: direct summation over all particles and patches
   // at every commit (O(N) per contact; for tests and checks).
   bool direct_contact_field = false;
-  double near_field_margin_m = 1.0e-3;        // > 0
+  double near_field_margin_m = 1.0e-3;        // finite, >= 2 run.skin_m (SimulationOptions checks)
   // Area increments are summed per contact and turned into charge every
   // charge_update_interval_steps steps (and before each neighbour build, and
   // at the end of Simulation::Run). One implicit update over the summed

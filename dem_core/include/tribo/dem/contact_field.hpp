@@ -71,7 +71,6 @@ class ContactField {
   void Refresh(const ParticleArrays& particles, const WallChargeMesh* wall, int num_threads,
                Parts parts = Parts{});
   bool refreshed() const { return !far_particle_field_.empty(); }
-  std::size_t num_particles() const { return position_at_refresh_m_.size(); }
   // The parts whose near sets may miss a contact that can form while each
   // particle moves less than `slack` more. The wall part: a particle within
   // slack of a wall has moved a margin since the wall part's refresh. The
@@ -83,7 +82,6 @@ class ContactField {
   // does, twice per vibration period) keeps the particle part. Records the
   // mean displacement, which the far particle field follows.
   Parts StaleParts(const ParticleArrays& particles, double slack_m);
-  double near_margin_m() const { return options_.near_margin_m; }
   // Follows a reordering of the particles (new index k was old_index[k]).
   void Renumber(std::span<const std::uint32_t> old_index);
 
@@ -108,8 +106,6 @@ class ContactField {
   // Returns the parts whose scale is undefined (zero sum at the refresh,
   // some charge now) or out of bounds: refresh those.
   Parts SetChargeScales(double particle_charge_sum_C, double wall_charge_sum_C, double limit);
-  double particle_charge_scale() const { return particle_scale_; }
-  double wall_charge_scale() const { return wall_scale_; }
 
   // Near sets, for tests: particles and patches of particle i.
   std::span<const std::uint32_t> NearParticles(std::size_t i) const {

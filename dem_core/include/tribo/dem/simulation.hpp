@@ -122,8 +122,6 @@ class Simulation {
   }
   // The wall charge mesh, or nullptr when charging is off.
   const WallChargeMesh* wall_charge() const { return wall_charge_.get(); }
-  // The field at contacts, or nullptr when charging is off or no field acts.
-  const ContactField* contact_field() const { return contact_field_.get(); }
   // Refreshes of the contact field so far (of either part), and why.
   struct FieldRefreshCounts {
     std::int64_t interval = 0;            // field_update_interval_steps (both parts)
@@ -137,7 +135,7 @@ class Simulation {
   double time_s() const { return time_s_; }
   double vibration_time_s() const { return vibration_time_s_; }
   std::int64_t step_count() const { return step_count_; }
-  // Heap bytes of the particle, neighbour and contact arrays.
+  // Heap bytes of the particle, neighbour, contact, charging and contact-field arrays.
   std::size_t MemoryBytes() const;
 
  private:
