@@ -14,6 +14,8 @@
 //   build/release/bench/charging_bench [--config data/configs/vibrated_bed_4k.toml]
 //       [--rounds 3] [--warmup 2000] [--steps 5000] [--threads 1] [--skip-solver] [--skip-bed]
 //       [--margin M (charging.near_field_margin_m)] [--field-interval N (charging.field_update_interval_steps)]
+//       [--tolerance T (charging.field_refresh_tolerance)] [--charge-ratio R (charging.field_refresh_charge_ratio)]
+//       [--only V (run only variant V = 0..3, for a profiler)]
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -23,6 +25,7 @@
 #include <string>
 #include <vector>
 
+#include "tribo/dem/contact_field.hpp"
 #include "tribo/dem/field_solver.hpp"
 #include "tribo/dem/insertion.hpp"
 #include "tribo/dem/simulation.hpp"
@@ -51,6 +54,9 @@ struct Args {
   bool bed = true;
   double margin_m = 0.0;     // 0: the config's charging.near_field_margin_m
   int field_interval = 0;    // 0: the config's charging.field_update_interval_steps
+  double tolerance = -1.0;   // < 0: the config's charging.field_refresh_tolerance
+  double charge_ratio = 0.0; // 0: the config's charging.field_refresh_charge_ratio
+  int only = -1;             // >= 0: run only this variant (for profiling; no ratios)
 };
 
 Args Parse(int argc, char** argv) {
@@ -72,6 +78,9 @@ Args Parse(int argc, char** argv) {
     else if (s == "--skip-solver") a.solver = false;
     else if (s == "--margin") a.margin_m = std::stod(next());
     else if (s == "--field-interval") a.field_interval = std::stoi(next());
+    else if (s == "--tolerance") a.tolerance = std::stod(next());
+    else if (s == "--charge-ratio") a.charge_ratio = std::stod(next());
+    else if (s == "--only") a.only = std::stoi(next());
     else if (s == "--skip-bed") a.bed = false;
     else {
       std::fprintf(stderr, "charging_bench: unknown argument %s\n", s.c_str());
@@ -88,12 +97,38 @@ struct Variant {
   bool forces;
 };
 
+// The cost of one contact-field refresh (each part alone and both) on the
+// bed as the charging variant left it, median of 5.
+void TimeRefresh(const dem::SimulationOptions& o, const dem::Simulation& sim, int threads) {
+  if (sim.wall_charge() == nullptr) return;
+  dem::ContactFieldOptions field_options;
+  field_options.near_margin_m = o.charging.near_field_margin_m;
+  dem::ContactField field(o.container, field_options);
+  const dem::ParticleArrays& p = sim.particles();
+  field.Refresh(p, sim.wall_charge(), threads);
+  const dem::ContactFieldParts parts[] = {{true, false}, {false, true}, {true, true}};
+  const char* names[] = {"particle part", "wall part", "both"};
+  std::printf("# one contact-field refresh at the end of the charging window (median of 5):");
+  for (int k = 0; k < 3; ++k) {
+    std::vector<double> t;
+    for (int r = 0; r < 5; ++r) {
+      const auto start = Clock::now();
+      field.Refresh(p, sim.wall_charge(), threads, parts[k]);
+      t.push_back(Seconds(start, Clock::now()));
+    }
+    std::printf("  %s %.2f ms", names[k], 1e3 * Median(t));
+  }
+  std::printf("\n");
+}
+
 void BedBenchmark(const Args& args) {
   const app::SimulateConfig config = app::ReadSimulateConfig(args.config);
   dem::SimulationOptions base = config.simulation;
   base.num_threads = args.threads;
   if (args.margin_m > 0.0) base.charging.near_field_margin_m = args.margin_m;
   if (args.field_interval > 0) base.charging.field_update_interval_steps = args.field_interval;
+  if (args.tolerance >= 0.0) base.charging.field_refresh_tolerance = args.tolerance;
+  if (args.charge_ratio > 0.0) base.charging.field_refresh_charge_ratio = args.charge_ratio;
   dem::ParticleArrays particles = dem::InsertRandomPacking(config.insertion, base.container,
                                                            base.particle_material.density_kg_per_m3);
   const double dt = base.time_step_s;
@@ -107,9 +142,11 @@ void BedBenchmark(const Args& args) {
   const std::size_t n = particles.size();
   std::printf("# vibrated bed: %s, %zu particles, %d thread(s), warm-up %ld + timed %ld steps, %d rounds\n",
               args.config.c_str(), n, args.threads, args.warmup, args.steps, args.rounds);
-  std::printf("# near_field_margin_m %g, field_update_interval_steps %d, charge_update_interval_steps %d\n",
+  std::printf("# near_field_margin_m %g, field_update_interval_steps %d, charge_update_interval_steps %d, "
+              "field_refresh_charge_ratio %g, field_refresh_tolerance %g\n",
               base.charging.near_field_margin_m, base.charging.field_update_interval_steps,
-              base.charging.charge_update_interval_steps);
+              base.charging.charge_update_interval_steps, base.charging.field_refresh_charge_ratio,
+              base.charging.field_refresh_tolerance);
   const Variant variants[] = {{"mechanics", false, false, false},
                               {"charging, no field", true, false, false},
                               {"charging", true, true, false},
@@ -123,6 +160,10 @@ void BedBenchmark(const Args& args) {
   for (int round = 0; round < args.rounds; ++round) {
     double t_round[kVariants];
     for (int v = 0; v < kVariants; ++v) {
+      if (args.only >= 0 && v != args.only) {
+        t_round[v] = NAN;
+        continue;
+      }
       dem::SimulationOptions o = base;
       o.charging.enabled = variants[v].charging;
       o.charging.electrostatic_forces = variants[v].forces;
@@ -147,6 +188,7 @@ void BedBenchmark(const Args& args) {
                 c.wall_motion - why_before.wall_motion, c.particle_charge - why_before.particle_charge,
                 c.wall_charge - why_before.wall_charge};
       per_step[v].push_back(t_round[v]);
+      if (v == 2 && round + 1 == args.rounds) TimeRefresh(o, sim, args.threads);
     }
     for (int v = 0; v < kVariants; ++v) ratio[v].push_back(t_round[v] / t_round[0]);
     std::printf("round %d:", round + 1);
@@ -156,6 +198,7 @@ void BedBenchmark(const Args& args) {
   std::printf("\n%-18s %10s %16s %18s %18s %16s %12s\n", "variant", "us/step", "particle-steps/s",
               "ratio to mechanics", "charge events/step", "field refreshes", "q/m uC/kg");
   for (int v = 0; v < kVariants; ++v) {
+    if (args.only >= 0 && v != args.only) continue;
     const double t = Median(per_step[v]);
     std::printf("%-20s %10.1f %16.3e %18.3f %18.1f %16.0f %12.4g\n", variants[v].name, 1e6 * t,
                 static_cast<double>(n) / t, Median(ratio[v]), events_per_step[v], refreshes[v], q_per_m[v]);

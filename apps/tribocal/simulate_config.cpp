@@ -48,7 +48,8 @@ const std::map<std::string, std::set<std::string>>& Schema() {
         "wall_real_young_modulus_Pa", "area_exponent", "only_new_area", "wall_charge_field",
         "particle_field", "wall_patch_size_m", "exclude_wall_held_from_collection",
         "electrostatic_forces", "field_update_interval_steps", "near_field_margin_m",
-        "charge_update_interval_steps", "direct_contact_field", "field_refresh_charge_ratio"}},
+        "charge_update_interval_steps", "direct_contact_field", "field_refresh_charge_ratio",
+        "field_refresh_tolerance"}},
       // A sub-table: its name is also a key of [charging].
       {"charging.humidity_curve", {"rh_percent", "work_function_difference_eV"}},
   };
@@ -377,6 +378,7 @@ SimulateConfig ReadSimulateConfig(const std::string& path) {
   ch.direct_contact_field = in.Get<bool>("charging.direct_contact_field", ch.direct_contact_field);
   ch.field_refresh_charge_ratio =
       in.Get<double>("charging.field_refresh_charge_ratio", ch.field_refresh_charge_ratio);
+  ch.field_refresh_tolerance = in.Get<double>("charging.field_refresh_tolerance", ch.field_refresh_tolerance);
   s.wall_mesh.patch_size_m = in.Get<double>("charging.wall_patch_size_m", s.wall_mesh.patch_size_m);
   s.exclude_wall_held_from_collection =
       in.Get<bool>("charging.exclude_wall_held_from_collection", s.exclude_wall_held_from_collection);

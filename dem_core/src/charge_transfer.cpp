@@ -25,6 +25,8 @@ std::string ChargingOptions::Validate() const {
     out << "charging.field_update_interval_steps must be >= 1; got " << field_update_interval_steps;
   else if (!(field_refresh_charge_ratio > 1.0) || !std::isfinite(field_refresh_charge_ratio))
     out << "charging.field_refresh_charge_ratio must be > 1; got " << field_refresh_charge_ratio;
+  else if (!(field_refresh_tolerance >= 0.0) || !std::isfinite(field_refresh_tolerance))
+    out << "charging.field_refresh_tolerance must be >= 0; got " << field_refresh_tolerance;
   else if (charge_update_interval_steps < 1)
     out << "charging.charge_update_interval_steps must be >= 1; got " << charge_update_interval_steps;
   return out.str();

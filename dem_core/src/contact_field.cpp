@@ -117,7 +117,10 @@ void ContactField::RefreshParticles(const ParticleArrays& p, int num_threads) {
   charge_at_refresh_C_ = p.charge_C;
   mean_displacement_m_.setZero();
 
-  // Near particles: a cell list with cells wide enough for the largest pair.
+  // Near particles: a cell list with cells half as wide as the largest
+  // pair's reach (fewer candidates than cells as wide: 5^3 half cells hold
+  // ~0.58 of the 3^3 whole cells' volume), one pass per thread into its own
+  // buffer, then joined in order. Rows are in cell order, not sorted.
   const double cutoff_max = 2.0 * p.MaxRadius_m() + margin;
   CellList cells;
   {
@@ -126,46 +129,40 @@ void ContactField::RefreshParticles(const ParticleArrays& p, int num_threads) {
       lo = lo.cwiseMin(x);
       hi = hi.cwiseMax(x);
     }
-    cells.Bin(p.position_m, lo, hi, cutoff_max);
+    cells.Bin(p.position_m, lo, hi, 0.5 * cutoff_max);
   }
   const auto dims = cells.dims();
   const auto cell_start = cells.cell_start();
   const auto cell_particle = cells.cell_particle();
-  auto for_each_candidate = [&](std::uint32_t i, auto&& visit) {
-    const auto c = cells.CellOf(p.position_m[i]);
-    for (int dz = -1; dz <= 1; ++dz)
-      for (int dy = -1; dy <= 1; ++dy)
-        for (int dx = -1; dx <= 1; ++dx) {
-          const int x = c[0] + dx, y = c[1] + dy, z = c[2] + dz;
-          if (x < 0 || y < 0 || z < 0 || x >= dims[0] || y >= dims[1] || z >= dims[2]) continue;
-          const std::int64_t cell = cells.Index(x, y, z);
-          for (std::uint32_t s = cell_start[cell]; s < cell_start[cell + 1]; ++s) {
-            const std::uint32_t j = cell_particle[s];
-            if (j == i) continue;
-            const double reach = p.radius_m[i] + p.radius_m[j] + margin;
-            if ((p.position_m[i] - p.position_m[j]).squaredNorm() < reach * reach) visit(j);
-          }
-        }
-  };
+  const int threads = std::max(1, num_threads);
+  std::vector<std::vector<std::uint32_t>> found(static_cast<std::size_t>(threads));
   near_particle_begin_.assign(n + 1, 0);
   detail::RunOnThreads(num_threads, n, [&](int t, int num) {
     const auto [first, last] = RowBlock(n, t, num);
+    std::vector<std::uint32_t>& out = found[static_cast<std::size_t>(t)];
+    out.clear();
     for (std::uint32_t i = first; i < last; ++i) {
-      std::uint32_t count = 0;
-      for_each_candidate(i, [&](std::uint32_t) { ++count; });
-      near_particle_begin_[i + 1] = count;
+      const Vec3 x = p.position_m[i];
+      const double reach_i = p.radius_m[i] + margin;
+      const auto c = cells.CellOf(x);
+      const std::size_t row_start = out.size();
+      for (int z = std::max(c[2] - 2, 0); z <= std::min(c[2] + 2, dims[2] - 1); ++z)
+        for (int y = std::max(c[1] - 2, 0); y <= std::min(c[1] + 2, dims[1] - 1); ++y) {
+          // One x-run of cells is contiguous in the CSR.
+          const int x_lo = std::max(c[0] - 2, 0), x_hi = std::min(c[0] + 2, dims[0] - 1);
+          for (std::uint32_t s = cell_start[cells.Index(x_lo, y, z)]; s < cell_start[cells.Index(x_hi, y, z) + 1]; ++s) {
+            const std::uint32_t j = cell_particle[s];
+            const double reach = reach_i + p.radius_m[j];
+            if (j != i && (x - p.position_m[j]).squaredNorm() < reach * reach) out.push_back(j);
+          }
+        }
+      near_particle_begin_[i + 1] = static_cast<std::uint32_t>(out.size() - row_start);
     }
   });
   for (std::uint32_t i = 0; i < n; ++i) near_particle_begin_[i + 1] += near_particle_begin_[i];
-  near_particle_.resize(near_particle_begin_[n]);
-  detail::RunOnThreads(num_threads, n, [&](int t, int num) {
-    const auto [first, last] = RowBlock(n, t, num);
-    for (std::uint32_t i = first; i < last; ++i) {
-      std::uint32_t at = near_particle_begin_[i];
-      for_each_candidate(i, [&](std::uint32_t j) { near_particle_[at++] = j; });
-      std::sort(near_particle_.begin() + near_particle_begin_[i], near_particle_.begin() + at);
-    }
-  });
+  near_particle_.clear();
+  near_particle_.reserve(near_particle_begin_[n]);
+  for (const auto& f : found) near_particle_.insert(near_particle_.end(), f.begin(), f.end());
 
   BarnesHutField particle_tree(options_.particle_tree);
   particle_tree.Build(p.position_m, p.charge_C);
@@ -192,6 +189,8 @@ void ContactField::RefreshParticles(const ParticleArrays& p, int num_threads) {
       }
     }
   });
+  max_far_particle_field_V_per_m_ = 0.0;
+  for (const Vec3& f : far_particle_field_) max_far_particle_field_V_per_m_ = std::max(max_far_particle_field_V_per_m_, f.norm());
 }
 
 void ContactField::RefreshWall(const ParticleArrays& p, const WallChargeMesh* wall, int num_threads) {
@@ -272,6 +271,9 @@ void ContactField::RefreshWall(const ParticleArrays& p, const WallChargeMesh* wa
       }
     }
   });
+  max_far_wall_field_V_per_m_ = 0.0;
+  for (const Vec3& f : far_wall_field_centre_) max_far_wall_field_V_per_m_ = std::max(max_far_wall_field_V_per_m_, f.norm());
+  for (const Anchor& a : anchor_) max_far_wall_field_V_per_m_ = std::max(max_far_wall_field_V_per_m_, a.far_field_V_per_m.norm());
 }
 
 namespace {
@@ -306,8 +308,6 @@ void ContactField::Renumber(std::span<const std::uint32_t> old_index) {
   std::vector<std::uint32_t> new_index(old_index.size());
   for (std::uint32_t k = 0; k < old_index.size(); ++k) new_index[old_index[k]] = k;
   PermuteRows(near_particle_begin_, near_particle_, old_index, [&](std::uint32_t j) { return new_index[j]; });
-  for (std::size_t k = 0; k + 1 < near_particle_begin_.size(); ++k)
-    std::sort(near_particle_.begin() + near_particle_begin_[k], near_particle_.begin() + near_particle_begin_[k + 1]);
   PermuteRows(near_patch_begin_, near_patch_, old_index, [](std::uint32_t k) { return k; });
   PermuteRows(anchor_begin_, anchor_, old_index, [](const Anchor& a) { return a; });
   PermuteValues(position_at_refresh_m_, old_index);
@@ -340,17 +340,19 @@ ContactField::Parts ContactField::StaleParts(const ParticleArrays& p, double sla
   return Parts{!(std::sqrt(relative2) + slack < options_.near_margin_m), wall_stale};
 }
 
-ContactField::Parts ContactField::SetChargeScales(double particle_sum, double wall_sum, double limit) {
-  auto scale = [limit](double now, double then, double& out) {
+ContactField::Parts ContactField::SetChargeScales(double particle_sum, double wall_sum, double limit,
+                                                  double ignorable_field) {
+  auto scale = [limit, ignorable_field](double now, double then, double max_far, double& out) {
     if (then == 0.0) {
       out = 1.0;  // the far part is zero and stays so only while no charge appears
       return now == 0.0;
     }
     out = now / then;
-    return out >= 1.0 / limit && out <= limit;
+    return (out >= 1.0 / limit && out <= limit) || std::abs(out - 1.0) * max_far <= ignorable_field;
   };
-  const bool particles_ok = scale(particle_sum, particle_charge_sum_at_refresh_C_, particle_scale_);
-  const bool wall_ok = scale(wall_sum, wall_charge_sum_at_refresh_C_, wall_scale_);
+  const bool particles_ok =
+      scale(particle_sum, particle_charge_sum_at_refresh_C_, max_far_particle_field_V_per_m_, particle_scale_);
+  const bool wall_ok = scale(wall_sum, wall_charge_sum_at_refresh_C_, max_far_wall_field_V_per_m_, wall_scale_);
   return Parts{!particles_ok, !wall_ok};
 }
 
@@ -359,7 +361,7 @@ Vec3 ContactField::ParticleField_V_per_m(const ParticleArrays& p, std::size_t i,
   const Vec3 offset = c - position_at_refresh_m_[i] - mean_displacement_m_;
   Vec3 far = far_particle_field_[i] + far_particle_gradient_[i] * offset;
   const auto near = NearParticles(i);
-  if (partner != kNoSource && !std::binary_search(near.begin(), near.end(), static_cast<std::uint32_t>(partner))) {
+  if (partner != kNoSource && std::find(near.begin(), near.end(), static_cast<std::uint32_t>(partner)) == near.end()) {
     // A partner that came closer than the near set allows since the
     // refresh: its part of the far expansion (as of the refresh) is taken
     // out, so that it is excluded as the caller asks.

@@ -15,11 +15,11 @@ namespace tribo::dem {
 namespace {
 constexpr double kCoulomb = 1.0 / (4.0 * kPi * kVacuumPermittivity_F_per_m);
 constexpr std::uint32_t kNotInTree = std::numeric_limits<std::uint32_t>::max();
-// An extended source reached one by one is summed exactly within this many
-// of its extents, and as a point charge beyond (the relative error of the
-// point charge there is below ~1e-2 of that source's own field; the wall
-// patch test of the contact field moved from 3.4e-3 to 4.8e-3).
-constexpr double kExactWithinExtents = 5.0;
+// An extended source reached one by one is summed with its own field
+// (ExtendedSourceField) within this many of its extents, and as a point
+// charge beyond. For a wall patch (extent = half its diagonal) that is
+// 5.7 edges, where a point charge is within 8e-3 of the square's field.
+constexpr double kExactWithinExtents = 8.0;
 constexpr int kMaxDepth = 40;
 }  // namespace
 

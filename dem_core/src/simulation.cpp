@@ -242,7 +242,9 @@ void Simulation::FollowChargeGrowth() {
   for (const double q : particles_.charge_C) particles += q;
   for (const double q : wall_charge_->charge_C()) wall += q;
   const ContactField::Parts stale =
-      contact_field_->SetChargeScales(particles, wall, options_.charging.field_refresh_charge_ratio);
+      contact_field_->SetChargeScales(particles, wall, options_.charging.field_refresh_charge_ratio,
+                                      options_.charging.field_refresh_tolerance *
+                                          std::abs(options_.charging.ContactField_V_per_m()));
   if (stale.any()) {
     field_refresh_counts_.particle_charge += stale.particles ? 1 : 0;
     field_refresh_counts_.wall_charge += stale.wall ? 1 : 0;

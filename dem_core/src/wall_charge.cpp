@@ -63,6 +63,24 @@ Vec3 UniformSquareField_V_per_m(double q, double area, const Vec3& centre, const
   return k * (ex * u + ey * v + ez * n);
 }
 
+Vec3 SquareMultipoleField_V_per_m(double q, double area, const Vec3& centre, const Vec3& u, const Vec3& v,
+                                  const Vec3& point) {
+  // phi = k (q / R + r^T Theta r / (2 R^5)), E = -grad phi.
+  const Vec3 n = u.cross(v);
+  const Vec3 r = point - centre;
+  const double r2 = r.squaredNorm();
+  if (r2 == 0.0) return Vec3::Zero();
+  const double inv_r2 = 1.0 / r2;
+  const double inv_r3 = inv_r2 / std::sqrt(r2);
+  const double inv_r5 = inv_r3 * inv_r2;
+  const double ru = r.dot(u), rv = r.dot(v), rn = r.dot(n);
+  const double t = q * area / 12.0;
+  const Vec3 theta_r = t * (ru * u + rv * v - 2.0 * rn * n);
+  const double r_theta_r = t * (ru * ru + rv * rv - 2.0 * rn * rn);
+  constexpr double k = 1.0 / (4.0 * kPi * kVacuumPermittivity_F_per_m);
+  return k * ((q * inv_r3 + 2.5 * r_theta_r * inv_r5 * inv_r2) * r - inv_r5 * theta_r);
+}
+
 WallChargeMesh::WallChargeMesh(const CylinderContainer& c, const WallMeshOptions& o)
     : container_(c) {
   if (const std::string m = o.Validate(); !m.empty()) throw ConfigError(m);
@@ -155,26 +173,29 @@ double WallChargeMesh::TotalCharge_C() const {
   return std::accumulate(charge_C_.begin(), charge_C_.end(), 0.0);
 }
 
+namespace {
+Vec3 PatchFieldSwitched(const WallPatch& p, double q, const Vec3& x, double exact_within_edges) {
+  if ((x - p.centre_m).squaredNorm() < exact_within_edges * exact_within_edges * p.area_m2)
+    return UniformSquareField_V_per_m(q, p.area_m2, p.centre_m, p.tangent_u, p.tangent_v, x);
+  return SquareMultipoleField_V_per_m(q, p.area_m2, p.centre_m, p.tangent_u, p.tangent_v, x);
+}
+}  // namespace
+
 Vec3 WallChargeMesh::PatchField_V_per_m(std::size_t k, const Vec3& x) const {
+  return PatchFieldSwitched(patches_[k], charge_C_[k], x, kPatchExactWithinEdges);
+}
+
+Vec3 WallChargeMesh::ExactPatchField_V_per_m(std::size_t k, const Vec3& x) const {
   const WallPatch& p = patches_[k];
   return UniformSquareField_V_per_m(charge_C_[k], p.area_m2, p.centre_m, p.tangent_u, p.tangent_v, x);
 }
 
 Vec3 WallChargeMesh::Field_V_per_m(const Vec3& x) const {
-  // Patches farther than kExactWithin edges act as point charges (their
-  // quadrupole would change the field by < ~1e-3 of a single patch's).
-  constexpr double kExactWithin = 12.0;
-  constexpr double k = 1.0 / (4.0 * kPi * kVacuumPermittivity_F_per_m);
+  constexpr double kExactWithin = 5.0;
   Vec3 e = Vec3::Zero();
   for (std::size_t p = 0; p < patches_.size(); ++p) {
     if (charge_C_[p] == 0.0) continue;
-    const Vec3 d = x - patches_[p].centre_m;
-    const double d2 = d.squaredNorm();
-    if (d2 > kExactWithin * kExactWithin * patches_[p].area_m2) {
-      e += (k * charge_C_[p] / (d2 * std::sqrt(d2))) * d;
-    } else {
-      e += PatchField_V_per_m(p, x);
-    }
+    e += PatchFieldSwitched(patches_[p], charge_C_[p], x, kExactWithin);
   }
   return e;
 }

@@ -225,7 +225,9 @@ INSTANTIATE_TEST_SUITE_P(
         RangeCase{"charging", "charge_update_interval_steps", "0",
                   "charging.charge_update_interval_steps must be >= 1; got 0"},
         RangeCase{"charging", "field_refresh_charge_ratio", "1.0",
-                  "charging.field_refresh_charge_ratio must be > 1; got 1"}),
+                  "charging.field_refresh_charge_ratio must be > 1; got 1"},
+        RangeCase{"charging", "field_refresh_tolerance", "-0.1",
+                  "charging.field_refresh_tolerance must be >= 0; got -0.1"}),
     [](const auto& info) {
       std::string name = info.param.table + "_" + info.param.key + "_" + std::to_string(info.index);
       for (char& ch : name)

@@ -3,6 +3,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <random>
 
@@ -60,7 +61,7 @@ TEST(ContactField, NearSetsHoldEveryParticleWithinTheMargin) {
   EXPECT_EQ(entries, 2 * pairs.size());  // both directions
   for (const auto& [i, j] : pairs) {
     const auto near = field.NearParticles(i);
-    EXPECT_TRUE(std::binary_search(near.begin(), near.end(), j)) << i << " " << j;
+    EXPECT_NE(std::find(near.begin(), near.end(), j), near.end()) << i << " " << j;
   }
 }
 

@@ -3,7 +3,10 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <random>
+#include <utility>
 
 #include "tribo/dem/charge_transfer.hpp"
 
@@ -64,6 +67,50 @@ TEST(UniformSquareField, FarFieldIsThePointCharge) {
   EXPECT_LT((e - point).norm(), 1e-4 * point.norm());
 }
 
+TEST(SquareMultipoleField, ApproachesTheExactFieldAsTheFourthPowerOfDistance) {
+  // Worst direction over 2000 random directions (on the front side) at
+  // d = 2, 3, 5 edges: the relative errors quoted in wall_charge.hpp, with
+  // 20 % room; and the point charge alone is much worse.
+  const double q = 3e-12, edge = 1e-3, area = edge * edge;
+  const Vec3 u = Vec3(1, 1, 0).normalized(), v = Vec3(-1, 1, 1).normalized();
+  const Vec3 w = u.cross(v).normalized();
+  const Vec3 v_perp = w.cross(u);
+  std::mt19937_64 rng(5);
+  std::normal_distribution<double> normal;
+  const std::pair<double, double> cases[] = {{2.0, 4.7e-3}, {3.0, 9.1e-4}, {5.0, 1.2e-4}};
+  for (const auto& [edges, quoted] : cases) {
+    double worst = 0.0, worst_point = 0.0;
+    for (int t = 0; t < 2000; ++t) {
+      Vec3 d(normal(rng), normal(rng), normal(rng));
+      d *= edges * edge / d.norm();
+      const Vec3 x = Vec3(0.01, 0.0, 0.0) + d;
+      const Vec3 exact = UniformSquareField_V_per_m(q, area, Vec3(0.01, 0.0, 0.0), u, v_perp, x);
+      const Vec3 multipole = SquareMultipoleField_V_per_m(q, area, Vec3(0.01, 0.0, 0.0), u, v_perp, x);
+      const Vec3 point = q * d / (4.0 * kPi * kEps0 * std::pow(d.norm(), 3));
+      worst = std::max(worst, (multipole - exact).norm() / exact.norm());
+      worst_point = std::max(worst_point, (point - exact).norm() / exact.norm());
+    }
+    EXPECT_LT(worst, 1.2 * quoted) << edges << " edges";
+    EXPECT_GT(worst_point, 10.0 * worst) << edges << " edges";
+  }
+}
+
+TEST(WallChargeMesh, PatchFieldSwitchesToTheMultipoleOnlyFarFromThePatch) {
+  WallChargeMesh mesh(CylinderContainer{0.015, 0.04}, WallMeshOptions{1e-3});
+  const std::size_t k = mesh.PatchAt(Wall::kBase, Vec3(0.004, 0.003, 0.0));
+  mesh.Deposit(k, -2e-12);
+  const WallPatch& p = mesh.patches()[k];
+  const double edge = std::sqrt(p.area_m2);
+  // Close (on the patch and 2 edges above it): the exact square.
+  for (const Vec3& x : {Vec3(p.centre_m + 0.2 * edge * p.tangent_u), Vec3(p.centre_m + 2.0 * edge * p.normal)})
+    EXPECT_EQ(mesh.PatchField_V_per_m(k, x), mesh.ExactPatchField_V_per_m(k, x));
+  // Beyond kPatchExactWithinEdges: the multipole, within its error there (1.9e-3).
+  const Vec3 x = p.centre_m + 2.6 * edge * (p.normal + p.tangent_v).normalized();
+  const Vec3 exact = mesh.ExactPatchField_V_per_m(k, x);
+  EXPECT_NE(mesh.PatchField_V_per_m(k, x), exact);
+  EXPECT_LT((mesh.PatchField_V_per_m(k, x) - exact).norm(), 2e-3 * exact.norm());
+}
+
 TEST(WallChargeMesh, PatchesTileTheWalls) {
   const CylinderContainer c{0.015, 0.040};
   const WallChargeMesh mesh(c, WallMeshOptions{1e-3});
@@ -89,9 +136,10 @@ TEST(WallChargeMesh, DepositsAddUp) {
 }
 
 TEST(WallChargeMesh, FieldOfAChargedMeshMatchesThePatchByPatchSum) {
-  // Field_V_per_m treats far patches as point charges. The total field inside
-  // the container largely cancels, so the error is measured against the scale
-  // of the contributions, sum_k |E_k|: tolerance 1e-3 of it.
+  // Field_V_per_m treats patches beyond 5 edges as monopole + quadrupole
+  // (1.2e-4 of each one's field). The total field inside the container
+  // largely cancels, so the error is measured against the scale of the
+  // contributions, sum_k |E_k|: tolerance 1e-3 of it.
   WallChargeMesh mesh(CylinderContainer{0.015, 0.04}, WallMeshOptions{1e-3});
   for (std::size_t k = 0; k < mesh.size(); k += 3) mesh.Deposit(k, 1e-13 * (1.0 + static_cast<double>(k % 5)));
   // On the base (a contact point), near the side wall, and mid-container.
@@ -99,7 +147,7 @@ TEST(WallChargeMesh, FieldOfAChargedMeshMatchesThePatchByPatchSum) {
     Vec3 exact = Vec3::Zero();
     double scale = 0.0;
     for (std::size_t k = 0; k < mesh.size(); ++k) {
-      const Vec3 e = mesh.PatchField_V_per_m(k, x);
+      const Vec3 e = mesh.ExactPatchField_V_per_m(k, x);
       exact += e;
       scale += e.norm();
     }

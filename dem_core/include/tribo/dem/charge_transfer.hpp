@@ -52,6 +52,14 @@ struct ChargingOptions {
   // since; it is refreshed when a total has grown or shrunk by more than
   // this factor. > 1.
   double field_refresh_charge_ratio = 1.2;
+  // ... but only when the change that the scaling could misplace matters:
+  // |scale - 1| times the largest far field at the refresh must exceed this
+  // fraction of V_c/delta_c, the field that drives a wall contact (an
+  // error dE in E_n moves a contact's charge by dE / (V_c/delta_c) of the
+  // charge it would move on a neutral particle). While the bed is still
+  // weakly charged its far field is small, and doubling it changes no
+  // contact by much. 0: every ratio crossing refreshes. >= 0.
+  double field_refresh_tolerance = 2.0e-3;
   // The reference instead: direct summation over all particles and patches
   // at every commit (O(N) per contact; for tests and checks).
   bool direct_contact_field = false;

@@ -102,12 +102,17 @@ class ContactField {
   // refresh, scaled by (sum of particle charges now) / (sum at the refresh)
   // and likewise for the wall. Exact while the charge pattern grows
   // self-similarly, as it does while a bed charges up from neutral; the
-  // caller refreshes when a scale leaves [1/limit, limit].
+  // caller refreshes when a scale leaves [1/limit, limit] and the part's
+  // field could be off by more than ignorable_field: |scale - 1| times the
+  // part's largest far field at the refresh (the change the scaling stands
+  // for) exceeds it.
   // Returns the parts whose scale is undefined (zero sum at the refresh,
   // some charge now) or out of bounds: refresh those.
-  Parts SetChargeScales(double particle_charge_sum_C, double wall_charge_sum_C, double limit);
+  Parts SetChargeScales(double particle_charge_sum_C, double wall_charge_sum_C, double limit,
+                        double ignorable_field_V_per_m = 0.0);
 
-  // Near sets, for tests: particles and patches of particle i.
+  // Near sets, for tests: particles (in no particular order) and patches
+  // (ascending) of particle i.
   std::span<const std::uint32_t> NearParticles(std::size_t i) const {
     return {near_particle_.data() + near_particle_begin_[i], near_particle_.data() + near_particle_begin_[i + 1]};
   }
@@ -145,6 +150,9 @@ class ContactField {
   std::vector<Vec3> centre_particle_field_, centre_wall_field_;
   double particle_charge_sum_at_refresh_C_ = 0.0, wall_charge_sum_at_refresh_C_ = 0.0;
   double particle_scale_ = 1.0, wall_scale_ = 1.0;
+  // The largest far field of each part at its refresh (particles: at the
+  // centres; wall: at the centres and anchors).
+  double max_far_particle_field_V_per_m_ = 0.0, max_far_wall_field_V_per_m_ = 0.0;
   // Patch grid: cells of edge patch_cell_m_ over the container's bounding box.
   const WallChargeMesh* patch_grid_mesh_ = nullptr;
   double patch_cell_m_ = 0.0, max_patch_extent_m_ = 0.0;
