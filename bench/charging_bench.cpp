@@ -98,7 +98,8 @@ struct Variant {
 };
 
 // The cost of one contact-field refresh (each part alone and both) on the
-// bed as the charging variant left it, median of 5.
+// bed as the charging variant left it: minimum and median of 7 repeats (the
+// minimum is the least disturbed by other work on the machine).
 void TimeRefresh(const dem::SimulationOptions& o, const dem::Simulation& sim, int threads) {
   if (sim.wall_charge() == nullptr) return;
   dem::ContactFieldOptions field_options;
@@ -108,15 +109,15 @@ void TimeRefresh(const dem::SimulationOptions& o, const dem::Simulation& sim, in
   field.Refresh(p, sim.wall_charge(), threads);
   const dem::ContactFieldParts parts[] = {{true, false}, {false, true}, {true, true}};
   const char* names[] = {"particle part", "wall part", "both"};
-  std::printf("# one contact-field refresh at the end of the charging window (median of 5):");
+  std::printf("# one contact-field refresh at the end of the charging window, ms (min / median of 7):");
   for (int k = 0; k < 3; ++k) {
     std::vector<double> t;
-    for (int r = 0; r < 5; ++r) {
+    for (int r = 0; r < 7; ++r) {
       const auto start = Clock::now();
       field.Refresh(p, sim.wall_charge(), threads, parts[k]);
       t.push_back(Seconds(start, Clock::now()));
     }
-    std::printf("  %s %.2f ms", names[k], 1e3 * Median(t));
+    std::printf("  %s %.2f / %.2f", names[k], 1e3 * *std::min_element(t.begin(), t.end()), 1e3 * Median(t));
   }
   std::printf("\n");
 }

@@ -101,14 +101,15 @@ TEST(WallChargeMesh, PatchFieldSwitchesToTheMultipoleOnlyFarFromThePatch) {
   mesh.Deposit(k, -2e-12);
   const WallPatch& p = mesh.patches()[k];
   const double edge = std::sqrt(p.area_m2);
-  // Close (on the patch and 2 edges above it): the exact square.
-  for (const Vec3& x : {Vec3(p.centre_m + 0.2 * edge * p.tangent_u), Vec3(p.centre_m + 2.0 * edge * p.normal)})
+  // Close (on the patch and 1.2 edges above it): the exact square.
+  for (const Vec3& x : {Vec3(p.centre_m + 0.2 * edge * p.tangent_u), Vec3(p.centre_m + 1.2 * edge * p.normal)})
     EXPECT_EQ(mesh.PatchField_V_per_m(k, x), mesh.ExactPatchField_V_per_m(k, x));
-  // Beyond kPatchExactWithinEdges: the multipole, within its error there (1.9e-3).
-  const Vec3 x = p.centre_m + 2.6 * edge * (p.normal + p.tangent_v).normalized();
+  // Beyond kPatchExactWithinEdges (1.5): the multipole, within its error
+  // there (1.53e-2 of the square's field at 1.5 edges, worst direction).
+  const Vec3 x = p.centre_m + 1.6 * edge * (p.normal + p.tangent_v).normalized();
   const Vec3 exact = mesh.ExactPatchField_V_per_m(k, x);
   EXPECT_NE(mesh.PatchField_V_per_m(k, x), exact);
-  EXPECT_LT((mesh.PatchField_V_per_m(k, x) - exact).norm(), 2e-3 * exact.norm());
+  EXPECT_LT((mesh.PatchField_V_per_m(k, x) - exact).norm(), 1.6e-2 * exact.norm());
 }
 
 TEST(WallChargeMesh, PatchesTileTheWalls) {

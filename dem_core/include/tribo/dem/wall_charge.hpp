@@ -46,15 +46,17 @@ class WallChargeMesh {
 
   // Field of patch k at a point: exact for the equivalent uniformly charged
   // square within kPatchExactWithinEdges of its edge from its centre, its
-  // monopole and quadrupole beyond (there within 1.9e-3 of the patch's own
-  // field; tests/dem_core/wall_charge_test.cc).
+  // monopole and quadrupole beyond (there within 1.5e-2 of the patch's own
+  // field, which at 1.5 edges is 7 % of the sigma / (2 eps0) next to a
+  // patch; the wall field at contacts in the contact-field test moved from
+  // 3.9e-3 to 4.0e-3 against exact squares within 2.5 edges).
   Vec3 PatchField_V_per_m(std::size_t k, const Vec3& point_m) const;
   // The exact field of the square everywhere (for checks).
   Vec3 ExactPatchField_V_per_m(std::size_t k, const Vec3& point_m) const;
   // Field of all patches at a point (direct summation; exact within 5
   // edges, monopole + quadrupole beyond: within 1.2e-4 of each patch's field).
   Vec3 Field_V_per_m(const Vec3& point_m) const;
-  static constexpr double kPatchExactWithinEdges = 2.5;
+  static constexpr double kPatchExactWithinEdges = 1.5;
 
  private:
   CylinderContainer container_;
@@ -73,8 +75,8 @@ Vec3 UniformSquareField_V_per_m(double charge_C, double area_m2, const Vec3& cen
 // Its monopole and quadrupole: the square's quadrupole (about its centre,
 // sum q (3 d d^T - |d|^2 I)) is q A / 12 (u u^T + v v^T - 2 n n^T). The
 // relative error against the exact field at distance d from the centre,
-// worst direction, is 8.7e-2, 4.7e-3, 9.1e-4, 1.2e-4 at d = 1, 2, 3, 5 edges
-// (a point charge: 0.24, 6.2e-2, 2.8e-2, 1.0e-2).
+// worst direction, is 8.7e-2, 1.5e-2, 4.7e-3, 9.1e-4, 1.2e-4 at d = 1, 1.5,
+// 2, 3, 5 edges (a point charge: 0.24, 0.11, 6.2e-2, 2.8e-2, 1.0e-2).
 Vec3 SquareMultipoleField_V_per_m(double charge_C, double area_m2, const Vec3& centre_m, const Vec3& u,
                                   const Vec3& v, const Vec3& point_m);
 
