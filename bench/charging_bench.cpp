@@ -15,7 +15,7 @@
 //       [--rounds 3] [--warmup 2000] [--steps 5000] [--threads 1] [--skip-solver] [--skip-bed]
 //       [--margin M (charging.near_field_margin_m)] [--field-interval N (charging.field_update_interval_steps)]
 //       [--tolerance T (charging.field_refresh_tolerance)] [--charge-ratio R (charging.field_refresh_charge_ratio)]
-//       [--only V (run only variant V = 0..3, for a profiler)]
+//       [--only V (run only variant V = 0..3, for a profiler)] [--direct-field (the reference contact field)]
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -57,6 +57,7 @@ struct Args {
   double tolerance = -1.0;   // < 0: the config's charging.field_refresh_tolerance
   double charge_ratio = 0.0; // 0: the config's charging.field_refresh_charge_ratio
   int only = -1;             // >= 0: run only this variant (for profiling; no ratios)
+  bool direct_field = false; // the contact field by direct summation (charging.direct_contact_field), for q/m checks
 };
 
 Args Parse(int argc, char** argv) {
@@ -81,6 +82,7 @@ Args Parse(int argc, char** argv) {
     else if (s == "--tolerance") a.tolerance = std::stod(next());
     else if (s == "--charge-ratio") a.charge_ratio = std::stod(next());
     else if (s == "--only") a.only = std::stoi(next());
+    else if (s == "--direct-field") a.direct_field = true;
     else if (s == "--skip-bed") a.bed = false;
     else {
       std::fprintf(stderr, "charging_bench: unknown argument %s\n", s.c_str());
@@ -130,6 +132,7 @@ void BedBenchmark(const Args& args) {
   if (args.field_interval > 0) base.charging.field_update_interval_steps = args.field_interval;
   if (args.tolerance >= 0.0) base.charging.field_refresh_tolerance = args.tolerance;
   if (args.charge_ratio > 0.0) base.charging.field_refresh_charge_ratio = args.charge_ratio;
+  base.charging.direct_contact_field = args.direct_field;
   dem::ParticleArrays particles = dem::InsertRandomPacking(config.insertion, base.container,
                                                            base.particle_material.density_kg_per_m3);
   const double dt = base.time_step_s;

@@ -119,9 +119,10 @@ TEST(ContactField, WallFieldAtWallContactsMatchesDirectSummation) {
   }
   ASSERT_GT(wall_points, 20);
   // The normal field at the base (what a base contact feels): the tree's
-  // error on the patches (patches beyond 5 extents as point charges),
-  // measured 4.8e-3.
-  EXPECT_LT(std::sqrt(err2_wall / ref2_wall), 7.5e-3);
+  // error on the patches (patches beyond 8 extents as point charges, beyond
+  // 1.5 edges as monopole + quadrupole), measured 4.0e-3 (4.8e-3 with exact
+  // squares within 5 extents and point charges beyond). Tolerance 1.5x.
+  EXPECT_LT(std::sqrt(err2_wall / ref2_wall), 6e-3);
   // Elsewhere, relative to sigma/(2 eps0) (the field inside a closed,
   // uniformly charged container nearly cancels, so relative to itself means
   // little): the in-plane field of the patches just outside the near set is

@@ -50,8 +50,12 @@ struct ChargingOptions {
   // Between refreshes the far field holds the charges of the refresh,
   // scaled by the growth of the particles' (and the wall's) total charge
   // since; it is refreshed when a total has grown or shrunk by more than
-  // this factor. > 1.
-  double field_refresh_charge_ratio = 1.2;
+  // this factor. > 1. In the alpha = 2000 test bed (charging_test.cc) q/m
+  // is 0.65 % off direct summation at 1.2 and 1.3, 1.05 % at 1.5 and 2; in
+  // the 4k bench bed at 0.04-0.08 s of vibration (charging_bench
+  // --direct-field) -1.578 uC/kg direct against -1.579 at 1.2 and 1.5 and
+  // -1.580 at 2.
+  double field_refresh_charge_ratio = 1.3;
   // ... but only when the change that the scaling could misplace matters:
   // |scale - 1| times the largest far field at the refresh must exceed this
   // fraction of V_c/delta_c, the field that drives a wall contact (an

@@ -46,8 +46,14 @@ struct ContactFieldOptions {
   // refresh is the cost. The wall charge's field at the particle centres
   // uses 0.6 too; at the anchors on the walls it keeps 0.4: the normal field
   // at the wall is what a wall contact charges against (RMS error 4.8e-3 at
-  // 0.4, 1.3e-2 at 0.6 in the contact-field test).
-  BarnesHutField::Options particle_tree{0.6, 8};
+  // 0.4, 1.3e-2 at 0.6 in the contact-field test, with exact patch squares
+  // within 5 extents; 4.0e-3 at 0.4 with the patch multipoles of
+  // WallChargeMesh::PatchField_V_per_m). Leaves of 16 particles: the
+  // particle refresh of the 4k bench bed took 21 ms against 24 ms with 8
+  // and 25 ms with 32 (minimum of 7), at the same accuracy (RMS 0.96e-2 ..
+  // 1.00e-2 against 0.99e-2 .. 1.01e-2 with 8). The wall trees keep 8
+  // (16: more accurate, 2.7e-3, but slower).
+  BarnesHutField::Options particle_tree{0.6, 16};
   BarnesHutField::Options wall_tree{0.6, 8};
   BarnesHutField::Options wall_tree_at_walls{0.4, 8};
   std::string Validate() const;
