@@ -125,7 +125,8 @@ Simulation::Simulation(const SimulationOptions& options, ParticleArrays particle
     area_correction_pp_ = AreaCorrection(pp_.effective_young_modulus_Pa,
                                          EffectiveYoungModulus(particle_real, particle_real), ch.area_exponent);
     if (ch.electrostatic_forces) electrostatic_force_N_.assign(n, Vec3::Zero());
-    if (ch.particle_field || ch.wall_charge_field || ch.electrostatic_forces) {
+    // The direct-summation reference needs the contact field only for forces.
+    if ((!ch.direct_contact_field && (ch.particle_field || ch.wall_charge_field)) || ch.electrostatic_forces) {
       ContactFieldOptions field;
       field.near_margin_m = ch.near_field_margin_m;
       contact_field_ = std::make_unique<ContactField>(options_.container, field);
