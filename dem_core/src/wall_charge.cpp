@@ -23,10 +23,8 @@ std::string WallMeshOptions::Validate() const {
 
 namespace {
 
-// ln(v + sqrt(a2 + v^2)) without cancellation for v < 0 (a2 = u^2 + z^2 > 0).
-double LogVPlusR(double v, double r, double a2) {
-  return v >= 0.0 ? std::log(v + r) : std::log(a2 / (r - v));
-}
+// v + sqrt(a2 + v^2) without cancellation for v < 0 (a2 = u^2 + z^2 > 0).
+double VPlusR(double v, double r, double a2) { return v >= 0.0 ? v + r : a2 / (r - v); }
 
 }  // namespace
 
@@ -49,18 +47,35 @@ Vec3 UniformSquareField_V_per_m(double q, double area, const Vec3& centre, const
   const double k = sigma / (4.0 * kPi * kVacuumPermittivity_F_per_m);
   const double us[2] = {-half - x, half - x};
   const double vs[2] = {-half - y, half - y};
-  double ex = 0.0, ey = 0.0, ez = 0.0;
+  // The signed sums of logarithms as logarithms of ratios (two logs, not
+  // eight), and the signed sum of arctangents (the solid angle the square
+  // subtends, in (0, 2 pi) on the front side, (-2 pi, 0) behind) as the
+  // argument of the product of 1 +- i t (one atan2, not four), unwrapped
+  // by the side.
+  double x_num = 1.0, x_den = 1.0, y_num = 1.0, y_den = 1.0;
+  double re = 1.0, im = 0.0;
   for (int i = 0; i < 2; ++i) {
     for (int j = 0; j < 2; ++j) {
-      const double sign = (i == j) ? 1.0 : -1.0;
       const double a = us[i], b = vs[j];
       const double r = std::sqrt(a * a + b * b + z * z);
-      ex += sign * LogVPlusR(b, r, a * a + z * z);
-      ey += sign * LogVPlusR(a, r, b * b + z * z);
-      ez += sign * std::atan(a * b / (z * r));
+      const double vx = VPlusR(b, r, a * a + z * z), vy = VPlusR(a, r, b * b + z * z);
+      const double t = (i == j ? 1.0 : -1.0) * (a * b / (z * r));
+      const double re_next = re - im * t;
+      im = im + re * t;
+      re = re_next;
+      if (i == j) {
+        x_num *= vx;
+        y_num *= vy;
+      } else {
+        x_den *= vx;
+        y_den *= vy;
+      }
     }
   }
-  return k * (ex * u + ey * v + ez * n);
+  double ez = std::atan2(im, re);
+  if (z > 0.0 && ez < 0.0) ez += 2.0 * kPi;
+  if (z < 0.0 && ez > 0.0) ez -= 2.0 * kPi;
+  return k * (std::log(x_num / x_den) * u + std::log(y_num / y_den) * v + ez * n);
 }
 
 Vec3 SquareMultipoleField_V_per_m(double q, double area, const Vec3& centre, const Vec3& u, const Vec3& v,

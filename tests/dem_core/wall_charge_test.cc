@@ -58,6 +58,25 @@ TEST(UniformSquareField, TendsToSigmaOverTwoEps0AtTheSurface) {
   EXPECT_NEAR(on.z(), sigma_over_2eps0, 1e-6 * sigma_over_2eps0);
 }
 
+TEST(UniformSquareField, MirrorsThroughItsPlane) {
+  // The solid angle is taken from one atan2 and unwrapped by the side of
+  // the plane: behind the square E_z flips and the in-plane field stays,
+  // to rounding, near it (where the solid angle exceeds pi) and far.
+  const double q = 1e-12, area = 1e-6;
+  std::mt19937_64 rng(8);
+  std::uniform_real_distribution<double> coord(-2e-3, 2e-3);
+  for (int t = 0; t < 200; ++t) {
+    const double z = (t < 100 ? 1e-5 : 1e-3) * (0.1 + std::abs(coord(rng)) * 500.0);
+    const Vec3 front(coord(rng), coord(rng), z), back(front.x(), front.y(), -z);
+    const Vec3 ef = UniformSquareField_V_per_m(q, area, Vec3::Zero(), Vec3::UnitX(), Vec3::UnitY(), front);
+    const Vec3 eb = UniformSquareField_V_per_m(q, area, Vec3::Zero(), Vec3::UnitX(), Vec3::UnitY(), back);
+    EXPECT_GT(ef.z(), 0.0);
+    EXPECT_NEAR(eb.z(), -ef.z(), 1e-12 * ef.norm());
+    EXPECT_NEAR(eb.x(), ef.x(), 1e-12 * ef.norm());
+    EXPECT_NEAR(eb.y(), ef.y(), 1e-12 * ef.norm());
+  }
+}
+
 TEST(UniformSquareField, FarFieldIsThePointCharge) {
   // Tolerance: the quadrupole correction at d = 50 s is ~ (s/d)^2 / 10 ~ 4e-5.
   const double q = -2e-12, area = 1e-6;
