@@ -68,7 +68,8 @@ void ContactField::BuildPatchGrid(const WallChargeMesh& wall) {
   for (std::uint32_t k = 0; k < patches.size(); ++k) patch_cell_index_[fill[cell_of(patches[k].centre_m)]++] = k;
 }
 
-void ContactField::PatchesNear(const Vec3& x, double radius, std::vector<std::uint32_t>& out) const {
+void ContactField::PatchesNear(const Vec3& x, double radius, std::vector<std::uint32_t>& out,
+                               std::size_t row_start) const {
   const auto patches = patch_grid_mesh_->patches();
   int lo[3], hi[3];
   for (int a = 0; a < 3; ++a) {
@@ -85,7 +86,7 @@ void ContactField::PatchesNear(const Vec3& x, double radius, std::vector<std::ui
           if ((patches[k].centre_m - x).squaredNorm() < reach * reach) out.push_back(k);
         }
       }
-  std::sort(out.begin(), out.end());
+  std::sort(out.begin() + static_cast<std::ptrdiff_t>(row_start), out.end());
 }
 
 void ContactField::WallPoint(Wall w, const Vec3& x, Vec3& point, Vec3& normal) const {
@@ -204,27 +205,42 @@ void ContactField::RefreshWall(const ParticleArrays& p, const WallChargeMesh* wa
   anchor_.clear();
   if (wall != nullptr) {
     if (patch_grid_mesh_ != wall) BuildPatchGrid(*wall);
-    std::vector<std::uint32_t> found;
-    for (std::uint32_t i = 0; i < n; ++i) {
-      const Vec3& x = p.position_m[i];
-      const double reach = p.radius_m[i] + margin;
-      const double rho = std::hypot(x.x(), x.y());
-      const double gap = std::min({x.z(), container_.height_m - x.z(), container_.radius_m - rho});
+    // One pass per thread over its block into its own buffers, joined in order.
+    const int threads = std::max(1, num_threads);
+    std::vector<std::vector<std::uint32_t>> patches_of(static_cast<std::size_t>(threads));
+    std::vector<std::vector<Anchor>> anchors_of(static_cast<std::size_t>(threads));
+    detail::RunOnThreads(num_threads, n, [&](int t, int num) {
+      const auto [first, last] = RowBlock(n, t, num);
+      std::vector<std::uint32_t>& found = patches_of[static_cast<std::size_t>(t)];
+      std::vector<Anchor>& anchors = anchors_of[static_cast<std::size_t>(t)];
       found.clear();
-      if (gap < reach + max_patch_extent_m_) PatchesNear(x, reach, found);
-      near_patch_.insert(near_patch_.end(), found.begin(), found.end());
-      near_patch_begin_[i + 1] = static_cast<std::uint32_t>(near_patch_.size());
-      bool on_wall[kNumWalls] = {false, false, false};
-      for (const std::uint32_t k : found) on_wall[static_cast<int>(wall->patches()[k].wall)] = true;
-      for (int w = 0; w < kNumWalls; ++w) {
-        if (!on_wall[w]) continue;
-        Anchor a;
-        WallPoint(static_cast<Wall>(w), x, a.point_m, a.normal);
-        a.far_field_V_per_m = Vec3::Zero();
-        anchor_.push_back(a);
+      anchors.clear();
+      for (std::uint32_t i = first; i < last; ++i) {
+        const Vec3& x = p.position_m[i];
+        const double reach = p.radius_m[i] + margin;
+        const double rho = std::hypot(x.x(), x.y());
+        const double gap = std::min({x.z(), container_.height_m - x.z(), container_.radius_m - rho});
+        const std::size_t row_start = found.size(), anchors_start = anchors.size();
+        if (gap < reach + max_patch_extent_m_) PatchesNear(x, reach, found, row_start);
+        near_patch_begin_[i + 1] = static_cast<std::uint32_t>(found.size() - row_start);
+        bool on_wall[kNumWalls] = {false, false, false};
+        for (std::size_t s = row_start; s < found.size(); ++s) on_wall[static_cast<int>(wall->patches()[found[s]].wall)] = true;
+        for (int w = 0; w < kNumWalls; ++w) {
+          if (!on_wall[w]) continue;
+          Anchor a;
+          WallPoint(static_cast<Wall>(w), x, a.point_m, a.normal);
+          a.far_field_V_per_m = Vec3::Zero();
+          anchors.push_back(a);
+        }
+        anchor_begin_[i + 1] = static_cast<std::uint32_t>(anchors.size() - anchors_start);
       }
-      anchor_begin_[i + 1] = static_cast<std::uint32_t>(anchor_.size());
+    });
+    for (std::uint32_t i = 0; i < n; ++i) {
+      near_patch_begin_[i + 1] += near_patch_begin_[i];
+      anchor_begin_[i + 1] += anchor_begin_[i];
     }
+    for (const auto& f : patches_of) near_patch_.insert(near_patch_.end(), f.begin(), f.end());
+    for (const auto& a : anchors_of) anchor_.insert(anchor_.end(), a.begin(), a.end());
   }
 
   // Far fields from the trees, minus the near patches.

@@ -184,5 +184,25 @@ TEST(ContactField, RejectsANonPositiveMargin) {
   EXPECT_NE(o.Validate().find("charging.near_field_margin_m must be > 0"), std::string::npos);
 }
 
+TEST(ContactField, TwoThreadsGiveTheSameCacheAsOne) {
+  // The near sets and anchors are gathered per thread and joined in order,
+  // the trees' targets are independent: the cache must not depend on the
+  // thread count (600 particles: above the threading threshold).
+  Bed bed(12);
+  ContactField one(Box(), ContactFieldOptions{}), two(Box(), ContactFieldOptions{});
+  one.Refresh(bed.particles, &bed.wall, 1);
+  two.Refresh(bed.particles, &bed.wall, 2);
+  std::mt19937_64 rng(4);
+  for (std::size_t i = 0; i < bed.particles.size(); ++i) {
+    const auto a = one.NearParticles(i), b = two.NearParticles(i);
+    ASSERT_TRUE(std::equal(a.begin(), a.end(), b.begin(), b.end())) << i;
+    const auto pa = one.NearPatches(i), pb = two.NearPatches(i);
+    ASSERT_TRUE(std::equal(pa.begin(), pa.end(), pb.begin(), pb.end())) << i;
+    const Vec3 c = bed.particles.position_m[i] + kRadius * RandomDirection(rng);
+    ASSERT_EQ(one.ParticleField_V_per_m(bed.particles, i, c), two.ParticleField_V_per_m(bed.particles, i, c)) << i;
+    ASSERT_EQ(one.WallField_V_per_m(bed.wall, i, c), two.WallField_V_per_m(bed.wall, i, c)) << i;
+  }
+}
+
 }  // namespace
 }  // namespace tribo::dem

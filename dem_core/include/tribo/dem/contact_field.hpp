@@ -130,8 +130,9 @@ class ContactField {
  private:
   void RefreshParticles(const ParticleArrays& particles, int num_threads);
   void RefreshWall(const ParticleArrays& particles, const WallChargeMesh* wall, int num_threads);
-  // Patches whose centre is within `radius` of x (a static grid over the mesh).
-  void PatchesNear(const Vec3& x, double radius, std::vector<std::uint32_t>& out) const;
+  // Appends the patches whose centre is within `radius` of x (a static grid
+  // over the mesh) to `out`, sorted from out[row_start] on.
+  void PatchesNear(const Vec3& x, double radius, std::vector<std::uint32_t>& out, std::size_t row_start) const;
   void BuildPatchGrid(const WallChargeMesh& wall);
   // The point of wall w closest to x, and the wall's normal there (into the container).
   void WallPoint(Wall w, const Vec3& x, Vec3& point, Vec3& normal) const;
