@@ -18,7 +18,8 @@ constexpr std::uint32_t kNotInTree = std::numeric_limits<std::uint32_t>::max();
 // An extended source reached one by one is summed with its own field
 // (ExtendedSourceField) within this many of its extents, and as a point
 // charge beyond. For a wall patch (extent = half its diagonal) that is
-// 5.7 edges, where a point charge is within 8e-3 of the square's field.
+// 5.7 edges; a point charge is within 1.0e-2 of the square's field at 5
+// edges (wall_charge.hpp) and closer beyond.
 constexpr double kExactWithinExtents = 8.0;
 constexpr int kMaxDepth = 40;
 }  // namespace

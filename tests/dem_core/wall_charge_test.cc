@@ -87,9 +87,10 @@ TEST(UniformSquareField, FarFieldIsThePointCharge) {
 }
 
 TEST(SquareMultipoleField, ApproachesTheExactFieldAsTheFourthPowerOfDistance) {
-  // Worst direction over 2000 random directions (on the front side) at
-  // d = 2, 3, 5 edges: the relative errors quoted in wall_charge.hpp, with
-  // 20 % room; and the point charge alone is much worse.
+  // Worst of 2000 random directions (both sides of the plane) at d = 2, 3,
+  // 5 edges: the relative errors quoted in wall_charge.hpp, with 20 % room;
+  // between distances they fall as d^-4 (the next moment, the hexadecapole,
+  // within 20 %); and the point charge alone is much worse.
   const double q = 3e-12, edge = 1e-3, area = edge * edge;
   const Vec3 u = Vec3(1, 1, 0).normalized(), v = Vec3(-1, 1, 1).normalized();
   const Vec3 w = u.cross(v).normalized();
@@ -97,6 +98,7 @@ TEST(SquareMultipoleField, ApproachesTheExactFieldAsTheFourthPowerOfDistance) {
   std::mt19937_64 rng(5);
   std::normal_distribution<double> normal;
   const std::pair<double, double> cases[] = {{2.0, 4.7e-3}, {3.0, 9.1e-4}, {5.0, 1.2e-4}};
+  double previous_worst = 0.0, previous_edges = 0.0;
   for (const auto& [edges, quoted] : cases) {
     double worst = 0.0, worst_point = 0.0;
     for (int t = 0; t < 2000; ++t) {
@@ -111,6 +113,12 @@ TEST(SquareMultipoleField, ApproachesTheExactFieldAsTheFourthPowerOfDistance) {
     }
     EXPECT_LT(worst, 1.2 * quoted) << edges << " edges";
     EXPECT_GT(worst_point, 10.0 * worst) << edges << " edges";
+    if (previous_edges > 0.0) {
+      const double fourth_power = std::pow(edges / previous_edges, 4);
+      EXPECT_NEAR(previous_worst / worst, fourth_power, 0.2 * fourth_power) << edges << " edges";
+    }
+    previous_worst = worst;
+    previous_edges = edges;
   }
 }
 
