@@ -2,3 +2,5 @@
 # bench/vibrated_bed_4k.py (mechanics against LIGGGHTS) drives the tribocal binary.
 add_executable(charging_bench charging_bench.cpp)
 target_link_libraries(charging_bench PRIVATE tribocal_app tribo::dem_core)
+add_executable(mechanics_bench mechanics_bench.cpp)
+target_link_libraries(mechanics_bench PRIVATE tribocal_app tribo::dem_core)

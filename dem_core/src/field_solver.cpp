@@ -87,46 +87,56 @@ std::int32_t BarnesHutField::BuildNode(const Vec3& centre, double edge, std::uin
     n.edge_m = edge;
     n.first = first;
     n.last = last;
-    for (std::uint32_t t = first; t < last; ++t) n.edge_m = std::max(n.edge_m, extent_m_[t]);
+  }
+  if (last - first <= static_cast<std::uint32_t>(options_.leaf_size) || depth >= kMaxDepth) {
+    // A leaf: its moments from its sources.
+    Node& n = nodes_[static_cast<std::size_t>(index)];
     for (std::uint32_t t = first; t < last; ++t) {
+      n.edge_m = std::max(n.edge_m, extent_m_[t]);
       const Vec3 d = position_m_[t] - centre;
       const double q = charge_C_[t];
       n.charge_C += q;
       n.dipole += q * d;
       n.quadrupole += q * (3.0 * d * d.transpose() - d.squaredNorm() * Eigen::Matrix3d::Identity());
     }
+    return index;
   }
-  if (last - first <= static_cast<std::uint32_t>(options_.leaf_size) || depth >= kMaxDepth) return index;
-  // Partition [first, last) into the 8 octants (stable, so the order is reproducible).
-  std::uint32_t bounds[9];
-  bounds[0] = first;
-  std::vector<std::uint32_t> order(last - first);
-  std::iota(order.begin(), order.end(), first);
-  auto octant = [&](std::uint32_t t) {
-    const Vec3& y = position_m_[t];
+  // Partition [first, last) into the 8 octants by counting (stable, so the
+  // order is reproducible; linear in the node's sources).
+  auto octant = [&](const Vec3& y) {
     return (y.x() >= centre.x() ? 1 : 0) | (y.y() >= centre.y() ? 2 : 0) | (y.z() >= centre.z() ? 4 : 0);
   };
-  std::stable_sort(order.begin(), order.end(), [&](auto a, auto b) { return octant(a) < octant(b); });
+  std::uint32_t bounds[9] = {};
+  std::vector<std::uint8_t>& which = build_octant_;
+  which.resize(last - first);
+  for (std::uint32_t t = first; t < last; ++t) {
+    which[t - first] = static_cast<std::uint8_t>(octant(position_m_[t]));
+    ++bounds[which[t - first] + 1];
+  }
+  bounds[0] = first;
+  for (int o = 0; o < 8; ++o) bounds[o + 1] += bounds[o];
   {
-    std::vector<Vec3> pos(order.size());
-    std::vector<double> q(order.size());
-    std::vector<double> ext(order.size());
-    std::vector<std::size_t> src(order.size());
-    for (std::size_t k = 0; k < order.size(); ++k) {
-      pos[k] = position_m_[order[k]];
-      q[k] = charge_C_[order[k]];
-      ext[k] = extent_m_[order[k]];
-      src[k] = source_of_[order[k]];
+    std::uint32_t fill[8];
+    std::copy(bounds, bounds + 8, fill);
+    auto& pos = build_position_;
+    auto& q = build_charge_;
+    auto& ext = build_extent_;
+    auto& src = build_source_;
+    pos.resize(last - first);
+    q.resize(last - first);
+    ext.resize(last - first);
+    src.resize(last - first);
+    for (std::uint32_t t = first; t < last; ++t) {
+      const std::uint32_t to = fill[which[t - first]]++ - first;
+      pos[to] = position_m_[t];
+      q[to] = charge_C_[t];
+      ext[to] = extent_m_[t];
+      src[to] = source_of_[t];
     }
     std::copy(pos.begin(), pos.end(), position_m_.begin() + first);
     std::copy(q.begin(), q.end(), charge_C_.begin() + first);
     std::copy(ext.begin(), ext.end(), extent_m_.begin() + first);
     std::copy(src.begin(), src.end(), source_of_.begin() + first);
-  }
-  std::uint32_t t = first;
-  for (int o = 0; o < 8; ++o) {
-    while (t < last && octant(t) == o) ++t;
-    bounds[o + 1] = t;
   }
   nodes_[static_cast<std::size_t>(index)].leaf = false;
   for (int o = 0; o < 8; ++o) {
@@ -134,6 +144,20 @@ std::int32_t BarnesHutField::BuildNode(const Vec3& centre, double edge, std::uin
     const Vec3 offset(o & 1 ? 0.25 : -0.25, o & 2 ? 0.25 : -0.25, o & 4 ? 0.25 : -0.25);
     const std::int32_t child = BuildNode(centre + edge * offset, 0.5 * edge, bounds[o], bounds[o + 1], depth + 1);
     nodes_[static_cast<std::size_t>(index)].child[o] = child;
+  }
+  // Moments from the children's, shifted to this centre: with d = c_child - c,
+  // p' = p + Q d and Theta' = Theta + 3 (p d^T + d p^T) + 3 Q d d^T - (2 p.d + Q |d|^2) I.
+  Node& n = nodes_[static_cast<std::size_t>(index)];
+  for (const std::int32_t c : n.child) {
+    if (c < 0) continue;
+    const Node& child = nodes_[static_cast<std::size_t>(c)];
+    const Vec3 d = child.centre - n.centre;
+    const Eigen::Matrix3d pd = child.dipole * d.transpose();
+    n.edge_m = std::max(n.edge_m, child.edge_m);
+    n.charge_C += child.charge_C;
+    n.dipole += child.dipole + child.charge_C * d;
+    n.quadrupole += child.quadrupole + 3.0 * (pd + pd.transpose()) + 3.0 * child.charge_C * d * d.transpose() -
+                    (2.0 * child.dipole.dot(d) + child.charge_C * d.squaredNorm()) * Eigen::Matrix3d::Identity();
   }
   return index;
 }
@@ -236,9 +260,20 @@ void BarnesHutField::FieldsAt(std::span<const Vec3> targets, std::span<Vec3> fie
                               std::span<Eigen::Matrix3d> gradient, bool targets_are_sources,
                               const ExtendedSourceField* extended, int num_threads) const {
   const auto n = static_cast<std::uint32_t>(targets.size());
+  // Sources as targets go in tree order (the charge-free ones after them):
+  // consecutive targets then walk nearly the same cells, which stay in
+  // cache. Each target's sum is the same in any order.
+  std::vector<std::uint32_t> order;
+  if (targets_are_sources && rank_of_.size() == n) {
+    order.reserve(n);
+    for (const std::size_t k : source_of_) order.push_back(static_cast<std::uint32_t>(k));
+    for (std::uint32_t k = 0; k < n; ++k)
+      if (rank_of_[k] == kNotInTree) order.push_back(k);
+  }
   detail::RunOnThreads(num_threads, n, [&](int t, int num) {
     const auto [first, last] = RowBlock(n, t, num);
-    for (std::uint32_t k = first; k < last; ++k) {
+    for (std::uint32_t slot = first; slot < last; ++slot) {
+      const std::uint32_t k = order.empty() ? slot : order[slot];
       const std::size_t self = targets_are_sources ? k : kNoSource;
       field[k] = gradient.empty() ? FieldAt(targets[k], self, kNoSource, extended)
                                   : FieldAndGradientAt(targets[k], gradient[k], self, kNoSource, extended);

@@ -121,6 +121,11 @@ void NeighborList::Build(std::span<const Vec3> x, std::span<const double> r, con
     }
   });
   position_at_build_m_.assign(x.begin(), x.end());
+  // Rows are sorted by partner: the last entry is the row's largest.
+  max_partner_offset_ = 0;
+  for (std::uint32_t i = 0; i < n; ++i)
+    if (row_begin_[i + 1] > row_begin_[i])
+      max_partner_offset_ = std::max(max_partner_offset_, neighbor_[row_begin_[i + 1] - 1] - i);
   ++builds_;
 }
 

@@ -382,13 +382,13 @@ void Simulation::CollectCounters() {
 // Velocity Verlet (kick-drift-kick), as LAMMPS/LIGGGHTS nve/sphere:
 // v(t+dt/2) = v(t) + dt/2 F(t)/m, x(t+dt) = x(t) + dt v(t+dt/2),
 // F(t+dt) from x(t+dt) and v(t+dt/2), v(t+dt) = v(t+dt/2) + dt/2 F(t+dt)/m.
-// The passes are fused: kick, drift, body and wall forces, displacement
-// check in one; pair forces and the second kick in the other.
+// Two passes: kick, drift, body and wall forces, displacement check in
+// one; pair forces and the second kick in the other. When the previous
+// second kick has found that this drift keeps the neighbour list valid,
+// PipelinedStep does both in one pass instead (same result, bit for bit).
 void Simulation::Step() {
   const double dt = options_.time_step_s;
-  const double half = 0.5 * dt;
   const auto n = static_cast<std::uint32_t>(particles_.size());
-  auto& p = particles_;
   if (derived_state_stale_) {
     CacheInverseMasses();
     derived_state_stale_ = false;
@@ -404,30 +404,133 @@ void Simulation::Step() {
     RefreshField();
   }
 
-  detail::RunOnThreads(threads, n, [&](int t, int num) {
-    ThreadScratch& mine = scratch_[static_cast<std::size_t>(t)];
-    const auto [first, last] = RowBlock(n, t, num);
+  if (options_.pipelined_step && next_drift_keeps_list_ && neighbors_.built()) {
+    PipelinedStep(body);
+  } else {
+    detail::RunOnThreads(threads, n, [&](int t, int num) {
+      ThreadScratch& mine = scratch_[static_cast<std::size_t>(t)];
+      const auto [first, last] = RowBlock(n, t, num);
+      double max_d2 = 0.0;
+      for (std::uint32_t i = first; i < last; ++i) KickDriftAndWallForces(i, body, mine, max_d2);
+      mine.max_displacement_m2 = max_d2;
+    });
     double max_d2 = 0.0;
-    for (std::uint32_t i = first; i < last; ++i) {
-      p.velocity_m_per_s[i] += (half * inverse_mass_per_kg_[i]) * p.force_N[i];
-      p.angular_velocity_rad_per_s[i] +=
-          (half * inverse_moment_of_inertia_per_kg_m2_[i]) * p.torque_N_m[i];
-      p.position_m[i] += dt * p.velocity_m_per_s[i];
-      BodyAndWallForces(i, body, mine.collisions, &mine.charge_events);
-      const double d2 = neighbors_.DisplacementSinceBuild_m2(i, p.position_m[i]);
-      if (!(d2 <= max_d2)) max_d2 = std::isnan(d2) ? HUGE_VAL : d2;  // NaN forces a rebuild, which reports it
-    }
-    mine.max_displacement_m2 = max_d2;
-  });
-  double max_d2 = 0.0;
-  for (const auto& s : scratch_) max_d2 = std::max(max_d2, s.max_displacement_m2);
-  if (!(max_d2 <= neighbors_.RebuildThreshold_m2())) RebuildNeighbors();  // NaN rebuilds (and throws)
-  PairForcesAndKick(true);
+    for (const auto& s : scratch_) max_d2 = std::max(max_d2, s.max_displacement_m2);
+    if (!(max_d2 <= neighbors_.RebuildThreshold_m2())) RebuildNeighbors();  // NaN rebuilds (and throws)
+    PairForcesAndKick(true);
+  }
   if (wall_charge_ && step_count_ % options_.charging.charge_update_interval_steps == 0) {
     CommitChargeTransfers();
     if (contact_field_) FollowChargeGrowth();
   }
   CollectCounters();
+}
+
+void Simulation::KickDriftAndWallForces(std::uint32_t i, double body_acceleration, ThreadScratch& scratch,
+                                        double& max_d2) {
+  auto& p = particles_;
+  const double dt = options_.time_step_s;
+  const double half = 0.5 * dt;
+  p.velocity_m_per_s[i] += (half * inverse_mass_per_kg_[i]) * p.force_N[i];
+  p.angular_velocity_rad_per_s[i] += (half * inverse_moment_of_inertia_per_kg_m2_[i]) * p.torque_N_m[i];
+  p.position_m[i] += dt * p.velocity_m_per_s[i];
+  BodyAndWallForces(i, body_acceleration, scratch.collisions, &scratch.charge_events);
+  const double d2 = neighbors_.DisplacementSinceBuild_m2(i, p.position_m[i]);
+  if (!(d2 <= max_d2)) max_d2 = std::isnan(d2) ? HUGE_VAL : d2;  // NaN forces a rebuild, which reports it
+}
+
+void Simulation::SecondKick(std::uint32_t i, double& next_d2) {
+  auto& p = particles_;
+  const double dt = options_.time_step_s;
+  const double half = 0.5 * dt;
+  p.velocity_m_per_s[i] += (half * inverse_mass_per_kg_[i]) * p.force_N[i];
+  p.angular_velocity_rad_per_s[i] += (half * inverse_moment_of_inertia_per_kg_m2_[i]) * p.torque_N_m[i];
+  // The next drift, x + dt (v + dt/2 F/m), with the same operations as
+  // KickDriftAndWallForces, so the prediction is exact.
+  Vec3 v = p.velocity_m_per_s[i];
+  v += (half * inverse_mass_per_kg_[i]) * p.force_N[i];
+  Vec3 x = p.position_m[i];
+  x += dt * v;
+  const double d2 = neighbors_.DisplacementSinceBuild_m2(i, x);
+  if (!(d2 <= next_d2)) next_d2 = std::isnan(d2) ? HUGE_VAL : d2;
+}
+
+// One pass over the particles in list order, for a step that needs no list
+// build (the previous second kick predicted the drift exactly). Row i's
+// partners lie in (i, i + D], D = max_partner_offset(), so particle j gets
+// its first kick, drift and wall forces (KickDriftAndWallForces) before row
+// j - D; particle i's force is complete after row i (rows after it never
+// name it), so it gets its second kick right after its chunk of rows, while
+// its data is still in cache. With several threads, thread t's first
+// D particles ("head") may be partners of thread t-1's rows: their first
+// pass runs before a barrier, their force sums and second kicks after the
+// last one, in the same thread order as PairForcesAndKick. The forces, the
+// charge events and the trajectory are bit for bit those of the two-pass step.
+namespace {
+// Rows per chunk of the pipelined step: long enough that the pair loop runs
+// undisturbed, short against the list's partner offset (~200 at 4k).
+constexpr std::uint32_t kPipelineChunk = 64;
+}  // namespace
+
+void Simulation::PipelinedStep(double body_acceleration) {
+  auto& p = particles_;
+  const auto n = static_cast<std::uint32_t>(p.size());
+  const std::uint64_t reach = neighbors_.max_partner_offset();
+  ++pipelined_steps_;
+  detail::RunOnThreads(options_.num_threads, n, [&](int t, int num) {
+    ThreadScratch& mine = scratch_[static_cast<std::size_t>(t)];
+    const auto [first, last] = RowBlock(n, t, num);
+    const auto head_end = t == 0 ? first : static_cast<std::uint32_t>(std::min<std::uint64_t>(last, first + reach));
+    double max_d2 = 0.0, next_d2 = 0.0;
+    std::uint32_t done = first;  // particles [first, done) have had their first pass
+    while (done < head_end) KickDriftAndWallForces(done++, body_acceleration, mine, max_d2);
+    // Thread t > 0 writes to its scratch arrays for its rows' partners.
+    const auto touched_end = static_cast<std::uint32_t>(std::min<std::uint64_t>(n, last + reach));
+    if (t > 0) {
+      std::fill(mine.force_N.begin() + first, mine.force_N.begin() + touched_end, Vec3::Zero());
+      std::fill(mine.torque_N_m.begin() + first, mine.torque_N_m.begin() + touched_end, Vec3::Zero());
+    }
+    detail::ThreadBarrier(num);
+    // Rows in chunks of kPipelineChunk: first passes up to the chunk's reach,
+    // the chunk's rows, then the second kicks of its particles.
+    for (std::uint32_t lo = first; lo < last; lo += kPipelineChunk) {
+      const std::uint32_t hi = std::min(last, lo + kPipelineChunk);
+      const auto need = static_cast<std::uint32_t>(std::min<std::uint64_t>(last, hi + reach));
+      while (done < need) KickDriftAndWallForces(done++, body_acceleration, mine, max_d2);
+      PairRows(lo, hi, mine, t == 0, mine.pair_events);
+      for (std::uint32_t i = std::max(lo, head_end); i < hi; ++i) {
+        if (t > 0) {
+          p.force_N[i] += mine.force_N[i];
+          p.torque_N_m[i] += mine.torque_N_m[i];
+        }
+        SecondKick(i, next_d2);
+      }
+    }
+    mine.max_displacement_m2 = max_d2;
+    detail::ThreadBarrier(num);
+    for (std::uint32_t i = first; i < head_end; ++i) {
+      // Threads u <= t whose rows reach i, in thread order.
+      for (int u = 1; u <= t; ++u) {
+        const auto [u_first, u_last] = RowBlock(n, u, num);
+        if (u_first > i || i >= u_last + reach) continue;
+        p.force_N[i] += scratch_[static_cast<std::size_t>(u)].force_N[i];
+        p.torque_N_m[i] += scratch_[static_cast<std::size_t>(u)].torque_N_m[i];
+      }
+      SecondKick(i, next_d2);
+    }
+    mine.next_displacement_m2 = next_d2;
+    mine.charge_events.insert(mine.charge_events.end(), mine.pair_events.begin(), mine.pair_events.end());
+    mine.pair_events.clear();
+  });
+  double max_d2 = 0.0, next_d2 = 0.0;
+  for (const auto& s : scratch_) {
+    max_d2 = std::max(max_d2, s.max_displacement_m2);
+    next_d2 = std::max(next_d2, s.next_displacement_m2);
+  }
+  const double limit = neighbors_.RebuildThreshold_m2();
+  // The prediction is exact, so max_d2 <= limit here; were it not, the next
+  // step takes the two-pass path, which rebuilds.
+  next_drift_keeps_list_ = max_d2 <= limit && next_d2 <= limit;
 }
 
 void Simulation::BodyAndWallForces(std::size_t i, double body_acceleration,
@@ -507,8 +610,8 @@ void Simulation::WallContacts(std::size_t i, double base_overlap_m, double lid_o
   p.torque_N_m[i] += torque;
 }
 
-void Simulation::PairForces(std::uint32_t first, std::uint32_t last, ThreadScratch& s,
-                            bool own_arrays) {
+void Simulation::PairRows(std::uint32_t first, std::uint32_t last, ThreadScratch& s, bool own_arrays,
+                          std::vector<ChargeEvent>& events) {
   auto& p = particles_;
   const double dt = options_.time_step_s;
   const auto row = neighbors_.row_begin();
@@ -568,7 +671,7 @@ void Simulation::PairForces(std::uint32_t first, std::uint32_t last, ThreadScrat
         const double increment = AreaIncrement(HertzContactArea_m2(kin.effective_radius_m, kin.overlap_m),
                                                area[k], max_area[k]);
         if (increment > 0.0 && vibrating_) {  // settling only prepares the bed
-          if (pending[k] == 0.0) s.charge_events.push_back(ChargeEvent{i, j, false, k});
+          if (pending[k] == 0.0) events.push_back(ChargeEvent{i, j, false, k});
           pending[k] += increment;
         }
       }
@@ -579,7 +682,6 @@ void Simulation::PairForces(std::uint32_t first, std::uint32_t last, ThreadScrat
 void Simulation::PairForcesAndKick(bool kick) {
   auto& p = particles_;
   const auto n = static_cast<std::uint32_t>(p.size());
-  const double half = 0.5 * options_.time_step_s;
   const int threads = options_.num_threads;
   detail::RunOnThreads(threads, n, [&](int t, int num) {
     ThreadScratch& mine = scratch_[static_cast<std::size_t>(t)];
@@ -589,21 +691,22 @@ void Simulation::PairForcesAndKick(bool kick) {
       std::fill(mine.force_N.begin() + first, mine.force_N.end(), Vec3::Zero());
       std::fill(mine.torque_N_m.begin() + first, mine.torque_N_m.end(), Vec3::Zero());
     }
-    PairForces(first, last, mine, t == 0);
+    PairRows(first, last, mine, t == 0, mine.charge_events);
     detail::ThreadBarrier(num);
+    double next_d2 = 0.0;
     for (std::uint32_t i = first; i < last; ++i) {
       // Threads whose rows start at or below i may have written to it.
       for (int u = 1; u < num && RowBlock(n, u, num).first <= i; ++u) {
         p.force_N[i] += scratch_[static_cast<std::size_t>(u)].force_N[i];
         p.torque_N_m[i] += scratch_[static_cast<std::size_t>(u)].torque_N_m[i];
       }
-      if (kick) {
-        p.velocity_m_per_s[i] += (half * inverse_mass_per_kg_[i]) * p.force_N[i];
-        p.angular_velocity_rad_per_s[i] +=
-            (half * inverse_moment_of_inertia_per_kg_m2_[i]) * p.torque_N_m[i];
-      }
+      if (kick) SecondKick(i, next_d2);
     }
+    mine.next_displacement_m2 = next_d2;
   });
+  double next_d2 = 0.0;
+  for (const auto& s : scratch_) next_d2 = std::max(next_d2, s.next_displacement_m2);
+  next_drift_keeps_list_ = kick && next_d2 <= neighbors_.RebuildThreshold_m2();
 }
 
 void Simulation::UpdateElectrostaticForces() {

@@ -86,6 +86,11 @@ class BarnesHutField {
   std::vector<double> extent_m_;
   std::vector<std::size_t> source_of_;   // tree order -> index given to Build
   std::vector<std::uint32_t> rank_of_;   // index given to Build -> tree order (or UINT32_MAX)
+  // Scratch of Build's octant partition.
+  std::vector<std::uint8_t> build_octant_;
+  std::vector<Vec3> build_position_;
+  std::vector<double> build_charge_, build_extent_;
+  std::vector<std::size_t> build_source_;
 };
 
 }  // namespace tribo::dem

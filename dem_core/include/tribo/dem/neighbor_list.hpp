@@ -57,6 +57,9 @@ class NeighborList {
   std::size_t num_particles() const { return row_begin_.empty() ? 0 : row_begin_.size() - 1; }
   std::size_t num_pairs() const { return neighbor_.size(); }
   long builds() const { return builds_; }
+  // The largest j - i over the pairs (i, j) of the list (0 when empty): row
+  // i's partners all lie in (i, i + max_partner_offset()].
+  std::uint32_t max_partner_offset() const { return max_partner_offset_; }
   double skin_m() const { return skin_m_; }
 
   // Pairs of particle i: entries k = row_begin()[i] .. row_begin()[i+1] - 1,
@@ -96,6 +99,7 @@ class NeighborList {
   std::vector<std::vector<std::uint32_t>> thread_neighbors_;
   std::vector<Vec3> position_at_build_m_;
   double skin_m_ = 0.0;
+  std::uint32_t max_partner_offset_ = 0;
   long builds_ = 0;
 };
 

@@ -39,6 +39,14 @@ struct SimulationOptions {
   // neighbour builds, for memory locality (0: never). ParticleArrays::id
   // keeps each particle's identity.
   int sort_every_builds = 10;
+  // One pass per step instead of two where the neighbour list stays valid
+  // (see Simulation::Step): the first kick, drift and wall forces run
+  // ahead of the pair forces by the list's largest partner offset, and each
+  // particle gets its second kick as soon as its force is complete, so its
+  // data is read from memory once per step. Same forces and trajectory up to
+  // rounding either way; false is the plain two-pass step, kept for
+  // comparison (bench/mechanics_bench --ab).
+  bool pipelined_step = true;
   ChargingOptions charging;                                      // tribocharging (off by default)
   WallMeshOptions wall_mesh;                                     // patches holding the wall charge
   // Faraday cup: leave particles touching a wall at the measurement out of
@@ -113,6 +121,7 @@ class Simulation {
   // caches (1/m, 1/I) are refreshed before the next step.
   ParticleArrays& mutable_particles() {
     derived_state_stale_ = true;
+    next_drift_keeps_list_ = false;
     return particles_;
   }
   const NeighborList& neighbor_list() const { return neighbors_; }
@@ -131,6 +140,8 @@ class Simulation {
     std::int64_t wall_charge = 0;         // wall part: total wall charge changed
   };
   std::int64_t field_refreshes() const { return field_refreshes_; }
+  // Steps taken by PipelinedStep (the rest took the two-pass path).
+  std::int64_t pipelined_steps() const { return pipelined_steps_; }
   const FieldRefreshCounts& field_refresh_counts() const { return field_refresh_counts_; }
   double time_s() const { return time_s_; }
   double vibration_time_s() const { return vibration_time_s_; }
@@ -157,7 +168,11 @@ class Simulation {
     std::vector<Vec3> torque_N_m;
     CollisionCounters collisions;
     double max_displacement_m2 = 0.0;
+    // Largest squared displacement since the list build that the next
+    // step's drift will give (from the second kick; see Step).
+    double next_displacement_m2 = 0.0;
     std::vector<ChargeEvent> charge_events;
+    std::vector<ChargeEvent> pair_events;  // of the pipelined step, appended after its wall events
   };
 
   double BodyAcceleration_m_per_s2() const;
@@ -168,12 +183,22 @@ class Simulation {
                          std::vector<ChargeEvent>* events);
   void WallContacts(std::size_t i, double base_overlap_m, double lid_overlap_m,
                     CollisionCounters& counters, std::vector<ChargeEvent>* events);
-  // Adds the pair forces of rows [first, last) (into `target`, or into the
-  // particle arrays for thread 0).
-  void PairForces(std::uint32_t first, std::uint32_t last, ThreadScratch& scratch, bool own_arrays);
+  // First half-kick, drift, body and wall forces of particle i; raises
+  // max_d2 to its squared displacement since the list build.
+  void KickDriftAndWallForces(std::uint32_t i, double body_acceleration, ThreadScratch& scratch, double& max_d2);
+  // Second half-kick of particle i (its force complete); raises next_d2 to
+  // the squared displacement the next step's drift will give it.
+  void SecondKick(std::uint32_t i, double& next_d2);
+  // Adds the pair forces of rows [first, last) (into the scratch arrays, or
+  // into the particle arrays for thread 0); new pair charge events go to `events`.
+  void PairRows(std::uint32_t first, std::uint32_t last, ThreadScratch& scratch, bool own_arrays,
+                std::vector<ChargeEvent>& events);
   // Pair forces of all rows, summed in thread order; then, if `kick`, the
   // second half-kick of velocity Verlet.
   void PairForcesAndKick(bool kick);
+  // The step in one pass (SimulationOptions::pipelined_step), for a step
+  // whose drift keeps the neighbour list valid.
+  void PipelinedStep(double body_acceleration);
   void RebuildNeighbors();
   void SortParticlesSpatially();
   void CheckFinite() const;
@@ -219,6 +244,10 @@ class Simulation {
   std::int64_t step_count_ = 0;
   std::int64_t vibration_start_step_ = 0;
   bool derived_state_stale_ = false;
+  // Set by the second kick: the next step's drift moves no particle beyond
+  // the list's skin/2 (computed with the drift's own arithmetic, so exact).
+  bool next_drift_keeps_list_ = false;
+  std::int64_t pipelined_steps_ = 0;
 };
 
 }  // namespace tribo::dem
