@@ -5,12 +5,13 @@
 // by sqrt(N/4000) so the bed keeps its depth and density): random insertion,
 // settling, --warmup vibrated steps, then --blocks timed blocks of --steps
 // steps each. With --ab 0|1 it runs two copies of each bed side by side, A
-// with the default SimulationOptions and B with pipelined_step = 0|1,
+// with pipelined_step at its default and B with pipelined_step = 0|1 (both
+// at every N: pipelined_step_min_particles = 0),
 // alternating block by block (the same trajectory up to rounding, so the
 // blocks compare like with like on a noisy machine).
 //
 //   build/release/bench/mechanics_bench [--config data/configs/vibrated_bed_4k.toml]
-//       [--sizes 4000,16000,64000] [--threads 1] [--warmup 5000] [--steps 1000] [--blocks 10] [--ab K]
+//       [--sizes 4000,16000,64000] [--threads 1] [--warmup 5000] [--steps 1000] [--blocks 10] [--ab 0|1]
 // Prints per N: ns per particle-step (min / median of the blocks), neighbour
 // builds, the growth against the smallest N, and with --ab the ratio of the
 // two variants block by block (median).
@@ -108,6 +109,7 @@ int main(int argc, char** argv) {
       // follow the same trajectory up to rounding.
       dem::SimulationOptions ob = o;
       ob.pipelined_step = args.ab != 0;
+      if (args.ab >= 0) o.pipelined_step_min_particles = ob.pipelined_step_min_particles = 0;  // both paths at every N
       std::vector<dem::Simulation> sims;
       sims.reserve(2);
       sims.emplace_back(o, particles);

@@ -404,7 +404,8 @@ void Simulation::Step() {
     RefreshField();
   }
 
-  if (options_.pipelined_step && next_drift_keeps_list_ && neighbors_.built()) {
+  if (options_.pipelined_step && n >= static_cast<std::uint32_t>(std::max(0, options_.pipelined_step_min_particles)) &&
+      next_drift_keeps_list_ && neighbors_.built()) {
     PipelinedStep(body);
   } else {
     detail::RunOnThreads(threads, n, [&](int t, int num) {

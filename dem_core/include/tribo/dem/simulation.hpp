@@ -40,13 +40,16 @@ struct SimulationOptions {
   // keeps each particle's identity.
   int sort_every_builds = 10;
   // One pass per step instead of two where the neighbour list stays valid
-  // (see Simulation::Step): the first kick, drift and wall forces run
-  // ahead of the pair forces by the list's largest partner offset, and each
-  // particle gets its second kick as soon as its force is complete, so its
-  // data is read from memory once per step. Same forces and trajectory up to
-  // rounding either way; false is the plain two-pass step, kept for
-  // comparison (bench/mechanics_bench --ab).
+  // (see Simulation::Step), for beds of at least pipelined_step_min_particles:
+  // the first kick, drift and wall forces run ahead of the pair forces by the
+  // list's largest partner offset, and each particle gets its second kick as
+  // soon as its force is complete, so its data is read from memory once per
+  // step. The same trajectory bit for bit; false is the plain two-pass step.
+  // bench/mechanics_bench --ab 0 (one thread, median of 8 blocks): one pass
+  // against two 0.97x at 4k (in cache, the interleaving only costs), 1.02x
+  // and 1.06x at 16k, 1.02x and 1.05x at 64k; hence the threshold.
   bool pipelined_step = true;
+  int pipelined_step_min_particles = 10000;
   ChargingOptions charging;                                      // tribocharging (off by default)
   WallMeshOptions wall_mesh;                                     // patches holding the wall charge
   // Faraday cup: leave particles touching a wall at the measurement out of
