@@ -404,8 +404,7 @@ void Simulation::Step() {
     RefreshField();
   }
 
-  if (options_.pipelined_step && n >= static_cast<std::uint32_t>(std::max(0, options_.pipelined_step_min_particles)) &&
-      next_drift_keeps_list_ && neighbors_.built()) {
+  if (PipelinedStepApplies() && next_drift_keeps_list_ && neighbors_.built()) {
     PipelinedStep(body);
   } else {
     detail::RunOnThreads(threads, n, [&](int t, int num) {
@@ -440,12 +439,13 @@ void Simulation::KickDriftAndWallForces(std::uint32_t i, double body_acceleratio
   if (!(d2 <= max_d2)) max_d2 = std::isnan(d2) ? HUGE_VAL : d2;  // NaN forces a rebuild, which reports it
 }
 
-void Simulation::SecondKick(std::uint32_t i, double& next_d2) {
+void Simulation::SecondKick(std::uint32_t i, double* next_d2) {
   auto& p = particles_;
   const double dt = options_.time_step_s;
   const double half = 0.5 * dt;
   p.velocity_m_per_s[i] += (half * inverse_mass_per_kg_[i]) * p.force_N[i];
   p.angular_velocity_rad_per_s[i] += (half * inverse_moment_of_inertia_per_kg_m2_[i]) * p.torque_N_m[i];
+  if (next_d2 == nullptr) return;
   // The next drift, x + dt (v + dt/2 F/m), with the same operations as
   // KickDriftAndWallForces, so the prediction is exact.
   Vec3 v = p.velocity_m_per_s[i];
@@ -453,7 +453,7 @@ void Simulation::SecondKick(std::uint32_t i, double& next_d2) {
   Vec3 x = p.position_m[i];
   x += dt * v;
   const double d2 = neighbors_.DisplacementSinceBuild_m2(i, x);
-  if (!(d2 <= next_d2)) next_d2 = std::isnan(d2) ? HUGE_VAL : d2;
+  if (!(d2 <= *next_d2)) *next_d2 = std::isnan(d2) ? HUGE_VAL : d2;
 }
 
 // One pass over the particles in list order, for a step that needs no list
@@ -504,7 +504,7 @@ void Simulation::PipelinedStep(double body_acceleration) {
           p.force_N[i] += mine.force_N[i];
           p.torque_N_m[i] += mine.torque_N_m[i];
         }
-        SecondKick(i, next_d2);
+        SecondKick(i, &next_d2);
       }
     }
     mine.max_displacement_m2 = max_d2;
@@ -517,7 +517,7 @@ void Simulation::PipelinedStep(double body_acceleration) {
         p.force_N[i] += scratch_[static_cast<std::size_t>(u)].force_N[i];
         p.torque_N_m[i] += scratch_[static_cast<std::size_t>(u)].torque_N_m[i];
       }
-      SecondKick(i, next_d2);
+      SecondKick(i, &next_d2);
     }
     mine.next_displacement_m2 = next_d2;
     mine.charge_events.insert(mine.charge_events.end(), mine.pair_events.begin(), mine.pair_events.end());
@@ -684,6 +684,8 @@ void Simulation::PairForcesAndKick(bool kick) {
   auto& p = particles_;
   const auto n = static_cast<std::uint32_t>(p.size());
   const int threads = options_.num_threads;
+  // The next drift's displacements, for the next step's choice of path.
+  const bool predict = kick && PipelinedStepApplies();
   detail::RunOnThreads(threads, n, [&](int t, int num) {
     ThreadScratch& mine = scratch_[static_cast<std::size_t>(t)];
     const auto [first, last] = RowBlock(n, t, num);
@@ -701,13 +703,13 @@ void Simulation::PairForcesAndKick(bool kick) {
         p.force_N[i] += scratch_[static_cast<std::size_t>(u)].force_N[i];
         p.torque_N_m[i] += scratch_[static_cast<std::size_t>(u)].torque_N_m[i];
       }
-      if (kick) SecondKick(i, next_d2);
+      if (kick) SecondKick(i, predict ? &next_d2 : nullptr);
     }
     mine.next_displacement_m2 = next_d2;
   });
   double next_d2 = 0.0;
   for (const auto& s : scratch_) next_d2 = std::max(next_d2, s.next_displacement_m2);
-  next_drift_keeps_list_ = kick && next_d2 <= neighbors_.RebuildThreshold_m2();
+  next_drift_keeps_list_ = predict && next_d2 <= neighbors_.RebuildThreshold_m2();
 }
 
 void Simulation::UpdateElectrostaticForces() {

@@ -2,6 +2,7 @@
 // velocity-Verlet steps in the container frame (paper eqs. 1-7).
 #pragma once
 
+#include <algorithm>
 #include <array>
 #include <cstdint>
 #include <string>
@@ -189,9 +190,13 @@ class Simulation {
   // First half-kick, drift, body and wall forces of particle i; raises
   // max_d2 to its squared displacement since the list build.
   void KickDriftAndWallForces(std::uint32_t i, double body_acceleration, ThreadScratch& scratch, double& max_d2);
-  // Second half-kick of particle i (its force complete); raises next_d2 to
-  // the squared displacement the next step's drift will give it.
-  void SecondKick(std::uint32_t i, double& next_d2);
+  // Second half-kick of particle i (its force complete); when next_d2 is
+  // given, raises it to the squared displacement the next drift will give i.
+  void SecondKick(std::uint32_t i, double* next_d2);
+  bool PipelinedStepApplies() const {
+    return options_.pipelined_step &&
+           particles_.size() >= static_cast<std::size_t>(std::max(0, options_.pipelined_step_min_particles));
+  }
   // Adds the pair forces of rows [first, last) (into the scratch arrays, or
   // into the particle arrays for thread 0); new pair charge events go to `events`.
   void PairRows(std::uint32_t first, std::uint32_t last, ThreadScratch& scratch, bool own_arrays,
