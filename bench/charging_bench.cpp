@@ -30,19 +30,14 @@
 #include "tribo/dem/insertion.hpp"
 #include "tribo/dem/simulation.hpp"
 #include "tribocal/simulate_config.hpp"
+#include "bench_support.hpp"
 
 namespace {
 
 using namespace tribo;
-using Clock = std::chrono::steady_clock;
-
-double Seconds(Clock::time_point a, Clock::time_point b) { return std::chrono::duration<double>(b - a).count(); }
-
-double Median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  const std::size_t n = v.size();
-  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
+using bench::Clock;
+using bench::Median;
+using bench::Seconds;
 
 struct Args {
   std::string config = "data/configs/vibrated_bed_4k.toml";

@@ -64,7 +64,7 @@ Outcome RunBed(bool pipelined, int threads, bool charging, long steps) {
 
 template <class T>
 bool Same(const std::vector<T>& a, const std::vector<T>& b) {
-  return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(T)) == 0;
+  return a.size() == b.size() && (a.empty() || std::memcmp(a.data(), b.data(), a.size() * sizeof(T)) == 0);
 }
 
 class PipelinedStep : public ::testing::TestWithParam<std::tuple<int, bool>> {};
