@@ -2,11 +2,14 @@
 // fields adds at most 30 % to a mechanics step at 4k particles; the fast
 // solver scales no worse than N log N").
 //
-// Part 1: one settled packing of the config, then interleaved rounds of
-//   mechanics only | charging (contact field) | charging + electrostatic forces,
-//   each vibrated for --warmup steps and then timed over --steps steps.
-//   Prints the time per step of each, medians over rounds, and the ratios to
-//   mechanics alone in the same round.
+// Part 1: one settled packing of the config, then rounds of four runs from it:
+//   mechanics only | charging without field | charging (contact field) |
+//   charging + electrostatic forces, each vibrated for --warmup steps, then
+//   all timed over --steps steps in --blocks alternating blocks (block b of
+//   every variant in turn, so that a burst of other load hits all alike).
+//   Prints the time per step of each (median over rounds) and the ratio to
+//   mechanics (median over all blocks of each block against the mechanics
+//   block next to it).
 // Part 2: the field solver on random beds of N = 1k, 4k, 16k charges: the
 //   field at every charge by direct summation (O(N^2)) and by Barnes-Hut
 //   (tree build + N evaluations), with the cost per N log2 N.
@@ -16,11 +19,13 @@
 //       [--margin M (charging.near_field_margin_m)] [--field-interval N (charging.field_update_interval_steps)]
 //       [--tolerance T (charging.field_refresh_tolerance)] [--charge-ratio R (charging.field_refresh_charge_ratio)]
 //       [--only V (run only variant V = 0..3, for a profiler)] [--direct-field (the reference contact field)]
+//       [--blocks B (timed blocks per round, default 10)]
 #include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <memory>
 #include <random>
 #include <string>
 #include <vector>
@@ -52,6 +57,7 @@ struct Args {
   double tolerance = -1.0;   // < 0: the config's charging.field_refresh_tolerance
   double charge_ratio = 0.0; // 0: the config's charging.field_refresh_charge_ratio
   int only = -1;             // >= 0: run only this variant (for profiling; no ratios)
+  int blocks = 10;           // timed blocks per round, the variants alternating
   bool direct_field = false; // the contact field by direct summation (charging.direct_contact_field), for q/m checks
 };
 
@@ -77,12 +83,17 @@ Args Parse(int argc, char** argv) {
     else if (s == "--tolerance") a.tolerance = std::stod(next());
     else if (s == "--charge-ratio") a.charge_ratio = std::stod(next());
     else if (s == "--only") a.only = std::stoi(next());
+    else if (s == "--blocks") a.blocks = std::stoi(next());
     else if (s == "--direct-field") a.direct_field = true;
     else if (s == "--skip-bed") a.bed = false;
     else {
       std::fprintf(stderr, "charging_bench: unknown argument %s\n", s.c_str());
       std::exit(2);
     }
+  }
+  if (a.blocks < 1 || a.steps < a.blocks) {
+    std::fprintf(stderr, "charging_bench: --blocks must be in [1, --steps]; got %d\n", a.blocks);
+    std::exit(2);
   }
   return a;
 }
@@ -157,39 +168,60 @@ void BedBenchmark(const Args& args) {
   double refreshes[kVariants] = {};
   dem::Simulation::FieldRefreshCounts why[kVariants] = {};
   for (int round = 0; round < args.rounds; ++round) {
-    double t_round[kVariants];
+    // All variants from the same packing, warmed up, then timed in
+    // alternating blocks (each block of every variant in turn), so that a
+    // burst of other load on the machine hits all of them alike.
+    std::vector<std::unique_ptr<dem::Simulation>> sims(kVariants);
+    dem::SimulationOptions options[kVariants];
+    std::int64_t transfers_before[kVariants] = {}, refreshes_before[kVariants] = {};
+    dem::Simulation::FieldRefreshCounts why_before[kVariants] = {};
     for (int v = 0; v < kVariants; ++v) {
-      if (args.only >= 0 && v != args.only) {
-        t_round[v] = NAN;
-        continue;
-      }
-      dem::SimulationOptions o = base;
+      if (args.only >= 0 && v != args.only) continue;
+      dem::SimulationOptions& o = options[v];
+      o = base;
       o.charging.enabled = variants[v].charging;
       o.charging.electrostatic_forces = variants[v].forces;
       o.charging.particle_field = o.charging.wall_charge_field = variants[v].field;
       if (variants[v].charging && o.charging.acceleration < 100.0) o.charging.acceleration = 100.0;
-      dem::Simulation sim(o, particles);
-      sim.SetVibration(true);
-      sim.Run(args.warmup);
-      const std::int64_t transfers_before = sim.Diagnostics().charge_transfers;
-      const std::int64_t refreshes_before = sim.field_refreshes();
-      const dem::Simulation::FieldRefreshCounts why_before = sim.field_refresh_counts();
-      const auto start = Clock::now();
-      sim.Run(args.steps);
-      const auto stop = Clock::now();
-      const dem::BedDiagnostics d = sim.Diagnostics();
-      t_round[v] = Seconds(start, stop) / static_cast<double>(args.steps);
-      events_per_step[v] = static_cast<double>(d.charge_transfers - transfers_before) / static_cast<double>(args.steps);
-      q_per_m[v] = d.charge_per_mass_uC_per_kg;
-      refreshes[v] = static_cast<double>(sim.field_refreshes() - refreshes_before);
-      const auto& c = sim.field_refresh_counts();
-      why[v] = {c.interval - why_before.interval, c.particle_motion - why_before.particle_motion,
-                c.wall_motion - why_before.wall_motion, c.particle_charge - why_before.particle_charge,
-                c.wall_charge - why_before.wall_charge};
-      per_step[v].push_back(t_round[v]);
-      if (v == 2 && round + 1 == args.rounds) TimeRefresh(o, sim, args.threads);
+      sims[v] = std::make_unique<dem::Simulation>(o, particles);
+      sims[v]->SetVibration(true);
+      sims[v]->Run(args.warmup);
+      transfers_before[v] = sims[v]->Diagnostics().charge_transfers;
+      refreshes_before[v] = sims[v]->field_refreshes();
+      why_before[v] = sims[v]->field_refresh_counts();
     }
-    for (int v = 0; v < kVariants; ++v) ratio[v].push_back(t_round[v] / t_round[0]);
+    double t_round[kVariants] = {};
+    for (int b = 0; b < args.blocks; ++b) {
+      const long block = args.steps / args.blocks + (b < args.steps % args.blocks ? 1 : 0);
+      double t_block[kVariants] = {};
+      for (int v = 0; v < kVariants; ++v) {
+        if (!sims[v]) continue;
+        const auto start = Clock::now();
+        sims[v]->Run(block);
+        t_block[v] = Seconds(start, Clock::now());
+        t_round[v] += t_block[v];
+      }
+      if (args.only < 0)
+        for (int v = 0; v < kVariants; ++v) ratio[v].push_back(t_block[v] / t_block[0]);
+    }
+    for (int v = 0; v < kVariants; ++v) {
+      if (!sims[v]) {
+        t_round[v] = NAN;
+        continue;
+      }
+      dem::Simulation& sim = *sims[v];
+      const dem::BedDiagnostics d = sim.Diagnostics();
+      t_round[v] /= static_cast<double>(args.steps);
+      events_per_step[v] = static_cast<double>(d.charge_transfers - transfers_before[v]) / static_cast<double>(args.steps);
+      q_per_m[v] = d.charge_per_mass_uC_per_kg;
+      refreshes[v] = static_cast<double>(sim.field_refreshes() - refreshes_before[v]);
+      const auto& c = sim.field_refresh_counts();
+      why[v] = {c.interval - why_before[v].interval, c.particle_motion - why_before[v].particle_motion,
+                c.wall_motion - why_before[v].wall_motion, c.particle_charge - why_before[v].particle_charge,
+                c.wall_charge - why_before[v].wall_charge};
+      per_step[v].push_back(t_round[v]);
+      if (v == 2 && round + 1 == args.rounds) TimeRefresh(options[v], sim, args.threads);
+    }
     std::printf("round %d:", round + 1);
     for (int v = 0; v < kVariants; ++v) std::printf("  %s %.1f us/step (x%.3f)", variants[v].name, 1e6 * t_round[v], t_round[v] / t_round[0]);
     std::printf("\n");
@@ -202,7 +234,8 @@ void BedBenchmark(const Args& args) {
     std::printf("%-20s %10.1f %16.3e %18.3f %18.1f %16.0f %12.4g\n", variants[v].name, 1e6 * t,
                 static_cast<double>(n) / t, Median(ratio[v]), events_per_step[v], refreshes[v], q_per_m[v]);
   }
-  std::printf("(medians over %d rounds; ratios taken within each round, then the median)\n", args.rounds);
+  std::printf("(us/step: median over %d rounds; ratio: median over the %d timed blocks of all rounds of the\n"
+              " block's time against the mechanics block next to it)\n", args.rounds, args.rounds * args.blocks);
   std::printf("refreshes of the last round by cause: interval / particle motion / wall motion / particle charge / wall charge\n");
   for (int v = 0; v < kVariants; ++v)
     std::printf("  %-20s %lld / %lld / %lld / %lld / %lld\n", variants[v].name, static_cast<long long>(why[v].interval),
