@@ -7,9 +7,9 @@
 //   charging + electrostatic forces, each vibrated for --warmup steps, then
 //   all timed over --steps steps in --blocks alternating blocks (block b of
 //   every variant in turn, so that a burst of other load hits all alike).
-//   Prints the time per step of each (median over rounds) and the ratio to
-//   mechanics (median over all blocks of each block against the mechanics
-//   block next to it).
+//   Prints the time per step of each and its ratio to mechanics in the same
+//   round, medians over rounds (a median over blocks would leave out the
+//   few blocks that hold the field refreshes).
 // Part 2: the field solver on random beds of N = 1k, 4k, 16k charges: the
 //   field at every charge by direct summation (O(N^2)) and by Barnes-Hut
 //   (tree build + N evaluations), with the cost per N log2 N.
@@ -201,8 +201,6 @@ void BedBenchmark(const Args& args) {
         t_block[v] = Seconds(start, Clock::now());
         t_round[v] += t_block[v];
       }
-      if (args.only < 0)
-        for (int v = 0; v < kVariants; ++v) ratio[v].push_back(t_block[v] / t_block[0]);
     }
     for (int v = 0; v < kVariants; ++v) {
       if (!sims[v]) {
@@ -222,6 +220,8 @@ void BedBenchmark(const Args& args) {
       per_step[v].push_back(t_round[v]);
       if (v == 2 && round + 1 == args.rounds) TimeRefresh(options[v], sim, args.threads);
     }
+    if (args.only < 0)
+      for (int v = 0; v < kVariants; ++v) ratio[v].push_back(t_round[v] / t_round[0]);
     std::printf("round %d:", round + 1);
     for (int v = 0; v < kVariants; ++v) std::printf("  %s %.1f us/step (x%.3f)", variants[v].name, 1e6 * t_round[v], t_round[v] / t_round[0]);
     std::printf("\n");
@@ -234,8 +234,9 @@ void BedBenchmark(const Args& args) {
     std::printf("%-20s %10.1f %16.3e %18.3f %18.1f %16.0f %12.4g\n", variants[v].name, 1e6 * t,
                 static_cast<double>(n) / t, Median(ratio[v]), events_per_step[v], refreshes[v], q_per_m[v]);
   }
-  std::printf("(us/step: median over %d rounds; ratio: median over the %d timed blocks of all rounds of the\n"
-              " block's time against the mechanics block next to it)\n", args.rounds, args.rounds * args.blocks);
+  std::printf("(medians over %d rounds of the time per step and of the round's ratio to mechanics; each round\n"
+              " timed in %d alternating blocks. Not a median over blocks: the refreshes fall in a few blocks)\n",
+              args.rounds, args.blocks);
   std::printf("refreshes of the last round by cause: interval / particle motion / wall motion / particle charge / wall charge\n");
   for (int v = 0; v < kVariants; ++v)
     std::printf("  %-20s %lld / %lld / %lld / %lld / %lld\n", variants[v].name, static_cast<long long>(why[v].interval),
