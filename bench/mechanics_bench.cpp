@@ -6,7 +6,8 @@
 // settling, --warmup vibrated steps, then --blocks timed blocks of --steps
 // steps each. With --ab 0|1 it runs two copies of each bed side by side, A
 // with pipelined_step at its default and B with pipelined_step = 0|1 (both
-// at every N: pipelined_step_min_particles = 0),
+// at every N and thread count: pipelined_step_min_particles = 0,
+// pipelined_step_max_threads = --threads),
 // alternating block by block (the same trajectory up to rounding, so the
 // blocks compare like with like on a noisy machine).
 //
@@ -105,7 +106,10 @@ int main(int argc, char** argv) {
       // follow the same trajectory up to rounding.
       dem::SimulationOptions ob = o;
       ob.pipelined_step = args.ab != 0;
-      if (args.ab >= 0) o.pipelined_step_min_particles = ob.pipelined_step_min_particles = 0;  // both paths at every N
+      if (args.ab >= 0) {  // both paths at every N and thread count
+        o.pipelined_step_min_particles = ob.pipelined_step_min_particles = 0;
+        o.pipelined_step_max_threads = ob.pipelined_step_max_threads = args.threads;
+      }
       std::vector<dem::Simulation> sims;
       sims.reserve(2);
       sims.emplace_back(o, particles);

@@ -482,9 +482,15 @@ void Simulation::PipelinedStep(double body_acceleration) {
     ThreadScratch& mine = scratch_[static_cast<std::size_t>(t)];
     const auto [first, last] = RowBlock(n, t, num);
     const auto head_end = t == 0 ? first : static_cast<std::uint32_t>(std::min<std::uint64_t>(last, first + reach));
+    // Thread 0 has no head; with other threads it does as much first-pass
+    // work before the barrier and leaves as many second kicks (its last
+    // particles) until after the last one, so that no thread waits there.
+    const bool balance = t == 0 && num > 1;
+    const auto early_end = balance ? static_cast<std::uint32_t>(std::min<std::uint64_t>(last, first + reach)) : head_end;
+    const auto tail_begin = balance ? static_cast<std::uint32_t>(last - std::min<std::uint64_t>(last - first, reach)) : last;
     double max_d2 = 0.0, next_d2 = 0.0;
     std::uint32_t done = first;  // particles [first, done) have had their first pass
-    while (done < head_end) KickDriftAndWallForces(done++, body_acceleration, mine, max_d2);
+    while (done < early_end) KickDriftAndWallForces(done++, body_acceleration, mine, max_d2);
     // Thread t > 0 writes to its scratch arrays for its rows' partners.
     const auto touched_end = static_cast<std::uint32_t>(std::min<std::uint64_t>(n, last + reach));
     if (t > 0) {
@@ -499,7 +505,7 @@ void Simulation::PipelinedStep(double body_acceleration) {
       const auto need = static_cast<std::uint32_t>(std::min<std::uint64_t>(last, hi + reach));
       while (done < need) KickDriftAndWallForces(done++, body_acceleration, mine, max_d2);
       PairRows(lo, hi, mine, t == 0, mine.pair_events);
-      for (std::uint32_t i = std::max(lo, head_end); i < hi; ++i) {
+      for (std::uint32_t i = std::max(lo, head_end); i < std::min(hi, tail_begin); ++i) {
         if (t > 0) {
           p.force_N[i] += mine.force_N[i];
           p.torque_N_m[i] += mine.torque_N_m[i];
@@ -509,6 +515,7 @@ void Simulation::PipelinedStep(double body_acceleration) {
     }
     mine.max_displacement_m2 = max_d2;
     detail::ThreadBarrier(num);
+    for (std::uint32_t i = tail_begin; i < last; ++i) SecondKick(i, &next_d2);  // thread 0 only
     for (std::uint32_t i = first; i < head_end; ++i) {
       // Threads u <= t whose rows reach i, in thread order.
       for (int u = 1; u <= t; ++u) {

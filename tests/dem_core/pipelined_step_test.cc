@@ -32,7 +32,8 @@ Outcome RunBed(bool pipelined, int threads, bool charging, long steps) {
   o.vibration = Vibration{1.5e-3, 40.0};
   o.num_threads = threads;
   o.pipelined_step = pipelined;
-  o.pipelined_step_min_particles = 0;  // the default leaves beds this small two-pass
+  o.pipelined_step_min_particles = 0;  // the defaults leave beds this small, and two threads, two-pass
+  o.pipelined_step_max_threads = 2;
   if (charging) {
     o.charging.enabled = true;
     o.charging.acceleration = 100.0;

@@ -46,11 +46,13 @@ struct SimulationOptions {
   // list's largest partner offset, and each particle gets its second kick as
   // soon as its force is complete, so its data is read from memory once per
   // step. The same trajectory bit for bit; false is the plain two-pass step.
-  // bench/mechanics_bench --ab 0 (one thread, median of 8 blocks): one pass
-  // against two 0.97x at 4k (in cache, the interleaving only costs), 1.02x
-  // and 1.06x at 16k, 1.02x and 1.05x at 64k; hence the threshold.
+  // bench/mechanics_bench --ab 0 (median of 8 blocks, two-pass time over
+  // one-pass time): one thread 0.97 at 4k (in cache, the interleaving only
+  // costs), 1.02 and 1.06 at 16k, 1.02 and 1.05 at 64k; two threads 0.98
+  // at 16k and 64k. Hence the defaults: from 10,000 particles, one thread.
   bool pipelined_step = true;
   int pipelined_step_min_particles = 10000;
+  int pipelined_step_max_threads = 1;
   ChargingOptions charging;                                      // tribocharging (off by default)
   WallMeshOptions wall_mesh;                                     // patches holding the wall charge
   // Faraday cup: leave particles touching a wall at the measurement out of
@@ -194,7 +196,7 @@ class Simulation {
   // given, raises it to the squared displacement the next drift will give i.
   void SecondKick(std::uint32_t i, double* next_d2);
   bool PipelinedStepApplies() const {
-    return options_.pipelined_step &&
+    return options_.pipelined_step && options_.num_threads <= options_.pipelined_step_max_threads &&
            particles_.size() >= static_cast<std::size_t>(std::max(0, options_.pipelined_step_min_particles));
   }
   // Adds the pair forces of rows [first, last) (into the scratch arrays, or
