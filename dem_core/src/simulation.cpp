@@ -469,7 +469,8 @@ void Simulation::SecondKick(std::uint32_t i, double* next_d2) {
 // charge events and the trajectory are bit for bit those of the two-pass step.
 namespace {
 // Rows per chunk of the pipelined step: long enough that the pair loop runs
-// undisturbed, short against the list's partner offset (~200 at 4k).
+// undisturbed, short against the list's partner offset (208 in the 1500-sphere
+// bed of pipelined_step_test.cc, more in wider beds).
 constexpr std::uint32_t kPipelineChunk = 64;
 }  // namespace
 
