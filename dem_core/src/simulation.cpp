@@ -439,19 +439,28 @@ void Simulation::KickDriftAndWallForces(std::uint32_t i, double body_acceleratio
   if (!(d2 <= max_d2)) max_d2 = std::isnan(d2) ? HUGE_VAL : d2;  // NaN forces a rebuild, which reports it
 }
 
+void Simulation::AddThreadForces(std::uint32_t i, int num_threads) {
+  auto& p = particles_;
+  const auto n = static_cast<std::uint32_t>(p.size());
+  // Threads whose rows start at or below i may have written to it, in thread order.
+  for (int u = 1; u < num_threads && RowBlock(n, u, num_threads).first <= i; ++u) {
+    p.force_N[i] += scratch_[static_cast<std::size_t>(u)].force_N[i];
+    p.torque_N_m[i] += scratch_[static_cast<std::size_t>(u)].torque_N_m[i];
+  }
+}
+
 void Simulation::SecondKick(std::uint32_t i, double* next_d2) {
   auto& p = particles_;
   const double dt = options_.time_step_s;
   const double half = 0.5 * dt;
-  p.velocity_m_per_s[i] += (half * inverse_mass_per_kg_[i]) * p.force_N[i];
+  const Vec3 dv = (half * inverse_mass_per_kg_[i]) * p.force_N[i];
+  p.velocity_m_per_s[i] += dv;
   p.angular_velocity_rad_per_s[i] += (half * inverse_moment_of_inertia_per_kg_m2_[i]) * p.torque_N_m[i];
   if (next_d2 == nullptr) return;
-  // The next drift, x + dt (v + dt/2 F/m), with the same operations as
+  // The next drift, x + dt (v + dt/2 F/m): the next first kick adds the same
+  // dv (F is unchanged until then) and drifts with the same operations as
   // KickDriftAndWallForces, so the prediction is exact.
-  Vec3 v = p.velocity_m_per_s[i];
-  v += (half * inverse_mass_per_kg_[i]) * p.force_N[i];
-  Vec3 x = p.position_m[i];
-  x += dt * v;
+  const Vec3 x = p.position_m[i] + dt * (p.velocity_m_per_s[i] + dv);
   const double d2 = neighbors_.DisplacementSinceBuild_m2(i, x);
   if (!(d2 <= *next_d2)) *next_d2 = std::isnan(d2) ? HUGE_VAL : d2;
 }
@@ -492,11 +501,11 @@ void Simulation::PipelinedStep(double body_acceleration) {
     double max_d2 = 0.0, next_d2 = 0.0;
     std::uint32_t done = first;  // particles [first, done) have had their first pass
     while (done < early_end) KickDriftAndWallForces(done++, body_acceleration, mine, max_d2);
-    // Thread t > 0 writes to its scratch arrays for its rows' partners.
-    const auto touched_end = static_cast<std::uint32_t>(std::min<std::uint64_t>(n, last + reach));
+    // Thread t > 0 writes to its scratch arrays for its rows' partners (as
+    // in PairForcesAndKick, whose force sums AddThreadForces also does here).
     if (t > 0) {
-      std::fill(mine.force_N.begin() + first, mine.force_N.begin() + touched_end, Vec3::Zero());
-      std::fill(mine.torque_N_m.begin() + first, mine.torque_N_m.begin() + touched_end, Vec3::Zero());
+      std::fill(mine.force_N.begin() + first, mine.force_N.end(), Vec3::Zero());
+      std::fill(mine.torque_N_m.begin() + first, mine.torque_N_m.end(), Vec3::Zero());
     }
     detail::ThreadBarrier(num);
     // Rows in chunks of kPipelineChunk: first passes up to the chunk's reach,
@@ -507,10 +516,7 @@ void Simulation::PipelinedStep(double body_acceleration) {
       while (done < need) KickDriftAndWallForces(done++, body_acceleration, mine, max_d2);
       PairRows(lo, hi, mine, t == 0, mine.pair_events);
       for (std::uint32_t i = std::max(lo, head_end); i < std::min(hi, tail_begin); ++i) {
-        if (t > 0) {
-          p.force_N[i] += mine.force_N[i];
-          p.torque_N_m[i] += mine.torque_N_m[i];
-        }
+        AddThreadForces(i, num);  // past the head only thread t has written to i
         SecondKick(i, &next_d2);
       }
     }
@@ -518,13 +524,7 @@ void Simulation::PipelinedStep(double body_acceleration) {
     detail::ThreadBarrier(num);
     for (std::uint32_t i = tail_begin; i < last; ++i) SecondKick(i, &next_d2);  // thread 0 only
     for (std::uint32_t i = first; i < head_end; ++i) {
-      // Threads u <= t whose rows reach i, in thread order.
-      for (int u = 1; u <= t; ++u) {
-        const auto [u_first, u_last] = RowBlock(n, u, num);
-        if (u_first > i || i >= u_last + reach) continue;
-        p.force_N[i] += scratch_[static_cast<std::size_t>(u)].force_N[i];
-        p.torque_N_m[i] += scratch_[static_cast<std::size_t>(u)].torque_N_m[i];
-      }
+      AddThreadForces(i, num);
       SecondKick(i, &next_d2);
     }
     mine.next_displacement_m2 = next_d2;
@@ -706,11 +706,7 @@ void Simulation::PairForcesAndKick(bool kick) {
     detail::ThreadBarrier(num);
     double next_d2 = 0.0;
     for (std::uint32_t i = first; i < last; ++i) {
-      // Threads whose rows start at or below i may have written to it.
-      for (int u = 1; u < num && RowBlock(n, u, num).first <= i; ++u) {
-        p.force_N[i] += scratch_[static_cast<std::size_t>(u)].force_N[i];
-        p.torque_N_m[i] += scratch_[static_cast<std::size_t>(u)].torque_N_m[i];
-      }
+      AddThreadForces(i, num);
       if (kick) SecondKick(i, predict ? &next_d2 : nullptr);
     }
     mine.next_displacement_m2 = next_d2;

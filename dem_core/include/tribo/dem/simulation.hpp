@@ -48,8 +48,9 @@ struct SimulationOptions {
   // step. The same trajectory bit for bit; false is the plain two-pass step.
   // bench/mechanics_bench --ab 0 (median of 8 blocks, two-pass time over
   // one-pass time): one thread 0.97 at 4k (in cache, the interleaving only
-  // costs), 1.02 and 1.06 at 16k, 1.02 and 1.05 at 64k; two threads 0.98
-  // at 16k and 64k. Hence the defaults: from 10,000 particles, one thread.
+  // costs), 1.06, 1.02 and 0.985 at 16k, 1.02 and 1.05 at 64k (a gain of a
+  // few per cent at most, near the machine's noise); two threads 0.98 at
+  // 16k and 64k. Hence the defaults: from 10,000 particles, one thread.
   bool pipelined_step = true;
   int pipelined_step_min_particles = 10000;
   int pipelined_step_max_threads = 1;
@@ -192,6 +193,10 @@ class Simulation {
   // First half-kick, drift, body and wall forces of particle i; raises
   // max_d2 to its squared displacement since the list build.
   void KickDriftAndWallForces(std::uint32_t i, double body_acceleration, ThreadScratch& scratch, double& max_d2);
+  // Adds to particle i's force and torque what threads 1.. of num_threads
+  // wrote to their scratch arrays for it (thread 0 writes to the particle
+  // arrays directly), in thread order.
+  void AddThreadForces(std::uint32_t i, int num_threads);
   // Second half-kick of particle i (its force complete); when next_d2 is
   // given, raises it to the squared displacement the next drift will give i.
   void SecondKick(std::uint32_t i, double* next_d2);
