@@ -23,3 +23,9 @@ target_compile_features(tribo_dem_core PUBLIC cxx_std_20)
 target_link_libraries(tribo_dem_core
   PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX
   PRIVATE hdf5::hdf5_cpp hdf5::hdf5)
+# The field solver's sums over its interaction lists vectorise only when sqrt
+# need not set errno and a comparison may not trap (nothing here reads errno
+# or enables floating-point traps; the values are the same).
+if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
+  set_source_files_properties(src/field_solver.cpp PROPERTIES COMPILE_OPTIONS "-fno-math-errno;-fno-trapping-math")
+endif()

@@ -253,8 +253,12 @@ void ContactField::RefreshWall(const ParticleArrays& p, const WallChargeMesh* wa
       centre.push_back(patch.centre_m);
       extent.push_back(patch.extent_m);
     }
-    wall_tree.Build(centre, wall->charge_C(), extent);
-    wall_tree_at_walls.Build(centre, wall->charge_C(), extent);
+    // With the patches' own quadrupoles the trees need the patch field
+    // (exact squares) only where it is exact (options: exact_within_extents).
+    std::vector<Eigen::Matrix3d> quadrupole(wall->size());
+    for (std::size_t k = 0; k < wall->size(); ++k) quadrupole[k] = wall->PatchQuadrupole_C_m2(k);
+    wall_tree.Build(centre, wall->charge_C(), extent, quadrupole);
+    wall_tree_at_walls.Build(centre, wall->charge_C(), extent, quadrupole);
     patch_field = [wall](std::size_t k, const Vec3& x) { return wall->PatchField_V_per_m(k, x); };
   }
   far_wall_field_centre_.assign(n, Vec3::Zero());

@@ -200,6 +200,13 @@ Vec3 WallChargeMesh::PatchField_V_per_m(std::size_t k, const Vec3& x) const {
   return PatchFieldSwitched(patches_[k], charge_C_[k], x, kPatchExactWithinEdges);
 }
 
+Eigen::Matrix3d WallChargeMesh::PatchQuadrupole_C_m2(std::size_t k) const {
+  const WallPatch& p = patches_[k];
+  const Vec3 n = p.tangent_u.cross(p.tangent_v);
+  return (charge_C_[k] * p.area_m2 / 12.0) *
+         (p.tangent_u * p.tangent_u.transpose() + p.tangent_v * p.tangent_v.transpose() - 2.0 * n * n.transpose());
+}
+
 Vec3 WallChargeMesh::ExactPatchField_V_per_m(std::size_t k, const Vec3& x) const {
   const WallPatch& p = patches_[k];
   return UniformSquareField_V_per_m(charge_C_[k], p.area_m2, p.centre_m, p.tangent_u, p.tangent_v, x);

@@ -69,10 +69,11 @@ TEST(ContactField, ParticleFieldAtContactPointsMatchesDirectSummation) {
   // Fresh refresh, contact points on the sphere surfaces. The far part is
   // expanded to first order about the centre; what is left is second order
   // in r / (distance to the nearest far source) plus the tree's error at its
-  // opening angle (0.6), large in a bed whose charges flip sign from sphere
-  // to sphere: measured RMS relative errors 0.99e-2 .. 1.02e-2 over three
-  // seeds at the default 1 mm margin (1.6e-2 at 0.5 mm with theta 0.4, 6e-2
-  // there without the gradient term). The test allows 1.5e-2.
+  // opening angle (0.7, grouped), large in a bed whose charges flip sign from
+  // sphere to sphere: measured RMS relative errors 0.77e-2 .. 0.80e-2 over
+  // three seeds at the default 1 mm margin (0.99e-2 .. 1.02e-2 with the
+  // earlier one walk per particle at 0.6; 1.6e-2 at 0.5 mm with theta 0.4,
+  // 6e-2 there without the gradient term). The test allows 1.5e-2.
   for (const std::uint64_t seed : {1u, 2u, 3u}) {
     Bed bed(seed);
     ContactField field(Box(), ContactFieldOptions{});
@@ -119,10 +120,11 @@ TEST(ContactField, WallFieldAtWallContactsMatchesDirectSummation) {
   }
   ASSERT_GT(wall_points, 20);
   // The normal field at the base (what a base contact feels): the tree's
-  // error on the patches (patches beyond 8 extents as point charges, beyond
-  // 1.5 edges as monopole + quadrupole), measured 4.0e-3 (4.8e-3 with exact
-  // squares within 5 extents and point charges beyond). Tolerance 1.5x.
-  EXPECT_LT(std::sqrt(err2_wall / ref2_wall), 6e-3);
+  // error on the patches (exact squares within 1.5 edges, monopole +
+  // quadrupole beyond, in the cells' moments too), measured 7.0e-4 (4.0e-3
+  // with patches beyond 8 extents as point charges and out of the cells'
+  // quadrupoles; 4.8e-3 with exact squares within 5 extents). Tolerance 1.5x.
+  EXPECT_LT(std::sqrt(err2_wall / ref2_wall), 1.05e-3);
   // Elsewhere, relative to sigma/(2 eps0) (the field inside a closed,
   // uniformly charged container nearly cancels, so relative to itself means
   // little): the in-plane field of the patches just outside the near set is

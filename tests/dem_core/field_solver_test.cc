@@ -51,6 +51,137 @@ TEST_P(BarnesHutAccuracy, RelativeErrorBelow1e3OnRandomBeds) {
 
 INSTANTIATE_TEST_SUITE_P(Seeds, BarnesHutAccuracy, ::testing::Values(1, 2, 3));
 
+// A slab of mostly negative charges, as in the accuracy test above; every
+// `zero_every`-th charge zero (0: none).
+void RandomSlab(std::uint64_t seed, int n, std::vector<Vec3>& x, std::vector<double>& q, int zero_every = 0) {
+  std::mt19937_64 rng(seed);
+  x.resize(n);
+  q.resize(n);
+  for (int k = 0; k < n; ++k) {
+    x[k] = Vec3(0.03 * Uniform(rng) - 0.015, 0.03 * Uniform(rng) - 0.015, 0.01 * Uniform(rng));
+    q[k] = -1e-11 * (0.2 + Uniform(rng)) + (k % 7 == 0 ? 1.5e-11 : 0.0);
+    if (zero_every > 0 && k % zero_every == 0) q[k] = 0.0;
+  }
+}
+
+// dE_a/dx_b at x of all charges but `skip`, by direct summation.
+Eigen::Matrix3d DirectGradient(const std::vector<Vec3>& x, const std::vector<double>& q, const Vec3& at,
+                               std::size_t skip) {
+  Eigen::Matrix3d g = Eigen::Matrix3d::Zero();
+  for (std::size_t k = 0; k < x.size(); ++k) {
+    if (k == skip) continue;
+    const Vec3 d = at - x[k];
+    const double d2 = d.squaredNorm();
+    g += q[k] / (d2 * std::sqrt(d2)) * (Eigen::Matrix3d::Identity() - (3.0 / d2) * d * d.transpose());
+  }
+  return g / (4.0 * kPi * kVacuumPermittivity_F_per_m);
+}
+
+TEST(BarnesHut, GroupedFieldsAtTheChargesMatchDirectSummation) {
+  // FieldsAt with the charges as targets walks the tree once per group of
+  // up to group_size charges; its opening test is stricter than one walk
+  // per target, so the same 1e-3 (issue) holds at the default theta. Some
+  // charges are zero (not in the tree: their targets are done one by one).
+  // Measured RMS relative errors 3.0e-4 / 2.4e-4 (field) over the two seeds.
+  // The gradient of a multipole cell comes from its monopole and dipole
+  // only, but the near sources dominate it: measured 1.2e-4 / 4.5e-5, the
+  // test allows 1e-3.
+  for (const std::uint64_t seed : {4u, 5u}) {
+    std::vector<Vec3> x;
+    std::vector<double> q;
+    RandomSlab(seed, 3000, x, q, 13);
+    BarnesHutField tree(BarnesHutField::Options{});
+    tree.Build(x, q);
+    std::vector<Vec3> e(x.size());
+    std::vector<Eigen::Matrix3d> g(x.size());
+    tree.FieldsAt(x, e, g, true);
+    double err2 = 0, ref2 = 0, gerr2 = 0, gref2 = 0;
+    for (std::size_t k = 0; k < x.size(); k += 7) {
+      const Vec3 ref = DirectField_V_per_m(x, q, x[k], k);
+      err2 += (e[k] - ref).squaredNorm();
+      ref2 += ref.squaredNorm();
+      const Eigen::Matrix3d gref = DirectGradient(x, q, x[k], k);
+      gerr2 += (g[k] - gref).squaredNorm();
+      gref2 += gref.squaredNorm();
+    }
+    EXPECT_LT(std::sqrt(err2 / ref2), 1e-3) << "seed " << seed;
+    EXPECT_LT(std::sqrt(gerr2 / gref2), 1e-3) << "seed " << seed;
+  }
+}
+
+TEST(BarnesHut, GroupedFieldsAtOtherPointsMatchDirectSummation) {
+  // Targets that are not the sources are grouped by an octree of their own
+  // (measured RMS relative error 2.9e-4).
+  std::vector<Vec3> x, targets;
+  std::vector<double> q, unused;
+  RandomSlab(6, 2500, x, q);
+  RandomSlab(7, 1500, targets, unused);
+  BarnesHutField tree(BarnesHutField::Options{});
+  tree.Build(x, q);
+  std::vector<Vec3> e(targets.size());
+  tree.FieldsAt(targets, e, {}, false);
+  double err2 = 0, ref2 = 0;
+  for (std::size_t k = 0; k < targets.size(); k += 3) {
+    const Vec3 ref = DirectField_V_per_m(x, q, targets[k]);
+    err2 += (e[k] - ref).squaredNorm();
+    ref2 += ref.squaredNorm();
+  }
+  EXPECT_LT(std::sqrt(err2 / ref2), 1e-3);
+}
+
+TEST(BarnesHut, GroupedFieldsDoNotDependOnTheThreadCount) {
+  std::vector<Vec3> x;
+  std::vector<double> q;
+  RandomSlab(8, 4000, x, q, 17);
+  BarnesHutField tree(BarnesHutField::Options{});
+  tree.Build(x, q);
+  std::vector<Vec3> e1(x.size()), e2(x.size());
+  std::vector<Eigen::Matrix3d> g1(x.size()), g2(x.size());
+  tree.FieldsAt(x, e1, g1, true, nullptr, 1);
+  tree.FieldsAt(x, e2, g2, true, nullptr, 2);
+  for (std::size_t k = 0; k < x.size(); ++k) {
+    ASSERT_EQ(e1[k], e2[k]) << k;
+    ASSERT_EQ(g1[k], g2[k]) << k;
+  }
+}
+
+TEST(BarnesHut, GroupedFieldsUseTheExtendedSourcesOwnFieldClose) {
+  // Extended sources reached one by one and within 8 extents of a target
+  // use the given field (here a point charge's plus a constant marker); the
+  // grouped walk decides that target by target as the single-target walk
+  // does. At theta 0.1 no cell used as a multipole holds a source within 8
+  // extents (it is beyond 10 edges >= 10 extents), so both walks give the
+  // marker to the same sources and agree to the tree's accuracy otherwise
+  // (measured: 538 of 600 targets with markers, RMS difference 1.4e-6).
+  std::vector<Vec3> x, targets;
+  std::vector<double> q, unused;
+  RandomSlab(9, 1500, x, q);
+  RandomSlab(10, 600, targets, unused);
+  const std::vector<double> extent(x.size(), 2e-4);
+  const Vec3 marker(1e3, 0, 0);
+  const BarnesHutField::ExtendedSourceField own = [&](std::size_t k, const Vec3& at) {
+    const Vec3 d = at - x[k];
+    return Vec3(q[k] / (4.0 * kPi * kVacuumPermittivity_F_per_m * d.squaredNorm() * d.norm()) * d + marker);
+  };
+  BarnesHutField tree(BarnesHutField::Options{0.1, 8, 32});
+  tree.Build(x, q, extent);
+  std::vector<Vec3> grouped(targets.size());
+  tree.FieldsAt(targets, grouped, {}, false, &own);
+  double err2 = 0, ref2 = 0;
+  int with_marker = 0;
+  for (std::size_t k = 0; k < targets.size(); ++k) {
+    const Vec3 single = tree.FieldAt(targets[k], kNoSource, kNoSource, &own);
+    err2 += (grouped[k] - single).squaredNorm();
+    ref2 += single.squaredNorm();
+    // The number of markers (sources within 8 extents) is the same in both.
+    const double markers = std::round((single - DirectField_V_per_m(x, q, targets[k])).x() / marker.x());
+    with_marker += markers > 0 ? 1 : 0;
+    EXPECT_NEAR((grouped[k] - single).x(), 0.0, 0.5 * marker.x()) << k;
+  }
+  EXPECT_GT(with_marker, 100);
+  EXPECT_LT(std::sqrt(err2 / ref2), 1e-5);
+}
+
 TEST(BarnesHut, SkipsTheGivenSourcesExactly) {
   const std::vector<Vec3> x = {Vec3(0, 0, 0), Vec3(0.001, 0, 0), Vec3(0.0, 0.002, 0.001)};
   const std::vector<double> q = {1e-12, 5e-12, -2e-12};

@@ -43,19 +43,28 @@ struct ContactFieldOptions {
   // Trees for the far parts. The particles' is wider than the solver's
   // default (0.4): only sources beyond the near set are approximated, the
   // gradient carries the error at the contact point further, and the
-  // refresh is the cost. The wall charge's field at the particle centres
-  // uses 0.6 too; at the anchors on the walls it keeps 0.4: the normal field
-  // at the wall is what a wall contact charges against (RMS error 4.8e-3 at
+  // refresh is the cost. It is evaluated per group of up to 32 particles
+  // (BarnesHutField::FieldsAt), whose opening test is stricter than one per
+  // particle: at 0.7 the contact-field test's RMS errors at contact points
+  // were 0.77e-2 .. 0.80e-2 over its three seeds (0.6 with one walk per particle,
+  // as before: 0.99e-2 .. 1.02e-2; 0.8 grouped: 0.78e-2 .. 1.15e-2), and the
+  // field with gradient at the 4,000 particles of the bench bed took 12.4 ms
+  // against 22 ms (median of 7, alternating runs). The wall charge's field
+  // at the particle centres uses 0.6; at the anchors on the walls it keeps
+  // 0.4: the normal field at the wall is what a wall contact charges against (RMS error 4.8e-3 at
   // 0.4, 1.3e-2 at 0.6 in the contact-field test, with exact patch squares
   // within 5 extents; 4.0e-3 at 0.4 with the patch multipoles of
-  // WallChargeMesh::PatchField_V_per_m). Leaves of 16 particles: the
-  // particle refresh of the 4k bench bed took 21 ms against 24 ms with 8
-  // and 25 ms with 32 (minimum of 7), at the same accuracy (RMS 0.96e-2 ..
-  // 1.00e-2 against 0.99e-2 .. 1.01e-2 with 8). The wall trees keep 8
-  // (16: more accurate, 2.7e-3, but slower).
-  BarnesHutField::Options particle_tree{0.6, 16};
-  BarnesHutField::Options wall_tree{0.6, 8};
-  BarnesHutField::Options wall_tree_at_walls{0.4, 8};
+  // WallChargeMesh::PatchField_V_per_m). Leaves of 16 particles (one walk
+  // per particle took 21 ms against 24 ms with 8 and 25 ms with 32). The
+  // wall trees keep 8 (16: more accurate, 2.7e-3, but slower).
+  BarnesHutField::Options particle_tree{0.7, 16, 32};
+  // The wall trees carry each patch's quadrupole, so a patch reached one by
+  // one needs its own field (WallChargeMesh::PatchField_V_per_m) only where
+  // that is the exact square, within kPatchExactWithinEdges = 1.5 edges:
+  // 2.7 extents covers it for every patch shape (extent >= the radius
+  // sqrt(area / pi) of a disc of the patch's area, 1.5 / sqrt(1 / pi) = 2.66).
+  BarnesHutField::Options wall_tree{0.6, 8, 32, 2.7};
+  BarnesHutField::Options wall_tree_at_walls{0.4, 8, 32, 2.7};
   std::string Validate() const;
 };
 

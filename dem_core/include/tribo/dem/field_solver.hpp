@@ -2,6 +2,7 @@
 // use) and a Barnes-Hut octree with quadrupole moments (the fast solver).
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <functional>
 #include <limits>
@@ -28,6 +29,16 @@ class BarnesHutField {
     // 2000 charges was 6e-3, 1.5e-3, 3.4e-4, 8e-5 at 0.7, 0.5, 0.35, 0.25.
     double opening_angle = 0.4;
     int leaf_size = 8;  // at most this many charges in a leaf cell, >= 1
+    // FieldsAt with targets_are_sources walks the tree once per cell of at
+    // most this many charges (>= 1) for all of them together.
+    int group_size = 32;
+    // Extended sources reached one by one within this many of their extents
+    // of a target use their own field (ExtendedSourceField), beyond it their
+    // monopole and, when given to Build, their own quadrupole; > 0. With
+    // the point charge alone 8 keeps a square patch within 1e-2 of its field
+    // (5.7 edges); with its quadrupole (the wall trees of ContactField) the
+    // patch's own field is needed only as close as it is exact.
+    double exact_within_extents = 8.0;
     std::string Validate() const;
   };
 
@@ -39,8 +50,12 @@ class BarnesHutField {
   // Builds the tree over the charges (copies them; zero charges are dropped).
   // extent_m (optional): the size of extended sources (0 for point charges);
   // a cell holding them is used as a multipole only beyond extent / theta.
+  // quadrupole (optional): each source's own quadrupole about its position,
+  // sum q (3 d d^T - |d|^2 I) over its charge (a uniformly charged square:
+  // q a^2 / 12 (u u^T + v v^T - 2 n n^T)); it enters the cells' moments and
+  // the field of the source where it is not taken as extended.
   void Build(std::span<const Vec3> position_m, std::span<const double> charge_C,
-             std::span<const double> extent_m = {});
+             std::span<const double> extent_m = {}, std::span<const Eigen::Matrix3d> quadrupole = {});
   // Field at x of all charges except the sources skip_a and skip_b (indices
   // into the arrays given to Build). Extended sources reached one by one
   // use `extended` when given (else they count as point charges).
@@ -56,13 +71,21 @@ class BarnesHutField {
   // The field (and, when `gradient` is not empty, its gradient) at many
   // targets, spread over num_threads OpenMP threads. targets_are_sources:
   // targets[k] is source k given to Build and does not act on itself.
-  // (Sharing one interaction list among neighbouring targets was tried and
-  // was slower: the group's opening test opens too many cells.)
+  // The targets are taken in groups (GroupFields): for sources as targets
+  // the largest cells of at most group_size charges, else the leaves of an
+  // octree of group_size targets over them. One walk of the tree per group
+  // makes its interaction lists, a cell used as a multipole only when
+  // s / d < theta for the group's nearest possible target (so at least as
+  // accurate as one walk per target at the same theta), and the sums over
+  // the lists run in contiguous arrays. The result does not depend on
+  // num_threads.
   void FieldsAt(std::span<const Vec3> targets, std::span<Vec3> field, std::span<Eigen::Matrix3d> gradient,
                 bool targets_are_sources, const ExtendedSourceField* extended = nullptr,
                 int num_threads = 1) const;
   std::size_t num_nodes() const { return nodes_.size(); }
 
+ public:
+  struct GroupScratch;  // FieldsAt's per-thread sums (defined with GroupFields)
  private:
   struct Node {
     Vec3 centre = Vec3::Zero();     // expansion centre: the cell's geometric centre
@@ -75,6 +98,15 @@ class BarnesHutField {
     bool leaf = true;
   };
   std::int32_t BuildNode(const Vec3& centre, double edge, std::uint32_t first, std::uint32_t last, int depth);
+  // GroupFields: the field (and gradient) at the targets in the scratch
+  // (within `radius` of `centre`), in units of 1/k, into the scratch's sums.
+  // own_node >= 0: the targets are that node's sources, which act on each
+  // other but not on themselves.
+  template <bool kGradient>
+  void GroupFields(const Vec3& centre, double radius, std::int32_t own_node, const ExtendedSourceField* extended,
+                   GroupScratch& scratch) const;
+  // Field (in units of 1/k) at offset r from source t of its own quadrupole.
+  Vec3 SourceQuadrupoleField(std::uint32_t t, const Vec3& r) const;
   template <bool kGradient>
   void Accumulate(std::int32_t node, const Vec3& x, std::uint32_t skip_a, std::uint32_t skip_b,
                   const ExtendedSourceField* extended, Vec3& e, double* gradient) const;
@@ -86,6 +118,12 @@ class BarnesHutField {
   std::vector<double> extent_m_;
   std::vector<std::size_t> source_of_;   // tree order -> index given to Build
   std::vector<std::uint32_t> rank_of_;   // index given to Build -> tree order (or UINT32_MAX)
+  // Tree order, one array per coordinate, for GroupFields' loops.
+  std::vector<double> source_x_, source_y_, source_z_;
+  // The sources' own quadrupoles (xx, yy, zz, xy, xz, yz; empty: none).
+  std::vector<std::array<double, 6>> source_quadrupole_;
+  std::span<const Eigen::Matrix3d> build_quadrupole_;  // Build's input, while building
+  std::vector<std::int32_t> leaves_;     // FieldsAt's target groups (cells), in tree order
   // Scratch of Build's octant partition.
   std::vector<std::uint8_t> build_octant_;
   std::vector<Vec3> build_position_;

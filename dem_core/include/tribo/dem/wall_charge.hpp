@@ -51,6 +51,10 @@ class WallChargeMesh {
   // patch; the wall field at contacts in the contact-field test moved from
   // 3.9e-3 to 4.0e-3 against exact squares within 2.5 edges).
   Vec3 PatchField_V_per_m(std::size_t k, const Vec3& point_m) const;
+  // The quadrupole about its centre of patch k's equivalent square with its
+  // present charge, q a^2 / 12 (u u^T + v v^T - 2 n n^T) (the one of the
+  // multipole field beyond kPatchExactWithinEdges).
+  Eigen::Matrix3d PatchQuadrupole_C_m2(std::size_t k) const;
   // The exact field of the square everywhere (for checks).
   Vec3 ExactPatchField_V_per_m(std::size_t k, const Vec3& point_m) const;
   // Field of all patches at a point (direct summation; exact within 5
