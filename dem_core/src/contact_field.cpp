@@ -401,6 +401,19 @@ Vec3 ContactField::ParticleField_V_per_m(const ParticleArrays& p, std::size_t i,
 }
 
 Vec3 ContactField::WallField_V_per_m(const WallChargeMesh& wall, std::size_t i, const Vec3& c) const {
+  Vec3 e = FarWallField_V_per_m(i, c);
+  for (const std::uint32_t k : NearPatches(i)) e += wall.PatchField_V_per_m(k, c);
+  return e;
+}
+
+double ContactField::WallFieldAlong_V_per_m(const WallChargeMesh& wall, std::size_t i, const Vec3& c,
+                                            const Vec3& direction) const {
+  double e = FarWallField_V_per_m(i, c).dot(direction);
+  for (const std::uint32_t k : NearPatches(i)) e += wall.PatchFieldAlong_V_per_m(k, c, direction);
+  return e;
+}
+
+Vec3 ContactField::FarWallField_V_per_m(std::size_t i, const Vec3& c) const {
   Vec3 e = far_wall_field_centre_[i];
   // The anchor of the wall nearest to c; linear in the height above it,
   // between the anchor (0) and the centre (h_i), extrapolated up to 2 h_i.
@@ -418,9 +431,7 @@ Vec3 ContactField::WallField_V_per_m(const WallChargeMesh& wall, std::size_t i, 
     const double s = h_centre > 0.0 ? std::clamp(h_c / h_centre, 0.0, 2.0) : 0.0;
     e = nearest->far_field_V_per_m + s * (far_wall_field_centre_[i] - nearest->far_field_V_per_m);
   }
-  e *= wall_scale_;
-  for (const std::uint32_t k : NearPatches(i)) e += wall.PatchField_V_per_m(k, c);
-  return e;
+  return wall_scale_ * e;
 }
 
 std::size_t ContactField::MemoryBytes() const {

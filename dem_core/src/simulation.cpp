@@ -206,17 +206,19 @@ void Simulation::CommitChargeTransfers() {
         contact = x + (r - 0.5 * overlap) * outward;
       }
       if (!(area > 0.0)) continue;
-      Vec3 external = Vec3::Zero();
+      // The external field along the contact normal (only that charges).
+      double external_n = 0.0;
       if (ch.direct_contact_field) {
+        Vec3 external = Vec3::Zero();
         if (ch.particle_field)
           external += DirectField_V_per_m(p.position_m, p.charge_C, contact, i, e.with_wall ? kNoSource : e.partner);
         if (ch.wall_charge_field) external += wall_charge_->Field_V_per_m(contact);
+        external_n = external.dot(outward);
       } else if (field) {
         if (ch.particle_field)
-          external += field->ParticleField_V_per_m(p, i, contact, e.with_wall ? kNoSource : e.partner);
-        if (ch.wall_charge_field) external += field->WallField_V_per_m(*wall_charge_, i, contact);
+          external_n += field->ParticleField_V_per_m(p, i, contact, e.with_wall ? kNoSource : e.partner).dot(outward);
+        if (ch.wall_charge_field) external_n += field->WallFieldAlong_V_per_m(*wall_charge_, i, contact, outward);
       }
-      const double external_n = external.dot(outward);
       if (e.with_wall) {
         const double transfer = area_correction_pw_ * ch.acceleration * area;
         const double q_old = p.charge_C[i];

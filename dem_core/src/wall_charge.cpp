@@ -200,6 +200,20 @@ Vec3 WallChargeMesh::PatchField_V_per_m(std::size_t k, const Vec3& x) const {
   return PatchFieldSwitched(patches_[k], charge_C_[k], x, kPatchExactWithinEdges);
 }
 
+double WallChargeMesh::PatchFieldAlong_V_per_m(std::size_t k, const Vec3& x, const Vec3& direction) const {
+  const WallPatch& p = patches_[k];
+  const Vec3 n = p.tangent_u.cross(p.tangent_v);
+  const Vec3 d = x - p.centre_m;
+  const double half = 0.5 * std::sqrt(p.area_m2);
+  // In the plane as UniformSquareField_V_per_m takes it, and direction x n = 0.
+  if (std::abs(d.dot(n)) < 1e-9 * half && direction.cross(n).squaredNorm() == 0.0) {
+    const bool on_square = std::abs(d.dot(p.tangent_u)) < half && std::abs(d.dot(p.tangent_v)) < half;
+    if (!on_square) return 0.0;
+    return charge_C_[k] / p.area_m2 / (2.0 * kVacuumPermittivity_F_per_m) * n.dot(direction);
+  }
+  return PatchField_V_per_m(k, x).dot(direction);
+}
+
 Eigen::Matrix3d WallChargeMesh::PatchQuadrupole_C_m2(std::size_t k) const {
   const WallPatch& p = patches_[k];
   const Vec3 n = p.tangent_u.cross(p.tangent_v);

@@ -180,6 +180,33 @@ TEST(ContactField, OwnPatchGivesSigmaOverTwoEpsilonAtABaseContact) {
   EXPECT_NEAR(e_z, sigma / (2.0 * kVacuumPermittivity_F_per_m), 1e-9 * sigma / kVacuumPermittivity_F_per_m);
 }
 
+TEST(ContactField, WallFieldAlongTheNormalIsTheWallFieldsComponent) {
+  // At base contacts (the near patches of the base skip their squares) and
+  // in the bulk, WallFieldAlong_V_per_m is WallField_V_per_m . direction
+  // (tolerance 1e-5 of sigma / (2 eps0): the square's formula takes a point
+  // on its plane 1e-9 half-edges in front, which leaves ~1e-9 h / (pi delta)
+  // of sigma / (2 eps0) at a distance delta outside its edge, where the
+  // skipped square gives the limit on the plane, 0; measured up to 1.3e-6
+  // at one point 0.1 um from an edge, 3e-8 elsewhere).
+  Bed bed(5);
+  ContactField field(Box(), ContactFieldOptions{});
+  field.Refresh(bed.particles, &bed.wall, 1);
+  const double scale = kWallSigma_C_per_m2 / (2.0 * kVacuumPermittivity_F_per_m);
+  int base_points = 0;
+  for (std::size_t i = 0; i < bed.particles.size(); ++i) {
+    const Vec3& x = bed.particles.position_m[i];
+    const bool at_base = !field.NearPatches(i).empty() && x.z() < 2.0 * kRadius;
+    const Vec3 c = at_base ? Vec3(x.x(), x.y(), 0.0) : Vec3(x + Vec3(0.0, 0.0, -kRadius));
+    base_points += at_base ? 1 : 0;
+    for (const Vec3& dir : {Vec3(-Vec3::UnitZ()), Vec3(0.6, 0.0, -0.8)}) {
+      EXPECT_NEAR(field.WallFieldAlong_V_per_m(bed.wall, i, c, dir), field.WallField_V_per_m(bed.wall, i, c).dot(dir),
+                  1e-5 * scale)
+          << i;
+    }
+  }
+  EXPECT_GT(base_points, 20);
+}
+
 TEST(ContactField, RejectsANonPositiveMargin) {
   ContactFieldOptions o;
   o.near_margin_m = 0.0;

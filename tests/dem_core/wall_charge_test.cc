@@ -163,6 +163,33 @@ TEST(WallChargeMesh, DepositsAddUp) {
   EXPECT_DOUBLE_EQ(mesh.TotalCharge_C(), -3e-12);
 }
 
+TEST(WallChargeMesh, FieldAlongADirectionIsThePatchFieldsComponent) {
+  // PatchFieldAlong_V_per_m skips the square only for a point in a flat
+  // patch's plane with the direction along its normal; everywhere it is
+  // PatchField_V_per_m . direction (tolerance 1e-7 of sigma / (2 eps0): the
+  // square's formula takes a point on the plane 1e-9 half-edges in front;
+  // these points are not within 0.1 um of an edge).
+  WallChargeMesh mesh(CylinderContainer{0.015, 0.04}, WallMeshOptions{1e-3});
+  for (std::size_t k = 0; k < mesh.size(); ++k) mesh.Deposit(k, 1e-13 * (1.0 + static_cast<double>(k % 5)));
+  const Vec3 on_base(0.0031, 0.0017, 0.0), on_lid(-0.002, 0.004, 0.04), above(0.0031, 0.0017, 4e-4),
+      at_side(0.0, 0.015, 0.003);
+  int in_plane_on_square = 0;
+  for (const Vec3& x : {on_base, on_lid, above, at_side}) {
+    for (const Vec3& dir : {Vec3(-Vec3::UnitZ()), Vec3(Vec3::UnitZ()), Vec3(0.6, 0.0, 0.8), Vec3(0.0, 1.0, 0.0)}) {
+      for (std::size_t k = 0; k < mesh.size(); ++k) {
+        const WallPatch& p = mesh.patches()[k];
+        if ((p.centre_m - x).norm() > 4e-3) continue;
+        const double sigma_scale = mesh.charge_C()[k] / p.area_m2 / (2.0 * kVacuumPermittivity_F_per_m);
+        const double along = mesh.PatchFieldAlong_V_per_m(k, x, dir);
+        EXPECT_NEAR(along, mesh.PatchField_V_per_m(k, x).dot(dir), 1e-7 * sigma_scale) << k << " " << x.transpose();
+        if (std::abs(along) > 0.5 * sigma_scale && (x == on_base || x == on_lid) && dir.z() * dir.z() == 1.0)
+          ++in_plane_on_square;
+      }
+    }
+  }
+  EXPECT_EQ(in_plane_on_square, 4);  // the patch under each of the two points, for +-z
+}
+
 TEST(WallChargeMesh, FieldOfAChargedMeshMatchesThePatchByPatchSum) {
   // Field_V_per_m treats patches beyond 5 edges as monopole + quadrupole
   // (1.2e-4 of each one's field). The total field inside the container

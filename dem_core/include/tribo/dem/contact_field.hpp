@@ -106,6 +106,12 @@ class ContactField {
                              std::size_t partner = kNoSource) const;
   // Field at point c near particle i of the charge on the wall patches.
   Vec3 WallField_V_per_m(const WallChargeMesh& wall, std::size_t i, const Vec3& c) const;
+  // WallField_V_per_m(...).dot(direction) (the same but next to a patch
+  // edge, see PatchFieldAlong_V_per_m), with the
+  // near patches by WallChargeMesh::PatchFieldAlong_V_per_m (no square to
+  // evaluate for the patches of a flat wall a contact point lies on).
+  double WallFieldAlong_V_per_m(const WallChargeMesh& wall, std::size_t i, const Vec3& c,
+                                const Vec3& direction) const;
   // Field at particle i's centre, of all other particles and the wall
   // charge, as at the refresh with the charge scales applied (for the
   // electrostatic force).
@@ -143,6 +149,8 @@ class ContactField {
   // over the mesh) to `out`, sorted from out[row_start] on.
   void PatchesNear(const Vec3& x, double radius, std::vector<std::uint32_t>& out, std::size_t row_start) const;
   void BuildPatchGrid(const WallChargeMesh& wall);
+  // The far wall field at point c near particle i (scale applied).
+  Vec3 FarWallField_V_per_m(std::size_t i, const Vec3& c) const;
   // The point of wall w closest to x, and the wall's normal there (into the container).
   void WallPoint(Wall w, const Vec3& x, Vec3& point, Vec3& normal) const;
 

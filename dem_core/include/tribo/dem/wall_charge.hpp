@@ -51,6 +51,16 @@ class WallChargeMesh {
   // patch; the wall field at contacts in the contact-field test moved from
   // 3.9e-3 to 4.0e-3 against exact squares within 2.5 edges).
   Vec3 PatchField_V_per_m(std::size_t k, const Vec3& point_m) const;
+  // PatchField_V_per_m(k, point).dot(direction), but without evaluating the
+  // square when the point lies in the patch's plane
+  // and `direction` is along its normal (a contact point on the base or the
+  // lid): there the field along the normal is sigma / (2 eps0) on the
+  // square (taken on its front side, as PatchField_V_per_m does) and 0 off
+  // it, the rest of the field lying in the plane. That is the limit on the
+  // plane; PatchField_V_per_m takes such a point 1e-9 half-edges h in front,
+  // which differs by ~1e-9 h / (pi delta) of sigma / (2 eps0) at a distance
+  // delta from the square's edge (1e-6 at 0.1 um) and by ~1e-9 elsewhere.
+  double PatchFieldAlong_V_per_m(std::size_t k, const Vec3& point_m, const Vec3& direction) const;
   // The quadrupole about its centre of patch k's equivalent square with its
   // present charge, q a^2 / 12 (u u^T + v v^T - 2 n n^T) (the one of the
   // multipole field beyond kPatchExactWithinEdges).
