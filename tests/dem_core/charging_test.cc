@@ -238,9 +238,10 @@ double ChargePerMass(const Simulation& sim) { return sim.Diagnostics().charge_pe
 TEST(ContactFieldInABed, FastFieldGivesTheChargeOfDirectSummation) {
   // The same bed with the contact field from the near/far split and from
   // direct summation at every commit. Tolerance 1 %: the split's field error
-  // (about 1e-2 of the field, test contact_field_test) enters q/m diluted
+  // (below 1e-2 of the field, test contact_field_test) enters q/m diluted
   // by the part of the driving field the feedback makes up. Measured
-  // -4.857 vs -4.826 uC/kg (0.66 %), no field -7.587. With alpha = 2000 the
+  // -4.855 vs -4.826 uC/kg (0.60 %), no field -7.587 (-4.857, 0.66 %, with
+  // the contact field of before the grouped trees). With alpha = 2000 the
   // charges grow by half between refreshes every 5000 steps; without the
   // charge scales (ContactField::SetChargeScales) the fast run caught only
   // 65 % of the particle-field effect.

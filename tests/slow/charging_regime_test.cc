@@ -65,7 +65,7 @@ TEST(ChargingRegime, AlphaAndHalfAlphaAgreeAtTheSameExperimentTime) {
   // Issue tolerance: 5 % at the same experiment time. 300 spheres (about
   // one and a half layers), alpha = 100 (the default configs' value) and
   // 50, compared at 50 and 100 s of experiment time (10 and 20 vibration
-  // periods at alpha = 100). Measured -3.55 % and -2.62 %. Earlier the
+  // periods at alpha = 100). Measured -3.57 % and -2.60 %. Earlier the
   // acceleration's premise, collision statistics that are stationary while
   // charge builds, does not hold yet: the bed is still settling into its
   // vibrated state, and at 25 s (5 periods at alpha = 100, 10 at 50) the
