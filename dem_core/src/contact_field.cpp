@@ -135,6 +135,14 @@ void ContactField::RefreshParticles(const ParticleArrays& p, int num_threads) {
   const auto dims = cells.dims();
   const auto cell_start = cells.cell_start();
   const auto cell_particle = cells.cell_particle();
+  // Positions and radii in cell order, so that the candidates of a run of
+  // cells are read contiguously.
+  std::vector<Vec3> cell_position(n);
+  std::vector<double> cell_radius(n);
+  for (std::uint32_t s = 0; s < n; ++s) {
+    cell_position[s] = p.position_m[cell_particle[s]];
+    cell_radius[s] = p.radius_m[cell_particle[s]];
+  }
   const int threads = std::max(1, num_threads);
   std::vector<std::vector<std::uint32_t>> found(static_cast<std::size_t>(threads));
   near_particle_begin_.assign(n + 1, 0);
@@ -152,9 +160,9 @@ void ContactField::RefreshParticles(const ParticleArrays& p, int num_threads) {
           // One x-run of cells is contiguous in the CSR.
           const int x_lo = std::max(c[0] - 2, 0), x_hi = std::min(c[0] + 2, dims[0] - 1);
           for (std::uint32_t s = cell_start[cells.Index(x_lo, y, z)]; s < cell_start[cells.Index(x_hi, y, z) + 1]; ++s) {
-            const std::uint32_t j = cell_particle[s];
-            const double reach = reach_i + p.radius_m[j];
-            if (j != i && (x - p.position_m[j]).squaredNorm() < reach * reach) out.push_back(j);
+            const double reach = reach_i + cell_radius[s];
+            if ((x - cell_position[s]).squaredNorm() < reach * reach && cell_particle[s] != i)
+              out.push_back(cell_particle[s]);
           }
         }
       near_particle_begin_[i + 1] = static_cast<std::uint32_t>(out.size() - row_start);

@@ -350,8 +350,21 @@ struct BarnesHutField::GroupScratch {
 namespace {
 
 // Fields at (x, y, z) of the cells of a list, summed into e and g.
+// The list sums are compiled for AVX-512 and AVX2 too, one picked at load
+// time by what the processor has (8 or 4 lanes instead of SSE2's 2; the
+// lanes' partial sums then add up in another order, so results differ in
+// rounding between such machines, not between runs or thread counts on
+// one). The far field with gradient at the 4k bench bed's 4,000 centres:
+// 11.4 ms with SSE2, 7.3 ms with AVX2, 5.4 ms with AVX-512 (this machine,
+// medians of 7, alternating runs).
+#if defined(__GNUC__) && defined(__x86_64__)
+#define TRIBO_LIST_SUM_CLONES __attribute__((target_clones("avx512f", "avx2", "default")))
+#else
+#define TRIBO_LIST_SUM_CLONES
+#endif
+
 template <bool kGradient>
-void SumCells(const Columns<13>& cells, double x, double y, double z, Vec3& e, std::array<double, 6>& g) {
+TRIBO_LIST_SUM_CLONES void SumCells(const Columns<13>& cells, double x, double y, double z, Vec3& e, std::array<double, 6>& g) {
   double ex = 0, ey = 0, ez = 0, gxx = 0, gyy = 0, gzz = 0, gxy = 0, gxz = 0, gyz = 0;
   const std::size_t n = cells.size;
   const double *cx = cells[0], *cy = cells[1], *cz = cells[2], *cq = cells[3];
@@ -398,7 +411,7 @@ void SumCells(const Columns<13>& cells, double x, double y, double z, Vec3& e, s
 // Fields at (x, y, z) of the point charges [0, n) at (sx, sy, sz); one at
 // the target's own position (the target itself) does not act on it.
 template <bool kGradient>
-void SumPoints(const double* sx, const double* sy, const double* sz, const double* sq, std::size_t n, double x,
+TRIBO_LIST_SUM_CLONES void SumPoints(const double* sx, const double* sy, const double* sz, const double* sq, std::size_t n, double x,
                double y, double z, Vec3& e, std::array<double, 6>& g) {
   double ex = 0, ey = 0, ez = 0, gxx = 0, gyy = 0, gzz = 0, gxy = 0, gxz = 0, gyz = 0;
 #pragma omp simd reduction(+ : ex, ey, ez, gxx, gyy, gzz, gxy, gxz, gyz)
