@@ -386,6 +386,35 @@ ContactField::Parts ContactField::SetChargeScales(double particle_sum, double wa
 
 Vec3 ContactField::ParticleField_V_per_m(const ParticleArrays& p, std::size_t i, const Vec3& c,
                                          std::size_t partner) const {
+  Vec3 e = FarParticleField_V_per_m(i, c, partner);
+  for (const std::uint32_t j : NearParticles(i)) {
+    if (j == partner) continue;
+    e += PointChargeField(p.charge_C[j], p.position_m[j], c);
+  }
+  return e;
+}
+
+double ContactField::FieldAlongTerms(const ParticleArrays& p, const WallChargeMesh* wall, std::size_t i,
+                                     const Vec3& c, std::size_t partner, const Vec3& direction, bool particle_field,
+                                     bool wall_field, std::vector<SourceTerm>& particle_terms,
+                                     std::vector<SourceTerm>& patch_terms) const {
+  double far = 0.0;
+  if (particle_field) {
+    far += FarParticleField_V_per_m(i, c, partner).dot(direction);
+    for (const std::uint32_t j : NearParticles(i)) {
+      if (j == partner) continue;
+      particle_terms.push_back({j, PointChargeField(1.0, p.position_m[j], c).dot(direction)});
+    }
+  }
+  if (wall_field && wall != nullptr) {
+    far += FarWallField_V_per_m(i, c).dot(direction);
+    for (const std::uint32_t k : NearPatches(i))
+      patch_terms.push_back({k, wall->PatchFieldAlongPerCharge_V_per_m_C(k, c, direction)});
+  }
+  return far;
+}
+
+Vec3 ContactField::FarParticleField_V_per_m(std::size_t i, const Vec3& c, std::size_t partner) const {
   const Vec3 offset = c - position_at_refresh_m_[i] - mean_displacement_m_;
   Vec3 far = far_particle_field_[i] + far_particle_gradient_[i] * offset;
   const auto near = NearParticles(i);
@@ -400,12 +429,7 @@ Vec3 ContactField::ParticleField_V_per_m(const ParticleArrays& p, std::size_t i,
       far -= kq_d3 * d + kq_d3 * (offset - (3.0 * d.dot(offset) / d2) * d);
     }
   }
-  Vec3 e = particle_scale_ * far;
-  for (const std::uint32_t j : near) {
-    if (j == partner) continue;
-    e += PointChargeField(p.charge_C[j], p.position_m[j], c);
-  }
-  return e;
+  return particle_scale_ * far;
 }
 
 Vec3 ContactField::WallField_V_per_m(const WallChargeMesh& wall, std::size_t i, const Vec3& c) const {

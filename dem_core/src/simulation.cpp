@@ -173,15 +173,19 @@ void Simulation::CommitChargeTransfers() {
   const double k = 1.0 / (4.0 * kPi * kVacuumPermittivity_F_per_m);
   const auto pair_pending = neighbors_.pending_area_m2();
   const ContactField* field = contact_field_.get();
+  // 1. The contacts with area to commit (threads' events in thread order),
+  // their contact points and normals.
+  auto& commits = commit_scratch_;
+  commits.clear();
   for (auto& s : scratch_) {
     for (const ChargeEvent& e : s.charge_events) {
       const std::size_t i = e.i;
       const Vec3& x = p.position_m[i];
       const double r = p.radius_m[i];
-      Vec3 contact, outward;
-      double area;
+      PendingCommit c;
+      c.event = e;
       if (e.with_wall) {
-        area = wall_pending_area_m2_[e.slot];
+        c.area_m2 = wall_pending_area_m2_[e.slot];
         wall_pending_area_m2_[e.slot] = 0.0;
         // The point of the wall nearest to the centre (also for a contact
         // that has ended since its last increment).
@@ -190,53 +194,93 @@ void Simulation::CommitChargeTransfers() {
         if (wall == Wall::kSide) {
           const double rho = std::hypot(x.x(), x.y());
           const Vec3 radial = rho > 0.0 ? Vec3(x.x() / rho, x.y() / rho, 0.0) : Vec3::UnitX();
-          contact = Vec3(box.radius_m * radial.x(), box.radius_m * radial.y(), x.z());
-          outward = radial;
+          c.contact = Vec3(box.radius_m * radial.x(), box.radius_m * radial.y(), x.z());
+          c.outward = radial;
         } else {
-          contact = Vec3(x.x(), x.y(), wall == Wall::kBase ? 0.0 : box.height_m);
-          outward = wall == Wall::kBase ? Vec3(-Vec3::UnitZ()) : Vec3(Vec3::UnitZ());
+          c.contact = Vec3(x.x(), x.y(), wall == Wall::kBase ? 0.0 : box.height_m);
+          c.outward = wall == Wall::kBase ? Vec3(-Vec3::UnitZ()) : Vec3(Vec3::UnitZ());
         }
       } else {
-        area = pair_pending[e.slot];
+        c.area_m2 = pair_pending[e.slot];
         pair_pending[e.slot] = 0.0;
         const Vec3 d = p.position_m[e.partner] - x;
         const double dist = d.norm();
-        outward = dist > 0.0 ? Vec3(d / dist) : Vec3::UnitZ();
+        c.outward = dist > 0.0 ? Vec3(d / dist) : Vec3::UnitZ();
         const double overlap = r + p.radius_m[e.partner] - dist;
-        contact = x + (r - 0.5 * overlap) * outward;
+        c.contact = x + (r - 0.5 * overlap) * c.outward;
       }
-      if (!(area > 0.0)) continue;
-      // The external field along the contact normal (only that charges).
-      double external_n = 0.0;
-      if (ch.direct_contact_field) {
-        Vec3 external = Vec3::Zero();
-        if (ch.particle_field)
-          external += DirectField_V_per_m(p.position_m, p.charge_C, contact, i, e.with_wall ? kNoSource : e.partner);
-        if (ch.wall_charge_field) external += wall_charge_->Field_V_per_m(contact);
-        external_n = external.dot(outward);
-      } else if (field) {
-        if (ch.particle_field)
-          external_n += field->ParticleField_V_per_m(p, i, contact, e.with_wall ? kNoSource : e.partner).dot(outward);
-        if (ch.wall_charge_field) external_n += field->WallFieldAlong_V_per_m(*wall_charge_, i, contact, outward);
-      }
-      if (e.with_wall) {
-        const double transfer = area_correction_pw_ * ch.acceleration * area;
-        const double q_old = p.charge_C[i];
-        const double q_new = ImplicitChargeUpdate(q_old, transfer, ch.ContactField_V_per_m() + external_n,
-                                                  (1.0 + beta) * k / (r * r));
-        p.charge_C[i] = q_new;
-        if (!ch.grounded_wall)
-          wall_charge_->Deposit(wall_charge_->PatchAt(static_cast<Wall>(e.partner), contact), q_old - q_new);
-      } else {
-        const std::size_t j = e.partner;
-        const double transfer = area_correction_pp_ * ch.acceleration * area;
-        const double dq = PairChargeTransfer_C(p.charge_C[i], p.charge_C[j], r, p.radius_m[j], transfer, external_n);
-        p.charge_C[i] += dq;
-        p.charge_C[j] -= dq;
-      }
-      ++charge_transfers_;
+      if (c.area_m2 > 0.0) commits.push_back(c);
     }
     s.charge_events.clear();
+  }
+  // 2. The external field along each contact normal, split into the far
+  // parts and per-coulomb terms of the near sources (the costly part:
+  // independent per contact, so spread over the threads; the result does
+  // not depend on their number). The reference direct summation is done in 3.
+  const auto num_commits = static_cast<std::uint32_t>(commits.size());
+  if (field && !ch.direct_contact_field) {
+    detail::RunOnThreads(options_.num_threads, num_commits, [&](int t, int num) {
+      const auto [first, last] = RowBlock(num_commits, t, num);
+      ThreadScratch& mine = scratch_[static_cast<std::size_t>(t)];
+      mine.commit_particle_terms.clear();
+      mine.commit_patch_terms.clear();
+      for (std::uint32_t m = first; m < last; ++m) {
+        PendingCommit& c = commits[m];
+        const ChargeEvent& e = c.event;
+        c.thread = t;
+        c.particle_terms_begin = static_cast<std::uint32_t>(mine.commit_particle_terms.size());
+        c.patch_terms_begin = static_cast<std::uint32_t>(mine.commit_patch_terms.size());
+        c.far_n_V_per_m = field->FieldAlongTerms(p, wall_charge_.get(), e.i, c.contact,
+                                                 e.with_wall ? kNoSource : e.partner, c.outward, ch.particle_field,
+                                                 ch.wall_charge_field, mine.commit_particle_terms,
+                                                 mine.commit_patch_terms);
+        c.particle_terms_end = static_cast<std::uint32_t>(mine.commit_particle_terms.size());
+        c.patch_terms_end = static_cast<std::uint32_t>(mine.commit_patch_terms.size());
+      }
+    });
+  }
+  // 3. The charge transfers, in order, each in the field of the charges as
+  // the earlier ones have left them.
+  const auto patch_charge = wall_charge_->charge_C();
+  for (const PendingCommit& c : commits) {
+    const ChargeEvent& e = c.event;
+    const std::size_t i = e.i;
+    const double r = p.radius_m[i];
+    double external_n = 0.0;
+    if (ch.direct_contact_field) {
+      Vec3 external = Vec3::Zero();
+      if (ch.particle_field)
+        external += DirectField_V_per_m(p.position_m, p.charge_C, c.contact, i, e.with_wall ? kNoSource : e.partner);
+      if (ch.wall_charge_field) external += wall_charge_->Field_V_per_m(c.contact);
+      external_n = external.dot(c.outward);
+    } else if (field) {
+      const ThreadScratch& terms = scratch_[static_cast<std::size_t>(c.thread)];
+      external_n = c.far_n_V_per_m;
+      for (std::uint32_t s = c.particle_terms_begin; s < c.particle_terms_end; ++s) {
+        const ContactField::SourceTerm& term = terms.commit_particle_terms[s];
+        external_n += p.charge_C[term.source] * term.per_charge;
+      }
+      for (std::uint32_t s = c.patch_terms_begin; s < c.patch_terms_end; ++s) {
+        const ContactField::SourceTerm& term = terms.commit_patch_terms[s];
+        external_n += patch_charge[term.source] * term.per_charge;
+      }
+    }
+    if (e.with_wall) {
+      const double transfer = area_correction_pw_ * ch.acceleration * c.area_m2;
+      const double q_old = p.charge_C[i];
+      const double q_new = ImplicitChargeUpdate(q_old, transfer, ch.ContactField_V_per_m() + external_n,
+                                                (1.0 + beta) * k / (r * r));
+      p.charge_C[i] = q_new;
+      if (!ch.grounded_wall)
+        wall_charge_->Deposit(wall_charge_->PatchAt(static_cast<Wall>(e.partner), c.contact), q_old - q_new);
+    } else {
+      const std::size_t j = e.partner;
+      const double transfer = area_correction_pp_ * ch.acceleration * c.area_m2;
+      const double dq = PairChargeTransfer_C(p.charge_C[i], p.charge_C[j], r, p.radius_m[j], transfer, external_n);
+      p.charge_C[i] += dq;
+      p.charge_C[j] -= dq;
+    }
+    ++charge_transfers_;
   }
 }
 

@@ -201,6 +201,14 @@ Vec3 WallChargeMesh::PatchField_V_per_m(std::size_t k, const Vec3& x) const {
 }
 
 double WallChargeMesh::PatchFieldAlong_V_per_m(std::size_t k, const Vec3& x, const Vec3& direction) const {
+  return PatchFieldAlongWithCharge(k, charge_C_[k], x, direction);
+}
+
+double WallChargeMesh::PatchFieldAlongPerCharge_V_per_m_C(std::size_t k, const Vec3& x, const Vec3& direction) const {
+  return PatchFieldAlongWithCharge(k, 1.0, x, direction);
+}
+
+double WallChargeMesh::PatchFieldAlongWithCharge(std::size_t k, double q, const Vec3& x, const Vec3& direction) const {
   const WallPatch& p = patches_[k];
   const Vec3 n = p.tangent_u.cross(p.tangent_v);
   const Vec3 d = x - p.centre_m;
@@ -209,9 +217,9 @@ double WallChargeMesh::PatchFieldAlong_V_per_m(std::size_t k, const Vec3& x, con
   if (std::abs(d.dot(n)) < 1e-9 * half && direction.cross(n).squaredNorm() == 0.0) {
     const bool on_square = std::abs(d.dot(p.tangent_u)) < half && std::abs(d.dot(p.tangent_v)) < half;
     if (!on_square) return 0.0;
-    return charge_C_[k] / p.area_m2 / (2.0 * kVacuumPermittivity_F_per_m) * n.dot(direction);
+    return q / p.area_m2 / (2.0 * kVacuumPermittivity_F_per_m) * n.dot(direction);
   }
-  return PatchField_V_per_m(k, x).dot(direction);
+  return PatchFieldSwitched(p, q, x, kPatchExactWithinEdges).dot(direction);
 }
 
 Eigen::Matrix3d WallChargeMesh::PatchQuadrupole_C_m2(std::size_t k) const {

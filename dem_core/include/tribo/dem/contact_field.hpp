@@ -104,6 +104,20 @@ class ContactField {
   // except i and `partner` (kNoSource: none).
   Vec3 ParticleField_V_per_m(const ParticleArrays& particles, std::size_t i, const Vec3& c,
                              std::size_t partner = kNoSource) const;
+  // A near source's part of a field along a direction, per coulomb of its
+  // charge.
+  struct SourceTerm {
+    std::uint32_t source;  // particle or patch index
+    double per_charge;     // V/m per C
+  };
+  // ParticleField_V_per_m(particles, i, c, partner).dot(direction) (when
+  // particle_field) plus WallFieldAlong_V_per_m(*wall, i, c, direction)
+  // (when wall_field), split so that it can be formed later with the near
+  // sources' charges of then: returns the far parts and appends the near
+  // particles' and near patches' terms (the same sum to rounding).
+  double FieldAlongTerms(const ParticleArrays& particles, const WallChargeMesh* wall, std::size_t i, const Vec3& c,
+                         std::size_t partner, const Vec3& direction, bool particle_field, bool wall_field,
+                         std::vector<SourceTerm>& particle_terms, std::vector<SourceTerm>& patch_terms) const;
   // Field at point c near particle i of the charge on the wall patches.
   Vec3 WallField_V_per_m(const WallChargeMesh& wall, std::size_t i, const Vec3& c) const;
   // WallField_V_per_m(...).dot(direction) (the same but next to a patch
@@ -151,6 +165,9 @@ class ContactField {
   void BuildPatchGrid(const WallChargeMesh& wall);
   // The far wall field at point c near particle i (scale applied).
   Vec3 FarWallField_V_per_m(std::size_t i, const Vec3& c) const;
+  // The far particle field at point c near particle i without `partner`
+  // (scale applied).
+  Vec3 FarParticleField_V_per_m(std::size_t i, const Vec3& c, std::size_t partner) const;
   // The point of wall w closest to x, and the wall's normal there (into the container).
   void WallPoint(Wall w, const Vec3& x, Vec3& point, Vec3& normal) const;
 

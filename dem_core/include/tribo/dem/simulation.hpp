@@ -170,6 +170,18 @@ class Simulation {
     bool with_wall = false;
     std::uint32_t slot = 0;              // pair index in the neighbour list, or kNumWalls i + w
   };
+  // A contact's charge transfer being committed: where, along which normal
+  // (outward from particle i), over which area; the far part of the
+  // external field along the normal and where the near sources' terms are
+  // (ContactField::FieldAlongTerms; in scratch_[thread]'s commit_*_terms).
+  struct PendingCommit {
+    ChargeEvent event;
+    Vec3 contact = Vec3::Zero(), outward = Vec3::Zero();
+    double area_m2 = 0.0;
+    double far_n_V_per_m = 0.0;
+    int thread = 0;
+    std::uint32_t particle_terms_begin = 0, particle_terms_end = 0, patch_terms_begin = 0, patch_terms_end = 0;
+  };
   struct ThreadScratch {
     std::vector<Vec3> force_N;
     std::vector<Vec3> torque_N_m;
@@ -180,6 +192,8 @@ class Simulation {
     double next_displacement_m2 = 0.0;
     std::vector<ChargeEvent> charge_events;
     std::vector<ChargeEvent> pair_events;  // of the pipelined step, appended after its wall events
+    // CommitChargeTransfers' near-source terms of this thread's contacts.
+    std::vector<ContactField::SourceTerm> commit_particle_terms, commit_patch_terms;
   };
 
   double BodyAcceleration_m_per_s2() const;
@@ -252,6 +266,7 @@ class Simulation {
   std::int64_t charge_transfers_ = 0;
   std::vector<Vec3> electrostatic_force_N_;  // empty unless electrostatic forces are on
   std::vector<ThreadScratch> scratch_;
+  std::vector<PendingCommit> commit_scratch_;  // CommitChargeTransfers' contacts
   CollisionCounters collisions_;
   double time_s_ = 0.0;
   double vibration_time_s_ = 0.0;

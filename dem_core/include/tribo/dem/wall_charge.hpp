@@ -61,6 +61,8 @@ class WallChargeMesh {
   // which differs by ~1e-9 h / (pi delta) of sigma / (2 eps0) at a distance
   // delta from the square's edge (1e-6 at 0.1 um) and by ~1e-9 elsewhere.
   double PatchFieldAlong_V_per_m(std::size_t k, const Vec3& point_m, const Vec3& direction) const;
+  // The same per coulomb on patch k (the field is linear in its charge).
+  double PatchFieldAlongPerCharge_V_per_m_C(std::size_t k, const Vec3& point_m, const Vec3& direction) const;
   // The quadrupole about its centre of patch k's equivalent square with its
   // present charge, q a^2 / 12 (u u^T + v v^T - 2 n n^T) (the one of the
   // multipole field beyond kPatchExactWithinEdges).
@@ -73,6 +75,8 @@ class WallChargeMesh {
   static constexpr double kPatchExactWithinEdges = 1.5;
 
  private:
+  double PatchFieldAlongWithCharge(std::size_t k, double charge_C, const Vec3& point_m, const Vec3& direction) const;
+
   CylinderContainer container_;
   int base_rings_ = 1, base_sectors_per_ring_unit_ = 1, side_bands_ = 1, side_sectors_ = 1;
   std::vector<int> ring_first_patch_;   // base ring k starts at patch ring_first_patch_[k]
