@@ -245,20 +245,29 @@ void BedBenchmark(const Args& args) {
   std::printf("\n");
 }
 
-void SolverBenchmark() {
-  std::printf("# field solver: field at every one of N random charges (bed-like slab, mostly negative)\n");
+// The two shapes of the solver benchmark, both at the 4k bed's density:
+// the bed's own way of growing (a slab of fixed depth, 30 mm wide at N = 4k,
+// 10 mm deep, so a flat sheet at large N) and a cube of growing edge (the
+// same shape at every N, so only N changes).
+enum class SolverShape { kSlab, kCube };
+
+void SolverBenchmark(SolverShape shape) {
+  const bool slab = shape == SolverShape::kSlab;
+  std::printf("# field solver: field at every one of N random charges (%s, mostly negative)\n",
+              slab ? "bed-like slab 10 mm deep" : "cube at the bed's density");
   std::printf("%8s %14s %14s %12s %18s %14s\n", "N", "direct s", "Barnes-Hut s", "speed-up", "BH ns/(N log2 N)",
               "BH RMS error");
   std::mt19937_64 rng(7);
   auto uniform = [&]() { return static_cast<double>(rng() >> 11) * 0x1.0p-53; };
   double previous_bh = 0.0, previous_n = 0.0;
   for (const int n : {1000, 4000, 16000, 64000}) {
-    // Same density as the 4k bed (a slab 30 mm wide at N = 4k, 10 mm deep).
-    const double width = 0.03 * std::sqrt(n / 4000.0);
+    // Same density as the 4k bed: 4000 charges in 30 x 30 x 10 mm.
+    const double width = slab ? 0.03 * std::sqrt(n / 4000.0) : std::cbrt(n * (0.03 * 0.03 * 0.01 / 4000.0));
+    const double depth = slab ? 0.01 : width;
     std::vector<tribo::dem::Vec3> x(n);
     std::vector<double> q(n);
     for (int k = 0; k < n; ++k) {
-      x[k] = tribo::dem::Vec3(width * (uniform() - 0.5), width * (uniform() - 0.5), 0.01 * uniform());
+      x[k] = tribo::dem::Vec3(width * (uniform() - 0.5), width * (uniform() - 0.5), depth * uniform());
       q[k] = -1e-11 * (0.2 + uniform()) + (k % 7 == 0 ? 1.5e-11 : 0.0);
     }
     std::vector<tribo::dem::Vec3> direct(n), fast(n);
@@ -305,7 +314,10 @@ int main(int argc, char** argv) {
   const Args args = Parse(argc, argv);
   try {
     if (args.bed) BedBenchmark(args);
-    if (args.solver) SolverBenchmark();
+    if (args.solver) {
+      SolverBenchmark(SolverShape::kSlab);
+      SolverBenchmark(SolverShape::kCube);
+    }
   } catch (const std::exception& e) {
     std::fprintf(stderr, "charging_bench: %s\n", e.what());
     return 2;
