@@ -16,6 +16,19 @@ namespace {
 constexpr double kCoulomb = 1.0 / (4.0 * kPi * kVacuumPermittivity_F_per_m);
 constexpr std::uint32_t kNotInTree = std::numeric_limits<std::uint32_t>::max();
 constexpr int kMaxDepth = 40;
+
+// Adds the gradient of a point charge's field at offset d (d2 = |d|^2,
+// q_d3 = q / |d|^3): G_ab = q_d3 (delta_ab - 3 d_a d_b / d2), in the order
+// xx, yy, zz, xy, xz, yz.
+inline void AddPointChargeGradient(double q_d3, const Vec3& d, double d2, double* g) {
+  const double rr = -3.0 * q_d3 / d2;
+  g[0] += q_d3 + rr * d.x() * d.x();
+  g[1] += q_d3 + rr * d.y() * d.y();
+  g[2] += q_d3 + rr * d.z() * d.z();
+  g[3] += rr * d.x() * d.y();
+  g[4] += rr * d.x() * d.z();
+  g[5] += rr * d.y() * d.z();
+}
 }  // namespace
 
 Vec3 DirectField_V_per_m(std::span<const Vec3> position_m, std::span<const double> charge_C,
@@ -285,15 +298,7 @@ void BarnesHutField::Accumulate(std::int32_t index, const Vec3& x, std::uint32_t
       if (d2 == 0.0 || (exact && !kGradient)) continue;
       const double inv_d3 = 1.0 / (d2 * std::sqrt(d2));
       if (!exact) e += (charge_C_[t] * inv_d3) * d + SourceQuadrupoleField(t, d);
-      if constexpr (kGradient) {
-        const double q_d3 = charge_C_[t] * inv_d3, rr = -3.0 * q_d3 / d2;
-        gradient[0] += q_d3 + rr * d.x() * d.x();
-        gradient[1] += q_d3 + rr * d.y() * d.y();
-        gradient[2] += q_d3 + rr * d.z() * d.z();
-        gradient[3] += rr * d.x() * d.y();
-        gradient[4] += rr * d.x() * d.z();
-        gradient[5] += rr * d.y() * d.z();
-      }
+      if constexpr (kGradient) AddPointChargeGradient(charge_C_[t] * inv_d3, d, d2, gradient);
     }
     return;
   }
@@ -517,15 +522,7 @@ void BarnesHutField::GroupFields(const Vec3& centre, double radius, std::int32_t
       if (d2 == 0.0 || (exact && !kGradient)) continue;
       const double q_d3 = charge_C_[k] / (d2 * std::sqrt(d2));
       if (!exact) l.field[t] += q_d3 * d + SourceQuadrupoleField(k, d);
-      if constexpr (kGradient) {
-        const double rr = -3.0 * q_d3 / d2;
-        g[0] += q_d3 + rr * d.x() * d.x();
-        g[1] += q_d3 + rr * d.y() * d.y();
-        g[2] += q_d3 + rr * d.z() * d.z();
-        g[3] += rr * d.x() * d.y();
-        g[4] += rr * d.x() * d.z();
-        g[5] += rr * d.y() * d.z();
-      }
+      if constexpr (kGradient) AddPointChargeGradient(q_d3, d, d2, g.data());
     }
   }
 }
