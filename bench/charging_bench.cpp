@@ -10,9 +10,11 @@
 //   Prints the time per step of each and its ratio to mechanics in the same
 //   round, medians over rounds (a median over blocks would leave out the
 //   few blocks that hold the field refreshes).
-// Part 2: the field solver on random beds of N = 1k, 4k, 16k charges: the
-//   field at every charge by direct summation (O(N^2)) and by Barnes-Hut
-//   (tree build + N evaluations), with the cost per N log2 N.
+// Part 2: the field solver on random beds of N = 1k, 4k, 16k, 64k charges at
+//   the 4k bed's density, in a slab of fixed depth and in a cube: the field
+//   at every charge by direct summation (O(N^2); at 64k only the error
+//   sample) and by Barnes-Hut (tree build + N evaluations), with the cost per
+//   N log2 N and its growth against N log N's.
 //
 //   build/release/bench/charging_bench [--config data/configs/vibrated_bed_4k.toml]
 //       [--rounds 3] [--warmup 2000] [--steps 5000] [--threads 1] [--skip-solver] [--skip-bed]
