@@ -34,6 +34,7 @@
 
 #include "tribo/dem/contact_field.hpp"
 #include "tribo/dem/field_solver.hpp"
+#include "tribo/dem/p3m_field.hpp"
 #include "tribo/dem/insertion.hpp"
 #include "tribo/dem/simulation.hpp"
 #include "tribocal/simulate_config.hpp"
@@ -253,15 +254,20 @@ void BedBenchmark(const Args& args) {
 // same shape at every N, so only N changes).
 enum class SolverShape { kSlab, kCube };
 
-void SolverBenchmark(SolverShape shape) {
+void SolverBenchmark(SolverShape shape, int threads) {
   const bool slab = shape == SolverShape::kSlab;
-  std::printf("# field solver: field at every one of N random charges (%s, mostly negative)\n",
-              slab ? "bed-like slab 10 mm deep" : "cube at the bed's density");
-  std::printf("%8s %14s %14s %12s %18s %14s\n", "N", "direct s", "Barnes-Hut s", "speed-up", "BH ns/(N log2 N)",
-              "BH RMS error");
+  std::printf("# field solver: field at every one of N random charges (%s, mostly negative), %d thread(s)\n",
+              slab ? "bed-like slab 10 mm deep" : "cube at the bed's density", threads);
+  std::printf("#   Barnes-Hut: tree build + N fields, a new tree each time; P3M: spreading, FFT convolution,\n"
+              "#   pair sums + N fields on one instance, which keeps its kernel's transform (a function of the\n"
+              "#   mesh only) from its first Build ('P3M 1st build s': that Build alone, kernel included);\n"
+              "#   times are medians of 5 alternating repeats\n");
+  std::printf("%8s %12s %12s %12s %12s %10s %10s %10s %10s\n", "N", "direct s", "BH s", "P3M s", "1st build s",
+              "BH error", "P3M error", "BH growth", "P3M growth");
   std::mt19937_64 rng(7);
   auto uniform = [&]() { return static_cast<double>(rng() >> 11) * 0x1.0p-53; };
-  double previous_bh = 0.0, previous_n = 0.0;
+  double previous_bh = 0.0, previous_p3m = 0.0, previous_n = 0.0;
+  std::vector<std::string> growth_lines;
   for (const int n : {1000, 4000, 16000, 64000}) {
     // Same density as the 4k bed: 4000 charges in 30 x 30 x 10 mm.
     const double width = slab ? 0.03 * std::sqrt(n / 4000.0) : std::cbrt(n * (0.03 * 0.03 * 0.01 / 4000.0));
@@ -272,7 +278,7 @@ void SolverBenchmark(SolverShape shape) {
       x[k] = tribo::dem::Vec3(width * (uniform() - 0.5), width * (uniform() - 0.5), depth * uniform());
       q[k] = -1e-11 * (0.2 + uniform()) + (k % 7 == 0 ? 1.5e-11 : 0.0);
     }
-    std::vector<tribo::dem::Vec3> direct(n), fast(n);
+    std::vector<tribo::dem::Vec3> direct(n), fast(n), mesh(n);
     // Direct summation: repeat small N to get a measurable time; at 64k only
     // every 16th target (the error sample), its time not reported.
     const bool full_direct = n <= 16000;
@@ -283,31 +289,47 @@ void SolverBenchmark(SolverShape shape) {
         direct[k] = tribo::dem::DirectField_V_per_m(x, q, x[k], static_cast<std::size_t>(k));
     auto t1 = Clock::now();
     const double t_direct = full_direct ? Seconds(t0, t1) / repeats_direct : NAN;
-    const int repeats_bh = 5;
-    std::vector<double> t_bh;
-    for (int r = 0; r < repeats_bh; ++r) {
+    tribo::dem::P3MField p3m(tribo::dem::P3MField::Options{});
+    t0 = Clock::now();
+    p3m.Build(x, q, {}, threads);  // the first Build transforms the kernel
+    t1 = Clock::now();
+    const double t_first = Seconds(t0, t1);
+    std::vector<double> t_bh, t_p3m;
+    for (int r = 0; r < 5; ++r) {
       t0 = Clock::now();
       tribo::dem::BarnesHutField tree(tribo::dem::BarnesHutField::Options{});
       tree.Build(x, q);
-      tree.FieldsAt(x, fast, {}, true);
+      tree.FieldsAt(x, fast, {}, true, nullptr, threads);
       t1 = Clock::now();
       t_bh.push_back(Seconds(t0, t1));
+      t0 = Clock::now();
+      p3m.Build(x, q, {}, threads);
+      p3m.FieldsAt(x, mesh, {}, true, threads);
+      t1 = Clock::now();
+      t_p3m.push_back(Seconds(t0, t1));
     }
-    const double bh = Median(t_bh);
-    double e2 = 0, r2 = 0;
+    const double bh = Median(t_bh), pm = Median(t_p3m);
+    double e2 = 0, m2 = 0, r2 = 0;
     for (int k = 0; k < n; k += full_direct ? 1 : 16) {
       e2 += (fast[k] - direct[k]).squaredNorm();
+      m2 += (mesh[k] - direct[k]).squaredNorm();
       r2 += direct[k].squaredNorm();
     }
-    std::printf("%8d %14.4e %14.4e %12.1f %18.2f %14.2e", n, t_direct, bh, t_direct / bh,
-                1e9 * bh / (n * std::log2(static_cast<double>(n))), std::sqrt(e2 / r2));
-    if (previous_n > 0)
-      std::printf("   growth x%.2f for N x%.0f (N log N: x%.2f)", bh / previous_bh, n / previous_n,
-                  n * std::log2(static_cast<double>(n)) / (previous_n * std::log2(previous_n)));
+    std::printf("%8d %12.4e %12.4e %12.4e %12.4e %10.2e %10.2e", n, t_direct, bh, pm, t_first, std::sqrt(e2 / r2),
+                std::sqrt(m2 / r2));
+    if (previous_n > 0) {
+      const double nlogn = n * std::log2(static_cast<double>(n)) / (previous_n * std::log2(previous_n));
+      std::printf(" %10.2f %10.2f   (N x%.0f, N log N x%.2f)", bh / previous_bh, pm / previous_p3m, n / previous_n,
+                  nlogn);
+    }
     std::printf("\n");
     previous_bh = bh;
+    previous_p3m = pm;
     previous_n = n;
   }
+  const auto mesh = tribo::dem::P3MField::Options{};
+  std::printf("#   P3M options: order %d, sigma %.2f h, cutoff %.2f sigma, h %.2f mean spacings\n\n", mesh.order,
+              mesh.sigma_in_spacings, mesh.cutoff_in_sigmas, mesh.spacing_per_charge);
 }
 
 }  // namespace
@@ -317,8 +339,8 @@ int main(int argc, char** argv) {
   try {
     if (args.bed) BedBenchmark(args);
     if (args.solver) {
-      SolverBenchmark(SolverShape::kSlab);
-      SolverBenchmark(SolverShape::kCube);
+      SolverBenchmark(SolverShape::kSlab, args.threads);
+      SolverBenchmark(SolverShape::kCube, args.threads);
     }
   } catch (const std::exception& e) {
     std::fprintf(stderr, "charging_bench: %s\n", e.what());

@@ -12,6 +12,7 @@ add_library(tribo_dem_core
   src/insertion.cpp
   src/material.cpp
   src/neighbor_list.cpp
+  src/p3m_field.cpp
   src/particles.cpp
   src/simulation.cpp
   src/vibration.cpp
@@ -27,5 +28,5 @@ target_link_libraries(tribo_dem_core
 # need not set errno and a comparison may not trap (nothing here reads errno
 # or enables floating-point traps; the values are the same).
 if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
-  set_source_files_properties(src/field_solver.cpp PROPERTIES COMPILE_OPTIONS "-fno-math-errno;-fno-trapping-math")
+  set_source_files_properties(src/field_solver.cpp src/p3m_field.cpp PROPERTIES COMPILE_OPTIONS "-fno-math-errno;-fno-trapping-math")
 endif()
