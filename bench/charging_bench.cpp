@@ -22,6 +22,7 @@
 //       [--tolerance T (charging.field_refresh_tolerance)] [--charge-ratio R (charging.field_refresh_charge_ratio)]
 //       [--only V (run only variant V = 0..3, for a profiler)] [--direct-field (the reference contact field)]
 //       [--blocks B (timed blocks per round, default 10)]
+//       [--field-solver barnes_hut|p3m (charging.field_solver: the particles' far field)]
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -62,6 +63,7 @@ struct Args {
   int only = -1;             // >= 0: run only this variant (for profiling; no ratios)
   int blocks = 10;           // timed blocks per round, the variants alternating
   bool direct_field = false; // the contact field by direct summation (charging.direct_contact_field), for q/m checks
+  bool p3m = false;          // the particles' far field by P3M (charging.field_solver = "p3m")
 };
 
 Args Parse(int argc, char** argv) {
@@ -88,6 +90,14 @@ Args Parse(int argc, char** argv) {
     else if (s == "--only") a.only = std::stoi(next());
     else if (s == "--blocks") a.blocks = std::stoi(next());
     else if (s == "--direct-field") a.direct_field = true;
+    else if (s == "--field-solver") {
+      const std::string v = next();
+      if (v != "barnes_hut" && v != "p3m") {
+        std::fprintf(stderr, "charging_bench: --field-solver must be barnes_hut or p3m; got %s\n", v.c_str());
+        std::exit(2);
+      }
+      a.p3m = v == "p3m";
+    }
     else if (s == "--skip-bed") a.bed = false;
     else {
       std::fprintf(stderr, "charging_bench: unknown argument %s\n", s.c_str());
@@ -115,6 +125,7 @@ void TimeRefresh(const dem::SimulationOptions& o, const dem::Simulation& sim, in
   if (sim.wall_charge() == nullptr) return;
   dem::ContactFieldOptions field_options;
   field_options.near_margin_m = o.charging.near_field_margin_m;
+  field_options.particle_solver = o.charging.field_solver;
   dem::ContactField field(o.container, field_options);
   const dem::ParticleArrays& p = sim.particles();
   field.Refresh(p, sim.wall_charge(), threads);
@@ -142,6 +153,7 @@ void BedBenchmark(const Args& args) {
   if (args.tolerance >= 0.0) base.charging.field_refresh_tolerance = args.tolerance;
   if (args.charge_ratio > 0.0) base.charging.field_refresh_charge_ratio = args.charge_ratio;
   base.charging.direct_contact_field = args.direct_field;
+  if (args.p3m) base.charging.field_solver = dem::ParticleFieldSolver::kP3M;
   dem::ParticleArrays particles = dem::InsertRandomPacking(config.insertion, base.container,
                                                            base.particle_material.density_kg_per_m3);
   const double dt = base.time_step_s;
@@ -153,8 +165,10 @@ void BedBenchmark(const Args& args) {
     particles = sim.particles();
   }
   const std::size_t n = particles.size();
-  std::printf("# vibrated bed: %s, %zu particles, %d thread(s), warm-up %ld + timed %ld steps, %d rounds\n",
-              args.config.c_str(), n, args.threads, args.warmup, args.steps, args.rounds);
+  std::printf("# vibrated bed: %s, %zu particles, %d thread(s), warm-up %ld + timed %ld steps, %d rounds, "
+              "particle field by %s\n",
+              args.config.c_str(), n, args.threads, args.warmup, args.steps, args.rounds,
+              args.p3m ? "P3M" : "Barnes-Hut");
   std::printf("# near_field_margin_m %g, field_update_interval_steps %d, charge_update_interval_steps %d, "
               "field_refresh_charge_ratio %g, field_refresh_tolerance %g\n",
               base.charging.near_field_margin_m, base.charging.field_update_interval_steps,

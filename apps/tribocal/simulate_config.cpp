@@ -49,7 +49,7 @@ const std::map<std::string, std::set<std::string>>& Schema() {
         "particle_field", "wall_patch_size_m", "exclude_wall_held_from_collection",
         "electrostatic_forces", "field_update_interval_steps", "near_field_margin_m",
         "charge_update_interval_steps", "direct_contact_field", "field_refresh_charge_ratio",
-        "field_refresh_tolerance"}},
+        "field_refresh_tolerance", "field_solver"}},
       // A sub-table: its name is also a key of [charging].
       {"charging.humidity_curve", {"rh_percent", "work_function_difference_eV"}},
   };
@@ -379,6 +379,16 @@ SimulateConfig ReadSimulateConfig(const std::string& path) {
   ch.field_refresh_charge_ratio =
       in.Get<double>("charging.field_refresh_charge_ratio", ch.field_refresh_charge_ratio);
   ch.field_refresh_tolerance = in.Get<double>("charging.field_refresh_tolerance", ch.field_refresh_tolerance);
+  {
+    const std::string solver = in.Get<std::string>("charging.field_solver", "barnes_hut");
+    if (solver == "barnes_hut")
+      ch.field_solver = dem::ParticleFieldSolver::kBarnesHut;
+    else if (solver == "p3m")
+      ch.field_solver = dem::ParticleFieldSolver::kP3M;
+    else
+      in.Fail("charging.field_solver",
+              "charging.field_solver must be \"barnes_hut\" or \"p3m\"; got \"" + solver + "\"");
+  }
   s.wall_mesh.patch_size_m = in.Get<double>("charging.wall_patch_size_m", s.wall_mesh.patch_size_m);
   s.exclude_wall_held_from_collection =
       in.Get<bool>("charging.exclude_wall_held_from_collection", s.exclude_wall_held_from_collection);

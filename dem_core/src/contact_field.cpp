@@ -33,7 +33,12 @@ std::string ContactFieldOptions::Validate() const {
   }
   for (const auto* t : {&particle_tree, &wall_tree, &wall_tree_at_walls})
     if (const std::string m = t->Validate(); !m.empty()) return m;
-  return {};
+  if (!(particle_mesh_spacing_in_diameters > 0.0) || !std::isfinite(particle_mesh_spacing_in_diameters)) {
+    std::ostringstream out;
+    out << "particle_mesh_spacing_in_diameters must be > 0; got " << particle_mesh_spacing_in_diameters;
+    return out.str();
+  }
+  return particle_mesh.Validate();
 }
 
 ContactField::ContactField(const CylinderContainer& container, const ContactFieldOptions& options)
@@ -173,16 +178,30 @@ void ContactField::RefreshParticles(const ParticleArrays& p, int num_threads) {
   near_particle_.reserve(near_particle_begin_[n]);
   for (const auto& f : found) near_particle_.insert(near_particle_.end(), f.begin(), f.end());
 
-  BarnesHutField particle_tree(options_.particle_tree);
-  particle_tree.Build(p.position_m, p.charge_C);
   far_particle_field_.assign(n, Vec3::Zero());
   far_particle_gradient_.assign(n, Eigen::Matrix3d::Zero());
   centre_particle_field_.assign(n, Vec3::Zero());
   particle_scale_ = 1.0;
   particle_charge_sum_at_refresh_C_ = 0.0;
   for (const double q : p.charge_C) particle_charge_sum_at_refresh_C_ += q;
-  particle_tree.FieldsAt(p.position_m, far_particle_field_, far_particle_gradient_, true, nullptr, num_threads);
-  // Far part: the tree's field and gradient minus the near particles'.
+  if (options_.particle_solver == ParticleFieldSolver::kP3M) {
+    if (!particle_mesh_) {
+      P3MField::Options mesh = options_.particle_mesh;
+      if (mesh.mesh_spacing_m == 0.0 && n > 0) {
+        double diameter_sum = 0.0;
+        for (const double r : p.radius_m) diameter_sum += 2.0 * r;
+        mesh.mesh_spacing_m = options_.particle_mesh_spacing_in_diameters * diameter_sum / n;
+      }
+      particle_mesh_ = std::make_unique<P3MField>(mesh);
+    }
+    particle_mesh_->Build(p.position_m, p.charge_C, {}, num_threads);
+    particle_mesh_->FieldsAt(p.position_m, far_particle_field_, far_particle_gradient_, true, num_threads);
+  } else {
+    BarnesHutField particle_tree(options_.particle_tree);
+    particle_tree.Build(p.position_m, p.charge_C);
+    particle_tree.FieldsAt(p.position_m, far_particle_field_, far_particle_gradient_, true, nullptr, num_threads);
+  }
+  // Far part: the solver's field and gradient minus the near particles'.
   detail::RunOnThreads(num_threads, n, [&](int t, int num) {
     const auto [first, last] = RowBlock(n, t, num);
     for (std::uint32_t i = first; i < last; ++i) {
@@ -467,7 +486,8 @@ Vec3 ContactField::FarWallField_V_per_m(std::size_t i, const Vec3& c) const {
 }
 
 std::size_t ContactField::MemoryBytes() const {
-  return (near_particle_begin_.capacity() + near_particle_.capacity() + near_patch_begin_.capacity() +
+  return (particle_mesh_ ? particle_mesh_->MemoryBytes() : 0) +
+         (near_particle_begin_.capacity() + near_particle_.capacity() + near_patch_begin_.capacity() +
           near_patch_.capacity() + patch_cell_begin_.capacity() + patch_cell_index_.capacity() +
           anchor_begin_.capacity()) *
              sizeof(std::uint32_t) +

@@ -244,12 +244,19 @@ void P3MField::Build(std::span<const Vec3> position_m, std::span<const double> c
   // Mesh points: every B-spline stencil of a point in [lo, hi] on the mesh
   // (nodes floor((x - origin)/h + p/2) - j, j < p).
   origin_m_ = lo - Vec3::Constant((0.5 * p + 0.25) * h_m_);
-  double padded_total = 1.0;
+  // The padded grid: at least 2 mesh - 1 points per axis, so that no
+  // periodic image reaches the mesh. The last kernel's grid is kept while it
+  // is large enough and at most a quarter larger than needed (a bed that
+  // breathes keeps its kernel).
+  bool keep_grid = kernel_h_m_ == h_m_ && kernel_sigma_m_ == sigma_m_ && kernel_order_ == p;
+  std::array<int, 3> fresh;
   for (int d = 0; d < 3; ++d) {
     mesh_[d] = static_cast<int>(std::floor((hi[d] - origin_m_[d]) / h_m_ + 0.5 * p)) + 2;
-    padded_[d] = FftSize(2 * mesh_[d] - 1, d == 0 ? 4 : 1);
-    padded_total *= padded_[d];
+    fresh[d] = FftSize(2 * mesh_[d] - 1, d == 0 ? 4 : 1);
+    keep_grid = keep_grid && kernel_padded_[d] >= 2 * mesh_[d] - 1 && 4 * kernel_padded_[d] <= 5 * fresh[d];
   }
+  padded_ = keep_grid ? kernel_padded_ : fresh;
+  const double padded_total = static_cast<double>(padded_[0]) * padded_[1] * padded_[2];
   if (padded_total > kMaxPaddedPoints) {
     std::ostringstream out;
     out << "P3MField: a mesh of " << padded_[0] << " x " << padded_[1] << " x " << padded_[2]
@@ -687,6 +694,21 @@ void P3MField::Convolve(int num_threads) {
     plans.fft[t].inv(line, &at(0, y, z), px);
     std::copy(line, line + nx, &mesh_charge_[static_cast<std::size_t>(nx) * yz]);
   }
+}
+
+std::size_t P3MField::MemoryBytes() const {
+  std::size_t bytes = (mesh_charge_.capacity() + kernel_spectrum_.capacity() + correction_.capacity() +
+                       near_kernel_.capacity() + self_table_.capacity() + source_x_.capacity() +
+                       source_y_.capacity() + source_z_.capacity() + source_q_.capacity()) *
+                          sizeof(double) +
+                      spectrum_.capacity() * sizeof(std::complex<double>) +
+                      source_of_.capacity() * sizeof(std::size_t) +
+                      (sorted_of_.capacity() + cell_begin_.capacity()) * sizeof(std::uint32_t);
+  if (plans_) {
+    for (const auto& l : plans_->line) bytes += l.capacity() * sizeof(std::complex<double>);
+    for (const auto& l : plans_->real_line) bytes += l.capacity() * sizeof(double);
+  }
+  return bytes;
 }
 
 bool P3MField::Covers(const Vec3& x) const {

@@ -129,6 +129,7 @@ Simulation::Simulation(const SimulationOptions& options, ParticleArrays particle
     if ((!ch.direct_contact_field && (ch.particle_field || ch.wall_charge_field)) || ch.electrostatic_forces) {
       ContactFieldOptions field;
       field.near_margin_m = ch.near_field_margin_m;
+      field.particle_solver = ch.field_solver;
       contact_field_ = std::make_unique<ContactField>(options_.container, field);
     }
   }

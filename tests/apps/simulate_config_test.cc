@@ -227,13 +227,27 @@ INSTANTIATE_TEST_SUITE_P(
         RangeCase{"charging", "field_refresh_charge_ratio", "1.0",
                   "charging.field_refresh_charge_ratio must be > 1; got 1"},
         RangeCase{"charging", "field_refresh_tolerance", "-0.1",
-                  "charging.field_refresh_tolerance must be >= 0; got -0.1"}),
+                  "charging.field_refresh_tolerance must be >= 0; got -0.1"},
+        RangeCase{"charging", "field_solver", "\"fmm\"",
+                  "charging.field_solver must be \"barnes_hut\" or \"p3m\"; got \"fmm\""}),
     [](const auto& info) {
       std::string name = info.param.table + "_" + info.param.key + "_" + std::to_string(info.index);
       for (char& ch : name)
         if (!std::isalnum(static_cast<unsigned char>(ch))) ch = '_';
       return name;
     });
+
+TEST(ReadSimulateConfig, FieldSolverIsBarnesHutUnlessP3MIsAsked) {
+  TempFolder tmp;
+  auto config = ConfigText::Small();
+  WriteText(tmp.config(), config.Render());
+  EXPECT_EQ(ReadSimulateConfig(tmp.config().string()).simulation.charging.field_solver,
+            dem::ParticleFieldSolver::kBarnesHut);
+  config.Set("charging", "field_solver", "\"p3m\"");
+  WriteText(tmp.config(), config.Render());
+  EXPECT_EQ(ReadSimulateConfig(tmp.config().string()).simulation.charging.field_solver,
+            dem::ParticleFieldSolver::kP3M);
+}
 
 TEST(ReadSimulateConfig, NearFieldMarginBelowTwoSkinsIsRefused) {
   // Checked where the skin is known (the whole run's options), for charging runs.

@@ -245,18 +245,24 @@ TEST(ContactFieldInABed, FastFieldGivesTheChargeOfDirectSummation) {
   // charges grow by half between refreshes every 5000 steps; without the
   // charge scales (ContactField::SetChargeScales) the fast run caught only
   // 65 % of the particle-field effect.
-  ChargingOptions fast, direct;
+  // With the particles' far field from P3M (charging.field_solver = "p3m"):
+  // the same tolerance; measured -4.850 uC/kg (0.51 %).
+  ChargingOptions fast, direct, mesh;
   direct.direct_contact_field = true;
+  mesh.field_solver = ParticleFieldSolver::kP3M;
   const Simulation a = ChargedBed(fast, 15000);
   const Simulation b = ChargedBed(direct, 15000);
   ChargingOptions none;
   none.particle_field = none.wall_charge_field = false;
   const Simulation c = ChargedBed(none, 15000);
+  const Simulation d = ChargedBed(mesh, 15000);
   const double q_fast = ChargePerMass(a), q_direct = ChargePerMass(b), q_none = ChargePerMass(c);
+  const double q_mesh = ChargePerMass(d);
   EXPECT_LT(q_direct, 0.0);
   // The field feedback must matter here, or the comparison shows nothing.
   EXPECT_GT(std::abs(q_none - q_direct), 0.1 * std::abs(q_direct)) << q_none << " vs " << q_direct;
   EXPECT_NEAR(q_fast, q_direct, 0.01 * std::abs(q_direct));
+  EXPECT_NEAR(q_mesh, q_direct, 0.01 * std::abs(q_direct));
 }
 
 TEST(ContactFieldInABed, CommittingEveryStepOrEvery50GivesTheSameCharge) {

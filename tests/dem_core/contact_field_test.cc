@@ -65,6 +65,27 @@ TEST(ContactField, NearSetsHoldEveryParticleWithinTheMargin) {
   }
 }
 
+// RMS relative error of the particle field at random contact points (a
+// third of the particles, a near partner taken out) against direct
+// summation, after a fresh refresh.
+double ParticleFieldErrorAtContacts(std::uint64_t seed, const ContactFieldOptions& options) {
+  Bed bed(seed);
+  ContactField field(Box(), options);
+  field.Refresh(bed.particles, &bed.wall, 1);
+  std::mt19937_64 rng(seed + 100);
+  double err2 = 0.0, ref2 = 0.0;
+  for (std::size_t i = 0; i < bed.particles.size(); i += 3) {
+    const Vec3 c = bed.particles.position_m[i] + kRadius * RandomDirection(rng);
+    const auto near = field.NearParticles(i);
+    const std::size_t partner = near.empty() ? kNoSource : near[0];
+    const Vec3 ref = DirectField_V_per_m(bed.particles.position_m, bed.particles.charge_C, c, i, partner);
+    const Vec3 fast = field.ParticleField_V_per_m(bed.particles, i, c, partner);
+    err2 += (fast - ref).squaredNorm();
+    ref2 += ref.squaredNorm();
+  }
+  return std::sqrt(err2 / ref2);
+}
+
 TEST(ContactField, ParticleFieldAtContactPointsMatchesDirectSummation) {
   // Fresh refresh, contact points on the sphere surfaces. The far part is
   // expanded to first order about the centre; what is left is second order
@@ -74,23 +95,19 @@ TEST(ContactField, ParticleFieldAtContactPointsMatchesDirectSummation) {
   // three seeds at the default 1 mm margin (0.99e-2 .. 1.02e-2 with the
   // earlier one walk per particle at 0.6; 1.6e-2 at 0.5 mm with theta 0.4,
   // 6e-2 there without the gradient term). The test allows 1.5e-2.
-  for (const std::uint64_t seed : {1u, 2u, 3u}) {
-    Bed bed(seed);
-    ContactField field(Box(), ContactFieldOptions{});
-    field.Refresh(bed.particles, &bed.wall, 1);
-    std::mt19937_64 rng(seed + 100);
-    double err2 = 0.0, ref2 = 0.0;
-    for (std::size_t i = 0; i < bed.particles.size(); i += 3) {
-      const Vec3 c = bed.particles.position_m[i] + kRadius * RandomDirection(rng);
-      const auto near = field.NearParticles(i);
-      const std::size_t partner = near.empty() ? kNoSource : near[0];
-      const Vec3 ref = DirectField_V_per_m(bed.particles.position_m, bed.particles.charge_C, c, i, partner);
-      const Vec3 fast = field.ParticleField_V_per_m(bed.particles, i, c, partner);
-      err2 += (fast - ref).squaredNorm();
-      ref2 += ref.squaredNorm();
-    }
-    EXPECT_LT(std::sqrt(err2 / ref2), 1.5e-2) << "seed " << seed;
-  }
+  for (const std::uint64_t seed : {1u, 2u, 3u})
+    EXPECT_LT(ParticleFieldErrorAtContacts(seed, ContactFieldOptions{}), 1.5e-2) << "seed " << seed;
+}
+
+TEST(ContactField, ParticleFieldByP3MAtContactPointsMatchesDirectSummation) {
+  // The same with the far particle field from P3M (charging.field_solver =
+  // "p3m", its contact-field options): what is left is the same first-order
+  // expansion about the centre and the mesh's error. Measured 7.9e-3 /
+  // 7.7e-3 / 7.8e-3 over the three seeds; the same 1.5e-2 allowed.
+  ContactFieldOptions options;
+  options.particle_solver = ParticleFieldSolver::kP3M;
+  for (const std::uint64_t seed : {1u, 2u, 3u})
+    EXPECT_LT(ParticleFieldErrorAtContacts(seed, options), 1.5e-2) << "seed " << seed;
 }
 
 TEST(ContactField, WallFieldAtWallContactsMatchesDirectSummation) {
@@ -215,21 +232,25 @@ TEST(ContactField, RejectsANonPositiveMargin) {
 
 TEST(ContactField, TwoThreadsGiveTheSameCacheAsOne) {
   // The near sets and anchors are gathered per thread and joined in order,
-  // the trees' targets are independent: the cache must not depend on the
-  // thread count (600 particles: above the threading threshold).
+  // the trees' (and P3M's) targets are independent: the cache must not
+  // depend on the thread count (600 particles: above the threading threshold).
   Bed bed(12);
-  ContactField one(Box(), ContactFieldOptions{}), two(Box(), ContactFieldOptions{});
-  one.Refresh(bed.particles, &bed.wall, 1);
-  two.Refresh(bed.particles, &bed.wall, 2);
-  std::mt19937_64 rng(4);
-  for (std::size_t i = 0; i < bed.particles.size(); ++i) {
-    const auto a = one.NearParticles(i), b = two.NearParticles(i);
-    ASSERT_TRUE(std::equal(a.begin(), a.end(), b.begin(), b.end())) << i;
-    const auto pa = one.NearPatches(i), pb = two.NearPatches(i);
-    ASSERT_TRUE(std::equal(pa.begin(), pa.end(), pb.begin(), pb.end())) << i;
-    const Vec3 c = bed.particles.position_m[i] + kRadius * RandomDirection(rng);
-    ASSERT_EQ(one.ParticleField_V_per_m(bed.particles, i, c), two.ParticleField_V_per_m(bed.particles, i, c)) << i;
-    ASSERT_EQ(one.WallField_V_per_m(bed.wall, i, c), two.WallField_V_per_m(bed.wall, i, c)) << i;
+  for (const ParticleFieldSolver solver : {ParticleFieldSolver::kBarnesHut, ParticleFieldSolver::kP3M}) {
+    ContactFieldOptions options;
+    options.particle_solver = solver;
+    ContactField one(Box(), options), two(Box(), options);
+    one.Refresh(bed.particles, &bed.wall, 1);
+    two.Refresh(bed.particles, &bed.wall, 2);
+    std::mt19937_64 rng(4);
+    for (std::size_t i = 0; i < bed.particles.size(); ++i) {
+      const auto a = one.NearParticles(i), b = two.NearParticles(i);
+      ASSERT_TRUE(std::equal(a.begin(), a.end(), b.begin(), b.end())) << i;
+      const auto pa = one.NearPatches(i), pb = two.NearPatches(i);
+      ASSERT_TRUE(std::equal(pa.begin(), pa.end(), pb.begin(), pb.end())) << i;
+      const Vec3 c = bed.particles.position_m[i] + kRadius * RandomDirection(rng);
+      ASSERT_EQ(one.ParticleField_V_per_m(bed.particles, i, c), two.ParticleField_V_per_m(bed.particles, i, c)) << i;
+      ASSERT_EQ(one.WallField_V_per_m(bed.wall, i, c), two.WallField_V_per_m(bed.wall, i, c)) << i;
+    }
   }
 }
 

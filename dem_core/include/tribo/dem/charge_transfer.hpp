@@ -7,6 +7,7 @@
 #include <span>
 #include <string>
 
+#include "tribo/dem/field_solver.hpp"
 #include "tribo/dem/types.hpp"
 
 namespace tribo::dem {
@@ -36,17 +37,21 @@ struct ChargingOptions {
   bool wall_charge_field = true;              // deposited wall charge acts on later contacts
   bool particle_field = true;                 // other particles' charges act on contacts
   // Electrostatic forces on the particles: q_i E(x_i) (other particles and
-  // the wall charge, Barnes-Hut) plus the image attraction to the nearest
+  // the wall charge, the contact field's solvers) plus the image attraction to the nearest
   // wall. From the contact field's centre fields: recomputed at every
   // refresh and at every charge commit (with the charge scales).
   bool electrostatic_forces = false;
   // The field at contacts (ContactField): sources within near_field_margin_m
   // of a particle are summed exactly at every use; the far part comes from
-  // Barnes-Hut trees refreshed every field_update_interval_steps steps, and
+  // Barnes-Hut trees (for the particles P3M instead with field_solver)
+  // refreshed every field_update_interval_steps steps, and
   // sooner when the bed has moved so far that a near set could miss a
   // contact (ContactField::StaleParts). The margin must be at least
   // 2 run.skin_m.
   int field_update_interval_steps = 10000;    // >= 1
+  // The far particle field's solver: Barnes-Hut (faster at the beds of the
+  // bench, up to some 16k particles) or P3M (cost growing as N).
+  ParticleFieldSolver field_solver = ParticleFieldSolver::kBarnesHut;
   // Between refreshes the far field holds the charges of the refresh,
   // scaled by the growth of the particles' (and the wall's) total charge
   // since; it is refreshed when a total has grown or shrunk by more than

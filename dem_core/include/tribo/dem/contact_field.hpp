@@ -26,12 +26,14 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
 #include <span>
 #include <string>
 #include <vector>
 
 #include "tribo/dem/container.hpp"
 #include "tribo/dem/field_solver.hpp"
+#include "tribo/dem/p3m_field.hpp"
 #include "tribo/dem/particles.hpp"
 #include "tribo/dem/types.hpp"
 #include "tribo/dem/wall_charge.hpp"
@@ -58,6 +60,29 @@ struct ContactFieldOptions {
   // per particle took 21 ms against 24 ms with 8 and 25 ms with 32). The
   // wall trees keep 8 (16: more accurate, 2.7e-3, but slower).
   BarnesHutField::Options particle_tree{0.7, 16, 32};
+  // The solver of the particles' far field (field and gradient at every
+  // particle at a refresh): the tree above or P3M (particle_mesh), whose
+  // cost grows as N (config charging.field_solver = "barnes_hut" | "p3m").
+  ParticleFieldSolver particle_solver = ParticleFieldSolver::kBarnesHut;
+  // P3M for the particles. Its error at contact points is dominated by the
+  // far part's expansion about the centre (RMS 7.7e-3 .. 7.9e-3 in the
+  // contact-field test, as Barnes-Hut's 7.7e-3 .. 8.0e-3), so a mesh lighter
+  // than the solver's own defaults serves: order 5, sigma = h, r_c = 3 sigma
+  // (order 4, sigma = 0.8 h gave 9.4e-3 .. 9.9e-3 there and put the charging
+  // test bed's q/m 1.2 % off direct summation, against 0.5 % now). Its
+  // spacing, unless given, is particle_mesh_spacing_in_diameters times the
+  // mean particle diameter (the packing sets the charges' spacing where they
+  // are; the bounding box of a vibrated bed would not), fixed at the first
+  // refresh, so that the kernel's transform is kept while the bed fits the
+  // padded mesh.
+  P3MField::Options particle_mesh = [] {
+    P3MField::Options o;
+    o.order = 5;
+    o.sigma_in_spacings = 1.0;
+    o.cutoff_in_sigmas = 3.0;
+    return o;
+  }();
+  double particle_mesh_spacing_in_diameters = 1.2;  // > 0
   // The wall trees carry each patch's quadrupole, so a patch reached one by
   // one needs its own field (WallChargeMesh::PatchField_V_per_m) only where
   // that is the exact square, within kPatchExactWithinEdges = 1.5 edges:
@@ -177,6 +202,7 @@ class ContactField {
 
   CylinderContainer container_;
   ContactFieldOptions options_;
+  std::unique_ptr<P3MField> particle_mesh_;  // particle_solver kP3M: kept across refreshes (its kernel)
   std::vector<Vec3> position_at_refresh_m_;
   std::vector<double> charge_at_refresh_C_;
   std::vector<Vec3> wall_position_at_refresh_m_;  // at the wall part's refresh

@@ -16,6 +16,10 @@ namespace tribo::dem {
 
 inline constexpr std::size_t kNoSource = std::numeric_limits<std::size_t>::max();
 
+// The fast solvers of the particles' field: BarnesHutField (below) or
+// P3MField (p3m_field.hpp).
+enum class ParticleFieldSolver { kBarnesHut, kP3M };
+
 // E(x) = sum_k q_k (x - y_k) / (4 pi eps0 |x - y_k|^3) over all k except
 // skip_a and skip_b, by direct summation.
 Vec3 DirectField_V_per_m(std::span<const Vec3> position_m, std::span<const double> charge_C,

@@ -73,7 +73,7 @@ class P3MField {
   // the points in `also_cover` (where the field will be asked for). The
   // FFTs run on num_threads OpenMP threads; the result does not depend on
   // their number. The kernel's transform is kept for the next Build with
-  // the same mesh dimensions and spacing.
+  // the same padded grid and spacing (and the padded grid while it fits).
   void Build(std::span<const Vec3> position_m, std::span<const double> charge_C,
              std::span<const Vec3> also_cover = {}, int num_threads = 1);
   // Field at x of all charges except the sources skip_a and skip_b (indices
@@ -95,6 +95,7 @@ class P3MField {
   double mesh_spacing_m() const { return h_m_; }
   double sigma_m() const { return sigma_m_; }
   double cutoff_m() const { return cutoff_m_; }
+  std::size_t MemoryBytes() const;
 
  private:
   struct FftPlans;  // one set of 1-D FFTs per thread (Eigen's kissfft)
