@@ -73,6 +73,11 @@ void BSpline(int p, double t, SplineWeights& s) {
   }
 }
 
+// g += scale * sums, for gradients as xx, yy, zz, xy, xz, yz.
+inline void AddScaledGradient(double scale, const std::array<double, 6>& sums, double* g) {
+  for (int c = 0; c < 6; ++c) g[c] += scale * sums[c];
+}
+
 // exp(-w) for w in [0, 700], without a call (so that loops over it
 // vectorise): 2^y, y = -w log2(e), as 2^n e^f with n = round(y) put into the
 // exponent bits and e^f, |f| <= ln2 / 2, by its Taylor series to degree 10
@@ -487,23 +492,8 @@ void P3MField::TransformKernel(int num_threads) {
     plans.fft[t].fwd(&spectrum_[static_cast<std::size_t>(kx_count) * yz], line, px);
   }
   // y, then z: complex lines.
-  for (int axis = 1; axis <= 2; ++axis) {
-    const int len = padded_[axis];
-    const std::size_t stride = axis == 1 ? kx_count : static_cast<std::size_t>(kx_count) * py;
-    const int other = axis == 1 ? pz : py;
-#pragma omp parallel for num_threads(num_threads) schedule(static) if (num_threads > 1)
-    for (int lineno = 0; lineno < kx_count * other; ++lineno) {
-      const int t = omp_get_thread_num();
-      const int kx = lineno % kx_count, o = lineno / kx_count;
-      std::complex<double>* base =
-          &spectrum_[kx + (axis == 1 ? static_cast<std::size_t>(kx_count) * py * o : static_cast<std::size_t>(kx_count) * o)];
-      auto& line = plans.line[t];
-      std::complex<double>* out = line.data() + len;
-      for (int i = 0; i < len; ++i) line[i] = base[i * stride];
-      plans.fft[t].fwd(out, line.data(), len);
-      for (int i = 0; i < len; ++i) base[i * stride] = out[i];
-    }
-  }
+  TransformLines(1, pz, py, py, true, num_threads);
+  TransformLines(2, py, pz, pz, true, num_threads);
   kernel_spectrum_.resize(spectrum_.size());
   for (std::size_t i = 0; i < spectrum_.size(); ++i) kernel_spectrum_[i] = spectrum_[i].real();
   // The kernel at the offsets within one stencil width, for the charges'
@@ -563,16 +553,8 @@ void P3MField::ExactSelfField(const std::array<double, 3>& t, Vec3& e, double* g
         gyz += ka * b[1][oy] * b[2][oz];
       }
     }
-  const double f = -1.0 / h_m_, fg = -1.0 / (h_m_ * h_m_);
-  e += f * Vec3(ex, ey, ez);
-  if (g) {
-    g[0] += fg * gxx;
-    g[1] += fg * gyy;
-    g[2] += fg * gzz;
-    g[3] += fg * gxy;
-    g[4] += fg * gxz;
-    g[5] += fg * gyz;
-  }
+  e += (-1.0 / h_m_) * Vec3(ex, ey, ez);
+  if (g) AddScaledGradient(-1.0 / (h_m_ * h_m_), {gxx, gyy, gzz, gxy, gxz, gyz}, g);
 }
 
 // The self field depends on the charge's position only through its offsets
@@ -622,6 +604,32 @@ void P3MField::SelfField(const Vec3& y, double q, Vec3& e, double* g) const {
     for (int c = 0; c < 6; ++c) g[c] += q * sum[3 + c];
 }
 
+// The 1-D FFTs of the spectrum's complex lines along y (axis 1) or z
+// (axis 2), for every kx and the other coordinate below `other`: the first
+// `in` points of each line are read (the rest taken as zero) and the first
+// `out` points of its transform written back.
+void P3MField::TransformLines(int axis, int other, int in, int out, bool forward, int num_threads) {
+  const int kx_count = padded_[0] / 2 + 1, py = padded_[1];
+  const int len = padded_[axis];
+  const std::size_t stride = axis == 1 ? kx_count : static_cast<std::size_t>(kx_count) * py;
+  auto& plans = *plans_;
+#pragma omp parallel for num_threads(num_threads) schedule(static) if (num_threads > 1)
+  for (int lineno = 0; lineno < kx_count * other; ++lineno) {
+    const int t = omp_get_thread_num();
+    const int kx = lineno % kx_count, o = lineno / kx_count;
+    std::complex<double>* base =
+        &spectrum_[kx + static_cast<std::size_t>(kx_count) * (axis == 1 ? static_cast<std::size_t>(py) * o : o)];
+    auto& line = plans.line[t];
+    std::complex<double>* transform = line.data() + len;
+    for (int i = 0; i < len; ++i) line[i] = i < in ? base[i * stride] : std::complex<double>(0.0, 0.0);
+    if (forward)
+      plans.fft[t].fwd(transform, line.data(), len);
+    else
+      plans.fft[t].inv(transform, line.data(), len);
+    for (int i = 0; i < out; ++i) base[i * stride] = transform[i];
+  }
+}
+
 // mesh_charge_ (charge per mesh point) -> potential per 1/k at the mesh
 // points: the convolution with the kernel on the padded mesh, transforming
 // only the lines that hold charge on the way in and keeping only the mesh's
@@ -647,18 +655,8 @@ void P3MField::Convolve(int num_threads) {
     plans.fft[t].fwd(&at(0, y, z), line, px);
   }
   // y forward, on the planes z < nz.
-  const std::size_t y_stride = kx_count, z_stride = static_cast<std::size_t>(kx_count) * py;
-#pragma omp parallel for num_threads(num_threads) schedule(static) if (num_threads > 1)
-  for (int lineno = 0; lineno < kx_count * nz; ++lineno) {
-    const int t = omp_get_thread_num();
-    const int kx = lineno % kx_count, z = lineno / kx_count;
-    std::complex<double>* base = &at(kx, 0, z);
-    auto& line = plans.line[t];
-    std::complex<double>* out = line.data() + py;
-    for (int y = 0; y < py; ++y) line[y] = y < ny ? base[y * y_stride] : std::complex<double>(0.0, 0.0);
-    plans.fft[t].fwd(out, line.data(), py);
-    for (int y = 0; y < py; ++y) base[y * y_stride] = out[y];
-  }
+  TransformLines(1, nz, ny, py, true, num_threads);
+  const std::size_t z_stride = static_cast<std::size_t>(kx_count) * py;
   // z forward, times the kernel, z inverse (keeping z < nz).
 #pragma omp parallel for num_threads(num_threads) schedule(static) if (num_threads > 1)
   for (int lineno = 0; lineno < kx_count * py; ++lineno) {
@@ -674,17 +672,7 @@ void P3MField::Convolve(int num_threads) {
     for (int z = 0; z < nz; ++z) base[z * z_stride] = line[z];
   }
   // y inverse (keeping y < ny), on the planes z < nz.
-#pragma omp parallel for num_threads(num_threads) schedule(static) if (num_threads > 1)
-  for (int lineno = 0; lineno < kx_count * nz; ++lineno) {
-    const int t = omp_get_thread_num();
-    const int kx = lineno % kx_count, z = lineno / kx_count;
-    std::complex<double>* base = &at(kx, 0, z);
-    auto& line = plans.line[t];
-    std::complex<double>* out = line.data() + py;
-    for (int y = 0; y < py; ++y) line[y] = base[y * y_stride];
-    plans.fft[t].inv(out, line.data(), py);
-    for (int y = 0; y < ny; ++y) base[y * y_stride] = out[y];
-  }
+  TransformLines(1, nz, py, ny, false, num_threads);
   // x inverse: the mesh's rows, now the potential.
 #pragma omp parallel for num_threads(num_threads) schedule(static) if (num_threads > 1)
   for (int yz = 0; yz < ny * nz; ++yz) {
@@ -767,14 +755,7 @@ void P3MField::MeshPart(const Vec3& x, Vec3& e, double* g) const {
       }
     }
   e += Vec3(ex, ey, ez) * inv_h;
-  if (g) {
-    g[0] += gxx * inv_h2;
-    g[1] += gyy * inv_h2;
-    g[2] += gzz * inv_h2;
-    g[3] += gxy * inv_h2;
-    g[4] += gxz * inv_h2;
-    g[5] += gyz * inv_h2;
-  }
+  if (g) AddScaledGradient(inv_h2, {gxx, gyy, gzz, gxy, gxz, gyz}, g);
 }
 
 void P3MField::ShortRange(const Vec3& x, Vec3& e, double* g) const {

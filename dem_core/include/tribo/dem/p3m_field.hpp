@@ -120,6 +120,7 @@ class P3MField {
   void TransformKernel(int num_threads);
   void ComputeKernelCorrection();
   void Convolve(int num_threads);
+  void TransformLines(int axis, int other, int in, int out, bool forward, int num_threads);
 
   Options options_;
   double h_m_ = 0.0, sigma_m_ = 0.0, cutoff_m_ = 0.0;
