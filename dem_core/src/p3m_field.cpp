@@ -56,20 +56,32 @@ int FftSize(int n, int multiple_of) {
 struct SplineWeights {
   double w[kMaxOrder], dw[kMaxOrder], d2w[kMaxOrder];
 };
+// b[k][j] is kept zero outside 0 <= j < k (one column of padding on each
+// side), so the recursion and the differences need no branches; the order
+// as a template parameter lets the compiler unroll them.
+template <int P>
+void BSplineOfOrder(double t, SplineWeights& s) {
+  double b[P + 1][P + 2] = {};  // b[k][j + 1] = M_k(t + j), zero at j = -1 and j >= k
+  b[1][1] = 1.0;
+  for (int k = 2; k <= P; ++k) {
+    const double inv = 1.0 / (k - 1);
+    for (int j = 0; j < k; ++j) b[k][j + 1] = ((t + j) * b[k - 1][j + 1] + (k - t - j) * b[k - 1][j]) * inv;
+  }
+  for (int j = 0; j < P; ++j) {
+    s.w[j] = b[P][j + 1];
+    s.dw[j] = b[P - 1][j + 1] - b[P - 1][j];
+    s.d2w[j] = b[P - 2][j + 1] - 2.0 * b[P - 2][j] + (j >= 1 ? b[P - 2][j - 1] : 0.0);
+  }
+}
+
 void BSpline(int p, double t, SplineWeights& s) {
-  double b[kMaxOrder + 1][kMaxOrder] = {};  // b[k][j] = M_k(t + j)
-  b[1][0] = 1.0;
-  for (int k = 2; k <= p; ++k)
-    for (int j = 0; j < k; ++j) {
-      const double left = j < k - 1 ? b[k - 1][j] : 0.0;
-      const double right = j >= 1 ? b[k - 1][j - 1] : 0.0;
-      b[k][j] = ((t + j) * left + (k - t - j) * right) / (k - 1);
-    }
-  auto at = [&](int k, int j) { return j >= 0 && j < k ? b[k][j] : 0.0; };
-  for (int j = 0; j < p; ++j) {
-    s.w[j] = b[p][j];
-    s.dw[j] = at(p - 1, j) - at(p - 1, j - 1);
-    s.d2w[j] = at(p - 2, j) - 2.0 * at(p - 2, j - 1) + at(p - 2, j - 2);
+  static_assert(kMaxOrder == 7, "BSpline dispatches the orders 3 .. 7");
+  switch (p) {
+    case 3: return BSplineOfOrder<3>(t, s);
+    case 4: return BSplineOfOrder<4>(t, s);
+    case 5: return BSplineOfOrder<5>(t, s);
+    case 6: return BSplineOfOrder<6>(t, s);
+    default: return BSplineOfOrder<7>(t, s);
   }
 }
 
@@ -95,17 +107,31 @@ inline double ExpOfMinus(double w) {
   return e * std::bit_cast<double>(static_cast<std::uint64_t>(ni + 1023) << 52);
 }
 
+// The same in single precision for w in [0, 80]: Taylor to degree 7
+// (relative error below 1e-8, under float's rounding).
+inline float ExpOfMinus(float w) {
+  const float y = -w * 1.44269504f;
+  const float n = std::floor(y + 0.5f);
+  const float f = (y - n) * 0.693147181f;
+  const float e = 1.0f + f * (1.0f + f * (0.5f + f * (1.0f / 6.0f + f * (1.0f / 24.0f + f * (1.0f / 120.0f +
+                  f * (1.0f / 720.0f + f * (1.0f / 5040.0f)))))));
+  constexpr float kMagic = 12582912.0f;  // 1.5 * 2^23
+  const std::int32_t ni = std::bit_cast<std::int32_t>(n + kMagic) - std::bit_cast<std::int32_t>(kMagic);
+  return e * std::bit_cast<float>(static_cast<std::uint32_t>(ni + 127) << 23);
+}
+
 // The short-range factor of the split, S(u) = erfc(u) + 2u exp(-u^2)/sqrt(pi)
 // (the field of the short-range part of a charge is S q d / r^3), with
 // erfc from Abramowitz & Stegun 7.1.26 (absolute error below 1.5e-7), and
 // u dS/du = -4 u^3 exp(-u^2) / sqrt(pi).
-inline void ShortRangeFactor(double u, double& s, double& u_ds) {
-  const double t = 1.0 / (1.0 + 0.3275911 * u);
-  const double g = ExpOfMinus(u * u);
-  const double erfc =
-      t * (0.254829592 + t * (-0.284496736 + t * (1.421413741 + t * (-1.453152027 + t * 1.061405429)))) * g;
-  s = erfc + kTwoOverSqrtPi * u * g;
-  u_ds = -2.0 * kTwoOverSqrtPi * u * u * u * g;
+template <typename Real>
+inline void ShortRangeFactor(Real u, Real& s, Real& u_ds) {
+  const Real t = Real(1) / (Real(1) + Real(0.3275911) * u);
+  const Real g = ExpOfMinus(u * u);
+  const Real erfc = t * (Real(0.254829592) + t * (Real(-0.284496736) + t * (Real(1.421413741) +
+                    t * (Real(-1.453152027) + t * Real(1.061405429))))) * g;
+  s = erfc + Real(kTwoOverSqrtPi) * u * g;
+  u_ds = Real(-2.0 * kTwoOverSqrtPi) * u * u * u * g;
 }
 
 // The short-range fields at (x, y, z) of the sources [0, n) of the arrays
@@ -118,28 +144,27 @@ inline void ShortRangeFactor(double u, double& s, double& u_ds) {
 #else
 #define TRIBO_PAIR_SUM_CLONES
 #endif
-template <bool kGradient>
-TRIBO_PAIR_SUM_CLONES void SumPairs(const double* sx, const double* sy, const double* sz, const double* sq,
-                                    std::size_t n, double x, double y, double z, double rc2, double inv_a,
-                                    double* e, double* g) {
-  double ex = 0, ey = 0, ez = 0, gxx = 0, gyy = 0, gzz = 0, gxy = 0, gxz = 0, gyz = 0;
+template <typename Real, bool kGradient>
+TRIBO_PAIR_SUM_CLONES void SumPairs(const Real* sx, const Real* sy, const Real* sz, const Real* sq, std::size_t n,
+                                    Real x, Real y, Real z, Real rc2, Real inv_a, double* e, double* g) {
+  Real ex = 0, ey = 0, ez = 0, gxx = 0, gyy = 0, gzz = 0, gxy = 0, gxz = 0, gyz = 0;
 #pragma omp simd reduction(+ : ex, ey, ez, gxx, gyy, gzz, gxy, gxz, gyz)
   for (std::size_t k = 0; k < n; ++k) {
-    const double dx = x - sx[k], dy = y - sy[k], dz = z - sz[k];
-    const double r2 = dx * dx + dy * dy + dz * dz;
-    const bool in = r2 < rc2 && r2 > 0.0;
-    const double r2s = in ? r2 : rc2;  // a harmless distance for the lanes left out
-    const double r = std::sqrt(r2s);
-    double s, u_ds;
+    const Real dx = x - sx[k], dy = y - sy[k], dz = z - sz[k];
+    const Real r2 = dx * dx + dy * dy + dz * dz;
+    const bool in = r2 < rc2 && r2 > Real(0);
+    const Real r2s = in ? r2 : rc2;  // a harmless distance for the lanes left out
+    const Real r = std::sqrt(r2s);
+    Real s, u_ds;
     ShortRangeFactor(r * inv_a, s, u_ds);
     // E = q S d / r^3; dE_a/dx_b = q (S / r^3) (delta_ab - 3 d_a d_b / r^2) + q (u dS/du) d_a d_b / r^5.
-    const double q_r3 = in ? sq[k] / (r2s * r) : 0.0;
-    const double f = q_r3 * s;
+    const Real q_r3 = in ? sq[k] / (r2s * r) : Real(0);
+    const Real f = q_r3 * s;
     ex += f * dx;
     ey += f * dy;
     ez += f * dz;
     if constexpr (kGradient) {
-      const double c = q_r3 * (u_ds - 3.0 * s) / r2s;
+      const Real c = q_r3 * (u_ds - Real(3) * s) / r2s;
       gxx += f + c * dx * dx;
       gyy += f + c * dy * dy;
       gzz += f + c * dz * dz;
@@ -151,14 +176,7 @@ TRIBO_PAIR_SUM_CLONES void SumPairs(const double* sx, const double* sy, const do
   e[0] += ex;
   e[1] += ey;
   e[2] += ez;
-  if constexpr (kGradient) {
-    g[0] += gxx;
-    g[1] += gyy;
-    g[2] += gzz;
-    g[3] += gxy;
-    g[4] += gxz;
-    g[5] += gyz;
-  }
+  if constexpr (kGradient) AddScaledGradient(1.0, {gxx, gyy, gzz, gxy, gxz, gyz}, g);
 }
 }  // namespace
 
@@ -343,6 +361,20 @@ void P3MField::Build(std::span<const Vec3> position_m, std::span<const double> c
     source_q_[r] = charge_C[k];
     source_of_[r] = k;
     sorted_of_[k] = r;
+  }
+  // Single-precision copies relative to the cells' origin for FieldsAt's
+  // pair sums: within float's range, and its resolution there (1e-7 of the
+  // box) puts the pair sums' relative rounding near 1e-6, far below the
+  // method's error.
+  source_xf_.resize(n);
+  source_yf_.resize(n);
+  source_zf_.resize(n);
+  source_qf_.resize(n);
+  for (std::size_t r = 0; r < n; ++r) {
+    source_xf_[r] = static_cast<float>(source_x_[r] - cell_origin_m_.x());
+    source_yf_[r] = static_cast<float>(source_y_[r] - cell_origin_m_.y());
+    source_zf_[r] = static_cast<float>(source_z_[r] - cell_origin_m_.z());
+    source_qf_[r] = static_cast<float>(source_q_[r]);
   }
 }
 
@@ -685,7 +717,9 @@ void P3MField::Convolve(int num_threads) {
 }
 
 std::size_t P3MField::MemoryBytes() const {
-  std::size_t bytes = (mesh_charge_.capacity() + kernel_spectrum_.capacity() + correction_.capacity() +
+  std::size_t bytes = (source_xf_.capacity() + source_yf_.capacity() + source_zf_.capacity() + source_qf_.capacity()) *
+                          sizeof(float) +
+                      (mesh_charge_.capacity() + kernel_spectrum_.capacity() + correction_.capacity() +
                        near_kernel_.capacity() + self_table_.capacity() + source_x_.capacity() +
                        source_y_.capacity() + source_z_.capacity() + source_q_.capacity()) *
                           sizeof(double) +
@@ -776,10 +810,10 @@ void P3MField::ShortRange(const Vec3& x, Vec3& e, double* g) const {
                               (static_cast<std::size_t>(cy) + static_cast<std::size_t>(cells_[1]) * cz);
       const std::uint32_t first = cell_begin_[row + lo[0]], last = cell_begin_[row + hi[0] + 1];
       if (g)
-        SumPairs<true>(&source_x_[first], &source_y_[first], &source_z_[first], &source_q_[first], last - first,
+        SumPairs<double, true>(&source_x_[first], &source_y_[first], &source_z_[first], &source_q_[first], last - first,
                        x.x(), x.y(), x.z(), rc2, inv_a, sum, g);
       else
-        SumPairs<false>(&source_x_[first], &source_y_[first], &source_z_[first], &source_q_[first], last - first,
+        SumPairs<double, false>(&source_x_[first], &source_y_[first], &source_z_[first], &source_q_[first], last - first,
                         x.x(), x.y(), x.z(), rc2, inv_a, sum, nullptr);
     }
   e += Vec3(sum[0], sum[1], sum[2]);
@@ -848,7 +882,9 @@ void P3MField::FieldsAt(std::span<const Vec3> targets, std::span<Vec3> field, st
   const long long cells = static_cast<long long>(num_cells);
 #pragma omp parallel num_threads(std::max(1, num_threads)) if (num_threads > 1)
   {
-    std::vector<double> cx, cy, cz, cq;  // the candidates of a cell
+    // The candidates of a cell, in single precision (source_xf_ ...), so
+    // that twice as many fit a vector.
+    std::vector<float> cx, cy, cz, cq;
 #pragma omp for schedule(dynamic, 16)
     for (long long c = 0; c < cells; ++c) {
       if (group_begin[c] == group_begin[c + 1]) continue;
@@ -864,12 +900,13 @@ void P3MField::FieldsAt(std::span<const Vec3> targets, std::span<Vec3> field, st
           const std::size_t row = static_cast<std::size_t>(cells_[0]) *
                                   (static_cast<std::size_t>(iy) + static_cast<std::size_t>(cells_[1]) * iz);
           const std::uint32_t first = cell_begin_[row + x_lo], last = cell_begin_[row + x_hi + 1];
-          cx.insert(cx.end(), source_x_.begin() + first, source_x_.begin() + last);
-          cy.insert(cy.end(), source_y_.begin() + first, source_y_.begin() + last);
-          cz.insert(cz.end(), source_z_.begin() + first, source_z_.begin() + last);
-          cq.insert(cq.end(), source_q_.begin() + first, source_q_.begin() + last);
+          cx.insert(cx.end(), source_xf_.begin() + first, source_xf_.begin() + last);
+          cy.insert(cy.end(), source_yf_.begin() + first, source_yf_.begin() + last);
+          cz.insert(cz.end(), source_zf_.begin() + first, source_zf_.begin() + last);
+          cq.insert(cq.end(), source_qf_.begin() + first, source_qf_.begin() + last);
         }
-      const double rc2 = cutoff_m_ * cutoff_m_, inv_a = 1.0 / (std::sqrt(2.0) * sigma_m_);
+      const float rc2 = static_cast<float>(cutoff_m_ * cutoff_m_);
+      const float inv_a = static_cast<float>(1.0 / (std::sqrt(2.0) * sigma_m_));
       for (std::uint32_t i = group_begin[c]; i < group_begin[c + 1]; ++i) {
         const std::size_t k = group[i];
         const Vec3& x = targets[k];
@@ -877,12 +914,14 @@ void P3MField::FieldsAt(std::span<const Vec3> targets, std::span<Vec3> field, st
         double g[6] = {0, 0, 0, 0, 0, 0};
         double pair[3] = {0, 0, 0};
         MeshPart(x, e, with_gradient ? g : nullptr);
+        const Vec3 local = x - cell_origin_m_;
+        const float lx = static_cast<float>(local.x()), ly = static_cast<float>(local.y()),
+                    lz = static_cast<float>(local.z());
         if (with_gradient)
-          SumPairs<true>(cx.data(), cy.data(), cz.data(), cq.data(), cx.size(), x.x(), x.y(), x.z(), rc2, inv_a,
-                         pair, g);
+          SumPairs<float, true>(cx.data(), cy.data(), cz.data(), cq.data(), cx.size(), lx, ly, lz, rc2, inv_a, pair, g);
         else
-          SumPairs<false>(cx.data(), cy.data(), cz.data(), cq.data(), cx.size(), x.x(), x.y(), x.z(), rc2, inv_a,
-                          pair, nullptr);
+          SumPairs<float, false>(cx.data(), cy.data(), cz.data(), cq.data(), cx.size(), lx, ly, lz, rc2, inv_a, pair,
+                                 nullptr);
         e += Vec3(pair[0], pair[1], pair[2]);
         if (targets_are_sources && k < sorted_of_.size() && sorted_of_[k] != kNotSorted) {
           Vec3 self = Vec3::Zero();

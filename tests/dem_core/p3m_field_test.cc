@@ -49,7 +49,7 @@ class P3MAccuracy : public ::testing::TestWithParam<int> {};
 
 TEST_P(P3MAccuracy, RelativeErrorBelow1e3AtTheChargesOfRandomBeds) {
   // Tolerance 1e-3 (issue) on the RMS field at the charges, default options.
-  // Measured 1.1e-4 / 1.9e-4 / 4.5e-4 (mostly negative) and 8.7e-5 / 1.9e-4 /
+  // Measured 1.1e-4 / 1.9e-4 / 4.5e-4 (mostly negative) and 8.9e-5 / 1.9e-4 /
   // 5.0e-4 (neutral) over the three seeds.
   for (const bool neutral : {false, true}) {
     std::vector<Vec3> x;

@@ -142,6 +142,7 @@ class P3MField {
   // Sources sorted by the cells (edge >= r_c) of the pair search, one array
   // per coordinate; cell c holds [cell_begin_[c], cell_begin_[c + 1]).
   std::vector<double> source_x_, source_y_, source_z_, source_q_;
+  std::vector<float> source_xf_, source_yf_, source_zf_, source_qf_;  // the same, float, relative to cell_origin_m_
   std::vector<std::size_t> source_of_;        // sorted -> index given to Build
   std::vector<std::uint32_t> sorted_of_;      // index given to Build -> sorted (or UINT32_MAX)
   std::vector<std::uint32_t> cell_begin_;
