@@ -32,6 +32,8 @@ constexpr int kSelfTable = 8;  // cells per axis of the self-field table
 // grid of this many points per axis, kept within this many of the origin.
 constexpr int kCorrectionGrid = 64;
 constexpr int kCorrectionReach = 16;
+// Kernels kept for the padded grids last used (a breathing bed's few sizes).
+constexpr std::size_t kKeptKernels = 4;
 // Beyond this many padded mesh points (16 bytes each in the spectrum) Build
 // refuses rather than allocate gigabytes.
 constexpr double kMaxPaddedPoints = 1.5e8;
@@ -267,18 +269,32 @@ void P3MField::Build(std::span<const Vec3> position_m, std::span<const double> c
   // Mesh points: every B-spline stencil of a point in [lo, hi] on the mesh
   // (nodes floor((x - origin)/h + p/2) - j, j < p).
   origin_m_ = lo - Vec3::Constant((0.5 * p + 0.25) * h_m_);
+  // The kernels kept are for one spacing, sigma and order.
+  const bool same_family = kernel_h_m_ == h_m_ && kernel_sigma_m_ == sigma_m_ && kernel_order_ == p;
+  if (!same_family) {
+    kernels_.clear();
+    kernel_h_m_ = h_m_;
+    kernel_sigma_m_ = sigma_m_;
+    kernel_order_ = p;
+  }
   // The padded grid: at least 2 mesh - 1 points per axis, so that no
-  // periodic image reaches the mesh. The last kernel's grid is kept while it
-  // is large enough and at most a quarter larger than needed (a bed that
-  // breathes keeps its kernel).
-  bool keep_grid = kernel_h_m_ == h_m_ && kernel_sigma_m_ == sigma_m_ && kernel_order_ == p;
+  // periodic image reaches the mesh. A kept kernel's grid serves while it is
+  // large enough and at most twice the points of the smallest (a bed that
+  // breathes goes back and forth between a few grids).
   std::array<int, 3> fresh;
   for (int d = 0; d < 3; ++d) {
     mesh_[d] = static_cast<int>(std::floor((hi[d] - origin_m_[d]) / h_m_ + 0.5 * p)) + 2;
     fresh[d] = FftSize(2 * mesh_[d] - 1, d == 0 ? 4 : 1);
-    keep_grid = keep_grid && kernel_padded_[d] >= 2 * mesh_[d] - 1 && 4 * kernel_padded_[d] <= 5 * fresh[d];
   }
-  padded_ = keep_grid ? kernel_padded_ : fresh;
+  auto points = [](const std::array<int, 3>& a) { return static_cast<double>(a[0]) * a[1] * a[2]; };
+  std::size_t chosen = kernels_.size();
+  for (std::size_t i = 0; i < kernels_.size(); ++i) {
+    const auto& g = kernels_[i].padded;
+    bool fits = points(g) <= 2.0 * points(fresh);
+    for (int d = 0; d < 3; ++d) fits = fits && g[d] >= 2 * mesh_[d] - 1;
+    if (fits && (chosen == kernels_.size() || points(g) < points(kernels_[chosen].padded))) chosen = i;
+  }
+  padded_ = chosen < kernels_.size() ? kernels_[chosen].padded : fresh;
   const double padded_total = static_cast<double>(padded_[0]) * padded_[1] * padded_[2];
   if (padded_total > kMaxPaddedPoints) {
     std::ostringstream out;
@@ -312,12 +328,15 @@ void P3MField::Build(std::span<const Vec3> position_m, std::span<const double> c
   }
 
   plans_->Resize(num_threads, std::max({padded_[0], padded_[1], padded_[2]}));
-  if (kernel_padded_ != padded_ || kernel_h_m_ != h_m_ || kernel_sigma_m_ != sigma_m_ ||
-      kernel_order_ != p) {
-    kernel_padded_ = padded_;
-    kernel_h_m_ = h_m_;
-    kernel_sigma_m_ = sigma_m_;
-    kernel_order_ = p;
+  if (correction_.empty() || correction_sigma_in_spacings_ != options_.sigma_in_spacings || correction_order_ != p)
+    ComputeKernelCorrection();
+  if (!same_family) TabulateNearKernel();
+  if (chosen < kernels_.size()) {
+    std::rotate(kernels_.begin() + static_cast<std::ptrdiff_t>(chosen),
+                kernels_.begin() + static_cast<std::ptrdiff_t>(chosen) + 1, kernels_.end());  // now the last
+  } else {
+    if (kernels_.size() >= kKeptKernels) kernels_.erase(kernels_.begin());  // the least recently used
+    kernels_.push_back({padded_, {}});
     TransformKernel(num_threads);
   }
   Convolve(num_threads);
@@ -492,9 +511,6 @@ void P3MField::ComputeKernelCorrection() {
 void P3MField::TransformKernel(int num_threads) {
   const int px = padded_[0], py = padded_[1], pz = padded_[2];
   const int kx_count = px / 2 + 1;
-  const int p = options_.order;
-  if (correction_.empty() || correction_sigma_in_spacings_ != options_.sigma_in_spacings || correction_order_ != p)
-    ComputeKernelCorrection();
   const double a = std::sqrt(2.0) * sigma_m_;
   auto offset = [](int i, int period) { return i <= period / 2 ? i : period - i; };
   // The kernel on one octant of offsets (it is even in each), then mirrored.
@@ -526,17 +542,28 @@ void P3MField::TransformKernel(int num_threads) {
   // y, then z: complex lines.
   TransformLines(1, pz, py, py, true, num_threads);
   TransformLines(2, py, pz, pz, true, num_threads);
-  kernel_spectrum_.resize(spectrum_.size());
-  for (std::size_t i = 0; i < spectrum_.size(); ++i) kernel_spectrum_[i] = spectrum_[i].real();
-  // The kernel at the offsets within one stencil width, for the charges'
-  // fields of themselves (SelfField).
-  const int w = 2 * p - 1;
+  std::vector<double>& kernel = kernels_.back().spectrum;
+  kernel.resize(spectrum_.size());
+  for (std::size_t i = 0; i < spectrum_.size(); ++i) kernel[i] = spectrum_[i].real();
+}
+
+// The kernel (as TransformKernel samples it) at the offsets within one
+// stencil width, for the charges' fields of themselves, and their table.
+void P3MField::TabulateNearKernel() {
+  const int p = options_.order, w = 2 * p - 1;
+  const double a = std::sqrt(2.0) * sigma_m_;
+  constexpr int r = kCorrectionReach + 1;
+  static_assert(kCorrectionReach >= kMaxOrder - 1, "the stencil's offsets lie within the correction's reach");
   near_kernel_.assign(static_cast<std::size_t>(w) * w * w, 0.0);
   for (int oz = -(p - 1); oz <= p - 1; ++oz)
     for (int oy = -(p - 1); oy <= p - 1; ++oy)
-      for (int ox = -(p - 1); ox <= p - 1; ++ox)
+      for (int ox = -(p - 1); ox <= p - 1; ++ox) {
+        const int x = std::abs(ox), y = std::abs(oy), z = std::abs(oz);
+        const double dist = h_m_ * std::sqrt(static_cast<double>(x * x + y * y + z * z));
         near_kernel_[(ox + p - 1) + w * ((oy + p - 1) + static_cast<std::size_t>(w) * (oz + p - 1))] =
-            octant[std::abs(ox) + static_cast<std::size_t>(hx) * (std::abs(oy) + static_cast<std::size_t>(hy) * std::abs(oz))];
+            (dist > 0.0 ? std::erf(dist / a) / dist : kTwoOverSqrtPi / a) +
+            correction_[x + static_cast<std::size_t>(r) * (y + static_cast<std::size_t>(r) * z)] / h_m_;
+      }
   TabulateSelfField();
 }
 
@@ -694,7 +721,7 @@ void P3MField::Convolve(int num_threads) {
   for (int lineno = 0; lineno < kx_count * py; ++lineno) {
     const int t = omp_get_thread_num();
     std::complex<double>* base = &spectrum_[lineno];
-    const double* kernel = &kernel_spectrum_[lineno];
+    const double* kernel = &kernels_.back().spectrum[lineno];
     auto& line = plans.line[t];
     std::complex<double>* out = line.data() + pz;
     for (int z = 0; z < pz; ++z) line[z] = z < nz ? base[z * z_stride] : std::complex<double>(0.0, 0.0);
@@ -719,13 +746,14 @@ void P3MField::Convolve(int num_threads) {
 std::size_t P3MField::MemoryBytes() const {
   std::size_t bytes = (source_xf_.capacity() + source_yf_.capacity() + source_zf_.capacity() + source_qf_.capacity()) *
                           sizeof(float) +
-                      (mesh_charge_.capacity() + kernel_spectrum_.capacity() + correction_.capacity() +
+                      (mesh_charge_.capacity() + correction_.capacity() +
                        near_kernel_.capacity() + self_table_.capacity() + source_x_.capacity() +
                        source_y_.capacity() + source_z_.capacity() + source_q_.capacity()) *
                           sizeof(double) +
                       spectrum_.capacity() * sizeof(std::complex<double>) +
                       source_of_.capacity() * sizeof(std::size_t) +
                       (sorted_of_.capacity() + cell_begin_.capacity()) * sizeof(std::uint32_t);
+  for (const KeptKernel& k : kernels_) bytes += k.spectrum.capacity() * sizeof(double);
   if (plans_) {
     for (const auto& l : plans_->line) bytes += l.capacity() * sizeof(std::complex<double>);
     for (const auto& l : plans_->real_line) bytes += l.capacity() * sizeof(double);

@@ -72,8 +72,9 @@ class P3MField {
   // the charges; zero charges are dropped). The mesh covers the sources and
   // the points in `also_cover` (where the field will be asked for). The
   // FFTs run on num_threads OpenMP threads; the result does not depend on
-  // their number. The kernel's transform is kept for the next Build with
-  // the same padded grid and spacing (and the padded grid while it fits).
+  // their number. The kernel's transform is kept for the last few padded
+  // grids used (same spacing): a later Build whose mesh fits one of them,
+  // with at most twice the points it needs, reuses it.
   void Build(std::span<const Vec3> position_m, std::span<const double> charge_C,
              std::span<const Vec3> also_cover = {}, int num_threads = 1);
   // Field at x of all charges except the sources skip_a and skip_b (indices
@@ -118,6 +119,7 @@ class P3MField {
   void TabulateSelfField();
   void ThrowNotCovered(const Vec3& x) const;
   void TransformKernel(int num_threads);
+  void TabulateNearKernel();
   void ComputeKernelCorrection();
   void Convolve(int num_threads);
   void TransformLines(int axis, int other, int in, int out, bool forward, int num_threads);
@@ -128,8 +130,14 @@ class P3MField {
   std::array<int, 3> mesh_ = {0, 0, 0};       // mesh points per axis
   std::array<int, 3> padded_ = {0, 0, 0};     // FFT grid, >= 2 mesh - 1 per axis
   std::vector<double> mesh_charge_;           // spread charge, then the potential (C/m)
-  std::vector<double> kernel_spectrum_;       // real: (padded x / 2 + 1) x padded y x padded z
-  std::array<int, 3> kernel_padded_ = {0, 0, 0};
+  // The kernel's transforms (real: (padded x / 2 + 1) x padded y x padded
+  // z) for the padded grids used last, the current one last; all for
+  // kernel_h_m_, kernel_sigma_m_ and kernel_order_.
+  struct KeptKernel {
+    std::array<int, 3> padded;
+    std::vector<double> spectrum;
+  };
+  std::vector<KeptKernel> kernels_;
   double kernel_h_m_ = 0.0, kernel_sigma_m_ = 0.0;
   int kernel_order_ = 0;
   std::vector<double> correction_;            // c(m) h at offsets [0, reach]^3 (even in each)
