@@ -26,7 +26,7 @@ constexpr double kCoulomb = 1.0 / (4.0 * kPi * kVacuumPermittivity_F_per_m);
 constexpr double kTwoOverSqrtPi = 1.1283791670955126;
 constexpr std::uint32_t kNotSorted = std::numeric_limits<std::uint32_t>::max();
 constexpr int kMaxOrder = 7;
-constexpr int kCellReach = 2;  // cells of edge r_c / 2 on each side of a target's
+constexpr int kCellReach = 2;  // cells of edge r_c / 2 searched on each side of a target's cell
 constexpr int kSelfTable = 8;  // cells per axis of the self-field table
 // The influence function's correction to the kernel: computed on a periodic
 // grid of this many points per axis, kept within this many of the origin.
@@ -92,12 +92,12 @@ inline void AddScaledGradient(double scale, const std::array<double, 6>& sums, d
   for (int c = 0; c < 6; ++c) g[c] += scale * sums[c];
 }
 
-// exp(-w) for w in [0, 700], without a call (so that loops over it
+// exp(-w) for w >= 0 (taken as 700 above 700: exp(-700) ~ 1e-304), without a call (so that loops over it
 // vectorise): 2^y, y = -w log2(e), as 2^n e^f with n = round(y) put into the
 // exponent bits and e^f, |f| <= ln2 / 2, by its Taylor series to degree 10
 // (relative error below 1e-11).
 inline double ExpOfMinus(double w) {
-  const double y = -w * 1.4426950408889634;
+  const double y = -std::min(w, 700.0) * 1.4426950408889634;
   const double n = std::floor(y + 0.5);
   const double f = (y - n) * 0.6931471805599453;
   const double e =
@@ -109,10 +109,10 @@ inline double ExpOfMinus(double w) {
   return e * std::bit_cast<double>(static_cast<std::uint64_t>(ni + 1023) << 52);
 }
 
-// The same in single precision for w in [0, 80]: Taylor to degree 7
+// The same in single precision (w taken as 80 above 80): Taylor to degree 7
 // (relative error below 1e-8, under float's rounding).
 inline float ExpOfMinus(float w) {
-  const float y = -w * 1.44269504f;
+  const float y = -std::min(w, 80.0f) * 1.44269504f;
   const float n = std::floor(y + 0.5f);
   const float f = (y - n) * 0.693147181f;
   const float e = 1.0f + f * (1.0f + f * (0.5f + f * (1.0f / 6.0f + f * (1.0f / 24.0f + f * (1.0f / 120.0f +
@@ -222,8 +222,40 @@ P3MField& P3MField::operator=(P3MField&&) noexcept = default;
 
 void P3MField::Build(std::span<const Vec3> position_m, std::span<const double> charge_C,
                      std::span<const Vec3> also_cover, int num_threads) {
+  // A Build that fails leaves no half-built state behind: the instance is
+  // then as new (no mesh: every point is off it), its kept kernels dropped.
+  try {
+    BuildMesh(position_m, charge_C, also_cover, num_threads);
+  } catch (...) {
+    kernels_.clear();
+    kernel_h_m_ = kernel_sigma_m_ = 0.0;
+    kernel_order_ = 0;
+    mesh_ = padded_ = {0, 0, 0};
+    mesh_charge_.clear();
+    source_x_.clear();
+    source_y_.clear();
+    source_z_.clear();
+    source_q_.clear();
+    source_xf_.clear();
+    source_yf_.clear();
+    source_zf_.clear();
+    source_qf_.clear();
+    source_of_.clear();
+    sorted_of_.clear();
+    cell_begin_.assign(2, 0);
+    cells_ = {1, 1, 1};
+    throw;
+  }
+}
+
+void P3MField::BuildMesh(std::span<const Vec3> position_m, std::span<const double> charge_C,
+                         std::span<const Vec3> also_cover, int num_threads) {
   if (position_m.size() != charge_C.size())
     throw std::invalid_argument("P3MField::Build: positions and charges differ in number");
+  for (const std::span<const Vec3> points : {position_m, also_cover})
+    for (const Vec3& x : points)
+      if (!x.allFinite()) throw std::invalid_argument("P3MField::Build: a position is not finite");
+  if (!plans_) plans_ = std::make_unique<FftPlans>();  // a moved-from instance
   num_threads = std::max(1, num_threads);
   const int p = options_.order;
 
@@ -283,7 +315,15 @@ void P3MField::Build(std::span<const Vec3> position_m, std::span<const double> c
   // breathes goes back and forth between a few grids).
   std::array<int, 3> fresh;
   for (int d = 0; d < 3; ++d) {
-    mesh_[d] = static_cast<int>(std::floor((hi[d] - origin_m_[d]) / h_m_ + 0.5 * p)) + 2;
+    const double points_d = std::floor((hi[d] - origin_m_[d]) / h_m_ + 0.5 * p) + 2.0;
+    if (!(points_d <= std::cbrt(kMaxPaddedPoints))) {
+      std::ostringstream out;
+      out << "P3MField: " << points_d << " mesh points along axis " << d << " (spacing " << h_m_
+          << " m over a box of " << extent.transpose() << " m) is above the limit of "
+          << std::cbrt(kMaxPaddedPoints) << "; give a larger p3m.mesh_spacing_m";
+      throw NumericalError(out.str());
+    }
+    mesh_[d] = static_cast<int>(points_d);
     fresh[d] = FftSize(2 * mesh_[d] - 1, d == 0 ? 4 : 1);
   }
   auto points = [](const std::array<int, 3>& a) { return static_cast<double>(a[0]) * a[1] * a[2]; };
@@ -335,9 +375,9 @@ void P3MField::Build(std::span<const Vec3> position_m, std::span<const double> c
     std::rotate(kernels_.begin() + static_cast<std::ptrdiff_t>(chosen),
                 kernels_.begin() + static_cast<std::ptrdiff_t>(chosen) + 1, kernels_.end());  // now the last
   } else {
+    std::vector<double> spectrum = TransformKernel(num_threads);
     if (kernels_.size() >= kKeptKernels) kernels_.erase(kernels_.begin());  // the least recently used
-    kernels_.push_back({padded_, {}});
-    TransformKernel(num_threads);
+    kernels_.push_back({padded_, std::move(spectrum)});
   }
   Convolve(num_threads);
 
@@ -508,7 +548,7 @@ void P3MField::ComputeKernelCorrection() {
 // at 0) at the periodic nearest offsets (only offsets below the mesh size
 // are ever used, so the sum is free-space) plus the influence function's
 // correction c(m) / h near the origin.
-void P3MField::TransformKernel(int num_threads) {
+std::vector<double> P3MField::TransformKernel(int num_threads) {
   const int px = padded_[0], py = padded_[1], pz = padded_[2];
   const int kx_count = px / 2 + 1;
   const double a = std::sqrt(2.0) * sigma_m_;
@@ -542,9 +582,9 @@ void P3MField::TransformKernel(int num_threads) {
   // y, then z: complex lines.
   TransformLines(1, pz, py, py, true, num_threads);
   TransformLines(2, py, pz, pz, true, num_threads);
-  std::vector<double>& kernel = kernels_.back().spectrum;
-  kernel.resize(spectrum_.size());
+  std::vector<double> kernel(spectrum_.size());
   for (std::size_t i = 0; i < spectrum_.size(); ++i) kernel[i] = spectrum_[i].real();
+  return kernel;
 }
 
 // The kernel (as TransformKernel samples it) at the offsets within one
@@ -855,9 +895,10 @@ Vec3 P3MField::FieldAt(const Vec3& x, std::size_t skip_a, std::size_t skip_b) co
   // Skipped sources: out with their whole field, the short-range part as
   // summed (within r_c) and the long-range part as the mesh approximates it,
   // q d / r^3 (erf(u) - 2u exp(-u^2) / sqrt(pi)).
-  for (const std::size_t k : {skip_a, skip_b}) {
+  for (int which = 0; which < 2; ++which) {
+    const std::size_t k = which == 0 ? skip_a : skip_b;
+    if (which == 1 && skip_b == skip_a) break;  // the same source, taken out once
     if (k == kNoSource || k >= sorted_of_.size() || sorted_of_[k] == kNotSorted) continue;
-    if (k == skip_b && skip_a == skip_b) continue;
     const std::uint32_t r = sorted_of_[k];
     const Vec3 d = x - Vec3(source_x_[r], source_y_[r], source_z_[r]);
     const double r2 = d.squaredNorm();

@@ -180,6 +180,48 @@ TEST(P3M, SkipsTheGivenSources) {
   EXPECT_LT((all.FieldAt(x[1], 1) - at_source).norm(), 1e-4 * at_source.norm());
 }
 
+TEST(P3M, SkippingAFarSourceOrOneSourceTwice) {
+  // A skipped source 40 sigma away (its long-range part taken out
+  // analytically: the short-range factor there underflows to 0, not to
+  // garbage), and the same source given as both skips (taken out once).
+  std::vector<Vec3> x;
+  std::vector<double> q;
+  RandomSlab(14, 400, x, q);
+  P3MField::Options options;
+  options.mesh_spacing_m = 1e-3;
+  const Vec3 far = x[0] + Vec3(0.04, 0, 0);
+  const std::vector<Vec3> cover = {far};
+  P3MField p3m(options);
+  p3m.Build(x, q, cover);
+  const Vec3 ref = DirectField_V_per_m(x, q, far, 0);
+  EXPECT_LT((p3m.FieldAt(far, 0) - ref).norm(), 1e-3 * ref.norm());
+  const Vec3 probe = x[5] + Vec3(3e-4, 0, 0);
+  EXPECT_EQ(p3m.FieldAt(probe, 5, 5), p3m.FieldAt(probe, 5));
+}
+
+TEST(P3M, AFailedBuildLeavesAUsableInstance) {
+  // A mesh too large for the limit throws (NumericalError, with the
+  // spacing and box); the instance is then as new: points are off its mesh,
+  // and the next Build gives the fields of a fresh instance.
+  std::vector<Vec3> x;
+  std::vector<double> q;
+  RandomSlab(15, 500, x, q);
+  P3MField::Options options;
+  options.mesh_spacing_m = 1e-3;
+  P3MField p3m(options), fresh(options);
+  p3m.Build(x, q);  // kernels kept for this spacing
+  std::vector<Vec3> spread = x;
+  spread[0] = Vec3(-10.0, -10.0, 0.0);
+  EXPECT_THROW(p3m.Build(spread, q), NumericalError);
+  EXPECT_THROW(p3m.FieldAt(x[1]), std::out_of_range);
+  p3m.Build(x, q);
+  fresh.Build(x, q);
+  std::vector<Vec3> a(x.size()), b(x.size());
+  p3m.FieldsAt(x, a, {}, true);
+  fresh.FieldsAt(x, b, {}, true);
+  for (std::size_t k = 0; k < x.size(); ++k) ASSERT_EQ(a[k], b[k]) << k;
+}
+
 TEST(P3M, ALoneChargeFeelsNoFieldOfItsOwn) {
   // The mesh gives a charge a field at its own position (the mesh is not
   // translation invariant below a spacing); as a source it is subtracted,

@@ -46,8 +46,9 @@ namespace tribo::dem {
 class P3MField {
  public:
   struct Options {
-    // Mesh spacing h (m); 0: spacing_per_charge times the mean spacing of
-    // the sources in their bounding box, (box volume / N)^(1/3). >= 0.
+    // Mesh spacing h (m); 0: spacing_per_charge times (box volume / N)^(1/3),
+    // N the nonzero charges and the box that of all positions given to
+    // Build (charged or not) and of also_cover. >= 0.
     double mesh_spacing_m = 0.0;
     // h in mean spacings of the charges when mesh_spacing_m is 0; > 0.
     double spacing_per_charge = 1.0;
@@ -74,7 +75,8 @@ class P3MField {
   // FFTs run on num_threads OpenMP threads; the result does not depend on
   // their number. The kernel's transform is kept for the last few padded
   // grids used (same spacing): a later Build whose mesh fits one of them,
-  // with at most twice the points it needs, reuses it.
+  // with at most twice the points of the grid it would make anew, reuses
+  // it. A Build that throws leaves the instance as new.
   void Build(std::span<const Vec3> position_m, std::span<const double> charge_C,
              std::span<const Vec3> also_cover = {}, int num_threads = 1);
   // Field at x of all charges except the sources skip_a and skip_b (indices
@@ -118,7 +120,9 @@ class P3MField {
   void ExactSelfField(const std::array<double, 3>& t, Vec3& e, double* g) const;
   void TabulateSelfField();
   void ThrowNotCovered(const Vec3& x) const;
-  void TransformKernel(int num_threads);
+  void BuildMesh(std::span<const Vec3> position_m, std::span<const double> charge_C,
+                 std::span<const Vec3> also_cover, int num_threads);
+  std::vector<double> TransformKernel(int num_threads);
   void TabulateNearKernel();
   void ComputeKernelCorrection();
   void Convolve(int num_threads);
