@@ -164,11 +164,21 @@ void ContactField::RefreshParticles(const ParticleArrays& p, int num_threads) {
         for (int y = std::max(c[1] - 2, 0); y <= std::min(c[1] + 2, dims[1] - 1); ++y) {
           // One x-run of cells is contiguous in the CSR.
           const int x_lo = std::max(c[0] - 2, 0), x_hi = std::min(c[0] + 2, dims[0] - 1);
-          for (std::uint32_t s = cell_start[cells.Index(x_lo, y, z)]; s < cell_start[cells.Index(x_hi, y, z) + 1]; ++s) {
+          // Branch-free: every candidate is written, the count advances
+          // only for those within reach (the same rows, in the same order,
+          // as pushing them one by one, without a mispredicted branch per
+          // candidate).
+          const std::uint32_t s_first = cell_start[cells.Index(x_lo, y, z)];
+          const std::uint32_t s_last = cell_start[cells.Index(x_hi, y, z) + 1];
+          std::size_t count = out.size();
+          out.resize(count + (s_last - s_first));
+          for (std::uint32_t s = s_first; s < s_last; ++s) {
             const double reach = reach_i + cell_radius[s];
-            if ((x - cell_position[s]).squaredNorm() < reach * reach && cell_particle[s] != i)
-              out.push_back(cell_particle[s]);
+            const bool near = (x - cell_position[s]).squaredNorm() < reach * reach && cell_particle[s] != i;
+            out[count] = cell_particle[s];
+            count += near ? 1 : 0;
           }
+          out.resize(count);
         }
       near_particle_begin_[i + 1] = static_cast<std::uint32_t>(out.size() - row_start);
     }
