@@ -10,11 +10,13 @@
 //   Prints the time per step of each and its ratio to mechanics in the same
 //   round, medians over rounds (a median over blocks would leave out the
 //   few blocks that hold the field refreshes).
-// Part 2: the field solver on random beds of N = 1k, 4k, 16k, 64k charges at
+//   --field-solver picks the contact field's particle solver.
+// Part 2: the field solvers on random beds of N = 1k, 4k, 16k, 64k charges at
 //   the 4k bed's density, in a slab of fixed depth and in a cube: the field
 //   at every charge by direct summation (O(N^2); at 64k only the error
-//   sample) and by Barnes-Hut (tree build + N evaluations), with the cost per
-//   N log2 N and its growth against N log N's.
+//   sample), by Barnes-Hut (tree build + N evaluations) and by P3M (Build +
+//   N evaluations on an instance that keeps its kernel), their RMS errors and
+//   the growth of their cost per factor 4 in N against N log N's.
 //
 //   build/release/bench/charging_bench [--config data/configs/vibrated_bed_4k.toml]
 //       [--rounds 3] [--warmup 2000] [--steps 5000] [--threads 1] [--skip-solver] [--skip-bed]
@@ -281,7 +283,6 @@ void SolverBenchmark(SolverShape shape, int threads) {
   std::mt19937_64 rng(7);
   auto uniform = [&]() { return static_cast<double>(rng() >> 11) * 0x1.0p-53; };
   double previous_bh = 0.0, previous_p3m = 0.0, previous_n = 0.0;
-  std::vector<std::string> growth_lines;
   for (const int n : {1000, 4000, 16000, 64000}) {
     // Same density as the 4k bed: 4000 charges in 30 x 30 x 10 mm.
     const double width = slab ? 0.03 * std::sqrt(n / 4000.0) : std::cbrt(n * (0.03 * 0.03 * 0.01 / 4000.0));

@@ -32,6 +32,7 @@ constexpr int kSelfTable = 8;  // cells per axis of the self-field table
 // grid of this many points per axis, kept within this many of the origin.
 constexpr int kCorrectionGrid = 64;
 constexpr int kCorrectionReach = 16;
+static_assert(kCorrectionReach >= kMaxOrder - 1, "a stencil's offsets lie within the correction's reach");
 // Kernels kept for the padded grids last used (a breathing bed's few sizes).
 constexpr std::size_t kKeptKernels = 4;
 // Beyond this many padded mesh points (16 bytes each in the spectrum) Build
@@ -139,16 +140,18 @@ inline void ShortRangeFactor(Real u, Real& s, Real& u_ds) {
 // The short-range fields at (x, y, z) of the sources [0, n) of the arrays
 // that are closer than r_c (r2 < rc2) and not at zero distance, summed into
 // e (and g: xx, yy, zz, xy, xz, yz), in units of 1/k; inv_a = 1 / (sqrt2 sigma).
-// Branch-free over the sources, compiled for AVX-512 and AVX2 too (as the
-// Barnes-Hut list sums).
+// In single precision, coordinates relative to the cells' origin (16 lanes
+// on AVX-512), branch-free over the sources, compiled for AVX-512 and AVX2
+// too (as the Barnes-Hut list sums).
 #if defined(__GNUC__) && defined(__x86_64__)
 #define TRIBO_PAIR_SUM_CLONES __attribute__((target_clones("avx512f", "avx2", "default")))
 #else
 #define TRIBO_PAIR_SUM_CLONES
 #endif
-template <typename Real, bool kGradient>
-TRIBO_PAIR_SUM_CLONES void SumPairs(const Real* sx, const Real* sy, const Real* sz, const Real* sq, std::size_t n,
-                                    Real x, Real y, Real z, Real rc2, Real inv_a, double* e, double* g) {
+template <bool kGradient>
+TRIBO_PAIR_SUM_CLONES void SumPairs(const float* sx, const float* sy, const float* sz, const float* sq, std::size_t n,
+                                    float x, float y, float z, float rc2, float inv_a, double* e, double* g) {
+  using Real = float;
   Real ex = 0, ey = 0, ez = 0, gxx = 0, gyy = 0, gzz = 0, gxy = 0, gxz = 0, gyz = 0;
 #pragma omp simd reduction(+ : ex, ey, ez, gxx, gyy, gzz, gxy, gxz, gyz)
   for (std::size_t k = 0; k < n; ++k) {
@@ -311,18 +314,21 @@ void P3MField::BuildMesh(std::span<const Vec3> position_m, std::span<const doubl
   }
   // The padded grid: at least 2 mesh - 1 points per axis, so that no
   // periodic image reaches the mesh. A kept kernel's grid serves while it is
-  // large enough and at most twice the points of the smallest (a bed that
-  // breathes goes back and forth between a few grids).
+  // large enough and has at most twice the points of the grid made anew (a
+  // bed that breathes goes back and forth between a few grids).
+  auto too_large = [&](double padded_points) {
+    std::ostringstream out;
+    out << "P3MField: a padded mesh of " << padded_points << " points (spacing " << h_m_ << " m over a box of "
+        << extent.transpose() << " m) is above the limit of " << kMaxPaddedPoints
+        << "; give a larger p3m.mesh_spacing_m";
+    return NumericalError(out.str());
+  };
   std::array<int, 3> fresh;
+  double at_least = 1.0;  // 2 mesh - 1 per axis, in double before any integer cast
   for (int d = 0; d < 3; ++d) {
     const double points_d = std::floor((hi[d] - origin_m_[d]) / h_m_ + 0.5 * p) + 2.0;
-    if (!(points_d <= std::cbrt(kMaxPaddedPoints))) {
-      std::ostringstream out;
-      out << "P3MField: " << points_d << " mesh points along axis " << d << " (spacing " << h_m_
-          << " m over a box of " << extent.transpose() << " m) is above the limit of "
-          << std::cbrt(kMaxPaddedPoints) << "; give a larger p3m.mesh_spacing_m";
-      throw NumericalError(out.str());
-    }
+    at_least *= 2.0 * points_d - 1.0;
+    if (!(at_least <= kMaxPaddedPoints)) throw too_large(at_least);
     mesh_[d] = static_cast<int>(points_d);
     fresh[d] = FftSize(2 * mesh_[d] - 1, d == 0 ? 4 : 1);
   }
@@ -335,14 +341,7 @@ void P3MField::BuildMesh(std::span<const Vec3> position_m, std::span<const doubl
     if (fits && (chosen == kernels_.size() || points(g) < points(kernels_[chosen].padded))) chosen = i;
   }
   padded_ = chosen < kernels_.size() ? kernels_[chosen].padded : fresh;
-  const double padded_total = static_cast<double>(padded_[0]) * padded_[1] * padded_[2];
-  if (padded_total > kMaxPaddedPoints) {
-    std::ostringstream out;
-    out << "P3MField: a mesh of " << padded_[0] << " x " << padded_[1] << " x " << padded_[2]
-        << " padded points (spacing " << h_m_ << " m over a box of " << extent.transpose()
-        << " m) is above the limit of " << kMaxPaddedPoints << "; give a larger p3m.mesh_spacing_m";
-    throw NumericalError(out.str());
-  }
+  if (points(padded_) > kMaxPaddedPoints) throw too_large(points(padded_));
 
   // Spreading (serial: the stencils overlap).
   const std::size_t mesh_points = static_cast<std::size_t>(mesh_[0]) * mesh_[1] * mesh_[2];
@@ -551,21 +550,14 @@ void P3MField::ComputeKernelCorrection() {
 std::vector<double> P3MField::TransformKernel(int num_threads) {
   const int px = padded_[0], py = padded_[1], pz = padded_[2];
   const int kx_count = px / 2 + 1;
-  const double a = std::sqrt(2.0) * sigma_m_;
   auto offset = [](int i, int period) { return i <= period / 2 ? i : period - i; };
   // The kernel on one octant of offsets (it is even in each), then mirrored.
   const int hx = px / 2 + 1, hy = py / 2 + 1, hz = pz / 2 + 1;
-  constexpr int r = kCorrectionReach + 1;
   std::vector<double> octant(static_cast<std::size_t>(hx) * hy * hz);
   for (int z = 0; z < hz; ++z)
     for (int y = 0; y < hy; ++y)
-      for (int x = 0; x < hx; ++x) {
-        const double dist = h_m_ * std::sqrt(static_cast<double>(x * x + y * y + z * z));
-        double k = dist > 0.0 ? std::erf(dist / a) / dist : kTwoOverSqrtPi / a;
-        if (x < r && y < r && z < r)
-          k += correction_[x + static_cast<std::size_t>(r) * (y + static_cast<std::size_t>(r) * z)] / h_m_;
-        octant[x + static_cast<std::size_t>(hx) * (y + static_cast<std::size_t>(hy) * z)] = k;
-      }
+      for (int x = 0; x < hx; ++x)
+        octant[x + static_cast<std::size_t>(hx) * (y + static_cast<std::size_t>(hy) * z)] = KernelAt(x, y, z);
   spectrum_.assign(static_cast<std::size_t>(kx_count) * py * pz, {0.0, 0.0});
   auto& plans = *plans_;
   // x: real lines of every (y, z).
@@ -587,23 +579,28 @@ std::vector<double> P3MField::TransformKernel(int num_threads) {
   return kernel;
 }
 
-// The kernel (as TransformKernel samples it) at the offsets within one
-// stencil width, for the charges' fields of themselves, and their table.
+// The mesh's kernel at the offset (x, y, z) >= 0 mesh points: the split's
+// erf(r / (sqrt2 sigma)) / r (sqrt(2/pi) / sigma at 0) plus the influence
+// function's correction c(m) / h within its reach.
+double P3MField::KernelAt(int x, int y, int z) const {
+  constexpr int r = kCorrectionReach + 1;
+  const double a = std::sqrt(2.0) * sigma_m_;
+  const double dist = h_m_ * std::sqrt(static_cast<double>(x * x + y * y + z * z));
+  double k = dist > 0.0 ? std::erf(dist / a) / dist : kTwoOverSqrtPi / a;
+  if (x < r && y < r && z < r) k += correction_[x + static_cast<std::size_t>(r) * (y + static_cast<std::size_t>(r) * z)] / h_m_;
+  return k;
+}
+
+// The kernel at the offsets within one stencil width, for the charges'
+// fields of themselves, and their table.
 void P3MField::TabulateNearKernel() {
   const int p = options_.order, w = 2 * p - 1;
-  const double a = std::sqrt(2.0) * sigma_m_;
-  constexpr int r = kCorrectionReach + 1;
-  static_assert(kCorrectionReach >= kMaxOrder - 1, "the stencil's offsets lie within the correction's reach");
   near_kernel_.assign(static_cast<std::size_t>(w) * w * w, 0.0);
   for (int oz = -(p - 1); oz <= p - 1; ++oz)
     for (int oy = -(p - 1); oy <= p - 1; ++oy)
-      for (int ox = -(p - 1); ox <= p - 1; ++ox) {
-        const int x = std::abs(ox), y = std::abs(oy), z = std::abs(oz);
-        const double dist = h_m_ * std::sqrt(static_cast<double>(x * x + y * y + z * z));
+      for (int ox = -(p - 1); ox <= p - 1; ++ox)
         near_kernel_[(ox + p - 1) + w * ((oy + p - 1) + static_cast<std::size_t>(w) * (oz + p - 1))] =
-            (dist > 0.0 ? std::erf(dist / a) / dist : kTwoOverSqrtPi / a) +
-            correction_[x + static_cast<std::size_t>(r) * (y + static_cast<std::size_t>(r) * z)] / h_m_;
-      }
+            KernelAt(std::abs(ox), std::abs(oy), std::abs(oz));
   TabulateSelfField();
 }
 
@@ -860,38 +857,10 @@ void P3MField::MeshPart(const Vec3& x, Vec3& e, double* g) const {
   if (g) AddScaledGradient(inv_h2, {gxx, gyy, gzz, gxy, gxz, gyz}, g);
 }
 
-void P3MField::ShortRange(const Vec3& x, Vec3& e, double* g) const {
-  if (source_q_.empty()) return;
-  int lo[3], hi[3];
-  for (int d = 0; d < 3; ++d) {
-    const int c = static_cast<int>(std::floor((x[d] - cell_origin_m_[d]) / cell_edge_m_));
-    lo[d] = std::max(c - kCellReach, 0);
-    hi[d] = std::min(c + kCellReach, cells_[d] - 1);
-    if (lo[d] > hi[d]) return;  // farther than r_c from every source
-  }
-  const double rc2 = cutoff_m_ * cutoff_m_;
-  const double inv_a = 1.0 / (std::sqrt(2.0) * sigma_m_);
-  double sum[3] = {0, 0, 0};
-  for (int cz = lo[2]; cz <= hi[2]; ++cz)
-    for (int cy = lo[1]; cy <= hi[1]; ++cy) {
-      const std::size_t row = static_cast<std::size_t>(cells_[0]) *
-                              (static_cast<std::size_t>(cy) + static_cast<std::size_t>(cells_[1]) * cz);
-      const std::uint32_t first = cell_begin_[row + lo[0]], last = cell_begin_[row + hi[0] + 1];
-      if (g)
-        SumPairs<double, true>(&source_x_[first], &source_y_[first], &source_z_[first], &source_q_[first], last - first,
-                       x.x(), x.y(), x.z(), rc2, inv_a, sum, g);
-      else
-        SumPairs<double, false>(&source_x_[first], &source_y_[first], &source_z_[first], &source_q_[first], last - first,
-                        x.x(), x.y(), x.z(), rc2, inv_a, sum, nullptr);
-    }
-  e += Vec3(sum[0], sum[1], sum[2]);
-}
-
 Vec3 P3MField::FieldAt(const Vec3& x, std::size_t skip_a, std::size_t skip_b) const {
-  if (!Covers(x)) ThrowNotCovered(x);
-  Vec3 e = Vec3::Zero();
-  MeshPart(x, e, nullptr);
-  ShortRange(x, e, nullptr);
+  Vec3 all = Vec3::Zero();
+  FieldsAt(std::span<const Vec3>(&x, 1), std::span<Vec3>(&all, 1), {}, false, 1);
+  Vec3 e = Vec3::Zero();  // the skipped sources' part, in units of 1/k
   // Skipped sources: out with their whole field, the short-range part as
   // summed (within r_c) and the long-range part as the mesh approximates it,
   // q d / r^3 (erf(u) - 2u exp(-u^2) / sqrt(pi)).
@@ -913,7 +882,7 @@ Vec3 P3MField::FieldAt(const Vec3& x, std::size_t skip_a, std::size_t skip_b) co
     if (r2 >= cutoff_m_ * cutoff_m_) ShortRangeFactor(dist / (std::sqrt(2.0) * sigma_m_), s, u_ds);
     e -= (source_q_[r] * (1.0 - s) / (r2 * dist)) * d;
   }
-  return kCoulomb * e;
+  return all + kCoulomb * e;
 }
 
 std::size_t P3MField::CellOf(const Vec3& x, std::array<int, 3>& cell) const {
@@ -987,9 +956,9 @@ void P3MField::FieldsAt(std::span<const Vec3> targets, std::span<Vec3> field, st
         const float lx = static_cast<float>(local.x()), ly = static_cast<float>(local.y()),
                     lz = static_cast<float>(local.z());
         if (with_gradient)
-          SumPairs<float, true>(cx.data(), cy.data(), cz.data(), cq.data(), cx.size(), lx, ly, lz, rc2, inv_a, pair, g);
+          SumPairs<true>(cx.data(), cy.data(), cz.data(), cq.data(), cx.size(), lx, ly, lz, rc2, inv_a, pair, g);
         else
-          SumPairs<float, false>(cx.data(), cy.data(), cz.data(), cq.data(), cx.size(), lx, ly, lz, rc2, inv_a, pair,
+          SumPairs<false>(cx.data(), cy.data(), cz.data(), cq.data(), cx.size(), lx, ly, lz, rc2, inv_a, pair,
                                  nullptr);
         e += Vec3(pair[0], pair[1], pair[2]);
         if (targets_are_sources && k < sorted_of_.size() && sorted_of_[k] != kNotSorted) {

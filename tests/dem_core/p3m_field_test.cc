@@ -157,7 +157,7 @@ TEST(P3M, SkipsTheGivenSources) {
   // the skipped charges' long-range part, a few 1e-3 of a charge's field a
   // few spacings away (see above; here 3.5 spacings: measured 1.8e-3 of the
   // skipped charges' field at the probe, 5e-3 allowed) and, at a source's
-  // own position, the self-field table's (measured 8.8e-6 of the field
+  // own position, the self-field table's (measured 8.7e-6 of the field
   // there, 1e-4 allowed).
   std::vector<Vec3> x;
   std::vector<double> q;
@@ -183,7 +183,8 @@ TEST(P3M, SkipsTheGivenSources) {
 TEST(P3M, SkippingAFarSourceOrOneSourceTwice) {
   // A skipped source 40 sigma away (its long-range part taken out
   // analytically: the short-range factor there underflows to 0, not to
-  // garbage), and the same source given as both skips (taken out once).
+  // garbage; measured 1.5e-4 of the field left there), and the same source
+  // given as both skips (taken out once).
   std::vector<Vec3> x;
   std::vector<double> q;
   RandomSlab(14, 400, x, q);

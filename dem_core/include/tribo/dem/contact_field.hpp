@@ -1,6 +1,6 @@
 // The electric field at charging contacts, fast: a near part summed exactly
 // at the contact point from the current positions and charges, and a far part
-// from Barnes-Hut trees, evaluated once per particle when the cache is
+// from Barnes-Hut trees (for the particles P3M on request), evaluated once per particle when the cache is
 // refreshed and held until the next refresh.
 //
 // Which sources are near is fixed at the refresh: for particle i, the
@@ -73,8 +73,8 @@ struct ContactFieldOptions {
   // spacing, unless given, is particle_mesh_spacing_in_diameters times the
   // mean particle diameter (the packing sets the charges' spacing where they
   // are; the bounding box of a vibrated bed would not), fixed at the first
-  // refresh, so that the kernel's transform is kept while the bed fits the
-  // padded mesh.
+  // refresh, so that the kernel transforms P3MField keeps for its last few
+  // padded grids serve the later refreshes.
   P3MField::Options particle_mesh = [] {
     P3MField::Options o;
     o.order = 5;

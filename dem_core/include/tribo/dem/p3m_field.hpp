@@ -102,11 +102,9 @@ class P3MField {
 
  private:
   struct FftPlans;  // one set of 1-D FFTs per thread (Eigen's kissfft)
-  // The pairs' and the mesh's parts of the field at x (and, when g is not
-  // null, of its gradient: xx, yy, zz, xy, xz, yz), in units of 1/k, added
-  // to e and g. Pairs at zero distance are skipped. MeshPart needs x on the
-  // mesh (Covers).
-  void ShortRange(const Vec3& x, Vec3& e, double* g) const;
+  // The mesh's part of the field at x (and, when g is not null, of its
+  // gradient: xx, yy, zz, xy, xz, yz), in units of 1/k, added to e and g;
+  // x must be on the mesh (Covers).
   void MeshPart(const Vec3& x, Vec3& e, double* g) const;
   bool Covers(const Vec3& x) const;
   // The pair search's cell of x, clamped to the grid (index and per axis).
@@ -124,6 +122,7 @@ class P3MField {
                  std::span<const Vec3> also_cover, int num_threads);
   std::vector<double> TransformKernel(int num_threads);
   void TabulateNearKernel();
+  double KernelAt(int x, int y, int z) const;
   void ComputeKernelCorrection();
   void Convolve(int num_threads);
   void TransformLines(int axis, int other, int in, int out, bool forward, int num_threads);
