@@ -2,6 +2,7 @@
 #include "tribo/dem/contact_field.hpp"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <sstream>
 
@@ -140,13 +141,15 @@ void ContactField::RefreshParticles(const ParticleArrays& p, int num_threads) {
   const auto dims = cells.dims();
   const auto cell_start = cells.cell_start();
   const auto cell_particle = cells.cell_particle();
-  // Positions and radii in cell order, so that the candidates of a run of
-  // cells are read contiguously.
-  std::vector<Vec3> cell_position(n);
-  std::vector<double> cell_radius(n);
+  // Positions and radii in cell order, one array per coordinate, so that
+  // the candidates of a run of cells are read contiguously.
+  std::vector<double> cell_x(n), cell_y(n), cell_z(n), cell_radius(n);
   for (std::uint32_t s = 0; s < n; ++s) {
-    cell_position[s] = p.position_m[cell_particle[s]];
-    cell_radius[s] = p.radius_m[cell_particle[s]];
+    const std::uint32_t j = cell_particle[s];
+    cell_x[s] = p.position_m[j].x();
+    cell_y[s] = p.position_m[j].y();
+    cell_z[s] = p.position_m[j].z();
+    cell_radius[s] = p.radius_m[j];
   }
   const int threads = std::max(1, num_threads);
   std::vector<std::vector<std::uint32_t>> found(static_cast<std::size_t>(threads));
@@ -155,32 +158,41 @@ void ContactField::RefreshParticles(const ParticleArrays& p, int num_threads) {
     const auto [first, last] = RowBlock(n, t, num);
     std::vector<std::uint32_t>& out = found[static_cast<std::size_t>(t)];
     out.clear();
+    // The candidate runs of one particle: one x-run of cells per (y, z) is
+    // contiguous in the CSR.
+    std::array<std::uint32_t, 25> run_first{}, run_last{};
     for (std::uint32_t i = first; i < last; ++i) {
-      const Vec3 x = p.position_m[i];
+      const double xi = p.position_m[i].x(), yi = p.position_m[i].y(), zi = p.position_m[i].z();
       const double reach_i = p.radius_m[i] + margin;
-      const auto c = cells.CellOf(x);
-      const std::size_t row_start = out.size();
+      const auto c = cells.CellOf(p.position_m[i]);
+      const int x_lo = std::max(c[0] - 2, 0), x_hi = std::min(c[0] + 2, dims[0] - 1);
+      int runs = 0;
+      std::size_t candidates = 0;
       for (int z = std::max(c[2] - 2, 0); z <= std::min(c[2] + 2, dims[2] - 1); ++z)
         for (int y = std::max(c[1] - 2, 0); y <= std::min(c[1] + 2, dims[1] - 1); ++y) {
-          // One x-run of cells is contiguous in the CSR.
-          const int x_lo = std::max(c[0] - 2, 0), x_hi = std::min(c[0] + 2, dims[0] - 1);
-          // Branch-free: every candidate is written, the count advances
-          // only for those within reach (the same rows, in the same order,
-          // as pushing them one by one, without a mispredicted branch per
-          // candidate).
-          const std::uint32_t s_first = cell_start[cells.Index(x_lo, y, z)];
-          const std::uint32_t s_last = cell_start[cells.Index(x_hi, y, z) + 1];
-          std::size_t count = out.size();
-          out.resize(count + (s_last - s_first));
-          for (std::uint32_t s = s_first; s < s_last; ++s) {
-            const double reach = reach_i + cell_radius[s];
-            const bool near = (x - cell_position[s]).squaredNorm() < reach * reach && cell_particle[s] != i;
-            out[count] = cell_particle[s];
-            count += near ? 1 : 0;
-          }
-          out.resize(count);
+          run_first[runs] = cell_start[cells.Index(x_lo, y, z)];
+          run_last[runs] = cell_start[cells.Index(x_hi, y, z) + 1];
+          candidates += run_last[runs] - run_first[runs];
+          ++runs;
         }
-      near_particle_begin_[i + 1] = static_cast<std::uint32_t>(out.size() - row_start);
+      // Branch-free: every candidate is written, the count advances only for
+      // those within reach (the same rows, in the same order, as pushing
+      // them one by one, without a mispredicted branch per candidate); the
+      // row is sized once for all its candidates.
+      const std::size_t row_start = out.size();
+      out.resize(row_start + candidates);
+      std::uint32_t* row = out.data() + row_start;
+      std::size_t count = 0;
+      for (int r = 0; r < runs; ++r)
+        for (std::uint32_t s = run_first[r]; s < run_last[r]; ++s) {
+          const double dx = xi - cell_x[s], dy = yi - cell_y[s], dz = zi - cell_z[s];
+          const double reach = reach_i + cell_radius[s];
+          const bool near = dx * dx + dy * dy + dz * dz < reach * reach && cell_particle[s] != i;
+          row[count] = cell_particle[s];
+          count += near ? 1 : 0;
+        }
+      out.resize(row_start + count);
+      near_particle_begin_[i + 1] = static_cast<std::uint32_t>(count);
     }
   });
   for (std::uint32_t i = 0; i < n; ++i) near_particle_begin_[i + 1] += near_particle_begin_[i];
