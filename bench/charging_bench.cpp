@@ -128,6 +128,7 @@ void TimeRefresh(const dem::SimulationOptions& o, const dem::Simulation& sim, in
   dem::ContactFieldOptions field_options;
   field_options.near_margin_m = o.charging.near_field_margin_m;
   field_options.particle_solver = o.charging.field_solver;
+  field_options.centre_fields = o.charging.electrostatic_forces;  // as the simulation sets it
   dem::ContactField field(o.container, field_options);
   const dem::ParticleArrays& p = sim.particles();
   field.Refresh(p, sim.wall_charge(), threads);

@@ -113,16 +113,25 @@ void ContactField::WallPoint(Wall w, const Vec3& x, Vec3& point, Vec3& normal) c
 void ContactField::Refresh(const ParticleArrays& p, const WallChargeMesh* wall, int num_threads, Parts parts) {
   const auto n = static_cast<std::uint32_t>(p.size());
   if (n != position_at_refresh_m_.size()) parts = Parts{true, true};  // first refresh, or a new bed
-  if (parts.particles) RefreshParticles(p, num_threads);
+  if (parts.particles) RefreshParticles(p, num_threads, parts.keep_particle_near_sets);
   if (parts.wall) RefreshWall(p, wall, num_threads);
 }
 
-void ContactField::RefreshParticles(const ParticleArrays& p, int num_threads) {
+void ContactField::RefreshParticles(const ParticleArrays& p, int num_threads, bool keep_near_sets) {
   const auto n = static_cast<std::uint32_t>(p.size());
-  const double margin = options_.near_margin_m;
   position_at_refresh_m_ = p.position_m;
   charge_at_refresh_C_ = p.charge_C;
   mean_displacement_m_.setZero();
+  if (!keep_near_sets || position_at_near_sets_m_.size() != n) {
+    position_at_near_sets_m_ = p.position_m;
+    BuildNearParticles(p, num_threads);
+  }
+  ComputeFarParticleField(p, num_threads);
+}
+
+void ContactField::BuildNearParticles(const ParticleArrays& p, int num_threads) {
+  const auto n = static_cast<std::uint32_t>(p.size());
+  const double margin = options_.near_margin_m;
 
   // Near particles: a cell list with cells half as wide as the largest
   // pair's reach (fewer candidates than cells as wide: 5^3 half cells hold
@@ -199,7 +208,10 @@ void ContactField::RefreshParticles(const ParticleArrays& p, int num_threads) {
   near_particle_.clear();
   near_particle_.reserve(near_particle_begin_[n]);
   for (const auto& f : found) near_particle_.insert(near_particle_.end(), f.begin(), f.end());
+}
 
+void ContactField::ComputeFarParticleField(const ParticleArrays& p, int num_threads) {
+  const auto n = static_cast<std::uint32_t>(p.size());
   far_particle_field_.assign(n, Vec3::Zero());
   far_particle_gradient_.assign(n, Eigen::Matrix3d::Zero());
   centre_particle_field_.assign(n, Vec3::Zero());
@@ -292,7 +304,7 @@ void ContactField::RefreshWall(const ParticleArrays& p, const WallChargeMesh* wa
     for (const auto& a : anchors_of) anchor_.insert(anchor_.end(), a.begin(), a.end());
   }
 
-  // Far fields from the trees, minus the near patches.
+  // Far fields from the trees, without the near patches.
   BarnesHutField wall_tree(options_.wall_tree), wall_tree_at_walls(options_.wall_tree_at_walls);
   BarnesHutField::ExtendedSourceField patch_field;
   if (wall != nullptr) {
@@ -316,30 +328,35 @@ void ContactField::RefreshWall(const ParticleArrays& p, const WallChargeMesh* wa
   wall_charge_sum_at_refresh_C_ = 0.0;
   if (wall != nullptr)
     for (const double q : wall->charge_C()) wall_charge_sum_at_refresh_C_ += q;
-  std::vector<Vec3> wall_at_centre, anchor_point, wall_at_anchor;
+  // The trees leave each particle's near patches out (at its centre and at
+  // its anchors); the centre field for the forces adds them back.
+  std::vector<Vec3> anchor_point;
+  std::vector<std::uint32_t> particle_of_anchor;
   if (wall != nullptr) {
-    wall_at_centre.resize(n);
-    wall_tree.FieldsAt(p.position_m, wall_at_centre, {}, false, &patch_field, num_threads);
-    for (const Anchor& a : anchor_) anchor_point.push_back(a.point_m);
-    wall_at_anchor.resize(anchor_point.size());
-    wall_tree_at_walls.FieldsAt(anchor_point, wall_at_anchor, {}, false, &patch_field, num_threads);
-  }
-  detail::RunOnThreads(num_threads, n, [&](int t, int num) {
-    const auto [first, last] = RowBlock(n, t, num);
-    for (std::uint32_t i = first; i < last; ++i) {
-      const Vec3& x = p.position_m[i];
-      if (wall == nullptr) continue;
-      centre_wall_field_[i] = wall_at_centre[i];
-      Vec3 f = wall_at_centre[i];
-      for (const std::uint32_t k : NearPatches(i)) f -= wall->PatchField_V_per_m(k, x);
-      far_wall_field_centre_[i] = f;
+    const BarnesHutField::ExcludedSources at_centres{near_patch_begin_, near_patch_, {}};
+    wall_tree.FieldsAt(p.position_m, far_wall_field_centre_, {}, false, &patch_field, num_threads, &at_centres);
+    anchor_point.reserve(anchor_.size());
+    particle_of_anchor.reserve(anchor_.size());
+    for (std::uint32_t i = 0; i < n; ++i)
       for (std::uint32_t s = anchor_begin_[i]; s < anchor_begin_[i + 1]; ++s) {
-        Vec3 fa = wall_at_anchor[s];
-        for (const std::uint32_t k : NearPatches(i)) fa -= wall->PatchField_V_per_m(k, anchor_[s].point_m);
-        anchor_[s].far_field_V_per_m = fa;
+        anchor_point.push_back(anchor_[s].point_m);
+        particle_of_anchor.push_back(i);
       }
+    std::vector<Vec3> far_at_anchor(anchor_point.size());
+    const BarnesHutField::ExcludedSources at_anchors{near_patch_begin_, near_patch_, particle_of_anchor};
+    wall_tree_at_walls.FieldsAt(anchor_point, far_at_anchor, {}, false, &patch_field, num_threads, &at_anchors);
+    for (std::size_t s = 0; s < anchor_.size(); ++s) anchor_[s].far_field_V_per_m = far_at_anchor[s];
+    if (options_.centre_fields) {
+      detail::RunOnThreads(num_threads, n, [&](int t, int num) {
+        const auto [first, last] = RowBlock(n, t, num);
+        for (std::uint32_t i = first; i < last; ++i) {
+          Vec3 f = far_wall_field_centre_[i];
+          for (const std::uint32_t k : NearPatches(i)) f += wall->PatchField_V_per_m(k, p.position_m[i]);
+          centre_wall_field_[i] = f;
+        }
+      });
     }
-  });
+  }
   max_far_wall_field_V_per_m_ = 0.0;
   for (const Vec3& f : far_wall_field_centre_) max_far_wall_field_V_per_m_ = std::max(max_far_wall_field_V_per_m_, f.norm());
   for (const Anchor& a : anchor_) max_far_wall_field_V_per_m_ = std::max(max_far_wall_field_V_per_m_, a.far_field_V_per_m.norm());
@@ -380,6 +397,7 @@ void ContactField::Renumber(std::span<const std::uint32_t> old_index) {
   PermuteRows(near_patch_begin_, near_patch_, old_index, [](std::uint32_t k) { return k; });
   PermuteRows(anchor_begin_, anchor_, old_index, [](const Anchor& a) { return a; });
   PermuteValues(position_at_refresh_m_, old_index);
+  PermuteValues(position_at_near_sets_m_, old_index);
   PermuteValues(wall_position_at_refresh_m_, old_index);
   PermuteValues(charge_at_refresh_C_, old_index);
   PermuteValues(far_particle_field_, old_index);
@@ -391,15 +409,24 @@ void ContactField::Renumber(std::span<const std::uint32_t> old_index) {
 
 ContactField::Parts ContactField::StaleParts(const ParticleArrays& p, double slack) {
   const std::size_t n = p.size();
-  if (n != position_at_refresh_m_.size() || n != wall_position_at_refresh_m_.size()) return Parts{true, true};
-  Vec3 mean = Vec3::Zero();
-  for (std::size_t i = 0; i < n; ++i) mean += p.position_m[i] - position_at_refresh_m_[i];
+  if (n != position_at_refresh_m_.size() || n != position_at_near_sets_m_.size() ||
+      n != wall_position_at_refresh_m_.size())
+    return Parts{true, true};
+  // The bed's mean displacement since the far field's refresh (which that
+  // field follows) and since the near sets were made (against which their
+  // particles' motion counts); the same unless a refresh kept the near sets.
+  Vec3 mean = Vec3::Zero(), mean_near = Vec3::Zero();
+  for (std::size_t i = 0; i < n; ++i) {
+    mean += p.position_m[i] - position_at_refresh_m_[i];
+    mean_near += p.position_m[i] - position_at_near_sets_m_[i];
+  }
   mean /= static_cast<double>(n);
+  mean_near /= static_cast<double>(n);
   mean_displacement_m_ = mean;
   double relative2 = 0.0;
   bool wall_stale = false;
   for (std::size_t i = 0; i < n; ++i) {
-    relative2 = std::max(relative2, (p.position_m[i] - position_at_refresh_m_[i] - mean).squaredNorm());
+    relative2 = std::max(relative2, (p.position_m[i] - position_at_near_sets_m_[i] - mean_near).squaredNorm());
     const Vec3& x = p.position_m[i];
     const double r = p.radius_m[i];
     const double gap = std::min({x.z() - r, container_.height_m - x.z() - r,
@@ -514,7 +541,7 @@ std::size_t ContactField::MemoryBytes() const {
           anchor_begin_.capacity()) *
              sizeof(std::uint32_t) +
          anchor_.capacity() * sizeof(Anchor) + far_particle_gradient_.capacity() * sizeof(Eigen::Matrix3d) +
-         (position_at_refresh_m_.capacity() + wall_position_at_refresh_m_.capacity() + far_particle_field_.capacity() + far_wall_field_centre_.capacity() +
+         (position_at_refresh_m_.capacity() + position_at_near_sets_m_.capacity() + wall_position_at_refresh_m_.capacity() + far_particle_field_.capacity() + far_wall_field_centre_.capacity() +
           centre_particle_field_.capacity() + centre_wall_field_.capacity()) *
              sizeof(Vec3);
 }

@@ -338,6 +338,8 @@ struct BarnesHutField::GroupScratch {
   std::vector<std::array<double, 6>> gradient;
   std::vector<std::uint32_t> extended_sources;  // tree order
   std::vector<std::int32_t> stack;
+  std::vector<std::uint32_t> target;  // index of each target given to FieldsAt (with excluded sources)
+  std::vector<std::uint8_t> left_out;  // per excluded source of a target: not summed by the walk
   // Fills x, y, z, q from tree-order arrays [first, first + m) and returns
   // the radius of the points about `centre`.
   double SetTargets(const std::vector<double>& ax, const std::vector<double>& ay, const std::vector<double>& az,
@@ -451,7 +453,8 @@ TRIBO_LIST_SUM_CLONES void SumPoints(const double* sx, const double* sy, const d
 
 template <bool kGradient>
 void BarnesHutField::GroupFields(const Vec3& centre, double radius, std::int32_t own_node,
-                                 const ExtendedSourceField* extended, GroupScratch& l) const {
+                                 const ExtendedSourceField* extended, const ExcludedSources* excluded,
+                                 GroupScratch& l) const {
   const std::size_t m = l.x.size();
   const double inv_theta = 1.0 / options_.opening_angle;
   // The interaction lists: a cell is a multipole when s / d < theta for the
@@ -513,7 +516,20 @@ void BarnesHutField::GroupFields(const Vec3& centre, double radius, std::int32_t
     // charge's (with its own quadrupole) beyond, and a point charge's
     // gradient.
     const Vec3 x(l.x[t], l.y[t], l.z[t]);
+    std::span<const std::uint32_t> out_of_t;
+    if (excluded) {
+      const std::size_t r = excluded->row_of_target.empty() ? l.target[t] : excluded->row_of_target[l.target[t]];
+      out_of_t = excluded->sources.subspan(excluded->row_begin[r], excluded->row_begin[r + 1] - excluded->row_begin[r]);
+      l.left_out.assign(out_of_t.size(), 0);
+    }
     for (const std::uint32_t k : l.extended_sources) {
+      if (!out_of_t.empty()) {
+        const auto at = std::lower_bound(out_of_t.begin(), out_of_t.end(), static_cast<std::uint32_t>(source_of_[k]));
+        if (at != out_of_t.end() && *at == source_of_[k]) {
+          l.left_out[static_cast<std::size_t>(at - out_of_t.begin())] = 1;
+          continue;
+        }
+      }
       const Vec3 d = x - position_m_[k];
       const double d2 = d.squaredNorm();
       const double exact_within = options_.exact_within_extents * extent_m_[k];
@@ -524,12 +540,26 @@ void BarnesHutField::GroupFields(const Vec3& centre, double radius, std::int32_t
       if (!exact) l.field[t] += q_d3 * d + SourceQuadrupoleField(k, d);
       if constexpr (kGradient) AddPointChargeGradient(q_d3, d, d2, g.data());
     }
+    // Excluded sources that the lists summed (in a multipole cell or as a
+    // point): their own field taken away (sources of no charge are not in
+    // the tree).
+    for (std::size_t s = 0; s < out_of_t.size(); ++s) {
+      if (l.left_out[s] || rank_of_[out_of_t[s]] == kNotInTree) continue;
+      const std::uint32_t k = rank_of_[out_of_t[s]];
+      const Vec3 d = x - position_m_[k];
+      const double d2 = d.squaredNorm();
+      if (d2 == 0.0) continue;
+      const double q_d3 = charge_C_[k] / (d2 * std::sqrt(d2));
+      l.field[t] -= extended && extent_m_[k] > 0.0 ? Vec3((*extended)(source_of_[k], x) / kCoulomb) : Vec3(q_d3 * d);
+      if constexpr (kGradient) AddPointChargeGradient(-q_d3, d, d2, g.data());
+    }
   }
 }
 
 void BarnesHutField::FieldsAt(std::span<const Vec3> targets, std::span<Vec3> field,
                               std::span<Eigen::Matrix3d> gradient, bool targets_are_sources,
-                              const ExtendedSourceField* extended, int num_threads) const {
+                              const ExtendedSourceField* extended, int num_threads,
+                              const ExcludedSources* excluded) const {
   const auto n = static_cast<std::uint32_t>(targets.size());
   if (nodes_.empty()) {
     std::fill(field.begin(), field.end(), Vec3::Zero());
@@ -557,8 +587,13 @@ void BarnesHutField::FieldsAt(std::span<const Vec3> targets, std::span<Vec3> fie
       const double radius = scratch.SetTargets(groups_of.source_x_, groups_of.source_y_, groups_of.source_z_,
                                                groups_of.charge_C_, node.first, node.last - node.first, node.centre);
       const std::int32_t own = self ? group_nodes[gi] : -1;
-      if (gradient.empty()) GroupFields<false>(node.centre, radius, own, extended, scratch);
-      else GroupFields<true>(node.centre, radius, own, extended, scratch);
+      if (excluded) {
+        scratch.target.clear();
+        for (std::uint32_t r = node.first; r < node.last; ++r)
+          scratch.target.push_back(static_cast<std::uint32_t>(groups_of.source_of_[r]));
+      }
+      if (gradient.empty()) GroupFields<false>(node.centre, radius, own, extended, excluded, scratch);
+      else GroupFields<true>(node.centre, radius, own, extended, excluded, scratch);
       for (std::uint32_t r = node.first; r < node.last; ++r) {
         const std::size_t k = groups_of.source_of_[r], u = r - node.first;
         field[k] = kCoulomb * scratch.field[u];
@@ -577,6 +612,26 @@ void BarnesHutField::FieldsAt(std::span<const Vec3> targets, std::span<Vec3> fie
       if (rank_of_[k] != kNotInTree) continue;
       field[k] = gradient.empty() ? FieldAt(targets[k], k, kNoSource, extended)
                                   : FieldAndGradientAt(targets[k], gradient[k], k, kNoSource, extended);
+      if (!excluded) continue;
+      // Its excluded sources taken away again.
+      const std::size_t r = excluded->row_of_target.empty() ? k : excluded->row_of_target[k];
+      for (std::uint32_t s = excluded->row_begin[r]; s < excluded->row_begin[r + 1]; ++s) {
+        const std::uint32_t e = excluded->sources[s];
+        if (e == k || rank_of_[e] == kNotInTree) continue;
+        const std::uint32_t t = rank_of_[e];
+        const Vec3 d = targets[k] - position_m_[t];
+        const double d2 = d.squaredNorm();
+        if (d2 == 0.0) continue;
+        const double q_d3 = charge_C_[t] / (d2 * std::sqrt(d2));
+        field[k] -= extended && extent_m_[t] > 0.0 ? (*extended)(e, targets[k]) : Vec3(kCoulomb * q_d3 * d);
+        if (!gradient.empty()) {
+          double g[6] = {0, 0, 0, 0, 0, 0};
+          AddPointChargeGradient(-kCoulomb * q_d3, d, d2, g);
+          Eigen::Matrix3d m;
+          m << g[0], g[3], g[4], g[3], g[1], g[5], g[4], g[5], g[2];
+          gradient[k] += m;
+        }
+      }
     }
   }
 }

@@ -130,6 +130,7 @@ Simulation::Simulation(const SimulationOptions& options, ParticleArrays particle
       ContactFieldOptions field;
       field.near_margin_m = ch.near_field_margin_m;
       field.particle_solver = ch.field_solver;
+      field.centre_fields = ch.electrostatic_forces;
       contact_field_ = std::make_unique<ContactField>(options_.container, field);
     }
   }
@@ -289,10 +290,14 @@ void Simulation::FollowChargeGrowth() {
   double particles = 0.0, wall = 0.0;
   for (const double q : particles_.charge_C) particles += q;
   for (const double q : wall_charge_->charge_C()) wall += q;
-  const ContactField::Parts stale =
+  ContactField::Parts stale =
       contact_field_->SetChargeScales(particles, wall, options_.charging.field_refresh_charge_ratio,
                                       options_.charging.field_refresh_tolerance *
                                           std::abs(options_.charging.ContactField_V_per_m()));
+  // The charges changed, not the near sets: RebuildNeighbors checks those
+  // at every list build, and until the next the particles move less than
+  // the slack it checks them with.
+  stale.keep_particle_near_sets = true;
   if (stale.any()) {
     field_refresh_counts_.particle_charge += stale.particles ? 1 : 0;
     field_refresh_counts_.wall_charge += stale.wall ? 1 : 0;

@@ -177,6 +177,98 @@ TEST(ContactField, NearSourcesFollowTheirCurrentPositionsAndCharges) {
   EXPECT_LT((fast - ref).norm(), 1e-6 * ref.norm());
 }
 
+TEST(ContactField, ARefreshThatKeepsTheNearSetsGivesTheFieldOfAFreshOne) {
+  // A charge-only refresh (keep_particle_near_sets) after the particles
+  // moved (less than the margin) and were recharged: its near sets are those
+  // made before the move, its far field is the solver's now, less those near
+  // particles. The field at contact points must match direct summation as
+  // closely as after a fresh refresh, for both solvers. Measured RMS
+  // relative errors: kept 7.7e-3 (Barnes-Hut) / 7.8e-3 (P3M), fresh 7.4e-3 /
+  // 7.6e-3; the test allows 1.5e-2, as for the fresh refresh above.
+  for (const ParticleFieldSolver solver : {ParticleFieldSolver::kBarnesHut, ParticleFieldSolver::kP3M}) {
+    ContactFieldOptions options;
+    options.particle_solver = solver;
+    Bed bed(21);
+    ContactField kept(Box(), options);
+    kept.Refresh(bed.particles, &bed.wall, 1);
+    const auto near_before = kept.NearParticles(77);
+    const std::vector<std::uint32_t> near77(near_before.begin(), near_before.end());
+    std::mt19937_64 rng(5);
+    for (std::size_t k = 0; k < bed.particles.size(); ++k) {
+      bed.particles.position_m[k] += 0.2 * options.near_margin_m * RandomDirection(rng);
+      bed.particles.charge_C[k] *= 1.0 + Uniform(rng);
+    }
+    ContactField::Parts charges{true, false};
+    charges.keep_particle_near_sets = true;
+    kept.Refresh(bed.particles, &bed.wall, 1, charges);
+    const auto near_after = kept.NearParticles(77);
+    EXPECT_TRUE(std::equal(near_after.begin(), near_after.end(), near77.begin(), near77.end()));
+    ContactField fresh(Box(), options);
+    fresh.Refresh(bed.particles, &bed.wall, 1);
+    double err_kept = 0.0, err_fresh = 0.0, ref2 = 0.0;
+    for (std::size_t i = 0; i < bed.particles.size(); i += 3) {
+      const Vec3 c = bed.particles.position_m[i] + kRadius * RandomDirection(rng);
+      const Vec3 ref = DirectField_V_per_m(bed.particles.position_m, bed.particles.charge_C, c, i, kNoSource);
+      err_kept += (kept.ParticleField_V_per_m(bed.particles, i, c) - ref).squaredNorm();
+      err_fresh += (fresh.ParticleField_V_per_m(bed.particles, i, c) - ref).squaredNorm();
+      ref2 += ref.squaredNorm();
+    }
+    EXPECT_LT(std::sqrt(err_kept / ref2), 1.5e-2) << static_cast<int>(solver);
+    EXPECT_LT(std::sqrt(err_fresh / ref2), 1.5e-2) << static_cast<int>(solver);
+  }
+}
+
+TEST(ContactField, KeptNearSetsAgeFromWhereTheyWereMade) {
+  // Near sets kept over a charge-only refresh are stale once the particles
+  // have moved a margin since they were made, not since that refresh: one
+  // particle moved 0.6 margin before the refresh and 0.6 after must make
+  // the particle part stale (each move alone does not).
+  Bed bed(22);
+  ContactField field(Box(), ContactFieldOptions{});
+  field.Refresh(bed.particles, &bed.wall, 1);
+  const double margin = ContactFieldOptions{}.near_margin_m;
+  bed.particles.position_m[100] += 0.6 * margin * Vec3::UnitX();
+  EXPECT_FALSE(field.StaleParts(bed.particles, 0.0).particles);
+  ContactField::Parts charges{true, false};
+  charges.keep_particle_near_sets = true;
+  field.Refresh(bed.particles, &bed.wall, 1, charges);
+  bed.particles.position_m[100] += 0.6 * margin * Vec3::UnitX();
+  EXPECT_TRUE(field.StaleParts(bed.particles, 0.0).particles);
+  // A refresh that makes the near sets anew starts the count again.
+  field.Refresh(bed.particles, &bed.wall, 1, ContactField::Parts{true, false});
+  bed.particles.position_m[100] += 0.6 * margin * Vec3::UnitX();
+  EXPECT_FALSE(field.StaleParts(bed.particles, 0.0).particles);
+}
+
+TEST(ContactField, CentreFieldsForTheForcesHoldTheNearPatches) {
+  // The wall trees leave the near patches out; with centre_fields (the
+  // electrostatic forces) they are added back at the centres. Against the
+  // patch sum plus direct summation over the other particles, over the
+  // particles that have near patches: measured RMS relative error 2.0e-3
+  // (the trees' error, with the particles' at theta 0.7); allowed 5e-3.
+  // Without the patches added back it would be wrong by their field, 0.49
+  // of the whole here, which the second check shows to be large.
+  Bed bed(23);
+  ContactField field(Box(), ContactFieldOptions{});
+  field.Refresh(bed.particles, &bed.wall, 1);
+  double err2 = 0.0, ref2 = 0.0, near2 = 0.0;
+  int counted = 0;
+  for (std::size_t i = 0; i < bed.particles.size(); ++i) {
+    if (field.NearPatches(i).empty()) continue;
+    const Vec3& x = bed.particles.position_m[i];
+    const Vec3 ref = DirectField_V_per_m(bed.particles.position_m, bed.particles.charge_C, x, i) + bed.wall.Field_V_per_m(x);
+    Vec3 near = Vec3::Zero();
+    for (const std::uint32_t k : field.NearPatches(i)) near += bed.wall.PatchField_V_per_m(k, x);
+    err2 += (field.CentreField_V_per_m(i) - ref).squaredNorm();
+    ref2 += ref.squaredNorm();
+    near2 += near.squaredNorm();
+    ++counted;
+  }
+  ASSERT_GT(counted, 50);
+  EXPECT_LT(std::sqrt(err2 / ref2), 5e-3);
+  EXPECT_GT(std::sqrt(near2 / ref2), 0.1);
+}
+
 TEST(ContactField, OwnPatchGivesSigmaOverTwoEpsilonAtABaseContact) {
   // A sphere resting on the base, one charged patch under it: E_z at the
   // contact point is sigma / (2 eps0) (to the patch formula's rounding).

@@ -3,6 +3,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <random>
 
@@ -180,6 +181,89 @@ TEST(BarnesHut, GroupedFieldsUseTheExtendedSourcesOwnFieldClose) {
   }
   EXPECT_GT(with_marker, 100);
   EXPECT_LT(std::sqrt(err2 / ref2), 1e-5);
+}
+
+// Rows of sources within `reach` of each point (ascending), as CSR.
+void SourcesWithin(const std::vector<Vec3>& sources, const std::vector<Vec3>& points, double reach,
+                   std::vector<std::uint32_t>& row_begin, std::vector<std::uint32_t>& rows) {
+  row_begin.assign(1, 0);
+  rows.clear();
+  for (const Vec3& at : points) {
+    for (std::uint32_t k = 0; k < sources.size(); ++k)
+      if ((sources[k] - at).norm() < reach) rows.push_back(k);
+    row_begin.push_back(static_cast<std::uint32_t>(rows.size()));
+  }
+}
+
+// RMS relative error of FieldsAt with the rows excluded against direct
+// summation without them (nor the target itself when targets are sources).
+double ExcludedFieldError(const std::vector<Vec3>& x, const std::vector<double>& q, const std::vector<double>& extent,
+                          const std::vector<Vec3>& targets, const std::vector<std::uint32_t>& row_of_target,
+                          const std::vector<Vec3>& row_points, double theta, bool targets_are_sources,
+                          int* excluded_count = nullptr) {
+  std::vector<std::uint32_t> row_begin, rows;
+  SourcesWithin(x, row_points, 1.5e-3, row_begin, rows);
+  if (excluded_count) *excluded_count = static_cast<int>(rows.size());
+  const BarnesHutField::ExtendedSourceField own = [&](std::size_t k, const Vec3& at) {
+    const Vec3 d = at - x[k];
+    return Vec3(q[k] / (4.0 * kPi * kVacuumPermittivity_F_per_m * d.squaredNorm() * d.norm()) * d);
+  };
+  BarnesHutField tree(BarnesHutField::Options{theta, 8, 32});
+  tree.Build(x, q, extent);
+  const BarnesHutField::ExcludedSources excluded{row_begin, rows, row_of_target};
+  std::vector<Vec3> fast(targets.size());
+  tree.FieldsAt(targets, fast, {}, targets_are_sources, &own, 1, &excluded);
+  double err2 = 0, ref2 = 0;
+  for (std::size_t k = 0; k < targets.size(); ++k) {
+    const std::size_t r = row_of_target.empty() ? k : row_of_target[k];
+    Vec3 ref = Vec3::Zero();
+    for (std::size_t j = 0; j < x.size(); ++j) {
+      if (targets_are_sources && j == k) continue;
+      if (std::binary_search(rows.begin() + row_begin[r], rows.begin() + row_begin[r + 1], static_cast<std::uint32_t>(j)))
+        continue;
+      const Vec3 d = targets[k] - x[j];
+      if (d.squaredNorm() > 0.0)
+        ref += q[j] / (4.0 * kPi * kVacuumPermittivity_F_per_m * d.squaredNorm() * d.norm()) * d;
+    }
+    err2 += (fast[k] - ref).squaredNorm();
+    ref2 += ref.squaredNorm();
+  }
+  return std::sqrt(err2 / ref2);
+}
+
+TEST(BarnesHut, FieldsAtLeavesTheExcludedSourcesOut) {
+  // Each target leaves out the sources within 1.5 mm of a point of its own
+  // (its row): the field of the others, against direct summation. At theta
+  // 0.4 the excluded sources are reached one by one and skipped; at 0.9
+  // more of them sit in cells used as multipoles and are taken away again.
+  // Measured RMS relative errors: 2.3e-4 (0.4) and 6.2e-3 (0.9) at foreign
+  // targets with rows of their own, 1.7e-4 with two targets per row, 5.6e-4
+  // with the sources as targets (every fifth without charge: those go one by
+  // one); with nothing excluded the same trees give 1.5e-4, 4.3e-3 and
+  // 2.8e-4 (the excluded near sources leave a smaller field to be relative
+  // to). The test allows 1e-3 at 0.4 and 1e-2 at 0.9.
+  std::vector<Vec3> x, targets;
+  std::vector<double> q, unused;
+  RandomSlab(31, 1500, x, q);
+  RandomSlab(32, 600, targets, unused);
+  const std::vector<double> extent(x.size(), 2e-4);
+  int excluded = 0;
+  EXPECT_LT(ExcludedFieldError(x, q, extent, targets, {}, targets, 0.4, false, &excluded), 1e-3);
+  EXPECT_GT(excluded, 600);  // several per target
+  EXPECT_LT(ExcludedFieldError(x, q, extent, targets, {}, targets, 0.9, false), 1e-2);
+  // Two targets per row: target k uses row k / 2, at the first one's point.
+  std::vector<std::uint32_t> row_of_target(targets.size());
+  std::vector<Vec3> row_points;
+  for (std::size_t k = 0; k < targets.size(); ++k) {
+    row_of_target[k] = static_cast<std::uint32_t>(k / 2);
+    if (k % 2 == 0) row_points.push_back(targets[k]);
+  }
+  EXPECT_LT(ExcludedFieldError(x, q, extent, targets, row_of_target, row_points, 0.4, false), 1e-3);
+  // The sources as targets, every fifth of no charge.
+  std::vector<Vec3> y;
+  std::vector<double> qy;
+  RandomSlab(33, 1500, y, qy, 5);
+  EXPECT_LT(ExcludedFieldError(y, qy, extent, y, {}, y, 0.4, true), 1e-3);
 }
 
 TEST(BarnesHut, SkipsTheGivenSourcesExactly) {

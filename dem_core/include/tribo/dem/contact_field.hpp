@@ -83,6 +83,9 @@ struct ContactFieldOptions {
     return o;
   }();
   double particle_mesh_spacing_in_diameters = 1.2;  // > 0
+  // Whether CentreField_V_per_m is wanted (the electrostatic forces): the
+  // wall part then also sums its near patches' fields at the centres.
+  bool centre_fields = true;
   // The wall trees carry each patch's quadrupole, so a patch reached one by
   // one needs its own field (WallChargeMesh::PatchField_V_per_m) only where
   // that is the exact square, within kPatchExactWithinEdges = 1.5 edges:
@@ -98,6 +101,12 @@ struct ContactFieldOptions {
 struct ContactFieldParts {
   bool particles = true;
   bool wall = true;
+  // With particles: keep the particle near sets and refresh only the far
+  // field. For a refresh the charges call for (SetChargeScales) between two
+  // checks of StaleParts, which keep the near sets valid while the particles
+  // move less than its slack; the next check measures the motion from where
+  // the near sets were made.
+  bool keep_particle_near_sets = false;
   bool any() const { return particles || wall; }
 };
 
@@ -154,6 +163,7 @@ class ContactField {
   // Field at particle i's centre, of all other particles and the wall
   // charge, as at the refresh with the charge scales applied (for the
   // electrostatic force).
+  // Needs options centre_fields.
   Vec3 CentreField_V_per_m(std::size_t i) const {
     return particle_scale_ * centre_particle_field_[i] + wall_scale_ * centre_wall_field_[i];
   }
@@ -182,7 +192,11 @@ class ContactField {
   std::size_t MemoryBytes() const;
 
  private:
-  void RefreshParticles(const ParticleArrays& particles, int num_threads);
+  void RefreshParticles(const ParticleArrays& particles, int num_threads, bool keep_near_sets);
+  // The particle near sets at the current positions.
+  void BuildNearParticles(const ParticleArrays& particles, int num_threads);
+  // The solver's field and gradient at every centre, less the near particles'.
+  void ComputeFarParticleField(const ParticleArrays& particles, int num_threads);
   void RefreshWall(const ParticleArrays& particles, const WallChargeMesh* wall, int num_threads);
   // Appends the patches whose centre is within `radius` of x (a static grid
   // over the mesh) to `out`, sorted from out[row_start] on.
@@ -203,7 +217,8 @@ class ContactField {
   CylinderContainer container_;
   ContactFieldOptions options_;
   std::unique_ptr<P3MField> particle_mesh_;  // particle_solver kP3M: kept across refreshes (its kernel)
-  std::vector<Vec3> position_at_refresh_m_;
+  std::vector<Vec3> position_at_refresh_m_;     // at the particle part's refresh (the far field's)
+  std::vector<Vec3> position_at_near_sets_m_;   // where the particle near sets were made
   std::vector<double> charge_at_refresh_C_;
   std::vector<Vec3> wall_position_at_refresh_m_;  // at the wall part's refresh
   Vec3 mean_displacement_m_ = Vec3::Zero();  // of the bed since the refresh, at the last check

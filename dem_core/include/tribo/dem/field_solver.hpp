@@ -83,9 +83,21 @@ class BarnesHutField {
   // accurate as one walk per target at the same theta), and the sums over
   // the lists run in contiguous arrays. The result does not depend on
   // num_threads.
+  //
+  // excluded (optional): sources left out target by target. Target k leaves
+  // out the sources row_begin[r] .. row_begin[r + 1] of `sources` (indices
+  // given to Build, ascending), r = row_of_target[k] (r = k when that is
+  // empty). A left-out source the walk reaches one by one as an extended
+  // source is not summed; one the walk takes inside a multipole cell or as a
+  // point is summed and its own field (`extended`, else a point charge's)
+  // taken away again. So the result is the field of the others, with no
+  // near source's field first added and then taken away where it need not be.
+  struct ExcludedSources {
+    std::span<const std::uint32_t> row_begin, sources, row_of_target;
+  };
   void FieldsAt(std::span<const Vec3> targets, std::span<Vec3> field, std::span<Eigen::Matrix3d> gradient,
                 bool targets_are_sources, const ExtendedSourceField* extended = nullptr,
-                int num_threads = 1) const;
+                int num_threads = 1, const ExcludedSources* excluded = nullptr) const;
   std::size_t num_nodes() const { return nodes_.size(); }
 
  public:
@@ -108,7 +120,7 @@ class BarnesHutField {
   // other but not on themselves.
   template <bool kGradient>
   void GroupFields(const Vec3& centre, double radius, std::int32_t own_node, const ExtendedSourceField* extended,
-                   GroupScratch& scratch) const;
+                   const ExcludedSources* excluded, GroupScratch& scratch) const;
   // Field (in units of 1/k) at offset r from source t of its own quadrupole.
   Vec3 SourceQuadrupoleField(std::uint32_t t, const Vec3& r) const;
   template <bool kGradient>
