@@ -5,6 +5,7 @@
 #include <array>
 #include <cmath>
 #include <sstream>
+#include <stdexcept>
 
 #include "tribo/dem/charge_transfer.hpp"
 #include "tribo/dem/errors.hpp"
@@ -540,9 +541,12 @@ void BarnesHutField::GroupFields(const Vec3& centre, double radius, std::int32_t
       if (!exact) l.field[t] += q_d3 * d + SourceQuadrupoleField(k, d);
       if constexpr (kGradient) AddPointChargeGradient(q_d3, d, d2, g.data());
     }
-    // Excluded sources that the lists summed (in a multipole cell or as a
-    // point): their own field taken away (sources of no charge are not in
-    // the tree).
+    // Excluded sources that the lists summed: taken away as they were
+    // summed, the own node's as point charges, the others (a point, a cell
+    // of one source with its quadrupole, or part of a multipole cell) as a
+    // point charge with its own quadrupole. Sources of no charge are not in
+    // the tree.
+    const Node* own = own_node >= 0 ? &nodes_[static_cast<std::size_t>(own_node)] : nullptr;
     for (std::size_t s = 0; s < out_of_t.size(); ++s) {
       if (l.left_out[s] || rank_of_[out_of_t[s]] == kNotInTree) continue;
       const std::uint32_t k = rank_of_[out_of_t[s]];
@@ -550,7 +554,8 @@ void BarnesHutField::GroupFields(const Vec3& centre, double radius, std::int32_t
       const double d2 = d.squaredNorm();
       if (d2 == 0.0) continue;
       const double q_d3 = charge_C_[k] / (d2 * std::sqrt(d2));
-      l.field[t] -= extended && extent_m_[k] > 0.0 ? Vec3((*extended)(source_of_[k], x) / kCoulomb) : Vec3(q_d3 * d);
+      const bool in_own = own != nullptr && k >= own->first && k < own->last;
+      l.field[t] -= in_own ? Vec3(q_d3 * d) : Vec3(q_d3 * d + SourceQuadrupoleField(k, d));
       if constexpr (kGradient) AddPointChargeGradient(-q_d3, d, d2, g.data());
     }
   }
@@ -567,6 +572,18 @@ void BarnesHutField::FieldsAt(std::span<const Vec3> targets, std::span<Vec3> fie
     return;
   }
   const bool self = targets_are_sources && rank_of_.size() == n;
+  if (excluded) {
+    // GroupFields looks the excluded sources up by bisection.
+    const std::size_t rows = excluded->row_begin.empty() ? 0 : excluded->row_begin.size() - 1;
+    if (excluded->row_of_target.empty() ? rows < n : excluded->row_of_target.size() != n)
+      throw std::invalid_argument("BarnesHutField::FieldsAt: excluded sources without a row for every target");
+    for (const std::uint32_t r : excluded->row_of_target)
+      if (r >= rows) throw std::invalid_argument("BarnesHutField::FieldsAt: a target's excluded row is out of range");
+    for (std::size_t r = 0; r < rows; ++r)
+      for (std::uint32_t s = excluded->row_begin[r] + 1; s < excluded->row_begin[r + 1]; ++s)
+        if (!(excluded->sources[s - 1] < excluded->sources[s]))
+          throw std::invalid_argument("BarnesHutField::FieldsAt: excluded sources not ascending in a row");
+  }
   // The target groups: for sources as targets the cells of leaves_ (the
   // charge-free targets, not in the tree, are done one by one after);
   // otherwise the leaves of an octree over the targets.
@@ -622,8 +639,12 @@ void BarnesHutField::FieldsAt(std::span<const Vec3> targets, std::span<Vec3> fie
         const Vec3 d = targets[k] - position_m_[t];
         const double d2 = d.squaredNorm();
         if (d2 == 0.0) continue;
+        // As Accumulate's leaves sum it (within a multipole cell: the
+        // source's own expansion stands for its part of the cell's).
         const double q_d3 = charge_C_[t] / (d2 * std::sqrt(d2));
-        field[k] -= extended && extent_m_[t] > 0.0 ? (*extended)(e, targets[k]) : Vec3(kCoulomb * q_d3 * d);
+        const double exact_within = options_.exact_within_extents * extent_m_[t];
+        const bool exact = extended && extent_m_[t] > 0.0 && d2 < exact_within * exact_within;
+        field[k] -= exact ? (*extended)(e, targets[k]) : Vec3(kCoulomb * (q_d3 * d + SourceQuadrupoleField(t, d)));
         if (!gradient.empty()) {
           double g[6] = {0, 0, 0, 0, 0, 0};
           AddPointChargeGradient(-kCoulomb * q_d3, d, d2, g);

@@ -197,10 +197,12 @@ void SourcesWithin(const std::vector<Vec3>& sources, const std::vector<Vec3>& po
 
 // RMS relative error of FieldsAt with the rows excluded against direct
 // summation without them (nor the target itself when targets are sources).
+// With quadrupoles: each source carries its own (given to Build, no
+// extended field), and the reference sums them too.
 double ExcludedFieldError(const std::vector<Vec3>& x, const std::vector<double>& q, const std::vector<double>& extent,
                           const std::vector<Vec3>& targets, const std::vector<std::uint32_t>& row_of_target,
                           const std::vector<Vec3>& row_points, double theta, bool targets_are_sources,
-                          int* excluded_count = nullptr) {
+                          int* excluded_count = nullptr, const std::vector<Eigen::Matrix3d>& quadrupoles = {}) {
   std::vector<std::uint32_t> row_begin, rows;
   SourcesWithin(x, row_points, 1.5e-3, row_begin, rows);
   if (excluded_count) *excluded_count = static_cast<int>(rows.size());
@@ -209,10 +211,11 @@ double ExcludedFieldError(const std::vector<Vec3>& x, const std::vector<double>&
     return Vec3(q[k] / (4.0 * kPi * kVacuumPermittivity_F_per_m * d.squaredNorm() * d.norm()) * d);
   };
   BarnesHutField tree(BarnesHutField::Options{theta, 8, 32});
-  tree.Build(x, q, extent);
+  tree.Build(x, q, extent, quadrupoles);
   const BarnesHutField::ExcludedSources excluded{row_begin, rows, row_of_target};
   std::vector<Vec3> fast(targets.size());
-  tree.FieldsAt(targets, fast, {}, targets_are_sources, &own, 1, &excluded);
+  tree.FieldsAt(targets, fast, {}, targets_are_sources, quadrupoles.empty() ? &own : nullptr, 1, &excluded);
+  const double k_coulomb = 1.0 / (4.0 * kPi * kVacuumPermittivity_F_per_m);
   double err2 = 0, ref2 = 0;
   for (std::size_t k = 0; k < targets.size(); ++k) {
     const std::size_t r = row_of_target.empty() ? k : row_of_target[k];
@@ -222,8 +225,15 @@ double ExcludedFieldError(const std::vector<Vec3>& x, const std::vector<double>&
       if (std::binary_search(rows.begin() + row_begin[r], rows.begin() + row_begin[r + 1], static_cast<std::uint32_t>(j)))
         continue;
       const Vec3 d = targets[k] - x[j];
-      if (d.squaredNorm() > 0.0)
-        ref += q[j] / (4.0 * kPi * kVacuumPermittivity_F_per_m * d.squaredNorm() * d.norm()) * d;
+      const double d2 = d.squaredNorm();
+      if (d2 == 0.0) continue;
+      ref += k_coulomb * q[j] / (d2 * std::sqrt(d2)) * d;
+      if (!quadrupoles.empty()) {
+        // phi = d^T Theta d / (2 |d|^5): E = 2.5 (d^T Theta d) d / |d|^7 - Theta d / |d|^5.
+        const Vec3 theta_d = quadrupoles[j] * d;
+        const double inv_d5 = 1.0 / (d2 * d2 * std::sqrt(d2));
+        ref += k_coulomb * ((2.5 * d.dot(theta_d) * inv_d5 / d2) * d - inv_d5 * theta_d);
+      }
     }
     err2 += (fast[k] - ref).squaredNorm();
     ref2 += ref.squaredNorm();
@@ -264,6 +274,35 @@ TEST(BarnesHut, FieldsAtLeavesTheExcludedSourcesOut) {
   std::vector<double> qy;
   RandomSlab(33, 1500, y, qy, 5);
   EXPECT_LT(ExcludedFieldError(y, qy, extent, y, {}, y, 0.4, true), 1e-3);
+  // Sources with quadrupoles of their own and no extended field: every
+  // excluded source is summed (as a point with its quadrupole, or in a
+  // cell) and taken away again; at theta 0.05 the lists hold nearly only
+  // points, so what is left is rounding (measured 1.7e-15). A take-away that
+  // missed the quadrupoles was off by 1.3 here, at both thetas.
+  std::vector<Eigen::Matrix3d> quadrupole(x.size());
+  std::mt19937_64 rng(34);
+  for (std::size_t k = 0; k < x.size(); ++k) {
+    const Vec3 u = Vec3(Uniform(rng) - 0.5, Uniform(rng) - 0.5, Uniform(rng) - 0.5).normalized();
+    quadrupole[k] = std::abs(q[k]) * 4e-8 * (3.0 * u * u.transpose() - Eigen::Matrix3d::Identity());
+  }
+  EXPECT_LT(ExcludedFieldError(x, q, extent, targets, {}, targets, 0.05, false, nullptr, quadrupole), 1e-9);
+  EXPECT_LT(ExcludedFieldError(x, q, extent, targets, {}, targets, 0.4, false, nullptr, quadrupole), 1e-3);
+}
+
+TEST(BarnesHut, FieldsAtRefusesExcludedRowsThatAreNotAscending) {
+  std::vector<Vec3> x, targets;
+  std::vector<double> q, unused;
+  RandomSlab(35, 200, x, q);
+  RandomSlab(36, 3, targets, unused);
+  BarnesHutField tree(BarnesHutField::Options{});
+  tree.Build(x, q);
+  const std::vector<std::uint32_t> row_begin = {0, 2, 2, 3}, rows = {5, 4, 7};
+  const BarnesHutField::ExcludedSources excluded{row_begin, rows, {}};
+  std::vector<Vec3> field(targets.size());
+  EXPECT_THROW(tree.FieldsAt(targets, field, {}, false, nullptr, 1, &excluded), std::invalid_argument);
+  const std::vector<std::uint32_t> short_begin = {0, 2};
+  const BarnesHutField::ExcludedSources too_few{short_begin, rows, {}};
+  EXPECT_THROW(tree.FieldsAt(targets, field, {}, false, nullptr, 1, &too_few), std::invalid_argument);
 }
 
 TEST(BarnesHut, SkipsTheGivenSourcesExactly) {

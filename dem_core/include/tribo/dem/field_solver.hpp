@@ -86,12 +86,14 @@ class BarnesHutField {
   //
   // excluded (optional): sources left out target by target. Target k leaves
   // out the sources row_begin[r] .. row_begin[r + 1] of `sources` (indices
-  // given to Build, ascending), r = row_of_target[k] (r = k when that is
-  // empty). A left-out source the walk reaches one by one as an extended
-  // source is not summed; one the walk takes inside a multipole cell or as a
-  // point is summed and its own field (`extended`, else a point charge's)
-  // taken away again. So the result is the field of the others, with no
-  // near source's field first added and then taken away where it need not be.
+  // given to Build, strictly ascending; else std::invalid_argument),
+  // r = row_of_target[k] (r = k when that is empty). A left-out source the
+  // walk reaches one by one as an extended source is not summed; one it
+  // sums otherwise (as a point, or inside a multipole cell) is taken away
+  // again as it was summed: as a point charge with its own quadrupole (the
+  // targets' own cell, with sources as targets: as a point charge). So the
+  // result is the field of the others, with no near source's field first
+  // added and then taken away where it need not be.
   struct ExcludedSources {
     std::span<const std::uint32_t> row_begin, sources, row_of_target;
   };
