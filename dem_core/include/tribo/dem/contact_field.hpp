@@ -28,6 +28,7 @@
 #include <cstdint>
 #include <memory>
 #include <span>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -105,7 +106,8 @@ struct ContactFieldParts {
   // field. For a refresh the charges call for (SetChargeScales) between two
   // checks of StaleParts, which keep the near sets valid while the particles
   // move less than its slack; the next check measures the motion from where
-  // the near sets were made.
+  // the near sets were made. Only for the same bed the near sets were made
+  // for (a different bed of as many particles would keep wrong ones).
   bool keep_particle_near_sets = false;
   bool any() const { return particles || wall; }
 };
@@ -163,8 +165,9 @@ class ContactField {
   // Field at particle i's centre, of all other particles and the wall
   // charge, as at the refresh with the charge scales applied (for the
   // electrostatic force).
-  // Needs options centre_fields.
+  // Needs options centre_fields (std::logic_error without).
   Vec3 CentreField_V_per_m(std::size_t i) const {
+    if (!options_.centre_fields) throw std::logic_error("ContactField::CentreField_V_per_m: options centre_fields is off");
     return particle_scale_ * centre_particle_field_[i] + wall_scale_ * centre_wall_field_[i];
   }
 
