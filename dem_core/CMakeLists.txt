@@ -15,6 +15,7 @@ add_library(tribo_dem_core
   src/p3m_field.cpp
   src/particles.cpp
   src/simulation.cpp
+  src/state_archive.cpp
   src/vibration.cpp
   src/wall_charge.cpp
 )

@@ -47,6 +47,24 @@ ContactField::ContactField(const CylinderContainer& container, const ContactFiel
   if (const std::string m = options_.Validate(); !m.empty()) throw ConfigError(m);
 }
 
+void ContactField::RestoreParticleMesh(double mesh_spacing_m, const std::vector<std::int64_t>& grids,
+                                       int num_threads) {
+  if (!(mesh_spacing_m > 0.0)) {
+    particle_mesh_.reset();
+    return;
+  }
+  if (grids.size() % 3 != 0)
+    throw InputError("checkpoint: entry 'p3m_kept_kernel_grids' holds " + std::to_string(grids.size()) +
+                     " values, expected a multiple of 3");
+  P3MField::Options mesh = options_.particle_mesh;
+  mesh.mesh_spacing_m = mesh_spacing_m;
+  particle_mesh_ = std::make_unique<P3MField>(mesh);
+  std::vector<std::array<int, 3>> padded(grids.size() / 3);
+  for (std::size_t k = 0; k < padded.size(); ++k)
+    for (int d = 0; d < 3; ++d) padded[k][d] = static_cast<int>(grids[3 * k + d]);
+  particle_mesh_->RestoreKeptKernels(padded, num_threads);
+}
+
 void ContactField::BuildPatchGrid(const WallChargeMesh& wall) {
   patch_grid_mesh_ = &wall;
   const auto patches = wall.patches();

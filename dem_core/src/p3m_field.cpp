@@ -14,6 +14,7 @@
 #include <mutex>
 #include <sstream>
 #include <stdexcept>
+#include <stdexcept>
 #include <unsupported/Eigen/FFT>
 
 #include "tribo/dem/charge_transfer.hpp"
@@ -582,6 +583,40 @@ std::vector<double> P3MField::TransformKernel(int num_threads) {
 // The mesh's kernel at the offset (x, y, z) >= 0 mesh points: the split's
 // erf(r / (sqrt2 sigma)) / r (sqrt(2/pi) / sigma at 0) plus the influence
 // function's correction c(m) / h within its reach.
+std::vector<std::array<int, 3>> P3MField::kept_kernel_grids() const {
+  std::vector<std::array<int, 3>> grids;
+  for (const KeptKernel& k : kernels_) grids.push_back(k.padded);
+  return grids;
+}
+
+void P3MField::RestoreKeptKernels(std::span<const std::array<int, 3>> grids, int num_threads) {
+  kernels_.clear();
+  kernel_h_m_ = kernel_sigma_m_ = 0.0;
+  kernel_order_ = 0;
+  mesh_ = padded_ = {0, 0, 0};
+  mesh_charge_.clear();
+  if (grids.empty()) return;
+  if (!(options_.mesh_spacing_m > 0.0))
+    throw std::logic_error("P3MField::RestoreKeptKernels needs a fixed Options::mesh_spacing_m");
+  // As BuildMesh sets them for this spacing.
+  const int p = options_.order;
+  h_m_ = options_.mesh_spacing_m;
+  sigma_m_ = options_.sigma_in_spacings * h_m_;
+  cutoff_m_ = options_.cutoff_in_sigmas * sigma_m_;
+  kernel_h_m_ = h_m_;
+  kernel_sigma_m_ = sigma_m_;
+  kernel_order_ = p;
+  if (correction_.empty() || correction_sigma_in_spacings_ != options_.sigma_in_spacings || correction_order_ != p)
+    ComputeKernelCorrection();
+  TabulateNearKernel();
+  for (const auto& g : grids) {
+    padded_ = g;
+    plans_->Resize(num_threads, std::max({g[0], g[1], g[2]}));
+    kernels_.push_back({g, TransformKernel(num_threads)});
+  }
+  padded_ = {0, 0, 0};
+}
+
 double P3MField::KernelAt(int x, int y, int z) const {
   constexpr int r = kCorrectionReach + 1;
   const double a = std::sqrt(2.0) * sigma_m_;

@@ -834,6 +834,101 @@ BedDiagnostics Simulation::Diagnostics() const {
   return d;
 }
 
+template <class Visitor>
+void Simulation::VisitState(Visitor& v) {
+  // What the saved run was made with; a different choice would not go on
+  // as it would have.
+  std::int64_t count = static_cast<std::int64_t>(particles_.size()), threads = options_.num_threads;
+  double dt = options_.time_step_s;
+  bool charging = options_.charging.enabled, field = contact_field_ != nullptr;
+  v("options/particle_count", count);
+  v("options/threads", threads);
+  v("options/time_step_s", dt);
+  v("options/charging", charging);
+  v("options/contact_field", field);
+  if constexpr (Visitor::kLoading) {
+    v.Expect("options/particle_count", static_cast<std::size_t>(count), particles_.size());
+    v.Expect("options/threads", static_cast<std::size_t>(threads), static_cast<std::size_t>(options_.num_threads));
+    if (dt != options_.time_step_s)
+      throw InputError("checkpoint: it was made with run.time_step_s = " + std::to_string(dt) + ", this run has " +
+                       std::to_string(options_.time_step_s));
+    v.Expect("options/charging", charging ? 1 : 0, options_.charging.enabled ? 1 : 0);
+    v.Expect("options/contact_field", field ? 1 : 0, contact_field_ ? 1 : 0);
+  }
+  auto particles = v.Nested("particles");
+  particles_.VisitState(particles);
+  auto neighbors = v.Nested("neighbors");
+  neighbors_.VisitState(neighbors);
+  v("wall_contact_mask", wall_contact_mask_);
+  v("wall_tangential_displacement_m", wall_tangential_displacement_m_);
+  v("wall_contact_area_m2", wall_contact_area_m2_);
+  v("wall_max_contact_area_m2", wall_max_contact_area_m2_);
+  v("wall_pending_area_m2", wall_pending_area_m2_);
+  v("electrostatic_force_N", electrostatic_force_N_);
+  if (wall_charge_) {
+    auto wall = v.Nested("wall_charge");
+    wall_charge_->VisitState(wall);
+  }
+  if (contact_field_) {
+    auto field_state = v.Nested("contact_field");
+    contact_field_->VisitState(field_state, wall_charge_.get(), options_.num_threads);
+  }
+  v("field_refreshes", field_refreshes_);
+  std::array<std::int64_t, 5> refreshes = {field_refresh_counts_.interval, field_refresh_counts_.particle_motion,
+                                           field_refresh_counts_.wall_motion, field_refresh_counts_.particle_charge,
+                                           field_refresh_counts_.wall_charge};
+  v("field_refresh_counts", refreshes);
+  field_refresh_counts_ = {refreshes[0], refreshes[1], refreshes[2], refreshes[3], refreshes[4]};
+  v("charge_transfers", charge_transfers_);
+  v("collisions/particle_impacts", collisions_.particle_impacts);
+  std::array<std::int64_t, kNumWalls> wall_impacts = {};
+  std::copy(collisions_.wall_impacts.begin(), collisions_.wall_impacts.end(), wall_impacts.begin());
+  v("collisions/wall_impacts", wall_impacts);
+  std::copy(wall_impacts.begin(), wall_impacts.end(), collisions_.wall_impacts.begin());
+  v("collisions/wall_impact_speed_sum_m_per_s", collisions_.wall_impact_speed_sum_m_per_s);
+  v("collisions/max_impact_speed_m_per_s", collisions_.max_impact_speed_m_per_s);
+  v("time_s", time_s_);
+  v("vibration_time_s", vibration_time_s_);
+  v("vibrating", vibrating_);
+  v("step_count", step_count_);
+  v("vibration_start_step", vibration_start_step_);
+  v("next_drift_keeps_list", next_drift_keeps_list_);
+  v("pipelined_steps", pipelined_steps_);
+}
+
+void Simulation::SaveState(StateArchive& archive) const {
+  for (const auto& s : scratch_)
+    if (!s.charge_events.empty() || !s.pair_events.empty())
+      throw std::logic_error("Simulation::SaveState: charge transfers are pending; call CommitChargeTransfers first");
+  if (derived_state_stale_)
+    throw std::logic_error("Simulation::SaveState: the particles were changed since the last step");
+  StateSaver saver(archive, "simulation/");
+  const_cast<Simulation*>(this)->VisitState(saver);  // the saver only reads
+}
+
+void Simulation::RestoreState(const StateArchive& archive) {
+  StateLoader loader(archive, "simulation/");
+  VisitState(loader);
+  // Every per-particle array must match the bed (a damaged file would
+  // otherwise index out of range).
+  const std::size_t n = particles_.size();
+  const auto& q = particles_;
+  for (const std::size_t size :
+       {q.velocity_m_per_s.size(), q.angular_velocity_rad_per_s.size(), q.force_N.size(), q.torque_N_m.size(),
+        q.radius_m.size(), q.mass_kg.size(), q.moment_of_inertia_kg_m2.size(), q.charge_C.size(), q.id.size(),
+        wall_contact_mask_.size()})
+    loader.Expect("particles", size, n);
+  loader.Expect("wall_tangential_displacement_m", wall_tangential_displacement_m_.size(), kNumWalls * n);
+  if (neighbors_.built()) loader.Expect("neighbors/row_begin", neighbors_.num_particles(), n);
+  CacheInverseMasses();
+  derived_state_stale_ = false;
+  for (auto& s : scratch_) {
+    s.charge_events.clear();
+    s.pair_events.clear();
+    s.collisions = CollisionCounters{};
+  }
+}
+
 std::size_t Simulation::MemoryBytes() const {
   std::size_t bytes = particles_.MemoryBytes() + neighbors_.MemoryBytes() +
                       wall_contact_mask_.capacity() +

@@ -194,7 +194,16 @@ class ContactField {
   }
   std::size_t MemoryBytes() const;
 
+  // Checkpoints (state_archive.hpp): the near sets, far fields, anchors,
+  // positions and charge sums of the last refreshes and the charge scales;
+  // with P3M the mesh spacing and the padded grids of its kept kernels
+  // (recomputed on loading, so later refreshes choose their grids as the
+  // saved field would have). The patch grid is remade from `wall`.
+  template <class Visitor>
+  void VisitState(Visitor& v, const WallChargeMesh* wall, int num_threads);
+
  private:
+  void RestoreParticleMesh(double mesh_spacing_m, const std::vector<std::int64_t>& grids, int num_threads);
   void RefreshParticles(const ParticleArrays& particles, int num_threads, bool keep_near_sets);
   // The particle near sets at the current positions.
   void BuildNearParticles(const ParticleArrays& particles, int num_threads);
@@ -245,5 +254,57 @@ class ContactField {
   Vec3 patch_lower_ = Vec3::Zero();
   std::vector<std::uint32_t> patch_cell_begin_, patch_cell_index_;
 };
+
+template <class Visitor>
+void ContactField::VisitState(Visitor& v, const WallChargeMesh* wall, int num_threads) {
+  v("position_at_refresh_m", position_at_refresh_m_);
+  v("position_at_near_sets_m", position_at_near_sets_m_);
+  v("charge_at_refresh_C", charge_at_refresh_C_);
+  v("wall_position_at_refresh_m", wall_position_at_refresh_m_);
+  v("mean_displacement_m", mean_displacement_m_);
+  v("near_particle_begin", near_particle_begin_);
+  v("near_particle", near_particle_);
+  v("near_patch_begin", near_patch_begin_);
+  v("near_patch", near_patch_);
+  v("far_particle_field_V_per_m", far_particle_field_);
+  v("far_particle_gradient_V_per_m2", far_particle_gradient_);
+  v("far_wall_field_centre_V_per_m", far_wall_field_centre_);
+  v("anchor_begin", anchor_begin_);
+  std::vector<Vec3> anchor_point, anchor_normal, anchor_field;
+  if constexpr (!Visitor::kLoading) {
+    for (const Anchor& a : anchor_) {
+      anchor_point.push_back(a.point_m);
+      anchor_normal.push_back(a.normal);
+      anchor_field.push_back(a.far_field_V_per_m);
+    }
+  }
+  v("anchor_point_m", anchor_point);
+  v("anchor_normal", anchor_normal);
+  v("anchor_far_field_V_per_m", anchor_field);
+  v("centre_particle_field_V_per_m", centre_particle_field_);
+  v("centre_wall_field_V_per_m", centre_wall_field_);
+  v("particle_charge_sum_at_refresh_C", particle_charge_sum_at_refresh_C_);
+  v("wall_charge_sum_at_refresh_C", wall_charge_sum_at_refresh_C_);
+  v("particle_scale", particle_scale_);
+  v("wall_scale", wall_scale_);
+  v("max_far_particle_field_V_per_m", max_far_particle_field_V_per_m_);
+  v("max_far_wall_field_V_per_m", max_far_wall_field_V_per_m_);
+  double mesh_spacing_m = particle_mesh_ ? particle_mesh_->mesh_spacing_option_m() : 0.0;
+  std::vector<std::int64_t> grids;
+  if constexpr (!Visitor::kLoading) {
+    if (particle_mesh_)
+      for (const auto& g : particle_mesh_->kept_kernel_grids()) grids.insert(grids.end(), g.begin(), g.end());
+  }
+  v("p3m_mesh_spacing_m", mesh_spacing_m);
+  v("p3m_kept_kernel_grids", grids);
+  if constexpr (Visitor::kLoading) {
+    v.Expect("anchor_normal", anchor_normal.size(), anchor_point.size());
+    v.Expect("anchor_far_field_V_per_m", anchor_field.size(), anchor_point.size());
+    anchor_.resize(anchor_point.size());
+    for (std::size_t k = 0; k < anchor_.size(); ++k) anchor_[k] = Anchor{anchor_point[k], anchor_normal[k], anchor_field[k]};
+    RestoreParticleMesh(mesh_spacing_m, grids, num_threads);
+    if (wall) BuildPatchGrid(*wall);
+  }
+}
 
 }  // namespace tribo::dem

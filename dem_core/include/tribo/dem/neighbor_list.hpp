@@ -85,6 +85,26 @@ class NeighborList {
 
   std::size_t MemoryBytes() const;
 
+  // Checkpoints (state_archive.hpp): the list, its contact history, where it
+  // was built and how many builds there have been (the cell list and the
+  // old_* arrays are remade by every Build).
+  template <class Visitor>
+  void VisitState(Visitor& v) {
+    v("row_begin", row_begin_);
+    v("neighbor", neighbor_);
+    v("in_contact", in_contact_);
+    v("tangential_displacement_m", tangential_displacement_m_);
+    v("contact_area_m2", contact_area_m2_);
+    v("max_contact_area_m2", max_contact_area_m2_);
+    v("pending_area_m2", pending_area_m2_);
+    v("position_at_build_m", position_at_build_m_);
+    v("skin_m", skin_m_);
+    v("max_partner_offset", max_partner_offset_);
+    std::int64_t builds = builds_;
+    v("builds", builds);
+    builds_ = static_cast<long>(builds);
+  }
+
  private:
   CellList cells_;
   std::vector<std::uint32_t> row_begin_, neighbor_;

@@ -100,6 +100,15 @@ class P3MField {
   double cutoff_m() const { return cutoff_m_; }
   std::size_t MemoryBytes() const;
 
+  // Checkpoints: the padded grids whose kernel transforms are kept, least
+  // recently used first. RestoreKeptKernels recomputes them (for a fixed
+  // Options::mesh_spacing_m, else std::logic_error), so that the next Build
+  // chooses its grid as the saved instance would have; the mesh itself is
+  // made by that Build.
+  std::vector<std::array<int, 3>> kept_kernel_grids() const;
+  double mesh_spacing_option_m() const { return options_.mesh_spacing_m; }
+  void RestoreKeptKernels(std::span<const std::array<int, 3>> grids, int num_threads = 1);
+
  private:
   struct FftPlans;  // one set of 1-D FFTs per thread (Eigen's kissfft)
   // The mesh's part of the field at x (and, when g is not null, of its

@@ -16,6 +16,7 @@
 #include "tribo/dem/material.hpp"
 #include "tribo/dem/neighbor_list.hpp"
 #include "tribo/dem/particles.hpp"
+#include "tribo/dem/state_archive.hpp"
 #include "tribo/dem/vibration.hpp"
 #include "tribo/dem/wall_charge.hpp"
 
@@ -156,7 +157,20 @@ class Simulation {
   // Heap bytes of the particle, neighbour, contact, charging and contact-field arrays.
   std::size_t MemoryBytes() const;
 
+  // Checkpoints. SaveState puts into `archive` everything a later
+  // RestoreState needs to go on bit for bit: particles, neighbour list and
+  // contact histories, wall contacts, wall charge, contact field, counters
+  // and clocks. Call it between steps, after CommitChargeTransfers
+  // (std::logic_error while charge transfers are pending). RestoreState
+  // loads such an archive into a Simulation made with the same options and
+  // as many particles (InputError naming the entry that does not fit); the
+  // steps after it are those the saved simulation would have taken.
+  void SaveState(StateArchive& archive) const;
+  void RestoreState(const StateArchive& archive);
+
  private:
+  template <class Visitor>
+  void VisitState(Visitor& v);
   // Per-thread scratch: pair forces on particles outside the thread's own
   // rows (thread 0 adds straight into the particle arrays), counters, and the
   // largest displacement since the last neighbour build.

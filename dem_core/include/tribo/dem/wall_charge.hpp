@@ -74,6 +74,15 @@ class WallChargeMesh {
   Vec3 Field_V_per_m(const Vec3& point_m) const;
   static constexpr double kPatchExactWithinEdges = 1.5;
 
+  // Checkpoints (state_archive.hpp): the patch charges (the geometry comes
+  // from the options).
+  template <class Visitor>
+  void VisitState(Visitor& v) {
+    const std::size_t n = charge_C_.size();
+    v("charge_C", charge_C_);
+    if constexpr (Visitor::kLoading) v.Expect("charge_C", charge_C_.size(), n);
+  }
+
  private:
   double PatchFieldAlongWithCharge(std::size_t k, double charge_C, const Vec3& point_m, const Vec3& direction) const;
 

@@ -1,0 +1,160 @@
+// The state of a simulation as named arrays, for checkpoints: a run that is
+// stopped resumes from it bit for bit. Every class with state lists its
+// members once, in a template VisitState(visitor); StateSaver copies them
+// into a StateArchive and StateLoader copies them back, so the two can
+// never disagree about what is saved. WriteStateArchive/ReadStateArchive
+// move an archive to and from an HDF5 file (one dataset per entry).
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <map>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "tribo/dem/errors.hpp"
+#include "tribo/dem/types.hpp"
+
+namespace tribo::dem {
+
+struct StateArchive {
+  std::map<std::string, std::vector<double>> doubles;
+  std::map<std::string, std::vector<std::int64_t>> integers;
+  std::map<std::string, std::vector<std::uint32_t>> indices;
+  std::map<std::string, std::vector<std::uint8_t>> bytes;
+  // The file the archive was read from (for messages; empty when made in memory).
+  std::string source;
+};
+
+// Writes `archive` to `path` (created or overwritten; written to path +
+// ".tmp" and renamed, so a crash never leaves a torn file). `attributes` go
+// on the root group as strings. Throws InputError when it cannot write.
+void WriteStateArchive(const std::string& path, const StateArchive& archive,
+                       const std::vector<std::pair<std::string, std::string>>& attributes);
+// Reads an archive written by WriteStateArchive, and its string attributes.
+// Throws InputError naming the file when it cannot be read.
+StateArchive ReadStateArchive(const std::string& path,
+                              std::vector<std::pair<std::string, std::string>>* attributes = nullptr);
+
+namespace detail {
+template <int Rows, int Cols>
+void Flatten(const std::vector<Eigen::Matrix<double, Rows, Cols>>& values, std::vector<double>& out) {
+  out.resize(values.size() * Rows * Cols);
+  for (std::size_t i = 0; i < values.size(); ++i)
+    for (int k = 0; k < Rows * Cols; ++k) out[i * Rows * Cols + k] = values[i](k);
+}
+}  // namespace detail
+
+// Copies visited members into an archive under prefix + name.
+class StateSaver {
+ public:
+  StateSaver(StateArchive& archive, std::string prefix) : archive_(archive), prefix_(std::move(prefix)) {}
+  static constexpr bool kLoading = false;
+  StateSaver Nested(const std::string& name) const { return StateSaver(archive_, prefix_ + name + "/"); }
+
+  void operator()(const std::string& name, const std::vector<double>& v) { archive_.doubles[prefix_ + name] = v; }
+  void operator()(const std::string& name, const std::vector<std::uint32_t>& v) {
+    archive_.indices[prefix_ + name] = v;
+  }
+  void operator()(const std::string& name, const std::vector<std::uint8_t>& v) { archive_.bytes[prefix_ + name] = v; }
+  void operator()(const std::string& name, const std::vector<std::int64_t>& v) {
+    archive_.integers[prefix_ + name] = v;
+  }
+  template <int Rows, int Cols>
+  void operator()(const std::string& name, const std::vector<Eigen::Matrix<double, Rows, Cols>>& v) {
+    detail::Flatten(v, archive_.doubles[prefix_ + name]);
+  }
+  void operator()(const std::string& name, const double& x) { archive_.doubles[prefix_ + name] = {x}; }
+  void operator()(const std::string& name, const Vec3& x) {
+    archive_.doubles[prefix_ + name] = {x.x(), x.y(), x.z()};
+  }
+  void operator()(const std::string& name, const std::int64_t& x) { archive_.integers[prefix_ + name] = {x}; }
+  void operator()(const std::string& name, const int& x) { archive_.integers[prefix_ + name] = {x}; }
+  void operator()(const std::string& name, const std::uint32_t& x) { archive_.integers[prefix_ + name] = {x}; }
+  void operator()(const std::string& name, const bool& x) { archive_.integers[prefix_ + name] = {x ? 1 : 0}; }
+  template <std::size_t N>
+  void operator()(const std::string& name, const std::array<std::int64_t, N>& x) {
+    archive_.integers[prefix_ + name].assign(x.begin(), x.end());
+  }
+
+ private:
+  StateArchive& archive_;
+  std::string prefix_;
+};
+
+// Copies an archive's entries back into the visited members. A missing
+// entry or one of the wrong length is an InputError naming the entry.
+class StateLoader {
+ public:
+  StateLoader(const StateArchive& archive, std::string prefix) : archive_(archive), prefix_(std::move(prefix)) {}
+  static constexpr bool kLoading = true;
+  StateLoader Nested(const std::string& name) const { return StateLoader(archive_, prefix_ + name + "/"); }
+
+  void operator()(const std::string& name, std::vector<double>& v) { v = Find(archive_.doubles, name); }
+  void operator()(const std::string& name, std::vector<std::uint32_t>& v) { v = Find(archive_.indices, name); }
+  void operator()(const std::string& name, std::vector<std::uint8_t>& v) { v = Find(archive_.bytes, name); }
+  void operator()(const std::string& name, std::vector<std::int64_t>& v) { v = Find(archive_.integers, name); }
+  template <int Rows, int Cols>
+  void operator()(const std::string& name, std::vector<Eigen::Matrix<double, Rows, Cols>>& v) {
+    const std::vector<double>& flat = Find(archive_.doubles, name);
+    if (flat.size() % (Rows * Cols) != 0) Wrong(name, flat.size(), "a multiple of " + std::to_string(Rows * Cols));
+    v.resize(flat.size() / (Rows * Cols));
+    for (std::size_t i = 0; i < v.size(); ++i)
+      for (int k = 0; k < Rows * Cols; ++k) v[i](k) = flat[i * Rows * Cols + k];
+  }
+  void operator()(const std::string& name, double& x) { x = Scalar(archive_.doubles, name, 1)[0]; }
+  void operator()(const std::string& name, Vec3& x) {
+    const auto& v = Scalar(archive_.doubles, name, 3);
+    x = Vec3(v[0], v[1], v[2]);
+  }
+  void operator()(const std::string& name, std::int64_t& x) { x = Scalar(archive_.integers, name, 1)[0]; }
+  void operator()(const std::string& name, int& x) { x = static_cast<int>(Scalar(archive_.integers, name, 1)[0]); }
+  void operator()(const std::string& name, std::uint32_t& x) {
+    x = static_cast<std::uint32_t>(Scalar(archive_.integers, name, 1)[0]);
+  }
+  void operator()(const std::string& name, bool& x) { x = Scalar(archive_.integers, name, 1)[0] != 0; }
+  template <std::size_t N>
+  void operator()(const std::string& name, std::array<std::int64_t, N>& x) {
+    const auto& v = Scalar(archive_.integers, name, N);
+    for (std::size_t k = 0; k < N; ++k) x[k] = v[k];
+  }
+
+  // Throws InputError when `value` is not `expected` (a size or setting the
+  // simulation fixes), naming the entry.
+  void Expect(const std::string& name, std::size_t value, std::size_t expected) const {
+    if (value != expected) Wrong(name, value, std::to_string(expected));
+  }
+  bool Has(const std::string& name) const {
+    const std::string key = prefix_ + name;
+    return archive_.doubles.count(key) || archive_.integers.count(key) || archive_.indices.count(key) ||
+           archive_.bytes.count(key);
+  }
+
+ private:
+  template <typename T>
+  const std::vector<T>& Find(const std::map<std::string, std::vector<T>>& entries, const std::string& name) const {
+    const auto it = entries.find(prefix_ + name);
+    if (it == entries.end())
+      throw InputError(Where() + "entry '" + prefix_ + name + "' is missing (not a checkpoint of this simulation?)");
+    return it->second;
+  }
+  template <typename T>
+  const std::vector<T>& Scalar(const std::map<std::string, std::vector<T>>& entries, const std::string& name,
+                               std::size_t count) const {
+    const std::vector<T>& v = Find(entries, name);
+    if (v.size() != count) Wrong(name, v.size(), std::to_string(count));
+    return v;
+  }
+  [[noreturn]] void Wrong(const std::string& name, std::size_t got, const std::string& expected) const {
+    throw InputError(Where() + "entry '" + prefix_ + name + "' holds " + std::to_string(got) + " values, expected " +
+                     expected + " (not a checkpoint of this simulation?)");
+  }
+  std::string Where() const { return archive_.source.empty() ? "checkpoint: " : archive_.source + ": "; }
+
+  const StateArchive& archive_;
+  std::string prefix_;
+};
+
+}  // namespace tribo::dem
