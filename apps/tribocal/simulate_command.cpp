@@ -2,9 +2,13 @@
 // write every result file atomically (staging folder, then rename).
 #include "simulate_command.hpp"
 
+#include <fcntl.h>
 #include <omp.h>
+#include <sys/file.h>
 #include <sys/resource.h>
 #include <unistd.h>
+
+#include <csignal>
 
 #include <charconv>
 #include <chrono>
@@ -17,6 +21,8 @@
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <optional>
+#include <sstream>
+#include <type_traits>
 #include <vector>
 
 #include "progress.hpp"
@@ -24,6 +30,7 @@
 #include "tribo/dem/errors.hpp"
 #include "tribo/dem/hdf5_output.hpp"
 #include "tribo/dem/insertion.hpp"
+#include "tribo/dem/state_archive.hpp"
 
 namespace tribo::app {
 
@@ -31,48 +38,191 @@ namespace fs = std::filesystem;
 
 namespace {
 
-// A hidden folder inside the output folder that is removed unless committed.
-class StagingFolder {
+// OUT/.partial, the run folder: the checkpoint, the frames written so far
+// (one small file each, so a killed run never leaves a torn one behind that
+// a checkpoint counts) and, under out/, the result files before Commit
+// moves them into OUT. A lock file keeps a second run out. Removed by the
+// destructor after Commit, and without it unless Keep() was called (an
+// interrupted run) or the folder holds the checkpoint being resumed (a
+// refused or failed resume keeps it).
+class RunFolder {
  public:
-  explicit StagingFolder(const fs::path& target) : target_(target) {
+  RunFolder(const fs::path& target, bool resume) : target_(target), path_(target / ".partial") {
     std::error_code ec;
     fs::create_directories(target_, ec);
     if (ec) Unwritable(ec.message());
-    path_ = target_ / (".staging-" + std::to_string(getpid()));
-    fs::remove_all(path_, ec);
-    if (!fs::create_directory(path_, ec) || ec) Unwritable(ec ? ec.message() : "cannot create a folder in it");
-    std::ofstream probe(path_ / "probe");
-    if (!probe) {
-      fs::remove_all(path_, ec);
-      Unwritable("cannot create files in it");
+    const bool had_checkpoint = fs::exists(path_ / kCheckpoint, ec);
+    if (had_checkpoint && !resume) {
+      keep_ = true;  // someone else's work: never removed here
+      throw InputError("output.directory '" + target_.string() + "' holds the checkpoint of an interrupted run (" +
+                       (path_ / kCheckpoint).string() +
+                       "): continue it with --resume, or delete that folder to start afresh");
     }
+    fs::create_directories(path_ / "frames", ec);
+    if (!ec) fs::create_directories(path_ / "out", ec);
+    if (ec) Unwritable(ec.message());
+    lock_fd_ = ::open((path_ / "lock").c_str(), O_CREAT | O_RDWR, 0644);
+    if (lock_fd_ < 0) Unwritable("cannot create files in it");
+    if (::flock(lock_fd_, LOCK_EX | LOCK_NB) != 0) {
+      keep_ = true;
+      ::close(lock_fd_);
+      lock_fd_ = -1;
+      throw InputError("output.directory '" + target_.string() + "' is in use by another tribocal run (" +
+                       (path_ / "lock").string() + " is locked)");
+    }
+    resuming_ = resume && had_checkpoint;
+    if (!resuming_) {
+      // Leftovers of a run killed before its first checkpoint.
+      for (const char* sub : {"frames", "out"}) {
+        fs::remove_all(path_ / sub, ec);
+        fs::create_directories(path_ / sub, ec);
+      }
+    }
+    std::ofstream probe(path_ / "out" / "probe");
+    if (!probe) Unwritable("cannot create files in it");
     probe.close();
-    fs::remove(path_ / "probe", ec);
+    fs::remove(path_ / "out" / "probe", ec);
   }
-  ~StagingFolder() {
+  ~RunFolder() {
+    if (lock_fd_ >= 0) ::close(lock_fd_);
     std::error_code ec;
-    fs::remove_all(path_, ec);
+    if (committed_ || !(keep_ || resuming_)) fs::remove_all(path_, ec);
   }
-  fs::path File(const std::string& name) const { return path_ / name; }
-  // Moves every staged file into the target folder (same file system: rename),
-  // after removing `stale`: results of an earlier run that this run does not
-  // replace and that would not match the new ones.
+  RunFolder(const RunFolder&) = delete;
+  RunFolder& operator=(const RunFolder&) = delete;
+
+  bool resuming() const { return resuming_; }
+  void Keep() { keep_ = true; }
+  fs::path File(const std::string& name) const { return path_ / "out" / name; }
+  fs::path Checkpoint() const { return path_ / kCheckpoint; }
+  fs::path Frame(const char* kind, long k) const {
+    char name[64];
+    std::snprintf(name, sizeof(name), "%s_%06ld.h5", kind, k);
+    return path_ / "frames" / name;
+  }
+  // Moves every result file into the target folder (same file system:
+  // rename), after removing `stale`: results of an earlier run that this run
+  // does not replace and that would not match the new ones.
   void Commit(const std::vector<std::string>& stale = {}) {
     for (const auto& name : stale) {
       std::error_code ec;
-      if (!fs::exists(path_ / name, ec)) fs::remove(target_ / name, ec);
+      if (!fs::exists(File(name), ec)) fs::remove(target_ / name, ec);
     }
-    for (const auto& entry : fs::directory_iterator(path_)) {
+    for (const auto& entry : fs::directory_iterator(path_ / "out")) {
       fs::rename(entry.path(), target_ / entry.path().filename());
     }
+    committed_ = true;
   }
 
  private:
-  [[noreturn]] void Unwritable(const std::string& why) const {
+  static constexpr const char* kCheckpoint = "checkpoint.h5";
+  [[noreturn]] void Unwritable(const std::string& why) {
     throw InputError("output.directory '" + target_.string() + "' is not writable: " + why);
   }
   fs::path target_, path_;
+  int lock_fd_ = -1;
+  bool keep_ = false, resuming_ = false, committed_ = false;
 };
+
+// SIGINT / SIGTERM during the steps: the loop checkpoints at the next sample.
+volatile std::sig_atomic_t g_stop_signal = 0;
+extern "C" void OnStopSignal(int signal) { g_stop_signal = signal; }
+
+// Installs OnStopSignal for SIGINT and SIGTERM while it lives.
+class StopSignals {
+ public:
+  StopSignals() {
+    g_stop_signal = 0;
+    struct sigaction action {};
+    action.sa_handler = OnStopSignal;
+    sigemptyset(&action.sa_mask);
+    sigaction(SIGINT, &action, &old_int_);
+    sigaction(SIGTERM, &action, &old_term_);
+  }
+  ~StopSignals() {
+    sigaction(SIGINT, &old_int_, nullptr);
+    sigaction(SIGTERM, &old_term_, nullptr);
+  }
+
+ private:
+  struct sigaction old_int_ {}, old_term_ {};
+};
+
+// The time series so far, as columns (checkpoints).
+template <class Visitor>
+void VisitSamples(Visitor& v, std::vector<dem::BedDiagnostics>& samples) {
+  using D = dem::BedDiagnostics;
+  const std::pair<const char*, double D::*> reals[] = {
+      {"time_s", &D::time_s},
+      {"vibration_time_s", &D::vibration_time_s},
+      {"centre_of_mass_height_m", &D::centre_of_mass_height_m},
+      {"translational_kinetic_energy_J", &D::translational_kinetic_energy_J},
+      {"rotational_kinetic_energy_J", &D::rotational_kinetic_energy_J},
+      {"experiment_time_s", &D::experiment_time_s},
+      {"particle_charge_C", &D::particle_charge_C},
+      {"wall_charge_C", &D::wall_charge_C},
+      {"collected_charge_C", &D::collected_charge_C},
+      {"collected_mass_kg", &D::collected_mass_kg},
+      {"charge_per_mass_uC_per_kg", &D::charge_per_mass_uC_per_kg}};
+  std::int64_t count = static_cast<std::int64_t>(samples.size());
+  v("count", count);
+  if constexpr (Visitor::kLoading) samples.assign(static_cast<std::size_t>(count), D{});
+  const std::size_t n = samples.size();
+  auto column = [&](const std::string& name, auto get, auto set) {
+    std::vector<std::remove_cvref_t<decltype(get(samples[0]))>> values;
+    if constexpr (!Visitor::kLoading)
+      for (const D& d : samples) values.push_back(get(d));
+    v(name, values);
+    if constexpr (Visitor::kLoading) {
+      v.Expect(name, values.size(), n);
+      for (std::size_t k = 0; k < n; ++k) set(samples[k], values[k]);
+    }
+  };
+  if (n == 0 && Visitor::kLoading) return;
+  for (const auto& [name, member] : reals)
+    column(name, [m = member](const D& d) { return d.*m; }, [m = member](D& d, double x) { d.*m = x; });
+  column("particle_contacts", [](const D& d) { return std::int64_t{d.particle_contacts}; },
+         [](D& d, std::int64_t x) { d.particle_contacts = static_cast<int>(x); });
+  column("charge_transfers", [](const D& d) { return d.charge_transfers; },
+         [](D& d, std::int64_t x) { d.charge_transfers = x; });
+  column("particle_impacts", [](const D& d) { return d.collisions.particle_impacts; },
+         [](D& d, std::int64_t x) { d.collisions.particle_impacts = x; });
+  column("wall_impact_speed_sum_m_per_s", [](const D& d) { return d.collisions.wall_impact_speed_sum_m_per_s; },
+         [](D& d, double x) { d.collisions.wall_impact_speed_sum_m_per_s = x; });
+  column("max_impact_speed_m_per_s", [](const D& d) { return d.collisions.max_impact_speed_m_per_s; },
+         [](D& d, double x) { d.collisions.max_impact_speed_m_per_s = x; });
+  for (int w = 0; w < dem::kNumWalls; ++w) {
+    column("wall_contacts_" + std::to_string(w), [w](const D& d) { return std::int64_t{d.wall_contacts[w]}; },
+           [w](D& d, std::int64_t x) { d.wall_contacts[w] = static_cast<int>(x); });
+    column("wall_impacts_" + std::to_string(w), [w](const D& d) { return d.collisions.wall_impacts[w]; },
+           [w](D& d, std::int64_t x) { d.collisions.wall_impacts[w] = x; });
+  }
+}
+
+// What a checkpoint holds besides the simulation.
+struct RunProgress {
+  std::int64_t step = 0;                 // steps done
+  double settle_wall_s = 0.0;            // wall time of the settling so far
+  double vibration_wall_s = 0.0;         // of the vibration phase so far
+  std::int64_t builds_before_vibration = 0;
+  std::int64_t snapshot_frames = 0, charge_map_frames = 0;
+  template <class Visitor>
+  void VisitState(Visitor& v) {
+    v("step", step);
+    v("settle_wall_s", settle_wall_s);
+    v("vibration_wall_s", vibration_wall_s);
+    v("builds_before_vibration", builds_before_vibration);
+    v("snapshot_frames", snapshot_frames);
+    v("charge_map_frames", charge_map_frames);
+  }
+};
+
+std::string FileText(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::ostringstream text;
+  text << in.rdbuf();
+  return text.str();
+}
 
 long PeakRssKiB() {
   rusage usage{};
@@ -89,7 +239,7 @@ std::string RoundTripText(double value) {
   return std::string(text, result.ptr);
 }
 
-void WritePlot(const StagingFolder& staging, bool charging) {
+void WritePlot(const RunFolder& staging, bool charging) {
   const fs::path script = staging.File("bed.gnuplot");
   {
     std::ofstream g(script);
@@ -127,6 +277,8 @@ void WritePlot(const StagingFolder& staging, bool charging) {
 }  // namespace
 
 SimulateReport RunSimulate(const SimulateConfig& config, const SimulateOverrides& overrides) {
+  // From here on SIGINT/SIGTERM stop the run at its next sample, with a checkpoint.
+  StopSignals stop_signals;
   dem::SimulationOptions options = config.simulation;
   if (overrides.threads) {
     if (*overrides.threads < 0)
@@ -157,13 +309,13 @@ SimulateReport RunSimulate(const SimulateConfig& config, const SimulateOverrides
     throw ConfigError(config.Locate(e.what()));
   }
   dem::Simulation& sim = *simulation;
-  std::optional<StagingFolder> staging_holder;
+  std::optional<RunFolder> staging_holder;
   try {
-    staging_holder.emplace(out_dir);
+    staging_holder.emplace(out_dir, overrides.resume);
   } catch (const InputError& e) {
     throw InputError(overrides.output_directory ? std::string("--output: ") + e.what() : config.Locate(e.what()));
   }
-  StagingFolder& staging = *staging_holder;
+  RunFolder& staging = *staging_holder;
 
   const double dt = options.time_step_s;
   const std::int64_t settle_steps = Steps(config.settle_time_s, dt);
@@ -206,32 +358,100 @@ SimulateReport RunSimulate(const SimulateConfig& config, const SimulateOverrides
                             : dem::DefaultChargeHistogramLimit_C(charging, max_radius_m);
   }
 
+  // The checkpoint names what it belongs to: the config as written and the
+  // thread count (the force sums' order, hence the bits, depend on it).
+  const std::string config_text = FileText(config.source_path);
   std::vector<dem::BedDiagnostics> samples;
-  samples.push_back(sim.Diagnostics());
-  dem::SnapshotWriter snapshots(staging.File("snapshots.h5").string(), staging.File("snapshots.xmf").string(),
-                                attributes);
-  std::optional<dem::ChargeMapWriter> charge_maps;
-  if (charging.enabled)
-    charge_maps.emplace(staging.File("charge.h5").string(), attributes, sim,
-                        dem::SymmetricChargeBinEdges_C(histogram_limit_C, config.output.charge_histogram_bins));
-  // Charge maps go with every snapshot, and at the end of a run without snapshots.
-  auto write_frame = [&](bool last_step) {
-    if (snapshot_every) snapshots.Write(sim);
-    if (charge_maps && (snapshot_every || last_step)) charge_maps->Write(sim);
-  };
-  if (snapshot_every || total_steps == 0) write_frame(total_steps == 0);
-
-  ProgressBar bar("simulate", static_cast<double>(total_steps), overrides.progress);
+  RunProgress progress;
   SimulateReport report;
-  long builds_before_vibration = 0;
+  if (staging.resuming()) {
+    const fs::path file = staging.Checkpoint();
+    std::vector<std::pair<std::string, std::string>> saved_attributes;
+    const dem::StateArchive archive = dem::ReadStateArchive(file.string(), &saved_attributes);
+    auto saved = [&](const std::string& key) {
+      for (const auto& [k, v] : saved_attributes)
+        if (k == key) return v;
+      return std::string();
+    };
+    if (saved("tribocal.config_text") != config_text)
+      throw InputError(file.string() + ": the checkpoint was made with another text of " + config.source_path +
+                       "; resume with the config as it was, or delete " + file.parent_path().string() +
+                       " to start afresh");
+    if (saved("tribocal.threads") != std::to_string(options.num_threads))
+      throw InputError(file.string() + ": the checkpoint was made with " + saved("tribocal.threads") +
+                       " thread(s) and this run has " + std::to_string(options.num_threads) +
+                       "; resume with --threads " + saved("tribocal.threads") + " (the bits depend on it)");
+    sim.RestoreState(archive);
+    dem::StateLoader run(archive, "run/");
+    progress.VisitState(run);
+    auto series = run.Nested("samples");
+    VisitSamples(series, samples);
+    if (progress.step < 0 || progress.step > total_steps || samples.empty())
+      throw InputError(file.string() + ": run/step is " + std::to_string(progress.step) + ", outside [0, " +
+                       std::to_string(total_steps) + "] of this config (or no samples)");
+    report.resumed_from_step = static_cast<long>(progress.step);
+  } else {
+    samples.push_back(sim.Diagnostics());
+  }
+  auto write_checkpoint = [&]() {
+    dem::StateArchive archive;
+    sim.SaveState(archive);
+    dem::StateSaver run(archive, "run/");
+    progress.VisitState(run);
+    auto series = run.Nested("samples");
+    VisitSamples(series, samples);
+    dem::WriteStateArchive(staging.Checkpoint().string(), archive,
+                           {{"tribocal.config_text", config_text},
+                            {"tribocal.config", config.source_path},
+                            {"tribocal.threads", std::to_string(options.num_threads)},
+                            {"tribocal.note", "checkpoint of tribocal simulate; continue with --resume"}});
+    ++report.checkpoints_written;
+  };
+
+  // Frames go to their own files as they are made; the snapshot and charge
+  // files are assembled from them at the end.
+  std::optional<dem::ChargeMapWriter> charge_maps;  // for its histogram edges now, its file at the end
+  const std::vector<double> charge_edges =
+      charging.enabled ? dem::SymmetricChargeBinEdges_C(histogram_limit_C, config.output.charge_histogram_bins)
+                       : std::vector<double>{};
+  if (charging.enabled) charge_maps.emplace(staging.File("charge.h5").string(), attributes, sim, charge_edges);
+  auto write_frame = [&](bool last_step) {
+    if (snapshot_every) {
+      dem::SnapshotFrame frame = dem::SnapshotFrame::Of(sim);
+      dem::StateArchive a;
+      dem::StateSaver saver(a, "");
+      frame.VisitState(saver);
+      dem::WriteStateArchive(staging.Frame("snapshot", progress.snapshot_frames).string(), a, {});
+      ++progress.snapshot_frames;
+    }
+    if (charge_maps && (snapshot_every || last_step)) {
+      dem::ChargeMapFrame frame = charge_maps->FrameOf(sim);
+      dem::StateArchive a;
+      dem::StateSaver saver(a, "");
+      frame.VisitState(saver);
+      dem::WriteStateArchive(staging.Frame("charge", progress.charge_map_frames).string(), a, {});
+      ++progress.charge_map_frames;
+    }
+  };
+  if (!staging.resuming() && (snapshot_every || total_steps == 0)) write_frame(total_steps == 0);
+
+  const auto checkpoint_every = std::chrono::duration<double>(config.output.checkpoint_interval_s);
+  ProgressBar bar("simulate", static_cast<double>(total_steps), overrides.progress);
   using Clock = std::chrono::steady_clock;
-  auto phase_start = Clock::now();
-  for (std::int64_t step = 1; step <= total_steps; ++step) {
+  // Wall time per phase, summed over the processes of a resumed run: the
+  // time since `mark` goes to the phase of the steps it covered.
+  auto mark = Clock::now();
+  auto last_checkpoint = mark;
+  auto account = [&](bool settling) {
+    const auto now = Clock::now();
+    (settling ? progress.settle_wall_s : progress.vibration_wall_s) += std::chrono::duration<double>(now - mark).count();
+    mark = now;
+  };
+  for (std::int64_t step = progress.step + 1; step <= total_steps; ++step) {
     if (step == settle_steps + 1) {
-      report.settle_wall_s = std::chrono::duration<double>(Clock::now() - phase_start).count();
-      builds_before_vibration = sim.neighbor_list().builds();
+      account(true);
+      progress.builds_before_vibration = sim.neighbor_list().builds();
       sim.SetVibration(true);
-      phase_start = Clock::now();
     }
     sim.Step();
     const bool sample = step % sample_every == 0 || step == total_steps;
@@ -239,18 +459,61 @@ SimulateReport RunSimulate(const SimulateConfig& config, const SimulateOverrides
     if (sample || frame) sim.CommitChargeTransfers();  // charges as of this step
     if (sample) samples.push_back(sim.Diagnostics());
     if (frame) write_frame(step == total_steps);
+    progress.step = step;
+    if (sample && step < total_steps) {
+      const int stop = g_stop_signal;
+      const bool due = config.output.checkpoint_interval_s > 0.0 && Clock::now() - last_checkpoint >= checkpoint_every;
+      if (stop || due) {
+        account(step <= settle_steps);
+        write_checkpoint();
+        last_checkpoint = Clock::now();
+      }
+      if (stop) {
+        bar.Finish();
+        staging.Keep();
+        std::ostringstream what;
+        what << "interrupted (signal " << stop << ") at step " << step << " of " << total_steps << " (t = "
+             << sim.time_s() << " s); the checkpoint is in " << staging.Checkpoint().string()
+             << "; continue with: tribocal simulate " << config.source_path << " --resume"
+             << (overrides.output_directory ? " --output " + *overrides.output_directory : std::string());
+        throw RunInterrupted(what.str(), stop);
+      }
+    }
     if (step % 500 == 0) bar.Update(static_cast<double>(step));
   }
-  if (settle_steps == total_steps) {
-    report.settle_wall_s = std::chrono::duration<double>(Clock::now() - phase_start).count();
-    builds_before_vibration = sim.neighbor_list().builds();
-  } else {
-    report.vibration_wall_s = std::chrono::duration<double>(Clock::now() - phase_start).count();
-  }
+  account(total_steps <= settle_steps);
+  if (settle_steps == total_steps) progress.builds_before_vibration = sim.neighbor_list().builds();
+  report.settle_wall_s = progress.settle_wall_s;
+  report.vibration_wall_s = progress.vibration_wall_s;
+  const long builds_before_vibration = static_cast<long>(progress.builds_before_vibration);
   bar.Update(static_cast<double>(total_steps));
   bar.Finish();
-  snapshots.Close();
-  if (charge_maps) charge_maps->Close();
+
+  // The snapshot and charge files from the frames.
+  {
+    dem::SnapshotWriter snapshots(staging.File("snapshots.h5").string(), staging.File("snapshots.xmf").string(),
+                                  attributes);
+    for (long k = 0; k < progress.snapshot_frames; ++k) {
+      const fs::path file = staging.Frame("snapshot", k);
+      dem::SnapshotFrame frame;
+      const dem::StateArchive archive = dem::ReadStateArchive(file.string());
+      dem::StateLoader loader(archive, "");
+      frame.VisitState(loader);
+      snapshots.Write(frame);
+    }
+    snapshots.Close();
+  }
+  if (charge_maps) {
+    for (long k = 0; k < progress.charge_map_frames; ++k) {
+      const fs::path file = staging.Frame("charge", k);
+      dem::ChargeMapFrame frame;
+      const dem::StateArchive archive = dem::ReadStateArchive(file.string());
+      dem::StateLoader loader(archive, "");
+      frame.VisitState(loader);
+      charge_maps->Write(frame);
+    }
+    charge_maps->Close();
+  }
 
   report.output_directory = out_dir.string();
   report.num_particles = static_cast<long>(sim.particles().size());
@@ -287,6 +550,7 @@ SimulateReport RunSimulate(const SimulateConfig& config, const SimulateOverrides
       {"neighbor_builds_vibration", report.neighbor_builds_vibration},
       {"memory_bytes", report.memory_bytes},
       {"peak_rss_kib", report.peak_rss_kib},
+      {"resumed_from_step", report.resumed_from_step >= 0 ? nlohmann::json(report.resumed_from_step) : nlohmann::json()},
       {"vibration_intensity_Gamma", options.vibration.Intensity(options.gravity_m_per_s2)},
       // nominal = count x mean sphere mass of the radius distribution; loaded =
       // the sum of the inserted spheres' masses (equal for a monodisperse bed).

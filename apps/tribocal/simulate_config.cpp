@@ -40,7 +40,7 @@ const std::map<std::string, std::set<std::string>>& Schema() {
         "max_attempts"}},
       {"output",
        {"directory", "sample_interval_s", "snapshot_interval_s", "plot", "charge_histogram_bins",
-        "charge_histogram_limit_C"}},
+        "charge_histogram_limit_C", "checkpoint_interval_s"}},
       {"charging",
        {"enabled", "work_function_difference_eV", "relative_humidity_percent", "humidity_curve",
         "cutoff_distance_m", "acceleration",
@@ -424,6 +424,7 @@ SimulateConfig ReadSimulateConfig(const std::string& path) {
   c.output.plot = in.Get<bool>("output.plot", c.output.plot);
   c.output.charge_histogram_bins = in.Get<int>("output.charge_histogram_bins", c.output.charge_histogram_bins);
   c.output.charge_histogram_limit_C = in.Get<double>("output.charge_histogram_limit_C", c.output.charge_histogram_limit_C);
+  c.output.checkpoint_interval_s = in.Get<double>("output.checkpoint_interval_s", c.output.checkpoint_interval_s);
   if (!std::filesystem::path(c.output.directory).is_absolute())
     c.output.directory = (std::filesystem::path(path).parent_path() / c.output.directory).lexically_normal().string();
 
@@ -463,6 +464,9 @@ SimulateConfig ReadSimulateConfig(const std::string& path) {
         c.output.snapshot_interval_s == 0.0 ||
             (c.output.snapshot_interval_s >= s.time_step_s && std::isfinite(c.output.snapshot_interval_s)),
         "0 (none) or finite and >= run.time_step_s");
+  range("output.checkpoint_interval_s", c.output.checkpoint_interval_s,
+        c.output.checkpoint_interval_s >= 0.0 && std::isfinite(c.output.checkpoint_interval_s),
+        "0 (none) or finite and > 0 (seconds of wall time)");
   range("output.charge_histogram_bins", c.output.charge_histogram_bins,
         c.output.charge_histogram_bins >= 1 && c.output.charge_histogram_bins <= 100000, "in [1, 100000]");
   range("output.charge_histogram_limit_C", c.output.charge_histogram_limit_C,

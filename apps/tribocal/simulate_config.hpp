@@ -23,6 +23,9 @@ struct OutputOptions {
   // [-limit, +limit]; limit 0 means 2 |q_sat| of the largest sphere.
   int charge_histogram_bins = 64;              // in [1, 100000]
   double charge_histogram_limit_C = 0.0;       // 0 (automatic) or > 0
+  // Wall-clock seconds between checkpoints (at the next time-series sample);
+  // 0: none (an interrupting SIGINT/SIGTERM still writes one). >= 0.
+  double checkpoint_interval_s = 300.0;
 };
 
 struct SimulateConfig {

@@ -245,28 +245,39 @@ ChargeMapWriter::~ChargeMapWriter() {
   }
 }
 
-void ChargeMapWriter::Write(const Simulation& sim) {
-  if (!file_) throw InputError(h5_path_ + ": charge map file already closed");
+ChargeMapFrame ChargeMapWriter::FrameOf(const Simulation& sim) const {
   const WallChargeMesh* mesh = sim.wall_charge();
   if (!mesh || mesh->size() != inverse_area_per_m2_.size())
     throw ConfigError(h5_path_ + ": the simulation's wall charge mesh is not the one the file was made for");
+  ChargeMapFrame f;
+  f.time_s = sim.time_s();
+  f.vibration_time_s = sim.vibration_time_s();
+  f.experiment_time_s = sim.options().charging.acceleration * sim.vibration_time_s();
+  ChargeHistogram h = HistogramOfCharges(sim.particles().charge_C, edges_C_);
+  f.counts = std::move(h.counts);
+  f.underflow = h.underflow;
+  f.overflow = h.overflow;
+  f.patch_charge_C.assign(mesh->charge_C().begin(), mesh->charge_C().end());
+  f.total_charge_C = mesh->TotalCharge_C();
+  return f;
+}
+
+void ChargeMapWriter::Write(const ChargeMapFrame& f) {
+  if (!file_) throw InputError(h5_path_ + ": charge map file already closed");
+  if (f.patch_charge_C.size() != inverse_area_per_m2_.size() || f.counts.size() + 1 != edges_C_.size())
+    throw ConfigError(h5_path_ + ": a charge map frame of another mesh or histogram");
   try {
-    const double times[3] = {sim.time_s(), sim.vibration_time_s(),
-                             sim.options().charging.acceleration * sim.vibration_time_s()};
+    const double times[3] = {f.time_s, f.vibration_time_s, f.experiment_time_s};
     for (int k = 0; k < 3; ++k) file_->times[static_cast<std::size_t>(k)].Append(&times[k]);
-
-    const ChargeHistogram h = HistogramOfCharges(sim.particles().charge_C, edges_C_);
-    file_->histogram[0].Append(h.counts.data());
-    file_->histogram[1].Append(&h.underflow);
-    file_->histogram[2].Append(&h.overflow);
-
-    const auto charge = mesh->charge_C();
+    file_->histogram[0].Append(f.counts.data());
+    file_->histogram[1].Append(&f.underflow);
+    file_->histogram[2].Append(&f.overflow);
+    const auto& charge = f.patch_charge_C;
     std::vector<double> sigma(charge.size());
     for (std::size_t k = 0; k < charge.size(); ++k) sigma[k] = charge[k] * inverse_area_per_m2_[k];
-    const double total = mesh->TotalCharge_C();
     file_->wall[0].Append(charge.data());
     file_->wall[1].Append(sigma.data());
-    file_->wall[2].Append(&total);
+    file_->wall[2].Append(&f.total_charge_C);
   } catch (const H5::Exception& e) {
     throw InputError(h5_path_ + ": cannot write a charge map frame: " + e.getDetailMsg());
   }
@@ -306,27 +317,40 @@ SnapshotWriter::~SnapshotWriter() {
   }
 }
 
-void SnapshotWriter::Write(const Simulation& sim) {
-  if (!file_) throw InputError(h5_path_ + ": snapshot file already closed");
+SnapshotFrame SnapshotFrame::Of(const Simulation& sim) {
   const auto& p = sim.particles();
+  SnapshotFrame f;
+  f.time_s = sim.time_s();
+  f.vibration_time_s = sim.vibration_time_s();
+  f.position_m = p.position_m;
+  f.velocity_m_per_s = p.velocity_m_per_s;
+  f.angular_velocity_rad_per_s = p.angular_velocity_rad_per_s;
+  f.radius_m = p.radius_m;
+  f.charge_C = p.charge_C;
+  f.id = p.id;
+  return f;
+}
+
+void SnapshotWriter::Write(const SnapshotFrame& f) {
+  if (!file_) throw InputError(h5_path_ + ": snapshot file already closed");
   std::ostringstream name;
   name << std::setw(6) << std::setfill('0') << times_s_.size();
   H5::Group g = file_->group.createGroup(name.str());
-  DoubleAttribute(g, "time_s", sim.time_s());
-  DoubleAttribute(g, "vibration_time_s", sim.vibration_time_s());
-  WriteMatrix(g, "position_m", p.position_m, "m");
-  WriteMatrix(g, "velocity_m_per_s", p.velocity_m_per_s, "m/s");
-  WriteMatrix(g, "angular_velocity_rad_per_s", p.angular_velocity_rad_per_s, "rad/s");
-  WriteVector(g, "radius_m", p.radius_m, "m");
-  WriteVector(g, "charge_C", p.charge_C, "C");
+  DoubleAttribute(g, "time_s", f.time_s);
+  DoubleAttribute(g, "vibration_time_s", f.vibration_time_s);
+  WriteMatrix(g, "position_m", f.position_m, "m");
+  WriteMatrix(g, "velocity_m_per_s", f.velocity_m_per_s, "m/s");
+  WriteMatrix(g, "angular_velocity_rad_per_s", f.angular_velocity_rad_per_s, "rad/s");
+  WriteVector(g, "radius_m", f.radius_m, "m");
+  WriteVector(g, "charge_C", f.charge_C, "C");
   {
-    const hsize_t dims[1] = {p.id.size()};
+    const hsize_t dims[1] = {f.id.size()};
     H5::DataSet d = g.createDataSet("id", H5::PredType::NATIVE_UINT32, H5::DataSpace(1, dims));
-    if (!p.id.empty()) d.write(p.id.data(), H5::PredType::NATIVE_UINT32);
+    if (!f.id.empty()) d.write(f.id.data(), H5::PredType::NATIVE_UINT32);
     StringAttribute(d, "units", "1 (index at creation; rows are reordered in space during a run)");
   }
-  times_s_.push_back(sim.time_s());
-  num_particles_ = p.size();
+  times_s_.push_back(f.time_s);
+  num_particles_ = f.position_m.size();
 }
 
 void SnapshotWriter::Close() {

@@ -464,6 +464,11 @@ std::vector<BadInput> BadInputs() {
        [](ConfigText& c, const TempFolder&) { c.Set("particles", "mass_loading_g", "0.015"); return true; },
        {"give either particles.count (number of spheres) or particles.mass_loading_g (bed mass), not both"},
        {"particles", "count"}},
+      {"NegativeCheckpointInterval",
+       [](ConfigText& c, const TempFolder&) { c.Set("output", "checkpoint_interval_s", "-5"); return true; },
+       {"tribocal: config error: ", "output.checkpoint_interval_s must be 0 (none) or finite and > 0 (seconds of "
+        "wall time); got -5"},
+       {"output", "checkpoint_interval_s"}},
       {"ThreadsOverrideNegative",
        [](ConfigText&, const TempFolder&) { return true; },
        {"--threads must be >= 0 (0: all cores); got -1"}, {}, false, {"-t", "-1"}},

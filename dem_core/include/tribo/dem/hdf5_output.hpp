@@ -24,6 +24,47 @@ void WriteTimeSeriesHdf5(const std::string& path, const std::vector<BedDiagnosti
 // The same figures as CSV with unit-carrying column names.
 void WriteTimeSeriesCsv(const std::string& path, const std::vector<BedDiagnostics>& samples);
 
+// One particle snapshot as SnapshotWriter writes it (Of: the bed now).
+struct SnapshotFrame {
+  double time_s = 0.0, vibration_time_s = 0.0;
+  std::vector<Vec3> position_m, velocity_m_per_s, angular_velocity_rad_per_s;
+  std::vector<double> radius_m, charge_C;
+  std::vector<std::uint32_t> id;
+  static SnapshotFrame Of(const Simulation& simulation);
+  // For checkpoints (state_archive.hpp): a run keeps its frames until it ends.
+  template <class Visitor>
+  void VisitState(Visitor& v) {
+    v("time_s", time_s);
+    v("vibration_time_s", vibration_time_s);
+    v("position_m", position_m);
+    v("velocity_m_per_s", velocity_m_per_s);
+    v("angular_velocity_rad_per_s", angular_velocity_rad_per_s);
+    v("radius_m", radius_m);
+    v("charge_C", charge_C);
+    v("id", id);
+  }
+};
+
+// One frame of ChargeMapWriter: the charge histogram and the patch charges.
+struct ChargeMapFrame {
+  double time_s = 0.0, vibration_time_s = 0.0, experiment_time_s = 0.0;
+  std::vector<std::int64_t> counts;
+  std::int64_t underflow = 0, overflow = 0;
+  std::vector<double> patch_charge_C;
+  double total_charge_C = 0.0;
+  template <class Visitor>
+  void VisitState(Visitor& v) {
+    v("time_s", time_s);
+    v("vibration_time_s", vibration_time_s);
+    v("experiment_time_s", experiment_time_s);
+    v("counts", counts);
+    v("underflow", underflow);
+    v("overflow", overflow);
+    v("patch_charge_C", patch_charge_C);
+    v("total_charge_C", total_charge_C);
+  }
+};
+
 // Particle snapshots: /snapshots/NNNNNN/{position_m, velocity_m_per_s,
 // angular_velocity_rad_per_s, radius_m} in one HDF5 file, plus an XDMF file
 // (temporal collection of point clouds) that refers to it by file name.
@@ -35,7 +76,8 @@ class SnapshotWriter {
   SnapshotWriter(const SnapshotWriter&) = delete;
   SnapshotWriter& operator=(const SnapshotWriter&) = delete;
 
-  void Write(const Simulation& simulation);
+  void Write(const Simulation& simulation) { Write(SnapshotFrame::Of(simulation)); }
+  void Write(const SnapshotFrame& frame);
   // Flushes the HDF5 file and writes the XDMF index; called by the destructor too.
   void Close();
   int count() const { return static_cast<int>(times_s_.size()); }
@@ -70,8 +112,10 @@ class ChargeMapWriter {
   ChargeMapWriter& operator=(const ChargeMapWriter&) = delete;
 
   // Appends one frame: the histogram of particles().charge_C and the patch
-  // charges of wall_charge() now.
-  void Write(const Simulation& simulation);
+  // charges of wall_charge() now (FrameOf), or a frame made earlier.
+  void Write(const Simulation& simulation) { Write(FrameOf(simulation)); }
+  ChargeMapFrame FrameOf(const Simulation& simulation) const;
+  void Write(const ChargeMapFrame& frame);
   // Flushes and closes the file; called by the destructor too.
   void Close();
   int count() const { return frames_; }

@@ -124,7 +124,10 @@ class StateLoader {
   // Throws InputError when `value` is not `expected` (a size or setting the
   // simulation fixes), naming the entry.
   void Expect(const std::string& name, std::size_t value, std::size_t expected) const {
-    if (value != expected) Wrong(name, value, std::to_string(expected));
+    if (value != expected)
+      throw InputError(Where() + "entry '" + prefix_ + name + "' is " + std::to_string(value) +
+                       " where this simulation has " + std::to_string(expected) +
+                       " (a checkpoint of another run?)");
   }
   bool Has(const std::string& name) const {
     const std::string key = prefix_ + name;
