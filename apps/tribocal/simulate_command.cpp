@@ -1,5 +1,5 @@
 // The simulate subcommand: build the packing, settle, vibrate, sample, and
-// write every result file atomically (staging folder, then rename).
+// write every result file atomically (run folder OUT/.partial, then rename), with checkpoints and resume.
 #include "simulate_command.hpp"
 
 #include <fcntl.h>
