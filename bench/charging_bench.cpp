@@ -80,17 +80,17 @@ Args Parse(int argc, char** argv) {
       return argv[++k];
     };
     if (s == "--config") a.config = next();
-    else if (s == "--rounds") a.rounds = std::stoi(next());
-    else if (s == "--warmup") a.warmup = std::stol(next());
-    else if (s == "--steps") a.steps = std::stol(next());
-    else if (s == "--threads") a.threads = std::stoi(next());
+    else if (s == "--rounds") a.rounds = bench::ParseNumber<int>("charging_bench", s, next());
+    else if (s == "--warmup") a.warmup = bench::ParseNumber<long>("charging_bench", s, next());
+    else if (s == "--steps") a.steps = bench::ParseNumber<long>("charging_bench", s, next());
+    else if (s == "--threads") a.threads = bench::ParseNumber<int>("charging_bench", s, next());
     else if (s == "--skip-solver") a.solver = false;
-    else if (s == "--margin") a.margin_m = std::stod(next());
-    else if (s == "--field-interval") a.field_interval = std::stoi(next());
-    else if (s == "--tolerance") a.tolerance = std::stod(next());
-    else if (s == "--charge-ratio") a.charge_ratio = std::stod(next());
-    else if (s == "--only") a.only = std::stoi(next());
-    else if (s == "--blocks") a.blocks = std::stoi(next());
+    else if (s == "--margin") a.margin_m = bench::ParseNumber<double>("charging_bench", s, next());
+    else if (s == "--field-interval") a.field_interval = bench::ParseNumber<int>("charging_bench", s, next());
+    else if (s == "--tolerance") a.tolerance = bench::ParseNumber<double>("charging_bench", s, next());
+    else if (s == "--charge-ratio") a.charge_ratio = bench::ParseNumber<double>("charging_bench", s, next());
+    else if (s == "--only") a.only = bench::ParseNumber<int>("charging_bench", s, next());
+    else if (s == "--blocks") a.blocks = bench::ParseNumber<int>("charging_bench", s, next());
     else if (s == "--direct-field") a.direct_field = true;
     else if (s == "--field-solver") {
       const std::string v = next();
@@ -105,6 +105,10 @@ Args Parse(int argc, char** argv) {
       std::fprintf(stderr, "charging_bench: unknown argument %s\n", s.c_str());
       std::exit(2);
     }
+  }
+  if (a.only < -1 || a.only > 3) {
+    std::fprintf(stderr, "charging_bench: --only takes a variant index in [0, 3]; got %d\n", a.only);
+    std::exit(2);
   }
   if (a.blocks < 1 || a.steps < a.blocks) {
     std::fprintf(stderr, "charging_bench: --blocks must be in [1, --steps]; got %d\n", a.blocks);

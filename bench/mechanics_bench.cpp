@@ -63,14 +63,15 @@ Args Parse(int argc, char** argv) {
     else if (s == "--sizes") {
       a.sizes.clear();
       std::stringstream list(next());
-      for (std::string item; std::getline(list, item, ',');) a.sizes.push_back(std::stol(item));
-    } else if (s == "--threads") a.threads = std::stoi(next());
-    else if (s == "--warmup") a.warmup = std::stol(next());
-    else if (s == "--steps") a.steps = std::stol(next());
-    else if (s == "--blocks") a.blocks = std::stoi(next());
-    else if (s == "--ab") a.ab = std::stoi(next());
+      for (std::string item; std::getline(list, item, ',');) a.sizes.push_back(bench::ParseNumber<long>("mechanics_bench", "--sizes", item));
+    } else if (s == "--threads") a.threads = bench::ParseNumber<int>("mechanics_bench", s, next());
+    else if (s == "--warmup") a.warmup = bench::ParseNumber<long>("mechanics_bench", s, next());
+    else if (s == "--steps") a.steps = bench::ParseNumber<long>("mechanics_bench", s, next());
+    else if (s == "--blocks") a.blocks = bench::ParseNumber<int>("mechanics_bench", s, next());
+    else if (s == "--ab") a.ab = bench::ParseNumber<int>("mechanics_bench", s, next());
     else Usage("unknown argument " + s);
   }
+  if (a.ab < -1 || a.ab > 1) Usage("--ab must be 0 or 1; got " + std::to_string(a.ab));
   if (a.sizes.empty() || a.steps < 1 || a.blocks < 1 || a.threads < 1) Usage("bad --sizes/--steps/--blocks/--threads");
   return a;
 }
