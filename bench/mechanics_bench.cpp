@@ -13,6 +13,10 @@
 //
 //   build/release/bench/mechanics_bench [--config data/configs/vibrated_bed_4k.toml]
 //       [--sizes 4000,16000,64000] [--threads 1] [--warmup 5000] [--steps 1000] [--blocks 10] [--ab 0|1]
+//       [--state-dir DIR]
+// --state-dir keeps each settled, warmed-up bed as a checkpoint in DIR and
+// later runs restore it instead of settling again (the 64k settling takes
+// minutes; under valgrind it would take hours).
 // Prints per N: ns per particle-step (min / median of the blocks), neighbour
 // builds, the growth against the smallest N, and with --ab the ratio of the
 // two variants block by block (median).
@@ -21,12 +25,15 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <filesystem>
+#include <optional>
 #include <sstream>
 #include <string>
 #include <vector>
 
 #include "tribo/dem/insertion.hpp"
 #include "tribo/dem/simulation.hpp"
+#include "tribo/dem/state_archive.hpp"
 #include "tribocal/simulate_config.hpp"
 #include "bench_support.hpp"
 
@@ -44,6 +51,7 @@ struct Args {
   long steps = 1000;
   int blocks = 10;
   int ab = -1;  // 0 or 1: a second variant with pipelined_step = ab
+  std::string state_dir;  // keep / reuse the warmed-up beds here (empty: never)
 };
 
 [[noreturn]] void Usage(const std::string& why) {
@@ -68,6 +76,7 @@ Args Parse(int argc, char** argv) {
     else if (s == "--warmup") a.warmup = bench::ParseNumber<long>("mechanics_bench", s, next());
     else if (s == "--steps") a.steps = bench::ParseNumber<long>("mechanics_bench", s, next());
     else if (s == "--blocks") a.blocks = bench::ParseNumber<int>("mechanics_bench", s, next());
+    else if (s == "--state-dir") a.state_dir = next();
     else if (s == "--ab") a.ab = bench::ParseNumber<int>("mechanics_bench", s, next());
     else Usage("unknown argument " + s);
   }
@@ -101,8 +110,21 @@ int main(int argc, char** argv) {
       o.container.radius_m = config.simulation.container.radius_m * std::sqrt(static_cast<double>(n) / 4000.0);
       dem::InsertionOptions insertion = config.insertion;
       insertion.count = n;
-      dem::ParticleArrays particles =
-          dem::InsertRandomPacking(insertion, o.container, o.particle_material.density_kg_per_m3);
+      // --state-dir: the settled, warmed-up bed of an earlier run with the
+      // same N, thread count and --warmup (written by the first such run).
+      const std::string state_file =
+          args.state_dir.empty() ? std::string()
+                                 : args.state_dir + "/mechanics_bed_" + std::to_string(n) + "_t" +
+                                       std::to_string(args.threads) + "_w" + std::to_string(args.warmup) + ".h5";
+      std::optional<dem::StateArchive> saved;
+      if (!state_file.empty() && std::filesystem::exists(state_file)) saved = dem::ReadStateArchive(state_file);
+      dem::ParticleArrays particles;
+      if (saved) {
+        dem::StateLoader loader(*saved, "simulation/particles/");
+        particles.VisitState(loader);  // the Simulation is then restored whole
+      } else {
+        particles = dem::InsertRandomPacking(insertion, o.container, o.particle_material.density_kg_per_m3);
+      }
       // B (with --ab) goes through the same settling and warm-up: the two
       // follow the same trajectory up to rounding.
       dem::SimulationOptions ob = o;
@@ -116,9 +138,18 @@ int main(int argc, char** argv) {
       sims.emplace_back(o, particles);
       if (args.ab >= 0) sims.emplace_back(ob, particles);
       for (auto& sim : sims) {
+        if (saved) {
+          sim.RestoreState(*saved);
+          continue;
+        }
         sim.Run(static_cast<std::int64_t>(std::llround(config.settle_time_s / o.time_step_s)));
         sim.SetVibration(true);
         sim.Run(args.warmup);
+      }
+      if (!state_file.empty() && !saved) {
+        dem::StateArchive archive;
+        sims.front().SaveState(archive);
+        dem::WriteStateArchive(state_file, archive, {{"note", "mechanics_bench bed after settling and warm-up"}});
       }
       dem::Simulation& a = sims.front();
       std::vector<double> ta, tb;
