@@ -36,6 +36,10 @@ int main(int argc, char** argv) {
       overrides.plot = !no_plot;
       overrides.resume = resume;
       const auto report = tribo::app::RunSimulate(config, overrides);
+      if (report.already_complete) {
+        std::printf("simulate: the run had ended; its results are in %s\n", report.output_directory.c_str());
+        return 0;
+      }
       std::printf("simulate: %ld particles, %ld + %ld steps; vibration phase %.3f s wall, %.4g particle-steps/s\n",
                   report.num_particles, report.settle_steps, report.vibration_steps, report.vibration_wall_s,
                   report.particle_steps_per_s);
@@ -54,6 +58,9 @@ int main(int argc, char** argv) {
     return 2;
   } catch (const tribo::NumericalError& e) {
     std::cerr << "tribocal: numerical error: " << e.what() << "\n";
+    return 2;
+  } catch (const std::exception& e) {  // e.g. out of memory, or a filesystem error
+    std::cerr << "tribocal: error: " << e.what() << "\n";
     return 2;
   }
   return 0;

@@ -41,42 +41,47 @@ namespace {
 // OUT/.partial, the run folder: the checkpoint, the frames written so far
 // (one small file each, so a killed run never leaves a torn one behind that
 // a checkpoint counts) and, under out/, the result files before Commit
-// moves them into OUT. A lock file keeps a second run out. Removed by the
-// destructor after Commit, and without it unless Keep() was called (an
-// interrupted run) or the folder holds the checkpoint being resumed (a
-// refused or failed resume keeps it).
+// moves them into OUT. A lock file keeps a second run out; a "committing"
+// file marks a Commit under way, which the next run into OUT finishes
+// before anything else. Removed by the destructor after Commit, and
+// without it unless Keep() was called (an interrupted run, or a failure
+// after a checkpoint) or the folder holds the checkpoint being resumed.
 class RunFolder {
  public:
   RunFolder(const fs::path& target, bool resume) : target_(target), path_(target / ".partial") {
     std::error_code ec;
-    fs::create_directories(target_, ec);
-    if (ec) Unwritable(ec.message());
-    const bool had_checkpoint = fs::exists(path_ / kCheckpoint, ec);
-    if (had_checkpoint && !resume) {
-      keep_ = true;  // someone else's work: never removed here
-      throw InputError("output.directory '" + target_.string() + "' holds the checkpoint of an interrupted run (" +
-                       (path_ / kCheckpoint).string() +
-                       "): continue it with --resume, or delete that folder to start afresh");
-    }
-    fs::create_directories(path_ / "frames", ec);
-    if (!ec) fs::create_directories(path_ / "out", ec);
+    fs::create_directories(path_, ec);
     if (ec) Unwritable(ec.message());
     lock_fd_ = ::open((path_ / "lock").c_str(), O_CREAT | O_RDWR, 0644);
     if (lock_fd_ < 0) Unwritable("cannot create files in it");
     if (::flock(lock_fd_, LOCK_EX | LOCK_NB) != 0) {
-      keep_ = true;
+      keep_ = true;  // another run's folder
       ::close(lock_fd_);
       lock_fd_ = -1;
       throw InputError("output.directory '" + target_.string() + "' is in use by another tribocal run (" +
                        (path_ / "lock").string() + " is locked)");
     }
+    if (fs::exists(path_ / kCommitting, ec)) {
+      FinishCommit();
+      finished_earlier_commit_ = true;
+      std::cerr << "tribocal: note: finished moving the results of a run into " << target_.string()
+                << " that was stopped while moving them\n";
+    }
+    const bool had_checkpoint = fs::exists(path_ / kCheckpoint, ec);
+    if (had_checkpoint && !resume) {
+      keep_ = true;  // an interrupted run's work: never removed here
+      throw InputError("output.directory '" + target_.string() + "' holds the checkpoint of an interrupted run (" +
+                       (path_ / kCheckpoint).string() +
+                       "): continue it with --resume, or delete that folder to start afresh");
+    }
     resuming_ = resume && had_checkpoint;
-    if (!resuming_) {
-      // Leftovers of a run killed before its first checkpoint.
-      for (const char* sub : {"frames", "out"}) {
-        fs::remove_all(path_ / sub, ec);
-        fs::create_directories(path_ / sub, ec);
-      }
+    // out/ is always made anew (a killed run's half-written results); the
+    // frames of a run without a checkpoint too.
+    for (const char* sub : {"frames", "out"}) {
+      if (resuming_ && std::string(sub) == "frames") continue;
+      fs::remove_all(path_ / sub, ec);
+      fs::create_directories(path_ / sub, ec);
+      if (ec) Unwritable(ec.message());
     }
     std::ofstream probe(path_ / "out" / "probe");
     if (!probe) Unwritable("cannot create files in it");
@@ -92,7 +97,10 @@ class RunFolder {
   RunFolder& operator=(const RunFolder&) = delete;
 
   bool resuming() const { return resuming_; }
+  // This run found a Commit of an earlier one under way and finished it.
+  bool finished_earlier_commit() const { return finished_earlier_commit_; }
   void Keep() { keep_ = true; }
+  fs::path path() const { return path_; }
   fs::path File(const std::string& name) const { return path_ / "out" / name; }
   fs::path Checkpoint() const { return path_ / kCheckpoint; }
   fs::path Frame(const char* kind, long k) const {
@@ -102,31 +110,57 @@ class RunFolder {
   }
   // Moves every result file into the target folder (same file system:
   // rename), after removing `stale`: results of an earlier run that this run
-  // does not replace and that would not match the new ones.
+  // does not write and that would not match the new ones. The names to
+  // remove go to the "committing" file first, so that a run killed in
+  // between is finished by the next (FinishCommit).
   void Commit(const std::vector<std::string>& stale = {}) {
-    for (const auto& name : stale) {
-      std::error_code ec;
-      if (!fs::exists(File(name), ec)) fs::remove(target_ / name, ec);
+    {
+      std::ofstream marker(path_ / kCommitting);
+      for (const auto& name : stale) {
+        std::error_code ec;
+        if (!fs::exists(File(name), ec)) marker << name << "\n";
+      }
+      marker.close();
+      if (!marker) throw InputError((path_ / kCommitting).string() + ": cannot write");
     }
-    for (const auto& entry : fs::directory_iterator(path_ / "out")) {
-      fs::rename(entry.path(), target_ / entry.path().filename());
-    }
+    FinishCommit();
     committed_ = true;
   }
 
  private:
   static constexpr const char* kCheckpoint = "checkpoint.h5";
+  static constexpr const char* kCommitting = "committing";
+  void FinishCommit() {
+    std::ifstream marker(path_ / kCommitting);
+    std::error_code ec;
+    for (std::string name; std::getline(marker, name);)
+      if (!name.empty()) fs::remove(target_ / name, ec);
+    for (const auto& entry : fs::directory_iterator(path_ / "out", ec))
+      fs::rename(entry.path(), target_ / entry.path().filename());
+    // The results are in place: the checkpoint and frames are done with.
+    fs::remove(path_ / kCheckpoint, ec);
+    fs::remove_all(path_ / "frames", ec);
+    fs::remove(path_ / kCommitting, ec);
+  }
   [[noreturn]] void Unwritable(const std::string& why) {
     throw InputError("output.directory '" + target_.string() + "' is not writable: " + why);
   }
   fs::path target_, path_;
   int lock_fd_ = -1;
-  bool keep_ = false, resuming_ = false, committed_ = false;
+  bool keep_ = false, resuming_ = false, committed_ = false, finished_earlier_commit_ = false;
 };
 
 // SIGINT / SIGTERM during the steps: the loop checkpoints at the next sample.
 volatile std::sig_atomic_t g_stop_signal = 0;
-extern "C" void OnStopSignal(int signal) { g_stop_signal = signal; }
+// A second one ends the process at once (no checkpoint), as without the handler.
+extern "C" void OnStopSignal(int signal) {
+  if (g_stop_signal != 0) {
+    std::signal(signal, SIG_DFL);
+    std::raise(signal);
+    return;
+  }
+  g_stop_signal = signal;
+}
 
 // Installs OnStopSignal for SIGINT and SIGTERM while it lives.
 class StopSignals {
@@ -316,6 +350,29 @@ SimulateReport RunSimulate(const SimulateConfig& config, const SimulateOverrides
     throw InputError(overrides.output_directory ? std::string("--output: ") + e.what() : config.Locate(e.what()));
   }
   RunFolder& staging = *staging_holder;
+  SimulateReport report;
+  if (staging.finished_earlier_commit() && overrides.resume) {
+    // The run to resume had ended; only the moving of its results was left.
+    report.output_directory = out_dir.string();
+    report.already_complete = true;
+    return report;
+  }
+  // A run that fails once a checkpoint exists keeps it (and says so): the
+  // failure may be the machine's, not the run's.
+  bool interrupted = false;
+  struct KeepOnFailure {
+    RunFolder& folder;
+    const SimulateReport& report;
+    const bool& interrupted;
+    int exceptions = std::uncaught_exceptions();
+    ~KeepOnFailure() {
+      if (std::uncaught_exceptions() <= exceptions || interrupted) return;
+      if (!folder.resuming() && report.checkpoints_written == 0) return;
+      folder.Keep();
+      std::cerr << "tribocal: note: the run folder " << folder.path().string()
+                << " keeps its checkpoint: --resume goes on from it, or delete the folder to start afresh\n";
+    }
+  } keep_on_failure{staging, report, interrupted};
 
   const double dt = options.time_step_s;
   const std::int64_t settle_steps = Steps(config.settle_time_s, dt);
@@ -363,11 +420,10 @@ SimulateReport RunSimulate(const SimulateConfig& config, const SimulateOverrides
   const std::string config_text = FileText(config.source_path);
   std::vector<dem::BedDiagnostics> samples;
   RunProgress progress;
-  SimulateReport report;
   if (staging.resuming()) {
     const fs::path file = staging.Checkpoint();
     std::vector<std::pair<std::string, std::string>> saved_attributes;
-    const dem::StateArchive archive = dem::ReadStateArchive(file.string(), &saved_attributes);
+    const dem::StateArchive archive = dem::ReadStateArchive(file.string(), &saved_attributes, "checkpoint");
     auto saved = [&](const std::string& key) {
       for (const auto& [k, v] : saved_attributes)
         if (k == key) return v;
@@ -389,6 +445,14 @@ SimulateReport RunSimulate(const SimulateConfig& config, const SimulateOverrides
     if (progress.step < 0 || progress.step > total_steps || samples.empty())
       throw InputError(file.string() + ": run/step is " + std::to_string(progress.step) + ", outside [0, " +
                        std::to_string(total_steps) + "] of this config (or no samples)");
+    // The frames the checkpoint counts must all be there (they are read only at the end).
+    for (const auto& [kind, count] : {std::pair{"snapshot", progress.snapshot_frames},
+                                      std::pair{"charge", progress.charge_map_frames}})
+      for (long k = 0; k < count; ++k)
+        if (std::error_code ec; !fs::exists(staging.Frame(kind, k), ec))
+          throw InputError(file.string() + ": the run folder lacks " + staging.Frame(kind, k).string() +
+                           ", one of the " + std::to_string(count) + " " + kind +
+                           " frames the checkpoint counts; delete " + staging.path().string() + " to start afresh");
     report.resumed_from_step = static_cast<long>(progress.step);
   } else {
     samples.push_back(sim.Diagnostics());
@@ -404,7 +468,8 @@ SimulateReport RunSimulate(const SimulateConfig& config, const SimulateOverrides
                            {{"tribocal.config_text", config_text},
                             {"tribocal.config", config.source_path},
                             {"tribocal.threads", std::to_string(options.num_threads)},
-                            {"tribocal.note", "checkpoint of tribocal simulate; continue with --resume"}});
+                            {"tribocal.note", "checkpoint of tribocal simulate; continue with --resume"}},
+                           "checkpoint");
     ++report.checkpoints_written;
   };
 
@@ -421,7 +486,7 @@ SimulateReport RunSimulate(const SimulateConfig& config, const SimulateOverrides
       dem::StateArchive a;
       dem::StateSaver saver(a, "");
       frame.VisitState(saver);
-      dem::WriteStateArchive(staging.Frame("snapshot", progress.snapshot_frames).string(), a, {});
+      dem::WriteStateArchive(staging.Frame("snapshot", progress.snapshot_frames).string(), a, {}, "frame");
       ++progress.snapshot_frames;
     }
     if (charge_maps && (snapshot_every || last_step)) {
@@ -429,7 +494,7 @@ SimulateReport RunSimulate(const SimulateConfig& config, const SimulateOverrides
       dem::StateArchive a;
       dem::StateSaver saver(a, "");
       frame.VisitState(saver);
-      dem::WriteStateArchive(staging.Frame("charge", progress.charge_map_frames).string(), a, {});
+      dem::WriteStateArchive(staging.Frame("charge", progress.charge_map_frames).string(), a, {}, "frame");
       ++progress.charge_map_frames;
     }
   };
@@ -465,17 +530,25 @@ SimulateReport RunSimulate(const SimulateConfig& config, const SimulateOverrides
       const bool due = config.output.checkpoint_interval_s > 0.0 && Clock::now() - last_checkpoint >= checkpoint_every;
       if (stop || due) {
         account(step <= settle_steps);
-        write_checkpoint();
+        try {
+          write_checkpoint();
+        } catch (const InputError& e) {
+          if (stop) throw;  // the run cannot stop without one
+          // A periodic one: the last good checkpoint stays; the run goes on.
+          std::cerr << "tribocal: warning: " << e.what() << "; the run goes on (the last checkpoint is kept)\n";
+        }
         last_checkpoint = Clock::now();
       }
       if (stop) {
         bar.Finish();
         staging.Keep();
+        interrupted = true;
         std::ostringstream what;
         what << "interrupted (signal " << stop << ") at step " << step << " of " << total_steps << " (t = "
              << sim.time_s() << " s); the checkpoint is in " << staging.Checkpoint().string()
              << "; continue with: tribocal simulate " << config.source_path << " --resume"
-             << (overrides.output_directory ? " --output " + *overrides.output_directory : std::string());
+             << (overrides.output_directory ? " --output " + *overrides.output_directory : std::string())
+             << (overrides.threads ? " --threads " + std::to_string(options.num_threads) : std::string());
         throw RunInterrupted(what.str(), stop);
       }
     }
@@ -496,7 +569,7 @@ SimulateReport RunSimulate(const SimulateConfig& config, const SimulateOverrides
     for (long k = 0; k < progress.snapshot_frames; ++k) {
       const fs::path file = staging.Frame("snapshot", k);
       dem::SnapshotFrame frame;
-      const dem::StateArchive archive = dem::ReadStateArchive(file.string());
+      const dem::StateArchive archive = dem::ReadStateArchive(file.string(), nullptr, "frame");
       dem::StateLoader loader(archive, "");
       frame.VisitState(loader);
       snapshots.Write(frame);
@@ -507,7 +580,7 @@ SimulateReport RunSimulate(const SimulateConfig& config, const SimulateOverrides
     for (long k = 0; k < progress.charge_map_frames; ++k) {
       const fs::path file = staging.Frame("charge", k);
       dem::ChargeMapFrame frame;
-      const dem::StateArchive archive = dem::ReadStateArchive(file.string());
+      const dem::StateArchive archive = dem::ReadStateArchive(file.string(), nullptr, "frame");
       dem::StateLoader loader(archive, "");
       frame.VisitState(loader);
       charge_maps->Write(frame);

@@ -45,6 +45,9 @@ struct SimulateReport {
   long peak_rss_kib = 0;               // whole process, getrusage
   long resumed_from_step = -1;         // the checkpoint's step, or -1 for a run from the start
   long checkpoints_written = 0;        // by this process
+  // --resume found the run had ended and only finished moving its results
+  // into place (the other figures are then not filled in).
+  bool already_complete = false;
 };
 
 // Runs the whole command. Output files appear only when the run succeeded:

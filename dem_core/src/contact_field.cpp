@@ -54,8 +54,7 @@ void ContactField::RestoreParticleMesh(double mesh_spacing_m, const std::vector<
     return;
   }
   if (grids.size() % 3 != 0)
-    throw InputError("checkpoint: entry 'p3m_kept_kernel_grids' holds " + std::to_string(grids.size()) +
-                     " values, expected a multiple of 3");
+    throw std::invalid_argument(std::to_string(grids.size()) + " values, not a multiple of 3");
   P3MField::Options mesh = options_.particle_mesh;
   mesh.mesh_spacing_m = mesh_spacing_m;
   particle_mesh_ = std::make_unique<P3MField>(mesh);

@@ -14,7 +14,6 @@
 #include <mutex>
 #include <sstream>
 #include <stdexcept>
-#include <stdexcept>
 #include <unsupported/Eigen/FFT>
 
 #include "tribo/dem/charge_transfer.hpp"
@@ -580,9 +579,6 @@ std::vector<double> P3MField::TransformKernel(int num_threads) {
   return kernel;
 }
 
-// The mesh's kernel at the offset (x, y, z) >= 0 mesh points: the split's
-// erf(r / (sqrt2 sigma)) / r (sqrt(2/pi) / sigma at 0) plus the influence
-// function's correction c(m) / h within its reach.
 std::vector<std::array<int, 3>> P3MField::kept_kernel_grids() const {
   std::vector<std::array<int, 3>> grids;
   for (const KeptKernel& k : kernels_) grids.push_back(k.padded);
@@ -598,6 +594,16 @@ void P3MField::RestoreKeptKernels(std::span<const std::array<int, 3>> grids, int
   if (grids.empty()) return;
   if (!(options_.mesh_spacing_m > 0.0))
     throw std::logic_error("P3MField::RestoreKeptKernels needs a fixed Options::mesh_spacing_m");
+  if (grids.size() > kKeptKernels)
+    throw std::invalid_argument("P3MField::RestoreKeptKernels: " + std::to_string(grids.size()) +
+                                " grids, at most " + std::to_string(kKeptKernels) + " are kept");
+  for (const auto& g : grids) {
+    const double points = static_cast<double>(g[0]) * g[1] * g[2];
+    if (g[0] < 1 || g[1] < 1 || g[2] < 1 || !(points <= kMaxPaddedPoints))
+      throw std::invalid_argument("P3MField::RestoreKeptKernels: a padded grid of " + std::to_string(g[0]) + " x " +
+                                  std::to_string(g[1]) + " x " + std::to_string(g[2]) +
+                                  " points, outside 1 .. 1.5e8 points");
+  }
   // As BuildMesh sets them for this spacing.
   const int p = options_.order;
   h_m_ = options_.mesh_spacing_m;
@@ -617,6 +623,9 @@ void P3MField::RestoreKeptKernels(std::span<const std::array<int, 3>> grids, int
   padded_ = {0, 0, 0};
 }
 
+// The mesh's kernel at the offset (x, y, z) >= 0 mesh points: the split's
+// erf(r / (sqrt2 sigma)) / r (sqrt(2/pi) / sigma at 0) plus the influence
+// function's correction c(m) / h within its reach.
 double P3MField::KernelAt(int x, int y, int z) const {
   constexpr int r = kCorrectionReach + 1;
   const double a = std::sqrt(2.0) * sigma_m_;

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <iomanip>
 #include <sstream>
 
 #include "tribo/dem/errors.hpp"
@@ -849,9 +850,12 @@ void Simulation::VisitState(Visitor& v) {
   if constexpr (Visitor::kLoading) {
     v.Expect("options/particle_count", static_cast<std::size_t>(count), particles_.size());
     v.Expect("options/threads", static_cast<std::size_t>(threads), static_cast<std::size_t>(options_.num_threads));
-    if (dt != options_.time_step_s)
-      throw InputError("checkpoint: it was made with run.time_step_s = " + std::to_string(dt) + ", this run has " +
-                       std::to_string(options_.time_step_s));
+    if (dt != options_.time_step_s) {
+      std::ostringstream out;
+      out << std::setprecision(17) << "checkpoint: it was made with run.time_step_s = " << dt << " s, this run has "
+          << options_.time_step_s << " s";
+      throw InputError(out.str());
+    }
     v.Expect("options/charging", charging ? 1 : 0, options_.charging.enabled ? 1 : 0);
     v.Expect("options/contact_field", field ? 1 : 0, contact_field_ ? 1 : 0);
   }
@@ -859,12 +863,12 @@ void Simulation::VisitState(Visitor& v) {
   particles_.VisitState(particles);
   auto neighbors = v.Nested("neighbors");
   neighbors_.VisitState(neighbors);
-  v("wall_contact_mask", wall_contact_mask_);
-  v("wall_tangential_displacement_m", wall_tangential_displacement_m_);
-  v("wall_contact_area_m2", wall_contact_area_m2_);
-  v("wall_max_contact_area_m2", wall_max_contact_area_m2_);
-  v("wall_pending_area_m2", wall_pending_area_m2_);
-  v("electrostatic_force_N", electrostatic_force_N_);
+  v.Sized("wall_contact_mask", wall_contact_mask_);
+  v.Sized("wall_tangential_displacement_m", wall_tangential_displacement_m_);
+  v.Sized("wall_contact_area_m2", wall_contact_area_m2_);
+  v.Sized("wall_max_contact_area_m2", wall_max_contact_area_m2_);
+  v.Sized("wall_pending_area_m2", wall_pending_area_m2_);
+  v.Sized("electrostatic_force_N", electrostatic_force_N_);
   if (wall_charge_) {
     auto wall = v.Nested("wall_charge");
     wall_charge_->VisitState(wall);
@@ -909,17 +913,8 @@ void Simulation::SaveState(StateArchive& archive) const {
 void Simulation::RestoreState(const StateArchive& archive) {
   StateLoader loader(archive, "simulation/");
   VisitState(loader);
-  // Every per-particle array must match the bed (a damaged file would
-  // otherwise index out of range).
-  const std::size_t n = particles_.size();
-  const auto& q = particles_;
-  for (const std::size_t size :
-       {q.velocity_m_per_s.size(), q.angular_velocity_rad_per_s.size(), q.force_N.size(), q.torque_N_m.size(),
-        q.radius_m.size(), q.mass_kg.size(), q.moment_of_inertia_kg_m2.size(), q.charge_C.size(), q.id.size(),
-        wall_contact_mask_.size()})
-    loader.Expect("particles", size, n);
-  loader.Expect("wall_tangential_displacement_m", wall_tangential_displacement_m_.size(), kNumWalls * n);
-  if (neighbors_.built()) loader.Expect("neighbors/row_begin", neighbors_.num_particles(), n);
+  // The visitors have checked every array's length against the bed and
+  // every index against what it indexes.
   CacheInverseMasses();
   derived_state_stale_ = false;
   for (auto& s : scratch_) {

@@ -22,6 +22,11 @@ class Handle {
   Handle& operator=(const Handle&) = delete;
   hid_t get() const { return id_; }
   bool ok() const { return id_ >= 0; }
+  hid_t release() {
+    const hid_t id = id_;
+    id_ = -1;
+    return id;
+  }
 
  private:
   hid_t id_;
@@ -91,9 +96,14 @@ herr_t CollectAttribute(hid_t location, const char* name, const H5A_info_t*, voi
 }  // namespace
 
 void WriteStateArchive(const std::string& path, const StateArchive& archive,
-                       const std::vector<std::pair<std::string, std::string>>& attributes) {
+                       const std::vector<std::pair<std::string, std::string>>& attributes, const std::string& kind) {
   const std::string temporary = path + ".tmp";
   bool ok = true;
+  // HDF5's own error stack would print to stderr; the message below says it.
+  H5E_auto2_t handler = nullptr;
+  void* handler_data = nullptr;
+  H5Eget_auto2(H5E_DEFAULT, &handler, &handler_data);
+  H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
   {
     Handle file(H5Fcreate(temporary.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), H5Fclose);
     Handle lcpl(H5Pcreate(H5P_LINK_CREATE), H5Pclose);
@@ -116,16 +126,21 @@ void WriteStateArchive(const std::string& path, const StateArchive& archive,
       ok = attribute.ok() && H5Awrite(attribute.get(), type.get(), value.empty() ? " " : value.c_str()) >= 0;
     }
     ok = ok && H5Fflush(file.get(), H5F_SCOPE_GLOBAL) >= 0;
+    ok = ok && H5Fclose(file.release()) >= 0;
   }
+  H5Eset_auto2(H5E_DEFAULT, handler, handler_data);
   std::error_code ec;
   if (ok) std::filesystem::rename(temporary, path, ec);
   if (!ok || ec) {
-    std::filesystem::remove(temporary, ec);
-    throw InputError(path + ": cannot write the checkpoint");
+    std::error_code ignored;
+    std::filesystem::remove(temporary, ignored);
+    throw InputError(path + ": cannot write the " + kind + " (" +
+                     (ec ? ec.message() : std::string("HDF5 could not write ") + temporary + "; disk full?") + ")");
   }
 }
 
-StateArchive ReadStateArchive(const std::string& path, std::vector<std::pair<std::string, std::string>>* attributes) {
+StateArchive ReadStateArchive(const std::string& path, std::vector<std::pair<std::string, std::string>>* attributes,
+                              const std::string& kind) {
   StateArchive archive;
   archive.source = path;
   // HDF5's own error stack would print to stderr; the message below says it.
@@ -138,7 +153,7 @@ StateArchive ReadStateArchive(const std::string& path, std::vector<std::pair<std
   {
     Handle file(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
     ok = file.ok();
-    if (!ok) context.error = "not an HDF5 file, or it cannot be opened";
+    if (!ok) context.error = "it is missing, not an HDF5 file, or cannot be opened";
     ok = ok && H5Ovisit2(file.get(), H5_INDEX_NAME, H5_ITER_INC, VisitObject, &context, H5O_INFO_BASIC) >= 0;
     if (ok && attributes) {
       attributes->clear();
@@ -147,7 +162,7 @@ StateArchive ReadStateArchive(const std::string& path, std::vector<std::pair<std
     }
   }
   H5Eset_auto2(H5E_DEFAULT, handler, handler_data);
-  if (!ok) throw InputError(path + ": cannot read the checkpoint: " + context.error);
+  if (!ok) throw InputError(path + ": cannot read the " + kind + ": " + context.error);
   return archive;
 }
 

@@ -195,6 +195,89 @@ TEST(SimulateResume, AChangedConfigIsRefused) {
   EXPECT_TRUE(fs::exists(out / ".partial" / "checkpoint.h5"));
 }
 
+// Interrupts a run of `config` into `out` with SIGINT once its second
+// snapshot frame exists; the run folder then holds a checkpoint.
+void Interrupt(const TempFolder& tmp, const fs::path& out, const std::string& tag) {
+  const pid_t pid = Start(tmp, {"-q", "-o", out.string(), tmp.config().string()}, tag);
+  ASSERT_TRUE(WaitForFile(pid, out / ".partial" / "frames" / "snapshot_000001.h5")) << "the run ended too soon";
+  kill(pid, SIGINT);
+  ASSERT_EQ(Wait(pid), 128 + SIGINT);
+  ASSERT_TRUE(fs::exists(out / ".partial" / "checkpoint.h5"));
+}
+
+TEST(SimulateResume, ALiveRunKeepsASecondOneOutOfItsFolder) {
+  TempFolder tmp;
+  auto config = ResumableBed();
+  config.Set("output", "checkpoint_interval_s", "0").Set("run", "vibration_time_s", "0.5");  // still running
+  WriteText(tmp.config(), config.Render());
+  const fs::path out = tmp.root() / "out";
+  const pid_t pid = Start(tmp, {"-q", "-o", out.string(), tmp.config().string()}, "live");
+  ASSERT_TRUE(WaitForFile(pid, out / ".partial" / "frames" / "snapshot_000001.h5"));
+  const RunResult second = RunTribocal(tmp, {"-q", "--resume", "-o", out.string(), tmp.config().string()});
+  kill(pid, SIGINT);
+  EXPECT_EQ(Wait(pid), 128 + SIGINT);
+  EXPECT_EQ(second.exit_code, 2);
+  EXPECT_NE(second.err.find("is in use by another tribocal run"), std::string::npos) << second.err;
+}
+
+TEST(SimulateResume, AMissingFrameIsNamedBeforeTheRunGoesOn) {
+  TempFolder tmp;
+  auto config = ResumableBed();
+  config.Set("output", "checkpoint_interval_s", "0");
+  WriteText(tmp.config(), config.Render());
+  const fs::path out = tmp.root() / "out";
+  Interrupt(tmp, out, "run");
+  fs::remove(out / ".partial" / "frames" / "snapshot_000001.h5");
+  const RunResult r = RunTribocal(tmp, {"-q", "--resume", "-o", out.string(), tmp.config().string()});
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("lacks " + (out / ".partial" / "frames" / "snapshot_000001.h5").string()), std::string::npos)
+      << r.err;
+  EXPECT_TRUE(fs::exists(out / ".partial" / "checkpoint.h5"));
+}
+
+TEST(SimulateResume, LeftoversOfTheKilledProcessAreNotTakenIntoTheResults) {
+  TempFolder tmp;
+  auto config = ResumableBed();
+  config.Set("output", "checkpoint_interval_s", "0");
+  WriteText(tmp.config(), config.Render());
+  const fs::path out = tmp.root() / "out";
+  Interrupt(tmp, out, "run");
+  WriteText(out / ".partial" / "out" / "bed.gnuplot", "a script the killed process left\n");
+  const RunResult r = RunTribocal(tmp, {"-q", "--resume", "-o", out.string(), tmp.config().string()});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_FALSE(fs::exists(out / "bed.gnuplot"));
+  EXPECT_TRUE(fs::exists(out / "timeseries.csv"));
+}
+
+// A run killed while it moved its results into place: the next run into
+// the folder finishes the move (and removes the stale file it had listed)
+// before anything else; --resume then has nothing left to do.
+TEST(SimulateResume, AMoveOfTheResultsThatWasStoppedIsFinished) {
+  TempFolder tmp;
+  auto config = ResumableBed();
+  config.Set("output", "snapshot_interval_s", "0").Set("output", "checkpoint_interval_s", "0");
+  WriteText(tmp.config(), config.Render());
+  const fs::path reference = Reference(tmp);
+  const fs::path out = tmp.root() / "out";
+  fs::create_directories(out / ".partial" / "out");
+  fs::create_directories(out / ".partial" / "frames");
+  for (const auto& name : Entries(reference)) {
+    // timeseries.csv had been moved already; the rest had not.
+    const fs::path to = name == "timeseries.csv" ? out / name : out / ".partial" / "out" / name;
+    fs::copy_file(reference / name, to);
+  }
+  WriteText(out / "stale.h5", "an earlier run's file\n");
+  WriteText(out / ".partial" / "committing", "stale.h5\n");
+  fs::copy_file(reference / "timeseries.h5", out / ".partial" / "checkpoint.h5");
+  const RunResult r = RunTribocal(tmp, {"-q", "--resume", "-o", out.string(), tmp.config().string()});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.out.find("the run had ended"), std::string::npos) << r.out;
+  EXPECT_NE(r.err.find("finished moving the results"), std::string::npos) << r.err;
+  EXPECT_EQ(Entries(out), Entries(reference));
+  for (const auto& name : Entries(reference)) EXPECT_EQ(ReadText(out / name), ReadText(reference / name)) << name;
+  EXPECT_FALSE(fs::exists(out / ".partial"));
+}
+
 TEST(SimulateResume, ResumeWithoutACheckpointRunsFromTheStart) {
   TempFolder tmp;
   WriteText(tmp.config(), ConfigText::Small().Render());

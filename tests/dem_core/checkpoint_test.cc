@@ -11,6 +11,8 @@
 #include <cmath>
 #include <cstring>
 #include <fstream>
+#include <iomanip>
+#include <sstream>
 #include <filesystem>
 #include <random>
 #include <vector>
@@ -272,6 +274,68 @@ TEST(Checkpoint, ACheckpointOfAnotherBedIsRefusedNamingTheEntry) {
     ADD_FAILURE() << "no error";
   } catch (const InputError& e) {
     EXPECT_NE(std::string(e.what()).find("particles/velocity_m_per_s"), std::string::npos) << e.what();
+  }
+}
+
+// Shortened arrays, an index out of range and an impossible P3M grid: each
+// refused with the entry's name instead of stepping out of bounds.
+TEST(Checkpoint, ADamagedCheckpointIsRefusedNamingTheEntry) {
+  const SimulationOptions o = ChargingBedOptions(ParticleFieldSolver::kP3M, true);
+  Simulation saved(o, LatticeBed());
+  saved.Run(3000);
+  saved.SetVibration(true);
+  saved.Run(500);
+  StateArchive good;
+  saved.SaveState(good);
+  ASSERT_GT(saved.neighbor_list().num_pairs(), 3u);
+  auto expect_refused = [&](const StateArchive& bad, const std::string& entry) {
+    Simulation sim(o, LatticeBed());
+    try {
+      sim.RestoreState(bad);
+      ADD_FAILURE() << "accepted a damaged " << entry;
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find(entry), std::string::npos) << e.what();
+    }
+  };
+  const std::string prefix = "simulation/";
+  for (const char* entry : {"neighbors/tangential_displacement_m", "wall_contact_area_m2",
+                            "contact_field/far_particle_field_V_per_m", "particles/position_m"}) {
+    StateArchive bad = good;
+    bad.doubles.at(prefix + entry).resize(3);
+    expect_refused(bad, entry);
+  }
+  {
+    StateArchive bad = good;
+    bad.bytes.at(prefix + "neighbors/in_contact").resize(3);
+    expect_refused(bad, "neighbors/in_contact");
+  }
+  for (const char* entry : {"contact_field/near_particle_begin", "neighbors/row_begin"}) {
+    StateArchive bad = good;
+    bad.indices.at(prefix + entry).resize(3);
+    expect_refused(bad, entry);
+  }
+  {
+    StateArchive bad = good;
+    bad.indices.at(prefix + "neighbors/neighbor").back() = static_cast<std::uint32_t>(saved.particles().size());
+    expect_refused(bad, "neighbors/neighbor");
+  }
+  {
+    StateArchive bad = good;
+    bad.integers.at(prefix + "contact_field/p3m_kept_kernel_grids") = {4000, 4000, 4000};
+    expect_refused(bad, "contact_field/p3m_kept_kernel_grids");
+  }
+  {
+    SimulationOptions other = o;
+    other.time_step_s = 0.75 * o.time_step_s;
+    Simulation sim(other, LatticeBed());
+    try {
+      sim.RestoreState(good);
+      ADD_FAILURE() << "accepted another time step";
+    } catch (const InputError& e) {
+      std::ostringstream both;
+      both << std::setprecision(17) << o.time_step_s << " s, this run has " << other.time_step_s << " s";
+      EXPECT_NE(std::string(e.what()).find(both.str()), std::string::npos) << e.what();
+    }
   }
 }
 

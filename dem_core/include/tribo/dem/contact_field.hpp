@@ -257,19 +257,19 @@ class ContactField {
 
 template <class Visitor>
 void ContactField::VisitState(Visitor& v, const WallChargeMesh* wall, int num_threads) {
-  v("position_at_refresh_m", position_at_refresh_m_);
-  v("position_at_near_sets_m", position_at_near_sets_m_);
-  v("charge_at_refresh_C", charge_at_refresh_C_);
-  v("wall_position_at_refresh_m", wall_position_at_refresh_m_);
+  v.Sized("position_at_refresh_m", position_at_refresh_m_);
+  v.Sized("position_at_near_sets_m", position_at_near_sets_m_);
+  v.Sized("charge_at_refresh_C", charge_at_refresh_C_);
+  v.Sized("wall_position_at_refresh_m", wall_position_at_refresh_m_);
   v("mean_displacement_m", mean_displacement_m_);
-  v("near_particle_begin", near_particle_begin_);
+  v.Sized("near_particle_begin", near_particle_begin_);
   v("near_particle", near_particle_);
-  v("near_patch_begin", near_patch_begin_);
+  v.Sized("near_patch_begin", near_patch_begin_);
   v("near_patch", near_patch_);
-  v("far_particle_field_V_per_m", far_particle_field_);
-  v("far_particle_gradient_V_per_m2", far_particle_gradient_);
-  v("far_wall_field_centre_V_per_m", far_wall_field_centre_);
-  v("anchor_begin", anchor_begin_);
+  v.Sized("far_particle_field_V_per_m", far_particle_field_);
+  v.Sized("far_particle_gradient_V_per_m2", far_particle_gradient_);
+  v.Sized("far_wall_field_centre_V_per_m", far_wall_field_centre_);
+  v.Sized("anchor_begin", anchor_begin_);
   std::vector<Vec3> anchor_point, anchor_normal, anchor_field;
   if constexpr (!Visitor::kLoading) {
     for (const Anchor& a : anchor_) {
@@ -281,8 +281,8 @@ void ContactField::VisitState(Visitor& v, const WallChargeMesh* wall, int num_th
   v("anchor_point_m", anchor_point);
   v("anchor_normal", anchor_normal);
   v("anchor_far_field_V_per_m", anchor_field);
-  v("centre_particle_field_V_per_m", centre_particle_field_);
-  v("centre_wall_field_V_per_m", centre_wall_field_);
+  v.Sized("centre_particle_field_V_per_m", centre_particle_field_);
+  v.Sized("centre_wall_field_V_per_m", centre_wall_field_);
   v("particle_charge_sum_at_refresh_C", particle_charge_sum_at_refresh_C_);
   v("wall_charge_sum_at_refresh_C", wall_charge_sum_at_refresh_C_);
   v("particle_scale", particle_scale_);
@@ -298,11 +298,21 @@ void ContactField::VisitState(Visitor& v, const WallChargeMesh* wall, int num_th
   v("p3m_mesh_spacing_m", mesh_spacing_m);
   v("p3m_kept_kernel_grids", grids);
   if constexpr (Visitor::kLoading) {
+    const std::size_t particles = far_particle_field_.size();
+    v.ExpectRows("near_particle_begin", near_particle_begin_, near_particle_.size());
+    v.ExpectIndices("near_particle", near_particle_, particles);
+    v.ExpectRows("near_patch_begin", near_patch_begin_, near_patch_.size());
+    v.ExpectIndices("near_patch", near_patch_, wall ? wall->size() : 0);
+    v.ExpectRows("anchor_begin", anchor_begin_, anchor_point.size());
     v.Expect("anchor_normal", anchor_normal.size(), anchor_point.size());
     v.Expect("anchor_far_field_V_per_m", anchor_field.size(), anchor_point.size());
     anchor_.resize(anchor_point.size());
     for (std::size_t k = 0; k < anchor_.size(); ++k) anchor_[k] = Anchor{anchor_point[k], anchor_normal[k], anchor_field[k]};
-    RestoreParticleMesh(mesh_spacing_m, grids, num_threads);
+    try {
+      RestoreParticleMesh(mesh_spacing_m, grids, num_threads);
+    } catch (const std::invalid_argument& e) {
+      v.Fail("p3m_kept_kernel_grids", e.what());
+    }
     if (wall) BuildPatchGrid(*wall);
   }
 }

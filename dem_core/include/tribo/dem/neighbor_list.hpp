@@ -90,19 +90,33 @@ class NeighborList {
   // old_* arrays are remade by every Build).
   template <class Visitor>
   void VisitState(Visitor& v) {
-    v("row_begin", row_begin_);
+    const bool tracks_area = !contact_area_m2_.empty() || (built() && neighbor_.empty());
+    v.Sized("row_begin", row_begin_);
     v("neighbor", neighbor_);
     v("in_contact", in_contact_);
     v("tangential_displacement_m", tangential_displacement_m_);
     v("contact_area_m2", contact_area_m2_);
     v("max_contact_area_m2", max_contact_area_m2_);
     v("pending_area_m2", pending_area_m2_);
-    v("position_at_build_m", position_at_build_m_);
+    v.Sized("position_at_build_m", position_at_build_m_);
     v("skin_m", skin_m_);
     v("max_partner_offset", max_partner_offset_);
     std::int64_t builds = builds_;
     v("builds", builds);
     builds_ = static_cast<long>(builds);
+    if constexpr (Visitor::kLoading) {
+      const std::size_t pairs = neighbor_.size();
+      v.ExpectRows("row_begin", row_begin_, pairs);
+      v.ExpectIndices("neighbor", neighbor_, num_particles());
+      v.Expect("in_contact", in_contact_.size(), pairs);
+      v.Expect("tangential_displacement_m", tangential_displacement_m_.size(), pairs);
+      for (const char* name : {"contact_area_m2", "max_contact_area_m2", "pending_area_m2"}) {
+        const std::size_t size = name[0] == 'c' ? contact_area_m2_.size()
+                                 : name[0] == 'm' ? max_contact_area_m2_.size()
+                                                  : pending_area_m2_.size();
+        v.ExpectLength(name, size, pairs, !tracks_area);
+      }
+    }
   }
 
  private:

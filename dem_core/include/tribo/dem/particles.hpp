@@ -37,19 +37,20 @@ struct ParticleArrays {
   // Heap bytes held by the arrays (capacity, not size).
   std::size_t MemoryBytes() const;
 
-  // Checkpoints (state_archive.hpp): every array.
+  // Checkpoints (state_archive.hpp): every array (loading keeps the
+  // particle count; a ParticleArrays to fill from a checkpoint starts empty).
   template <class Visitor>
   void VisitState(Visitor& v) {
-    v("position_m", position_m);
-    v("velocity_m_per_s", velocity_m_per_s);
-    v("angular_velocity_rad_per_s", angular_velocity_rad_per_s);
-    v("force_N", force_N);
-    v("torque_N_m", torque_N_m);
-    v("radius_m", radius_m);
-    v("mass_kg", mass_kg);
-    v("moment_of_inertia_kg_m2", moment_of_inertia_kg_m2);
-    v("charge_C", charge_C);
-    v("id", id);
+    v.Sized("position_m", position_m);
+    v.Sized("velocity_m_per_s", velocity_m_per_s);
+    v.Sized("angular_velocity_rad_per_s", angular_velocity_rad_per_s);
+    v.Sized("force_N", force_N);
+    v.Sized("torque_N_m", torque_N_m);
+    v.Sized("radius_m", radius_m);
+    v.Sized("mass_kg", mass_kg);
+    v.Sized("moment_of_inertia_kg_m2", moment_of_inertia_kg_m2);
+    v.Sized("charge_C", charge_C);
+    v.Sized("id", id);
   }
 };
 

@@ -30,13 +30,16 @@ struct StateArchive {
 
 // Writes `archive` to `path` (created or overwritten; written to path +
 // ".tmp" and renamed, so a crash never leaves a torn file). `attributes` go
-// on the root group as strings. Throws InputError when it cannot write.
+// on the root group as strings. Throws InputError naming the file and
+// `kind` (what the file is, for the message) when it cannot write.
 void WriteStateArchive(const std::string& path, const StateArchive& archive,
-                       const std::vector<std::pair<std::string, std::string>>& attributes);
+                       const std::vector<std::pair<std::string, std::string>>& attributes,
+                       const std::string& kind = "checkpoint");
 // Reads an archive written by WriteStateArchive, and its string attributes.
-// Throws InputError naming the file when it cannot be read.
+// Throws InputError naming the file and `kind` when it cannot be read.
 StateArchive ReadStateArchive(const std::string& path,
-                              std::vector<std::pair<std::string, std::string>>* attributes = nullptr);
+                              std::vector<std::pair<std::string, std::string>>* attributes = nullptr,
+                              const std::string& kind = "checkpoint");
 
 namespace detail {
 template <int Rows, int Cols>
@@ -77,6 +80,10 @@ class StateSaver {
   template <std::size_t N>
   void operator()(const std::string& name, const std::array<std::int64_t, N>& x) {
     archive_.integers[prefix_ + name].assign(x.begin(), x.end());
+  }
+  template <typename T>
+  void Sized(const std::string& name, const std::vector<T>& values) {
+    (*this)(name, values);
   }
 
  private:
@@ -128,6 +135,39 @@ class StateLoader {
       throw InputError(Where() + "entry '" + prefix_ + name + "' is " + std::to_string(value) +
                        " where this simulation has " + std::to_string(expected) +
                        " (a checkpoint of another run?)");
+  }
+  // An array whose length the simulation fixes: loaded, it must keep the
+  // length it had.
+  template <typename T>
+  void Sized(const std::string& name, std::vector<T>& values) {
+    const std::size_t before = values.size();
+    (*this)(name, values);
+    Expect(name, values.size(), before);
+  }
+  // A list of rows as begin offsets into a payload: `begin` has rows + 1
+  // entries (or none, with no payload), starts at 0, never decreases and ends
+  // at payload_size.
+  void ExpectRows(const std::string& name, const std::vector<std::uint32_t>& begin, std::size_t payload_size) const {
+    if (begin.empty() && payload_size == 0) return;
+    bool ok = !begin.empty() && begin.front() == 0 && begin.back() == payload_size;
+    for (std::size_t k = 1; ok && k < begin.size(); ++k) ok = begin[k - 1] <= begin[k];
+    if (!ok)
+      throw InputError(Where() + "entry '" + prefix_ + name + "' is not a list of row offsets into " +
+                       std::to_string(payload_size) + " entries (a damaged checkpoint?)");
+  }
+  // Every entry of `indices` is below `bound`.
+  void ExpectIndices(const std::string& name, const std::vector<std::uint32_t>& indices, std::size_t bound) const {
+    for (const std::uint32_t i : indices)
+      if (i >= bound)
+        throw InputError(Where() + "entry '" + prefix_ + name + "' holds index " + std::to_string(i) +
+                         ", not below " + std::to_string(bound) + " (a damaged checkpoint?)");
+  }
+  // `values` holds `expected` entries, or none when `may_be_empty`.
+  void ExpectLength(const std::string& name, std::size_t size, std::size_t expected, bool may_be_empty) const {
+    if (!(size == expected || (may_be_empty && size == 0))) Expect(name, size, expected);
+  }
+  [[noreturn]] void Fail(const std::string& name, const std::string& why) const {
+    throw InputError(Where() + "entry '" + prefix_ + name + "': " + why);
   }
   bool Has(const std::string& name) const {
     const std::string key = prefix_ + name;
