@@ -563,30 +563,22 @@ SimulateReport RunSimulate(const SimulateConfig& config, const SimulateOverrides
   bar.Finish();
 
   // The snapshot and charge files from the frames.
+  auto assemble = [&]<typename Frame>(const char* kind, long count, auto& writer) {
+    for (long k = 0; k < count; ++k) {
+      const dem::StateArchive archive = dem::ReadStateArchive(staging.Frame(kind, k).string(), nullptr, "frame");
+      dem::StateLoader loader(archive, "");
+      Frame frame;
+      frame.VisitState(loader);
+      writer.Write(frame);
+    }
+    writer.Close();
+  };
   {
     dem::SnapshotWriter snapshots(staging.File("snapshots.h5").string(), staging.File("snapshots.xmf").string(),
                                   attributes);
-    for (long k = 0; k < progress.snapshot_frames; ++k) {
-      const fs::path file = staging.Frame("snapshot", k);
-      dem::SnapshotFrame frame;
-      const dem::StateArchive archive = dem::ReadStateArchive(file.string(), nullptr, "frame");
-      dem::StateLoader loader(archive, "");
-      frame.VisitState(loader);
-      snapshots.Write(frame);
-    }
-    snapshots.Close();
+    assemble.operator()<dem::SnapshotFrame>("snapshot", progress.snapshot_frames, snapshots);
   }
-  if (charge_maps) {
-    for (long k = 0; k < progress.charge_map_frames; ++k) {
-      const fs::path file = staging.Frame("charge", k);
-      dem::ChargeMapFrame frame;
-      const dem::StateArchive archive = dem::ReadStateArchive(file.string(), nullptr, "frame");
-      dem::StateLoader loader(archive, "");
-      frame.VisitState(loader);
-      charge_maps->Write(frame);
-    }
-    charge_maps->Close();
-  }
+  if (charge_maps) assemble.operator()<dem::ChargeMapFrame>("charge", progress.charge_map_frames, *charge_maps);
 
   report.output_directory = out_dir.string();
   report.num_particles = static_cast<long>(sim.particles().size());

@@ -205,6 +205,16 @@ void Interrupt(const TempFolder& tmp, const fs::path& out, const std::string& ta
   ASSERT_TRUE(fs::exists(out / ".partial" / "checkpoint.h5"));
 }
 
+// ResumableBed with checkpoints only on signals, interrupted in tmp/out.
+fs::path InterruptedRun(const TempFolder& tmp) {
+  auto config = ResumableBed();
+  config.Set("output", "checkpoint_interval_s", "0");
+  WriteText(tmp.config(), config.Render());
+  const fs::path out = tmp.root() / "out";
+  Interrupt(tmp, out, "run");
+  return out;
+}
+
 TEST(SimulateResume, ALiveRunKeepsASecondOneOutOfItsFolder) {
   TempFolder tmp;
   auto config = ResumableBed();
@@ -222,11 +232,7 @@ TEST(SimulateResume, ALiveRunKeepsASecondOneOutOfItsFolder) {
 
 TEST(SimulateResume, AMissingFrameIsNamedBeforeTheRunGoesOn) {
   TempFolder tmp;
-  auto config = ResumableBed();
-  config.Set("output", "checkpoint_interval_s", "0");
-  WriteText(tmp.config(), config.Render());
-  const fs::path out = tmp.root() / "out";
-  Interrupt(tmp, out, "run");
+  const fs::path out = InterruptedRun(tmp);
   fs::remove(out / ".partial" / "frames" / "snapshot_000001.h5");
   const RunResult r = RunTribocal(tmp, {"-q", "--resume", "-o", out.string(), tmp.config().string()});
   EXPECT_EQ(r.exit_code, 2);
@@ -237,11 +243,7 @@ TEST(SimulateResume, AMissingFrameIsNamedBeforeTheRunGoesOn) {
 
 TEST(SimulateResume, LeftoversOfTheKilledProcessAreNotTakenIntoTheResults) {
   TempFolder tmp;
-  auto config = ResumableBed();
-  config.Set("output", "checkpoint_interval_s", "0");
-  WriteText(tmp.config(), config.Render());
-  const fs::path out = tmp.root() / "out";
-  Interrupt(tmp, out, "run");
+  const fs::path out = InterruptedRun(tmp);
   WriteText(out / ".partial" / "out" / "bed.gnuplot", "a script the killed process left\n");
   const RunResult r = RunTribocal(tmp, {"-q", "--resume", "-o", out.string(), tmp.config().string()});
   ASSERT_EQ(r.exit_code, 0) << r.err;

@@ -8,6 +8,7 @@
 #include "tribo/dem/charge_transfer.hpp"
 #include "tribo/dem/hertz_mindlin.hpp"
 #include "tribo/dem/simulation.hpp"
+#include "dem_test_support.hpp"
 
 namespace tribo::dem {
 namespace {
@@ -136,17 +137,7 @@ TEST(Charging, WallChargeFieldStopsChargingEarlierAndLower) {
 
 // Three square-lattice layers of spheres (about 230) in the cylinder R = 6 mm
 // of LatticeBedOptions.
-ParticleArrays LatticeBed() {
-  ParticleArrays p;
-  for (int iz = 0; iz < 3; ++iz)
-    for (int ix = -4; ix <= 4; ++ix)
-      for (int iy = -4; iy <= 4; ++iy) {
-        const Vec3 x(ix * 1.1e-3 + 1e-5 * iz, iy * 1.1e-3, 0.6e-3 + iz * 1.1e-3);
-        if (std::hypot(x.x(), x.y()) > 0.0048) continue;
-        p.Add(x, kRadius, kDensity);
-      }
-  return p;
-}
+ParticleArrays LatticeBed() { return test_support::ThreeLayerLattice(kRadius, kDensity); }
 
 SimulationOptions LatticeBedOptions(const ChargingOptions& charging, double alpha) {
   SimulationOptions o;

@@ -20,6 +20,7 @@
 #include "tribo/dem/insertion.hpp"
 #include "tribo/dem/simulation.hpp"
 #include "tribo/dem/state_archive.hpp"
+#include "dem_test_support.hpp"
 
 namespace tribo::dem {
 namespace {
@@ -118,21 +119,7 @@ void ExpectChargingOnBothSides(const std::pair<BedDiagnostics, BedDiagnostics>& 
 // determinism test's bed): hundreds of frictional impacts, list builds and
 // a sort every 10 builds.
 ParticleArrays ThrownBed(const SimulationOptions& o, std::uint64_t seed, long count = 300) {
-  InsertionOptions ins;
-  ins.count = count;
-  ins.radius_min_m = 0.4e-3;
-  ins.radius_max_m = 0.5e-3;
-  ins.z_max_m = 0.0045;
-  ins.min_gap_m = 5e-6;
-  ins.seed = seed;
-  ParticleArrays p = InsertRandomPacking(ins, o.container, o.particle_material.density_kg_per_m3);
-  std::mt19937_64 rng(seed + 1);
-  std::uniform_real_distribution<double> u(-0.8, 0.8);
-  for (std::size_t i = 0; i < p.size(); ++i) {
-    p.velocity_m_per_s[i] = Vec3(u(rng), u(rng), u(rng));
-    p.angular_velocity_rad_per_s[i] = 100.0 * Vec3(u(rng), u(rng), u(rng));
-  }
-  return p;
+  return test_support::ThrownBed(o.container, o.particle_material.density_kg_per_m3, seed, count);
 }
 
 SimulationOptions ThrownBedOptions(int threads) {
@@ -164,17 +151,7 @@ TEST(Checkpoint, TwoThreadsResumeBitForBit) {
 // Three square-lattice layers (about 230 spheres) in a vibrated R = 6 mm
 // cylinder with charging at alpha = 100 and a refresh of the contact field
 // every 400 steps, so refreshes fall before and after the checkpoint.
-ParticleArrays LatticeBed() {
-  ParticleArrays p;
-  for (int iz = 0; iz < 3; ++iz)
-    for (int ix = -4; ix <= 4; ++ix)
-      for (int iy = -4; iy <= 4; ++iy) {
-        const Vec3 x(ix * 1.1e-3 + 1e-5 * iz, iy * 1.1e-3, 0.6e-3 + iz * 1.1e-3);
-        if (std::hypot(x.x(), x.y()) > 0.0048) continue;
-        p.Add(x, kRadius, kDensity);
-      }
-  return p;
-}
+ParticleArrays LatticeBed() { return test_support::ThreeLayerLattice(kRadius, kDensity); }
 
 SimulationOptions ChargingBedOptions(ParticleFieldSolver solver, bool forces) {
   SimulationOptions o;

@@ -7,12 +7,51 @@
 #include <cstdio>
 #include <string>
 
+#include <random>
+
 #include "tribo/dem/hertz_mindlin.hpp"
+#include "tribo/dem/insertion.hpp"
 #include "tribo/dem/material.hpp"
 #include "tribo/dem/particles.hpp"
 #include "tribo/dem/simulation.hpp"
 
 namespace tribo::dem::test_support {
+
+// Three square-lattice layers of spheres of radius r (about 230) in a
+// cylinder of radius 6 mm, the lowest 0.1 mm above the base.
+inline ParticleArrays ThreeLayerLattice(double radius_m, double density_kg_per_m3) {
+  ParticleArrays p;
+  for (int iz = 0; iz < 3; ++iz)
+    for (int ix = -4; ix <= 4; ++ix)
+      for (int iy = -4; iy <= 4; ++iy) {
+        const Vec3 x(ix * 1.1e-3 + 1e-5 * iz, iy * 1.1e-3, 0.6e-3 + iz * 1.1e-3);
+        if (std::hypot(x.x(), x.y()) > 0.0048) continue;
+        p.Add(x, radius_m, density_kg_per_m3);
+      }
+  return p;
+}
+
+// `count` spheres (radii 0.4-0.5 mm) packed above the base of `container`
+// to solid fraction ~0.3 (300 in the 6 mm x 12 mm cylinder) and thrown at
+// random: velocities up to 0.8 m/s, spins up to 80 rad/s per axis.
+inline ParticleArrays ThrownBed(const CylinderContainer& container, double density_kg_per_m3, std::uint64_t seed,
+                                long count = 300) {
+  InsertionOptions ins;
+  ins.count = count;
+  ins.radius_min_m = 0.4e-3;
+  ins.radius_max_m = 0.5e-3;
+  ins.z_max_m = 0.0045;
+  ins.min_gap_m = 5e-6;
+  ins.seed = seed;
+  ParticleArrays p = InsertRandomPacking(ins, container, density_kg_per_m3);
+  std::mt19937_64 rng(seed + 1);
+  std::uniform_real_distribution<double> u(-0.8, 0.8);
+  for (std::size_t i = 0; i < p.size(); ++i) {
+    p.velocity_m_per_s[i] = Vec3(u(rng), u(rng), u(rng));
+    p.angular_velocity_rad_per_s[i] = 100.0 * Vec3(u(rng), u(rng), u(rng));
+  }
+  return p;
+}
 
 inline double SphereMass_kg(double radius_m, double density_kg_per_m3) {
   return density_kg_per_m3 * 4.0 / 3.0 * kPi * radius_m * radius_m * radius_m;

@@ -11,6 +11,7 @@
 
 #include "tribo/dem/insertion.hpp"
 #include "tribo/dem/simulation.hpp"
+#include "dem_test_support.hpp"
 
 namespace tribo::dem {
 namespace {
@@ -33,20 +34,7 @@ State RunBed(int threads, std::uint64_t seed) {
   o.container = CylinderContainer{0.006, 0.012};
   o.vibration = Vibration{1.5e-3, 20.0};
   o.num_threads = threads;
-  InsertionOptions ins;
-  ins.count = 300;
-  ins.radius_min_m = 0.4e-3;
-  ins.radius_max_m = 0.5e-3;
-  ins.z_max_m = 0.0045;  // solid fraction ~0.3
-  ins.min_gap_m = 5e-6;
-  ins.seed = seed;
-  ParticleArrays p = InsertRandomPacking(ins, o.container, o.particle_material.density_kg_per_m3);
-  std::mt19937_64 rng(seed + 1);
-  std::uniform_real_distribution<double> u(-0.8, 0.8);
-  for (std::size_t i = 0; i < p.size(); ++i) {
-    p.velocity_m_per_s[i] = Vec3(u(rng), u(rng), u(rng));
-    p.angular_velocity_rad_per_s[i] = 100.0 * Vec3(u(rng), u(rng), u(rng));
-  }
+  ParticleArrays p = test_support::ThrownBed(o.container, o.particle_material.density_kg_per_m3, seed);
   Simulation sim(o, std::move(p));
   sim.SetVibration(true);
   sim.Run(kSteps);
