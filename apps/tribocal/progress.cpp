@@ -18,8 +18,9 @@ std::string FormatDuration(double seconds) {
   return buffer;
 }
 
-ProgressBar::ProgressBar(std::string label, double total, bool enabled)
-    : label_(std::move(label)), total_(total), enabled_(enabled), terminal_(isatty(2) == 1),
+ProgressBar::ProgressBar(std::string label, double total, bool enabled, double done_at_start)
+    : label_(std::move(label)), total_(total), done_at_start_(done_at_start), enabled_(enabled),
+      terminal_(isatty(2) == 1),
       start_(std::chrono::steady_clock::now()), last_draw_(start_) {}
 
 void ProgressBar::Update(double done) {
@@ -35,7 +36,8 @@ void ProgressBar::Update(double done) {
   last_draw_ = now;
   last_decile_ = decile;
   const double elapsed = std::chrono::duration<double>(now - start_).count();
-  const double left = fraction > 0 ? elapsed * (1.0 - fraction) / fraction : NAN;
+  const double done_here = done - done_at_start_;
+  const double left = done_here > 0 ? elapsed * (total_ - std::min(done, total_)) / done_here : NAN;
   constexpr int kWidth = 30;
   const int filled = static_cast<int>(fraction * kWidth);
   std::string bar(filled, '=');

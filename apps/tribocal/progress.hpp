@@ -9,7 +9,9 @@ namespace tribo::app {
 
 class ProgressBar {
  public:
-  ProgressBar(std::string label, double total, bool enabled);
+  // `done_at_start`: the part done before this process (a resumed run);
+  // the time left is estimated from this process's own rate.
+  ProgressBar(std::string label, double total, bool enabled, double done_at_start = 0.0);
   // `done` in the same unit as `total` (simulated seconds here).
   void Update(double done);
   void Finish();
@@ -17,6 +19,7 @@ class ProgressBar {
  private:
   std::string label_;
   double total_;
+  double done_at_start_;
   bool enabled_;
   bool terminal_;
   int last_decile_ = -1;

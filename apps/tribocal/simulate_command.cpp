@@ -501,7 +501,8 @@ SimulateReport RunSimulate(const SimulateConfig& config, const SimulateOverrides
   if (!staging.resuming() && (snapshot_every || total_steps == 0)) write_frame(total_steps == 0);
 
   const auto checkpoint_every = std::chrono::duration<double>(config.output.checkpoint_interval_s);
-  ProgressBar bar("simulate", static_cast<double>(total_steps), overrides.progress);
+  ProgressBar bar("simulate", static_cast<double>(total_steps), overrides.progress,
+                  static_cast<double>(progress.step));
   using Clock = std::chrono::steady_clock;
   // Wall time per phase, summed over the processes of a resumed run: the
   // time since `mark` goes to the phase of the steps it covered.
