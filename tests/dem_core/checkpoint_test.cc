@@ -254,6 +254,33 @@ TEST(Checkpoint, ACheckpointOfAnotherBedIsRefusedNamingTheEntry) {
   }
 }
 
+// The bed itself can come from the checkpoint (mechanics_bench --state-dir
+// does this): empty ParticleArrays filled from it, a Simulation made from
+// them, then restored whole.
+TEST(Checkpoint, TheParticlesOfACheckpointMakeTheSimulationThatRestoresIt) {
+  const SimulationOptions o = ThrownBedOptions(1);
+  Simulation reference(o, ThrownBed(o, 5));
+  reference.SetVibration(true);
+  reference.Run(300);
+  StateArchive archive;
+  reference.SaveState(archive);
+  reference.Run(300);
+
+  ParticleArrays particles;
+  StateLoader loader(archive, "simulation/particles/");
+  particles.VisitState(loader);
+  ASSERT_EQ(particles.size(), reference.particles().size());
+  Simulation resumed(o, std::move(particles));
+  resumed.RestoreState(archive);
+  resumed.Run(300);
+  ExpectSame(Take(reference), Take(resumed));
+
+  archive.doubles.at("simulation/particles/radius_m").pop_back();
+  ParticleArrays damaged;
+  StateLoader damaged_loader(archive, "simulation/particles/");
+  EXPECT_THROW(damaged.VisitState(damaged_loader), InputError);
+}
+
 // Shortened arrays, an index out of range and an impossible P3M grid: each
 // refused with the entry's name instead of stepping out of bounds.
 TEST(Checkpoint, ADamagedCheckpointIsRefusedNamingTheEntry) {

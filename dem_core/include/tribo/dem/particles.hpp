@@ -37,20 +37,41 @@ struct ParticleArrays {
   // Heap bytes held by the arrays (capacity, not size).
   std::size_t MemoryBytes() const;
 
-  // Checkpoints (state_archive.hpp): every array (loading keeps the
-  // particle count; a ParticleArrays to fill from a checkpoint starts empty).
+  // Checkpoints (state_archive.hpp): every array. Loading into arrays of a
+  // bed keeps its particle count; loading into empty ones (to make the
+  // Simulation that then restores the rest) takes the saved count, the same
+  // for every array.
   template <class Visitor>
   void VisitState(Visitor& v) {
-    v.Sized("position_m", position_m);
-    v.Sized("velocity_m_per_s", velocity_m_per_s);
-    v.Sized("angular_velocity_rad_per_s", angular_velocity_rad_per_s);
-    v.Sized("force_N", force_N);
-    v.Sized("torque_N_m", torque_N_m);
-    v.Sized("radius_m", radius_m);
-    v.Sized("mass_kg", mass_kg);
-    v.Sized("moment_of_inertia_kg_m2", moment_of_inertia_kg_m2);
-    v.Sized("charge_C", charge_C);
-    v.Sized("id", id);
+    const bool filling = Visitor::kLoading && position_m.empty();
+    auto visit = [&](const char* name, auto& values) {
+      if (filling) v(name, values);
+      else v.Sized(name, values);
+    };
+    visit("position_m", position_m);
+    visit("velocity_m_per_s", velocity_m_per_s);
+    visit("angular_velocity_rad_per_s", angular_velocity_rad_per_s);
+    visit("force_N", force_N);
+    visit("torque_N_m", torque_N_m);
+    visit("radius_m", radius_m);
+    visit("mass_kg", mass_kg);
+    visit("moment_of_inertia_kg_m2", moment_of_inertia_kg_m2);
+    visit("charge_C", charge_C);
+    visit("id", id);
+    if constexpr (Visitor::kLoading) {
+      if (filling) {
+        const std::size_t n = position_m.size();
+        v.Expect("velocity_m_per_s", velocity_m_per_s.size(), n);
+        v.Expect("angular_velocity_rad_per_s", angular_velocity_rad_per_s.size(), n);
+        v.Expect("force_N", force_N.size(), n);
+        v.Expect("torque_N_m", torque_N_m.size(), n);
+        v.Expect("radius_m", radius_m.size(), n);
+        v.Expect("mass_kg", mass_kg.size(), n);
+        v.Expect("moment_of_inertia_kg_m2", moment_of_inertia_kg_m2.size(), n);
+        v.Expect("charge_C", charge_C.size(), n);
+        v.Expect("id", id.size(), n);
+      }
+    }
   }
 };
 
