@@ -136,10 +136,6 @@ Simulation::Simulation(const SimulationOptions& options, ParticleArrays particle
     }
   }
   scratch_.resize(static_cast<std::size_t>(options_.num_threads));
-  for (std::size_t t = 1; t < scratch_.size(); ++t) {
-    scratch_[t].force_N.assign(n, Vec3::Zero());
-    scratch_[t].torque_N_m.assign(n, Vec3::Zero());
-  }
   // Forces at t = 0, so that the first step can kick (the build refreshes
   // the contact field and the electrostatic forces).
   RebuildNeighbors();
@@ -495,11 +491,24 @@ void Simulation::KickDriftAndWallForces(std::uint32_t i, double body_acceleratio
 void Simulation::AddThreadForces(std::uint32_t i, int num_threads) {
   auto& p = particles_;
   const auto n = static_cast<std::uint32_t>(p.size());
-  // Threads whose rows start at or below i may have written to it, in thread order.
-  for (int u = 1; u < num_threads && RowBlock(n, u, num_threads).first <= i; ++u) {
-    p.force_N[i] += scratch_[static_cast<std::size_t>(u)].force_N[i];
-    p.torque_N_m[i] += scratch_[static_cast<std::size_t>(u)].torque_N_m[i];
+  // Threads before i's own one whose boundary zone reaches i, in thread order.
+  for (int u = 0; u + 1 < num_threads; ++u) {
+    const std::uint32_t boundary = RowBlock(n, u, num_threads).second;
+    if (i < boundary) break;
+    const ThreadScratch& s = scratch_[static_cast<std::size_t>(u)];
+    if (i - boundary < s.force_N.size()) {
+      p.force_N[i] += s.force_N[i - boundary];
+      p.torque_N_m[i] += s.torque_N_m[i - boundary];
+    }
   }
+}
+
+void Simulation::ClearBoundaryZone(ThreadScratch& s, std::uint32_t boundary) const {
+  const auto n = static_cast<std::uint64_t>(particles_.size());
+  const auto end = std::min<std::uint64_t>(n, boundary + std::uint64_t{neighbors_.max_partner_offset()});
+  const std::size_t size = end > boundary ? static_cast<std::size_t>(end - boundary) : 0;
+  s.force_N.assign(size, Vec3::Zero());
+  s.torque_N_m.assign(size, Vec3::Zero());
 }
 
 void Simulation::SecondKick(std::uint32_t i, double* next_d2) {
@@ -554,12 +563,9 @@ void Simulation::PipelinedStep(double body_acceleration) {
     double max_d2 = 0.0, next_d2 = 0.0;
     std::uint32_t done = first;  // particles [first, done) have had their first pass
     while (done < early_end) KickDriftAndWallForces(done++, body_acceleration, mine, max_d2);
-    // Thread t > 0 writes to its scratch arrays for its rows' partners (as
-    // in PairForcesAndKick, whose force sums AddThreadForces also does here).
-    if (t > 0) {
-      std::fill(mine.force_N.begin() + first, mine.force_N.end(), Vec3::Zero());
-      std::fill(mine.torque_N_m.begin() + first, mine.torque_N_m.end(), Vec3::Zero());
-    }
+    // Partners beyond the thread's own block go to its boundary zone (as in
+    // PairForcesAndKick, whose force sums AddThreadForces also does here).
+    ClearBoundaryZone(mine, last);
     detail::ThreadBarrier(num);
     // Rows in chunks of kPipelineChunk: first passes up to the chunk's reach,
     // the chunk's rows, then the second kicks of its particles.
@@ -567,11 +573,9 @@ void Simulation::PipelinedStep(double body_acceleration) {
       const std::uint32_t hi = std::min(last, lo + kPipelineChunk);
       const auto need = static_cast<std::uint32_t>(std::min<std::uint64_t>(last, hi + reach));
       while (done < need) KickDriftAndWallForces(done++, body_acceleration, mine, max_d2);
-      PairRows(lo, hi, mine, t == 0, mine.pair_events);
-      for (std::uint32_t i = std::max(lo, head_end); i < std::min(hi, tail_begin); ++i) {
-        AddThreadForces(i, num);  // past the head only thread t has written to i
-        SecondKick(i, &next_d2);
-      }
+      PairRows(lo, hi, mine, last, mine.pair_events);
+      for (std::uint32_t i = std::max(lo, head_end); i < std::min(hi, tail_begin); ++i)
+        SecondKick(i, &next_d2);  // past the head only thread t has written to i
     }
     mine.max_displacement_m2 = max_d2;
     detail::ThreadBarrier(num);
@@ -672,7 +676,7 @@ void Simulation::WallContacts(std::size_t i, double base_overlap_m, double lid_o
   p.torque_N_m[i] += torque;
 }
 
-void Simulation::PairRows(std::uint32_t first, std::uint32_t last, ThreadScratch& s, bool own_arrays,
+void Simulation::PairRows(std::uint32_t first, std::uint32_t last, ThreadScratch& s, std::uint32_t boundary,
                           std::vector<ChargeEvent>& events) {
   auto& p = particles_;
   const double dt = options_.time_step_s;
@@ -684,8 +688,12 @@ void Simulation::PairRows(std::uint32_t first, std::uint32_t last, ThreadScratch
   const auto area = neighbors_.contact_area_m2();
   const auto max_area = neighbors_.max_contact_area_m2();
   const auto pending = neighbors_.pending_area_m2();
-  Vec3* const force = own_arrays ? p.force_N.data() : s.force_N.data();
-  Vec3* const torque = own_arrays ? p.torque_N_m.data() : s.torque_N_m.data();
+  // Particles below `boundary` are the thread's own; partners at or beyond
+  // it go to its boundary zone (index j - boundary).
+  Vec3* const force = p.force_N.data();
+  Vec3* const torque = p.torque_N_m.data();
+  Vec3* const zone_force = s.force_N.data();
+  Vec3* const zone_torque = s.torque_N_m.data();
   for (std::uint32_t i = first; i < last; ++i) {
     const Vec3 xi = p.position_m[i];
     const double ri = p.radius_m[i];
@@ -726,9 +734,14 @@ void Simulation::PairRows(std::uint32_t first, std::uint32_t last, ThreadScratch
       const Vec3 fij = f.normal_force_N * kin.normal + f.tangential_force_N;
       const Vec3 lever_torque = -kin.normal.cross(f.tangential_force_N);  // T = R x F_t, R = -lever n
       force[i] += fij;
-      force[j] -= fij;
       torque[i] += lever_i * lever_torque;
-      torque[j] += lever_j * lever_torque;
+      if (j < boundary) {
+        force[j] -= fij;
+        torque[j] += lever_j * lever_torque;
+      } else {
+        zone_force[j - boundary] -= fij;
+        zone_torque[j - boundary] += lever_j * lever_torque;
+      }
       if (charging) {
         const double increment = AreaIncrement(HertzContactArea_m2(kin.effective_radius_m, kin.overlap_m),
                                                area[k], max_area[k]);
@@ -750,12 +763,9 @@ void Simulation::PairForcesAndKick(bool kick) {
   detail::RunOnThreads(threads, n, [&](int t, int num) {
     ThreadScratch& mine = scratch_[static_cast<std::size_t>(t)];
     const auto [first, last] = RowBlock(n, t, num);
-    // Thread t > 0 touches only particles >= first (partners j > i).
-    if (t > 0) {
-      std::fill(mine.force_N.begin() + first, mine.force_N.end(), Vec3::Zero());
-      std::fill(mine.torque_N_m.begin() + first, mine.torque_N_m.end(), Vec3::Zero());
-    }
-    PairRows(first, last, mine, t == 0, mine.charge_events);
+    // Partners j > i beyond the own block go to the boundary zone.
+    ClearBoundaryZone(mine, last);
+    PairRows(first, last, mine, last, mine.charge_events);
     detail::ThreadBarrier(num);
     double next_d2 = 0.0;
     for (std::uint32_t i = first; i < last; ++i) {

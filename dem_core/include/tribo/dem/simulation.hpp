@@ -171,9 +171,9 @@ class Simulation {
  private:
   template <class Visitor>
   void VisitState(Visitor& v);
-  // Per-thread scratch: pair forces on particles outside the thread's own
-  // rows (thread 0 adds straight into the particle arrays), counters, and the
-  // largest displacement since the last neighbour build.
+  // Per-thread scratch: pair forces on partners beyond the thread's own
+  // block (its boundary zone, the list's partner offset long), counters,
+  // and the largest displacement since the last neighbour build.
   // A charging contact with area increments pending: recorded during the
   // force passes when its first increment since the last commit arrives, and
   // committed in a fixed order (deterministic, and the field it needs is not
@@ -197,7 +197,7 @@ class Simulation {
     std::uint32_t particle_terms_begin = 0, particle_terms_end = 0, patch_terms_begin = 0, patch_terms_end = 0;
   };
   struct ThreadScratch {
-    std::vector<Vec3> force_N;
+    std::vector<Vec3> force_N;     // boundary zone: entry k is particle (block end) + k
     std::vector<Vec3> torque_N_m;
     CollisionCounters collisions;
     double max_displacement_m2 = 0.0;
@@ -221,10 +221,13 @@ class Simulation {
   // First half-kick, drift, body and wall forces of particle i; raises
   // max_d2 to its squared displacement since the list build.
   void KickDriftAndWallForces(std::uint32_t i, double body_acceleration, ThreadScratch& scratch, double& max_d2);
-  // Adds to particle i's force and torque what threads 1.. of num_threads
-  // wrote to their scratch arrays for it (thread 0 writes to the particle
-  // arrays directly), in thread order.
+  // Adds to particle i's force and torque what the threads before its own
+  // wrote to their boundary zones for it, in thread order (each thread
+  // writes its own block's forces into the particle arrays directly).
   void AddThreadForces(std::uint32_t i, int num_threads);
+  // Sizes and zeroes the boundary zone of a thread whose block ends at `boundary`:
+  // particles [boundary, boundary + max_partner_offset) that its rows may name.
+  void ClearBoundaryZone(ThreadScratch& scratch, std::uint32_t boundary) const;
   // Second half-kick of particle i (its force complete); when next_d2 is
   // given, raises it to the squared displacement the next drift will give i.
   void SecondKick(std::uint32_t i, double* next_d2);
@@ -232,9 +235,10 @@ class Simulation {
     return options_.pipelined_step && options_.num_threads <= options_.pipelined_step_max_threads &&
            particles_.size() >= static_cast<std::size_t>(std::max(0, options_.pipelined_step_min_particles));
   }
-  // Adds the pair forces of rows [first, last) (into the scratch arrays, or
-  // into the particle arrays for thread 0); new pair charge events go to `events`.
-  void PairRows(std::uint32_t first, std::uint32_t last, ThreadScratch& scratch, bool own_arrays,
+  // Adds the pair forces of rows [first, last): into the particle arrays for
+  // particles below `boundary` (the thread's own block), into the scratch's
+  // boundary zone for partners at or beyond it; new pair charge events go to `events`.
+  void PairRows(std::uint32_t first, std::uint32_t last, ThreadScratch& scratch, std::uint32_t boundary,
                 std::vector<ChargeEvent>& events);
   // Pair forces of all rows, summed in thread order; then, if `kick`, the
   // second half-kick of velocity Verlet.
