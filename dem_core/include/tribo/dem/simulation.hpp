@@ -42,7 +42,9 @@ struct SimulationOptions {
   // keeps each particle's identity.
   int sort_every_builds = 10;
   // One pass per step instead of two where the neighbour list stays valid
-  // (see Simulation::Step), for beds of at least pipelined_step_min_particles:
+  // (see Simulation::Step), on one thread for beds of at least
+  // pipelined_step_min_particles and on 2 .. pipelined_step_max_threads
+  // threads at every size:
   // the first kick, drift and wall forces run ahead of the pair forces by the
   // list's largest partner offset, and each particle gets its second kick as
   // soon as its force is complete, so its data is read from memory once per
@@ -50,11 +52,13 @@ struct SimulationOptions {
   // bench/mechanics_bench --ab 0 (median of 8 blocks, two-pass time over
   // one-pass time): one thread 0.97 at 4k (in cache, the interleaving only
   // costs), 1.06, 1.02 and 0.985 at 16k, 1.02 and 1.05 at 64k (a gain of a
-  // few per cent at most, near the machine's noise); two threads 0.98 at
-  // 16k and 64k. Hence the defaults: from 10,000 particles, one thread.
+  // few per cent at most, near the machine's noise). Two threads, since each
+  // thread writes its own block (boundary zones): 1.027 / 1.027 / 1.035 at
+  // 4k, 1.036 at 16k, 1.040 at 64k. Hence the defaults: one thread from
+  // 10,000 particles, two threads always (more were not measured here).
   bool pipelined_step = true;
-  int pipelined_step_min_particles = 10000;
-  int pipelined_step_max_threads = 1;
+  int pipelined_step_min_particles = 10000;  // for one thread
+  int pipelined_step_max_threads = 2;
   ChargingOptions charging;                                      // tribocharging (off by default)
   WallMeshOptions wall_mesh;                                     // patches holding the wall charge
   // Faraday cup: leave particles touching a wall at the measurement out of
@@ -233,7 +237,8 @@ class Simulation {
   void SecondKick(std::uint32_t i, double* next_d2);
   bool PipelinedStepApplies() const {
     return options_.pipelined_step && options_.num_threads <= options_.pipelined_step_max_threads &&
-           particles_.size() >= static_cast<std::size_t>(std::max(0, options_.pipelined_step_min_particles));
+           (options_.num_threads > 1 ||
+            particles_.size() >= static_cast<std::size_t>(std::max(0, options_.pipelined_step_min_particles)));
   }
   // Adds the pair forces of rows [first, last): into the particle arrays for
   // particles below `boundary` (the thread's own block), into the scratch's
