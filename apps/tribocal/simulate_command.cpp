@@ -481,22 +481,15 @@ SimulateReport RunSimulate(const SimulateConfig& config, const SimulateOverrides
                        : std::vector<double>{};
   if (charging.enabled) charge_maps.emplace(staging.File("charge.h5").string(), attributes, sim, charge_edges);
   auto write_frame = [&](bool last_step) {
-    if (snapshot_every) {
-      dem::SnapshotFrame frame = dem::SnapshotFrame::Of(sim);
-      dem::StateArchive a;
-      dem::StateSaver saver(a, "");
+    auto save = [&](const char* kind, auto frame, std::int64_t& count) {
+      dem::StateArchive archive;
+      dem::StateSaver saver(archive, "");
       frame.VisitState(saver);
-      dem::WriteStateArchive(staging.Frame("snapshot", progress.snapshot_frames).string(), a, {}, "frame");
-      ++progress.snapshot_frames;
-    }
-    if (charge_maps && (snapshot_every || last_step)) {
-      dem::ChargeMapFrame frame = charge_maps->FrameOf(sim);
-      dem::StateArchive a;
-      dem::StateSaver saver(a, "");
-      frame.VisitState(saver);
-      dem::WriteStateArchive(staging.Frame("charge", progress.charge_map_frames).string(), a, {}, "frame");
-      ++progress.charge_map_frames;
-    }
+      dem::WriteStateArchive(staging.Frame(kind, count).string(), archive, {}, "frame");
+      ++count;
+    };
+    if (snapshot_every) save("snapshot", dem::SnapshotFrame::Of(sim), progress.snapshot_frames);
+    if (charge_maps && (snapshot_every || last_step)) save("charge", charge_maps->FrameOf(sim), progress.charge_map_frames);
   };
   if (!staging.resuming() && (snapshot_every || total_steps == 0)) write_frame(total_steps == 0);
 

@@ -367,9 +367,7 @@ void P3MField::BuildMesh(std::span<const Vec3> position_m, std::span<const doubl
   }
 
   plans_->Resize(num_threads, std::max({padded_[0], padded_[1], padded_[2]}));
-  if (correction_.empty() || correction_sigma_in_spacings_ != options_.sigma_in_spacings || correction_order_ != p)
-    ComputeKernelCorrection();
-  if (!same_family) TabulateNearKernel();
+  PrepareKernelTables(!same_family);
   if (chosen < kernels_.size()) {
     std::rotate(kernels_.begin() + static_cast<std::ptrdiff_t>(chosen),
                 kernels_.begin() + static_cast<std::ptrdiff_t>(chosen) + 1, kernels_.end());  // now the last
@@ -579,6 +577,13 @@ std::vector<double> P3MField::TransformKernel(int num_threads) {
   return kernel;
 }
 
+void P3MField::PrepareKernelTables(bool new_family) {
+  const int p = options_.order;
+  if (correction_.empty() || correction_sigma_in_spacings_ != options_.sigma_in_spacings || correction_order_ != p)
+    ComputeKernelCorrection();
+  if (new_family) TabulateNearKernel();
+}
+
 std::vector<std::array<int, 3>> P3MField::kept_kernel_grids() const {
   std::vector<std::array<int, 3>> grids;
   for (const KeptKernel& k : kernels_) grids.push_back(k.padded);
@@ -612,9 +617,7 @@ void P3MField::RestoreKeptKernels(std::span<const std::array<int, 3>> grids, int
   kernel_h_m_ = h_m_;
   kernel_sigma_m_ = sigma_m_;
   kernel_order_ = p;
-  if (correction_.empty() || correction_sigma_in_spacings_ != options_.sigma_in_spacings || correction_order_ != p)
-    ComputeKernelCorrection();
-  TabulateNearKernel();
+  PrepareKernelTables(true);
   for (const auto& g : grids) {
     padded_ = g;
     plans_->Resize(num_threads, std::max({g[0], g[1], g[2]}));

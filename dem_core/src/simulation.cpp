@@ -872,7 +872,7 @@ void Simulation::VisitState(Visitor& v) {
   auto particles = v.Nested("particles");
   particles_.VisitState(particles);
   auto neighbors = v.Nested("neighbors");
-  neighbors_.VisitState(neighbors);
+  neighbors_.VisitState(neighbors, wall_charge_ != nullptr);
   v.Sized("wall_contact_mask", wall_contact_mask_);
   v.Sized("wall_tangential_displacement_m", wall_tangential_displacement_m_);
   v.Sized("wall_contact_area_m2", wall_contact_area_m2_);
@@ -888,17 +888,14 @@ void Simulation::VisitState(Visitor& v) {
     contact_field_->VisitState(field_state, wall_charge_.get(), options_.num_threads);
   }
   v("field_refreshes", field_refreshes_);
-  std::array<std::int64_t, 5> refreshes = {field_refresh_counts_.interval, field_refresh_counts_.particle_motion,
-                                           field_refresh_counts_.wall_motion, field_refresh_counts_.particle_charge,
-                                           field_refresh_counts_.wall_charge};
-  v("field_refresh_counts", refreshes);
-  field_refresh_counts_ = {refreshes[0], refreshes[1], refreshes[2], refreshes[3], refreshes[4]};
+  v("field_refresh_counts/interval", field_refresh_counts_.interval);
+  v("field_refresh_counts/particle_motion", field_refresh_counts_.particle_motion);
+  v("field_refresh_counts/wall_motion", field_refresh_counts_.wall_motion);
+  v("field_refresh_counts/particle_charge", field_refresh_counts_.particle_charge);
+  v("field_refresh_counts/wall_charge", field_refresh_counts_.wall_charge);
   v("charge_transfers", charge_transfers_);
   v("collisions/particle_impacts", collisions_.particle_impacts);
-  std::array<std::int64_t, kNumWalls> wall_impacts = {};
-  std::copy(collisions_.wall_impacts.begin(), collisions_.wall_impacts.end(), wall_impacts.begin());
-  v("collisions/wall_impacts", wall_impacts);
-  std::copy(wall_impacts.begin(), wall_impacts.end(), collisions_.wall_impacts.begin());
+  v("collisions/wall_impacts", collisions_.wall_impacts);
   v("collisions/wall_impact_speed_sum_m_per_s", collisions_.wall_impact_speed_sum_m_per_s);
   v("collisions/max_impact_speed_m_per_s", collisions_.max_impact_speed_m_per_s);
   v("time_s", time_s_);

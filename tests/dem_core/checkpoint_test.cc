@@ -109,10 +109,11 @@ std::pair<BedDiagnostics, BedDiagnostics> ExpectResumeBitForBit(const Simulation
   return {at_checkpoint, reference.Diagnostics()};
 }
 
-// Charge moved before the checkpoint and after it.
+// Charge moved before the checkpoint and after it (the lattice bed: 244
+// transfers by the checkpoint, 427 at the end).
 void ExpectChargingOnBothSides(const std::pair<BedDiagnostics, BedDiagnostics>& d) {
-  EXPECT_GT(d.first.charge_transfers, 50);
-  EXPECT_GT(d.second.charge_transfers, d.first.charge_transfers + 20);
+  EXPECT_GT(d.first.charge_transfers, 100);
+  EXPECT_GT(d.second.charge_transfers, d.first.charge_transfers + 100);
 }
 
 // ~300 spheres thrown at random in a small vibrated cylinder (the

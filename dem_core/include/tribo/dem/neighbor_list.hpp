@@ -87,10 +87,10 @@ class NeighborList {
 
   // Checkpoints (state_archive.hpp): the list, its contact history, where it
   // was built and how many builds there have been (the cell list and the
-  // old_* arrays are remade by every Build).
+  // old_* arrays are remade by every Build). track_contact_area as given to
+  // Build: the area arrays then go with the pairs, else they are empty.
   template <class Visitor>
-  void VisitState(Visitor& v) {
-    const bool tracks_area = !contact_area_m2_.empty() || (built() && neighbor_.empty());
+  void VisitState(Visitor& v, bool track_contact_area) {
     v.Sized("row_begin", row_begin_);
     v("neighbor", neighbor_);
     v("in_contact", in_contact_);
@@ -110,12 +110,10 @@ class NeighborList {
       v.ExpectIndices("neighbor", neighbor_, num_particles());
       v.Expect("in_contact", in_contact_.size(), pairs);
       v.Expect("tangential_displacement_m", tangential_displacement_m_.size(), pairs);
-      for (const char* name : {"contact_area_m2", "max_contact_area_m2", "pending_area_m2"}) {
-        const std::size_t size = name[0] == 'c' ? contact_area_m2_.size()
-                                 : name[0] == 'm' ? max_contact_area_m2_.size()
-                                                  : pending_area_m2_.size();
-        v.ExpectLength(name, size, pairs, !tracks_area);
-      }
+      const std::size_t area_entries = track_contact_area ? pairs : 0;
+      v.Expect("contact_area_m2", contact_area_m2_.size(), area_entries);
+      v.Expect("max_contact_area_m2", max_contact_area_m2_.size(), area_entries);
+      v.Expect("pending_area_m2", pending_area_m2_.size(), area_entries);
     }
   }
 

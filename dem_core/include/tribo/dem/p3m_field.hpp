@@ -130,6 +130,9 @@ class P3MField {
   void BuildMesh(std::span<const Vec3> position_m, std::span<const double> charge_C,
                  std::span<const Vec3> also_cover, int num_threads);
   std::vector<double> TransformKernel(int num_threads);
+  // The influence-function correction (when the options changed it) and,
+  // for a new spacing/sigma/order, the near-kernel and self-field tables.
+  void PrepareKernelTables(bool new_family);
   void TabulateNearKernel();
   double KernelAt(int x, int y, int z) const;
   void ComputeKernelCorrection();

@@ -45,8 +45,14 @@ struct ParticleArrays {
   void VisitState(Visitor& v) {
     const bool filling = Visitor::kLoading && position_m.empty();
     auto visit = [&](const char* name, auto& values) {
-      if (filling) v(name, values);
-      else v.Sized(name, values);
+      if constexpr (Visitor::kLoading) {
+        if (filling) {
+          v(name, values);
+          v.Expect(name, values.size(), position_m.size());  // loaded first
+          return;
+        }
+      }
+      v.Sized(name, values);
     };
     visit("position_m", position_m);
     visit("velocity_m_per_s", velocity_m_per_s);
@@ -58,20 +64,6 @@ struct ParticleArrays {
     visit("moment_of_inertia_kg_m2", moment_of_inertia_kg_m2);
     visit("charge_C", charge_C);
     visit("id", id);
-    if constexpr (Visitor::kLoading) {
-      if (filling) {
-        const std::size_t n = position_m.size();
-        v.Expect("velocity_m_per_s", velocity_m_per_s.size(), n);
-        v.Expect("angular_velocity_rad_per_s", angular_velocity_rad_per_s.size(), n);
-        v.Expect("force_N", force_N.size(), n);
-        v.Expect("torque_N_m", torque_N_m.size(), n);
-        v.Expect("radius_m", radius_m.size(), n);
-        v.Expect("mass_kg", mass_kg.size(), n);
-        v.Expect("moment_of_inertia_kg_m2", moment_of_inertia_kg_m2.size(), n);
-        v.Expect("charge_C", charge_C.size(), n);
-        v.Expect("id", id.size(), n);
-      }
-    }
   }
 };
 

@@ -162,17 +162,8 @@ class StateLoader {
         throw InputError(Where() + "entry '" + prefix_ + name + "' holds index " + std::to_string(i) +
                          ", not below " + std::to_string(bound) + " (a damaged checkpoint?)");
   }
-  // `values` holds `expected` entries, or none when `may_be_empty`.
-  void ExpectLength(const std::string& name, std::size_t size, std::size_t expected, bool may_be_empty) const {
-    if (!(size == expected || (may_be_empty && size == 0))) Expect(name, size, expected);
-  }
   [[noreturn]] void Fail(const std::string& name, const std::string& why) const {
     throw InputError(Where() + "entry '" + prefix_ + name + "': " + why);
-  }
-  bool Has(const std::string& name) const {
-    const std::string key = prefix_ + name;
-    return archive_.doubles.count(key) || archive_.integers.count(key) || archive_.indices.count(key) ||
-           archive_.bytes.count(key);
   }
 
  private:
