@@ -7,7 +7,7 @@ include(GoogleTest)
 function(tribo_add_test name label)
   add_executable(${name} ${ARGN})
   # HDF5 so that the tests can read the result files back.
-  target_link_libraries(${name} PRIVATE tribocal_app tribo::dem_core GTest::gtest_main hdf5::hdf5_cpp hdf5::hdf5)
+  target_link_libraries(${name} PRIVATE tribocal_app tribo::calibration tribo::dem_core GTest::gtest_main hdf5::hdf5_cpp hdf5::hdf5)
   target_compile_definitions(${name} PRIVATE
     TRIBOCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     TRIBOCAL_BINARY="$<TARGET_FILE:tribocal>")
@@ -19,6 +19,12 @@ file(GLOB dem_unit_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/dem_core/
 foreach(source ${dem_unit_tests})
   get_filename_component(stem ${source} NAME_WE)
   tribo_add_test(dem_${stem} unit ${source})
+endforeach()
+
+file(GLOB calibration_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/calibration/*_test.cc)
+foreach(source ${calibration_tests})
+  get_filename_component(stem ${source} NAME_WE)
+  tribo_add_test(calibration_${stem} unit ${source})
 endforeach()
 
 file(GLOB app_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/apps/*_test.cc)

@@ -1,0 +1,21 @@
+# tribo::calibration: experiment tables, forward models, Ceres fits of Delta
+# phi per humidity, Delta phi(RH) curves. Uses dem_core; dem_core knows
+# nothing of it.
+add_library(tribo_calibration
+  src/experiment_table.cpp
+  src/forward_model.cpp
+  src/humidity_curve_fit.cpp
+  src/work_function_fit.cpp
+)
+add_library(tribo::calibration ALIAS tribo_calibration)
+target_include_directories(tribo_calibration PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_compile_features(tribo_calibration PUBLIC cxx_std_20)
+target_link_libraries(tribo_calibration
+  PUBLIC tribo::dem_core
+  PRIVATE Ceres::ceres)
+# GCC 12 reports array bounds inside Ceres' Jet arithmetic (ceres/jet.h) for
+# the auto-differentiated curve residuals; the accesses are Ceres' own and in
+# bounds (the warning is a known false positive of -Warray-bounds on SSE code).
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  set_source_files_properties(src/humidity_curve_fit.cpp PROPERTIES COMPILE_OPTIONS "-Wno-array-bounds")
+endif()

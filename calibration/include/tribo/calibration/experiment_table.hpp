@@ -1,0 +1,55 @@
+// Experiment tables (DESIGN.md sec. 4): q/m measured after vibrating for some
+// time, at several relative humidities and mass loadings. A CSV file whose
+// header names carry their units; lines starting with '#' before the header
+// say how the table was made. Every value is checked before any work starts
+// (sec. 5): each error names the file, the line, the field, the allowed range
+// and the value received.
+#pragma once
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+namespace tribo::calibration {
+
+// One row of the table: a Faraday-cup reading of q/m at time_s of vibration.
+struct Measurement {
+  double rh_percent = 0.0;           // relative humidity, [0, 100]
+  double mass_loading_g = 0.0;       // mass of particles in the container, > 0
+  double time_s = 0.0;               // vibration time (experiment time), >= 0
+  double q_per_m_uC_per_kg = 0.0;    // measured charge per mass, finite
+  double sigma_uC_per_kg = 0.0;      // its standard uncertainty, > 0
+  std::optional<double> frequency_hz;        // vibration frequency, > 0
+  std::optional<double> amplitude_mm;        // vibration amplitude, > 0
+  std::optional<double> temperature_C;       // > -273.15
+  std::optional<double> collected_fraction;  // of the particles, (0, 1]
+  std::optional<std::int64_t> replicate;     // integer >= 0; tells repeated readings apart
+  int line = 0;                      // line of the row in its file (1-based)
+};
+
+struct ExperimentTable {
+  std::string source;                // file the table was read from
+  std::vector<std::string> comments; // the '#' lines before the header, without the '#'
+  std::vector<Measurement> rows;     // in file order
+
+  // The distinct values, ascending.
+  std::vector<double> RelativeHumidities() const;
+  std::vector<double> MassLoadings() const;
+  // The rows at one relative humidity, in file order.
+  std::vector<Measurement> AtHumidity(double rh_percent) const;
+};
+
+// The column names a table may carry: the first five are required.
+inline constexpr std::string_view kRequiredColumns[] = {"rh_percent", "mass_loading_g", "time_s",
+                                                        "q_per_m_uC_per_kg", "sigma_uC_per_kg"};
+inline constexpr std::string_view kOptionalColumns[] = {"frequency_hz", "amplitude_mm", "temperature_C",
+                                                        "collected_fraction", "replicate"};
+
+// Reads a CSV table. Throws tribo::InputError.
+ExperimentTable ReadExperimentTable(const std::string& path);
+// The same from text; `source` names it in messages.
+ExperimentTable ParseExperimentTable(std::string_view text, const std::string& source);
+
+}  // namespace tribo::calibration

@@ -1,0 +1,234 @@
+#include "tribo/calibration/humidity_curve_fit.hpp"
+
+#include <ceres/ceres.h>
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <limits>
+
+#include "tribo/dem/errors.hpp"
+
+namespace tribo::calibration {
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+template <typename T>
+T CurveValue(CurveForm form, const T* p, double rh_percent) {
+  using std::exp;
+  switch (form) {
+    case CurveForm::kLinear:
+      return p[0] + p[1] * rh_percent;
+    case CurveForm::kExponential:
+      return p[0] * exp(-rh_percent / p[1]);
+    case CurveForm::kLogistic:
+      return p[0] / (1.0 + exp((rh_percent - p[1]) / p[2]));
+    case CurveForm::kGab: {
+      auto theta = [&](double x) {
+        const T kx = p[2] * x;
+        return p[1] * kx / ((1.0 - kx) * (1.0 - kx + p[1] * kx));
+      };
+      return p[0] * (1.0 - theta(rh_percent / 100.0) / theta(1.0));
+    }
+  }
+  return T(kNaN);
+}
+
+int NumParameters(CurveForm form) {
+  switch (form) {
+    case CurveForm::kLinear:
+    case CurveForm::kExponential:
+      return 2;
+    case CurveForm::kLogistic:
+    case CurveForm::kGab:
+      return 3;
+  }
+  return 0;
+}
+
+template <int K>
+struct PointResidualFunctor {
+  CurveForm form;
+  HumidityPoint point;
+  template <typename T>
+  bool operator()(const T* p, T* r) const {
+    r[0] = (CurveValue(form, p, point.rh_percent) - point.work_function_difference_eV) / point.standard_error_eV;
+    return true;
+  }
+};
+
+struct Bounds {
+  std::vector<double> lower, upper;
+};
+
+Bounds ParameterBounds(CurveForm form) {
+  const double inf = std::numeric_limits<double>::infinity();
+  switch (form) {
+    case CurveForm::kLinear:
+      return {{-inf, -inf}, {inf, inf}};
+    case CurveForm::kExponential:
+      return {{-inf, 1.0}, {inf, 1.0e4}};  // RH_e in %
+    case CurveForm::kLogistic:
+      return {{-inf, -50.0, 0.5}, {inf, 150.0, 100.0}};  // RH_50, w in %
+    case CurveForm::kGab:
+      return {{-inf, 0.01, 0.01}, {inf, 1000.0, 0.99}};  // C, K
+  }
+  return {};
+}
+
+// Starting points: a few spread over the ranges that data between 0 and 100 % RH can tell apart.
+std::vector<std::vector<double>> StartingPoints(CurveForm form, std::span<const HumidityPoint> points) {
+  double phi_max = 0.0;
+  for (const auto& p : points)
+    if (std::abs(p.work_function_difference_eV) > std::abs(phi_max)) phi_max = p.work_function_difference_eV;
+  switch (form) {
+    case CurveForm::kLinear:
+      return {{phi_max, 0.0}};
+    case CurveForm::kExponential:
+      return {{phi_max, 20.0}, {phi_max, 60.0}, {phi_max, 200.0}};
+    case CurveForm::kLogistic:
+      return {{phi_max, 30.0, 10.0}, {phi_max, 50.0, 10.0}, {phi_max, 70.0, 10.0}, {phi_max, 50.0, 30.0}};
+    case CurveForm::kGab:
+      return {{phi_max, 10.0, 0.7}, {phi_max, 1.0, 0.9}, {phi_max, 100.0, 0.5}, {phi_max, 10.0, 0.95}};
+  }
+  return {};
+}
+
+template <int K>
+CurveFit Solve(CurveForm form, std::span<const HumidityPoint> points, const std::vector<double>& start,
+               bool with_covariance) {
+  CurveFit fit;
+  fit.form = form;
+  fit.num_points = static_cast<int>(points.size());
+  std::array<double, K> p{};
+  std::copy(start.begin(), start.end(), p.begin());
+  ceres::Problem problem;
+  for (const auto& point : points)
+    problem.AddResidualBlock(
+        new ceres::AutoDiffCostFunction<PointResidualFunctor<K>, 1, K>(new PointResidualFunctor<K>{form, point}),
+        nullptr, p.data());
+  const Bounds b = ParameterBounds(form);
+  for (int k = 0; k < K; ++k) {
+    if (std::isfinite(b.lower[k])) problem.SetParameterLowerBound(p.data(), k, b.lower[k]);
+    if (std::isfinite(b.upper[k])) problem.SetParameterUpperBound(p.data(), k, b.upper[k]);
+  }
+  ceres::Solver::Options options;
+  options.linear_solver_type = ceres::DENSE_QR;
+  options.max_num_iterations = 200;
+  options.function_tolerance = 1e-14;
+  options.parameter_tolerance = 1e-12;
+  options.gradient_tolerance = 1e-14;
+  options.logging_type = ceres::SILENT;
+  ceres::Solver::Summary summary;
+  ceres::Solve(options, &problem, &summary);
+  fit.converged = summary.IsSolutionUsable() && summary.termination_type == ceres::CONVERGENCE;
+  fit.chi2 = 2.0 * summary.final_cost;
+  fit.parameters.assign(p.begin(), p.end());
+  fit.standard_errors.assign(K, kNaN);
+  if (with_covariance && fit.converged) {
+    ceres::Covariance::Options covariance_options;
+    covariance_options.algorithm_type = ceres::DENSE_SVD;
+    covariance_options.null_space_rank = -1;  // a singular direction gives NaN, not a failure
+    ceres::Covariance covariance(covariance_options);
+    std::vector<std::pair<const double*, const double*>> blocks = {{p.data(), p.data()}};
+    std::array<double, K * K> c{};
+    if (covariance.Compute(blocks, &problem) && covariance.GetCovarianceBlock(p.data(), p.data(), c.data()))
+      for (int k = 0; k < K; ++k) fit.standard_errors[k] = c[k * K + k] > 0.0 ? std::sqrt(c[k * K + k]) : kNaN;
+  }
+  return fit;
+}
+
+CurveFit FitFrom(CurveForm form, std::span<const HumidityPoint> points, bool with_covariance) {
+  CurveFit best;
+  bool have = false;
+  for (const auto& start : StartingPoints(form, points)) {
+    CurveFit fit = NumParameters(form) == 2 ? Solve<2>(form, points, start, false) : Solve<3>(form, points, start, false);
+    if (!have || (fit.converged && (!best.converged || fit.chi2 < best.chi2))) {
+      best = fit;
+      have = true;
+    }
+  }
+  if (with_covariance)  // once more from the best point, for its covariance
+    best = NumParameters(form) == 2 ? Solve<2>(form, points, best.parameters, true)
+                                    : Solve<3>(form, points, best.parameters, true);
+  return best;
+}
+
+}  // namespace
+
+std::string CurveFormName(CurveForm form) {
+  switch (form) {
+    case CurveForm::kLinear: return "linear";
+    case CurveForm::kExponential: return "exponential";
+    case CurveForm::kLogistic: return "logistic";
+    case CurveForm::kGab: return "gab";
+  }
+  return "?";
+}
+
+std::vector<std::string> CurveParameterNames(CurveForm form) {
+  switch (form) {
+    case CurveForm::kLinear: return {"a_eV", "b_eV_per_percent"};
+    case CurveForm::kExponential: return {"phi0_eV", "rh_e_percent"};
+    case CurveForm::kLogistic: return {"phi0_eV", "rh_50_percent", "width_percent"};
+    case CurveForm::kGab: return {"phi0_eV", "gab_c", "gab_k"};
+  }
+  return {};
+}
+
+double EvaluateCurve(CurveForm form, std::span<const double> parameters, double rh_percent) {
+  if (static_cast<int>(parameters.size()) != NumParameters(form)) return kNaN;
+  return CurveValue(form, parameters.data(), rh_percent);
+}
+
+CurveFit FitHumidityCurve(CurveForm form, std::span<const HumidityPoint> points) {
+  const int k = NumParameters(form);
+  const int n = static_cast<int>(points.size());
+  if (n < k)
+    throw InputError("the " + CurveFormName(form) + " curve has " + std::to_string(k) + " parameters, but only " +
+                     std::to_string(n) + " humidities were fitted");
+  for (const auto& p : points)
+    if (!(p.standard_error_eV > 0.0) || !std::isfinite(p.work_function_difference_eV))
+      throw InputError("rh_percent " + std::to_string(p.rh_percent) +
+                       ": Delta phi has no positive, finite standard error; the curves cannot weight it");
+  CurveFit fit = FitFrom(form, points, true);
+  if (n > k + 1) {
+    fit.aicc = fit.chi2 + 2.0 * k + 2.0 * k * (k + 1.0) / (n - k - 1.0);
+    fit.aicc_defined = true;
+  }
+  if (n - 1 >= k) {
+    double sum2 = 0.0;
+    for (int leave = 0; leave < n; ++leave) {
+      std::vector<HumidityPoint> rest;
+      for (int i = 0; i < n; ++i)
+        if (i != leave) rest.push_back(points[static_cast<std::size_t>(i)]);
+      const CurveFit partial = FitFrom(form, rest, false);
+      const auto& left = points[static_cast<std::size_t>(leave)];
+      const double e = partial.Evaluate(left.rh_percent) - left.work_function_difference_eV;
+      sum2 += e * e;
+    }
+    fit.leave_one_out_rms_eV = std::sqrt(sum2 / n);
+    fit.leave_one_out_defined = true;
+  }
+  return fit;
+}
+
+std::vector<CurveFit> FitHumidityCurves(std::span<const HumidityPoint> points) {
+  std::vector<CurveFit> fits;
+  for (const CurveForm form : kAllCurveForms)
+    if (static_cast<int>(points.size()) >= NumParameters(form)) fits.push_back(FitHumidityCurve(form, points));
+  std::stable_sort(fits.begin(), fits.end(), [](const CurveFit& a, const CurveFit& b) {
+    if (a.aicc_defined != b.aicc_defined) return a.aicc_defined;
+    return a.aicc_defined && a.aicc < b.aicc;
+  });
+  return fits;
+}
+
+std::vector<HumidityPoint> HumidityPoints(std::span<const WorkFunctionFit> fits) {
+  std::vector<HumidityPoint> points;
+  for (const auto& f : fits) points.push_back({f.rh_percent, f.work_function_difference_eV, f.standard_error_eV});
+  return points;
+}
+
+}  // namespace tribo::calibration

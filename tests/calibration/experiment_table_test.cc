@@ -1,0 +1,111 @@
+// Experiment tables: the columns DESIGN.md sec. 4 names, and one message per
+// kind of bad input (sec. 5) naming the file, line, field, range and value.
+#include "tribo/calibration/experiment_table.hpp"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <string>
+
+#include "tribo/dem/errors.hpp"
+
+namespace tribo::calibration {
+namespace {
+
+constexpr const char* kHeader = "rh_percent,mass_loading_g,time_s,q_per_m_uC_per_kg,sigma_uC_per_kg\n";
+
+std::string ErrorOf(const std::string& text) {
+  try {
+    ParseExperimentTable(text, "t.csv");
+  } catch (const InputError& e) {
+    return e.what();
+  }
+  return "(no error)";
+}
+
+TEST(ExperimentTable, ReadsRequiredAndOptionalColumnsWithCommentsAndOddSpacing) {
+  const std::string text =
+      "\xEF\xBB\xBF# made by hand\r\n"
+      "#  second line of provenance\n"
+      "rh_percent, mass_loading_g ,time_s,q_per_m_uC_per_kg,sigma_uC_per_kg,frequency_hz,replicate\r\n"
+      "\n"
+      "30,5,60,-4.5,0.2,20,0\r\n"
+      "30,5,60,-4.7,0.2,20,1\n"
+      "# a comment among the rows\n"
+      "50, 10, 120, -2.25e0 , 0.1,,\n";
+  const ExperimentTable t = ParseExperimentTable(text, "t.csv");
+  ASSERT_EQ(t.rows.size(), 3u);
+  EXPECT_EQ(t.comments, (std::vector<std::string>{"made by hand", "second line of provenance"}));
+  EXPECT_EQ(t.rows[0].line, 5);
+  EXPECT_EQ(t.rows[2].line, 8);
+  EXPECT_DOUBLE_EQ(t.rows[2].q_per_m_uC_per_kg, -2.25);
+  EXPECT_DOUBLE_EQ(t.rows[2].mass_loading_g, 10.0);
+  EXPECT_EQ(t.rows[1].replicate, 1);
+  EXPECT_DOUBLE_EQ(*t.rows[0].frequency_hz, 20.0);
+  EXPECT_FALSE(t.rows[2].frequency_hz.has_value());  // an empty optional field: not given
+  EXPECT_FALSE(t.rows[2].replicate.has_value());
+  EXPECT_EQ(t.RelativeHumidities(), (std::vector<double>{30.0, 50.0}));
+  EXPECT_EQ(t.MassLoadings(), (std::vector<double>{5.0, 10.0}));
+  EXPECT_EQ(t.AtHumidity(30.0).size(), 2u);
+}
+
+TEST(ExperimentTable, HeaderErrorsNameTheColumn) {
+  EXPECT_EQ(ErrorOf("rh_percent,mass_loading_g,time_s,q_per_m_uC_per_kg\n30,5,60,-4\n"),
+            "t.csv:1: missing column 'sigma_uC_per_kg'; required: rh_percent, mass_loading_g, time_s, "
+            "q_per_m_uC_per_kg, sigma_uC_per_kg");
+  EXPECT_EQ(ErrorOf("rh,mass_loading_g,time_s,q_per_m_uC_per_kg,sigma_uC_per_kg\n"),
+            "t.csv:1: column 'rh' has no unit in its name: write rh_percent");
+  EXPECT_EQ(ErrorOf("rh_percent,mass_loading_g,time_min,q_per_m_uC_per_kg,sigma_uC_per_kg\n"),
+            "t.csv:1: column 'time_min': this quantity is read in the unit of time_s only (convert the values "
+            "and name the column time_s)");
+  EXPECT_NE(ErrorOf("rh_percent,mass_loading_g,time_s,q_per_m_uC_per_kg,sigma_uC_per_kg,colour\n")
+                .find("t.csv:1: unknown column 'colour'; allowed: rh_percent"),
+            std::string::npos);
+  EXPECT_EQ(ErrorOf("rh_percent,rh_percent,mass_loading_g,time_s,q_per_m_uC_per_kg,sigma_uC_per_kg\n"),
+            "t.csv:1: column 'rh_percent' appears twice");
+  EXPECT_EQ(ErrorOf("# only a comment\n"), "t.csv: no header line (the first line that is not a '#' comment)");
+  EXPECT_EQ(ErrorOf(kHeader), "t.csv: the table has a header but no rows");
+}
+
+TEST(ExperimentTable, ValueErrorsNameLineFieldRangeAndValue) {
+  const std::string h = kHeader;
+  EXPECT_EQ(ErrorOf(h + "30,5,60,-4,0.2\n120,5,60,-4,0.2\n"),
+            "t.csv:3: field 'rh_percent': must be in [0, 100] %, got '120'");
+  EXPECT_EQ(ErrorOf(h + "30,0,60,-4,0.2\n"), "t.csv:2: field 'mass_loading_g': must be in (0, inf) g, got '0'");
+  EXPECT_EQ(ErrorOf(h + "30,-2,60,-4,0.2\n"), "t.csv:2: field 'mass_loading_g': must be in (0, inf) g, got '-2'");
+  EXPECT_EQ(ErrorOf(h + "30,5,-1,-4,0.2\n"), "t.csv:2: field 'time_s': must be in [0, inf) s, got '-1'");
+  EXPECT_EQ(ErrorOf(h + "30,5,60,nan,0.2\n"), "t.csv:2: field 'q_per_m_uC_per_kg': must be a finite number, got 'nan'");
+  EXPECT_EQ(ErrorOf(h + "30,5,60,inf,0.2\n"), "t.csv:2: field 'q_per_m_uC_per_kg': must be a finite number, got 'inf'");
+  EXPECT_EQ(ErrorOf(h + "30,5,60,-4x,0.2\n"), "t.csv:2: field 'q_per_m_uC_per_kg': not a number, got '-4x'");
+  EXPECT_EQ(ErrorOf(h + "30,5,60,,0.2\n"), "t.csv:2: field 'q_per_m_uC_per_kg': a number is required, got ''");
+  EXPECT_EQ(ErrorOf(h + "30,5,60,-4,0\n"), "t.csv:2: field 'sigma_uC_per_kg': must be in (0, inf) uC/kg, got '0'");
+  EXPECT_EQ(ErrorOf(h + "30,5,60,-4\n"), "t.csv:2: 4 fields, the header has 5");
+  EXPECT_EQ(ErrorOf("rh_percent,mass_loading_g,time_s,q_per_m_uC_per_kg,sigma_uC_per_kg,collected_fraction\n"
+                    "30,5,60,-4,0.2,1.5\n"),
+            "t.csv:2: field 'collected_fraction': must be in (0, 1], got '1.5'");
+  EXPECT_EQ(ErrorOf("rh_percent,mass_loading_g,time_s,q_per_m_uC_per_kg,sigma_uC_per_kg,replicate\n"
+                    "30,5,60,-4,0.2,1.5\n"),
+            "t.csv:2: field 'replicate': must be an integer >= 0, got '1.5'");
+}
+
+TEST(ExperimentTable, DuplicatedConditionNamesBothLines) {
+  const std::string h = kHeader;
+  EXPECT_EQ(ErrorOf(h + "30,5,60,-4,0.2\n50,5,60,-3,0.2\n30,5,60,-4.1,0.2\n"),
+            "t.csv:4: duplicated condition (rh_percent 30, mass_loading_g 5, time_s 60, and the same optional "
+            "columns), first on line 2; number repeated readings in a 'replicate' column");
+}
+
+TEST(ExperimentTable, MissingFileIsOneMessage) {
+  const std::string path = (std::filesystem::temp_directory_path() / "tribocal_no_such_table.csv").string();
+  std::filesystem::remove(path);
+  try {
+    ReadExperimentTable(path);
+    FAIL() << "no error";
+  } catch (const InputError& e) {
+    EXPECT_EQ(std::string(e.what()), path + ": cannot open the experiment table");
+  }
+}
+
+}  // namespace
+}  // namespace tribo::calibration

@@ -1,0 +1,183 @@
+// Fitting Delta phi per humidity and the Delta phi(RH) curves, on forward
+// models whose answers are known in closed form.
+#include "tribo/calibration/work_function_fit.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+#include "tribo/calibration/humidity_curve_fit.hpp"
+#include "tribo/dem/errors.hpp"
+
+namespace tribo::calibration {
+namespace {
+
+// q/m per eV rising to a saturation that falls with the mass loading, as the
+// wall charge caps it (DESIGN.md sec. 2.7): -40 / m_g^0.5 (1 - exp(-t / 100 s)).
+ChargingResponse AnalyticResponse(double mass_loading_g) {
+  ChargingResponse r;
+  for (int k = 0; k <= 600; ++k) {
+    const double t = 1.0 * k;
+    r.time_s.push_back(t);
+    r.q_per_m_uC_per_kg_per_eV.push_back(-40.0 / std::sqrt(mass_loading_g) * (1.0 - std::exp(-t / 100.0)));
+  }
+  return r;
+}
+
+LinearResponseModel AnalyticModel() {
+  std::map<BedCondition, ChargingResponse> responses;
+  for (double m : {5.0, 10.0, 20.0}) responses[BedCondition{m, 0.0, 0.0}] = AnalyticResponse(m);
+  return LinearResponseModel(std::move(responses));
+}
+
+std::vector<Measurement> Readings(const LinearResponseModel& model, double rh, double phi, double sigma,
+                                  std::mt19937_64& rng) {
+  std::normal_distribution<double> noise(0.0, sigma);
+  std::vector<Measurement> rows;
+  int line = 2;
+  for (double m : {5.0, 10.0, 20.0})
+    for (double t : {60.0, 180.0, 300.0, 600.0}) {
+      Measurement r;
+      r.rh_percent = rh;
+      r.mass_loading_g = m;
+      r.time_s = t;
+      r.sigma_uC_per_kg = sigma;
+      r.line = line++;
+      r.q_per_m_uC_per_kg = model.Predict(phi, r).q_per_m_uC_per_kg + noise(rng);
+      rows.push_back(r);
+    }
+  return rows;
+}
+
+TEST(ChargingResponse, InterpolatesLinearlyAndRefusesTimesBeyondTheRun) {
+  ChargingResponse r{{0.0, 10.0, 30.0}, {0.0, -2.0, -4.0}};
+  EXPECT_DOUBLE_EQ(r.At(0.0), 0.0);
+  EXPECT_DOUBLE_EQ(r.At(5.0), -1.0);
+  EXPECT_DOUBLE_EQ(r.At(10.0), -2.0);
+  EXPECT_DOUBLE_EQ(r.At(20.0), -3.0);
+  EXPECT_DOUBLE_EQ(r.At(30.0), -4.0);
+  EXPECT_THROW(r.At(31.0), InputError);
+}
+
+TEST(WorkFunctionFit, RecoversDeltaPhiWithTheAnalyticStandardError) {
+  const LinearResponseModel model = AnalyticModel();
+  std::mt19937_64 rng(7);
+  const double sigma = 0.3;
+  int within_two_sigma = 0;
+  const int trials = 40;
+  for (int trial = 0; trial < trials; ++trial) {
+    const auto rows = Readings(model, 30.0, 0.62, sigma, rng);
+    const WorkFunctionFit fit = FitWorkFunction(rows, model);
+    ASSERT_TRUE(fit.converged);
+    // Linear least squares: sigma_phi^2 = 1 / sum (r_k / sigma)^2.
+    double s = 0.0;
+    for (const auto& r : rows) {
+      const double g = model.Predict(1.0, r).q_per_m_uC_per_kg;
+      s += g * g / (sigma * sigma);
+    }
+    EXPECT_NEAR(fit.standard_error_eV, 1.0 / std::sqrt(s), 1e-9);
+    // ... and the estimate is the closed-form one.
+    double num = 0.0;
+    for (const auto& r : rows) num += model.Predict(1.0, r).q_per_m_uC_per_kg * r.q_per_m_uC_per_kg / (sigma * sigma);
+    EXPECT_NEAR(fit.work_function_difference_eV, num / s, 1e-9);
+    if (std::abs(fit.work_function_difference_eV - 0.62) < 2.0 * fit.standard_error_eV) ++within_two_sigma;
+    EXPECT_EQ(fit.num_points, 12);
+    EXPECT_EQ(fit.residuals.size(), 12u);
+  }
+  // 95 % coverage expected; 40 trials put 34 or more inside with probability > 0.99.
+  EXPECT_GE(within_two_sigma, 34);
+}
+
+TEST(WorkFunctionFit, ReducedChiSquareNearOneWhenTheModelIsRight) {
+  const LinearResponseModel model = AnalyticModel();
+  std::mt19937_64 rng(11);
+  double sum = 0.0;
+  const int trials = 50;
+  for (int trial = 0; trial < trials; ++trial)
+    sum += FitWorkFunction(Readings(model, 50.0, 0.4, 0.2, rng), model).reduced_chi2();
+  EXPECT_NEAR(sum / trials, 1.0, 0.15);  // mean of chi^2_11 / 11 over 50 draws: sd 0.06
+}
+
+TEST(WorkFunctionFit, PerHumidityFitsEachHumidityAlone) {
+  const LinearResponseModel model = AnalyticModel();
+  std::mt19937_64 rng(3);
+  ExperimentTable table;
+  for (auto [rh, phi] : {std::pair{70.0, 0.3}, std::pair{10.0, 0.8}, std::pair{40.0, 0.6}})
+    for (const auto& r : Readings(model, rh, phi, 0.05, rng)) table.rows.push_back(r);
+  const auto fits = FitWorkFunctionPerHumidity(table, model);
+  ASSERT_EQ(fits.size(), 3u);
+  EXPECT_EQ(fits[0].rh_percent, 10.0);
+  EXPECT_NEAR(fits[0].work_function_difference_eV, 0.8, 4.0 * fits[0].standard_error_eV);
+  EXPECT_NEAR(fits[1].work_function_difference_eV, 0.6, 4.0 * fits[1].standard_error_eV);
+  EXPECT_NEAR(fits[2].work_function_difference_eV, 0.3, 4.0 * fits[2].standard_error_eV);
+}
+
+TEST(WorkFunctionFit, NoSensitivityIsAnError) {
+  const LinearResponseModel model = AnalyticModel();
+  Measurement at_start;
+  at_start.rh_percent = 30.0;
+  at_start.mass_loading_g = 5.0;
+  at_start.time_s = 0.0;  // q/m(0) = 0 for every Delta phi
+  at_start.sigma_uC_per_kg = 1.0;
+  at_start.line = 9;
+  const std::vector<Measurement> rows{at_start};
+  EXPECT_THROW(FitWorkFunction(rows, model), InputError);
+  Measurement unknown = at_start;
+  unknown.time_s = 60.0;
+  unknown.mass_loading_g = 7.0;  // no response simulated for it
+  EXPECT_THROW(FitWorkFunction(std::vector<Measurement>{unknown}, model), InputError);
+}
+
+std::vector<HumidityPoint> PointsOf(CurveForm form, const std::vector<double>& p, double error_eV) {
+  std::vector<HumidityPoint> points;
+  for (double rh : {10.0, 20.0, 35.0, 50.0, 65.0, 80.0, 90.0})
+    points.push_back({rh, EvaluateCurve(form, p, rh), error_eV});
+  return points;
+}
+
+TEST(HumidityCurveFit, EachFormRecoversItsOwnParameters) {
+  const std::vector<std::pair<CurveForm, std::vector<double>>> cases = {
+      {CurveForm::kLinear, {0.9, -0.008}},
+      {CurveForm::kExponential, {0.9, 60.0}},
+      {CurveForm::kLogistic, {0.8, 55.0, 12.0}},
+      {CurveForm::kGab, {0.85, 8.0, 0.8}}};
+  for (const auto& [form, truth] : cases) {
+    const CurveFit fit = FitHumidityCurve(form, PointsOf(form, truth, 0.01));
+    ASSERT_TRUE(fit.converged) << CurveFormName(form);
+    EXPECT_LT(fit.chi2, 1e-8) << CurveFormName(form);
+    for (std::size_t k = 0; k < truth.size(); ++k)
+      EXPECT_NEAR(fit.parameters[k], truth[k], 1e-4 * std::abs(truth[k])) << CurveFormName(form) << " p" << k;
+    EXPECT_TRUE(fit.aicc_defined);
+    ASSERT_TRUE(fit.leave_one_out_defined);
+    EXPECT_LT(fit.leave_one_out_rms_eV, 1e-5) << CurveFormName(form);
+    for (double e : fit.standard_errors) EXPECT_TRUE(std::isfinite(e) && e > 0.0) << CurveFormName(form);
+  }
+}
+
+TEST(HumidityCurveFit, AiccPicksTheFormTheDataCameFrom) {
+  std::mt19937_64 rng(5);
+  std::normal_distribution<double> noise(0.0, 0.01);
+  for (const auto& [form, truth] :
+       std::vector<std::pair<CurveForm, std::vector<double>>>{{CurveForm::kLogistic, {0.8, 50.0, 8.0}},
+                                                              {CurveForm::kLinear, {0.9, -0.008}}}) {
+    auto points = PointsOf(form, truth, 0.01);
+    for (auto& p : points) p.work_function_difference_eV += noise(rng);
+    const auto fits = FitHumidityCurves(points);
+    ASSERT_EQ(fits.size(), 4u);
+    EXPECT_EQ(fits.front().form, form) << "first: " << CurveFormName(fits.front().form);
+    for (std::size_t k = 1; k < fits.size(); ++k) EXPECT_LE(fits[k - 1].aicc, fits[k].aicc);
+  }
+}
+
+TEST(HumidityCurveFit, TooFewHumiditiesForAForm) {
+  const auto points = PointsOf(CurveForm::kLinear, {0.9, -0.008}, 0.01);
+  const std::vector<HumidityPoint> two(points.begin(), points.begin() + 2);
+  EXPECT_THROW(FitHumidityCurve(CurveForm::kLogistic, two), InputError);
+  const auto fits = FitHumidityCurves(two);  // only the two-parameter forms, AICc undefined
+  ASSERT_EQ(fits.size(), 2u);
+  EXPECT_FALSE(fits[0].aicc_defined);
+}
+
+}  // namespace
+}  // namespace tribo::calibration
