@@ -3,11 +3,13 @@
 add_library(tribocal_app
   tribocal/simulate_config.cpp
   tribocal/simulate_command.cpp
+  tribocal/fit_command.cpp
+  tribocal/synthesize_command.cpp
   tribocal/progress.cpp
 )
 target_include_directories(tribocal_app PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(tribocal_app
-  PUBLIC tribo::dem_core
+  PUBLIC tribo::dem_core tribo::calibration
   PRIVATE tomlplusplus::tomlplusplus nlohmann_json::nlohmann_json)
 
 add_executable(tribocal tribocal/main.cpp)

@@ -2,9 +2,12 @@
 # phi per humidity, Delta phi(RH) curves. Uses dem_core; dem_core knows
 # nothing of it.
 add_library(tribo_calibration
+  src/dem_response.cpp
   src/experiment_table.cpp
   src/forward_model.cpp
   src/humidity_curve_fit.cpp
+  src/response_cache.cpp
+  src/synthetic_table.cpp
   src/work_function_fit.cpp
 )
 add_library(tribo::calibration ALIAS tribo_calibration)

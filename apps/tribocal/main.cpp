@@ -4,7 +4,9 @@
 #include <cstdio>
 #include <iostream>
 
+#include "fit_command.hpp"
 #include "simulate_command.hpp"
+#include "synthesize_command.hpp"
 #include "simulate_config.hpp"
 #include "tribo/dem/errors.hpp"
 
@@ -26,8 +28,78 @@ int main(int argc, char** argv) {
   simulate->add_flag("--resume", resume,
                      "continue the interrupted run whose checkpoint is in the output folder (from the start if none)");
 
+  // fit and validate share their options.
+  tribo::app::FitRequest fit_request;
+  int fit_threads = 0;
+  bool fit_quiet = false, fit_no_plot = false;
+  std::string cache;
+  auto add_fit_options = [&](CLI::App* command, const char* default_output) {
+    fit_request.output_directory = default_output;
+    command->add_option("table", fit_request.table_path,
+                        "experiment table, CSV (see data/tables/default_experiment.csv)")->required();
+    command->add_option("-c,--config", fit_request.config_path,
+                        "the bed: a `tribocal simulate` config (see data/configs/calibration_bed.toml)")->required();
+    command->add_option("-o,--output", fit_request.output_directory, "output folder")->capture_default_str();
+    command->add_option("--cache", cache, "folder of simulated responses to reuse (default OUTPUT/responses; 'none': no cache)");
+    command->add_option("-t,--threads", fit_threads, "OpenMP threads per simulation (overrides run.threads)");
+    command->add_flag("-q,--quiet", fit_quiet, "no progress bars");
+    command->add_flag("--no-plot", fit_no_plot, "do not write the PNG plot");
+  };
+  CLI::App* fit = app.add_subcommand("fit", "Fit Delta phi at each humidity of a table, then Delta phi(RH) curve forms");
+  add_fit_options(fit, "results/fit");
+  CLI::App* validate =
+      app.add_subcommand("validate", "Fit Delta phi without some mass loadings and predict their readings");
+  add_fit_options(validate, "results/validate");
+  validate->add_option("--holdout-mass", fit_request.holdout_mass_g, "a mass loading in g to hold out (repeatable)")
+      ->required();
+
+  tribo::app::SynthesizeRequest synth;
+  bool synth_quiet = false;
+  CLI::App* synthesize = app.add_subcommand(
+      "synthesize", "Make an experiment table with the full simulator from a known Delta phi(RH), plus noise");
+  synthesize->add_option("-c,--config", synth.config_path,
+                         "the bed and the true curve: a `tribocal simulate` config with [charging.humidity_curve]")
+      ->required();
+  synthesize->add_option("--rh", synth.table.rh_percent, "relative humidities in %")->delimiter(',')->required();
+  synthesize->add_option("--mass", synth.table.mass_loading_g, "mass loadings in g")->delimiter(',')->required();
+  synthesize->add_option("--time", synth.table.time_s, "experiment times in s")->delimiter(',')->required();
+  synthesize->add_option("--noise", synth.table.relative_noise, "relative noise sigma / |q/m|")->capture_default_str();
+  synthesize->add_option("--noise-floor", synth.table.noise_floor_uC_per_kg, "smallest sigma in uC/kg")->capture_default_str();
+  synthesize->add_option("--seed", synth.table.seed, "seed of the noise")->capture_default_str();
+  synthesize->add_option("-o,--output", synth.table_path, "the table (CSV) to write")->required();
+  synthesize->add_option("--answer-key", synth.answer_key_path, "the JSON answer key to write")->required();
+  synthesize->add_flag("-q,--quiet", synth_quiet, "no progress bars");
+  int synth_threads = 0;
+  synthesize->add_option("-t,--threads", synth_threads, "OpenMP threads per simulation (overrides run.threads)");
+
   CLI11_PARSE(app, argc, argv);
   try {
+    if (fit->parsed() || validate->parsed()) {
+      if (!cache.empty()) fit_request.cache_directory = cache;
+      if (fit->count("--threads") || validate->count("--threads")) fit_request.threads = fit_threads;
+      fit_request.progress = !fit_quiet;
+      fit_request.plot = !fit_no_plot;
+      if (fit->parsed()) {
+        const auto report = tribo::app::RunFit(fit_request);
+        std::printf("fit: %d readings at %d humidities; %d bed(s) simulated, %d from the cache; best curve %s\n",
+                    report.measurements, report.humidities, report.simulated, report.from_cache,
+                    report.selected_curve.empty() ? "(none: one humidity)" : report.selected_curve.c_str());
+        std::printf("fit: results in %s\n", report.output_directory.c_str());
+      } else {
+        const auto report = tribo::app::RunValidate(fit_request);
+        std::printf("validate: %d humidities; %d bed(s) simulated, %d from the cache; held-out rms error %.4g uC/kg\n",
+                    report.humidities, report.simulated, report.from_cache, report.validation_rms_uC_per_kg);
+        std::printf("validate: results in %s\n", report.output_directory.c_str());
+      }
+    }
+    if (synthesize->parsed()) {
+      synth.progress = !synth_quiet;
+      if (synthesize->count("--threads")) synth.threads = synth_threads;
+      tribo::app::RunSynthesize(synth);
+      std::printf("synthesize: %zu readings in %s; answer key in %s\n",
+                  synth.table.rh_percent.size() * synth.table.mass_loading_g.size() * synth.table.time_s.size(),
+                  synth.table_path.c_str(), synth.answer_key_path.c_str());
+    }
     if (simulate->parsed()) {
       const auto config = tribo::app::ReadSimulateConfig(config_path);
       if (!output.empty()) overrides.output_directory = output;

@@ -194,15 +194,16 @@ struct RunResult {
   std::string out, err;
 };
 
-// Runs `tribocal simulate ARGS...` from the log folder (not the config folder,
+// Runs `tribocal COMMAND ARGS...` from the log folder (not the config folder,
 // so relative paths in the config must resolve against the config's folder).
-inline RunResult RunTribocal(const TempFolder& tmp, const std::vector<std::string>& args) {
+inline RunResult RunTribocalCommand(const TempFolder& tmp, const std::string& subcommand,
+                                    const std::vector<std::string>& args) {
   static std::atomic<int> run{0};
   const int n = run++;
   const fs::path out = tmp.log_dir() / ("stdout_" + std::to_string(n) + ".txt");
   const fs::path err = tmp.log_dir() / ("stderr_" + std::to_string(n) + ".txt");
   std::ostringstream command;
-  command << "cd " << ShellQuote(tmp.log_dir().string()) << " && " << ShellQuote(TRIBOCAL_BINARY) << " simulate";
+  command << "cd " << ShellQuote(tmp.log_dir().string()) << " && " << ShellQuote(TRIBOCAL_BINARY) << " " << subcommand;
   for (const auto& a : args) command << " " << ShellQuote(a);
   command << " > " << ShellQuote(out.string()) << " 2> " << ShellQuote(err.string()) << " < /dev/null";
   const int status = std::system(command.str().c_str());
@@ -211,6 +212,11 @@ inline RunResult RunTribocal(const TempFolder& tmp, const std::vector<std::strin
   r.out = ReadText(out);
   r.err = ReadText(err);
   return r;
+}
+
+// `tribocal simulate ARGS...`.
+inline RunResult RunTribocal(const TempFolder& tmp, const std::vector<std::string>& args) {
+  return RunTribocalCommand(tmp, "simulate", args);
 }
 
 inline std::vector<std::string> Entries(const fs::path& dir) {

@@ -1,0 +1,498 @@
+#include "fit_command.hpp"
+
+#include <omp.h>
+
+#include <algorithm>
+#include <charconv>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "progress.hpp"
+#include "simulate_config.hpp"
+#include "tribo/calibration/forward_model.hpp"
+#include "tribo/calibration/humidity_curve_fit.hpp"
+#include "tribo/calibration/response_cache.hpp"
+#include "tribo/calibration/work_function_fit.hpp"
+#include "tribo/dem/errors.hpp"
+
+namespace tribo::app {
+namespace fs = std::filesystem;
+using calibration::BedCondition;
+using calibration::ChargingResponse;
+using calibration::CurveFit;
+using calibration::ExperimentTable;
+using calibration::Measurement;
+using calibration::WorkFunctionFit;
+
+namespace {
+
+// Shortest text that reads back as the same double.
+std::string Text(double value) {
+  char text[32];
+  const auto result = std::to_chars(text, text + sizeof(text), value);
+  return std::string(text, result.ptr);
+}
+
+std::string FileText(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::ostringstream text;
+  text << in.rdbuf();
+  return text.str();
+}
+
+std::string Describe(const BedCondition& c) {
+  std::string s = "mass_loading_g " + Text(c.mass_loading_g);
+  if (c.frequency_hz > 0.0) s += ", frequency_hz " + Text(c.frequency_hz);
+  if (c.amplitude_mm > 0.0) s += ", amplitude_mm " + Text(c.amplitude_mm);
+  return s;
+}
+
+// Everything a fit reads, checked before any simulation starts.
+struct FitInputs {
+  ExperimentTable table;
+  SimulateConfig config;
+  std::string config_text;
+  calibration::DemBed bed;
+  std::map<BedCondition, double> longest_time_s;  // per bed condition of the table
+};
+
+FitInputs ReadInputs(const FitRequest& request) {
+  FitInputs in;
+  in.table = calibration::ReadExperimentTable(request.table_path);
+  in.config = ReadSimulateConfig(request.config_path);
+  in.config_text = FileText(request.config_path);
+  const SimulateConfig& c = in.config;
+  if (c.insertion_method != "random")
+    throw ConfigError(c.Where("insertion.method") + ": insertion.method must be \"random\" for a fit (the bed is "
+                      "built anew for each mass loading of the table); got \"" + c.insertion_method + "\"");
+  if (!c.simulation.charging.enabled)
+    throw ConfigError(c.Where("charging.enabled") + ": charging.enabled must be true for a fit; got false");
+  if (c.simulation.charging.electrostatic_forces)
+    throw ConfigError(c.Where("charging.electrostatic_forces") +
+                      ": charging.electrostatic_forces must be false for a fit (with forces, q/m is not "
+                      "proportional to Delta phi, which the fit's forward model uses); got true");
+  in.bed.simulation = c.simulation;
+  if (request.threads) {
+    if (*request.threads < 0)
+      throw ConfigError("--threads must be >= 0 (0: all cores); got " + std::to_string(*request.threads));
+    in.bed.simulation.num_threads = *request.threads == 0 ? omp_get_max_threads() : *request.threads;
+  }
+  in.bed.insertion = c.insertion;
+  in.bed.mean_sphere_mass_kg = c.mean_sphere_mass_kg;
+  in.bed.settle_time_s = c.settle_time_s;
+  in.bed.sample_interval_s = c.output.sample_interval_s;
+  for (const Measurement& m : in.table.rows) {
+    double& t = in.longest_time_s[BedCondition::Of(m)];
+    t = std::max(t, m.time_s);
+  }
+  for (const auto& [condition, time] : in.longest_time_s) {
+    try {
+      calibration::PlanResponseRun(in.bed, condition);
+    } catch (const ConfigError& e) {
+      throw ConfigError(request.table_path + " with " + request.config_path + ": " + e.what());
+    }
+  }
+  return in;
+}
+
+// Results are written here and moved into the output folder only at the end.
+class Staging {
+ public:
+  explicit Staging(const fs::path& target) : target_(target), path_(target / ".partial-fit") {
+    std::error_code ec;
+    fs::create_directories(target_, ec);
+    if (!ec) fs::remove_all(path_, ec);
+    if (!ec) fs::create_directories(path_, ec);
+    std::ofstream probe(path_ / "probe");
+    if (ec || !probe)
+      throw InputError("output folder '" + target_.string() + "' is not writable" + (ec ? " (" + ec.message() + ")" : ""));
+    probe.close();
+    fs::remove(path_ / "probe", ec);
+  }
+  ~Staging() {
+    std::error_code ec;
+    fs::remove_all(path_, ec);
+  }
+  fs::path File(const std::string& name) {
+    names_.push_back(name);
+    return path_ / name;
+  }
+  void Commit() {
+    for (const auto& name : names_) {
+      std::error_code ec;
+      if (!fs::exists(path_ / name, ec)) continue;  // e.g. a plot gnuplot did not make
+      fs::rename(path_ / name, target_ / name, ec);
+      if (ec) throw InputError("cannot move " + name + " into '" + target_.string() + "': " + ec.message());
+    }
+  }
+
+ private:
+  fs::path target_, path_;
+  std::vector<std::string> names_;
+};
+
+void WriteText(const fs::path& path, const std::string& text) {
+  std::ofstream out(path);
+  out << text;
+  out.flush();
+  if (!out) throw InputError("cannot write " + path.string());
+}
+
+// Responses for every bed condition: from the cache when it has one long
+// enough, else simulated (and stored).
+std::map<BedCondition, ChargingResponse> Responses(const FitInputs& in, const FitRequest& request,
+                                                   const fs::path& out_dir, FitReport& report,
+                                                   nlohmann::json& record) {
+  std::string cache_dir = request.cache_directory.value_or((out_dir / "responses").string());
+  if (cache_dir == "none") cache_dir.clear();
+  const calibration::ResponseCache cache(cache_dir);
+  std::map<BedCondition, ChargingResponse> responses;
+  int k = 0;
+  for (const auto& [condition, time] : in.longest_time_s) {
+    ++k;
+    // The key: what makes the run (the config as written, the condition and
+    // the threads, which fix the order of the force sums), not how long it ran.
+    const std::string key = "tribocal charging response 1\nthreads " +
+                            std::to_string(in.bed.simulation.num_threads) + "\n" + Describe(condition) +
+                            "\nconfig:\n" + in.config_text;
+    std::optional<ChargingResponse> r = cache.Load(key);
+    const bool cached = r && r->time_s.back() >= time;
+    if (!cached) {
+      const std::string label = "fit: bed " + std::to_string(k) + "/" + std::to_string(in.longest_time_s.size()) +
+                                " (" + Describe(condition) + ")";
+      ProgressBar bar(label, 1.0, request.progress);
+      r = calibration::SimulateChargingResponse(in.bed, condition, time, [&](std::int64_t done, std::int64_t total) {
+        bar.Update(static_cast<double>(done) / static_cast<double>(total));
+      });
+      bar.Finish();
+      cache.Store(key, *r);
+      ++report.simulated;
+    } else {
+      ++report.from_cache;
+    }
+    record.push_back({{"mass_loading_g", condition.mass_loading_g},
+                      {"frequency_hz", condition.frequency_hz > 0 ? nlohmann::json(condition.frequency_hz) : nlohmann::json()},
+                      {"amplitude_mm", condition.amplitude_mm > 0 ? nlohmann::json(condition.amplitude_mm) : nlohmann::json()},
+                      {"spheres", calibration::SpheresForMass(in.bed, condition.mass_loading_g)},
+                      {"simulated_to_experiment_time_s", r->time_s.back()},
+                      {"from_cache", cached},
+                      {"cache_file", cache.enabled() ? nlohmann::json(cache.PathFor(key)) : nlohmann::json()}});
+    responses.emplace(condition, std::move(*r));
+  }
+  return responses;
+}
+
+nlohmann::json InputsRecord(const FitInputs& in, const FitRequest& request, const char* command) {
+  return {{"command", std::string("tribocal ") + command},
+          {"table", request.table_path},
+          {"table_comments", in.table.comments},
+          {"table_text", FileText(request.table_path)},
+          {"config", request.config_path},
+          {"config_text", in.config_text},
+          {"threads", in.bed.simulation.num_threads},
+          {"acceleration", in.bed.simulation.charging.acceleration},
+          {"forward_model", "coupled DEM at 1 eV per bed condition, q/m scaled by Delta phi (exact: charging "
+                            "without electrostatic forces is linear in Delta phi)"}};
+}
+
+std::string FitsCsv(const std::vector<WorkFunctionFit>& fits) {
+  std::ostringstream out;
+  out << "rh_percent,work_function_difference_eV,standard_error_eV,chi2,num_points,reduced_chi2,converged\n";
+  for (const auto& f : fits)
+    out << Text(f.rh_percent) << "," << Text(f.work_function_difference_eV) << "," << Text(f.standard_error_eV) << ","
+        << Text(f.chi2) << "," << f.num_points << "," << Text(f.reduced_chi2()) << "," << (f.converged ? 1 : 0) << "\n";
+  return out.str();
+}
+
+nlohmann::json FitsJson(const std::vector<WorkFunctionFit>& fits) {
+  nlohmann::json j = nlohmann::json::array();
+  for (const auto& f : fits)
+    j.push_back({{"rh_percent", f.rh_percent},
+                 {"work_function_difference_eV", f.work_function_difference_eV},
+                 {"standard_error_eV", f.standard_error_eV},
+                 {"chi2", f.chi2},
+                 {"num_points", f.num_points},
+                 {"reduced_chi2", f.reduced_chi2()},
+                 {"converged", f.converged}});
+  return j;
+}
+
+std::string ResidualsCsv(const std::vector<WorkFunctionFit>& fits) {
+  std::ostringstream out;
+  out << "line,rh_percent,mass_loading_g,time_s,measured_uC_per_kg,predicted_uC_per_kg,sigma_uC_per_kg,"
+         "normalized_residual\n";
+  for (const auto& f : fits)
+    for (const auto& r : f.residuals)
+      out << r.line << "," << Text(f.rh_percent) << "," << Text(r.mass_loading_g) << "," << Text(r.time_s) << ","
+          << Text(r.measured_uC_per_kg) << "," << Text(r.predicted_uC_per_kg) << "," << Text(r.sigma_uC_per_kg)
+          << "," << Text(r.normalized()) << "\n";
+  return out.str();
+}
+
+double Nan() { return std::numeric_limits<double>::quiet_NaN(); }
+
+nlohmann::json CurveJson(const CurveFit& c, int rank) {
+  nlohmann::json parameters, errors;
+  const auto names = calibration::CurveParameterNames(c.form);
+  for (std::size_t k = 0; k < names.size(); ++k) {
+    parameters[names[k]] = c.parameters[k];
+    errors[names[k]] = std::isfinite(c.standard_errors[k]) ? nlohmann::json(c.standard_errors[k]) : nlohmann::json();
+  }
+  return {{"rank", rank},
+          {"form", calibration::CurveFormName(c.form)},
+          {"parameters", parameters},
+          {"standard_errors", errors},
+          {"chi2", c.chi2},
+          {"aicc", c.aicc_defined ? nlohmann::json(c.aicc) : nlohmann::json()},
+          {"leave_one_out_rms_eV", c.leave_one_out_defined ? nlohmann::json(c.leave_one_out_rms_eV) : nlohmann::json()},
+          {"converged", c.converged}};
+}
+
+std::string CurvesCsv(const std::vector<CurveFit>& curves) {
+  std::ostringstream out;
+  out << "rank,form,num_parameters,chi2,aicc,leave_one_out_rms_eV,converged,parameters\n";
+  int rank = 1;
+  for (const auto& c : curves) {
+    const auto names = calibration::CurveParameterNames(c.form);
+    std::string params;
+    for (std::size_t k = 0; k < names.size(); ++k)
+      params += (k ? "; " : "") + names[k] + "=" + Text(c.parameters[k]) + " +- " + Text(c.standard_errors[k]);
+    out << rank++ << "," << calibration::CurveFormName(c.form) << "," << names.size() << "," << Text(c.chi2) << ","
+        << (c.aicc_defined ? Text(c.aicc) : "") << "," << (c.leave_one_out_defined ? Text(c.leave_one_out_rms_eV) : "")
+        << "," << (c.converged ? 1 : 0) << ",\"" << params << "\"\n";
+  }
+  return out.str();
+}
+
+// Delta phi of every fitted form on a 1 % grid over 0-100 % RH.
+std::string CurveGridCsv(const std::vector<CurveFit>& curves) {
+  std::ostringstream out;
+  out << "rh_percent";
+  for (const auto& c : curves) out << ",delta_phi_" << calibration::CurveFormName(c.form) << "_eV";
+  out << "\n";
+  for (int rh = 0; rh <= 100; ++rh) {
+    out << rh;
+    for (const auto& c : curves) out << "," << Text(c.Evaluate(rh));
+    out << "\n";
+  }
+  return out.str();
+}
+
+// The selected curve tabulated for `tribocal simulate` ([charging.humidity_curve],
+// piecewise linear), over the humidities the table covers.
+std::string HumidityCurveToml(const CurveFit& c, double rh_lo, double rh_hi, const std::string& source) {
+  std::ostringstream rh, phi;
+  const int points = 21;
+  for (int k = 0; k < points; ++k) {
+    const double x = rh_lo + (rh_hi - rh_lo) * k / (points - 1);
+    rh << (k ? ", " : "") << Text(x);
+    phi << (k ? ", " : "") << Text(c.Evaluate(x));
+  }
+  return "# Delta phi(RH) fitted by tribocal fit to " + source + ": the " + calibration::CurveFormName(c.form) +
+         " form (best AICc), tabulated over the table's humidities.\n# Paste into a `tribocal simulate` config.\n"
+         "[charging.humidity_curve]\nrh_percent = [" + rh.str() + "]\nwork_function_difference_eV = [" + phi.str() +
+         "]\n";
+}
+
+void RunGnuplot(const fs::path& script, const fs::path& png, const char* what) {
+  const std::string command = "gnuplot '" + script.string() + "' > /dev/null 2>&1";
+  const int status = std::system(command.c_str());
+  std::error_code ec;
+  fs::remove(script, ec);
+  if (status != 0) {
+    fs::remove(png, ec);
+    std::cerr << "tribocal: warning: gnuplot failed or is missing; " << what << " not written\n";
+  }
+}
+
+void PlotFit(const fs::path& dir, const std::vector<CurveFit>& curves, const fs::path& png) {
+  const fs::path script = dir / "fit.gnuplot";
+  {
+    std::ofstream g(script);
+    g << "set terminal pngcairo size 900,900 noenhanced\nset output '" << png.string() << "'\n"
+      << "set datafile separator ','\nset datafile columnheaders\nset grid\n"
+      << "set multiplot layout 2,1 title 'tribocal fit'\n"
+      << "set xlabel 'relative humidity [%]'\nset ylabel 'work-function difference [eV]'\nset key top right\n"
+      << "plot '" << (dir / "work_function_fit.csv").string()
+      << "' using 'rh_percent':'work_function_difference_eV':'standard_error_eV' with yerrorbars pt 7 title 'fitted per humidity'";
+    for (std::size_t k = 0; k < curves.size(); ++k) {
+      const bool best = k == 0 && curves[k].aicc_defined;  // FitHumidityCurves ranks by AICc
+      g << ", '" << (dir / "delta_phi_curve.csv").string() << "' using 1:" << k + 2 << " with lines lw "
+        << (best ? 2.5 : 1.0) << " title '" << calibration::CurveFormName(curves[k].form)
+        << (best ? " (best AICc)" : "") << "'";
+    }
+    g << "\nset xlabel 'measured q/m [uC/kg]'\nset ylabel 'predicted q/m [uC/kg]'\nset key top left\n"
+      << "plot '" << (dir / "residuals.csv").string()
+      << "' using 'measured_uC_per_kg':'predicted_uC_per_kg' with points pt 7 title 'readings', x with lines dt 2 title 'predicted = measured'\n"
+      << "unset multiplot\n";
+  }
+  RunGnuplot(script, png, "fit.png");
+}
+
+int SelectedIndex(const std::vector<CurveFit>& curves) {
+  return curves.empty() ? -1 : 0;  // FitHumidityCurves sorts by AICc
+}
+
+}  // namespace
+
+FitReport RunFit(const FitRequest& request) {
+  const FitInputs in = ReadInputs(request);
+  const fs::path out_dir = request.output_directory;
+  Staging staging(out_dir);
+  FitReport report;
+  report.output_directory = out_dir.string();
+  report.measurements = static_cast<int>(in.table.rows.size());
+  nlohmann::json record = InputsRecord(in, request, "fit");
+  nlohmann::json responses_record = nlohmann::json::array();
+  const calibration::LinearResponseModel model(Responses(in, request, out_dir, report, responses_record));
+  record["responses"] = responses_record;
+
+  const std::vector<WorkFunctionFit> fits = calibration::FitWorkFunctionPerHumidity(in.table, model);
+  report.humidities = static_cast<int>(fits.size());
+  std::vector<CurveFit> curves;
+  if (fits.size() >= 2) {
+    const auto points = calibration::HumidityPoints(fits);
+    curves = calibration::FitHumidityCurves(points);
+  }
+  record["work_function_fits"] = FitsJson(fits);
+  nlohmann::json curves_json = nlohmann::json::array();
+  for (std::size_t k = 0; k < curves.size(); ++k) curves_json.push_back(CurveJson(curves[k], static_cast<int>(k) + 1));
+  record["humidity_curves"] = curves_json;
+  const int selected = SelectedIndex(curves);
+  record["selected_curve"] = selected >= 0 && curves[selected].aicc_defined
+                                ? nlohmann::json(calibration::CurveFormName(curves[selected].form))
+                                : nlohmann::json();
+  record["selection"] = "lowest AICc (chi^2 + 2k + 2k(k+1)/(n-k-1)); forms with n <= k + 1 humidities have no AICc and rank last";
+
+  WriteText(staging.File("work_function_fit.csv"), FitsCsv(fits));
+  WriteText(staging.File("residuals.csv"), ResidualsCsv(fits));
+  if (!curves.empty()) {
+    WriteText(staging.File("humidity_curves.csv"), CurvesCsv(curves));
+    WriteText(staging.File("delta_phi_curve.csv"), CurveGridCsv(curves));
+    const auto rhs = in.table.RelativeHumidities();
+    if (curves[selected].aicc_defined)
+      WriteText(staging.File("humidity_curve.toml"),
+              HumidityCurveToml(curves[selected], rhs.front(), rhs.back(), request.table_path));
+    report.selected_curve = calibration::CurveFormName(curves[selected].form);
+    if (!curves[selected].aicc_defined)
+      report.selected_curve += " (no form has an AICc with " + std::to_string(fits.size()) +
+                               " humidities: the first of the list, not a choice)";
+  }
+  WriteText(staging.File("fit.json"), record.dump(2) + "\n");
+  const fs::path png = staging.File("fit.png");
+  if (request.plot) PlotFit(png.parent_path(), curves, png);
+  staging.Commit();
+  return report;
+}
+
+FitReport RunValidate(const FitRequest& request) {
+  const FitInputs in = ReadInputs(request);
+  const auto masses = in.table.MassLoadings();
+  if (request.holdout_mass_g.empty()) throw ConfigError("validate: give at least one --holdout-mass");
+  auto is_held_out = [&](double m) {
+    for (const double h : request.holdout_mass_g)
+      if (std::abs(m - h) <= 1e-9 * std::max(1.0, std::abs(h))) return true;
+    return false;
+  };
+  for (const double h : request.holdout_mass_g) {
+    if (std::none_of(masses.begin(), masses.end(), [&](double m) { return std::abs(m - h) <= 1e-9 * std::max(1.0, std::abs(h)); })) {
+      std::string list;
+      for (const double m : masses) list += (list.empty() ? "" : ", ") + Text(m);
+      throw ConfigError("--holdout-mass " + Text(h) + ": not a mass loading of " + request.table_path +
+                        " (it has " + list + ")");
+    }
+  }
+  for (const double rh : in.table.RelativeHumidities()) {
+    const auto rows = in.table.AtHumidity(rh);
+    if (std::all_of(rows.begin(), rows.end(), [&](const Measurement& m) { return is_held_out(m.mass_loading_g); }))
+      throw ConfigError("--holdout-mass: at rh_percent " + Text(rh) + " every reading of " + request.table_path +
+                        " is held out, so nothing is left to fit Delta phi there");
+  }
+  const fs::path out_dir = request.output_directory;
+  Staging staging(out_dir);
+  FitReport report;
+  report.output_directory = out_dir.string();
+  report.measurements = static_cast<int>(in.table.rows.size());
+  nlohmann::json record = InputsRecord(in, request, "validate");
+  record["holdout_mass_g"] = request.holdout_mass_g;
+  nlohmann::json responses_record = nlohmann::json::array();
+  const calibration::LinearResponseModel model(Responses(in, request, out_dir, report, responses_record));
+  record["responses"] = responses_record;
+
+  std::ostringstream rows_csv, summary_csv;
+  rows_csv << "line,rh_percent,mass_loading_g,time_s,measured_uC_per_kg,predicted_uC_per_kg,sigma_uC_per_kg,"
+              "error_uC_per_kg,normalized_error\n";
+  summary_csv << "rh_percent,mass_loading_g,num_points,fitted_work_function_difference_eV,standard_error_eV,"
+                 "rms_error_uC_per_kg,rms_normalized_error,max_abs_normalized_error\n";
+  nlohmann::json conditions = nlohmann::json::array();
+  double total_sq = 0.0;
+  int total_n = 0;
+  for (const double rh : in.table.RelativeHumidities()) {
+    std::vector<Measurement> fit_rows, held;
+    for (const auto& m : in.table.AtHumidity(rh)) (is_held_out(m.mass_loading_g) ? held : fit_rows).push_back(m);
+    const WorkFunctionFit fit = calibration::FitWorkFunction(fit_rows, model);
+    ++report.humidities;
+    std::map<double, std::vector<std::pair<Measurement, double>>> by_mass;  // held-out readings and predictions
+    for (const auto& m : held) {
+      const double predicted = model.Predict(fit.work_function_difference_eV, m).q_per_m_uC_per_kg;
+      by_mass[m.mass_loading_g].push_back({m, predicted});
+      const double e = predicted - m.q_per_m_uC_per_kg;
+      rows_csv << m.line << "," << Text(rh) << "," << Text(m.mass_loading_g) << "," << Text(m.time_s) << ","
+               << Text(m.q_per_m_uC_per_kg) << "," << Text(predicted) << "," << Text(m.sigma_uC_per_kg) << ","
+               << Text(e) << "," << Text(e / m.sigma_uC_per_kg) << "\n";
+    }
+    for (const auto& [mass, list] : by_mass) {
+      double sq = 0.0, nsq = 0.0, nmax = 0.0;
+      for (const auto& [m, predicted] : list) {
+        const double e = predicted - m.q_per_m_uC_per_kg;
+        sq += e * e;
+        nsq += (e / m.sigma_uC_per_kg) * (e / m.sigma_uC_per_kg);
+        nmax = std::max(nmax, std::abs(e / m.sigma_uC_per_kg));
+      }
+      const auto n = static_cast<double>(list.size());
+      total_sq += sq;
+      total_n += static_cast<int>(list.size());
+      summary_csv << Text(rh) << "," << Text(mass) << "," << list.size() << "," << Text(fit.work_function_difference_eV)
+                  << "," << Text(fit.standard_error_eV) << "," << Text(std::sqrt(sq / n)) << ","
+                  << Text(std::sqrt(nsq / n)) << "," << Text(nmax) << "\n";
+      conditions.push_back({{"rh_percent", rh},
+                            {"mass_loading_g", mass},
+                            {"num_points", list.size()},
+                            {"fitted_work_function_difference_eV", fit.work_function_difference_eV},
+                            {"standard_error_eV", fit.standard_error_eV},
+                            {"fit_points", fit.num_points},
+                            {"rms_error_uC_per_kg", std::sqrt(sq / n)},
+                            {"rms_normalized_error", std::sqrt(nsq / n)},
+                            {"max_abs_normalized_error", nmax}});
+    }
+  }
+  report.validation_rms_uC_per_kg = total_n > 0 ? std::sqrt(total_sq / total_n) : Nan();
+  record["conditions"] = conditions;
+  record["rms_error_uC_per_kg"] = report.validation_rms_uC_per_kg;
+  WriteText(staging.File("validation.csv"), rows_csv.str());
+  WriteText(staging.File("validation_summary.csv"), summary_csv.str());
+  WriteText(staging.File("validation.json"), record.dump(2) + "\n");
+  const fs::path png = staging.File("validation.png");
+  if (request.plot) {
+    const fs::path script = png.parent_path() / "validation.gnuplot";
+    {
+      std::ofstream g(script);
+      g << "set terminal pngcairo size 900,600 noenhanced\nset output '" << png.string() << "'\n"
+        << "set datafile separator ','\nset datafile columnheaders\nset grid\n"
+        << "set title 'tribocal validate: held-out mass loadings'\n"
+        << "set xlabel 'measured q/m [uC/kg]'\nset ylabel 'predicted q/m [uC/kg]'\nset key top left\n"
+        << "plot '" << (png.parent_path() / "validation.csv").string()
+        << "' using 'measured_uC_per_kg':'predicted_uC_per_kg' with points pt 7 title 'held-out readings', x with lines dt 2 title 'predicted = measured'\n";
+    }
+    RunGnuplot(script, png, "validation.png");
+  }
+  staging.Commit();
+  return report;
+}
+
+}  // namespace tribo::app

@@ -1,0 +1,44 @@
+// `tribocal fit TABLE.csv --config BED.toml` and `tribocal validate ...`:
+// Delta phi at each humidity of an experiment table, with the coupled DEM
+// as forward model, then the Delta phi(RH) curve forms ranked by AICc; and
+// the same fit on some mass loadings, predicting the held-out others.
+#pragma once
+
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "tribo/calibration/dem_response.hpp"
+#include "tribo/calibration/experiment_table.hpp"
+
+namespace tribo::app {
+
+struct FitRequest {
+  std::string table_path;
+  std::string config_path;                // a `tribocal simulate` config: the bed
+  std::string output_directory = "results/fit";
+  // Simulated responses are kept here and reused (default OUTPUT/responses);
+  // "none" keeps none.
+  std::optional<std::string> cache_directory;
+  std::optional<int> threads;             // replaces run.threads
+  bool progress = true;
+  bool plot = true;
+  std::vector<double> holdout_mass_g;     // validate: the mass loadings predicted, not fitted
+};
+
+struct FitReport {
+  std::string output_directory;
+  int humidities = 0;
+  int measurements = 0;
+  int simulated = 0;                      // responses simulated by this run
+  int from_cache = 0;                     // responses found in the cache
+  std::string selected_curve;             // fit only: the form with the best AICc
+  double validation_rms_uC_per_kg = 0.0;  // validate only: over all held-out readings
+};
+
+// Both read and check every input before any simulation, and write their
+// results only when they succeed (into OUTPUT/.partial-fit first).
+FitReport RunFit(const FitRequest& request);
+FitReport RunValidate(const FitRequest& request);
+
+}  // namespace tribo::app

@@ -1,0 +1,122 @@
+#include "synthesize_command.hpp"
+
+#include <omp.h>
+
+#include <charconv>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "progress.hpp"
+#include "simulate_config.hpp"
+#include "tribo/dem/errors.hpp"
+
+namespace tribo::app {
+namespace fs = std::filesystem;
+namespace {
+
+std::string Text(double value) {
+  char text[32];
+  const auto result = std::to_chars(text, text + sizeof(text), value);
+  return std::string(text, result.ptr);
+}
+
+std::string List(const std::vector<double>& values) {
+  std::string out;
+  for (std::size_t k = 0; k < values.size(); ++k) {
+    if (k) out += ',';
+    out += Text(values[k]);
+  }
+  return out;
+}
+
+void CheckWritable(const std::string& path, const char* what) {
+  const fs::path p(path);
+  const fs::path dir = p.has_parent_path() ? p.parent_path() : fs::path(".");
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  const fs::path probe = fs::path(path + ".probe");
+  std::ofstream out(probe);
+  if (ec || !out) throw InputError(std::string(what) + " '" + path + "' cannot be written");
+  out.close();
+  fs::remove(probe, ec);
+}
+
+void WriteAtomically(const std::string& path, const std::string& text) {
+  const std::string tmp = path + ".tmp";
+  {
+    std::ofstream out(tmp);
+    out << text;
+    out.flush();
+    if (!out) throw InputError("cannot write " + tmp);
+  }
+  std::error_code ec;
+  fs::rename(tmp, path, ec);
+  if (ec) throw InputError("cannot move " + tmp + " to " + path + ": " + ec.message());
+}
+
+}  // namespace
+
+void RunSynthesize(const SynthesizeRequest& request) {
+  const SimulateConfig config = ReadSimulateConfig(request.config_path);
+  if (!config.humidity_curve)
+    throw ConfigError(config.Where("charging.humidity_curve") +
+                      ": synthesize needs [charging.humidity_curve] (with charging.relative_humidity_percent): "
+                      "the true Delta phi(RH) of the table");
+  if (config.insertion_method != "random")
+    throw ConfigError(config.Where("insertion.method") + ": insertion.method must be \"random\" for synthesize");
+  if (const std::string m = request.table.Validate(); !m.empty()) throw ConfigError("synthesize: " + m);
+  if (request.answer_key_path.empty() || request.answer_key_path == request.table_path)
+    throw ConfigError("synthesize: --answer-key must name a file apart from the table");
+  CheckWritable(request.table_path, "--output");
+  CheckWritable(request.answer_key_path, "--answer-key");
+
+  calibration::DemBed bed;
+  bed.simulation = config.simulation;
+  if (request.threads) {
+    if (*request.threads < 0)
+      throw ConfigError("--threads must be >= 0 (0: all cores); got " + std::to_string(*request.threads));
+    bed.simulation.num_threads = *request.threads == 0 ? omp_get_max_threads() : *request.threads;
+  }
+  bed.insertion = config.insertion;
+  bed.mean_sphere_mass_kg = config.mean_sphere_mass_kg;
+  bed.settle_time_s = config.settle_time_s;
+  bed.sample_interval_s = config.output.sample_interval_s;
+  std::unique_ptr<ProgressBar> bar;
+  int current = 0;
+  const auto made = calibration::SynthesizeTable(
+      bed, *config.humidity_curve, request.table,
+      [&](int run, int runs, std::int64_t done, std::int64_t total) {
+        if (run != current) {
+          if (bar) bar->Finish();
+          current = run;
+          bar = std::make_unique<ProgressBar>("synthesize: run " + std::to_string(run) + "/" + std::to_string(runs),
+                                              1.0, request.progress);
+        }
+        bar->Update(static_cast<double>(done) / static_cast<double>(total));
+      });
+  if (bar) bar->Finish();
+
+  calibration::ExperimentTable table = made.table;
+  const auto& o = request.table;
+  table.comments = {
+      "Synthetic: made by the full simulator, not measured.",
+      "tribocal synthesize --config " + request.config_path + " --rh " + List(o.rh_percent) + " --mass " +
+          List(o.mass_loading_g) + " --time " + List(o.time_s) + " --noise " + Text(o.relative_noise) +
+          " --noise-floor " + Text(o.noise_floor_uC_per_kg) + " --seed " + std::to_string(o.seed) +
+          " --threads " + std::to_string(bed.simulation.num_threads),
+      "One coupled DEM run per (rh_percent, mass_loading_g) at the Delta phi of the config's "
+      "[charging.humidity_curve] there; q/m read at each time_s (experiment time), plus Gaussian noise of "
+      "sigma = max(noise |q/m|, noise floor) (std::normal_distribution of libstdc++, mt19937_64).",
+      "The true Delta phi is in a separate answer key; only tests read it. The runs' trajectories depend on "
+      "the thread count (the order of the force sums); a fit with the same --threads simulates the same beds."};
+  nlohmann::json key = {{"made_by", table.comments[1]},
+                        {"config", request.config_path},
+                        {"rh_percent", made.true_rh_percent},
+                        {"work_function_difference_eV", made.true_work_function_difference_eV}};
+  WriteAtomically(request.answer_key_path, key.dump(2) + "\n");
+  WriteAtomically(request.table_path, calibration::FormatExperimentTable(table));
+}
+
+}  // namespace tribo::app

@@ -1,0 +1,67 @@
+// The coupled-DEM forward model's runs (DESIGN.md sec. 3): for one bed
+// condition (mass loading, vibration) the full simulation of dem_core is
+// settled and vibrated at Delta phi = 1 eV, and q/m is sampled against
+// experiment time (alpha times the vibration time). LinearResponseModel then
+// scales it to any Delta phi; CheckLinearity says when that is exact.
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "tribo/calibration/forward_model.hpp"
+#include "tribo/dem/insertion.hpp"
+#include "tribo/dem/simulation.hpp"
+
+namespace tribo::calibration {
+
+// The bed every condition starts from: a `tribocal simulate` config as read,
+// with its mass loading, Delta phi and vibration time replaced per run.
+struct DemBed {
+  dem::SimulationOptions simulation;  // charging must be enabled
+  dem::InsertionOptions insertion;    // count replaced from the mass loading (random insertion)
+  double mean_sphere_mass_kg = 0.0;   // of the radius distribution, > 0
+  double settle_time_s = 0.05;        // vibration off, >= 0
+  double sample_interval_s = 4.0e-4;  // simulation time between q/m samples, > 0
+};
+
+// Empty when q/m(t) of the bed is exactly proportional to Delta phi: charging
+// on, no electrostatic force on the mechanics (it would make the trajectory
+// depend on the charges), and spheres inserted neutral. Else the reason.
+std::string CheckLinearity(const DemBed& bed);
+
+// Number of spheres of `mass_loading_g` (the nearest integer, >= 1).
+std::int64_t SpheresForMass(const DemBed& bed, double mass_loading_g);
+
+// The simulation and insertion options of the run for `condition`: Delta
+// phi 1 eV, the condition's vibration, the sphere count of its mass. Throws
+// tribo::ConfigError, prefixed with the condition, when the bed cannot run
+// it (so a caller can check every condition before simulating any).
+struct ResponseRun {
+  dem::SimulationOptions simulation;
+  dem::InsertionOptions insertion;
+};
+ResponseRun PlanResponseRun(const DemBed& bed, const BedCondition& condition);
+
+// q/m against experiment time of one simulated bed.
+struct ChargeSeries {
+  std::vector<double> time_s;             // experiment time, ascending from 0
+  std::vector<double> q_per_m_uC_per_kg;
+};
+
+// Settles and vibrates the bed of `condition` at `work_function_difference_eV`
+// long enough to reach experiment_time_s, sampling q/m every
+// bed.sample_interval_s of simulation time. progress(done, total) is called
+// now and then with the steps done. Throws what PlanResponseRun throws, and
+// tribo::ConfigError for a bed the simulation refuses (prefixed with the
+// condition).
+ChargeSeries SimulateChargeSeries(const DemBed& bed, const BedCondition& condition, double work_function_difference_eV,
+                                  double experiment_time_s,
+                                  const std::function<void(std::int64_t, std::int64_t)>& progress = {});
+
+// The same at 1 eV: the response LinearResponseModel scales.
+ChargingResponse SimulateChargingResponse(const DemBed& bed, const BedCondition& condition, double experiment_time_s,
+                                          const std::function<void(std::int64_t, std::int64_t)>& progress = {});
+
+}  // namespace tribo::calibration

@@ -1,0 +1,34 @@
+// Simulated charging responses kept on disk, keyed by everything that made
+// them (DESIGN.md sec. 3: "results cached on disk keyed by the inputs"), so a
+// fit that is run again, or resumed after being killed, does not redo a
+// finished simulation. One CSV file per response, named by a hash of its
+// key; the key itself is stored in the file and compared on reading, so a
+// hash collision or an edited file is a miss, never a wrong answer.
+#pragma once
+
+#include <optional>
+#include <string>
+
+#include "tribo/calibration/forward_model.hpp"
+
+namespace tribo::calibration {
+
+class ResponseCache {
+ public:
+  // An empty directory disables the cache.
+  explicit ResponseCache(std::string directory) : directory_(std::move(directory)) {}
+
+  // The response stored under `key`, if there is one whose key matches.
+  std::optional<ChargingResponse> Load(const std::string& key) const;
+  // Stores it (temporary file, then rename). Throws tribo::InputError when
+  // the directory cannot be written.
+  void Store(const std::string& key, const ChargingResponse& response) const;
+  // The file a key maps to.
+  std::string PathFor(const std::string& key) const;
+  bool enabled() const { return !directory_.empty(); }
+
+ private:
+  std::string directory_;
+};
+
+}  // namespace tribo::calibration

@@ -1,0 +1,107 @@
+#include "tribo/calibration/dem_response.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <sstream>
+
+#include "tribo/dem/errors.hpp"
+
+namespace tribo::calibration {
+
+std::string CheckLinearity(const DemBed& bed) {
+  const auto& c = bed.simulation.charging;
+  if (!c.enabled) return "charging.enabled is false: the bed moves no charge";
+  if (c.electrostatic_forces)
+    return "charging.electrostatic_forces is true: charges then act on the motion, and q/m is no longer "
+           "proportional to Delta phi";
+  return "";
+}
+
+std::int64_t SpheresForMass(const DemBed& bed, double mass_loading_g) {
+  return std::max<std::int64_t>(1, std::llround(1e-3 * mass_loading_g / bed.mean_sphere_mass_kg));
+}
+
+namespace {
+std::string Describe(const BedCondition& condition) {
+  std::ostringstream where;
+  where << "bed of mass_loading_g " << condition.mass_loading_g;
+  if (condition.frequency_hz > 0.0) where << ", frequency_hz " << condition.frequency_hz;
+  if (condition.amplitude_mm > 0.0) where << ", amplitude_mm " << condition.amplitude_mm;
+  return where.str();
+}
+}  // namespace
+
+ResponseRun PlanResponseRun(const DemBed& bed, const BedCondition& condition) {
+  const std::string where = Describe(condition);
+  if (const std::string why = CheckLinearity(bed); !why.empty()) throw ConfigError(where + ": " + why);
+  if (!(bed.mean_sphere_mass_kg > 0.0) || !(bed.sample_interval_s > 0.0) || !(bed.settle_time_s >= 0.0))
+    throw ConfigError(where + ": the bed needs a sphere mass > 0, a sample interval > 0 and a settling time >= 0");
+  ResponseRun run{bed.simulation, bed.insertion};
+  run.simulation.charging.work_function_difference_eV = 1.0;
+  if (condition.frequency_hz > 0.0) run.simulation.vibration.frequency_Hz = condition.frequency_hz;
+  if (condition.amplitude_mm > 0.0) run.simulation.vibration.amplitude_m = 1e-3 * condition.amplitude_mm;
+  run.insertion.count = SpheresForMass(bed, condition.mass_loading_g);
+  run.insertion.max_attempts = std::max(run.insertion.max_attempts, run.insertion.count);
+  std::string invalid = run.simulation.Validate();
+  if (invalid.empty()) invalid = run.insertion.Validate(run.simulation.container);
+  if (!invalid.empty())
+    throw ConfigError(where + " (" + std::to_string(run.insertion.count) + " spheres): " + invalid);
+  return run;
+}
+
+ChargeSeries SimulateChargeSeries(const DemBed& bed, const BedCondition& condition, double work_function_difference_eV,
+                                  double experiment_time_s,
+                                  const std::function<void(std::int64_t, std::int64_t)>& progress) {
+  ResponseRun run = PlanResponseRun(bed, condition);
+  run.simulation.charging.work_function_difference_eV = work_function_difference_eV;
+  const dem::SimulationOptions& options = run.simulation;
+  if (!(experiment_time_s >= 0.0) || !std::isfinite(experiment_time_s))
+    throw ConfigError(Describe(condition) + ": the experiment time must be finite and >= 0; got " +
+                      std::to_string(experiment_time_s));
+  const double dt = options.time_step_s;
+  const double vibration_time_s = experiment_time_s / options.charging.acceleration;
+  auto steps = [dt](double t) { return static_cast<std::int64_t>(std::llround(t / dt)); };
+  const std::int64_t settle_steps = steps(bed.settle_time_s);
+  const std::int64_t sample_every = std::max<std::int64_t>(1, steps(bed.sample_interval_s));
+  // Whole samples, the last at or beyond experiment_time_s.
+  const std::int64_t samples =
+      std::max<std::int64_t>(1, static_cast<std::int64_t>(std::ceil(vibration_time_s / (sample_every * dt) - 1e-9)));
+  const std::int64_t vibration_steps = samples * sample_every;
+
+  std::unique_ptr<dem::Simulation> sim;
+  try {
+    sim = std::make_unique<dem::Simulation>(
+        options, dem::InsertRandomPacking(run.insertion, options.container, options.particle_material.density_kg_per_m3));
+  } catch (const ConfigError& e) {
+    throw ConfigError(Describe(condition) + " (" + std::to_string(run.insertion.count) + " spheres): " + e.what());
+  }
+  // Stepped as `tribocal simulate` steps: charges committed at the samples.
+  const std::int64_t total = settle_steps + vibration_steps;
+  const std::int64_t tell_every = std::max<std::int64_t>(1, total / 50);
+  ChargeSeries response;
+  for (std::int64_t step = 1; step <= total; ++step) {
+    if (step == settle_steps + 1) {
+      sim->SetVibration(true);
+      const dem::BedDiagnostics start = sim->Diagnostics();
+      response.time_s.push_back(start.experiment_time_s);
+      response.q_per_m_uC_per_kg.push_back(start.charge_per_mass_uC_per_kg);
+    }
+    sim->Step();
+    if (step > settle_steps && (step - settle_steps) % sample_every == 0) {
+      sim->CommitChargeTransfers();
+      const dem::BedDiagnostics d = sim->Diagnostics();
+      response.time_s.push_back(d.experiment_time_s);
+      response.q_per_m_uC_per_kg.push_back(d.charge_per_mass_uC_per_kg);
+    }
+    if (progress && (step % tell_every == 0 || step == total)) progress(step, total);
+  }
+  return response;
+}
+
+ChargingResponse SimulateChargingResponse(const DemBed& bed, const BedCondition& condition, double experiment_time_s,
+                                          const std::function<void(std::int64_t, std::int64_t)>& progress) {
+  ChargeSeries at_1_eV = SimulateChargeSeries(bed, condition, 1.0, experiment_time_s, progress);
+  return {std::move(at_1_eV.time_s), std::move(at_1_eV.q_per_m_uC_per_kg)};
+}
+
+}  // namespace tribo::calibration

@@ -1,0 +1,100 @@
+#include "tribo/calibration/synthetic_table.hpp"
+
+#include <algorithm>
+#include <charconv>
+#include <cmath>
+#include <random>
+#include <sstream>
+
+#include "tribo/dem/errors.hpp"
+
+namespace tribo::calibration {
+namespace {
+
+std::string Text(double value) {
+  char text[32];
+  const auto result = std::to_chars(text, text + sizeof(text), value);
+  return std::string(text, result.ptr);
+}
+
+double Interpolate(const ChargeSeries& s, double t) {
+  const auto hi = std::lower_bound(s.time_s.begin(), s.time_s.end(), t);
+  const auto k = static_cast<std::size_t>(hi - s.time_s.begin());
+  if (k == 0) return s.q_per_m_uC_per_kg.front();
+  if (k >= s.time_s.size()) return s.q_per_m_uC_per_kg.back();
+  const double w = (t - s.time_s[k - 1]) / (s.time_s[k] - s.time_s[k - 1]);
+  return (1.0 - w) * s.q_per_m_uC_per_kg[k - 1] + w * s.q_per_m_uC_per_kg[k];
+}
+
+}  // namespace
+
+std::string SyntheticTableOptions::Validate() const {
+  if (rh_percent.empty() || mass_loading_g.empty() || time_s.empty())
+    return "give at least one humidity, one mass loading and one time";
+  for (double v : rh_percent)
+    if (!(v >= 0.0 && v <= 100.0)) return "every humidity must be in [0, 100] %; got " + Text(v);
+  for (double v : mass_loading_g)
+    if (!(v > 0.0) || !std::isfinite(v)) return "every mass loading must be > 0 g; got " + Text(v);
+  for (double v : time_s)
+    if (!(v > 0.0) || !std::isfinite(v)) return "every time must be > 0 s; got " + Text(v);
+  if (!(relative_noise >= 0.0) || !std::isfinite(relative_noise))
+    return "the relative noise must be >= 0; got " + Text(relative_noise);
+  if (!(noise_floor_uC_per_kg > 0.0) || !std::isfinite(noise_floor_uC_per_kg))
+    return "the noise floor must be > 0 uC/kg; got " + Text(noise_floor_uC_per_kg);
+  return "";
+}
+
+SyntheticTable SynthesizeTable(const DemBed& bed, const dem::HumidityCurve& truth, const SyntheticTableOptions& options,
+                               const std::function<void(int, int, std::int64_t, std::int64_t)>& progress) {
+  if (const std::string m = options.Validate(); !m.empty()) throw ConfigError(m);
+  for (double rh : options.rh_percent)
+    if (!truth.Covers(rh))
+      throw ConfigError("humidity " + Text(rh) + " % is outside the true curve's range [" +
+                        Text(truth.min_rh_percent()) + ", " + Text(truth.max_rh_percent()) + "] %");
+  for (double m : options.mass_loading_g) PlanResponseRun(bed, BedCondition{m, 0.0, 0.0});  // all checked first
+  SyntheticTable out;
+  std::mt19937_64 rng(options.seed);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  const double longest = *std::max_element(options.time_s.begin(), options.time_s.end());
+  std::vector<double> times = options.time_s;
+  std::sort(times.begin(), times.end());
+  const int runs = static_cast<int>(options.rh_percent.size() * options.mass_loading_g.size());
+  int run = 0;
+  int line = 0;  // set by the reader when the table is read back; here the row number
+  for (const double rh : options.rh_percent) {
+    const double phi = truth.Evaluate(rh);
+    out.true_rh_percent.push_back(rh);
+    out.true_work_function_difference_eV.push_back(phi);
+    for (const double mass : options.mass_loading_g) {
+      ++run;
+      const ChargeSeries series = SimulateChargeSeries(bed, BedCondition{mass, 0.0, 0.0}, phi, longest,
+                                                       [&](std::int64_t done, std::int64_t total) {
+                                                         if (progress) progress(run, runs, done, total);
+                                                       });
+      for (const double t : times) {
+        Measurement m;
+        m.rh_percent = rh;
+        m.mass_loading_g = mass;
+        m.time_s = t;
+        const double clean = Interpolate(series, t);
+        m.sigma_uC_per_kg = std::max(options.relative_noise * std::abs(clean), options.noise_floor_uC_per_kg);
+        m.q_per_m_uC_per_kg = clean + m.sigma_uC_per_kg * normal(rng);
+        m.line = ++line;
+        out.table.rows.push_back(m);
+      }
+    }
+  }
+  return out;
+}
+
+std::string FormatExperimentTable(const ExperimentTable& table) {
+  std::ostringstream out;
+  for (const auto& c : table.comments) out << "# " << c << "\n";
+  out << "rh_percent,mass_loading_g,time_s,q_per_m_uC_per_kg,sigma_uC_per_kg\n";
+  for (const auto& m : table.rows)
+    out << Text(m.rh_percent) << "," << Text(m.mass_loading_g) << "," << Text(m.time_s) << ","
+        << Text(m.q_per_m_uC_per_kg) << "," << Text(m.sigma_uC_per_kg) << "\n";
+  return out.str();
+}
+
+}  // namespace tribo::calibration

@@ -1,0 +1,141 @@
+// `tribocal synthesize`, `fit` and `validate` end to end on a small bed: the
+// files they write, the response cache, and one message with exit code 2 and
+// no result files for each kind of bad input.
+#include <gtest/gtest.h>
+
+#include <nlohmann/json.hpp>
+
+#include "simulate_test_support.hpp"
+
+namespace tribo::app::testing {
+namespace {
+
+// About 100 spheres (0.05 g) charging at alpha = 100.
+ConfigText CalibrationBed() {
+  ConfigText c = ConfigText::Small();
+  c.Remove("particles", "count")
+      .Set("particles", "mass_loading_g", "0.05")
+      .Set("insertion", "z_max_m", "0.012")
+      .Set("run", "settle_time_s", "0.01")
+      .Set("charging", "enabled", "true")
+      .Set("charging", "acceleration", "100.0")
+      .Set("charging", "relative_humidity_percent", "40.0")
+      .Set("charging.humidity_curve", "rh_percent", "[0.0, 100.0]")
+      .Set("charging.humidity_curve", "work_function_difference_eV", "[0.9, 0.1]")
+      .Set("output", "sample_interval_s", "5.0e-4");
+  return c;
+}
+
+class FitCli : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    WriteText(tmp.config(), CalibrationBed().Render());
+    table = (tmp.case_dir() / "table.csv").string();
+    key = (tmp.case_dir() / "key.json").string();
+    const RunResult r = RunTribocalCommand(
+        tmp, "synthesize",
+        {"-c", tmp.config().string(), "--rh", "20,50,80", "--mass", "0.03,0.05", "--time", "0.5,1", "--noise",
+         "0.02", "--noise-floor", "0.001", "--seed", "4", "-o", table, "--answer-key", key, "-q"});
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+  }
+  TempFolder tmp;
+  std::string table, key;
+};
+
+TEST_F(FitCli, SynthesizeWritesATableThatSaysHowItWasMadeAndAKeyApart) {
+  const std::string text = ReadText(table);
+  EXPECT_EQ(text.rfind("# Synthetic: made by the full simulator, not measured.\n", 0), 0u) << text;
+  EXPECT_NE(text.find("# tribocal synthesize --config "), std::string::npos);
+  EXPECT_EQ(Lines(text).size(), 4u + 1u + 12u);  // comments, header, 3 x 2 x 2 rows
+  const auto answer = nlohmann::json::parse(ReadText(key));
+  EXPECT_EQ(answer["rh_percent"], nlohmann::json({20.0, 50.0, 80.0}));
+  EXPECT_NEAR(answer["work_function_difference_eV"][1].get<double>(), 0.5, 1e-12);
+}
+
+TEST_F(FitCli, FitRecoversTheAnswerKeyAndReusesItsSimulations) {
+  const std::string out = (tmp.root() / "fit").string();
+  RunResult r = RunTribocalCommand(tmp, "fit", {table, "-c", tmp.config().string(), "-o", out, "-q", "--no-plot"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.out.find("fit: 12 readings at 3 humidities; 2 bed(s) simulated, 0 from the cache"), std::string::npos)
+      << r.out;
+  EXPECT_EQ(JoinNames(Entries(out)), "delta_phi_curve.csv, fit.json, humidity_curves.csv, residuals.csv, responses, "
+                                     "work_function_fit.csv");
+  const auto fit = nlohmann::json::parse(ReadText(fs::path(out) / "fit.json"));
+  const auto answer = nlohmann::json::parse(ReadText(key));
+  ASSERT_EQ(fit["work_function_fits"].size(), 3u);
+  for (int k = 0; k < 3; ++k) {
+    const auto& f = fit["work_function_fits"][k];
+    const double truth = answer["work_function_difference_eV"][k].get<double>();
+    const double se = f["standard_error_eV"].get<double>();
+    EXPECT_GT(se, 0.0);
+    EXPECT_LT(se, 0.05 * truth);
+    EXPECT_NEAR(f["work_function_difference_eV"].get<double>(), truth, 4.0 * se) << "humidity " << k;
+  }
+  // Three humidities: every form is fitted, none has an AICc (n <= k + 1),
+  // so none is selected.
+  EXPECT_TRUE(fit["selected_curve"].is_null());
+  ASSERT_EQ(fit["humidity_curves"].size(), 4u);
+  for (const auto& c : fit["humidity_curves"]) EXPECT_TRUE(c["aicc"].is_null());
+  EXPECT_EQ(fit["config_text"].get<std::string>(), ReadText(tmp.config()));
+
+  // Again: both beds come from the cache, and the results are the same.
+  const std::string first = ReadText(fs::path(out) / "work_function_fit.csv");
+  r = RunTribocalCommand(tmp, "fit", {table, "-c", tmp.config().string(), "-o", out, "-q", "--no-plot"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.out.find("0 bed(s) simulated, 2 from the cache"), std::string::npos) << r.out;
+  EXPECT_EQ(ReadText(fs::path(out) / "work_function_fit.csv"), first);
+}
+
+TEST_F(FitCli, ValidatePredictsTheHeldOutMassLoading) {
+  const std::string out = (tmp.root() / "validate").string();
+  const RunResult r = RunTribocalCommand(
+      tmp, "validate", {table, "-c", tmp.config().string(), "-o", out, "--holdout-mass", "0.03", "-q", "--no-plot"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_EQ(JoinNames(Entries(out)), "responses, validation.csv, validation.json, validation_summary.csv");
+  const auto v = nlohmann::json::parse(ReadText(fs::path(out) / "validation.json"));
+  ASSERT_EQ(v["conditions"].size(), 3u);  // one held-out mass at each of 3 humidities
+  for (const auto& c : v["conditions"]) {
+    EXPECT_EQ(c["mass_loading_g"].get<double>(), 0.03);
+    EXPECT_EQ(c["fit_points"].get<int>(), 2);
+    // The noise is 2 %: the held-out readings are predicted within a few sigma.
+    EXPECT_LT(c["rms_normalized_error"].get<double>(), 4.0);
+  }
+  EXPECT_EQ(Lines(ReadText(fs::path(out) / "validation.csv")).size(), 1u + 6u);
+}
+
+TEST_F(FitCli, BadInputIsOneMessageAndNoResults) {
+  const std::string out = (tmp.root() / "bad").string();
+  auto expect_refused = [&](const std::string& command, std::vector<std::string> args, const std::string& message) {
+    const RunResult r = RunTribocalCommand(tmp, command, args);
+    EXPECT_EQ(r.exit_code, 2) << r.err;
+    EXPECT_NE(r.err.find(message), std::string::npos) << r.err;
+    EXPECT_EQ(Lines(r.err).size(), 1u) << r.err;
+    const auto entries = Entries(out);
+    for (const auto& e : entries) EXPECT_TRUE(e == "responses") << "left behind: " << e;
+  };
+  const fs::path bad_table = tmp.case_dir() / "bad.csv";
+  WriteText(bad_table, "rh_percent,mass_loading_g,time_s,q_per_m_uC_per_kg,sigma_uC_per_kg\n30,0.05,1,-2,0.1\n"
+                       "130,0.05,1,-2,0.1\n");
+  expect_refused("fit", {bad_table.string(), "-c", tmp.config().string(), "-o", out, "-q"},
+                 "tribocal: input error: " + bad_table.string() +
+                     ":3: field 'rh_percent': must be in [0, 100] %, got '130'");
+  const fs::path forces = tmp.case_dir() / "forces.toml";
+  WriteText(forces, CalibrationBed().Set("charging", "electrostatic_forces", "true").Render());
+  expect_refused("fit", {table, "-c", forces.string(), "-o", out, "-q"},
+                 "charging.electrostatic_forces must be false for a fit");
+  expect_refused("validate", {table, "-c", tmp.config().string(), "-o", out, "--holdout-mass", "0.04", "-q"},
+                 "--holdout-mass 0.04: not a mass loading of " + table + " (it has 0.03, 0.05)");
+  expect_refused("validate",
+                 {table, "-c", tmp.config().string(), "-o", out, "--holdout-mass", "0.03", "--holdout-mass", "0.05", "-q"},
+                 "every reading of " + table + " is held out");
+  // An output folder under a regular file cannot be made.
+  const fs::path a_file = tmp.case_dir() / "a_file";
+  WriteText(a_file, "");
+  const RunResult r =
+      RunTribocalCommand(tmp, "fit", {table, "-c", tmp.config().string(), "-o", (a_file / "out").string(), "-q"});
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("is not writable"), std::string::npos) << r.err;
+}
+
+}  // namespace
+}  // namespace tribo::app::testing
