@@ -13,4 +13,4 @@ target_link_libraries(tribocal_app
   PRIVATE tomlplusplus::tomlplusplus nlohmann_json::nlohmann_json)
 
 add_executable(tribocal tribocal/main.cpp)
-target_link_libraries(tribocal PRIVATE tribocal_app CLI11::CLI11)
+target_link_libraries(tribocal PRIVATE tribocal_app CLI11::CLI11 MPI::MPI_CXX)

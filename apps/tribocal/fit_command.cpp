@@ -17,6 +17,7 @@
 #include "tribo/calibration/forward_model.hpp"
 #include "tribo/calibration/humidity_curve_fit.hpp"
 #include "tribo/calibration/response_cache.hpp"
+#include "tribo/calibration/run_group.hpp"
 #include "tribo/calibration/work_function_fit.hpp"
 #include "tribo/dem/errors.hpp"
 
@@ -144,45 +145,60 @@ void WriteText(const fs::path& path, const std::string& text) {
 }
 
 // Responses for every bed condition: from the cache when it has one long
-// enough, else simulated (and stored).
+// enough, else simulated (and stored); the conditions are shared out over
+// the MPI ranks, and every rank gets every response.
 std::map<BedCondition, ChargingResponse> Responses(const FitInputs& in, const FitRequest& request,
-                                                   const fs::path& out_dir, FitReport& report,
-                                                   nlohmann::json& record) {
+                                                   const fs::path& out_dir, const calibration::RunGroup& group,
+                                                   FitReport& report, nlohmann::json& record) {
   std::string cache_dir = request.cache_directory.value_or((out_dir / "responses").string());
   if (cache_dir == "none") cache_dir.clear();
   const calibration::ResponseCache cache(cache_dir);
-  std::map<BedCondition, ChargingResponse> responses;
-  int k = 0;
-  for (const auto& [condition, time] : in.longest_time_s) {
-    ++k;
-    // The key: what makes the run (the config as written, the condition and
-    // the threads, which fix the order of the force sums), not how long it ran.
-    const std::string key = "tribocal charging response 1\nthreads " +
-                            std::to_string(in.bed.simulation.num_threads) + "\n" + Describe(condition) +
-                            "\nconfig:\n" + in.config_text;
+  const std::vector<std::pair<BedCondition, double>> conditions(in.longest_time_s.begin(), in.longest_time_s.end());
+  // The key: what makes the run (the config as written, the condition and
+  // the threads, which fix the order of the force sums), not how long it ran.
+  auto key_of = [&](const BedCondition& condition) {
+    return "tribocal charging response 1\nthreads " + std::to_string(in.bed.simulation.num_threads) + "\n" +
+           Describe(condition) + "\nconfig:\n" + in.config_text;
+  };
+  // Each result travels as [from_cache, n, times..., values...].
+  const auto shared = group.Share(conditions.size(), [&](std::size_t k) {
+    const auto& [condition, time] = conditions[k];
+    const std::string key = key_of(condition);
     std::optional<ChargingResponse> r = cache.Load(key);
     const bool cached = r && r->time_s.back() >= time;
     if (!cached) {
-      const std::string label = "fit: bed " + std::to_string(k) + "/" + std::to_string(in.longest_time_s.size()) +
-                                " (" + Describe(condition) + ")";
+      std::string label = "fit: bed " + std::to_string(k + 1) + "/" + std::to_string(conditions.size()) + " (" +
+                          Describe(condition) + ")";
+      if (group.size() > 1) label += " on rank " + std::to_string(group.rank());
       ProgressBar bar(label, 1.0, request.progress);
       r = calibration::SimulateChargingResponse(in.bed, condition, time, [&](std::int64_t done, std::int64_t total) {
         bar.Update(static_cast<double>(done) / static_cast<double>(total));
       });
       bar.Finish();
       cache.Store(key, *r);
-      ++report.simulated;
-    } else {
-      ++report.from_cache;
     }
+    std::vector<double> packed{cached ? 1.0 : 0.0, static_cast<double>(r->time_s.size())};
+    packed.insert(packed.end(), r->time_s.begin(), r->time_s.end());
+    packed.insert(packed.end(), r->q_per_m_uC_per_kg_per_eV.begin(), r->q_per_m_uC_per_kg_per_eV.end());
+    return packed;
+  });
+  std::map<BedCondition, ChargingResponse> responses;
+  for (std::size_t k = 0; k < conditions.size(); ++k) {
+    const auto& condition = conditions[k].first;
+    const std::vector<double>& p = shared[k];
+    const bool cached = p[0] != 0.0;
+    const auto n = static_cast<std::ptrdiff_t>(p[1]);
+    ChargingResponse r{{p.begin() + 2, p.begin() + 2 + n}, {p.begin() + 2 + n, p.begin() + 2 + 2 * n}};
+    ++(cached ? report.from_cache : report.simulated);
     record.push_back({{"mass_loading_g", condition.mass_loading_g},
                       {"frequency_hz", condition.frequency_hz > 0 ? nlohmann::json(condition.frequency_hz) : nlohmann::json()},
                       {"amplitude_mm", condition.amplitude_mm > 0 ? nlohmann::json(condition.amplitude_mm) : nlohmann::json()},
                       {"spheres", calibration::SpheresForMass(in.bed, condition.mass_loading_g)},
-                      {"simulated_to_experiment_time_s", r->time_s.back()},
+                      {"simulated_to_experiment_time_s", r.time_s.back()},
                       {"from_cache", cached},
-                      {"cache_file", cache.enabled() ? nlohmann::json(cache.PathFor(key)) : nlohmann::json()}});
-    responses.emplace(condition, std::move(*r));
+                      {"rank", static_cast<int>(k % static_cast<std::size_t>(group.size()))},
+                      {"cache_file", cache.enabled() ? nlohmann::json(cache.PathFor(key_of(condition))) : nlohmann::json()}});
+    responses.emplace(condition, std::move(r));
   }
   return responses;
 }
@@ -341,16 +357,34 @@ int SelectedIndex(const std::vector<CurveFit>& curves) {
 }  // namespace
 
 FitReport RunFit(const FitRequest& request) {
-  const FitInputs in = ReadInputs(request);
+  const calibration::RunGroup group = calibration::RunGroup::World();
   const fs::path out_dir = request.output_directory;
-  Staging staging(out_dir);
+  // Every rank reads and checks the inputs; the root alone writes results.
+  std::optional<FitInputs> inputs;
+  std::optional<Staging> staging_holder;
+  std::exception_ptr error;
+  try {
+    inputs.emplace(ReadInputs(request));
+    if (group.is_root()) staging_holder.emplace(out_dir);
+  } catch (...) {
+    error = std::current_exception();
+  }
+  group.Check(error);
+  const FitInputs& in = *inputs;
   FitReport report;
   report.output_directory = out_dir.string();
   report.measurements = static_cast<int>(in.table.rows.size());
+  report.ranks = group.size();
   nlohmann::json record = InputsRecord(in, request, "fit");
   nlohmann::json responses_record = nlohmann::json::array();
-  const calibration::LinearResponseModel model(Responses(in, request, out_dir, report, responses_record));
+  const calibration::LinearResponseModel model(Responses(in, request, out_dir, group, report, responses_record));
   record["responses"] = responses_record;
+  record["mpi_ranks"] = group.size();
+  if (!group.is_root()) {
+    report.wrote_results = false;
+    return report;
+  }
+  Staging& staging = *staging_holder;
 
   const std::vector<WorkFunctionFit> fits = calibration::FitWorkFunctionPerHumidity(in.table, model);
   report.humidities = static_cast<int>(fits.size());
@@ -390,15 +424,18 @@ FitReport RunFit(const FitRequest& request) {
   return report;
 }
 
-FitReport RunValidate(const FitRequest& request) {
-  const FitInputs in = ReadInputs(request);
+namespace {
+bool IsHeldOut(const FitRequest& request, double m) {
+  for (const double h : request.holdout_mass_g)
+    if (std::abs(m - h) <= 1e-9 * std::max(1.0, std::abs(h))) return true;
+  return false;
+}
+
+// The held-out mass loadings must be some, not all, of the table's at every humidity.
+void CheckHoldout(const FitInputs& in, const FitRequest& request) {
   const auto masses = in.table.MassLoadings();
   if (request.holdout_mass_g.empty()) throw ConfigError("validate: give at least one --holdout-mass");
-  auto is_held_out = [&](double m) {
-    for (const double h : request.holdout_mass_g)
-      if (std::abs(m - h) <= 1e-9 * std::max(1.0, std::abs(h))) return true;
-    return false;
-  };
+  auto is_held_out = [&](double m) { return IsHeldOut(request, m); };
   for (const double h : request.holdout_mass_g) {
     if (std::none_of(masses.begin(), masses.end(), [&](double m) { return std::abs(m - h) <= 1e-9 * std::max(1.0, std::abs(h)); })) {
       std::string list;
@@ -413,16 +450,41 @@ FitReport RunValidate(const FitRequest& request) {
       throw ConfigError("--holdout-mass: at rh_percent " + Text(rh) + " every reading of " + request.table_path +
                         " is held out, so nothing is left to fit Delta phi there");
   }
+}
+
+}  // namespace
+
+FitReport RunValidate(const FitRequest& request) {
+  const calibration::RunGroup group = calibration::RunGroup::World();
   const fs::path out_dir = request.output_directory;
-  Staging staging(out_dir);
+  std::optional<FitInputs> inputs;
+  std::optional<Staging> staging_holder;
+  std::exception_ptr error;
+  try {
+    inputs.emplace(ReadInputs(request));
+    CheckHoldout(*inputs, request);
+    if (group.is_root()) staging_holder.emplace(out_dir);
+  } catch (...) {
+    error = std::current_exception();
+  }
+  group.Check(error);
+  const FitInputs& in = *inputs;
+  auto is_held_out = [&](double m) { return IsHeldOut(request, m); };
   FitReport report;
   report.output_directory = out_dir.string();
   report.measurements = static_cast<int>(in.table.rows.size());
+  report.ranks = group.size();
   nlohmann::json record = InputsRecord(in, request, "validate");
   record["holdout_mass_g"] = request.holdout_mass_g;
   nlohmann::json responses_record = nlohmann::json::array();
-  const calibration::LinearResponseModel model(Responses(in, request, out_dir, report, responses_record));
+  const calibration::LinearResponseModel model(Responses(in, request, out_dir, group, report, responses_record));
   record["responses"] = responses_record;
+  record["mpi_ranks"] = group.size();
+  if (!group.is_root()) {
+    report.wrote_results = false;
+    return report;
+  }
+  Staging& staging = *staging_holder;
 
   std::ostringstream rows_csv, summary_csv;
   rows_csv << "line,rh_percent,mass_loading_g,time_s,measured_uC_per_kg,predicted_uC_per_kg,sigma_uC_per_kg,"

@@ -34,10 +34,15 @@ struct FitReport {
   int from_cache = 0;                     // responses found in the cache
   std::string selected_curve;             // fit only: the form with the best AICc
   double validation_rms_uC_per_kg = 0.0;  // validate only: over all held-out readings
+  int ranks = 1;                          // MPI ranks that shared the simulations
+  bool wrote_results = true;              // false on the ranks other than 0
 };
 
 // Both read and check every input before any simulation, and write their
-// results only when they succeed (into OUTPUT/.partial-fit first).
+// results only when they succeed (into OUTPUT/.partial-fit first). Under
+// mpirun the bed simulations are shared out over the ranks
+// (calibration::RunGroup) and rank 0 writes the results; with one process
+// it does everything.
 FitReport RunFit(const FitRequest& request);
 FitReport RunValidate(const FitRequest& request);
 

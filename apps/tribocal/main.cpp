@@ -1,6 +1,8 @@
 // tribocal: command-line entry point. Parses arguments and hands plain
 // structs to the libraries; every failure is one message and exit code 2.
 #include <CLI/CLI.hpp>
+#include <mpi.h>
+
 #include <cstdio>
 #include <iostream>
 
@@ -8,6 +10,7 @@
 #include "simulate_command.hpp"
 #include "synthesize_command.hpp"
 #include "simulate_config.hpp"
+#include "tribo/calibration/run_group.hpp"
 #include "tribo/dem/errors.hpp"
 
 int main(int argc, char** argv) {
@@ -73,6 +76,18 @@ int main(int argc, char** argv) {
   synthesize->add_option("-t,--threads", synth_threads, "OpenMP threads per simulation (overrides run.threads)");
 
   CLI11_PARSE(app, argc, argv);
+  // fit, validate and synthesize share their simulations over MPI ranks
+  // when started by mpirun; alone, MPI makes a group of one.
+  struct MpiSession {
+    bool on = false;
+    MpiSession(bool wanted, int* argc, char*** argv) : on(wanted) {
+      int provided = 0;
+      if (on) MPI_Init_thread(argc, argv, MPI_THREAD_FUNNELED, &provided);
+    }
+    ~MpiSession() {
+      if (on) MPI_Finalize();
+    }
+  } mpi(fit->parsed() || validate->parsed() || synthesize->parsed(), &argc, &argv);
   try {
     if (fit->parsed() || validate->parsed()) {
       if (!cache.empty()) fit_request.cache_directory = cache;
@@ -81,12 +96,16 @@ int main(int argc, char** argv) {
       fit_request.plot = !fit_no_plot;
       if (fit->parsed()) {
         const auto report = tribo::app::RunFit(fit_request);
+        if (!report.wrote_results) return 0;
+        if (report.ranks > 1) std::printf("fit: simulations shared over %d MPI ranks\n", report.ranks);
         std::printf("fit: %d readings at %d humidities; %d bed(s) simulated, %d from the cache; best curve %s\n",
                     report.measurements, report.humidities, report.simulated, report.from_cache,
                     report.selected_curve.empty() ? "(none: one humidity)" : report.selected_curve.c_str());
         std::printf("fit: results in %s\n", report.output_directory.c_str());
       } else {
         const auto report = tribo::app::RunValidate(fit_request);
+        if (!report.wrote_results) return 0;
+        if (report.ranks > 1) std::printf("validate: simulations shared over %d MPI ranks\n", report.ranks);
         std::printf("validate: %d humidities; %d bed(s) simulated, %d from the cache; held-out rms error %.4g uC/kg\n",
                     report.humidities, report.simulated, report.from_cache, report.validation_rms_uC_per_kg);
         std::printf("validate: results in %s\n", report.output_directory.c_str());
@@ -96,6 +115,7 @@ int main(int argc, char** argv) {
       synth.progress = !synth_quiet;
       if (synthesize->count("--threads")) synth.threads = synth_threads;
       tribo::app::RunSynthesize(synth);
+      if (!tribo::calibration::RunGroup::World().is_root()) return 0;
       std::printf("synthesize: %zu readings in %s; answer key in %s\n",
                   synth.table.rh_percent.size() * synth.table.mass_loading_g.size() * synth.table.time_s.size(),
                   synth.table_path.c_str(), synth.answer_key_path.c_str());
@@ -119,6 +139,8 @@ int main(int argc, char** argv) {
         std::printf("simulate: resumed from the checkpoint at step %ld\n", report.resumed_from_step);
       std::printf("simulate: results in %s\n", report.output_directory.c_str());
     }
+  } catch (const tribo::calibration::PeerFailure&) {
+    return 2;  // the rank that failed has said why
   } catch (const tribo::app::RunInterrupted& e) {
     std::cerr << "tribocal: " << e.what() << "\n";
     return 128 + e.signal();

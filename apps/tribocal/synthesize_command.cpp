@@ -10,6 +10,7 @@
 
 #include "progress.hpp"
 #include "simulate_config.hpp"
+#include "tribo/calibration/run_group.hpp"
 #include "tribo/dem/errors.hpp"
 
 namespace tribo::app {
@@ -56,10 +57,8 @@ void WriteAtomically(const std::string& path, const std::string& text) {
   if (ec) throw InputError("cannot move " + tmp + " to " + path + ": " + ec.message());
 }
 
-}  // namespace
-
-void RunSynthesize(const SynthesizeRequest& request) {
-  const SimulateConfig config = ReadSimulateConfig(request.config_path);
+// Everything checked before the first run; the files only on the rank that writes them.
+void CheckRequest(const SimulateConfig& config, const SynthesizeRequest& request, bool writer) {
   if (!config.humidity_curve)
     throw ConfigError(config.Where("charging.humidity_curve") +
                       ": synthesize needs [charging.humidity_curve] (with charging.relative_humidity_percent): "
@@ -67,18 +66,34 @@ void RunSynthesize(const SynthesizeRequest& request) {
   if (config.insertion_method != "random")
     throw ConfigError(config.Where("insertion.method") + ": insertion.method must be \"random\" for synthesize");
   if (const std::string m = request.table.Validate(); !m.empty()) throw ConfigError("synthesize: " + m);
+  if (request.threads && *request.threads < 0)
+    throw ConfigError("--threads must be >= 0 (0: all cores); got " + std::to_string(*request.threads));
   if (request.answer_key_path.empty() || request.answer_key_path == request.table_path)
     throw ConfigError("synthesize: --answer-key must name a file apart from the table");
-  CheckWritable(request.table_path, "--output");
-  CheckWritable(request.answer_key_path, "--answer-key");
+  if (writer) {
+    CheckWritable(request.table_path, "--output");
+    CheckWritable(request.answer_key_path, "--answer-key");
+  }
+}
+
+}  // namespace
+
+void RunSynthesize(const SynthesizeRequest& request) {
+  const calibration::RunGroup group = calibration::RunGroup::World();
+  std::exception_ptr error;
+  std::optional<SimulateConfig> read;
+  try {
+    read.emplace(ReadSimulateConfig(request.config_path));
+    CheckRequest(*read, request, group.is_root());
+  } catch (...) {
+    error = std::current_exception();
+  }
+  group.Check(error);
+  const SimulateConfig& config = *read;
 
   calibration::DemBed bed;
   bed.simulation = config.simulation;
-  if (request.threads) {
-    if (*request.threads < 0)
-      throw ConfigError("--threads must be >= 0 (0: all cores); got " + std::to_string(*request.threads));
-    bed.simulation.num_threads = *request.threads == 0 ? omp_get_max_threads() : *request.threads;
-  }
+  if (request.threads) bed.simulation.num_threads = *request.threads == 0 ? omp_get_max_threads() : *request.threads;
   bed.insertion = config.insertion;
   bed.mean_sphere_mass_kg = config.mean_sphere_mass_kg;
   bed.settle_time_s = config.settle_time_s;
@@ -86,7 +101,7 @@ void RunSynthesize(const SynthesizeRequest& request) {
   std::unique_ptr<ProgressBar> bar;
   int current = 0;
   const auto made = calibration::SynthesizeTable(
-      bed, *config.humidity_curve, request.table,
+      bed, *config.humidity_curve, request.table, group,
       [&](int run, int runs, std::int64_t done, std::int64_t total) {
         if (run != current) {
           if (bar) bar->Finish();
@@ -98,6 +113,7 @@ void RunSynthesize(const SynthesizeRequest& request) {
       });
   if (bar) bar->Finish();
 
+  if (!group.is_root()) return;  // rank 0 writes the files
   calibration::ExperimentTable table = made.table;
   const auto& o = request.table;
   table.comments = {

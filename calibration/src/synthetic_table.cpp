@@ -45,6 +45,7 @@ std::string SyntheticTableOptions::Validate() const {
 }
 
 SyntheticTable SynthesizeTable(const DemBed& bed, const dem::HumidityCurve& truth, const SyntheticTableOptions& options,
+                               const RunGroup& group,
                                const std::function<void(int, int, std::int64_t, std::int64_t)>& progress) {
   if (const std::string m = options.Validate(); !m.empty()) throw ConfigError(m);
   for (double rh : options.rh_percent)
@@ -58,23 +59,34 @@ SyntheticTable SynthesizeTable(const DemBed& bed, const dem::HumidityCurve& trut
   const double longest = *std::max_element(options.time_s.begin(), options.time_s.end());
   std::vector<double> times = options.time_s;
   std::sort(times.begin(), times.end());
-  const int runs = static_cast<int>(options.rh_percent.size() * options.mass_loading_g.size());
-  int run = 0;
-  int line = 0;  // set by the reader when the table is read back; here the row number
-  for (const double rh : options.rh_percent) {
-    const double phi = truth.Evaluate(rh);
+  const std::size_t masses = options.mass_loading_g.size();
+  const int runs = static_cast<int>(options.rh_percent.size() * masses);
+  // Run k is (rh k / masses, mass k % masses); each travels as [n, times..., values...].
+  const auto shared = group.Share(static_cast<std::size_t>(runs), [&](std::size_t k) {
+    const double phi = truth.Evaluate(options.rh_percent[k / masses]);
+    const ChargeSeries series =
+        SimulateChargeSeries(bed, BedCondition{options.mass_loading_g[k % masses], 0.0, 0.0}, phi, longest,
+                             [&](std::int64_t done, std::int64_t total) {
+                               if (progress) progress(static_cast<int>(k) + 1, runs, done, total);
+                             });
+    std::vector<double> packed{static_cast<double>(series.time_s.size())};
+    packed.insert(packed.end(), series.time_s.begin(), series.time_s.end());
+    packed.insert(packed.end(), series.q_per_m_uC_per_kg.begin(), series.q_per_m_uC_per_kg.end());
+    return packed;
+  });
+  int line = 0;  // the row number (the reader sets file lines when the table is read back)
+  for (std::size_t r = 0; r < options.rh_percent.size(); ++r) {
+    const double rh = options.rh_percent[r];
     out.true_rh_percent.push_back(rh);
-    out.true_work_function_difference_eV.push_back(phi);
-    for (const double mass : options.mass_loading_g) {
-      ++run;
-      const ChargeSeries series = SimulateChargeSeries(bed, BedCondition{mass, 0.0, 0.0}, phi, longest,
-                                                       [&](std::int64_t done, std::int64_t total) {
-                                                         if (progress) progress(run, runs, done, total);
-                                                       });
+    out.true_work_function_difference_eV.push_back(truth.Evaluate(rh));
+    for (std::size_t j = 0; j < masses; ++j) {
+      const std::vector<double>& p = shared[r * masses + j];
+      const auto n = static_cast<std::ptrdiff_t>(p[0]);
+      const ChargeSeries series{{p.begin() + 1, p.begin() + 1 + n}, {p.begin() + 1 + n, p.begin() + 1 + 2 * n}};
       for (const double t : times) {
         Measurement m;
         m.rh_percent = rh;
-        m.mass_loading_g = mass;
+        m.mass_loading_g = options.mass_loading_g[j];
         m.time_s = t;
         const double clean = Interpolate(series, t);
         m.sigma_uC_per_kg = std::max(options.relative_noise * std::abs(clean), options.noise_floor_uC_per_kg);

@@ -103,6 +103,31 @@ TEST_F(FitCli, ValidatePredictsTheHeldOutMassLoading) {
   EXPECT_EQ(Lines(ReadText(fs::path(out) / "validation.csv")).size(), 1u + 6u);
 }
 
+TEST_F(FitCli, MpiRanksShareTheBedsAndGiveTheSameFit) {
+  if (std::system("command -v mpirun > /dev/null 2>&1") != 0) GTEST_SKIP() << "mpirun is not installed";
+  const std::string alone = (tmp.root() / "alone").string();
+  ASSERT_EQ(RunTribocalCommand(tmp, "fit", {table, "-c", tmp.config().string(), "-o", alone, "-q", "--no-plot"}).exit_code, 0);
+  const std::string shared = (tmp.root() / "shared").string();
+  const fs::path log = tmp.log_dir() / "mpirun.txt";
+  // As root, OpenMPI's mpirun wants to be told that this is meant; two ranks on any number of cores.
+  const std::string command = "OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 mpirun --oversubscribe -np 2 " +
+                              ShellQuote(TRIBOCAL_BINARY) + " fit " + ShellQuote(table) + " -c " +
+                              ShellQuote(tmp.config().string()) + " -o " + ShellQuote(shared) + " -q --no-plot > " +
+                              ShellQuote(log.string()) + " 2>&1";
+  ASSERT_EQ(std::system(command.c_str()), 0) << ReadText(log);
+  const std::string out = ReadText(log);
+  EXPECT_NE(out.find("fit: simulations shared over 2 MPI ranks"), std::string::npos) << out;
+  EXPECT_EQ(Lines(out).size(), 3u) << out;  // rank 0 alone reports
+  // Each rank simulated one of the two beds; the beds and the fit are those of one process.
+  const auto record = nlohmann::json::parse(ReadText(fs::path(shared) / "fit.json"));
+  ASSERT_EQ(record["responses"].size(), 2u);
+  EXPECT_EQ(record["responses"][0]["rank"], 0);
+  EXPECT_EQ(record["responses"][1]["rank"], 1);
+  EXPECT_EQ(record["mpi_ranks"], 2);
+  EXPECT_EQ(ReadText(fs::path(shared) / "work_function_fit.csv"), ReadText(fs::path(alone) / "work_function_fit.csv"));
+  EXPECT_EQ(ReadText(fs::path(shared) / "residuals.csv"), ReadText(fs::path(alone) / "residuals.csv"));
+}
+
 TEST_F(FitCli, BadInputIsOneMessageAndNoResults) {
   const std::string out = (tmp.root() / "bad").string();
   auto expect_refused = [&](const std::string& command, std::vector<std::string> args, const std::string& message) {

@@ -146,7 +146,7 @@ TEST(SyntheticTable, FitRecoversTheTrueCurveFromSeparateRuns) {
   o.time_s = {0.5, 1.0};
   o.relative_noise = 0.0;
   o.noise_floor_uC_per_kg = 1e-9;  // sigma: the noise is sigma times a normal deviate
-  const SyntheticTable made = SynthesizeTable(bed, truth, o);
+  const SyntheticTable made = SynthesizeTable(bed, truth, o, RunGroup::World());
   ASSERT_EQ(made.table.rows.size(), 8u);
   ASSERT_EQ(made.true_work_function_difference_eV.size(), 2u);
   EXPECT_NEAR(made.true_work_function_difference_eV[0], 0.725, 1e-12);

@@ -12,6 +12,7 @@
 
 #include "tribo/calibration/dem_response.hpp"
 #include "tribo/calibration/experiment_table.hpp"
+#include "tribo/calibration/run_group.hpp"
 #include "tribo/dem/humidity_curve.hpp"
 
 namespace tribo::calibration {
@@ -32,9 +33,12 @@ struct SyntheticTable {
   std::vector<double> true_work_function_difference_eV;
 };
 
-// Runs rh x mass simulations. progress(run, runs, done, total) tells the
-// run under way and its steps. Throws tribo::ConfigError.
+// Runs rh x mass simulations, shared out over the group's ranks (every rank
+// returns the whole table; the noise is drawn after, in table order, so the
+// table does not depend on the number of ranks). progress(run, runs, done,
+// total) tells the run under way and its steps. Throws tribo::ConfigError.
 SyntheticTable SynthesizeTable(const DemBed& bed, const dem::HumidityCurve& truth, const SyntheticTableOptions& options,
+                               const RunGroup& group,
                                const std::function<void(int, int, std::int64_t, std::int64_t)>& progress = {});
 
 // The table as CSV with the five required columns (optional ones are not

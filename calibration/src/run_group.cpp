@@ -1,0 +1,58 @@
+#include "tribo/calibration/run_group.hpp"
+
+#include <mpi.h>
+
+#include <cstdint>
+
+namespace tribo::calibration {
+
+RunGroup RunGroup::World() {
+  int initialised = 0, finalised = 0;
+  MPI_Initialized(&initialised);
+  MPI_Finalized(&finalised);
+  if (!initialised || finalised) return RunGroup(0, 1);
+  int rank = 0, size = 1;
+  MPI_Comm_rank(MPI_COMM_WORLD, &rank);
+  MPI_Comm_size(MPI_COMM_WORLD, &size);
+  return RunGroup(rank, size);
+}
+
+void RunGroup::Check(std::exception_ptr error) const {
+  int failed = error ? 1 : 0;
+  int root_failed = failed;
+  if (size_ > 1) {
+    int any = 0;
+    MPI_Allreduce(&failed, &any, 1, MPI_INT, MPI_MAX, MPI_COMM_WORLD);
+    MPI_Bcast(&root_failed, 1, MPI_INT, 0, MPI_COMM_WORLD);
+    failed = any;
+  }
+  // An error rank 0 has too (bad input every rank read) is reported by rank
+  // 0 alone; one only some other rank met (a run of its own), by that rank.
+  if (error && (is_root() || !root_failed)) std::rethrow_exception(error);
+  if (failed) throw PeerFailure();
+}
+
+std::vector<std::vector<double>> RunGroup::Share(std::size_t items,
+                                                 const std::function<std::vector<double>(std::size_t)>& compute) const {
+  std::vector<std::vector<double>> results(items);
+  std::exception_ptr error;
+  for (std::size_t k = static_cast<std::size_t>(rank_); k < items && !error; k += static_cast<std::size_t>(size_)) {
+    try {
+      results[k] = compute(k);
+    } catch (...) {
+      error = std::current_exception();
+    }
+  }
+  Check(error);
+  if (size_ == 1) return results;
+  for (std::size_t k = 0; k < items; ++k) {
+    const int owner = static_cast<int>(k % static_cast<std::size_t>(size_));
+    std::uint64_t length = results[k].size();
+    MPI_Bcast(&length, 1, MPI_UINT64_T, owner, MPI_COMM_WORLD);
+    results[k].resize(length);
+    MPI_Bcast(results[k].data(), static_cast<int>(length), MPI_DOUBLE, owner, MPI_COMM_WORLD);
+  }
+  return results;
+}
+
+}  // namespace tribo::calibration
