@@ -7,6 +7,7 @@ add_library(tribo_calibration
   src/forward_model.cpp
   src/humidity_curve_fit.cpp
   src/response_cache.cpp
+  src/result_tables.cpp
   src/run_group.cpp
   src/synthetic_table.cpp
   src/work_function_fit.cpp
@@ -16,7 +17,7 @@ target_include_directories(tribo_calibration PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/
 target_compile_features(tribo_calibration PUBLIC cxx_std_20)
 target_link_libraries(tribo_calibration
   PUBLIC tribo::dem_core
-  PRIVATE Ceres::ceres MPI::MPI_CXX)
+  PRIVATE Ceres::ceres MPI::MPI_CXX hdf5::hdf5_cpp hdf5::hdf5)
 # GCC 12 reports array bounds inside Ceres' Jet arithmetic (ceres/jet.h) for
 # the auto-differentiated curve residuals; the accesses are Ceres' own and in
 # bounds (the warning is a known false positive of -Warray-bounds on SSE code).

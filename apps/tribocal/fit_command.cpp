@@ -17,6 +17,7 @@
 #include "tribo/calibration/forward_model.hpp"
 #include "tribo/calibration/humidity_curve_fit.hpp"
 #include "tribo/calibration/response_cache.hpp"
+#include "tribo/calibration/result_tables.hpp"
 #include "tribo/calibration/run_group.hpp"
 #include "tribo/calibration/work_function_fit.hpp"
 #include "tribo/dem/errors.hpp"
@@ -38,6 +39,8 @@ std::string Text(double value) {
   const auto result = std::to_chars(text, text + sizeof(text), value);
   return std::string(text, result.ptr);
 }
+
+double Nan() { return std::numeric_limits<double>::quiet_NaN(); }
 
 std::string FileText(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
@@ -216,13 +219,26 @@ nlohmann::json InputsRecord(const FitInputs& in, const FitRequest& request, cons
                             "without electrostatic forces is linear in Delta phi)"}};
 }
 
-std::string FitsCsv(const std::vector<WorkFunctionFit>& fits) {
-  std::ostringstream out;
-  out << "rh_percent,work_function_difference_eV,standard_error_eV,chi2,num_points,reduced_chi2,converged\n";
-  for (const auto& f : fits)
-    out << Text(f.rh_percent) << "," << Text(f.work_function_difference_eV) << "," << Text(f.standard_error_eV) << ","
-        << Text(f.chi2) << "," << f.num_points << "," << Text(f.reduced_chi2()) << "," << (f.converged ? 1 : 0) << "\n";
-  return out.str();
+calibration::ResultTable FitsTable(const std::vector<WorkFunctionFit>& fits) {
+  std::vector<double> rh, phi, se, chi2, n, reduced, converged;
+  for (const auto& f : fits) {
+    rh.push_back(f.rh_percent);
+    phi.push_back(f.work_function_difference_eV);
+    se.push_back(f.standard_error_eV);
+    chi2.push_back(f.chi2);
+    n.push_back(f.num_points);
+    reduced.push_back(f.reduced_chi2());
+    converged.push_back(f.converged ? 1.0 : 0.0);
+  }
+  calibration::ResultTable t{"work_function_fit", {}};
+  t.Number("rh_percent", "%", rh)
+      .Number("work_function_difference_eV", "eV", phi)
+      .Number("standard_error_eV", "eV", se)
+      .Number("chi2", "1", chi2)
+      .Number("num_points", "1", n)
+      .Number("reduced_chi2", "1", reduced)
+      .Number("converged", "1", converged);
+  return t;
 }
 
 nlohmann::json FitsJson(const std::vector<WorkFunctionFit>& fits) {
@@ -238,19 +254,30 @@ nlohmann::json FitsJson(const std::vector<WorkFunctionFit>& fits) {
   return j;
 }
 
-std::string ResidualsCsv(const std::vector<WorkFunctionFit>& fits) {
-  std::ostringstream out;
-  out << "line,rh_percent,mass_loading_g,time_s,measured_uC_per_kg,predicted_uC_per_kg,sigma_uC_per_kg,"
-         "normalized_residual\n";
+calibration::ResultTable ResidualsTable(const std::vector<WorkFunctionFit>& fits) {
+  std::vector<double> line, rh, mass, time, measured, predicted, sigma, normalized;
   for (const auto& f : fits)
-    for (const auto& r : f.residuals)
-      out << r.line << "," << Text(f.rh_percent) << "," << Text(r.mass_loading_g) << "," << Text(r.time_s) << ","
-          << Text(r.measured_uC_per_kg) << "," << Text(r.predicted_uC_per_kg) << "," << Text(r.sigma_uC_per_kg)
-          << "," << Text(r.normalized()) << "\n";
-  return out.str();
+    for (const auto& r : f.residuals) {
+      line.push_back(r.line);
+      rh.push_back(f.rh_percent);
+      mass.push_back(r.mass_loading_g);
+      time.push_back(r.time_s);
+      measured.push_back(r.measured_uC_per_kg);
+      predicted.push_back(r.predicted_uC_per_kg);
+      sigma.push_back(r.sigma_uC_per_kg);
+      normalized.push_back(r.normalized());
+    }
+  calibration::ResultTable t{"residuals", {}};
+  t.Number("line", "1", line)
+      .Number("rh_percent", "%", rh)
+      .Number("mass_loading_g", "g", mass)
+      .Number("time_s", "s", time)
+      .Number("measured_uC_per_kg", "uC/kg", measured)
+      .Number("predicted_uC_per_kg", "uC/kg", predicted)
+      .Number("sigma_uC_per_kg", "uC/kg", sigma)
+      .Number("normalized_residual", "1", normalized);
+  return t;
 }
-
-double Nan() { return std::numeric_limits<double>::quiet_NaN(); }
 
 nlohmann::json CurveJson(const CurveFit& c, int rank) {
   nlohmann::json parameters, errors;
@@ -269,34 +296,82 @@ nlohmann::json CurveJson(const CurveFit& c, int rank) {
           {"converged", c.converged}};
 }
 
-std::string CurvesCsv(const std::vector<CurveFit>& curves) {
-  std::ostringstream out;
-  out << "rank,form,num_parameters,chi2,aicc,leave_one_out_rms_eV,converged,parameters\n";
-  int rank = 1;
+calibration::ResultTable CurvesTable(const std::vector<CurveFit>& curves) {
+  std::vector<double> rank, k, chi2, aicc, loo, converged;
+  std::vector<std::string> form, parameters;
   for (const auto& c : curves) {
     const auto names = calibration::CurveParameterNames(c.form);
     std::string params;
-    for (std::size_t k = 0; k < names.size(); ++k)
-      params += (k ? "; " : "") + names[k] + "=" + Text(c.parameters[k]) + " +- " + Text(c.standard_errors[k]);
-    out << rank++ << "," << calibration::CurveFormName(c.form) << "," << names.size() << "," << Text(c.chi2) << ","
-        << (c.aicc_defined ? Text(c.aicc) : "") << "," << (c.leave_one_out_defined ? Text(c.leave_one_out_rms_eV) : "")
-        << "," << (c.converged ? 1 : 0) << ",\"" << params << "\"\n";
+    for (std::size_t j = 0; j < names.size(); ++j)
+      params += (j ? "; " : "") + names[j] + "=" + Text(c.parameters[j]) + " +- " + Text(c.standard_errors[j]);
+    rank.push_back(static_cast<double>(rank.size() + 1));
+    form.push_back(calibration::CurveFormName(c.form));
+    k.push_back(static_cast<double>(names.size()));
+    chi2.push_back(c.chi2);
+    aicc.push_back(c.aicc_defined ? c.aicc : Nan());
+    loo.push_back(c.leave_one_out_defined ? c.leave_one_out_rms_eV : Nan());
+    converged.push_back(c.converged ? 1.0 : 0.0);
+    parameters.push_back(params);
   }
-  return out.str();
+  calibration::ResultTable t{"humidity_curves", {}};
+  t.Number("rank", "1", rank)
+      .Text("form", form)
+      .Number("num_parameters", "1", k)
+      .Number("chi2", "1", chi2)
+      .Number("aicc", "1", aicc)
+      .Number("leave_one_out_rms_eV", "eV", loo)
+      .Number("converged", "1", converged)
+      .Text("parameters", parameters);
+  return t;
 }
 
 // Delta phi of every fitted form on a 1 % grid over 0-100 % RH.
-std::string CurveGridCsv(const std::vector<CurveFit>& curves) {
-  std::ostringstream out;
-  out << "rh_percent";
-  for (const auto& c : curves) out << ",delta_phi_" << calibration::CurveFormName(c.form) << "_eV";
-  out << "\n";
-  for (int rh = 0; rh <= 100; ++rh) {
-    out << rh;
-    for (const auto& c : curves) out << "," << Text(c.Evaluate(rh));
-    out << "\n";
+calibration::ResultTable CurveGridTable(const std::vector<CurveFit>& curves) {
+  calibration::ResultTable t{"delta_phi_curve", {}};
+  std::vector<double> rh;
+  for (int x = 0; x <= 100; ++x) rh.push_back(x);
+  t.Number("rh_percent", "%", rh);
+  for (const auto& c : curves) {
+    std::vector<double> phi;
+    for (double x : rh) phi.push_back(c.Evaluate(x));
+    t.Number("delta_phi_" + calibration::CurveFormName(c.form) + "_eV", "eV", phi);
   }
-  return out.str();
+  return t;
+}
+
+// The simulated responses (HDF5 only; the cache holds them as CSV).
+calibration::ResultTable ResponsesTable(const std::map<BedCondition, ChargingResponse>& responses) {
+  std::vector<double> bed, mass, frequency, amplitude, time, q;
+  int k = 0;
+  for (const auto& [condition, r] : responses) {
+    for (std::size_t j = 0; j < r.time_s.size(); ++j) {
+      bed.push_back(k);
+      mass.push_back(condition.mass_loading_g);
+      frequency.push_back(condition.frequency_hz > 0 ? condition.frequency_hz : Nan());
+      amplitude.push_back(condition.amplitude_mm > 0 ? condition.amplitude_mm : Nan());
+      time.push_back(r.time_s[j]);
+      q.push_back(r.q_per_m_uC_per_kg_per_eV[j]);
+    }
+    ++k;
+  }
+  calibration::ResultTable t{"responses", {}};
+  t.Number("bed", "1", bed)
+      .Number("mass_loading_g", "g", mass)
+      .Number("frequency_hz", "Hz (NaN: the config's)", frequency)
+      .Number("amplitude_mm", "mm (NaN: the config's)", amplitude)
+      .Number("experiment_time_s", "s", time)
+      .Number("q_per_m_uC_per_kg_per_eV", "uC/kg/eV", q);
+  return t;
+}
+
+calibration::ResultAttributes InputAttributes(const nlohmann::json& record) {
+  calibration::ResultAttributes a;
+  for (const auto& [key, value] : record.items()) {
+    if (key == "responses" || key == "work_function_fits" || key == "humidity_curves" || key == "conditions")
+      continue;  // those are the tables
+    a.emplace_back("tribocal." + key, value.is_string() ? value.get<std::string>() : value.dump());
+  }
+  return a;
 }
 
 // The selected curve tabulated for `tribocal simulate` ([charging.humidity_curve],
@@ -403,11 +478,14 @@ FitReport RunFit(const FitRequest& request) {
                                 : nlohmann::json();
   record["selection"] = "lowest AICc (chi^2 + 2k + 2k(k+1)/(n-k-1)); forms with n <= k + 1 humidities have no AICc and rank last";
 
-  WriteText(staging.File("work_function_fit.csv"), FitsCsv(fits));
-  WriteText(staging.File("residuals.csv"), ResidualsCsv(fits));
+  std::vector<calibration::ResultTable> tables = {FitsTable(fits), ResidualsTable(fits)};
   if (!curves.empty()) {
-    WriteText(staging.File("humidity_curves.csv"), CurvesCsv(curves));
-    WriteText(staging.File("delta_phi_curve.csv"), CurveGridCsv(curves));
+    tables.push_back(CurvesTable(curves));
+    tables.push_back(CurveGridTable(curves));
+  }
+  for (const auto& t : tables) WriteText(staging.File(t.name + ".csv"), t.FormatCsv());
+  tables.push_back(ResponsesTable(model.responses()));
+  if (!curves.empty()) {
     const auto rhs = in.table.RelativeHumidities();
     if (curves[selected].aicc_defined)
       WriteText(staging.File("humidity_curve.toml"),
@@ -418,6 +496,7 @@ FitReport RunFit(const FitRequest& request) {
                                " humidities: the first of the list, not a choice)";
   }
   WriteText(staging.File("fit.json"), record.dump(2) + "\n");
+  calibration::WriteResultsHdf5(staging.File("fit.h5").string(), InputAttributes(record), tables);
   const fs::path png = staging.File("fit.png");
   if (request.plot) PlotFit(png.parent_path(), curves, png);
   staging.Commit();
@@ -486,11 +565,9 @@ FitReport RunValidate(const FitRequest& request) {
   }
   Staging& staging = *staging_holder;
 
-  std::ostringstream rows_csv, summary_csv;
-  rows_csv << "line,rh_percent,mass_loading_g,time_s,measured_uC_per_kg,predicted_uC_per_kg,sigma_uC_per_kg,"
-              "error_uC_per_kg,normalized_error\n";
-  summary_csv << "rh_percent,mass_loading_g,num_points,fitted_work_function_difference_eV,standard_error_eV,"
-                 "rms_error_uC_per_kg,rms_normalized_error,max_abs_normalized_error\n";
+  // Columns of validation.csv (per held-out reading) and validation_summary.csv.
+  std::vector<double> r_line, r_rh, r_mass, r_time, r_measured, r_predicted, r_sigma, r_error, r_normalized;
+  std::vector<double> s_rh, s_mass, s_n, s_phi, s_se, s_rms, s_nrms, s_nmax;
   nlohmann::json conditions = nlohmann::json::array();
   double total_sq = 0.0;
   int total_n = 0;
@@ -504,9 +581,15 @@ FitReport RunValidate(const FitRequest& request) {
       const double predicted = model.Predict(fit.work_function_difference_eV, m).q_per_m_uC_per_kg;
       by_mass[m.mass_loading_g].push_back({m, predicted});
       const double e = predicted - m.q_per_m_uC_per_kg;
-      rows_csv << m.line << "," << Text(rh) << "," << Text(m.mass_loading_g) << "," << Text(m.time_s) << ","
-               << Text(m.q_per_m_uC_per_kg) << "," << Text(predicted) << "," << Text(m.sigma_uC_per_kg) << ","
-               << Text(e) << "," << Text(e / m.sigma_uC_per_kg) << "\n";
+      r_line.push_back(m.line);
+      r_rh.push_back(rh);
+      r_mass.push_back(m.mass_loading_g);
+      r_time.push_back(m.time_s);
+      r_measured.push_back(m.q_per_m_uC_per_kg);
+      r_predicted.push_back(predicted);
+      r_sigma.push_back(m.sigma_uC_per_kg);
+      r_error.push_back(e);
+      r_normalized.push_back(e / m.sigma_uC_per_kg);
     }
     for (const auto& [mass, list] : by_mass) {
       double sq = 0.0, nsq = 0.0, nmax = 0.0;
@@ -519,9 +602,14 @@ FitReport RunValidate(const FitRequest& request) {
       const auto n = static_cast<double>(list.size());
       total_sq += sq;
       total_n += static_cast<int>(list.size());
-      summary_csv << Text(rh) << "," << Text(mass) << "," << list.size() << "," << Text(fit.work_function_difference_eV)
-                  << "," << Text(fit.standard_error_eV) << "," << Text(std::sqrt(sq / n)) << ","
-                  << Text(std::sqrt(nsq / n)) << "," << Text(nmax) << "\n";
+      s_rh.push_back(rh);
+      s_mass.push_back(mass);
+      s_n.push_back(n);
+      s_phi.push_back(fit.work_function_difference_eV);
+      s_se.push_back(fit.standard_error_eV);
+      s_rms.push_back(std::sqrt(sq / n));
+      s_nrms.push_back(std::sqrt(nsq / n));
+      s_nmax.push_back(nmax);
       conditions.push_back({{"rh_percent", rh},
                             {"mass_loading_g", mass},
                             {"num_points", list.size()},
@@ -536,8 +624,28 @@ FitReport RunValidate(const FitRequest& request) {
   report.validation_rms_uC_per_kg = total_n > 0 ? std::sqrt(total_sq / total_n) : Nan();
   record["conditions"] = conditions;
   record["rms_error_uC_per_kg"] = report.validation_rms_uC_per_kg;
-  WriteText(staging.File("validation.csv"), rows_csv.str());
-  WriteText(staging.File("validation_summary.csv"), summary_csv.str());
+  calibration::ResultTable rows{"validation", {}}, summary{"validation_summary", {}};
+  rows.Number("line", "1", r_line)
+      .Number("rh_percent", "%", r_rh)
+      .Number("mass_loading_g", "g", r_mass)
+      .Number("time_s", "s", r_time)
+      .Number("measured_uC_per_kg", "uC/kg", r_measured)
+      .Number("predicted_uC_per_kg", "uC/kg", r_predicted)
+      .Number("sigma_uC_per_kg", "uC/kg", r_sigma)
+      .Number("error_uC_per_kg", "uC/kg", r_error)
+      .Number("normalized_error", "1", r_normalized);
+  summary.Number("rh_percent", "%", s_rh)
+      .Number("mass_loading_g", "g", s_mass)
+      .Number("num_points", "1", s_n)
+      .Number("fitted_work_function_difference_eV", "eV", s_phi)
+      .Number("standard_error_eV", "eV", s_se)
+      .Number("rms_error_uC_per_kg", "uC/kg", s_rms)
+      .Number("rms_normalized_error", "1", s_nrms)
+      .Number("max_abs_normalized_error", "1", s_nmax);
+  WriteText(staging.File("validation.csv"), rows.FormatCsv());
+  WriteText(staging.File("validation_summary.csv"), summary.FormatCsv());
+  calibration::WriteResultsHdf5(staging.File("validation.h5").string(), InputAttributes(record),
+                                {rows, summary, ResponsesTable(model.responses())});
   WriteText(staging.File("validation.json"), record.dump(2) + "\n");
   const fs::path png = staging.File("validation.png");
   if (request.plot) {

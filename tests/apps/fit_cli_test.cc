@@ -5,6 +5,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "../dem_core/hdf5_test_support.hpp"
 #include "simulate_test_support.hpp"
 
 namespace tribo::app::testing {
@@ -58,8 +59,8 @@ TEST_F(FitCli, FitRecoversTheAnswerKeyAndReusesItsSimulations) {
   ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_NE(r.out.find("fit: 12 readings at 3 humidities; 2 bed(s) simulated, 0 from the cache"), std::string::npos)
       << r.out;
-  EXPECT_EQ(JoinNames(Entries(out)), "delta_phi_curve.csv, fit.json, humidity_curves.csv, residuals.csv, responses, "
-                                     "work_function_fit.csv");
+  EXPECT_EQ(JoinNames(Entries(out)), "delta_phi_curve.csv, fit.h5, fit.json, humidity_curves.csv, residuals.csv, "
+                                     "responses, work_function_fit.csv");
   const auto fit = nlohmann::json::parse(ReadText(fs::path(out) / "fit.json"));
   const auto answer = nlohmann::json::parse(ReadText(key));
   ASSERT_EQ(fit["work_function_fits"].size(), 3u);
@@ -78,6 +79,21 @@ TEST_F(FitCli, FitRecoversTheAnswerKeyAndReusesItsSimulations) {
   for (const auto& c : fit["humidity_curves"]) EXPECT_TRUE(c["aicc"].is_null());
   EXPECT_EQ(fit["config_text"].get<std::string>(), ReadText(tmp.config()));
 
+  // fit.h5: the same figures, each dataset with its units, the inputs as root attributes.
+  {
+    const H5::H5File h5((fs::path(out) / "fit.h5").string(), H5F_ACC_RDONLY);
+    const auto phi = test_support::ReadDataset<double>(h5, "/work_function_fit/work_function_difference_eV");
+    ASSERT_EQ(phi.values.size(), 3u);
+    for (int k = 0; k < 3; ++k)
+      EXPECT_EQ(phi.values[k], fit["work_function_fits"][k]["work_function_difference_eV"].get<double>());
+    EXPECT_EQ(test_support::UnitsOf(h5, "/work_function_fit/work_function_difference_eV"), "eV");
+    EXPECT_EQ(test_support::UnitsOf(h5, "/residuals/time_s"), "s");
+    EXPECT_EQ(test_support::UnitsOf(h5, "/responses/q_per_m_uC_per_kg_per_eV"), "uC/kg/eV");
+    EXPECT_EQ(test_support::ReadDataset<double>(h5, "/residuals/measured_uC_per_kg").values.size(), 12u);
+    EXPECT_EQ(test_support::StringAttribute(h5, "tribocal.config_text"), ReadText(tmp.config()));
+    EXPECT_EQ(test_support::StringAttribute(h5, "tribocal.table_text"), ReadText(table));
+  }
+
   // Again: both beds come from the cache, and the results are the same.
   const std::string first = ReadText(fs::path(out) / "work_function_fit.csv");
   r = RunTribocalCommand(tmp, "fit", {table, "-c", tmp.config().string(), "-o", out, "-q", "--no-plot"});
@@ -91,7 +107,7 @@ TEST_F(FitCli, ValidatePredictsTheHeldOutMassLoading) {
   const RunResult r = RunTribocalCommand(
       tmp, "validate", {table, "-c", tmp.config().string(), "-o", out, "--holdout-mass", "0.03", "-q", "--no-plot"});
   ASSERT_EQ(r.exit_code, 0) << r.err;
-  EXPECT_EQ(JoinNames(Entries(out)), "responses, validation.csv, validation.json, validation_summary.csv");
+  EXPECT_EQ(JoinNames(Entries(out)), "responses, validation.csv, validation.h5, validation.json, validation_summary.csv");
   const auto v = nlohmann::json::parse(ReadText(fs::path(out) / "validation.json"));
   ASSERT_EQ(v["conditions"].size(), 3u);  // one held-out mass at each of 3 humidities
   for (const auto& c : v["conditions"]) {
