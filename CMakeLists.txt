@@ -21,6 +21,7 @@ find_package(CLI11 REQUIRED)
 find_package(tomlplusplus REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(Ceres REQUIRED)
+find_package(NLopt REQUIRED)
 find_package(MPI REQUIRED COMPONENTS CXX)
 
 add_subdirectory(dem_core)

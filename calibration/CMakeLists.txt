@@ -1,5 +1,5 @@
 # tribo::calibration: experiment tables, forward models (spread over MPI
-# ranks), Ceres fits of Delta phi per humidity, Delta phi(RH) curves. Uses
+# ranks), Ceres (and NLopt) fits of Delta phi per humidity, Delta phi(RH) curves. Uses
 # dem_core; dem_core knows nothing of it.
 add_library(tribo_calibration
   src/dem_response.cpp
@@ -17,7 +17,7 @@ target_include_directories(tribo_calibration PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/
 target_compile_features(tribo_calibration PUBLIC cxx_std_20)
 target_link_libraries(tribo_calibration
   PUBLIC tribo::dem_core
-  PRIVATE Ceres::ceres MPI::MPI_CXX hdf5::hdf5_cpp hdf5::hdf5)
+  PRIVATE Ceres::ceres NLopt::nlopt MPI::MPI_CXX hdf5::hdf5_cpp hdf5::hdf5)
 # GCC 12 reports array bounds inside Ceres' Jet arithmetic (ceres/jet.h) for
 # the auto-differentiated curve residuals; the accesses are Ceres' own and in
 # bounds (the warning is a known false positive of -Warray-bounds on SSE code).

@@ -1,6 +1,8 @@
 #include "tribo/calibration/humidity_curve_fit.hpp"
 
 #include <ceres/ceres.h>
+#include <glog/logging.h>
+#include <nlopt.hpp>
 
 #include <algorithm>
 #include <array>
@@ -95,6 +97,15 @@ std::vector<std::vector<double>> StartingPoints(CurveForm form, std::span<const 
   return {};
 }
 
+double Chi2(CurveForm form, std::span<const HumidityPoint> points, const double* p) {
+  double chi2 = 0.0;
+  for (const auto& point : points) {
+    const double r = (CurveValue(form, p, point.rh_percent) - point.work_function_difference_eV) / point.standard_error_eV;
+    chi2 += r * r;
+  }
+  return std::isfinite(chi2) ? chi2 : HUGE_VAL;
+}
+
 template <int K>
 CurveFit Solve(CurveForm form, std::span<const HumidityPoint> points, const std::vector<double>& start,
                bool with_covariance) {
@@ -113,6 +124,7 @@ CurveFit Solve(CurveForm form, std::span<const HumidityPoint> points, const std:
     if (std::isfinite(b.lower[k])) problem.SetParameterLowerBound(p.data(), k, b.lower[k]);
     if (std::isfinite(b.upper[k])) problem.SetParameterUpperBound(p.data(), k, b.upper[k]);
   }
+  QuietCeresLog();
   ceres::Solver::Options options;
   options.linear_solver_type = ceres::DENSE_QR;
   options.max_num_iterations = 200;
@@ -139,23 +151,133 @@ CurveFit Solve(CurveForm form, std::span<const HumidityPoint> points, const std:
   return fit;
 }
 
+CurveFit SolveFrom(CurveForm form, std::span<const HumidityPoint> points, const std::vector<double>& start,
+                   bool with_covariance) {
+  return NumParameters(form) == 2 ? Solve<2>(form, points, start, with_covariance)
+                                  : Solve<3>(form, points, start, with_covariance);
+}
+
 CurveFit FitFrom(CurveForm form, std::span<const HumidityPoint> points, bool with_covariance) {
   CurveFit best;
   bool have = false;
-  for (const auto& start : StartingPoints(form, points)) {
+  std::vector<std::vector<double>> starts = StartingPoints(form, points);
+  starts.insert(starts.begin(), GlobalSearchStart(form, points));
+  for (const auto& start : starts) {
     CurveFit fit = NumParameters(form) == 2 ? Solve<2>(form, points, start, false) : Solve<3>(form, points, start, false);
     if (!have || (fit.converged && (!best.converged || fit.chi2 < best.chi2))) {
       best = fit;
       have = true;
     }
   }
-  if (with_covariance)  // once more from the best point, for its covariance
-    best = NumParameters(form) == 2 ? Solve<2>(form, points, best.parameters, true)
-                                    : Solve<3>(form, points, best.parameters, true);
+  if (with_covariance) best = SolveFrom(form, points, best.parameters, true);  // its covariance
   return best;
 }
 
 }  // namespace
+
+namespace {
+// Every form is phi0 (or a) times a shape plus, for the linear form, a slope:
+// for given shape parameters the best amplitude is a weighted linear least
+// squares, so the global search runs over the shape parameters alone
+// (variable projection) and no box is needed for the amplitude.
+struct Projected {
+  double amplitude = 0.0;
+  double chi2 = HUGE_VAL;
+};
+
+Projected ProjectAmplitude(CurveForm form, std::span<const HumidityPoint> points, std::vector<double> p) {
+  p[0] = 1.0;
+  double gg = 0.0, gf = 0.0;
+  for (const auto& q : points) {
+    const double w = 1.0 / (q.standard_error_eV * q.standard_error_eV);
+    const double g = CurveValue(form, p.data(), q.rh_percent);
+    gg += w * g * g;
+    gf += w * g * q.work_function_difference_eV;
+  }
+  Projected out;
+  if (!(gg > 0.0) || !std::isfinite(gg)) return out;
+  p[0] = gf / gg;
+  out.amplitude = p[0];
+  out.chi2 = Chi2(form, points, p.data());
+  return out;
+}
+
+// Closed-form weighted least squares of a + b RH.
+std::vector<double> LinearLeastSquares(std::span<const HumidityPoint> points) {
+  double sw = 0, sx = 0, sy = 0, sxx = 0, sxy = 0;
+  for (const auto& q : points) {
+    const double w = 1.0 / (q.standard_error_eV * q.standard_error_eV);
+    sw += w;
+    sx += w * q.rh_percent;
+    sy += w * q.work_function_difference_eV;
+    sxx += w * q.rh_percent * q.rh_percent;
+    sxy += w * q.rh_percent * q.work_function_difference_eV;
+  }
+  const double det = sw * sxx - sx * sx;
+  if (!(std::abs(det) > 0.0)) return {sy / sw, 0.0};
+  return {(sxx * sy - sx * sxy) / det, (sw * sxy - sx * sy) / det};
+}
+}  // namespace
+
+std::vector<double> GlobalSearchStart(CurveForm form, std::span<const HumidityPoint> points) {
+  if (form == CurveForm::kLinear) return LinearLeastSquares(points);
+  const int k = NumParameters(form);
+  const Bounds bounds = ParameterBounds(form);
+  // The shape parameters, those that span decades (RH_e, the logistic
+  // width, GAB's C) in their logarithm, so that the search spends its
+  // samples evenly over the decades.
+  std::vector<bool> logarithmic(static_cast<std::size_t>(k), false);
+  if (form == CurveForm::kExponential) logarithmic[1] = true;
+  if (form == CurveForm::kLogistic) logarithmic[2] = true;
+  if (form == CurveForm::kGab) logarithmic[1] = true;
+  std::vector<double> lower, upper;
+  for (int j = 1; j < k; ++j) {
+    const auto u = static_cast<std::size_t>(j);
+    lower.push_back(logarithmic[u] ? std::log(bounds.lower[u]) : bounds.lower[u]);
+    upper.push_back(logarithmic[u] ? std::log(bounds.upper[u]) : bounds.upper[u]);
+  }
+  struct Objective {
+    CurveForm form;
+    std::span<const HumidityPoint> points;
+    const std::vector<bool>* logarithmic;
+    std::vector<double> Parameters(const std::vector<double>& y) const {
+      std::vector<double> p(y.size() + 1, 1.0);
+      for (std::size_t j = 0; j < y.size(); ++j) p[j + 1] = (*logarithmic)[j + 1] ? std::exp(y[j]) : y[j];
+      return p;
+    }
+  } objective{form, points, &logarithmic};
+  // Controlled random search with local mutation: derivative-free, bounded,
+  // and with a fixed seed the same start every time.
+  nlopt::srand(20261218);
+  nlopt::opt opt(nlopt::GN_CRS2_LM, static_cast<unsigned>(k - 1));
+  opt.set_lower_bounds(lower);
+  opt.set_upper_bounds(upper);
+  opt.set_min_objective(
+      [](const std::vector<double>& y, std::vector<double>& /*grad*/, void* data) {
+        const auto* o = static_cast<const Objective*>(data);
+        return ProjectAmplitude(o->form, o->points, o->Parameters(y)).chi2;
+      },
+      &objective);
+  opt.set_maxeval(1000 * (k - 1));
+  std::vector<double> y(lower.size());
+  for (std::size_t j = 0; j < y.size(); ++j) y[j] = 0.5 * (lower[j] + upper[j]);
+  double chi2 = 0.0;
+  try {
+    opt.optimize(y, chi2);
+  } catch (const std::exception&) {
+    // NLopt stops on round-off or its own limits; y is then its best point so far.
+  }
+  std::vector<double> p = objective.Parameters(y);
+  p[0] = ProjectAmplitude(form, points, p).amplitude;
+  return p;
+}
+
+CurveFit FitHumidityCurveFrom(CurveForm form, std::span<const HumidityPoint> points, const std::vector<double>& start) {
+  if (static_cast<int>(start.size()) != NumParameters(form))
+    throw InputError("the " + CurveFormName(form) + " curve has " + std::to_string(NumParameters(form)) +
+                     " parameters; the start has " + std::to_string(start.size()));
+  return SolveFrom(form, points, start, true);
+}
 
 std::string CurveFormName(CurveForm form) {
   switch (form) {

@@ -1,6 +1,7 @@
 #include "tribo/calibration/work_function_fit.hpp"
 
 #include <ceres/ceres.h>
+#include <glog/logging.h>
 
 #include <cmath>
 #include <sstream>
@@ -30,6 +31,13 @@ class MeasurementResidual final : public ceres::SizedCostFunction<1, 1> {
 
 }  // namespace
 
+void QuietCeresLog() {
+  // Ceres reports through glog, which writes to stderr before (and without)
+  // InitGoogleLogging: a search step that leaves a curve's domain would print
+  // a line there. The fits report their own outcome (converged, chi^2).
+  FLAGS_minloglevel = google::GLOG_FATAL;
+}
+
 WorkFunctionFit FitWorkFunction(std::span<const Measurement> measurements, const ForwardModel& model,
                                 const WorkFunctionFitOptions& options) {
   if (measurements.empty()) throw InputError("FitWorkFunction: no measurements");
@@ -46,6 +54,7 @@ WorkFunctionFit FitWorkFunction(std::span<const Measurement> measurements, const
     throw InputError(out.str());
   }
 
+  QuietCeresLog();
   double phi = options.initial_eV;
   ceres::Problem problem;
   for (const auto& m : measurements) problem.AddResidualBlock(new MeasurementResidual(model, m), nullptr, &phi);

@@ -155,6 +155,37 @@ TEST(HumidityCurveFit, EachFormRecoversItsOwnParameters) {
   }
 }
 
+TEST(HumidityCurveFit, NloptGlobalSearchAloneFindsTheBasin) {
+  // Truths away from the fixed starts (a sharp logistic step at 20 %, a GAB
+  // curve with a strong C): Ceres from NLopt's start alone recovers them.
+  const std::vector<std::pair<CurveForm, std::vector<double>>> cases = {
+      {CurveForm::kLogistic, {0.7, 20.0, 3.0}}, {CurveForm::kGab, {0.6, 300.0, 0.3}}, {CurveForm::kExponential, {-0.5, 8.0}}};
+  for (const auto& [form, truth] : cases) {
+    const auto points = PointsOf(form, truth, 0.01);
+    const std::vector<double> start = GlobalSearchStart(form, points);
+    ASSERT_EQ(start.size(), truth.size());
+    EXPECT_EQ(GlobalSearchStart(form, points), start) << "the seeded search repeats itself";
+    // The search itself has come close: chi^2 at its point is small against
+    // the data's spread (chi^2 of the best constant, sum ((phi - mean)/se)^2).
+    auto chi2_of = [&](const std::vector<double>& p) {
+      double c = 0.0;
+      for (const auto& q : points) {
+        const double r = (EvaluateCurve(form, p, q.rh_percent) - q.work_function_difference_eV) / q.standard_error_eV;
+        c += r * r;
+      }
+      return c;
+    };
+    double mean = 0.0, spread = 0.0;
+    for (const auto& q : points) mean += q.work_function_difference_eV / points.size();
+    for (const auto& q : points) spread += std::pow((q.work_function_difference_eV - mean) / q.standard_error_eV, 2);
+    EXPECT_LT(chi2_of(start), 1e-3 * spread) << CurveFormName(form) << ": " << chi2_of(start) << " of " << spread;
+    const CurveFit fit = FitHumidityCurveFrom(form, points, start);
+    EXPECT_LT(fit.chi2, 1e-6) << CurveFormName(form);
+    for (std::size_t k = 0; k < truth.size(); ++k)
+      EXPECT_NEAR(fit.parameters[k], truth[k], 1e-3 * std::abs(truth[k])) << CurveFormName(form) << " p" << k;
+  }
+}
+
 TEST(HumidityCurveFit, AiccPicksTheFormTheDataCameFrom) {
   std::mt19937_64 rng(5);
   std::normal_distribution<double> noise(0.0, 0.01);

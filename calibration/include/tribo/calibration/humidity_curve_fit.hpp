@@ -1,6 +1,11 @@
-// Curve forms for Delta phi(RH) (DESIGN.md sec. 2.5), fitted with Ceres to the
+// Curve forms for Delta phi(RH) (DESIGN.md sec. 2.5), fitted to the
 // per-humidity fits (weights 1/standard error^2) and ranked by AICc, with the
-// leave-one-humidity-out prediction error of each form.
+// leave-one-humidity-out prediction error of each form. Each fit is a global
+// search with NLopt over the shape parameters (controlled random search in
+// their bounds, fixed seed; the amplitude is solved for by linear least
+// squares at every point) and Ceres Solver from its result and from a few
+// fixed starts, the lowest chi^2 kept; Ceres' covariance gives the standard
+// errors.
 //   linear       Delta phi = a + b RH
 //   exponential  Delta phi = phi0 exp(-RH / RH_e)
 //   logistic     Delta phi = phi0 / (1 + exp((RH - RH_50) / w))
@@ -52,6 +57,12 @@ struct CurveFit {
   bool converged = false;
   double Evaluate(double rh_percent) const { return EvaluateCurve(form, parameters, rh_percent); }
 };
+
+// NLopt's global search alone: the start it finds for `form` (the closed
+// form for the linear one).
+std::vector<double> GlobalSearchStart(CurveForm form, std::span<const HumidityPoint> points);
+// Ceres from one given start (with covariance); FitHumidityCurve tries several.
+CurveFit FitHumidityCurveFrom(CurveForm form, std::span<const HumidityPoint> points, const std::vector<double>& start);
 
 // Fits one form to the points (at least as many points as parameters, else
 // tribo::InputError).

@@ -49,6 +49,10 @@ struct WorkFunctionFit {
 WorkFunctionFit FitWorkFunction(std::span<const Measurement> measurements, const ForwardModel& model,
                                 const WorkFunctionFitOptions& options = {});
 
+// Ceres logs through glog to stderr; this keeps all but fatal messages out
+// (the fits say whether they converged). Called by every fit here.
+void QuietCeresLog();
+
 // One fit per relative humidity of the table, ascending in RH.
 std::vector<WorkFunctionFit> FitWorkFunctionPerHumidity(const ExperimentTable& table, const ForwardModel& model,
                                                         const WorkFunctionFitOptions& options = {});
