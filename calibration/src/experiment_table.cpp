@@ -8,6 +8,8 @@
 #include <sstream>
 #include <tuple>
 
+#include <H5Cpp.h>
+
 #include "tribo/dem/errors.hpp"
 
 namespace tribo::calibration {
@@ -61,13 +63,14 @@ std::string UnknownColumnMessage(std::string_view name) {
   return "unknown column '" + n + "'; allowed: " + AllowedColumns();
 }
 
+// Checks the fields of one row; `where` is "file:line" (CSV) or "file: row k" (HDF5).
 class RowReader {
  public:
-  RowReader(const std::string& source, int line) : source_(source), line_(line) {}
+  explicit RowReader(std::string where) : where_(std::move(where)) {}
 
   [[noreturn]] void Fail(std::string_view field, const std::string& rule, std::string_view value) const {
     std::ostringstream out;
-    out << source_ << ":" << line_ << ": field '" << field << "': " << rule << ", got '" << value << "'";
+    out << where_ << ": field '" << field << "': " << rule << ", got '" << value << "'";
     throw InputError(out.str());
   }
 
@@ -99,11 +102,68 @@ class RowReader {
   }
 
  private:
-  const std::string& source_;
-  int line_;
+  std::string where_;
 };
 
 constexpr double kInf = HUGE_VAL;
+
+bool KnownColumn(const std::string& name) {
+  return std::find(std::begin(kRequiredColumns), std::end(kRequiredColumns), name) != std::end(kRequiredColumns) ||
+         std::find(std::begin(kOptionalColumns), std::end(kOptionalColumns), name) != std::end(kOptionalColumns);
+}
+
+// Rows from their field texts, checked, with duplicated conditions refused.
+class TableBuilder {
+ public:
+  explicit TableBuilder(ExperimentTable& table) : table_(table) {}
+
+  // field(name): the row's text of a column, nullopt when the table has no
+  // such column. `where` prefixes messages ("t.csv:3"), `place` names the
+  // row in another row's message ("line 3"), `line` is stored.
+  template <typename Field>
+  void Add(const std::string& where, const std::string& place, int line, Field&& field) {
+    const RowReader r(where);
+    auto required = [&](const char* name) { return field(name).value_or(std::string_view{}); };
+    auto optional = [&](const char* name) -> std::optional<std::string_view> {
+      const auto v = field(name);
+      if (!v || v->empty()) return std::nullopt;
+      return v;
+    };
+    Measurement m;
+    m.line = line;
+    m.rh_percent = r.InRange("rh_percent", required("rh_percent"), 0.0, false, 100.0, false, "[0, 100] %");
+    m.mass_loading_g = r.InRange("mass_loading_g", required("mass_loading_g"), 0.0, true, kInf, true, "(0, inf) g");
+    m.time_s = r.InRange("time_s", required("time_s"), 0.0, false, kInf, true, "[0, inf) s");
+    m.q_per_m_uC_per_kg = r.Number("q_per_m_uC_per_kg", required("q_per_m_uC_per_kg"));
+    m.sigma_uC_per_kg =
+        r.InRange("sigma_uC_per_kg", required("sigma_uC_per_kg"), 0.0, true, kInf, true, "(0, inf) uC/kg");
+    if (auto v = optional("frequency_hz")) m.frequency_hz = r.InRange("frequency_hz", *v, 0.0, true, kInf, true, "(0, inf) Hz");
+    if (auto v = optional("amplitude_mm")) m.amplitude_mm = r.InRange("amplitude_mm", *v, 0.0, true, kInf, true, "(0, inf) mm");
+    if (auto v = optional("temperature_C"))
+      m.temperature_C = r.InRange("temperature_C", *v, -273.15, true, kInf, true, "(-273.15, inf) C");
+    if (auto v = optional("collected_fraction"))
+      m.collected_fraction = r.InRange("collected_fraction", *v, 0.0, true, 1.0, false, "(0, 1]");
+    if (auto v = optional("replicate")) m.replicate = r.Count("replicate", *v);
+
+    const Key key{m.rh_percent, m.mass_loading_g, m.time_s, m.frequency_hz.value_or(-1.0),
+                  m.amplitude_mm.value_or(-1.0), m.temperature_C.value_or(-1000.0), m.replicate.value_or(-1)};
+    const auto [it, fresh] = seen_.emplace(key, place);
+    if (!fresh) {
+      std::ostringstream out;
+      out << where << ": duplicated condition (rh_percent " << m.rh_percent << ", mass_loading_g "
+          << m.mass_loading_g << ", time_s " << m.time_s << ", and the same optional columns), first on "
+          << it->second << "; number repeated readings in a 'replicate' column";
+      throw InputError(out.str());
+    }
+    table_.rows.push_back(m);
+  }
+
+ private:
+  // Conditions seen so far, for duplicates: everything but the reading itself.
+  using Key = std::tuple<double, double, double, double, double, double, std::int64_t>;
+  ExperimentTable& table_;
+  std::map<Key, std::string> seen_;
+};
 
 }  // namespace
 
@@ -137,9 +197,7 @@ ExperimentTable ParseExperimentTable(std::string_view text, const std::string& s
 
   std::vector<std::string> columns;
   std::map<std::string, std::size_t> column_index;
-  // Conditions seen so far, for duplicates: everything but the reading itself.
-  using Key = std::tuple<double, double, double, double, double, double, std::int64_t>;
-  std::map<Key, int> seen;
+  TableBuilder builder(table);
 
   int line_number = 0;
   std::size_t pos = 0;
@@ -158,10 +216,7 @@ ExperimentTable ParseExperimentTable(std::string_view text, const std::string& s
     if (columns.empty()) {  // the header
       for (std::size_t k = 0; k < fields.size(); ++k) {
         const std::string name(fields[k]);
-        const bool known = std::find(std::begin(kRequiredColumns), std::end(kRequiredColumns), name) !=
-                               std::end(kRequiredColumns) ||
-                           std::find(std::begin(kOptionalColumns), std::end(kOptionalColumns), name) !=
-                               std::end(kOptionalColumns);
+        const bool known = KnownColumn(name);
         if (name.empty())
           throw InputError(source + ":" + std::to_string(line_number) + ": header column " +
                            std::to_string(k + 1) + " has no name");
@@ -181,47 +236,99 @@ ExperimentTable ParseExperimentTable(std::string_view text, const std::string& s
       throw InputError(source + ":" + std::to_string(line_number) + ": " + std::to_string(fields.size()) +
                        " fields, the header has " +
                        std::to_string(columns.size()));
-    const RowReader r(source, line_number);
-    auto field = [&](const char* name) { return fields[column_index.at(name)]; };
-    auto optional = [&](const char* name) -> std::optional<std::string_view> {
-      const auto it = column_index.find(name);
-      if (it == column_index.end() || fields[it->second].empty()) return std::nullopt;
-      return fields[it->second];
-    };
-    Measurement m;
-    m.line = line_number;
-    m.rh_percent = r.InRange("rh_percent", field("rh_percent"), 0.0, false, 100.0, false, "[0, 100] %");
-    m.mass_loading_g = r.InRange("mass_loading_g", field("mass_loading_g"), 0.0, true, kInf, true, "(0, inf) g");
-    m.time_s = r.InRange("time_s", field("time_s"), 0.0, false, kInf, true, "[0, inf) s");
-    m.q_per_m_uC_per_kg = r.Number("q_per_m_uC_per_kg", field("q_per_m_uC_per_kg"));
-    m.sigma_uC_per_kg = r.InRange("sigma_uC_per_kg", field("sigma_uC_per_kg"), 0.0, true, kInf, true, "(0, inf) uC/kg");
-    if (auto v = optional("frequency_hz")) m.frequency_hz = r.InRange("frequency_hz", *v, 0.0, true, kInf, true, "(0, inf) Hz");
-    if (auto v = optional("amplitude_mm")) m.amplitude_mm = r.InRange("amplitude_mm", *v, 0.0, true, kInf, true, "(0, inf) mm");
-    if (auto v = optional("temperature_C"))
-      m.temperature_C = r.InRange("temperature_C", *v, -273.15, true, kInf, true, "(-273.15, inf) C");
-    if (auto v = optional("collected_fraction"))
-      m.collected_fraction = r.InRange("collected_fraction", *v, 0.0, true, 1.0, false, "(0, 1]");
-    if (auto v = optional("replicate")) m.replicate = r.Count("replicate", *v);
-
-    const Key key{m.rh_percent, m.mass_loading_g, m.time_s, m.frequency_hz.value_or(-1.0),
-                  m.amplitude_mm.value_or(-1.0), m.temperature_C.value_or(-1000.0), m.replicate.value_or(-1)};
-    const auto [it, fresh] = seen.emplace(key, line_number);
-    if (!fresh) {
-      std::ostringstream out;
-      out << source << ":" << line_number << ": duplicated condition (rh_percent " << m.rh_percent
-          << ", mass_loading_g " << m.mass_loading_g << ", time_s " << m.time_s
-          << ", and the same optional columns), first on line " << it->second
-          << "; number repeated readings in a 'replicate' column";
-      throw InputError(out.str());
-    }
-    table.rows.push_back(m);
+    builder.Add(source + ":" + std::to_string(line_number), "line " + std::to_string(line_number), line_number,
+                [&](const char* name) -> std::optional<std::string_view> {
+                  const auto it = column_index.find(name);
+                  if (it == column_index.end()) return std::nullopt;
+                  return fields[it->second];
+                });
   }
   if (columns.empty()) throw InputError(source + ": no header line (the first line that is not a '#' comment)");
   if (table.rows.empty()) throw InputError(source + ": the table has a header but no rows");
   return table;
 }
 
+ExperimentTable ReadExperimentTableHdf5(const std::string& path) {
+  ExperimentTable table;
+  table.source = path;
+  H5::Exception::dontPrint();
+  std::map<std::string, std::vector<std::string>> columns;  // every value as text, for the row checks
+  std::size_t rows = 0;
+  std::string first_column;
+  try {
+    H5::H5File file;
+    try {
+      file.openFile(path, H5F_ACC_RDONLY);
+    } catch (const H5::Exception&) {
+      throw InputError(path + ": cannot open the experiment table as HDF5");
+    }
+    if (file.attrExists("comments")) {
+      const H5::Attribute a = file.openAttribute("comments");
+      std::string text;
+      a.read(a.getStrType(), text);
+      std::istringstream lines(text);
+      for (std::string line; std::getline(lines, line);) table.comments.emplace_back(Trim(line));
+    }
+    for (hsize_t k = 0; k < file.getNumObjs(); ++k) {
+      const std::string name = file.getObjnameByIdx(k);
+      if (file.childObjType(name) != H5O_TYPE_DATASET) continue;
+      if (!KnownColumn(name)) throw InputError(path + ": dataset /" + name + ": " + UnknownColumnMessage(name));
+      const H5::DataSet d = file.openDataSet(name);
+      const H5::DataSpace space = d.getSpace();
+      if (space.getSimpleExtentNdims() != 1)
+        throw InputError(path + ": dataset /" + name + " must be one-dimensional (one value per row)");
+      hsize_t n = 0;
+      space.getSimpleExtentDims(&n);
+      const H5T_class_t type = d.getTypeClass();
+      std::vector<std::string> text(n);
+      if (type == H5T_INTEGER) {
+        std::vector<std::int64_t> v(n);
+        if (n) d.read(v.data(), H5::PredType::NATIVE_INT64);
+        for (hsize_t j = 0; j < n; ++j) text[j] = std::to_string(v[j]);
+      } else if (type == H5T_FLOAT) {
+        std::vector<double> v(n);
+        if (n) d.read(v.data(), H5::PredType::NATIVE_DOUBLE);
+        for (hsize_t j = 0; j < n; ++j) {
+          char buffer[32];
+          const auto result = std::to_chars(buffer, buffer + sizeof buffer, v[j]);
+          text[j] = std::string(buffer, result.ptr);
+        }
+      } else {
+        throw InputError(path + ": dataset /" + name + " must hold numbers (integers or floating point)");
+      }
+      if (first_column.empty()) {
+        first_column = name;
+        rows = n;
+      } else if (n != rows) {
+        throw InputError(path + ": dataset /" + name + " has " + std::to_string(n) + " rows, /" + first_column +
+                         " has " + std::to_string(rows));
+      }
+      columns.emplace(name, std::move(text));
+    }
+  } catch (const H5::Exception& e) {
+    throw InputError(path + ": cannot read the experiment table (" + e.getDetailMsg() + ")");
+  }
+  for (auto required : kRequiredColumns)
+    if (!columns.count(std::string(required)))
+      throw InputError(path + ": missing dataset /" + std::string(required) +
+                       "; required: rh_percent, mass_loading_g, time_s, q_per_m_uC_per_kg, sigma_uC_per_kg");
+  TableBuilder builder(table);
+  for (std::size_t k = 0; k < rows; ++k) {
+    const std::string row = "row " + std::to_string(k + 1);
+    builder.Add(path + ": " + row, row, static_cast<int>(k + 1), [&](const char* name) -> std::optional<std::string_view> {
+      const auto it = columns.find(name);
+      if (it == columns.end()) return std::nullopt;
+      return std::string_view(it->second[k]);
+    });
+  }
+  if (table.rows.empty()) throw InputError(path + ": the table has no rows");
+  return table;
+}
+
 ExperimentTable ReadExperimentTable(const std::string& path) {
+  const auto dot = path.find_last_of('.');
+  const std::string extension = dot == std::string::npos ? "" : path.substr(dot);
+  if (extension == ".h5" || extension == ".hdf5") return ReadExperimentTableHdf5(path);
   std::ifstream in(path, std::ios::binary);
   if (!in) throw InputError(path + ": cannot open the experiment table");
   std::ostringstream text;

@@ -2,6 +2,7 @@
 // kind of bad input (sec. 5) naming the file, line, field, range and value.
 #include "tribo/calibration/experiment_table.hpp"
 
+#include <H5Cpp.h>
 #include <gtest/gtest.h>
 
 #include <filesystem>
@@ -105,6 +106,85 @@ TEST(ExperimentTable, MissingFileIsOneMessage) {
   } catch (const InputError& e) {
     EXPECT_EQ(std::string(e.what()), path + ": cannot open the experiment table");
   }
+}
+
+// An HDF5 table with the given 1-D datasets (doubles, or int64 for "replicate").
+std::string WriteHdf5Table(const std::string& name, const std::vector<std::pair<std::string, std::vector<double>>>& columns,
+                           const std::string& comments = "") {
+  const std::string path = (std::filesystem::temp_directory_path() / name).string();
+  H5::H5File file(path, H5F_ACC_TRUNC);
+  for (const auto& [column, values] : columns) {
+    const hsize_t dims[1] = {values.size()};
+    if (column == "replicate") {
+      std::vector<std::int64_t> ints(values.begin(), values.end());
+      H5::DataSet d = file.createDataSet(column, H5::PredType::NATIVE_INT64, H5::DataSpace(1, dims));
+      d.write(ints.data(), H5::PredType::NATIVE_INT64);
+    } else {
+      H5::DataSet d = file.createDataSet(column, H5::PredType::NATIVE_DOUBLE, H5::DataSpace(1, dims));
+      d.write(values.data(), H5::PredType::NATIVE_DOUBLE);
+    }
+  }
+  if (!comments.empty()) {
+    H5::StrType type(H5::PredType::C_S1, comments.size());
+    file.createAttribute("comments", type, H5::DataSpace(H5S_SCALAR)).write(type, comments);
+  }
+  return path;
+}
+
+std::string Hdf5ErrorOf(const std::string& path) {
+  try {
+    ReadExperimentTable(path);
+  } catch (const InputError& e) {
+    return e.what();
+  }
+  return "(no error)";
+}
+
+const std::vector<std::pair<std::string, std::vector<double>>> kHdf5Columns = {
+    {"rh_percent", {30, 30, 50}}, {"mass_loading_g", {5, 5, 10}}, {"time_s", {60, 60, 120}},
+    {"q_per_m_uC_per_kg", {-4.5, -4.7, -2.25}}, {"sigma_uC_per_kg", {0.2, 0.2, 0.1}}, {"replicate", {0, 1, 0}}};
+
+TEST(ExperimentTableHdf5, ReadsTheSameColumnsAsDatasets) {
+  const std::string path = WriteHdf5Table("tribocal_table_ok.h5", kHdf5Columns, "made by a test\nsecond line");
+  const ExperimentTable t = ReadExperimentTable(path);
+  ASSERT_EQ(t.rows.size(), 3u);
+  EXPECT_EQ(t.comments, (std::vector<std::string>{"made by a test", "second line"}));
+  EXPECT_EQ(t.rows[1].replicate, 1);
+  EXPECT_DOUBLE_EQ(t.rows[2].q_per_m_uC_per_kg, -2.25);
+  EXPECT_EQ(t.rows[2].line, 3);  // the row number
+  EXPECT_EQ(t.RelativeHumidities(), (std::vector<double>{30.0, 50.0}));
+  std::filesystem::remove(path);
+}
+
+TEST(ExperimentTableHdf5, ErrorsNameTheDatasetOrTheRow) {
+  auto with = [](std::string column, std::vector<double> values) {
+    auto c = kHdf5Columns;
+    for (auto& [name, v] : c)
+      if (name == column) v = values;
+    return c;
+  };
+  std::string p = WriteHdf5Table("tribocal_table_bad.h5", with("rh_percent", {30, 120, 50}));
+  EXPECT_EQ(Hdf5ErrorOf(p), p + ": row 2: field 'rh_percent': must be in [0, 100] %, got '120'");
+  p = WriteHdf5Table("tribocal_table_bad.h5", with("time_s", {60, 60}));
+  EXPECT_EQ(Hdf5ErrorOf(p), p + ": dataset /time_s has 2 rows, /mass_loading_g has 3");
+  auto missing = kHdf5Columns;
+  missing.erase(missing.begin() + 4);
+  p = WriteHdf5Table("tribocal_table_bad.h5", missing);
+  EXPECT_EQ(Hdf5ErrorOf(p), p + ": missing dataset /sigma_uC_per_kg; required: rh_percent, mass_loading_g, time_s, "
+                                "q_per_m_uC_per_kg, sigma_uC_per_kg");
+  auto unknown = kHdf5Columns;
+  unknown.push_back({"rh", {1, 2, 3}});
+  p = WriteHdf5Table("tribocal_table_bad.h5", unknown);
+  EXPECT_EQ(Hdf5ErrorOf(p), p + ": dataset /rh: column 'rh' has no unit in its name: write rh_percent");
+  auto duplicated = with("replicate", {0, 0, 0});
+  p = WriteHdf5Table("tribocal_table_bad.h5", duplicated);
+  EXPECT_NE(Hdf5ErrorOf(p).find(p + ": row 2: duplicated condition"), std::string::npos) << Hdf5ErrorOf(p);
+  EXPECT_NE(Hdf5ErrorOf(p).find("first on row 1"), std::string::npos) << Hdf5ErrorOf(p);
+  std::filesystem::remove(p);
+  const std::string not_hdf5 = (std::filesystem::temp_directory_path() / "tribocal_not_hdf5.h5").string();
+  std::ofstream(not_hdf5) << "rh_percent\n";
+  EXPECT_EQ(Hdf5ErrorOf(not_hdf5), not_hdf5 + ": cannot open the experiment table as HDF5");
+  std::filesystem::remove(not_hdf5);
 }
 
 }  // namespace

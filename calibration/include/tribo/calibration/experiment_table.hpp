@@ -1,7 +1,8 @@
 // Experiment tables (DESIGN.md sec. 4): q/m measured after vibrating for some
 // time, at several relative humidities and mass loadings. A CSV file whose
-// header names carry their units; lines starting with '#' before the header
-// say how the table was made. Every value is checked before any work starts
+// header names carry their units (lines starting with '#' before the header
+// say how the table was made), or an HDF5 file with the same columns as
+// datasets. Every value is checked before any work starts
 // (sec. 5): each error names the file, the line, the field, the allowed range
 // and the value received.
 #pragma once
@@ -26,7 +27,7 @@ struct Measurement {
   std::optional<double> temperature_C;       // > -273.15
   std::optional<double> collected_fraction;  // of the particles, (0, 1]
   std::optional<std::int64_t> replicate;     // integer >= 0; tells repeated readings apart
-  int line = 0;                      // line of the row in its file (1-based)
+  int line = 0;                      // line of the row in its file (1-based; the row number in HDF5)
 };
 
 struct ExperimentTable {
@@ -47,8 +48,14 @@ inline constexpr std::string_view kRequiredColumns[] = {"rh_percent", "mass_load
 inline constexpr std::string_view kOptionalColumns[] = {"frequency_hz", "amplitude_mm", "temperature_C",
                                                         "collected_fraction", "replicate"};
 
-// Reads a CSV table. Throws tribo::InputError.
+// Reads a table: HDF5 when the name ends in .h5 or .hdf5, else CSV. Throws
+// tribo::InputError.
 ExperimentTable ReadExperimentTable(const std::string& path);
+// HDF5: one 1-D numeric dataset per column in the root group, named as the
+// CSV columns, all of one length; an optional string attribute "comments"
+// on the root (lines) says how the table was made. Messages name the row
+// ("t.h5: row 3: field 'rh_percent': ...").
+ExperimentTable ReadExperimentTableHdf5(const std::string& path);
 // The same from text; `source` names it in messages.
 ExperimentTable ParseExperimentTable(std::string_view text, const std::string& source);
 
