@@ -425,6 +425,65 @@ void PlotFit(const fs::path& dir, const std::vector<CurveFit>& curves, const fs:
   RunGnuplot(script, png, "fit.png");
 }
 
+// q/m(t) the fit predicts for every (humidity, bed condition) of the table,
+// at the simulated samples up to the condition's longest reading there.
+calibration::ResultTable PredictedCurvesTable(const ExperimentTable& table, const std::vector<WorkFunctionFit>& fits,
+                                              const calibration::LinearResponseModel& model) {
+  std::vector<double> rh, mass, time, q;
+  for (const auto& f : fits) {
+    std::map<BedCondition, double> longest;
+    for (const auto& m : table.AtHumidity(f.rh_percent)) {
+      double& t = longest[BedCondition::Of(m)];
+      t = std::max(t, m.time_s);
+    }
+    for (const auto& [condition, until] : longest) {
+      const ChargingResponse& r = model.responses().at(condition);
+      for (std::size_t k = 0; k < r.time_s.size() && r.time_s[k] <= until; ++k) {
+        rh.push_back(f.rh_percent);
+        mass.push_back(condition.mass_loading_g);
+        time.push_back(r.time_s[k]);
+        q.push_back(f.work_function_difference_eV * r.q_per_m_uC_per_kg_per_eV[k]);
+      }
+    }
+  }
+  calibration::ResultTable t{"predicted_curves", {}};
+  t.Number("rh_percent", "%", rh)
+      .Number("mass_loading_g", "g", mass)
+      .Number("time_s", "s", time)
+      .Number("predicted_uC_per_kg", "uC/kg", q);
+  return t;
+}
+
+// q/m against time, a panel per mass loading: the readings with their sigma
+// and the fitted model's curve at each humidity, so that a mismatch shows
+// where in the charging curve it lies.
+void PlotCurves(const fs::path& dir, const ExperimentTable& table, const fs::path& png) {
+  const auto masses = table.MassLoadings();
+  const auto humidities = table.RelativeHumidities();
+  const fs::path script = dir / "q_per_m.gnuplot";
+  {
+    std::ofstream g(script);
+    g << "set terminal pngcairo size 900," << 300 * masses.size() + 60 << " noenhanced\nset output '" << png.string()
+      << "'\nset datafile separator ','\nset datafile columnheaders\nset grid\nset key outside right\n"
+      << "set multiplot layout " << masses.size() << ",1 title 'tribocal fit: q/m readings (points) and the fit (lines)'\n"
+      << "set xlabel 'experiment time [s]'\nset ylabel 'q/m [uC/kg]'\n";
+    for (const double m : masses) {
+      g << "set title 'mass loading " << Text(m) << " g'\nplot ";
+      for (std::size_t k = 0; k < humidities.size(); ++k) {
+        const std::string rh = Text(humidities[k]), mass = Text(m);
+        const std::string pick = "(column('rh_percent') == " + rh + " && column('mass_loading_g') == " + mass;
+        g << (k ? ", " : "") << "'" << (dir / "residuals.csv").string() << "' using 'time_s':" << pick
+          << " ? column('measured_uC_per_kg') : 1/0):'sigma_uC_per_kg' with yerrorbars pt 7 ps 0.6 lc " << k + 1
+          << " title 'RH " << rh << " %', '" << (dir / "predicted_curves.csv").string() << "' using 'time_s':" << pick
+          << " ? column('predicted_uC_per_kg') : 1/0) with lines lw 1.5 lc " << k + 1 << " notitle";
+      }
+      g << "\n";
+    }
+    g << "unset multiplot\n";
+  }
+  RunGnuplot(script, png, "q_per_m.png");
+}
+
 int SelectedIndex(const std::vector<CurveFit>& curves) {
   return curves.empty() ? -1 : 0;  // FitHumidityCurves sorts by AICc
 }
@@ -478,7 +537,8 @@ FitReport RunFit(const FitRequest& request) {
                                 : nlohmann::json();
   record["selection"] = "lowest AICc (chi^2 + 2k + 2k(k+1)/(n-k-1)); forms with n <= k + 1 humidities have no AICc and rank last";
 
-  std::vector<calibration::ResultTable> tables = {FitsTable(fits), ResidualsTable(fits)};
+  std::vector<calibration::ResultTable> tables = {FitsTable(fits), ResidualsTable(fits),
+                                                  PredictedCurvesTable(in.table, fits, model)};
   if (!curves.empty()) {
     tables.push_back(CurvesTable(curves));
     tables.push_back(CurveGridTable(curves));
@@ -498,7 +558,11 @@ FitReport RunFit(const FitRequest& request) {
   WriteText(staging.File("fit.json"), record.dump(2) + "\n");
   calibration::WriteResultsHdf5(staging.File("fit.h5").string(), InputAttributes(record), tables);
   const fs::path png = staging.File("fit.png");
-  if (request.plot) PlotFit(png.parent_path(), curves, png);
+  const fs::path curves_png = staging.File("q_per_m.png");
+  if (request.plot) {
+    PlotFit(png.parent_path(), curves, png);
+    PlotCurves(png.parent_path(), in.table, curves_png);
+  }
   staging.Commit();
   return report;
 }

@@ -59,8 +59,8 @@ TEST_F(FitCli, FitRecoversTheAnswerKeyAndReusesItsSimulations) {
   ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_NE(r.out.find("fit: 12 readings at 3 humidities; 2 bed(s) simulated, 0 from the cache"), std::string::npos)
       << r.out;
-  EXPECT_EQ(JoinNames(Entries(out)), "delta_phi_curve.csv, fit.h5, fit.json, humidity_curves.csv, residuals.csv, "
-                                     "responses, work_function_fit.csv");
+  EXPECT_EQ(JoinNames(Entries(out)), "delta_phi_curve.csv, fit.h5, fit.json, humidity_curves.csv, "
+                                     "predicted_curves.csv, residuals.csv, responses, work_function_fit.csv");
   const auto fit = nlohmann::json::parse(ReadText(fs::path(out) / "fit.json"));
   const auto answer = nlohmann::json::parse(ReadText(key));
   ASSERT_EQ(fit["work_function_fits"].size(), 3u);
