@@ -4,6 +4,7 @@
 #include <mpi.h>
 
 #include <cstdio>
+#include <cstdlib>
 #include <iostream>
 
 #include "fit_command.hpp"
@@ -77,7 +78,14 @@ int main(int argc, char** argv) {
 
   CLI11_PARSE(app, argc, argv);
   // fit, validate and synthesize share their simulations over MPI ranks
-  // when started by mpirun; alone, MPI makes a group of one.
+  // when an MPI launcher (mpirun, mpiexec, srun with PMI/PMIx) started
+  // them. Alone they do not initialise MPI: a group of one needs none, and
+  // OpenMPI's singleton start costs about half a second.
+  auto launched_by_mpi = [] {
+    for (const char* v : {"OMPI_COMM_WORLD_SIZE", "PMIX_RANK", "PMI_RANK", "PMI_SIZE"})
+      if (std::getenv(v) != nullptr) return true;
+    return false;
+  };
   struct MpiSession {
     bool on = false;
     MpiSession(bool wanted, int* argc, char*** argv) : on(wanted) {
@@ -87,7 +95,7 @@ int main(int argc, char** argv) {
     ~MpiSession() {
       if (on) MPI_Finalize();
     }
-  } mpi(fit->parsed() || validate->parsed() || synthesize->parsed(), &argc, &argv);
+  } mpi((fit->parsed() || validate->parsed() || synthesize->parsed()) && launched_by_mpi(), &argc, &argv);
   try {
     if (fit->parsed() || validate->parsed()) {
       if (!cache.empty()) fit_request.cache_directory = cache;

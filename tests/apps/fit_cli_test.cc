@@ -125,8 +125,12 @@ TEST_F(FitCli, MpiRanksShareTheBedsAndGiveTheSameFit) {
   ASSERT_EQ(RunTribocalCommand(tmp, "fit", {table, "-c", tmp.config().string(), "-o", alone, "-q", "--no-plot"}).exit_code, 0);
   const std::string shared = (tmp.root() / "shared").string();
   const fs::path log = tmp.log_dir() / "mpirun.txt";
-  // As root, OpenMPI's mpirun wants to be told that this is meant; two ranks on any number of cores.
-  const std::string command = "OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 mpirun --oversubscribe -np 2 " +
+  // As root, OpenMPI's mpirun wants to be told that this is meant; two ranks
+  // on any number of cores. Under the sanitizer build, LeakSanitizer would
+  // report OpenMPI's own allocations (its plugins are unloaded before the
+  // report, so they cannot be suppressed by name): leak checks off here only.
+  const std::string command = "LSAN_OPTIONS=detect_leaks=0 OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 "
+                              "mpirun --oversubscribe -np 2 " +
                               ShellQuote(TRIBOCAL_BINARY) + " fit " + ShellQuote(table) + " -c " +
                               ShellQuote(tmp.config().string()) + " -o " + ShellQuote(shared) + " -q --no-plot > " +
                               ShellQuote(log.string()) + " 2>&1";
