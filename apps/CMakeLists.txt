@@ -12,5 +12,17 @@ target_link_libraries(tribocal_app
   PUBLIC tribo::dem_core tribo::calibration
   PRIVATE tomlplusplus::tomlplusplus nlohmann_json::nlohmann_json)
 
+# The build's identity, part of the response cache's keys (a simulator
+# changed since a response was cached must not reuse it): the git
+# description of the source at configure time, and the compiler.
+execute_process(COMMAND git describe --always --dirty --abbrev=12
+                WORKING_DIRECTORY ${PROJECT_SOURCE_DIR} OUTPUT_VARIABLE tribocal_git_id
+                OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
+if(NOT tribocal_git_id)
+  set(tribocal_git_id "unknown")
+endif()
+target_compile_definitions(tribocal_app PRIVATE
+  TRIBOCAL_BUILD_ID="${PROJECT_VERSION} ${tribocal_git_id} ${CMAKE_CXX_COMPILER_ID}-${CMAKE_CXX_COMPILER_VERSION} ${CMAKE_BUILD_TYPE}")
+
 add_executable(tribocal tribocal/main.cpp)
 target_link_libraries(tribocal PRIVATE tribocal_app CLI11::CLI11 MPI::MPI_CXX)

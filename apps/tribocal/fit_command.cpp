@@ -1,6 +1,7 @@
 #include "fit_command.hpp"
 
 #include <omp.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <charconv>
@@ -9,6 +10,7 @@
 #include <fstream>
 #include <iostream>
 #include <map>
+#include <memory>
 #include <nlohmann/json.hpp>
 #include <sstream>
 
@@ -19,6 +21,7 @@
 #include "tribo/calibration/response_cache.hpp"
 #include "tribo/calibration/result_tables.hpp"
 #include "tribo/calibration/run_group.hpp"
+#include "tribo/calibration/text.hpp"
 #include "tribo/calibration/work_function_fit.hpp"
 #include "tribo/dem/errors.hpp"
 
@@ -33,12 +36,7 @@ using calibration::WorkFunctionFit;
 
 namespace {
 
-// Shortest text that reads back as the same double.
-std::string Text(double value) {
-  char text[32];
-  const auto result = std::to_chars(text, text + sizeof(text), value);
-  return std::string(text, result.ptr);
-}
+std::string Text(double value) { return calibration::RoundTripText(value); }
 
 double Nan() { return std::numeric_limits<double>::quiet_NaN(); }
 
@@ -49,12 +47,7 @@ std::string FileText(const std::string& path) {
   return text.str();
 }
 
-std::string Describe(const BedCondition& c) {
-  std::string s = "mass_loading_g " + Text(c.mass_loading_g);
-  if (c.frequency_hz > 0.0) s += ", frequency_hz " + Text(c.frequency_hz);
-  if (c.amplitude_mm > 0.0) s += ", amplitude_mm " + Text(c.amplitude_mm);
-  return s;
-}
+std::string Describe(const BedCondition& c) { return c.Describe(); }
 
 // Everything a fit reads, checked before any simulation starts.
 struct FitInputs {
@@ -80,35 +73,45 @@ FitInputs ReadInputs(const FitRequest& request) {
     throw ConfigError(c.Where("charging.electrostatic_forces") +
                       ": charging.electrostatic_forces must be false for a fit (with forces, q/m is not "
                       "proportional to Delta phi, which the fit's forward model uses); got true");
-  in.bed.simulation = c.simulation;
-  if (request.threads) {
-    if (*request.threads < 0)
-      throw ConfigError("--threads must be >= 0 (0: all cores); got " + std::to_string(*request.threads));
-    in.bed.simulation.num_threads = *request.threads == 0 ? omp_get_max_threads() : *request.threads;
+  in.bed = BedFromConfig(c, request.threads);
+  // A humidity whose readings are all at time 0 says nothing of Delta phi
+  // (no charge has moved yet).
+  for (const double rh : in.table.RelativeHumidities()) {
+    const auto rows = in.table.AtHumidity(rh);
+    if (std::none_of(rows.begin(), rows.end(), [](const Measurement& m) { return m.time_s > 0.0; }))
+      throw InputError(request.table_path + ":" + std::to_string(rows.front().line) + ": every reading at rh_percent " +
+                       Text(rh) + " is at time_s 0, before any charge moves: Delta phi cannot be fitted there");
   }
-  in.bed.insertion = c.insertion;
-  in.bed.mean_sphere_mass_kg = c.mean_sphere_mass_kg;
-  in.bed.settle_time_s = c.settle_time_s;
-  in.bed.sample_interval_s = c.output.sample_interval_s;
+  std::map<BedCondition, int> first_line;
   for (const Measurement& m : in.table.rows) {
     double& t = in.longest_time_s[BedCondition::Of(m)];
     t = std::max(t, m.time_s);
+    first_line.emplace(BedCondition::Of(m), m.line);
   }
+  // Every bed is checked (and its spheres inserted once) before any runs.
   for (const auto& [condition, time] : in.longest_time_s) {
     try {
-      calibration::PlanResponseRun(in.bed, condition);
+      calibration::CheckResponseRun(in.bed, condition, time);
     } catch (const ConfigError& e) {
-      throw ConfigError(request.table_path + " with " + request.config_path + ": " + e.what());
+      throw ConfigError(request.table_path + ":" + std::to_string(first_line.at(condition)) + " with " +
+                        request.config_path + ": " + e.what());
     }
   }
   return in;
 }
 
-// Results are written here and moved into the output folder only at the end.
+// Results are written here and moved into the output folder only at the
+// end. `outputs` are all the names the command may write: those a run does
+// not write are removed from the folder when it commits, so that no file of
+// an earlier run sits beside the new ones. A failed run leaves the folder as
+// it was (an output folder it made, it removes again when nothing but the
+// response cache came into it).
 class Staging {
  public:
-  explicit Staging(const fs::path& target) : target_(target), path_(target / ".partial-fit") {
+  Staging(const fs::path& target, std::vector<std::string> outputs)
+      : target_(target), path_(target / ".partial-fit"), outputs_(std::move(outputs)) {
     std::error_code ec;
+    made_target_ = !fs::exists(target_, ec);
     fs::create_directories(target_, ec);
     if (!ec) fs::remove_all(path_, ec);
     if (!ec) fs::create_directories(path_, ec);
@@ -118,27 +121,40 @@ class Staging {
     probe.close();
     fs::remove(path_ / "probe", ec);
   }
+  Staging(const Staging&) = delete;  // its destructor removes the folder: one owner
+  Staging& operator=(const Staging&) = delete;
   ~Staging() {
     std::error_code ec;
     fs::remove_all(path_, ec);
+    if (!committed_ && made_target_) fs::remove(target_, ec);  // only when empty
   }
   fs::path File(const std::string& name) {
     names_.push_back(name);
     return path_ / name;
   }
   void Commit() {
+    std::error_code ec;
+    for (const auto& name : outputs_)
+      if (!fs::exists(path_ / name, ec)) fs::remove(target_ / name, ec);  // an earlier run's
     for (const auto& name : names_) {
-      std::error_code ec;
       if (!fs::exists(path_ / name, ec)) continue;  // e.g. a plot gnuplot did not make
       fs::rename(path_ / name, target_ / name, ec);
       if (ec) throw InputError("cannot move " + name + " into '" + target_.string() + "': " + ec.message());
     }
+    committed_ = true;
   }
 
  private:
   fs::path target_, path_;
-  std::vector<std::string> names_;
+  std::vector<std::string> outputs_, names_;
+  bool made_target_ = false, committed_ = false;
 };
+
+const std::vector<std::string> kFitOutputs = {
+    "work_function_fit.csv", "residuals.csv", "predicted_curves.csv", "humidity_curves.csv", "delta_phi_curve.csv",
+    "humidity_curve.toml",   "fit.json",      "fit.h5",               "fit.png",             "q_per_m.png"};
+const std::vector<std::string> kValidateOutputs = {"validation.csv", "validation_summary.csv", "validation.json",
+                                                   "validation.h5", "validation.png"};
 
 void WriteText(const fs::path& path, const std::string& text) {
   std::ofstream out(path);
@@ -147,28 +163,31 @@ void WriteText(const fs::path& path, const std::string& text) {
   if (!out) throw InputError("cannot write " + path.string());
 }
 
+std::string CacheDirectory(const FitRequest& request, const fs::path& out_dir) {
+  const std::string dir = request.cache_directory.value_or((out_dir / "responses").string());
+  return dir == "none" ? "" : dir;
+}
+
 // Responses for every bed condition: from the cache when it has one long
 // enough, else simulated (and stored); the conditions are shared out over
 // the MPI ranks, and every rank gets every response.
 std::map<BedCondition, ChargingResponse> Responses(const FitInputs& in, const FitRequest& request,
                                                    const fs::path& out_dir, const calibration::RunGroup& group,
                                                    FitReport& report, nlohmann::json& record) {
-  std::string cache_dir = request.cache_directory.value_or((out_dir / "responses").string());
-  if (cache_dir == "none") cache_dir.clear();
-  const calibration::ResponseCache cache(cache_dir);
+  const calibration::ResponseCache cache(CacheDirectory(request, out_dir));
   const std::vector<std::pair<BedCondition, double>> conditions(in.longest_time_s.begin(), in.longest_time_s.end());
   // The key: what makes the run (the config as written, the condition and
   // the threads, which fix the order of the force sums), not how long it ran.
   auto key_of = [&](const BedCondition& condition) {
-    return "tribocal charging response 1\nthreads " + std::to_string(in.bed.simulation.num_threads) + "\n" +
-           Describe(condition) + "\nconfig:\n" + in.config_text;
+    return "tribocal charging response 1\nbuild " TRIBOCAL_BUILD_ID "\nthreads " +
+           std::to_string(in.bed.simulation.num_threads) + "\n" + Describe(condition) + "\nconfig:\n" + in.config_text;
   };
-  // Each result travels as [from_cache, n, times..., values...].
+  // Each result travels as [from_cache, packed response].
   const auto shared = group.Share(conditions.size(), [&](std::size_t k) {
     const auto& [condition, time] = conditions[k];
     const std::string key = key_of(condition);
     std::optional<ChargingResponse> r = cache.Load(key);
-    const bool cached = r && r->time_s.back() >= time;
+    const bool cached = r && r->Covers(time);
     if (!cached) {
       std::string label = "fit: bed " + std::to_string(k + 1) + "/" + std::to_string(conditions.size()) + " (" +
                           Describe(condition) + ")";
@@ -180,9 +199,9 @@ std::map<BedCondition, ChargingResponse> Responses(const FitInputs& in, const Fi
       bar.Finish();
       cache.Store(key, *r);
     }
-    std::vector<double> packed{cached ? 1.0 : 0.0, static_cast<double>(r->time_s.size())};
-    packed.insert(packed.end(), r->time_s.begin(), r->time_s.end());
-    packed.insert(packed.end(), r->q_per_m_uC_per_kg_per_eV.begin(), r->q_per_m_uC_per_kg_per_eV.end());
+    std::vector<double> packed{cached ? 1.0 : 0.0};
+    const std::vector<double> response = r->Packed();
+    packed.insert(packed.end(), response.begin(), response.end());
     return packed;
   });
   std::map<BedCondition, ChargingResponse> responses;
@@ -190,8 +209,7 @@ std::map<BedCondition, ChargingResponse> Responses(const FitInputs& in, const Fi
     const auto& condition = conditions[k].first;
     const std::vector<double>& p = shared[k];
     const bool cached = p[0] != 0.0;
-    const auto n = static_cast<std::ptrdiff_t>(p[1]);
-    ChargingResponse r{{p.begin() + 2, p.begin() + 2 + n}, {p.begin() + 2 + n, p.begin() + 2 + 2 * n}};
+    ChargingResponse r = ChargingResponse::Unpacked(p.data() + 1);
     ++(cached ? report.from_cache : report.simulated);
     record.push_back({{"mass_loading_g", condition.mass_loading_g},
                       {"frequency_hz", condition.frequency_hz > 0 ? nlohmann::json(condition.frequency_hz) : nlohmann::json()},
@@ -250,7 +268,8 @@ nlohmann::json FitsJson(const std::vector<WorkFunctionFit>& fits) {
                  {"chi2", f.chi2},
                  {"num_points", f.num_points},
                  {"reduced_chi2", f.reduced_chi2()},
-                 {"converged", f.converged}});
+                 {"converged", f.converged},
+                 {"at_bound", f.at_bound}});
   return j;
 }
 
@@ -293,7 +312,8 @@ nlohmann::json CurveJson(const CurveFit& c, int rank) {
           {"chi2", c.chi2},
           {"aicc", c.aicc_defined ? nlohmann::json(c.aicc) : nlohmann::json()},
           {"leave_one_out_rms_eV", c.leave_one_out_defined ? nlohmann::json(c.leave_one_out_rms_eV) : nlohmann::json()},
-          {"converged", c.converged}};
+          {"converged", c.converged},
+          {"at_bound", c.at_bound}};
 }
 
 calibration::ResultTable CurvesTable(const std::vector<CurveFit>& curves) {
@@ -412,7 +432,7 @@ void PlotFit(const fs::path& dir, const std::vector<CurveFit>& curves, const fs:
       << "plot '" << (dir / "work_function_fit.csv").string()
       << "' using 'rh_percent':'work_function_difference_eV':'standard_error_eV' with yerrorbars pt 7 title 'fitted per humidity'";
     for (std::size_t k = 0; k < curves.size(); ++k) {
-      const bool best = k == 0 && curves[k].aicc_defined;  // FitHumidityCurves ranks by AICc
+      const bool best = k == 0 && curves[k].selectable();  // FitHumidityCurves ranks by AICc
       g << ", '" << (dir / "delta_phi_curve.csv").string() << "' using 1:" << k + 2 << " with lines lw "
         << (best ? 2.5 : 1.0) << " title '" << calibration::CurveFormName(curves[k].form)
         << (best ? " (best AICc)" : "") << "'";
@@ -484,41 +504,104 @@ void PlotCurves(const fs::path& dir, const ExperimentTable& table, const fs::pat
   RunGnuplot(script, png, "q_per_m.png");
 }
 
+// The selected form: the first of FitHumidityCurves' ranking when it is
+// converged and has an AICc; -1 when none is.
 int SelectedIndex(const std::vector<CurveFit>& curves) {
-  return curves.empty() ? -1 : 0;  // FitHumidityCurves sorts by AICc
+  return !curves.empty() && curves.front().selectable() ? 0 : -1;
 }
 
-}  // namespace
+// nlohmann::json refuses invalid UTF-8 (a table's comment in Latin-1, say):
+// such bytes are replaced in the records, not fatal.
+std::string JsonText(const nlohmann::json& j) {
+  return j.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) + "\n";
+}
 
-FitReport RunFit(const FitRequest& request) {
+// What fit and validate share: every rank reads and checks the inputs
+// (plus `extra_check`), the root makes the staging folder, every rank can
+// write the response cache, the beds are simulated (shared out over the
+// ranks) or read from the cache. Returns nothing on the ranks other than 0,
+// which write no results.
+void CheckHoldout(const FitInputs& in, const FitRequest& request);
+
+struct PreparedRun {
+  FitInputs inputs;
+  std::unique_ptr<Staging> staging;
+  std::optional<calibration::LinearResponseModel> model;
+  FitReport report;
+  nlohmann::json record;
+};
+
+void ProbeCache(const std::string& dir, int rank) {
+  if (dir.empty()) return;
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  const fs::path probe = fs::path(dir) / (".probe_" + std::to_string(::getpid()) + "_" + std::to_string(rank));
+  std::ofstream out(probe);
+  if (ec || !out) throw InputError("--cache '" + dir + "': the response cache cannot be written there");
+  out.close();
+  fs::remove(probe, ec);
+}
+
+std::optional<PreparedRun> Prepare(const FitRequest& request, const char* command,
+                                   const std::vector<std::string>& outputs,
+                                   void (*extra_check)(const FitInputs&, const FitRequest&)) {
   const calibration::RunGroup group = calibration::RunGroup::World();
   const fs::path out_dir = request.output_directory;
-  // Every rank reads and checks the inputs; the root alone writes results.
-  std::optional<FitInputs> inputs;
-  std::optional<Staging> staging_holder;
+  PreparedRun run;
   std::exception_ptr error;
   try {
-    inputs.emplace(ReadInputs(request));
-    if (group.is_root()) staging_holder.emplace(out_dir);
+    run.inputs = ReadInputs(request);
+    if (extra_check) extra_check(run.inputs, request);
+    if (group.is_root()) run.staging = std::make_unique<Staging>(out_dir, outputs);
+    ProbeCache(CacheDirectory(request, out_dir), group.rank());
   } catch (...) {
     error = std::current_exception();
   }
   group.Check(error);
-  const FitInputs& in = *inputs;
-  FitReport report;
-  report.output_directory = out_dir.string();
-  report.measurements = static_cast<int>(in.table.rows.size());
-  report.ranks = group.size();
-  nlohmann::json record = InputsRecord(in, request, "fit");
+  run.report.output_directory = out_dir.string();
+  run.report.measurements = static_cast<int>(run.inputs.table.rows.size());
+  run.report.ranks = group.size();
+  run.record = InputsRecord(run.inputs, request, command);
   nlohmann::json responses_record = nlohmann::json::array();
-  const calibration::LinearResponseModel model(Responses(in, request, out_dir, group, report, responses_record));
-  record["responses"] = responses_record;
-  record["mpi_ranks"] = group.size();
-  if (!group.is_root()) {
-    report.wrote_results = false;
-    return report;
+  run.model.emplace(Responses(run.inputs, request, out_dir, group, run.report, responses_record));
+  run.record["responses"] = responses_record;
+  run.record["mpi_ranks"] = group.size();
+  if (!group.is_root()) return std::nullopt;
+  return run;
+}
+
+FitReport NotRoot() {
+  FitReport report;
+  report.wrote_results = false;
+  return report;
+}
+
+}  // namespace
+
+calibration::DemBed BedFromConfig(const SimulateConfig& config, std::optional<int> threads) {
+  calibration::DemBed bed;
+  bed.simulation = config.simulation;
+  if (threads) {
+    if (*threads < 0 || *threads > 1024)
+      throw ConfigError("--threads must be in [0, 1024] (0: all cores); got " + std::to_string(*threads));
+    bed.simulation.num_threads = *threads == 0 ? omp_get_max_threads() : *threads;
   }
-  Staging& staging = *staging_holder;
+  bed.insertion = config.insertion;
+  bed.mean_sphere_mass_kg = config.mean_sphere_mass_kg;
+  bed.settle_time_s = config.settle_time_s;
+  bed.sample_interval_s = config.output.sample_interval_s;
+  return bed;
+}
+
+FitReport RunFit(const FitRequest& request) {
+  std::optional<PreparedRun> prepared = Prepare(request, "fit", kFitOutputs, nullptr);
+  if (!prepared) return NotRoot();
+  PreparedRun& run = *prepared;
+  const FitInputs& in = run.inputs;
+  const calibration::LinearResponseModel& model = *run.model;
+  FitReport& report = run.report;
+  nlohmann::json& record = run.record;
+  Staging& staging = *run.staging;
 
   const std::vector<WorkFunctionFit> fits = calibration::FitWorkFunctionPerHumidity(in.table, model);
   report.humidities = static_cast<int>(fits.size());
@@ -528,14 +611,21 @@ FitReport RunFit(const FitRequest& request) {
     curves = calibration::FitHumidityCurves(points);
   }
   record["work_function_fits"] = FitsJson(fits);
+  for (const auto& f : fits)
+    if (!f.converged)
+      std::cerr << "tribocal: warning: Delta phi at rh_percent " << Text(f.rh_percent)
+                << (f.at_bound ? " reached the search bound (+-20 eV): check the table's units and signs"
+                               : " did not converge")
+                << "; it is left out of the curves\n";
   nlohmann::json curves_json = nlohmann::json::array();
   for (std::size_t k = 0; k < curves.size(); ++k) curves_json.push_back(CurveJson(curves[k], static_cast<int>(k) + 1));
   record["humidity_curves"] = curves_json;
   const int selected = SelectedIndex(curves);
-  record["selected_curve"] = selected >= 0 && curves[selected].aicc_defined
-                                ? nlohmann::json(calibration::CurveFormName(curves[selected].form))
-                                : nlohmann::json();
-  record["selection"] = "lowest AICc (chi^2 + 2k + 2k(k+1)/(n-k-1)); forms with n <= k + 1 humidities have no AICc and rank last";
+  record["selected_curve"] =
+      selected >= 0 ? nlohmann::json(calibration::CurveFormName(curves[selected].form)) : nlohmann::json();
+  record["selection"] =
+      "lowest AICc (chi^2 + 2k + 2k(k+1)/(n-k-1)) among converged fits; forms with n <= k + 1 humidities have no "
+      "AICc and are not selected";
 
   std::vector<calibration::ResultTable> tables = {FitsTable(fits), ResidualsTable(fits),
                                                   PredictedCurvesTable(in.table, fits, model)};
@@ -545,17 +635,14 @@ FitReport RunFit(const FitRequest& request) {
   }
   for (const auto& t : tables) WriteText(staging.File(t.name + ".csv"), t.FormatCsv());
   tables.push_back(ResponsesTable(model.responses()));
-  if (!curves.empty()) {
+  if (selected >= 0) {
     const auto rhs = in.table.RelativeHumidities();
-    if (curves[selected].aicc_defined)
-      WriteText(staging.File("humidity_curve.toml"),
+    WriteText(staging.File("humidity_curve.toml"),
               HumidityCurveToml(curves[selected], rhs.front(), rhs.back(), request.table_path));
     report.selected_curve = calibration::CurveFormName(curves[selected].form);
-    if (!curves[selected].aicc_defined)
-      report.selected_curve += " (no form has an AICc with " + std::to_string(fits.size()) +
-                               " humidities: the first of the list, not a choice)";
   }
-  WriteText(staging.File("fit.json"), record.dump(2) + "\n");
+  report.curves = static_cast<int>(curves.size());
+  WriteText(staging.File("fit.json"), JsonText(record));
   calibration::WriteResultsHdf5(staging.File("fit.h5").string(), InputAttributes(record), tables);
   const fs::path png = staging.File("fit.png");
   const fs::path curves_png = staging.File("q_per_m.png");
@@ -598,36 +685,16 @@ void CheckHoldout(const FitInputs& in, const FitRequest& request) {
 }  // namespace
 
 FitReport RunValidate(const FitRequest& request) {
-  const calibration::RunGroup group = calibration::RunGroup::World();
-  const fs::path out_dir = request.output_directory;
-  std::optional<FitInputs> inputs;
-  std::optional<Staging> staging_holder;
-  std::exception_ptr error;
-  try {
-    inputs.emplace(ReadInputs(request));
-    CheckHoldout(*inputs, request);
-    if (group.is_root()) staging_holder.emplace(out_dir);
-  } catch (...) {
-    error = std::current_exception();
-  }
-  group.Check(error);
-  const FitInputs& in = *inputs;
-  auto is_held_out = [&](double m) { return IsHeldOut(request, m); };
-  FitReport report;
-  report.output_directory = out_dir.string();
-  report.measurements = static_cast<int>(in.table.rows.size());
-  report.ranks = group.size();
-  nlohmann::json record = InputsRecord(in, request, "validate");
+  std::optional<PreparedRun> prepared = Prepare(request, "validate", kValidateOutputs, CheckHoldout);
+  if (!prepared) return NotRoot();
+  PreparedRun& run = *prepared;
+  const FitInputs& in = run.inputs;
+  const calibration::LinearResponseModel& model = *run.model;
+  FitReport& report = run.report;
+  nlohmann::json& record = run.record;
+  Staging& staging = *run.staging;
   record["holdout_mass_g"] = request.holdout_mass_g;
-  nlohmann::json responses_record = nlohmann::json::array();
-  const calibration::LinearResponseModel model(Responses(in, request, out_dir, group, report, responses_record));
-  record["responses"] = responses_record;
-  record["mpi_ranks"] = group.size();
-  if (!group.is_root()) {
-    report.wrote_results = false;
-    return report;
-  }
-  Staging& staging = *staging_holder;
+  auto is_held_out = [&](double m) { return IsHeldOut(request, m); };
 
   // Columns of validation.csv (per held-out reading) and validation_summary.csv.
   std::vector<double> r_line, r_rh, r_mass, r_time, r_measured, r_predicted, r_sigma, r_error, r_normalized;
@@ -710,7 +777,7 @@ FitReport RunValidate(const FitRequest& request) {
   WriteText(staging.File("validation_summary.csv"), summary.FormatCsv());
   calibration::WriteResultsHdf5(staging.File("validation.h5").string(), InputAttributes(record),
                                 {rows, summary, ResponsesTable(model.responses())});
-  WriteText(staging.File("validation.json"), record.dump(2) + "\n");
+  WriteText(staging.File("validation.json"), JsonText(record));
   const fs::path png = staging.File("validation.png");
   if (request.plot) {
     const fs::path script = png.parent_path() / "validation.gnuplot";

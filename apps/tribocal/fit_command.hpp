@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "tribo/calibration/dem_response.hpp"
+#include "simulate_config.hpp"
 #include "tribo/calibration/experiment_table.hpp"
 
 namespace tribo::app {
@@ -32,11 +33,16 @@ struct FitReport {
   int measurements = 0;
   int simulated = 0;                      // responses simulated by this run
   int from_cache = 0;                     // responses found in the cache
-  std::string selected_curve;             // fit only: the form with the best AICc
+  std::string selected_curve;             // fit only: the form with the best AICc ("" when none)
+  int curves = 0;                         // fit only: forms fitted
   double validation_rms_uC_per_kg = 0.0;  // validate only: over all held-out readings
   int ranks = 1;                          // MPI ranks that shared the simulations
   bool wrote_results = true;              // false on the ranks other than 0
 };
+
+// The bed of a `tribocal simulate` config as the calibration runs it;
+// `threads` replaces run.threads (0: all cores; in [0, 1024]).
+calibration::DemBed BedFromConfig(const SimulateConfig& config, std::optional<int> threads);
 
 // Both read and check every input before any simulation, and write their
 // results only when they succeed (into OUTPUT/.partial-fit first). Under

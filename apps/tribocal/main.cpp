@@ -81,10 +81,14 @@ int main(int argc, char** argv) {
   // when an MPI launcher (mpirun, mpiexec, srun with PMI/PMIx) started
   // them. Alone they do not initialise MPI: a group of one needs none, and
   // OpenMPI's singleton start costs about half a second.
+  // TRIBOCAL_MPI=1 forces MPI on (a launcher not recognised here), 0 off.
   auto launched_by_mpi = [] {
-    for (const char* v : {"OMPI_COMM_WORLD_SIZE", "PMIX_RANK", "PMI_RANK", "PMI_SIZE"})
+    if (const char* forced = std::getenv("TRIBOCAL_MPI")) return std::string(forced) != "0";
+    for (const char* v : {"OMPI_COMM_WORLD_SIZE", "PMIX_RANK", "PMI_RANK", "PMI_SIZE", "MV2_COMM_WORLD_SIZE",
+                          "MPI_LOCALNRANKS"})
       if (std::getenv(v) != nullptr) return true;
-    return false;
+    const char* slurm_tasks = std::getenv("SLURM_NTASKS");  // srun of several tasks
+    return slurm_tasks != nullptr && std::atoi(slurm_tasks) > 1 && std::getenv("SLURM_PROCID") != nullptr;
   };
   struct MpiSession {
     bool on = false;
@@ -106,9 +110,13 @@ int main(int argc, char** argv) {
         const auto report = tribo::app::RunFit(fit_request);
         if (!report.wrote_results) return 0;
         if (report.ranks > 1) std::printf("fit: simulations shared over %d MPI ranks\n", report.ranks);
-        std::printf("fit: %d readings at %d humidities; %d bed(s) simulated, %d from the cache; best curve %s\n",
-                    report.measurements, report.humidities, report.simulated, report.from_cache,
-                    report.selected_curve.empty() ? "(none: one humidity)" : report.selected_curve.c_str());
+        const std::string curve =
+            !report.selected_curve.empty() ? "best curve " + report.selected_curve
+            : report.curves == 0           ? "no curve (one humidity)"
+                                           : "no curve selected (no converged form has an AICc with " +
+                                       std::to_string(report.humidities) + " humidities)";
+        std::printf("fit: %d readings at %d humidities; %d bed(s) simulated, %d from the cache; %s\n",
+                    report.measurements, report.humidities, report.simulated, report.from_cache, curve.c_str());
         std::printf("fit: results in %s\n", report.output_directory.c_str());
       } else {
         const auto report = tribo::app::RunValidate(fit_request);

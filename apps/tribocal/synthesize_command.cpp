@@ -1,8 +1,6 @@
 #include "synthesize_command.hpp"
 
-#include <omp.h>
-
-#include <charconv>
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -10,18 +8,16 @@
 
 #include "progress.hpp"
 #include "simulate_config.hpp"
+#include "fit_command.hpp"
 #include "tribo/calibration/run_group.hpp"
+#include "tribo/calibration/text.hpp"
 #include "tribo/dem/errors.hpp"
 
 namespace tribo::app {
 namespace fs = std::filesystem;
 namespace {
 
-std::string Text(double value) {
-  char text[32];
-  const auto result = std::to_chars(text, text + sizeof(text), value);
-  return std::string(text, result.ptr);
-}
+std::string Text(double value) { return calibration::RoundTripText(value); }
 
 std::string List(const std::vector<double>& values) {
   std::string out;
@@ -57,7 +53,8 @@ void WriteAtomically(const std::string& path, const std::string& text) {
   if (ec) throw InputError("cannot move " + tmp + " to " + path + ": " + ec.message());
 }
 
-// Everything checked before the first run; the files only on the rank that writes them.
+// Everything checked before the first run (on every rank, so that an error
+// all meet is told once); the files only on the rank that writes them.
 void CheckRequest(const SimulateConfig& config, const SynthesizeRequest& request, bool writer) {
   if (!config.humidity_curve)
     throw ConfigError(config.Where("charging.humidity_curve") +
@@ -65,11 +62,21 @@ void CheckRequest(const SimulateConfig& config, const SynthesizeRequest& request
                       "the true Delta phi(RH) of the table");
   if (config.insertion_method != "random")
     throw ConfigError(config.Where("insertion.method") + ": insertion.method must be \"random\" for synthesize");
-  if (const std::string m = request.table.Validate(); !m.empty()) throw ConfigError("synthesize: " + m);
-  if (request.threads && *request.threads < 0)
-    throw ConfigError("--threads must be >= 0 (0: all cores); got " + std::to_string(*request.threads));
-  if (request.answer_key_path.empty() || request.answer_key_path == request.table_path)
+  const auto& o = request.table;
+  if (const std::string m = o.Validate(); !m.empty()) throw ConfigError("synthesize: " + m);
+  for (const double rh : o.rh_percent)
+    if (!config.humidity_curve->Covers(rh))
+      throw ConfigError(config.Where("charging.humidity_curve") + ": --rh " + Text(rh) +
+                        " is outside the true curve's range [" + Text(config.humidity_curve->min_rh_percent()) + ", " +
+                        Text(config.humidity_curve->max_rh_percent()) + "] %");
+  const calibration::DemBed bed = BedFromConfig(config, request.threads);
+  const double longest = *std::max_element(o.time_s.begin(), o.time_s.end());
+  for (const double m : o.mass_loading_g) calibration::CheckResponseRun(bed, calibration::BedCondition{m, 0.0, 0.0}, longest);
+  if (request.answer_key_path.empty())
     throw ConfigError("synthesize: --answer-key must name a file apart from the table");
+  std::error_code ec;
+  if (fs::weakly_canonical(request.answer_key_path, ec) == fs::weakly_canonical(request.table_path, ec))
+    throw ConfigError("synthesize: --answer-key and --output name the same file (" + request.table_path + ")");
   if (writer) {
     CheckWritable(request.table_path, "--output");
     CheckWritable(request.answer_key_path, "--answer-key");
@@ -91,13 +98,7 @@ void RunSynthesize(const SynthesizeRequest& request) {
   group.Check(error);
   const SimulateConfig& config = *read;
 
-  calibration::DemBed bed;
-  bed.simulation = config.simulation;
-  if (request.threads) bed.simulation.num_threads = *request.threads == 0 ? omp_get_max_threads() : *request.threads;
-  bed.insertion = config.insertion;
-  bed.mean_sphere_mass_kg = config.mean_sphere_mass_kg;
-  bed.settle_time_s = config.settle_time_s;
-  bed.sample_interval_s = config.output.sample_interval_s;
+  const calibration::DemBed bed = BedFromConfig(config, request.threads);
   std::unique_ptr<ProgressBar> bar;
   int current = 0;
   const auto made = calibration::SynthesizeTable(

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <sstream>
 
+#include "tribo/calibration/text.hpp"
 #include "tribo/dem/errors.hpp"
 
 namespace tribo::calibration {
@@ -22,12 +23,30 @@ std::int64_t SpheresForMass(const DemBed& bed, double mass_loading_g) {
 }
 
 namespace {
-std::string Describe(const BedCondition& condition) {
-  std::ostringstream where;
-  where << "bed of mass_loading_g " << condition.mass_loading_g;
-  if (condition.frequency_hz > 0.0) where << ", frequency_hz " << condition.frequency_hz;
-  if (condition.amplitude_mm > 0.0) where << ", amplitude_mm " << condition.amplitude_mm;
-  return where.str();
+std::string Describe(const BedCondition& condition) { return "bed of " + condition.Describe(); }
+}  // namespace
+
+namespace {
+// Bed runs longer than this many steps are refused before they start.
+constexpr double kMaxSteps = 1e12;
+
+std::int64_t SamplesFor(const DemBed& bed, const dem::SimulationOptions& options, double experiment_time_s,
+                        const std::string& where) {
+  const double dt = options.time_step_s;
+  const auto sample_every = std::max<std::int64_t>(1, static_cast<std::int64_t>(std::llround(bed.sample_interval_s / dt)));
+  const double alpha = options.charging.acceleration;
+  const double steps = experiment_time_s / alpha / dt;
+  if (!(steps <= kMaxSteps))
+    throw ConfigError(where + ": an experiment time of " + RoundTripText(experiment_time_s) + " s needs " +
+                      RoundTripText(steps) + " steps of " + RoundTripText(dt) + " s at alpha = " + RoundTripText(alpha) +
+                      "; at most 1e12");
+  auto time_of = [&](std::int64_t samples) {
+    return alpha * (static_cast<double>(samples * sample_every) * dt);
+  };
+  auto samples = std::max<std::int64_t>(1, static_cast<std::int64_t>(std::ceil(steps / static_cast<double>(sample_every))));
+  while (samples > 1 && time_of(samples - 1) >= experiment_time_s) --samples;
+  while (time_of(samples) < experiment_time_s) ++samples;
+  return samples;
 }
 }  // namespace
 
@@ -49,6 +68,16 @@ ResponseRun PlanResponseRun(const DemBed& bed, const BedCondition& condition) {
   return run;
 }
 
+void CheckResponseRun(const DemBed& bed, const BedCondition& condition, double experiment_time_s) {
+  const ResponseRun run = PlanResponseRun(bed, condition);
+  SamplesFor(bed, run.simulation, experiment_time_s, Describe(condition));
+  try {
+    dem::InsertRandomPacking(run.insertion, run.simulation.container, run.simulation.particle_material.density_kg_per_m3);
+  } catch (const std::runtime_error& e) {
+    throw ConfigError(Describe(condition) + " (" + std::to_string(run.insertion.count) + " spheres): " + e.what());
+  }
+}
+
 ChargeSeries SimulateChargeSeries(const DemBed& bed, const BedCondition& condition, double work_function_difference_eV,
                                   double experiment_time_s,
                                   const std::function<void(std::int64_t, std::int64_t)>& progress) {
@@ -59,13 +88,12 @@ ChargeSeries SimulateChargeSeries(const DemBed& bed, const BedCondition& conditi
     throw ConfigError(Describe(condition) + ": the experiment time must be finite and >= 0; got " +
                       std::to_string(experiment_time_s));
   const double dt = options.time_step_s;
-  const double vibration_time_s = experiment_time_s / options.charging.acceleration;
   auto steps = [dt](double t) { return static_cast<std::int64_t>(std::llround(t / dt)); };
   const std::int64_t settle_steps = steps(bed.settle_time_s);
   const std::int64_t sample_every = std::max<std::int64_t>(1, steps(bed.sample_interval_s));
-  // Whole samples, the last at or beyond experiment_time_s.
-  const std::int64_t samples =
-      std::max<std::int64_t>(1, static_cast<std::int64_t>(std::ceil(vibration_time_s / (sample_every * dt) - 1e-9)));
+  // Whole samples, the last at or beyond experiment_time_s, with the time
+  // computed as Simulation::Diagnostics computes it (alpha (n dt)).
+  const std::int64_t samples = SamplesFor(bed, options, experiment_time_s, Describe(condition));
   const std::int64_t vibration_steps = samples * sample_every;
 
   std::unique_ptr<dem::Simulation> sim;

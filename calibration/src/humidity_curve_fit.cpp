@@ -135,18 +135,30 @@ CurveFit Solve(CurveForm form, std::span<const HumidityPoint> points, const std:
   ceres::Solver::Summary summary;
   ceres::Solve(options, &problem, &summary);
   fit.converged = summary.IsSolutionUsable() && summary.termination_type == ceres::CONVERGENCE;
-  fit.chi2 = 2.0 * summary.final_cost;
+  // A first evaluation that failed leaves final_cost at -1: no chi^2 then.
+  fit.chi2 = summary.IsSolutionUsable() && summary.final_cost >= 0.0 ? 2.0 * summary.final_cost : HUGE_VAL;
   fit.parameters.assign(p.begin(), p.end());
   fit.standard_errors.assign(K, kNaN);
+  std::array<bool, K> on_bound{};
+  for (int k = 0; k < K; ++k) {
+    const double scale = 1e-9 * std::max(1.0, std::abs(p[k]));
+    on_bound[k] = (std::isfinite(b.lower[k]) && p[k] - b.lower[k] <= scale) ||
+                  (std::isfinite(b.upper[k]) && b.upper[k] - p[k] <= scale);
+    fit.at_bound = fit.at_bound || on_bound[k];
+  }
   if (with_covariance && fit.converged) {
+    // The default options refuse a rank-deficient problem (a parameter the
+    // points cannot fix): its standard errors then stay NaN, rather than the
+    // pseudo-inverse's small, meaningless values.
     ceres::Covariance::Options covariance_options;
     covariance_options.algorithm_type = ceres::DENSE_SVD;
-    covariance_options.null_space_rank = -1;  // a singular direction gives NaN, not a failure
     ceres::Covariance covariance(covariance_options);
     std::vector<std::pair<const double*, const double*>> blocks = {{p.data(), p.data()}};
     std::array<double, K * K> c{};
     if (covariance.Compute(blocks, &problem) && covariance.GetCovarianceBlock(p.data(), p.data(), c.data()))
-      for (int k = 0; k < K; ++k) fit.standard_errors[k] = c[k * K + k] > 0.0 ? std::sqrt(c[k * K + k]) : kNaN;
+      for (int k = 0; k < K; ++k)
+        // At a bound the covariance of the unbounded problem says nothing.
+        fit.standard_errors[k] = c[k * K + k] > 0.0 && !on_bound[k] ? std::sqrt(c[k * K + k]) : kNaN;
   }
   return fit;
 }
@@ -340,16 +352,21 @@ std::vector<CurveFit> FitHumidityCurves(std::span<const HumidityPoint> points) {
   std::vector<CurveFit> fits;
   for (const CurveForm form : kAllCurveForms)
     if (static_cast<int>(points.size()) >= NumParameters(form)) fits.push_back(FitHumidityCurve(form, points));
-  std::stable_sort(fits.begin(), fits.end(), [](const CurveFit& a, const CurveFit& b) {
-    if (a.aicc_defined != b.aicc_defined) return a.aicc_defined;
-    return a.aicc_defined && a.aicc < b.aicc;
+  // Converged fits with an AICc first, by AICc; then converged ones without;
+  // fits that did not converge last.
+  auto tier = [](const CurveFit& c) { return !c.converged ? 2 : c.aicc_defined ? 0 : 1; };
+  std::stable_sort(fits.begin(), fits.end(), [&](const CurveFit& a, const CurveFit& b) {
+    if (tier(a) != tier(b)) return tier(a) < tier(b);
+    return tier(a) == 0 && a.aicc < b.aicc;
   });
   return fits;
 }
 
 std::vector<HumidityPoint> HumidityPoints(std::span<const WorkFunctionFit> fits) {
   std::vector<HumidityPoint> points;
-  for (const auto& f : fits) points.push_back({f.rh_percent, f.work_function_difference_eV, f.standard_error_eV});
+  for (const auto& f : fits)
+    if (f.converged && f.standard_error_eV > 0.0)
+      points.push_back({f.rh_percent, f.work_function_difference_eV, f.standard_error_eV});
   return points;
 }
 

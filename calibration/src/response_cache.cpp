@@ -6,6 +6,8 @@
 #include <fstream>
 #include <sstream>
 
+#include <unistd.h>
+
 #include "tribo/dem/errors.hpp"
 
 namespace tribo::calibration {
@@ -34,28 +36,35 @@ std::string OneLine(const std::string& key) {
 }
 
 constexpr const char* kKeyPrefix = "# key: ";
+constexpr const char* kDataPrefix = "# data_fnv1a: ";
+
+std::string Hex(std::uint64_t h) {
+  char text[20];
+  std::snprintf(text, sizeof text, "%016" PRIx64, h);
+  return text;
+}
 constexpr const char* kColumns = "experiment_time_s,q_per_m_uC_per_kg_per_eV";
 
 }  // namespace
 
 std::string ResponseCache::PathFor(const std::string& key) const {
-  char name[64];
-  std::snprintf(name, sizeof name, "response_%016" PRIx64 ".csv", Fnv1a64(key));
-  return (fs::path(directory_) / name).string();
+  return (fs::path(directory_) / ("response_" + Hex(Fnv1a64(key)) + ".csv")).string();
 }
 
 std::optional<ChargingResponse> ResponseCache::Load(const std::string& key) const {
   if (!enabled()) return std::nullopt;
   std::ifstream in(PathFor(key));
   if (!in) return std::nullopt;
-  std::string line;
+  std::string line, data, data_hash;
   bool key_matches = false, columns_seen = false;
   ChargingResponse r;
   while (std::getline(in, line)) {
     if (line.rfind("#", 0) == 0) {
       if (line.rfind(kKeyPrefix, 0) == 0) key_matches = line.substr(std::string(kKeyPrefix).size()) == OneLine(key);
+      if (line.rfind(kDataPrefix, 0) == 0) data_hash = line.substr(std::string(kDataPrefix).size());
       continue;
     }
+    if (columns_seen) data += line + "\n";
     if (!columns_seen) {
       if (line != kColumns) return std::nullopt;
       columns_seen = true;
@@ -69,7 +78,8 @@ std::optional<ChargingResponse> ResponseCache::Load(const std::string& key) cons
     r.time_s.push_back(t);
     r.q_per_m_uC_per_kg_per_eV.push_back(q);
   }
-  if (!key_matches || r.time_s.empty()) return std::nullopt;
+  // The data must be the data stored: an edited or truncated file is a miss.
+  if (!key_matches || r.time_s.empty() || data_hash != Hex(Fnv1a64(data))) return std::nullopt;
   return r;
 }
 
@@ -78,17 +88,19 @@ void ResponseCache::Store(const std::string& key, const ChargingResponse& respon
   std::error_code ec;
   fs::create_directories(directory_, ec);
   const std::string path = PathFor(key);
-  const std::string tmp = path + ".tmp";
+  // Processes sharing a cache folder write their own temporary files.
+  const std::string tmp = path + ".tmp" + std::to_string(::getpid());
   {
     std::ofstream out(tmp);
     if (!out) throw InputError(directory_ + ": cannot write to the response cache (" + tmp + ")");
-    out << "# tribocal charging response: q/m per eV of Delta phi against experiment time\n";
-    out << kKeyPrefix << OneLine(key) << "\n" << kColumns << "\n";
+    std::string data;
     char buffer[80];
     for (std::size_t k = 0; k < response.time_s.size(); ++k) {
       std::snprintf(buffer, sizeof buffer, "%.17g,%.17g\n", response.time_s[k], response.q_per_m_uC_per_kg_per_eV[k]);
-      out << buffer;
+      data += buffer;
     }
+    out << "# tribocal charging response: q/m per eV of Delta phi against experiment time\n";
+    out << kKeyPrefix << OneLine(key) << "\n" << kDataPrefix << Hex(Fnv1a64(data)) << "\n" << kColumns << "\n" << data;
     out.flush();
     if (!out) throw InputError(directory_ + ": cannot write to the response cache (" + tmp + ")");
   }

@@ -18,18 +18,13 @@ RunGroup RunGroup::World() {
 }
 
 void RunGroup::Check(std::exception_ptr error) const {
-  int failed = error ? 1 : 0;
-  int root_failed = failed;
-  if (size_ > 1) {
-    int any = 0;
-    MPI_Allreduce(&failed, &any, 1, MPI_INT, MPI_MAX, MPI_COMM_WORLD);
-    MPI_Bcast(&root_failed, 1, MPI_INT, 0, MPI_COMM_WORLD);
-    failed = any;
-  }
-  // An error rank 0 has too (bad input every rank read) is reported by rank
-  // 0 alone; one only some other rank met (a run of its own), by that rank.
-  if (error && (is_root() || !root_failed)) std::rethrow_exception(error);
-  if (failed) throw PeerFailure();
+  // The lowest rank that failed reports; size_ when none did.
+  int mine = error ? rank_ : size_;
+  int first = mine;
+  if (size_ > 1) MPI_Allreduce(&mine, &first, 1, MPI_INT, MPI_MIN, MPI_COMM_WORLD);
+  if (first == size_) return;
+  if (first == rank_) std::rethrow_exception(error);
+  throw PeerFailure();
 }
 
 std::vector<std::vector<double>> RunGroup::Share(std::size_t items,

@@ -6,24 +6,18 @@
 #include <random>
 #include <sstream>
 
+#include "tribo/calibration/text.hpp"
 #include "tribo/dem/errors.hpp"
 
 namespace tribo::calibration {
 namespace {
 
-std::string Text(double value) {
-  char text[32];
-  const auto result = std::to_chars(text, text + sizeof(text), value);
-  return std::string(text, result.ptr);
-}
+std::string Text(double value) { return RoundTripText(value); }
 
-double Interpolate(const ChargeSeries& s, double t) {
-  const auto hi = std::lower_bound(s.time_s.begin(), s.time_s.end(), t);
-  const auto k = static_cast<std::size_t>(hi - s.time_s.begin());
-  if (k == 0) return s.q_per_m_uC_per_kg.front();
-  if (k >= s.time_s.size()) return s.q_per_m_uC_per_kg.back();
-  const double w = (t - s.time_s[k - 1]) / (s.time_s[k] - s.time_s[k - 1]);
-  return (1.0 - w) * s.q_per_m_uC_per_kg[k - 1] + w * s.q_per_m_uC_per_kg[k];
+// Whether a list holds a value twice (a table with duplicated conditions).
+bool HasDuplicates(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return std::adjacent_find(v.begin(), v.end()) != v.end();
 }
 
 }  // namespace
@@ -41,6 +35,8 @@ std::string SyntheticTableOptions::Validate() const {
     return "the relative noise must be >= 0; got " + Text(relative_noise);
   if (!(noise_floor_uC_per_kg > 0.0) || !std::isfinite(noise_floor_uC_per_kg))
     return "the noise floor must be > 0 uC/kg; got " + Text(noise_floor_uC_per_kg);
+  if (HasDuplicates(rh_percent) || HasDuplicates(mass_loading_g) || HasDuplicates(time_s))
+    return "a humidity, mass loading or time is given twice (the table would hold duplicated conditions)";
   return "";
 }
 
@@ -64,15 +60,13 @@ SyntheticTable SynthesizeTable(const DemBed& bed, const dem::HumidityCurve& trut
   // Run k is (rh k / masses, mass k % masses); each travels as [n, times..., values...].
   const auto shared = group.Share(static_cast<std::size_t>(runs), [&](std::size_t k) {
     const double phi = truth.Evaluate(options.rh_percent[k / masses]);
-    const ChargeSeries series =
+    ChargeSeries series =
         SimulateChargeSeries(bed, BedCondition{options.mass_loading_g[k % masses], 0.0, 0.0}, phi, longest,
                              [&](std::int64_t done, std::int64_t total) {
                                if (progress) progress(static_cast<int>(k) + 1, runs, done, total);
                              });
-    std::vector<double> packed{static_cast<double>(series.time_s.size())};
-    packed.insert(packed.end(), series.time_s.begin(), series.time_s.end());
-    packed.insert(packed.end(), series.q_per_m_uC_per_kg.begin(), series.q_per_m_uC_per_kg.end());
-    return packed;
+    // Read as the fit reads its responses (ChargingResponse::At), here holding q/m itself.
+    return ChargingResponse{std::move(series.time_s), std::move(series.q_per_m_uC_per_kg)}.Packed();
   });
   int line = 0;  // the row number (the reader sets file lines when the table is read back)
   for (std::size_t r = 0; r < options.rh_percent.size(); ++r) {
@@ -80,15 +74,13 @@ SyntheticTable SynthesizeTable(const DemBed& bed, const dem::HumidityCurve& trut
     out.true_rh_percent.push_back(rh);
     out.true_work_function_difference_eV.push_back(truth.Evaluate(rh));
     for (std::size_t j = 0; j < masses; ++j) {
-      const std::vector<double>& p = shared[r * masses + j];
-      const auto n = static_cast<std::ptrdiff_t>(p[0]);
-      const ChargeSeries series{{p.begin() + 1, p.begin() + 1 + n}, {p.begin() + 1 + n, p.begin() + 1 + 2 * n}};
+      const ChargingResponse series = ChargingResponse::Unpacked(shared[r * masses + j].data());
       for (const double t : times) {
         Measurement m;
         m.rh_percent = rh;
         m.mass_loading_g = options.mass_loading_g[j];
         m.time_s = t;
-        const double clean = Interpolate(series, t);
+        const double clean = series.At(t);
         m.sigma_uC_per_kg = std::max(options.relative_noise * std::abs(clean), options.noise_floor_uC_per_kg);
         m.q_per_m_uC_per_kg = clean + m.sigma_uC_per_kg * normal(rng);
         m.line = ++line;

@@ -68,16 +68,18 @@ WorkFunctionFit FitWorkFunction(std::span<const Measurement> measurements, const
   solver.logging_type = ceres::SILENT;
   ceres::Solver::Summary summary;
   ceres::Solve(solver, &problem, &summary);
-  fit.converged = summary.IsSolutionUsable() && summary.termination_type == ceres::CONVERGENCE;
   fit.work_function_difference_eV = phi;
-  fit.chi2 = 2.0 * summary.final_cost;  // Ceres' cost is half the sum of squares
+  fit.chi2 = summary.final_cost >= 0.0 ? 2.0 * summary.final_cost : HUGE_VAL;  // Ceres' cost: half the sum of squares
+  const double margin = 1e-9 * (options.upper_eV - options.lower_eV);
+  fit.at_bound = phi - options.lower_eV <= margin || options.upper_eV - phi <= margin;
+  fit.converged = summary.IsSolutionUsable() && summary.termination_type == ceres::CONVERGENCE && !fit.at_bound;
 
   ceres::Covariance::Options covariance_options;
   ceres::Covariance covariance(covariance_options);
   std::vector<std::pair<const double*, const double*>> blocks = {{&phi, &phi}};
   double variance = NAN;
-  if (covariance.Compute(blocks, &problem)) covariance.GetCovarianceBlock(&phi, &phi, &variance);
-  fit.standard_error_eV = std::sqrt(variance);
+  if (!fit.at_bound && covariance.Compute(blocks, &problem)) covariance.GetCovarianceBlock(&phi, &phi, &variance);
+  fit.standard_error_eV = std::sqrt(variance);  // NaN at a bound: the covariance ignores it
 
   for (const auto& m : measurements) {
     const Prediction p = model.Predict(phi, m);

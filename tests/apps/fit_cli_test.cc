@@ -102,6 +102,29 @@ TEST_F(FitCli, FitRecoversTheAnswerKeyAndReusesItsSimulations) {
   EXPECT_EQ(ReadText(fs::path(out) / "work_function_fit.csv"), first);
 }
 
+TEST_F(FitCli, ARunLeavesNoFileOfAnEarlierOne) {
+  const std::string out = (tmp.root() / "fit").string();
+  ASSERT_EQ(RunTribocalCommand(tmp, "fit", {table, "-c", tmp.config().string(), "-o", out, "-q", "--no-plot"}).exit_code, 0);
+  EXPECT_TRUE(fs::exists(fs::path(out) / "humidity_curves.csv"));
+  // One humidity: no curves, and the earlier run's curve files go.
+  const fs::path one = tmp.case_dir() / "one.csv";
+  std::string text = "rh_percent,mass_loading_g,time_s,q_per_m_uC_per_kg,sigma_uC_per_kg\n";
+  for (const auto& line : Lines(ReadText(table)))
+    if (line.rfind("20,", 0) == 0) text += line + "\n";
+  WriteText(one, text);
+  const RunResult r = RunTribocalCommand(tmp, "fit", {one.string(), "-c", tmp.config().string(), "-o", out, "-q", "--no-plot"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.out.find("no curve (one humidity)"), std::string::npos) << r.out;
+  EXPECT_EQ(JoinNames(Entries(out)), "fit.h5, fit.json, predicted_curves.csv, residuals.csv, responses, work_function_fit.csv");
+  // A run that fails into a folder it made leaves no folder.
+  const std::string fresh = (tmp.root() / "fresh").string();
+  const fs::path bad = tmp.case_dir() / "bad_rh.csv";
+  WriteText(bad, "rh_percent,mass_loading_g,time_s,q_per_m_uC_per_kg,sigma_uC_per_kg\n30,0.05,1,-0.1,0.01\n"
+                 "60,0.05,0,0,0.01\n");
+  EXPECT_EQ(RunTribocalCommand(tmp, "fit", {bad.string(), "-c", tmp.config().string(), "-o", fresh, "-q"}).exit_code, 2);
+  EXPECT_FALSE(fs::exists(fresh));
+}
+
 TEST_F(FitCli, ValidatePredictsTheHeldOutMassLoading) {
   const std::string out = (tmp.root() / "validate").string();
   const RunResult r = RunTribocalCommand(
@@ -173,6 +196,32 @@ TEST_F(FitCli, BadInputIsOneMessageAndNoResults) {
   expect_refused("validate",
                  {table, "-c", tmp.config().string(), "-o", out, "--holdout-mass", "0.03", "--holdout-mass", "0.05", "-q"},
                  "every reading of " + table + " is held out");
+  const fs::path at_start = tmp.case_dir() / "at_start.csv";
+  WriteText(at_start, "rh_percent,mass_loading_g,time_s,q_per_m_uC_per_kg,sigma_uC_per_kg\n30,0.05,1,-0.1,0.01\n"
+                      "60,0.05,0,0,0.01\n");
+  expect_refused("fit", {at_start.string(), "-c", tmp.config().string(), "-o", out, "-q"},
+                 at_start.string() + ":3: every reading at rh_percent 60 is at time_s 0, before any charge moves");
+  const fs::path far = tmp.case_dir() / "far.csv";
+  WriteText(far, "rh_percent,mass_loading_g,time_s,q_per_m_uC_per_kg,sigma_uC_per_kg\n30,0.05,1e300,-0.1,0.01\n");
+  expect_refused("fit", {far.string(), "-c", tmp.config().string(), "-o", out, "-q"},
+                 far.string() + ":2 with " + tmp.config().string() + ": bed of mass_loading_g 0.05: an experiment time of 1e+300 s needs");
+  const fs::path full = tmp.case_dir() / "full.csv";
+  WriteText(full, "rh_percent,mass_loading_g,time_s,q_per_m_uC_per_kg,sigma_uC_per_kg\n30,0.05,1,-0.1,0.01\n"
+                  "30,5,1,-0.1,0.01\n");
+  expect_refused("fit", {full.string(), "-c", tmp.config().string(), "-o", out, "-q"},
+                 full.string() + ":3 with " + tmp.config().string() + ": bed of mass_loading_g 5 (");
+  const fs::path a_file0 = tmp.case_dir() / "a_file0";
+  WriteText(a_file0, "");
+  expect_refused("fit", {table, "-c", tmp.config().string(), "-o", out, "--cache", (a_file0 / "c").string(), "-q"},
+                 "--cache '" + (a_file0 / "c").string() + "': the response cache cannot be written there");
+  expect_refused("synthesize",
+                 {"-c", tmp.config().string(), "--rh", "20", "--mass", "0.05", "--time", "1", "-o",
+                  (tmp.case_dir() / "same.csv").string(), "--answer-key", (tmp.case_dir() / "." / "same.csv").string()},
+                 "--answer-key and --output name the same file");
+  expect_refused("synthesize",
+                 {"-c", tmp.config().string(), "--rh", "20,20", "--mass", "0.05", "--time", "1", "-o",
+                  (tmp.case_dir() / "s.csv").string(), "--answer-key", (tmp.case_dir() / "k.json").string()},
+                 "a humidity, mass loading or time is given twice");
   // An output folder under a regular file cannot be made.
   const fs::path a_file = tmp.case_dir() / "a_file";
   WriteText(a_file, "");

@@ -71,6 +71,22 @@ TEST(DemResponse, ChargePerMassIsProportionalToDeltaPhi) {
   EXPECT_EQ(response.q_per_m_uC_per_kg_per_eV, at_1.q_per_m_uC_per_kg);
 }
 
+TEST(DemResponse, ARunReachesATimeThatFallsOnASample) {
+  // 0.45 s of experiment time is 2250 steps of 2 us at alpha = 100, the 45th
+  // sample; alpha (n dt) rounds to a hair below 0.45 and the run must still
+  // cover it (it did not: the fit then failed after simulating).
+  TempFolder tmp;
+  const DemBed bed = BedOf(ChargingBed(), tmp);
+  const ChargingResponse r = SimulateChargingResponse(bed, BedCondition{0.05, 0.0, 0.0}, 0.45);
+  EXPECT_TRUE(r.Covers(0.45)) << r.time_s.back();
+  EXPECT_NO_THROW(r.At(0.45));
+  EXPECT_LE(r.time_s.size(), 47u);  // t = 0 and 45 samples, or one more when alpha n dt < 0.45
+  // At 0.45 s: the sample there (interpolated a hair's breadth away from it).
+  std::size_t k = 0;
+  while (k + 1 < r.time_s.size() && std::abs(r.time_s[k] - 0.45) > 1e-9) ++k;
+  EXPECT_NEAR(r.At(0.45), r.q_per_m_uC_per_kg_per_eV[k], 1e-6 * std::abs(r.q_per_m_uC_per_kg_per_eV[k]));
+}
+
 TEST(DemResponse, RunsFollowTheCondition) {
   TempFolder tmp;
   const DemBed bed = BedOf(ChargingBed(), tmp);
@@ -116,6 +132,16 @@ TEST(ResponseCache, StoresExactlyAndMissesOnAnotherKey) {
   EXPECT_EQ(back->time_s, r.time_s);  // bit for bit
   EXPECT_EQ(back->q_per_m_uC_per_kg_per_eV, r.q_per_m_uC_per_kg_per_eV);
   EXPECT_FALSE(cache.Load("key a\nline 2").has_value());
+  // Its data edited (one digit), the file is a miss.
+  {
+    const std::string path = cache.PathFor("key a\nline two");
+    std::string text = app::testing::ReadText(path);
+    const auto at = text.find("-0.33333");
+    ASSERT_NE(at, std::string::npos) << text;
+    text[at + 3] = '4';
+    app::testing::WriteText(path, text);
+  }
+  EXPECT_FALSE(cache.Load("key a\nline two").has_value());
   // A file whose stored key differs (a collision, or edited) is a miss.
   {
     std::ofstream out(cache.PathFor("key b"));

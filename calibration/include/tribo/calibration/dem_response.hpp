@@ -43,6 +43,12 @@ struct ResponseRun {
   dem::InsertionOptions insertion;
 };
 ResponseRun PlanResponseRun(const DemBed& bed, const BedCondition& condition);
+// Everything a run can refuse, before it runs: PlanResponseRun, the number
+// of steps experiment_time_s needs (at most 1e12), and the insertion of the
+// spheres (random sequential addition; a bed too full for the insertion
+// region fails here, not after other beds were simulated). Throws
+// tribo::ConfigError prefixed with the condition.
+void CheckResponseRun(const DemBed& bed, const BedCondition& condition, double experiment_time_s);
 
 // q/m against experiment time of one simulated bed.
 struct ChargeSeries {

@@ -4,6 +4,7 @@
 #pragma once
 
 #include <map>
+#include <span>
 #include <string>
 #include <tuple>
 #include <vector>
@@ -34,14 +35,24 @@ struct BedCondition {
   static BedCondition Of(const Measurement& m) {
     return {m.mass_loading_g, m.frequency_hz.value_or(0.0), m.amplitude_mm.value_or(0.0)};
   }
+  // "mass_loading_g 0.5[, frequency_hz 20][, amplitude_mm 1.5]", numbers round-trip.
+  std::string Describe() const;
 };
 
 // q/m per eV of Delta phi against experiment time, for one bed condition.
 struct ChargingResponse {
   std::vector<double> time_s;                    // ascending, starting at 0
   std::vector<double> q_per_m_uC_per_kg_per_eV;  // at those times
-  // Linear interpolation; throws tribo::InputError when t is beyond the last time.
+  // Whether At accepts t: within [first, last] time, the last with a
+  // tolerance of 1e-9 of it (experiment times are products alpha n dt, and
+  // a table's 0.45 s may be a rounding step beyond the sample meant for it).
+  bool Covers(double t) const;
+  // Linear interpolation (the last value within the tolerance beyond the
+  // last time); throws tribo::InputError when t is not covered.
   double At(double t) const;
+  // As one array for sending between MPI ranks: [n, times..., values...].
+  std::vector<double> Packed() const;
+  static ChargingResponse Unpacked(const double* packed);
 };
 
 // The baseline charging model moves charge in proportion to the driving

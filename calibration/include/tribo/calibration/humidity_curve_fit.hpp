@@ -55,6 +55,9 @@ struct CurveFit {
   double leave_one_out_rms_eV = 0.0;
   bool leave_one_out_defined = false;
   bool converged = false;
+  bool at_bound = false;  // some parameter ended on its bound (its standard error is then NaN)
+  // A selected curve: converged, with an AICc.
+  bool selectable() const { return converged && aicc_defined; }
   double Evaluate(double rh_percent) const { return EvaluateCurve(form, parameters, rh_percent); }
 };
 
@@ -67,10 +70,12 @@ CurveFit FitHumidityCurveFrom(CurveForm form, std::span<const HumidityPoint> poi
 // Fits one form to the points (at least as many points as parameters, else
 // tribo::InputError).
 CurveFit FitHumidityCurve(CurveForm form, std::span<const HumidityPoint> points);
-// Every form the points allow (n >= k), best AICc first; forms whose AICc is
-// undefined follow, in the order of kAllCurveForms.
+// Every form the points allow (n >= k): converged fits with an AICc first,
+// best AICc first; then converged fits without an AICc and then fits that
+// did not converge, each in the order of kAllCurveForms.
 std::vector<CurveFit> FitHumidityCurves(std::span<const HumidityPoint> points);
 
+// The converged per-humidity fits with a positive standard error.
 std::vector<HumidityPoint> HumidityPoints(std::span<const WorkFunctionFit> fits);
 
 }  // namespace tribo::calibration

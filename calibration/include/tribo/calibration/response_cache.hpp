@@ -2,8 +2,9 @@
 // them (DESIGN.md sec. 3: "results cached on disk keyed by the inputs"), so a
 // fit that is run again, or resumed after being killed, does not redo a
 // finished simulation. One CSV file per response, named by a hash of its
-// key; the key itself is stored in the file and compared on reading, so a
-// hash collision or an edited file is a miss, never a wrong answer.
+// key; the key itself and a hash of the data lines are stored in the file
+// and compared on reading, so a hash collision or an edited or truncated
+// file is a miss, never a wrong answer.
 #pragma once
 
 #include <optional>

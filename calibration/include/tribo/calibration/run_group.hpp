@@ -27,11 +27,10 @@ class RunGroup {
   int size() const { return size_; }
   bool is_root() const { return rank_ == 0; }
 
-  // Collective: when any rank passes an error, every rank throws. Rank 0
-  // throws its own error if it has one; another rank throws its own only
-  // when rank 0 has none (so an error every rank met is told once); the
-  // rest throw PeerFailure. Call it after work that may fail on some ranks
-  // only, before the next collective step.
+  // Collective: when any rank passes an error, every rank throws: the lowest
+  // rank that failed its own error (so an error every rank met, or several
+  // met, is told once), the others PeerFailure. Call it after work that may
+  // fail on some ranks only, before the next collective step.
   void Check(std::exception_ptr error) const;
 
   // Runs compute(k) for the items this rank owns (k % size == rank), then

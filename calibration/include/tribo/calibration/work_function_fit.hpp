@@ -7,6 +7,7 @@
 // the model explains the readings within them.
 #pragma once
 
+#include <limits>
 #include <span>
 #include <string>
 #include <vector>
@@ -38,8 +39,15 @@ struct WorkFunctionFit {
   double standard_error_eV = 0.0;
   double chi2 = 0.0;                  // sum of squared normalised residuals
   int num_points = 0;
-  double reduced_chi2() const { return num_points > 1 ? chi2 / (num_points - 1) : 0.0; }
+  // chi^2 per degree of freedom (n - 1); NaN for one reading.
+  double reduced_chi2() const {
+    return num_points > 1 ? chi2 / (num_points - 1) : std::numeric_limits<double>::quiet_NaN();
+  }
+  // Ceres converged, and not onto a bound of the search (then the readings
+  // ask for a Delta phi beyond +-20 eV: a unit or sign mistake in the table,
+  // more likely than physics; the standard error is NaN).
   bool converged = false;
+  bool at_bound = false;
   std::vector<PointResidual> residuals;  // in table order
 };
 
