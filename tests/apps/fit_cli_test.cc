@@ -11,21 +11,7 @@
 namespace tribo::app::testing {
 namespace {
 
-// About 100 spheres (0.05 g) charging at alpha = 100.
-ConfigText CalibrationBed() {
-  ConfigText c = ConfigText::Small();
-  c.Remove("particles", "count")
-      .Set("particles", "mass_loading_g", "0.05")
-      .Set("insertion", "z_max_m", "0.012")
-      .Set("run", "settle_time_s", "0.01")
-      .Set("charging", "enabled", "true")
-      .Set("charging", "acceleration", "100.0")
-      .Set("charging", "relative_humidity_percent", "40.0")
-      .Set("charging.humidity_curve", "rh_percent", "[0.0, 100.0]")
-      .Set("charging.humidity_curve", "work_function_difference_eV", "[0.9, 0.1]")
-      .Set("output", "sample_interval_s", "5.0e-4");
-  return c;
-}
+ConfigText CalibrationBed() { return ConfigText::SmallCalibrationBed(); }
 
 class FitCli : public ::testing::Test {
  protected:

@@ -58,6 +58,24 @@ class ConfigText {
     return c;
   }
 
+  // Small() given by mass (about 100 spheres, 0.05 g) and charging at
+  // alpha = 100 with a Delta phi(RH) curve: the bed of the calibration tests
+  // (0.01 s of vibration stand for 1 s of experiment time).
+  static ConfigText SmallCalibrationBed() {
+    ConfigText c = Small();
+    c.Remove("particles", "count")
+        .Set("particles", "mass_loading_g", "0.05")
+        .Set("insertion", "z_max_m", "0.012")
+        .Set("run", "settle_time_s", "0.01")
+        .Set("charging", "enabled", "true")
+        .Set("charging", "acceleration", "100.0")
+        .Set("charging", "relative_humidity_percent", "40.0")
+        .Set("charging.humidity_curve", "rh_percent", "[0.0, 100.0]")
+        .Set("charging.humidity_curve", "work_function_difference_eV", "[0.9, 0.1]")
+        .Set("output", "sample_interval_s", "5.0e-4");
+    return c;
+  }
+
   // Replaces the value of table.key, or appends the key (and the table).
   ConfigText& Set(const std::string& table, const std::string& key, const std::string& value) {
     auto& entries = TableEntries(table);

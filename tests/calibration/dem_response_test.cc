@@ -20,22 +20,7 @@ namespace {
 using app::testing::ConfigText;
 using app::testing::TempFolder;
 
-// About 100 spheres (0.05 g) charging at alpha = 100: 0.01 s of vibration
-// stand for 1 s of experiment time.
-ConfigText ChargingBed() {
-  ConfigText c = ConfigText::Small();
-  c.Remove("particles", "count")
-      .Set("particles", "mass_loading_g", "0.05")
-      .Set("insertion", "z_max_m", "0.012")
-      .Set("run", "settle_time_s", "0.01")
-      .Set("charging", "enabled", "true")
-      .Set("charging", "acceleration", "100.0")
-      .Set("charging", "relative_humidity_percent", "40.0")
-      .Set("charging.humidity_curve", "rh_percent", "[10.0, 90.0]")
-      .Set("charging.humidity_curve", "work_function_difference_eV", "[0.8, 0.2]")
-      .Set("output", "sample_interval_s", "5.0e-4");
-  return c;
-}
+ConfigText ChargingBed() { return ConfigText::SmallCalibrationBed(); }
 
 DemBed BedOf(const ConfigText& text, const TempFolder& tmp) {
   app::testing::WriteText(tmp.config(), text.Render());
