@@ -1,6 +1,7 @@
 #include "tribo/calibration/experiment_table.hpp"
 
 #include <algorithm>
+#include <cctype>
 #include <charconv>
 #include <cmath>
 #include <fstream>
@@ -78,7 +79,10 @@ class RowReader {
     if (text.empty()) Fail(field, "a number is required", text);
     double value = 0.0;
     const char* end = text.data() + text.size();
-    const auto [ptr, ec] = std::from_chars(text.data() + (text.front() == '+' ? 1 : 0), end, value);
+    // A leading '+' is allowed once ("+-1" is not a number).
+    const bool plus = text.front() == '+';
+    if (plus && (text.size() == 1 || text[1] == '+' || text[1] == '-')) Fail(field, "not a number", text);
+    const auto [ptr, ec] = std::from_chars(text.data() + (plus ? 1 : 0), end, value);
     if (ec != std::errc() || ptr != end) Fail(field, "not a number", text);
     if (!std::isfinite(value)) Fail(field, "must be a finite number", text);
     return value;
@@ -327,7 +331,8 @@ ExperimentTable ReadExperimentTableHdf5(const std::string& path) {
 
 ExperimentTable ReadExperimentTable(const std::string& path) {
   const auto dot = path.find_last_of('.');
-  const std::string extension = dot == std::string::npos ? "" : path.substr(dot);
+  std::string extension = dot == std::string::npos ? "" : path.substr(dot);
+  for (char& c : extension) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
   if (extension == ".h5" || extension == ".hdf5") return ReadExperimentTableHdf5(path);
   std::ifstream in(path, std::ios::binary);
   if (!in) throw InputError(path + ": cannot open the experiment table");

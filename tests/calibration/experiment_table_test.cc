@@ -79,6 +79,8 @@ TEST(ExperimentTable, ValueErrorsNameLineFieldRangeAndValue) {
   EXPECT_EQ(ErrorOf(h + "30,5,60,nan,0.2\n"), "t.csv:2: field 'q_per_m_uC_per_kg': must be a finite number, got 'nan'");
   EXPECT_EQ(ErrorOf(h + "30,5,60,inf,0.2\n"), "t.csv:2: field 'q_per_m_uC_per_kg': must be a finite number, got 'inf'");
   EXPECT_EQ(ErrorOf(h + "30,5,60,-4x,0.2\n"), "t.csv:2: field 'q_per_m_uC_per_kg': not a number, got '-4x'");
+  EXPECT_EQ(ErrorOf(h + "30,5,60,+-4,0.2\n"), "t.csv:2: field 'q_per_m_uC_per_kg': not a number, got '+-4'");
+  EXPECT_EQ(ParseExperimentTable(h + "30,5,60,+4,0.2\n", "t.csv").rows[0].q_per_m_uC_per_kg, 4.0);
   EXPECT_EQ(ErrorOf(h + "30,5,60,,0.2\n"), "t.csv:2: field 'q_per_m_uC_per_kg': a number is required, got ''");
   EXPECT_EQ(ErrorOf(h + "30,5,60,-4,0\n"), "t.csv:2: field 'sigma_uC_per_kg': must be in (0, inf) uC/kg, got '0'");
   EXPECT_EQ(ErrorOf(h + "30,5,60,-4\n"), "t.csv:2: 4 fields, the header has 5");
@@ -145,7 +147,7 @@ const std::vector<std::pair<std::string, std::vector<double>>> kHdf5Columns = {
     {"q_per_m_uC_per_kg", {-4.5, -4.7, -2.25}}, {"sigma_uC_per_kg", {0.2, 0.2, 0.1}}, {"replicate", {0, 1, 0}}};
 
 TEST(ExperimentTableHdf5, ReadsTheSameColumnsAsDatasets) {
-  const std::string path = WriteHdf5Table("tribocal_table_ok.h5", kHdf5Columns, "made by a test\nsecond line");
+  const std::string path = WriteHdf5Table("tribocal_table_ok.H5", kHdf5Columns, "made by a test\nsecond line");
   const ExperimentTable t = ReadExperimentTable(path);
   ASSERT_EQ(t.rows.size(), 3u);
   EXPECT_EQ(t.comments, (std::vector<std::string>{"made by a test", "second line"}));

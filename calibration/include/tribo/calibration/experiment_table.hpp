@@ -48,7 +48,7 @@ inline constexpr std::string_view kRequiredColumns[] = {"rh_percent", "mass_load
 inline constexpr std::string_view kOptionalColumns[] = {"frequency_hz", "amplitude_mm", "temperature_C",
                                                         "collected_fraction", "replicate"};
 
-// Reads a table: HDF5 when the name ends in .h5 or .hdf5, else CSV. Throws
+// Reads a table: HDF5 when the name ends in .h5 or .hdf5 (any case), else CSV. Throws
 // tribo::InputError.
 ExperimentTable ReadExperimentTable(const std::string& path);
 // HDF5: one 1-D numeric dataset per column in the root group, named as the
