@@ -655,10 +655,12 @@ FitReport RunFit(const FitRequest& request) {
 }
 
 namespace {
+// A --holdout-mass names a table's mass loading when they agree to 1e-9 (relative, or absolute below 1 g).
+bool SameMass(double a, double b) { return std::abs(a - b) <= 1e-9 * std::max(1.0, std::abs(b)); }
+
 bool IsHeldOut(const FitRequest& request, double m) {
-  for (const double h : request.holdout_mass_g)
-    if (std::abs(m - h) <= 1e-9 * std::max(1.0, std::abs(h))) return true;
-  return false;
+  return std::any_of(request.holdout_mass_g.begin(), request.holdout_mass_g.end(),
+                     [&](double h) { return SameMass(m, h); });
 }
 
 // The held-out mass loadings must be some, not all, of the table's at every humidity.
@@ -667,7 +669,7 @@ void CheckHoldout(const FitInputs& in, const FitRequest& request) {
   if (request.holdout_mass_g.empty()) throw ConfigError("validate: give at least one --holdout-mass");
   auto is_held_out = [&](double m) { return IsHeldOut(request, m); };
   for (const double h : request.holdout_mass_g) {
-    if (std::none_of(masses.begin(), masses.end(), [&](double m) { return std::abs(m - h) <= 1e-9 * std::max(1.0, std::abs(h)); })) {
+    if (std::none_of(masses.begin(), masses.end(), [&](double m) { return SameMass(m, h); })) {
       std::string list;
       for (const double m : masses) list += (list.empty() ? "" : ", ") + Text(m);
       throw ConfigError("--holdout-mass " + Text(h) + ": not a mass loading of " + request.table_path +

@@ -34,16 +34,16 @@ std::vector<std::string_view> SplitFields(std::string_view line) {
   return fields;
 }
 
-std::string AllowedColumns() {
+std::string RequiredColumnList() {
   std::string out;
   for (auto c : kRequiredColumns) out += (out.empty() ? "" : ", ") + std::string(c);
-  out += " (required); ";
-  bool first = true;
-  for (auto c : kOptionalColumns) {
-    out += (first ? "" : ", ") + std::string(c);
-    first = false;
-  }
-  return out + " (optional)";
+  return out;
+}
+
+std::string AllowedColumns() {
+  std::string optional;
+  for (auto c : kOptionalColumns) optional += (optional.empty() ? "" : ", ") + std::string(c);
+  return RequiredColumnList() + " (required); " + optional + " (optional)";
 }
 
 // A header name that is a known quantity with another or no unit gets a
@@ -171,21 +171,20 @@ class TableBuilder {
 
 }  // namespace
 
-std::vector<double> ExperimentTable::RelativeHumidities() const {
+namespace {
+// The distinct values of one field over the rows, ascending.
+std::vector<double> Distinct(const std::vector<Measurement>& rows, double Measurement::*field) {
   std::vector<double> v;
-  for (const auto& r : rows) v.push_back(r.rh_percent);
+  for (const auto& r : rows) v.push_back(r.*field);
   std::sort(v.begin(), v.end());
   v.erase(std::unique(v.begin(), v.end()), v.end());
   return v;
 }
+}  // namespace
 
-std::vector<double> ExperimentTable::MassLoadings() const {
-  std::vector<double> v;
-  for (const auto& r : rows) v.push_back(r.mass_loading_g);
-  std::sort(v.begin(), v.end());
-  v.erase(std::unique(v.begin(), v.end()), v.end());
-  return v;
-}
+std::vector<double> ExperimentTable::RelativeHumidities() const { return Distinct(rows, &Measurement::rh_percent); }
+
+std::vector<double> ExperimentTable::MassLoadings() const { return Distinct(rows, &Measurement::mass_loading_g); }
 
 std::vector<Measurement> ExperimentTable::AtHumidity(double rh_percent) const {
   std::vector<Measurement> out;
@@ -232,8 +231,7 @@ ExperimentTable ParseExperimentTable(std::string_view text, const std::string& s
       for (auto required : kRequiredColumns)
         if (!column_index.count(std::string(required)))
           throw InputError(source + ":" + std::to_string(line_number) + ": missing column '" +
-                           std::string(required) + "'; required: rh_percent, mass_loading_g, time_s, "
-                           "q_per_m_uC_per_kg, sigma_uC_per_kg");
+                           std::string(required) + "'; required: " + RequiredColumnList());
       continue;
     }
     if (fields.size() != columns.size())
@@ -315,7 +313,7 @@ ExperimentTable ReadExperimentTableHdf5(const std::string& path) {
   for (auto required : kRequiredColumns)
     if (!columns.count(std::string(required)))
       throw InputError(path + ": missing dataset /" + std::string(required) +
-                       "; required: rh_percent, mass_loading_g, time_s, q_per_m_uC_per_kg, sigma_uC_per_kg");
+                       "; required: " + RequiredColumnList());
   TableBuilder builder(table);
   for (std::size_t k = 0; k < rows; ++k) {
     const std::string row = "row " + std::to_string(k + 1);
