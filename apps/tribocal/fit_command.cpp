@@ -40,13 +40,6 @@ std::string Text(double value) { return calibration::RoundTripText(value); }
 
 double Nan() { return std::numeric_limits<double>::quiet_NaN(); }
 
-std::string FileText(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::ostringstream text;
-  text << in.rdbuf();
-  return text.str();
-}
-
 std::string Describe(const BedCondition& c) { return c.Describe(); }
 
 // Everything a fit reads, checked before any simulation starts.
@@ -531,17 +524,6 @@ struct PreparedRun {
   nlohmann::json record;
 };
 
-void ProbeCache(const std::string& dir, int rank) {
-  if (dir.empty()) return;
-  std::error_code ec;
-  fs::create_directories(dir, ec);
-  const fs::path probe = fs::path(dir) / (".probe_" + std::to_string(::getpid()) + "_" + std::to_string(rank));
-  std::ofstream out(probe);
-  if (ec || !out) throw InputError("--cache '" + dir + "': the response cache cannot be written there");
-  out.close();
-  fs::remove(probe, ec);
-}
-
 std::optional<PreparedRun> Prepare(const FitRequest& request, const char* command,
                                    const std::vector<std::string>& outputs,
                                    void (*extra_check)(const FitInputs&, const FitRequest&)) {
@@ -553,7 +535,7 @@ std::optional<PreparedRun> Prepare(const FitRequest& request, const char* comman
     run.inputs = ReadInputs(request);
     if (extra_check) extra_check(run.inputs, request);
     if (group.is_root()) run.staging = std::make_unique<Staging>(out_dir, outputs);
-    ProbeCache(CacheDirectory(request, out_dir), group.rank());
+    ProbeWritableFolder(CacheDirectory(request, out_dir), "the response cache", group.rank());
   } catch (...) {
     error = std::current_exception();
   }
@@ -577,6 +559,24 @@ FitReport NotRoot() {
 }
 
 }  // namespace
+
+void ProbeWritableFolder(const std::string& dir, const std::string& what, int rank) {
+  if (dir.empty()) return;
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  const fs::path probe = fs::path(dir) / (".probe_" + std::to_string(::getpid()) + "_" + std::to_string(rank));
+  std::ofstream out(probe);
+  if (ec || !out) throw InputError("--cache '" + dir + "': " + what + " cannot be written there");
+  out.close();
+  fs::remove(probe, ec);
+}
+
+std::string FileText(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::ostringstream text;
+  text << in.rdbuf();
+  return text.str();
+}
 
 calibration::DemBed BedFromConfig(const SimulateConfig& config, std::optional<int> threads) {
   calibration::DemBed bed;

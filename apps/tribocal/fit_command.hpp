@@ -44,6 +44,12 @@ struct FitReport {
 // `threads` replaces run.threads (0: all cores; in [0, 1024]).
 calibration::DemBed BedFromConfig(const SimulateConfig& config, std::optional<int> threads);
 
+// Makes `dir` if needed and checks that a file can be written in it
+// (InputError naming --cache and `what` otherwise); nothing for "".
+void ProbeWritableFolder(const std::string& dir, const std::string& what, int rank);
+// The bytes of a file ("" when it cannot be read).
+std::string FileText(const std::string& path);
+
 // Both read and check every input before any simulation, and write their
 // results only when they succeed (into OUTPUT/.partial-fit first). Under
 // mpirun the bed simulations are shared out over the ranks

@@ -74,6 +74,9 @@ int main(int argc, char** argv) {
   synthesize->add_option("--answer-key", synth.answer_key_path, "the JSON answer key to write")->required();
   synthesize->add_flag("-q,--quiet", synth_quiet, "no progress bars");
   int synth_threads = 0;
+  std::string synth_cache;
+  synthesize->add_option("--cache", synth_cache,
+                         "folder of finished runs, kept (default: .TABLE.runs beside the table, removed at the end)");
   synthesize->add_option("-t,--threads", synth_threads, "OpenMP threads per simulation (overrides run.threads)");
 
   CLI11_PARSE(app, argc, argv);
@@ -130,8 +133,11 @@ int main(int argc, char** argv) {
     if (synthesize->parsed()) {
       synth.progress = !synth_quiet;
       if (synthesize->count("--threads")) synth.threads = synth_threads;
-      tribo::app::RunSynthesize(synth);
-      if (!tribo::calibration::RunGroup::World().is_root()) return 0;
+      if (!synth_cache.empty()) synth.cache_directory = synth_cache;
+      const auto report = tribo::app::RunSynthesize(synth);
+      if (!report.wrote_files) return 0;
+      std::printf("synthesize: %d run(s), %d simulated, %d from the folder of finished runs\n", report.runs,
+                  report.runs - report.from_cache, report.from_cache);
       std::printf("synthesize: %zu readings in %s; answer key in %s\n",
                   synth.table.rh_percent.size() * synth.table.mass_loading_g.size() * synth.table.time_s.size(),
                   synth.table_path.c_str(), synth.answer_key_path.c_str());

@@ -85,13 +85,25 @@ void CheckRequest(const SimulateConfig& config, const SynthesizeRequest& request
 
 }  // namespace
 
-void RunSynthesize(const SynthesizeRequest& request) {
+namespace {
+std::string RunsDirectory(const SynthesizeRequest& request) {
+  if (request.cache_directory) return *request.cache_directory;
+  const fs::path table(request.table_path);
+  std::string name = ".";  // built in steps: GCC 12 misreports "." + s + ".runs" (-Wrestrict)
+  name += table.filename().string();
+  name += ".runs";
+  return (table.parent_path() / name).string();
+}
+}  // namespace
+
+SynthesizeReport RunSynthesize(const SynthesizeRequest& request) {
   const calibration::RunGroup group = calibration::RunGroup::World();
   std::exception_ptr error;
   std::optional<SimulateConfig> read;
   try {
     read.emplace(ReadSimulateConfig(request.config_path));
     CheckRequest(*read, request, group.is_root());
+    ProbeWritableFolder(RunsDirectory(request), "the folder of finished runs", group.rank());
   } catch (...) {
     error = std::current_exception();
   }
@@ -99,6 +111,12 @@ void RunSynthesize(const SynthesizeRequest& request) {
   const SimulateConfig& config = *read;
 
   const calibration::DemBed bed = BedFromConfig(config, request.threads);
+  const calibration::ResponseCache cache(RunsDirectory(request), "q_per_m_uC_per_kg");
+  const calibration::SyntheticRunCache runs{&cache, "tribocal synthesize run 1\nbuild " TRIBOCAL_BUILD_ID "\nthreads " +
+                                                        std::to_string(bed.simulation.num_threads) + "\nconfig:\n" +
+                                                        FileText(request.config_path)};
+  SynthesizeReport report;
+  report.runs = static_cast<int>(request.table.rh_percent.size() * request.table.mass_loading_g.size());
   std::unique_ptr<ProgressBar> bar;
   int current = 0;
   const auto made = calibration::SynthesizeTable(
@@ -111,10 +129,14 @@ void RunSynthesize(const SynthesizeRequest& request) {
                                               1.0, request.progress);
         }
         bar->Update(static_cast<double>(done) / static_cast<double>(total));
-      });
+      },
+      runs, &report.from_cache);
   if (bar) bar->Finish();
 
-  if (!group.is_root()) return;  // rank 0 writes the files
+  if (!group.is_root()) {  // rank 0 writes the files
+    report.wrote_files = false;
+    return report;
+  }
   calibration::ExperimentTable table = made.table;
   const auto& o = request.table;
   table.comments = {
@@ -134,6 +156,9 @@ void RunSynthesize(const SynthesizeRequest& request) {
                         {"work_function_difference_eV", made.true_work_function_difference_eV}};
   WriteAtomically(request.answer_key_path, key.dump(2) + "\n");
   WriteAtomically(request.table_path, calibration::FormatExperimentTable(table));
+  std::error_code ec;
+  if (!request.cache_directory) fs::remove_all(RunsDirectory(request), ec);  // its work is done
+  return report;
 }
 
 }  // namespace tribo::app

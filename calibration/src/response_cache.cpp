@@ -43,7 +43,6 @@ std::string Hex(std::uint64_t h) {
   std::snprintf(text, sizeof text, "%016" PRIx64, h);
   return text;
 }
-constexpr const char* kColumns = "experiment_time_s,q_per_m_uC_per_kg_per_eV";
 
 }  // namespace
 
@@ -66,7 +65,7 @@ std::optional<ChargingResponse> ResponseCache::Load(const std::string& key) cons
     }
     if (columns_seen) data += line + "\n";
     if (!columns_seen) {
-      if (line != kColumns) return std::nullopt;
+      if (line != columns_) return std::nullopt;
       columns_seen = true;
       continue;
     }
@@ -100,7 +99,7 @@ void ResponseCache::Store(const std::string& key, const ChargingResponse& respon
       data += buffer;
     }
     out << "# tribocal charging response: q/m per eV of Delta phi against experiment time\n";
-    out << kKeyPrefix << OneLine(key) << "\n" << kDataPrefix << Hex(Fnv1a64(data)) << "\n" << kColumns << "\n" << data;
+    out << kKeyPrefix << OneLine(key) << "\n" << kDataPrefix << Hex(Fnv1a64(data)) << "\n" << columns_ << "\n" << data;
     out.flush();
     if (!out) throw InputError(directory_ + ": cannot write to the response cache (" + tmp + ")");
   }

@@ -42,7 +42,8 @@ std::string SyntheticTableOptions::Validate() const {
 
 SyntheticTable SynthesizeTable(const DemBed& bed, const dem::HumidityCurve& truth, const SyntheticTableOptions& options,
                                const RunGroup& group,
-                               const std::function<void(int, int, std::int64_t, std::int64_t)>& progress) {
+                               const std::function<void(int, int, std::int64_t, std::int64_t)>& progress,
+                               const SyntheticRunCache& runs, int* from_cache) {
   if (const std::string m = options.Validate(); !m.empty()) throw ConfigError(m);
   for (double rh : options.rh_percent)
     if (!truth.Covers(rh))
@@ -56,25 +57,39 @@ SyntheticTable SynthesizeTable(const DemBed& bed, const dem::HumidityCurve& trut
   std::vector<double> times = options.time_s;
   std::sort(times.begin(), times.end());
   const std::size_t masses = options.mass_loading_g.size();
-  const int runs = static_cast<int>(options.rh_percent.size() * masses);
-  // Run k is (rh k / masses, mass k % masses); each travels as [n, times..., values...].
-  const auto shared = group.Share(static_cast<std::size_t>(runs), [&](std::size_t k) {
+  const int count = static_cast<int>(options.rh_percent.size() * masses);
+  // Run k is (rh k / masses, mass k % masses).
+  // Each run travels as [from_cache, packed curve].
+  const auto shared = group.Share(static_cast<std::size_t>(count), [&](std::size_t k) {
     const double phi = truth.Evaluate(options.rh_percent[k / masses]);
-    ChargeSeries series =
-        SimulateChargeSeries(bed, BedCondition{options.mass_loading_g[k % masses], 0.0, 0.0}, phi, longest,
-                             [&](std::int64_t done, std::int64_t total) {
-                               if (progress) progress(static_cast<int>(k) + 1, runs, done, total);
-                             });
-    // Read as the fit reads its responses (ChargingResponse::At), here holding q/m itself.
-    return ChargingResponse{std::move(series.time_s), std::move(series.q_per_m_uC_per_kg)}.Packed();
+    const BedCondition condition{options.mass_loading_g[k % masses], 0.0, 0.0};
+    const std::string key =
+        runs.key_base + "\n" + condition.Describe() + "\nwork_function_difference_eV " + RoundTripText(phi);
+    // Held as ChargingResponse, read as the fit reads its responses (At), here holding q/m itself.
+    std::optional<ChargingResponse> curve = runs.cache ? runs.cache->Load(key) : std::nullopt;
+    const bool cached = curve && curve->Covers(longest);
+    if (!cached) {
+      ChargeSeries series = SimulateChargeSeries(bed, condition, phi, longest, [&](std::int64_t done, std::int64_t total) {
+        if (progress) progress(static_cast<int>(k) + 1, count, done, total);
+      });
+      curve = ChargingResponse{std::move(series.time_s), std::move(series.q_per_m_uC_per_kg)};
+      if (runs.cache) runs.cache->Store(key, *curve);
+    }
+    std::vector<double> packed{cached ? 1.0 : 0.0};
+    const std::vector<double> p = curve->Packed();
+    packed.insert(packed.end(), p.begin(), p.end());
+    return packed;
   });
+  if (from_cache) *from_cache = 0;
+  for (const auto& p : shared)
+    if (from_cache && p[0] != 0.0) ++*from_cache;
   int line = 0;  // the row number (the reader sets file lines when the table is read back)
   for (std::size_t r = 0; r < options.rh_percent.size(); ++r) {
     const double rh = options.rh_percent[r];
     out.true_rh_percent.push_back(rh);
     out.true_work_function_difference_eV.push_back(truth.Evaluate(rh));
     for (std::size_t j = 0; j < masses; ++j) {
-      const ChargingResponse series = ChargingResponse::Unpacked(shared[r * masses + j].data());
+      const ChargingResponse series = ChargingResponse::Unpacked(shared[r * masses + j].data() + 1);
       for (const double t : times) {
         Measurement m;
         m.rh_percent = rh;

@@ -3,7 +3,11 @@
 // no result files for each kind of bad input.
 #include <gtest/gtest.h>
 
+#include <signal.h>
+
+#include <chrono>
 #include <nlohmann/json.hpp>
+#include <thread>
 
 #include "../dem_core/hdf5_test_support.hpp"
 #include "simulate_test_support.hpp"
@@ -37,6 +41,55 @@ TEST_F(FitCli, SynthesizeWritesATableThatSaysHowItWasMadeAndAKeyApart) {
   const auto answer = nlohmann::json::parse(ReadText(key));
   EXPECT_EQ(answer["rh_percent"], nlohmann::json({20.0, 50.0, 80.0}));
   EXPECT_NEAR(answer["work_function_difference_eV"][1].get<double>(), 0.5, 1e-12);
+}
+
+TEST_F(FitCli, AKilledSynthesizeGoesOnFromItsFinishedRuns) {
+  // Runs of 0.4 s of vibration (about 0.3 s of wall time each here), so
+  // that a kill right after the first finished run lands in the second.
+  const std::vector<std::string> args = {"-c", tmp.config().string(), "--rh", "20,50,80", "--mass", "0.03,0.05",
+                                         "--time", "40", "--seed", "4", "-q", "--answer-key"};
+  auto with = [&](const std::string& name) {
+    std::vector<std::string> a = args;
+    a.push_back((tmp.case_dir() / (name + ".json")).string());
+    a.push_back("-o");
+    a.push_back((tmp.case_dir() / (name + ".csv")).string());
+    return a;
+  };
+  ASSERT_EQ(RunTribocalCommand(tmp, "synthesize", with("reference")).exit_code, 0);
+  const fs::path runs = tmp.case_dir() / ".killed.csv.runs";  // the default folder of finished runs
+  const pid_t pid = StartTribocal(tmp, "synthesize", with("killed"), "killed");
+  auto finished_runs = [&] {
+    int n = 0;
+    std::error_code ec;
+    for (const auto& e : fs::directory_iterator(runs, ec))
+      if (e.path().extension() == ".csv") ++n;
+    return n;
+  };
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(120);
+  while (finished_runs() == 0 && std::chrono::steady_clock::now() < deadline)
+    std::this_thread::sleep_for(std::chrono::microseconds(200));
+  kill(pid, SIGKILL);
+  ASSERT_EQ(Wait(pid), 128 + SIGKILL) << "synthesize ended before it was killed";
+  EXPECT_FALSE(fs::exists(tmp.case_dir() / "killed.csv")) << "no table from a killed run";
+  const int kept = finished_runs();
+  ASSERT_GE(kept, 1);
+  ASSERT_LT(kept, 6);
+
+  const RunResult r = RunTribocalCommand(tmp, "synthesize", with("killed"));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.out.find("6 run(s), " + std::to_string(6 - kept) + " simulated, " + std::to_string(kept) +
+                       " from the folder of finished runs"),
+            std::string::npos)
+      << r.out;
+  // The rows are those of the uninterrupted run (the comments name the output).
+  auto rows = [&](const std::string& name) {
+    std::string out;
+    for (const auto& line : Lines(ReadText(tmp.case_dir() / (name + ".csv"))))
+      if (line.front() != '#') out += line + "\n";
+    return out;
+  };
+  EXPECT_EQ(rows("killed"), rows("reference"));
+  EXPECT_FALSE(fs::exists(runs)) << "the default folder of finished runs goes once the table is written";
 }
 
 TEST_F(FitCli, FitRecoversTheAnswerKeyAndReusesItsSimulations) {

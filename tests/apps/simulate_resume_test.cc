@@ -43,27 +43,7 @@ ConfigText ResumableBed() {
 
 // Starts `tribocal simulate ARGS...` as a child process (output to the log folder).
 pid_t Start(const TempFolder& tmp, const std::vector<std::string>& args, const std::string& tag) {
-  std::vector<std::string> all = {TRIBOCAL_BINARY, "simulate"};
-  all.insert(all.end(), args.begin(), args.end());
-  const std::string out = (tmp.log_dir() / ("stdout_" + tag + ".txt")).string();
-  const std::string err = (tmp.log_dir() / ("stderr_" + tag + ".txt")).string();
-  const pid_t pid = fork();
-  if (pid == 0) {
-    if (!freopen(out.c_str(), "w", stdout) || !freopen(err.c_str(), "w", stderr)) _exit(126);
-    std::vector<char*> argv;
-    for (auto& a : all) argv.push_back(a.data());
-    argv.push_back(nullptr);
-    execv(argv[0], argv.data());
-    _exit(127);
-  }
-  return pid;
-}
-
-// The exit code, or 128 + the signal that ended the process.
-int Wait(pid_t pid) {
-  int status = 0;
-  waitpid(pid, &status, 0);
-  return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+  return StartTribocal(tmp, "simulate", args, tag);
 }
 
 // Waits (up to 60 s) until `path` exists; false if the process ended first.

@@ -16,8 +16,11 @@ namespace tribo::calibration {
 
 class ResponseCache {
  public:
-  // An empty directory disables the cache.
-  explicit ResponseCache(std::string directory) : directory_(std::move(directory)) {}
+  // An empty directory disables the cache. `value_column` names what the
+  // stored curves hold (q/m per eV for the fit's responses, q/m itself for
+  // synthesize's runs); a file with another is a miss.
+  explicit ResponseCache(std::string directory, std::string value_column = "q_per_m_uC_per_kg_per_eV")
+      : directory_(std::move(directory)), columns_("experiment_time_s," + std::move(value_column)) {}
 
   // The response stored under `key`, if there is one whose key matches.
   std::optional<ChargingResponse> Load(const std::string& key) const;
@@ -30,6 +33,7 @@ class ResponseCache {
 
  private:
   std::string directory_;
+  std::string columns_;  // the CSV header
 };
 
 }  // namespace tribo::calibration

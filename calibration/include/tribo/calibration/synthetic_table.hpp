@@ -12,6 +12,7 @@
 
 #include "tribo/calibration/dem_response.hpp"
 #include "tribo/calibration/experiment_table.hpp"
+#include "tribo/calibration/response_cache.hpp"
 #include "tribo/calibration/run_group.hpp"
 #include "tribo/dem/humidity_curve.hpp"
 
@@ -33,13 +34,25 @@ struct SyntheticTable {
   std::vector<double> true_work_function_difference_eV;
 };
 
+// Where finished runs are kept, so that a killed synthesize goes on without
+// redoing them: a cache of q/m curves (ResponseCache with value column
+// q_per_m_uC_per_kg) and the part of the key that names everything but the
+// run (the build, the config, the threads); the run's bed condition and
+// Delta phi are added to it.
+struct SyntheticRunCache {
+  const ResponseCache* cache = nullptr;  // null: no cache
+  std::string key_base;
+};
+
 // Runs rh x mass simulations, shared out over the group's ranks (every rank
 // returns the whole table; the noise is drawn after, in table order, so the
 // table does not depend on the number of ranks). progress(run, runs, done,
-// total) tells the run under way and its steps. Throws tribo::ConfigError.
+// total) tells the run under way and its steps; `from_cache` (when given)
+// counts the runs found in the cache. Throws tribo::ConfigError.
 SyntheticTable SynthesizeTable(const DemBed& bed, const dem::HumidityCurve& truth, const SyntheticTableOptions& options,
                                const RunGroup& group,
-                               const std::function<void(int, int, std::int64_t, std::int64_t)>& progress = {});
+                               const std::function<void(int, int, std::int64_t, std::int64_t)>& progress = {},
+                               const SyntheticRunCache& runs = {}, int* from_cache = nullptr);
 
 // The table as CSV with the five required columns (optional ones are not
 // written), each comment a
