@@ -40,7 +40,6 @@ std::string Text(double value) { return calibration::RoundTripText(value); }
 
 double Nan() { return std::numeric_limits<double>::quiet_NaN(); }
 
-std::string Describe(const BedCondition& c) { return c.Describe(); }
 
 // Everything a fit reads, checked before any simulation starts.
 struct FitInputs {
@@ -173,7 +172,7 @@ std::map<BedCondition, ChargingResponse> Responses(const FitInputs& in, const Fi
   // the threads, which fix the order of the force sums), not how long it ran.
   auto key_of = [&](const BedCondition& condition) {
     return "tribocal charging response 1\nbuild " TRIBOCAL_BUILD_ID "\nthreads " +
-           std::to_string(in.bed.simulation.num_threads) + "\n" + Describe(condition) + "\nconfig:\n" + in.config_text;
+           std::to_string(in.bed.simulation.num_threads) + "\n" + condition.Describe() + "\nconfig:\n" + in.config_text;
   };
   // Each result travels as [from_cache, packed response].
   const auto shared = group.Share(conditions.size(), [&](std::size_t k) {
@@ -183,7 +182,7 @@ std::map<BedCondition, ChargingResponse> Responses(const FitInputs& in, const Fi
     const bool cached = r && r->Covers(time);
     if (!cached) {
       std::string label = "fit: bed " + std::to_string(k + 1) + "/" + std::to_string(conditions.size()) + " (" +
-                          Describe(condition) + ")";
+                          condition.Describe() + ")";
       if (group.size() > 1) label += " on rank " + std::to_string(group.rank());
       ProgressBar bar(label, 1.0, request.progress);
       r = calibration::SimulateChargingResponse(in.bed, condition, time, [&](std::int64_t done, std::int64_t total) {
@@ -231,7 +230,7 @@ nlohmann::json InputsRecord(const FitInputs& in, const FitRequest& request, cons
 }
 
 calibration::ResultTable FitsTable(const std::vector<WorkFunctionFit>& fits) {
-  std::vector<double> rh, phi, se, chi2, n, reduced, converged;
+  std::vector<double> rh, phi, se, chi2, n, reduced, converged, at_bound;
   for (const auto& f : fits) {
     rh.push_back(f.rh_percent);
     phi.push_back(f.work_function_difference_eV);
@@ -240,6 +239,7 @@ calibration::ResultTable FitsTable(const std::vector<WorkFunctionFit>& fits) {
     n.push_back(f.num_points);
     reduced.push_back(f.reduced_chi2());
     converged.push_back(f.converged ? 1.0 : 0.0);
+    at_bound.push_back(f.at_bound ? 1.0 : 0.0);
   }
   calibration::ResultTable t{"work_function_fit", {}};
   t.Number("rh_percent", "%", rh)
@@ -248,22 +248,23 @@ calibration::ResultTable FitsTable(const std::vector<WorkFunctionFit>& fits) {
       .Number("chi2", "1", chi2)
       .Number("num_points", "1", n)
       .Number("reduced_chi2", "1", reduced)
-      .Number("converged", "1", converged);
+      .Number("converged", "1", converged)
+      .Number("at_bound", "1", at_bound);
   return t;
 }
 
-nlohmann::json FitsJson(const std::vector<WorkFunctionFit>& fits) {
-  nlohmann::json j = nlohmann::json::array();
-  for (const auto& f : fits)
-    j.push_back({{"rh_percent", f.rh_percent},
-                 {"work_function_difference_eV", f.work_function_difference_eV},
-                 {"standard_error_eV", f.standard_error_eV},
-                 {"chi2", f.chi2},
-                 {"num_points", f.num_points},
-                 {"reduced_chi2", f.reduced_chi2()},
-                 {"converged", f.converged},
-                 {"at_bound", f.at_bound}});
-  return j;
+// A result table as JSON records, one object per row (NaN as null).
+nlohmann::json TableRecords(const calibration::ResultTable& t) {
+  nlohmann::json rows = nlohmann::json::array();
+  for (std::size_t r = 0; r < t.rows(); ++r) {
+    nlohmann::json row = nlohmann::json::object();
+    for (const auto& c : t.columns) {
+      if (!c.texts.empty()) row[c.name] = c.texts[r];
+      else row[c.name] = std::isnan(c.numbers[r]) ? nlohmann::json() : nlohmann::json(c.numbers[r]);
+    }
+    rows.push_back(row);
+  }
+  return rows;
 }
 
 calibration::ResultTable ResidualsTable(const std::vector<WorkFunctionFit>& fits) {
@@ -610,7 +611,7 @@ FitReport RunFit(const FitRequest& request) {
     const auto points = calibration::HumidityPoints(fits);
     curves = calibration::FitHumidityCurves(points);
   }
-  record["work_function_fits"] = FitsJson(fits);
+  record["work_function_fits"] = TableRecords(FitsTable(fits));
   for (const auto& f : fits)
     if (!f.converged)
       std::cerr << "tribocal: warning: Delta phi at rh_percent " << Text(f.rh_percent)
@@ -700,8 +701,7 @@ FitReport RunValidate(const FitRequest& request) {
 
   // Columns of validation.csv (per held-out reading) and validation_summary.csv.
   std::vector<double> r_line, r_rh, r_mass, r_time, r_measured, r_predicted, r_sigma, r_error, r_normalized;
-  std::vector<double> s_rh, s_mass, s_n, s_phi, s_se, s_rms, s_nrms, s_nmax;
-  nlohmann::json conditions = nlohmann::json::array();
+  std::vector<double> s_rh, s_mass, s_n, s_fit_n, s_phi, s_se, s_rms, s_nrms, s_nmax;
   double total_sq = 0.0;
   int total_n = 0;
   for (const double rh : in.table.RelativeHumidities()) {
@@ -709,11 +709,13 @@ FitReport RunValidate(const FitRequest& request) {
     for (const auto& m : in.table.AtHumidity(rh)) (is_held_out(m.mass_loading_g) ? held : fit_rows).push_back(m);
     const WorkFunctionFit fit = calibration::FitWorkFunction(fit_rows, model);
     ++report.humidities;
-    std::map<double, std::vector<std::pair<Measurement, double>>> by_mass;  // held-out readings and predictions
+    std::map<double, std::vector<double>> errors;  // per held-out mass: (predicted - measured) / sigma
+    std::map<double, double> squares;               // per held-out mass: sum of (predicted - measured)^2
     for (const auto& m : held) {
       const double predicted = model.Predict(fit.work_function_difference_eV, m).q_per_m_uC_per_kg;
-      by_mass[m.mass_loading_g].push_back({m, predicted});
       const double e = predicted - m.q_per_m_uC_per_kg;
+      errors[m.mass_loading_g].push_back(e / m.sigma_uC_per_kg);
+      squares[m.mass_loading_g] += e * e;
       r_line.push_back(m.line);
       r_rh.push_back(rh);
       r_mass.push_back(m.mass_loading_g);
@@ -724,38 +726,28 @@ FitReport RunValidate(const FitRequest& request) {
       r_error.push_back(e);
       r_normalized.push_back(e / m.sigma_uC_per_kg);
     }
-    for (const auto& [mass, list] : by_mass) {
-      double sq = 0.0, nsq = 0.0, nmax = 0.0;
-      for (const auto& [m, predicted] : list) {
-        const double e = predicted - m.q_per_m_uC_per_kg;
-        sq += e * e;
-        nsq += (e / m.sigma_uC_per_kg) * (e / m.sigma_uC_per_kg);
-        nmax = std::max(nmax, std::abs(e / m.sigma_uC_per_kg));
+    for (const auto& [mass, normalized] : errors) {
+      double nsq = 0.0, nmax = 0.0;
+      for (const double z : normalized) {
+        nsq += z * z;
+        nmax = std::max(nmax, std::abs(z));
       }
-      const auto n = static_cast<double>(list.size());
+      const double sq = squares[mass];
+      const auto n = static_cast<double>(normalized.size());
       total_sq += sq;
-      total_n += static_cast<int>(list.size());
+      total_n += static_cast<int>(normalized.size());
       s_rh.push_back(rh);
       s_mass.push_back(mass);
       s_n.push_back(n);
+      s_fit_n.push_back(fit.num_points);
       s_phi.push_back(fit.work_function_difference_eV);
       s_se.push_back(fit.standard_error_eV);
       s_rms.push_back(std::sqrt(sq / n));
       s_nrms.push_back(std::sqrt(nsq / n));
       s_nmax.push_back(nmax);
-      conditions.push_back({{"rh_percent", rh},
-                            {"mass_loading_g", mass},
-                            {"num_points", list.size()},
-                            {"fitted_work_function_difference_eV", fit.work_function_difference_eV},
-                            {"standard_error_eV", fit.standard_error_eV},
-                            {"fit_points", fit.num_points},
-                            {"rms_error_uC_per_kg", std::sqrt(sq / n)},
-                            {"rms_normalized_error", std::sqrt(nsq / n)},
-                            {"max_abs_normalized_error", nmax}});
     }
   }
   report.validation_rms_uC_per_kg = total_n > 0 ? std::sqrt(total_sq / total_n) : Nan();
-  record["conditions"] = conditions;
   record["rms_error_uC_per_kg"] = report.validation_rms_uC_per_kg;
   calibration::ResultTable rows{"validation", {}}, summary{"validation_summary", {}};
   rows.Number("line", "1", r_line)
@@ -770,11 +762,13 @@ FitReport RunValidate(const FitRequest& request) {
   summary.Number("rh_percent", "%", s_rh)
       .Number("mass_loading_g", "g", s_mass)
       .Number("num_points", "1", s_n)
+      .Number("fit_points", "1", s_fit_n)
       .Number("fitted_work_function_difference_eV", "eV", s_phi)
       .Number("standard_error_eV", "eV", s_se)
       .Number("rms_error_uC_per_kg", "uC/kg", s_rms)
       .Number("rms_normalized_error", "1", s_nrms)
       .Number("max_abs_normalized_error", "1", s_nmax);
+  record["conditions"] = TableRecords(summary);
   WriteText(staging.File("validation.csv"), rows.FormatCsv());
   WriteText(staging.File("validation_summary.csv"), summary.FormatCsv());
   calibration::WriteResultsHdf5(staging.File("validation.h5").string(), InputAttributes(record),
