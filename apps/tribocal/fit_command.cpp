@@ -591,6 +591,9 @@ calibration::DemBed BedFromConfig(const SimulateConfig& config, std::optional<in
   bed.mean_sphere_mass_kg = config.mean_sphere_mass_kg;
   bed.settle_time_s = config.settle_time_s;
   bed.sample_interval_s = config.output.sample_interval_s;
+  // The mechanisms travel with their humidity laws, resolved per run.
+  bed.mechanisms = config.mechanisms;
+  bed.simulation.charging.mechanisms.clear();
   return bed;
 }
 

@@ -215,6 +215,19 @@ void VisitSamples(Visitor& v, std::vector<dem::BedDiagnostics>& samples) {
   if (n == 0 && Visitor::kLoading) return;
   for (const auto& [name, member] : reals)
     column(name, [m = member](const D& d) { return d.*m; }, [m = member](D& d, double x) { d.*m = x; });
+  {
+    using L = dem::ChargeLedger;
+    const std::pair<const char*, double L::*> ledger[] = {{"ledger_initial_C", &L::initial_C},
+                                                         {"ledger_leaked_C", &L::leaked_C},
+                                                         {"ledger_wall_relaxed_C", &L::wall_relaxed_C},
+                                                         {"ledger_discharged_C", &L::discharged_C},
+                                                         {"ledger_grounded_C", &L::grounded_C}};
+    for (const auto& [name, member] : ledger)
+      column(name, [m = member](const D& d) { return d.charge_ledger.*m; },
+             [m = member](D& d, double x) { d.charge_ledger.*m = x; });
+  }
+  column("held_on_wall", [](const D& d) { return std::int64_t{d.held_on_wall}; },
+         [](D& d, std::int64_t x) { d.held_on_wall = static_cast<int>(x); });
   column("particle_contacts", [](const D& d) { return std::int64_t{d.particle_contacts}; },
          [](D& d, std::int64_t x) { d.particle_contacts = static_cast<int>(x); });
   column("charge_transfers", [](const D& d) { return d.charge_transfers; },

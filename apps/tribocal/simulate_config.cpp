@@ -23,7 +23,8 @@ namespace {
 
 // The tables and keys a simulate config may hold.
 const std::map<std::string, std::set<std::string>>& Schema() {
-  static const std::map<std::string, std::set<std::string>> schema = {
+  static const std::map<std::string, std::set<std::string>> schema = [] {
+  std::map<std::string, std::set<std::string>> schema = {
       {"particles",
        {"count", "mass_loading_g", "radius_m", "radius_min_m", "radius_max_m", "density_kg_per_m3",
         "young_modulus_Pa", "poisson_ratio"}},
@@ -45,14 +46,31 @@ const std::map<std::string, std::set<std::string>>& Schema() {
        {"enabled", "work_function_difference_eV", "relative_humidity_percent", "humidity_curve",
         "cutoff_distance_m", "acceleration",
         "wall_relative_permittivity", "grounded_wall", "particle_real_young_modulus_Pa",
-        "wall_real_young_modulus_Pa", "area_exponent", "only_new_area", "wall_charge_field",
-        "particle_field", "wall_patch_size_m", "exclude_wall_held_from_collection",
+        "wall_real_young_modulus_Pa", "area_exponent", "wall_charge_field",
+        "particle_field", "wall_patch_size_m",
         "electrostatic_forces", "field_update_interval_steps", "near_field_margin_m",
         "charge_update_interval_steps", "direct_contact_field", "field_refresh_charge_ratio",
         "field_refresh_tolerance", "field_solver"}},
       // A sub-table: its name is also a key of [charging].
       {"charging.humidity_curve", {"rh_percent", "work_function_difference_eV"}},
   };
+  // The charge mechanisms' tables, from their registry: [charging.<keyword>]
+  // with enabled, each parameter, and for those that may depend on humidity
+  // rh_percent (a table's points) and <name>_rh_scale_percent (an exponential law).
+  for (const auto& spec : dem::MechanismRegistry()) {
+    schema["charging"].insert(spec.keyword);
+    auto& keys = schema["charging." + spec.keyword];
+    keys.insert("enabled");
+    for (const auto& p : spec.parameters) {
+      keys.insert(p.name);
+      if (p.humidity_dependent) {
+        keys.insert("rh_percent");
+        keys.insert(p.name + "_rh_scale_percent");
+      }
+    }
+  }
+  return schema;
+  }();
   return schema;
 }
 
@@ -84,7 +102,9 @@ class Reader {
   // Rejects unknown tables and keys.
   void CheckKeys() const {
     std::set<std::string> tables;
-    for (const auto& [name, keys] : Schema()) tables.insert(name);
+    // Top-level tables; those within [charging] are listed as its keys.
+    for (const auto& [name, keys] : Schema())
+      if (name.rfind("charging.", 0) != 0) tables.insert(name);
     for (auto&& [key, node] : root_) {
       const std::string k(key.str());
       if (k == "contact") {
@@ -241,6 +261,67 @@ void ReadWorkFunctionDifference(Reader& in, SimulateConfig& c) {
   c.humidity_curve = std::move(curve);
 }
 
+// The [charging.<keyword>] tables of the charge mechanisms: each parameter a
+// number, an array over the table's rh_percent, or a value at RH 0 with
+// <name>_rh_scale_percent (value exp(-RH / scale)); resolved at the run's
+// humidity into simulation.charging.mechanisms.
+void ReadMechanisms(Reader& in, SimulateConfig& c) {
+  for (const auto& spec : dem::MechanismRegistry()) {
+    const std::string table = "charging." + spec.keyword;
+    if (!in.Find(table)) continue;
+    if (!in.Get<bool>(table + ".enabled", true)) continue;
+    if (!c.simulation.charging.enabled)
+      in.Fail(table, "[" + table + "] (" + spec.title + ") needs charging.enabled = true");
+    dem::MechanismSetting setting{spec.keyword, {}};
+    const auto rh = in.GetNumbers(table + ".rh_percent");
+    for (const auto& p : spec.parameters) {
+      const std::string key = table + "." + p.name;
+      const std::string scale_key = key + "_rh_scale_percent";
+      const toml::node* node = in.Find(key);
+      if (node && node->is_array()) {
+        if (!p.humidity_dependent)
+          in.Fail(key, key + " must be one number (it does not depend on humidity); got an array");
+        auto values = in.GetNumbers(key);
+        if (!rh)
+          in.Fail(key, key + " is an array: it needs " + table + ".rh_percent, the humidities of its values");
+        if (rh->size() != values->size())
+          in.Fail(key, key + " must have as many values as " + table + ".rh_percent (" + std::to_string(rh->size()) +
+                           "); got " + std::to_string(values->size()));
+        for (std::size_t k = 0; k < rh->size(); ++k) {
+          if (!((*rh)[k] >= 0.0 && (*rh)[k] <= 100.0) || (k > 0 && !((*rh)[k] > (*rh)[k - 1])))
+            in.Fail(table + ".rh_percent", table + ".rh_percent must be strictly increasing in [0, 100]");
+        }
+        setting.parameters.push_back(dem::HumidityDependent::Table(*rh, *values));
+      } else {
+        const double value = in.Get<double>(key, p.default_value);
+        if (in.Find(scale_key)) {
+          const double scale = in.Get<double>(scale_key, 0.0);
+          if (!(scale > 0.0) || !std::isfinite(scale)) {
+            std::ostringstream out;
+            out << scale_key << " must be > 0 (RH_0 in %: " << p.name << " exp(-RH / RH_0)); got " << scale;
+            in.Fail(scale_key, out.str());
+          }
+          setting.parameters.push_back(dem::HumidityDependent::Exponential(value, scale));
+        } else {
+          setting.parameters.push_back(dem::HumidityDependent::Constant(value));
+        }
+      }
+    }
+    if (const std::string m = dem::ValidateMechanismSetting(setting); !m.empty()) in.Fail(m.substr(0, m.find(' ')), m);
+    bool constant = true;
+    for (const auto& law : setting.parameters) constant = constant && law.is_constant();
+    if (!constant && !c.relative_humidity_percent)
+      in.Fail(table, "[" + table + "] gives a parameter that depends on humidity: it needs "
+                     "charging.relative_humidity_percent (with a [charging.humidity_curve])");
+    c.mechanisms.push_back(std::move(setting));
+  }
+  try {
+    c.simulation.charging.mechanisms = dem::MakeSubModels(c.mechanisms, c.relative_humidity_percent.value_or(0.0));
+  } catch (const ConfigError& e) {
+    in.Fail("charging.relative_humidity_percent", std::string("charging.relative_humidity_percent: ") + e.what());
+  }
+}
+
 // insertion.count from particles.mass_loading_g: the nearest integer to the
 // mass over the mean sphere mass of the radius distribution, at least 1.
 void CountFromMass(Reader& in, SimulateConfig& c) {
@@ -366,7 +447,6 @@ SimulateConfig ReadSimulateConfig(const std::string& path) {
   ch.wall_real_young_modulus_Pa =
       in.Get<double>("charging.wall_real_young_modulus_Pa", s.wall_material.young_modulus_Pa);
   ch.area_exponent = in.Get<double>("charging.area_exponent", ch.area_exponent);
-  ch.only_new_area = in.Get<bool>("charging.only_new_area", ch.only_new_area);
   ch.wall_charge_field = in.Get<bool>("charging.wall_charge_field", ch.wall_charge_field);
   ch.particle_field = in.Get<bool>("charging.particle_field", ch.particle_field);
   ch.electrostatic_forces = in.Get<bool>("charging.electrostatic_forces", ch.electrostatic_forces);
@@ -390,8 +470,7 @@ SimulateConfig ReadSimulateConfig(const std::string& path) {
               "charging.field_solver must be \"barnes_hut\" or \"p3m\"; got \"" + solver + "\"");
   }
   s.wall_mesh.patch_size_m = in.Get<double>("charging.wall_patch_size_m", s.wall_mesh.patch_size_m);
-  s.exclude_wall_held_from_collection =
-      in.Get<bool>("charging.exclude_wall_held_from_collection", s.exclude_wall_held_from_collection);
+  ReadMechanisms(in, c);
 
   c.insertion_method = in.Get<std::string>("insertion.method", c.insertion_method);
   if (c.insertion_method != "random" && c.insertion_method != "file")

@@ -6,7 +6,9 @@
 #include <map>
 #include <optional>
 #include <string>
+#include <vector>
 
+#include "tribo/dem/charge_mechanisms.hpp"
 #include "tribo/dem/hdf5_output.hpp"
 #include "tribo/dem/humidity_curve.hpp"
 #include "tribo/dem/insertion.hpp"
@@ -46,6 +48,9 @@ struct SimulateConfig {
   // empty when Delta phi was given directly.
   std::optional<double> relative_humidity_percent;
   std::optional<dem::HumidityCurve> humidity_curve;
+  // The [charging.<keyword>] mechanisms as given (their humidity laws); at
+  // the run's humidity they are simulation.charging.mechanisms.
+  std::vector<dem::MechanismSetting> mechanisms;
   double settle_time_s = 0.05;             // vibration off, >= 0
   double vibration_time_s = 0.1;           // vibration on, >= 0
   OutputOptions output;

@@ -71,7 +71,9 @@ void CheckRequest(const SimulateConfig& config, const SynthesizeRequest& request
                         Text(config.humidity_curve->max_rh_percent()) + "] %");
   const calibration::DemBed bed = BedFromConfig(config, request.threads);
   const double longest = *std::max_element(o.time_s.begin(), o.time_s.end());
-  for (const double m : o.mass_loading_g) calibration::CheckResponseRun(bed, calibration::BedCondition{m, 0.0, 0.0}, longest);
+  for (const double rh : o.rh_percent)
+    for (const double m : o.mass_loading_g)
+      calibration::CheckResponseRun(bed, calibration::BedCondition{m, 0.0, 0.0}, longest, rh);
   if (request.answer_key_path.empty())
     throw ConfigError("synthesize: --answer-key must name a file apart from the table");
   std::error_code ec;

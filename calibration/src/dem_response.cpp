@@ -15,6 +15,10 @@ std::string CheckLinearity(const DemBed& bed) {
   if (c.electrostatic_forces)
     return "charging.electrostatic_forces is true: charges then act on the motion, and q/m is no longer "
            "proportional to Delta phi";
+  if (!bed.mechanisms.empty() || !c.mechanisms.empty())
+    return "the bed has charge mechanisms beyond the baseline ([charging." +
+           (bed.mechanisms.empty() ? std::string(c.mechanisms[0]->keyword()) : bed.mechanisms[0].keyword) +
+           "]): the linear response in Delta phi is the baseline's";
   return "";
 }
 
@@ -50,13 +54,24 @@ std::int64_t SamplesFor(const DemBed& bed, const dem::SimulationOptions& options
 }
 }  // namespace
 
-ResponseRun PlanResponseRun(const DemBed& bed, const BedCondition& condition) {
+ResponseRun PlanResponseRun(const DemBed& bed, const BedCondition& condition, std::optional<double> rh_percent) {
   const std::string where = Describe(condition);
-  if (const std::string why = CheckLinearity(bed); !why.empty()) throw ConfigError(where + ": " + why);
+  if (!rh_percent) {
+    if (const std::string why = CheckLinearity(bed); !why.empty()) throw ConfigError(where + ": " + why);
+  } else if (!bed.simulation.charging.enabled) {
+    throw ConfigError(where + ": charging.enabled is false: the bed moves no charge");
+  }
   if (!(bed.mean_sphere_mass_kg > 0.0) || !(bed.sample_interval_s > 0.0) || !(bed.settle_time_s >= 0.0))
     throw ConfigError(where + ": the bed needs a sphere mass > 0, a sample interval > 0 and a settling time >= 0");
   ResponseRun run{bed.simulation, bed.insertion};
   run.simulation.charging.work_function_difference_eV = 1.0;
+  if (rh_percent) {
+    try {
+      run.simulation.charging.mechanisms = dem::MakeSubModels(bed.mechanisms, *rh_percent);
+    } catch (const ConfigError& e) {
+      throw ConfigError(where + " at RH " + RoundTripText(*rh_percent) + " %: " + e.what());
+    }
+  }
   if (condition.frequency_hz > 0.0) run.simulation.vibration.frequency_Hz = condition.frequency_hz;
   if (condition.amplitude_mm > 0.0) run.simulation.vibration.amplitude_m = 1e-3 * condition.amplitude_mm;
   run.insertion.count = SpheresForMass(bed, condition.mass_loading_g);
@@ -68,8 +83,9 @@ ResponseRun PlanResponseRun(const DemBed& bed, const BedCondition& condition) {
   return run;
 }
 
-void CheckResponseRun(const DemBed& bed, const BedCondition& condition, double experiment_time_s) {
-  const ResponseRun run = PlanResponseRun(bed, condition);
+void CheckResponseRun(const DemBed& bed, const BedCondition& condition, double experiment_time_s,
+                      std::optional<double> rh_percent) {
+  const ResponseRun run = PlanResponseRun(bed, condition, rh_percent);
   SamplesFor(bed, run.simulation, experiment_time_s, Describe(condition));
   try {
     dem::InsertRandomPacking(run.insertion, run.simulation.container, run.simulation.particle_material.density_kg_per_m3);
@@ -79,9 +95,9 @@ void CheckResponseRun(const DemBed& bed, const BedCondition& condition, double e
 }
 
 ChargeSeries SimulateChargeSeries(const DemBed& bed, const BedCondition& condition, double work_function_difference_eV,
-                                  double experiment_time_s,
+                                  double experiment_time_s, std::optional<double> rh_percent,
                                   const std::function<void(std::int64_t, std::int64_t)>& progress) {
-  ResponseRun run = PlanResponseRun(bed, condition);
+  ResponseRun run = PlanResponseRun(bed, condition, rh_percent);
   run.simulation.charging.work_function_difference_eV = work_function_difference_eV;
   const dem::SimulationOptions& options = run.simulation;
   if (!(experiment_time_s >= 0.0) || !std::isfinite(experiment_time_s))
@@ -128,7 +144,7 @@ ChargeSeries SimulateChargeSeries(const DemBed& bed, const BedCondition& conditi
 
 ChargingResponse SimulateChargingResponse(const DemBed& bed, const BedCondition& condition, double experiment_time_s,
                                           const std::function<void(std::int64_t, std::int64_t)>& progress) {
-  ChargeSeries at_1_eV = SimulateChargeSeries(bed, condition, 1.0, experiment_time_s, progress);
+  ChargeSeries at_1_eV = SimulateChargeSeries(bed, condition, 1.0, experiment_time_s, std::nullopt, progress);
   return {std::move(at_1_eV.time_s), std::move(at_1_eV.q_per_m_uC_per_kg)};
 }
 

@@ -49,7 +49,8 @@ SyntheticTable SynthesizeTable(const DemBed& bed, const dem::HumidityCurve& trut
     if (!truth.Covers(rh))
       throw ConfigError("humidity " + Text(rh) + " % is outside the true curve's range [" +
                         Text(truth.min_rh_percent()) + ", " + Text(truth.max_rh_percent()) + "] %");
-  for (double m : options.mass_loading_g) PlanResponseRun(bed, BedCondition{m, 0.0, 0.0});  // all checked first
+  for (double rh : options.rh_percent)  // all checked first
+    for (double m : options.mass_loading_g) PlanResponseRun(bed, BedCondition{m, 0.0, 0.0}, rh);
   SyntheticTable out;
   std::mt19937_64 rng(options.seed);
   std::normal_distribution<double> normal(0.0, 1.0);
@@ -63,13 +64,15 @@ SyntheticTable SynthesizeTable(const DemBed& bed, const dem::HumidityCurve& trut
   const auto shared = group.Share(static_cast<std::size_t>(count), [&](std::size_t k) {
     const double phi = truth.Evaluate(options.rh_percent[k / masses]);
     const BedCondition condition{options.mass_loading_g[k % masses], 0.0, 0.0};
-    const std::string key =
-        runs.key_base + "\n" + condition.Describe() + "\nwork_function_difference_eV " + RoundTripText(phi);
+    const double rh = options.rh_percent[k / masses];
+    // With mechanisms the run depends on the humidity, not only on Delta phi.
+    const std::string key = runs.key_base + "\n" + condition.Describe() + "\nwork_function_difference_eV " +
+                            RoundTripText(phi) + (bed.mechanisms.empty() ? "" : "\nrh_percent " + RoundTripText(rh));
     // Held as ChargingResponse, read as the fit reads its responses (At), here holding q/m itself.
     std::optional<ChargingResponse> curve = runs.cache ? runs.cache->Load(key) : std::nullopt;
     const bool cached = curve && curve->Covers(longest);
     if (!cached) {
-      ChargeSeries series = SimulateChargeSeries(bed, condition, phi, longest, [&](std::int64_t done, std::int64_t total) {
+      ChargeSeries series = SimulateChargeSeries(bed, condition, phi, longest, rh, [&](std::int64_t done, std::int64_t total) {
         if (progress) progress(static_cast<int>(k) + 1, count, done, total);
       });
       curve = ChargingResponse{std::move(series.time_s), std::move(series.q_per_m_uC_per_kg)};

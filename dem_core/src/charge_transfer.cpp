@@ -29,7 +29,14 @@ std::string ChargingOptions::Validate() const {
     out << "charging.field_refresh_tolerance must be >= 0; got " << field_refresh_tolerance;
   else if (charge_update_interval_steps < 1)
     out << "charging.charge_update_interval_steps must be >= 1; got " << charge_update_interval_steps;
-  return out.str();
+  if (out.tellp() > 0) return out.str();
+  for (std::size_t a = 0; a < mechanisms.size(); ++a) {
+    if (!mechanisms[a]) return "charging.mechanisms: entry " + std::to_string(a + 1) + " is empty";
+    for (std::size_t b = 0; b < a; ++b)
+      if (mechanisms[b]->keyword() == mechanisms[a]->keyword())
+        return "charging." + std::string(mechanisms[a]->keyword()) + " is given twice";
+  }
+  return {};
 }
 
 }  // namespace tribo::dem

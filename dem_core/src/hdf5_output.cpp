@@ -119,6 +119,14 @@ std::vector<Column> Columns() {
       {"collected_mass_kg", "kg", [](const BedDiagnostics& d) { return d.collected_mass_kg; }},
       {"charge_transfers_total", "1",
        [](const BedDiagnostics& d) { return static_cast<double>(d.charge_transfers); }},
+      // The charge ledger of the mechanisms (charge_mechanisms.hpp):
+      // particle + wall + leaked + wall_relaxed + discharged + grounded = initial.
+      {"initial_charge_C", "C", [](const BedDiagnostics& d) { return d.charge_ledger.initial_C; }},
+      {"leaked_charge_C", "C", [](const BedDiagnostics& d) { return d.charge_ledger.leaked_C; }},
+      {"wall_relaxed_charge_C", "C", [](const BedDiagnostics& d) { return d.charge_ledger.wall_relaxed_C; }},
+      {"discharged_charge_C", "C", [](const BedDiagnostics& d) { return d.charge_ledger.discharged_C; }},
+      {"grounded_charge_C", "C", [](const BedDiagnostics& d) { return d.charge_ledger.grounded_C; }},
+      {"held_on_wall", "1", [](const BedDiagnostics& d) { return static_cast<double>(d.held_on_wall); }},
   };
   for (int w = 0; w < kNumWalls; ++w) {
     static const std::string contacts[] = {"base_contacts", "lid_contacts", "side_contacts"};

@@ -117,6 +117,12 @@ Simulation::Simulation(const SimulationOptions& options, ParticleArrays particle
     wall_max_contact_area_m2_.assign(kNumWalls * n, 0.0);
     wall_pending_area_m2_.assign(kNumWalls * n, 0.0);
     wall_charge_ = std::make_unique<WallChargeMesh>(options_.container, options_.wall_mesh);
+    mechanisms_ = ChargeMechanisms(ch.mechanisms);
+    area_law_ = mechanisms_.area_law();
+    if (mechanisms_.has_wall_potential_factor()) {
+      patch_impacts_.assign(wall_charge_->size(), 0.0);
+      wall_contact_potential_factor_.assign(kNumWalls * n, 1.0);
+    }
     // c_A = (Y*_sim / Y*_real)^exponent per material pair (DESIGN.md 2.1).
     Material particle_real = options_.particle_material, wall_real = options_.wall_material;
     particle_real.young_modulus_Pa = ch.particle_real_young_modulus_Pa;
@@ -148,7 +154,7 @@ Simulation::Simulation(const SimulationOptions& options, ParticleArrays particle
 
 double Simulation::AreaIncrement(double area, double& last_area, double& max_area) const {
   double increment;
-  if (options_.charging.only_new_area) {
+  if (area_law_.only_new_area) {
     increment = area - max_area;
     max_area = std::max(max_area, area);
   } else {
@@ -166,6 +172,7 @@ double Simulation::AreaIncrement(double area, double& last_area, double& max_are
 // the contact field) are taken at the commit, from the current positions.
 void Simulation::CommitChargeTransfers() {
   if (!wall_charge_) return;
+  RelaxCharges();
   const auto& ch = options_.charging;
   auto& p = particles_;
   const double beta = ch.ImageFactor();
@@ -266,21 +273,74 @@ void Simulation::CommitChargeTransfers() {
     }
     if (e.with_wall) {
       const double transfer = area_correction_pw_ * ch.acceleration * c.area_m2;
+      const std::size_t patch = wall_charge_->PatchAt(static_cast<Wall>(e.partner), c.contact);
+      // WallContamination: a contact's Delta phi is set when it begins, by
+      // the impacts its patch took before; each simulated impact stands for
+      // alpha of experiment time.
+      double contact_field = ch.ContactField_V_per_m();
+      if (!patch_impacts_.empty()) {
+        double& factor = wall_contact_potential_factor_[e.slot];
+        if (factor < 0.0) {
+          factor = mechanisms_.WallPotentialFactor(patch_impacts_[patch]);
+          patch_impacts_[patch] += ch.acceleration;
+        }
+        contact_field *= factor;
+      }
       const double q_old = p.charge_C[i];
-      const double q_new = ImplicitChargeUpdate(q_old, transfer, ch.ContactField_V_per_m() + external_n,
+      const double q_new = ImplicitChargeUpdate(q_old, transfer, contact_field + external_n,
                                                 (1.0 + beta) * k / (r * r));
       p.charge_C[i] = q_new;
-      if (!ch.grounded_wall)
-        wall_charge_->Deposit(wall_charge_->PatchAt(static_cast<Wall>(e.partner), c.contact), q_old - q_new);
+      if (ch.grounded_wall)
+        ledger_.grounded_C += q_old - q_new;
+      else
+        wall_charge_->Deposit(patch, q_old - q_new);
+      if (mechanisms_.has_charge_limit()) LimitCharge(i, beta);
     } else {
       const std::size_t j = e.partner;
       const double transfer = area_correction_pp_ * ch.acceleration * c.area_m2;
       const double dq = PairChargeTransfer_C(p.charge_C[i], p.charge_C[j], r, p.radius_m[j], transfer, external_n);
       p.charge_C[i] += dq;
       p.charge_C[j] -= dq;
+      if (mechanisms_.has_charge_limit()) {
+        LimitCharge(i, beta);
+        LimitCharge(j, beta);
+      }
     }
     ++charge_transfers_;
   }
+}
+
+void Simulation::RelaxCharges() {
+  if (!vibrating_) return;
+  // Experiment time: a process with time constant tau runs with tau / alpha
+  // in simulated time (DESIGN.md 2.2), so the decay over a simulated dt is
+  // exp(-alpha dt / tau).
+  const double dt_exp = options_.charging.acceleration * (vibration_time_s_ - relaxed_until_s_);
+  relaxed_until_s_ = vibration_time_s_;
+  if (!(dt_exp > 0.0)) return;
+  if (const double rate = mechanisms_.particle_decay_rate_per_s(); rate > 0.0) {
+    const double f = std::exp(-rate * dt_exp);
+    for (double& q : particles_.charge_C) {
+      ledger_.leaked_C += q * (1.0 - f);
+      q *= f;
+    }
+  }
+  if (const double rate = mechanisms_.wall_decay_rate_per_s(); rate > 0.0) {
+    const double f = std::exp(-rate * dt_exp);
+    for (double& q : wall_charge_->mutable_charge_C()) {
+      ledger_.wall_relaxed_C += q * (1.0 - f);
+      q *= f;
+    }
+  }
+}
+
+void Simulation::LimitCharge(std::size_t i, double image_factor) {
+  double& q = particles_.charge_C[i];
+  const double limit = mechanisms_.ParticleChargeLimit_C(particles_.radius_m[i], image_factor);
+  if (std::abs(q) <= limit) return;
+  const double capped = std::copysign(limit, q);
+  ledger_.discharged_C += q - capped;
+  q = capped;
 }
 
 void Simulation::FollowChargeGrowth() {
@@ -322,9 +382,22 @@ void Simulation::CacheInverseMasses() {
 void Simulation::SetVibration(bool on) {
   if (on && !vibrating_) {
     vibration_time_s_ = 0.0;
+    relaxed_until_s_ = 0.0;
     vibration_start_step_ = step_count_;
   }
   vibrating_ = on;
+  // InitialCharge: the charge from handling, when the vibration first starts.
+  if (on && wall_charge_ && mechanisms_.has_initial_charge() && !initial_charge_given_) {
+    initial_charge_given_ = true;
+    for (std::size_t i = 0; i < particles_.size(); ++i) {
+      const double q = mechanisms_.InitialCharge_C(particles_.id[i], particles_.mass_kg[i]);
+      particles_.charge_C[i] += q;
+      ledger_.initial_C += q;
+    }
+    if (mechanisms_.has_charge_limit())
+      for (std::size_t i = 0; i < particles_.size(); ++i) LimitCharge(i, options_.charging.ImageFactor());
+    if (contact_field_) RefreshField();  // the scaled far field cannot grow from zero charge
+  }
 }
 
 double Simulation::BodyAcceleration_m_per_s2() const {
@@ -651,6 +724,7 @@ void Simulation::WallContacts(std::size_t i, double base_overlap_m, double lid_o
     kin.effective_mass_kg = p.mass_kg[i];
     if (!(mask & bit)) {
       mask |= bit;
+      if (!wall_contact_potential_factor_.empty() && vibrating_) wall_contact_potential_factor_[slot] = -1.0;
       const double speed = -kin.relative_velocity_m_per_s.dot(kin.normal);
       ++counters.wall_impacts[w];
       counters.wall_impact_speed_sum_m_per_s += speed;
@@ -661,7 +735,7 @@ void Simulation::WallContacts(std::size_t i, double base_overlap_m, double lid_o
     torque += lever * (-kin.normal.cross(f.tangential_force_N));
     if (wall_charge_) {
       const double increment =
-          AreaIncrement(HertzContactArea_m2(r, kin.overlap_m), wall_contact_area_m2_[slot],
+          AreaIncrement(area_law_.Area_m2(r, kin.overlap_m, area_correction_pw_), wall_contact_area_m2_[slot],
                         wall_max_contact_area_m2_[slot]);
       if (increment > 0.0 && vibrating_) {  // settling only prepares the bed
         if (wall_pending_area_m2_[slot] == 0.0)
@@ -743,7 +817,7 @@ void Simulation::PairRows(std::uint32_t first, std::uint32_t last, ThreadScratch
         zone_torque[j - boundary] += lever_j * lever_torque;
       }
       if (charging) {
-        const double increment = AreaIncrement(HertzContactArea_m2(kin.effective_radius_m, kin.overlap_m),
+        const double increment = AreaIncrement(area_law_.Area_m2(kin.effective_radius_m, kin.overlap_m, area_correction_pp_),
                                                area[k], max_area[k]);
         if (increment > 0.0 && vibrating_) {  // settling only prepares the bed
           if (pending[k] == 0.0) events.push_back(ChargeEvent{i, j, false, k});
@@ -832,14 +906,20 @@ BedDiagnostics Simulation::Diagnostics() const {
   d.centre_of_mass_height_m = mz / mass;
   d.experiment_time_s = options_.charging.acceleration * d.vibration_time_s;
   d.charge_transfers = charge_transfers_;
+  const double beta = options_.charging.ImageFactor();
   for (std::size_t i = 0; i < p.size(); ++i) {
     d.particle_charge_C += p.charge_C[i];
-    if (options_.exclude_wall_held_from_collection && wall_contact_mask_[i] != 0) continue;
+    if (wall_contact_mask_[i] != 0 && mechanisms_.has_wall_hold() &&
+        mechanisms_.HeldOnWall(p.charge_C[i], p.radius_m[i], p.mass_kg[i], options_.gravity_m_per_s2, beta)) {
+      ++d.held_on_wall;
+      continue;
+    }
     d.collected_charge_C += p.charge_C[i];
     d.collected_mass_kg += p.mass_kg[i];
   }
   if (d.collected_mass_kg > 0.0) d.charge_per_mass_uC_per_kg = 1e6 * d.collected_charge_C / d.collected_mass_kg;
   if (wall_charge_) d.wall_charge_C = wall_charge_->TotalCharge_C();
+  d.charge_ledger = ledger_;
   for (const std::uint8_t touching : neighbors_.in_contact()) d.particle_contacts += touching;
   d.collisions = collisions_;
   return d;
@@ -894,6 +974,15 @@ void Simulation::VisitState(Visitor& v) {
   v("field_refresh_counts/particle_charge", field_refresh_counts_.particle_charge);
   v("field_refresh_counts/wall_charge", field_refresh_counts_.wall_charge);
   v("charge_transfers", charge_transfers_);
+  v.Sized("patch_impacts", patch_impacts_);
+  v.Sized("wall_contact_potential_factor", wall_contact_potential_factor_);
+  v("ledger/initial_C", ledger_.initial_C);
+  v("ledger/leaked_C", ledger_.leaked_C);
+  v("ledger/wall_relaxed_C", ledger_.wall_relaxed_C);
+  v("ledger/discharged_C", ledger_.discharged_C);
+  v("ledger/grounded_C", ledger_.grounded_C);
+  v("relaxed_until_s", relaxed_until_s_);
+  v("initial_charge_given", initial_charge_given_);
   v("collisions/particle_impacts", collisions_.particle_impacts);
   v("collisions/wall_impacts", collisions_.wall_impacts);
   v("collisions/wall_impact_speed_sum_m_per_s", collisions_.wall_impact_speed_sum_m_per_s);

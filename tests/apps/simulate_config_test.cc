@@ -111,7 +111,7 @@ TEST(ReadSimulateConfig, UnknownTableNamesTheTableAndTheAllowedTables) {
   config.Set("foo", "x", "1");
   EXPECT_EQ(ErrorOf(tmp, config),
             At(tmp, config.LineOf("foo")) +
-                "unknown table [foo]; allowed: charging, charging.humidity_curve, contact.particle_particle, "
+                "unknown table [foo]; allowed: charging, contact.particle_particle, "
                 "contact.particle_wall, container, insertion, output, particles, run, vibration, wall");
   auto contact = ConfigText::Small();
   contact.Set("contact.particle_lid", "friction", "0.3");
@@ -649,6 +649,72 @@ TEST(ReadSimulateConfig, ChargeHistogramOptions) {
     bad.Set("output", key, value);
     EXPECT_EQ(ErrorOf(tmp, bad), At(tmp, bad.LineOf("output", key)) + expected);
   }
+}
+
+}  // namespace
+}  // namespace tribo::app::testing
+
+// ---------------------------------------------------------------------------
+// Charge mechanisms: [charging.<keyword>] tables from the registry.
+
+namespace tribo::app::testing {
+namespace {
+
+TEST(ReadSimulateConfig, MechanismTablesBecomeSubModelsAtTheRunsHumidity) {
+  TempFolder tmp;
+  auto config = HumidityConfig();  // RH 40 %
+  config.Set("charging.leakage", "time_constant_s", "500.0")
+      .Set("charging.leakage", "time_constant_s_rh_scale_percent", "20.0")
+      .Set("charging.breakdown", "rh_percent", "[20.0, 60.0]")
+      .Set("charging.breakdown", "breakdown_field_V_per_m", "[3.0e6, 1.0e6]")
+      .Set("charging.initial_charge", "q_per_m_uC_per_kg", "-2.0")
+      .Set("charging.wall_adhesion", "enabled", "false");
+  WriteText(tmp.config(), config.Render());
+  const SimulateConfig c = ReadSimulateConfig(tmp.config().string());
+  ASSERT_EQ(c.mechanisms.size(), 3u);  // the disabled one is left out
+  const auto& models = c.simulation.charging.mechanisms;
+  ASSERT_EQ(models.size(), 3u);
+  EXPECT_EQ(models[0]->keyword(), "leakage");
+  EXPECT_NEAR(models[0]->ParticleDecayRate_per_s(), 1.0 / (500.0 * std::exp(-2.0)), 1e-15);
+  EXPECT_EQ(models[1]->keyword(), "breakdown");
+  EXPECT_NEAR(models[1]->ParticleChargeLimit_C(1.0, 0.0), 2.0e6 * 4.0 * M_PI * 8.8541878128e-12, 1e-16);
+  EXPECT_EQ(models[2]->keyword(), "initial_charge");
+  EXPECT_NEAR(models[2]->InitialCharge_C(3, 1.0), -2.0e-6, 1e-18);
+}
+
+TEST(ReadSimulateConfig, MechanismErrorsNameTheKeyAndTheRange) {
+  TempFolder tmp;
+  auto out_of_range = HumidityConfig();
+  out_of_range.Set("charging.leakage", "time_constant_s", "0.01");
+  EXPECT_EQ(ErrorOf(tmp, out_of_range),
+            At(tmp, out_of_range.LineOf("charging.leakage", "time_constant_s")) +
+                "charging.leakage.time_constant_s must be in [0.1, 1e+07] (tau_p, experiment time: dq_i/dt = -q_i / "
+                "tau_p); got 0.01");
+  auto unknown = HumidityConfig();
+  unknown.Set("charging.leakage", "tau", "10.0");
+  EXPECT_NE(ErrorOf(tmp, unknown).find("unknown key 'tau' in [charging.leakage]; allowed: enabled, rh_percent, "
+                                       "time_constant_s, time_constant_s_rh_scale_percent"),
+            std::string::npos);
+  auto no_rh = HumidityConfig();
+  no_rh.Set("charging.wall_relaxation", "time_constant_s", "[10.0, 20.0]");
+  EXPECT_EQ(ErrorOf(tmp, no_rh), At(tmp, no_rh.LineOf("charging.wall_relaxation", "time_constant_s")) +
+                                     "charging.wall_relaxation.time_constant_s is an array: it needs "
+                                     "charging.wall_relaxation.rh_percent, the humidities of its values");
+  auto not_per_rh = HumidityConfig();
+  not_per_rh.Set("charging.wall_contamination", "coated_fraction", "[0.1, 0.2]");
+  EXPECT_NE(ErrorOf(tmp, not_per_rh)
+                .find("charging.wall_contamination.coated_fraction must be one number (it does not depend on humidity)"),
+            std::string::npos);
+  auto charging_off = ConfigText::Small();
+  charging_off.Set("charging.breakdown", "breakdown_field_V_per_m", "1e6");
+  EXPECT_EQ(ErrorOf(tmp, charging_off), At(tmp, charging_off.LineOf("charging.breakdown")) +
+                                            "[charging.breakdown] (air breakdown) needs charging.enabled = true");
+  auto law_needs_rh = ConfigText::Small();
+  law_needs_rh.Set("charging", "enabled", "true")
+      .Set("charging", "work_function_difference_eV", "0.5")
+      .Set("charging.leakage", "time_constant_s", "100.0")
+      .Set("charging.leakage", "time_constant_s_rh_scale_percent", "30.0");
+  EXPECT_NE(ErrorOf(tmp, law_needs_rh).find("it needs charging.relative_humidity_percent"), std::string::npos);
 }
 
 }  // namespace

@@ -12,11 +12,13 @@
 #include <cstring>
 #include <fstream>
 #include <iomanip>
+#include <algorithm>
 #include <sstream>
 #include <filesystem>
 #include <random>
 #include <vector>
 
+#include "tribo/dem/charge_mechanisms.hpp"
 #include "tribo/dem/insertion.hpp"
 #include "tribo/dem/simulation.hpp"
 #include "tribo/dem/state_archive.hpp"
@@ -174,6 +176,46 @@ TEST(Checkpoint, AChargingBedWithTheBarnesHutFieldResumesBitForBit) {
 TEST(Checkpoint, AChargingBedWithTheP3MFieldAndForcesResumesBitForBit) {
   ExpectChargingOnBothSides(
       ExpectResumeBitForBit(ChargingBedOptions(ParticleFieldSolver::kP3M, true), LatticeBed(), 3000, 1000, 2000));
+}
+
+TEST(Checkpoint, AChargingBedWithEveryMechanismResumesBitForBit) {
+  // The mechanisms' state: the ledger, the relaxation clock, the initial
+  // charge given once, the patches' impact counts and the contacts' factors.
+  SimulationOptions o = ChargingBedOptions(ParticleFieldSolver::kBarnesHut, false);
+  o.charging.acceleration = 300.0;
+  o.charging.work_function_difference_eV = 2.0;
+  ChargeSubModels all;
+  for (const auto& [keyword, values] : std::vector<std::pair<std::string, std::vector<double>>>{
+           {"initial_charge", {2.0, 0.5, 3.0}}, {"leakage", {20.0}}, {"wall_relaxation", {10.0}},
+           {"breakdown", {2e5}}, {"wall_adhesion", {1.0}}, {"rough_contact", {1.3, 1e-6}},
+           {"wall_contamination", {0.5, 300.0}}})
+    all.push_back(FindMechanism(keyword)->make(values));
+  o.charging.mechanisms = all;
+  const auto d = ExpectResumeBitForBit(o, LatticeBed(), 3000, 1000, 2000);
+  ExpectChargingOnBothSides(d);
+  EXPECT_NE(d.second.charge_ledger.discharged_C, d.first.charge_ledger.discharged_C);
+  // The ledger and the held spheres of the resumed run are compared by
+  // ExpectResumeBitForBit's diagnostics (the charges, bit for bit); here the
+  // ledger itself, by a second resumed run.
+  Simulation reference(o, LatticeBed());
+  reference.Run(3000);
+  reference.SetVibration(true);
+  reference.Run(1000);
+  StateArchive archive;
+  reference.SaveState(archive);
+  reference.Run(500);
+  Simulation resumed(o, LatticeBed());
+  resumed.RestoreState(archive);
+  resumed.SetVibration(true);  // already vibrating: no second initial charge
+  resumed.Run(500);
+  const auto a = reference.Diagnostics().charge_ledger, b = resumed.Diagnostics().charge_ledger;
+  EXPECT_EQ(a.initial_C, b.initial_C);
+  EXPECT_EQ(a.leaked_C, b.leaked_C);
+  EXPECT_EQ(a.wall_relaxed_C, b.wall_relaxed_C);
+  EXPECT_EQ(a.discharged_C, b.discharged_C);
+  EXPECT_EQ(reference.Diagnostics().held_on_wall, resumed.Diagnostics().held_on_wall);
+  EXPECT_TRUE(std::equal(reference.patch_impacts().begin(), reference.patch_impacts().end(),
+                         resumed.patch_impacts().begin(), resumed.patch_impacts().end()));
 }
 
 TEST(Checkpoint, ResumesBitForBitThroughTheHdf5File) {

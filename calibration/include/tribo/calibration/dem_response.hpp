@@ -7,10 +7,12 @@
 
 #include <cstdint>
 #include <functional>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "tribo/calibration/forward_model.hpp"
+#include "tribo/dem/charge_mechanisms.hpp"
 #include "tribo/dem/insertion.hpp"
 #include "tribo/dem/simulation.hpp"
 
@@ -24,11 +26,17 @@ struct DemBed {
   double mean_sphere_mass_kg = 0.0;   // of the radius distribution, > 0
   double settle_time_s = 0.05;        // vibration off, >= 0
   double sample_interval_s = 4.0e-4;  // simulation time between q/m samples, > 0
+  // Charge mechanisms beyond the baseline with their humidity laws
+  // (charge_mechanisms.hpp), resolved at each run's humidity; they replace
+  // simulation.charging.mechanisms. Only runs at a humidity (synthesize,
+  // the fidelity check) take them: the linear response is the baseline's.
+  std::vector<dem::MechanismSetting> mechanisms;
 };
 
 // Empty when q/m(t) of the bed is exactly proportional to Delta phi: charging
 // on, no electrostatic force on the mechanics (it would make the trajectory
-// depend on the charges), and spheres inserted neutral. Else the reason.
+// depend on the charges), spheres inserted neutral and no charge mechanism
+// beyond the baseline. Else the reason.
 std::string CheckLinearity(const DemBed& bed);
 
 // Number of spheres of `mass_loading_g` (the nearest integer, >= 1).
@@ -42,13 +50,17 @@ struct ResponseRun {
   dem::SimulationOptions simulation;
   dem::InsertionOptions insertion;
 };
-ResponseRun PlanResponseRun(const DemBed& bed, const BedCondition& condition);
+// With a humidity, the run of a bed at that humidity instead: its mechanisms
+// resolved there, and no linearity required.
+ResponseRun PlanResponseRun(const DemBed& bed, const BedCondition& condition,
+                            std::optional<double> rh_percent = std::nullopt);
 // Everything a run can refuse, before it runs: PlanResponseRun, the number
 // of steps experiment_time_s needs (at most 1e12), and the insertion of the
 // spheres (random sequential addition; a bed too full for the insertion
 // region fails here, not after other beds were simulated). Throws
 // tribo::ConfigError prefixed with the condition.
-void CheckResponseRun(const DemBed& bed, const BedCondition& condition, double experiment_time_s);
+void CheckResponseRun(const DemBed& bed, const BedCondition& condition, double experiment_time_s,
+                      std::optional<double> rh_percent = std::nullopt);
 
 // q/m against experiment time of one simulated bed.
 struct ChargeSeries {
@@ -62,8 +74,9 @@ struct ChargeSeries {
 // now and then with the steps done. Throws what PlanResponseRun throws, and
 // tribo::ConfigError for a bed the simulation refuses (prefixed with the
 // condition).
+// At a humidity (rh_percent given) the bed's mechanisms act, resolved there.
 ChargeSeries SimulateChargeSeries(const DemBed& bed, const BedCondition& condition, double work_function_difference_eV,
-                                  double experiment_time_s,
+                                  double experiment_time_s, std::optional<double> rh_percent = std::nullopt,
                                   const std::function<void(std::int64_t, std::int64_t)>& progress = {});
 
 // The same at 1 eV: the response LinearResponseModel scales.

@@ -7,6 +7,7 @@
 #include <span>
 #include <string>
 
+#include "tribo/dem/charge_mechanisms.hpp"
 #include "tribo/dem/field_solver.hpp"
 #include "tribo/dem/types.hpp"
 
@@ -31,9 +32,10 @@ struct ChargingOptions {
   // given speed (delta_max ~ Y*^(-2/5)), 2/3 for lasting contacts under a
   // given force (a^3 ~ F r / Y*). In (0, 1].
   double area_exponent = 0.4;
-  // Move charge only on area beyond the largest area reached so far in the
-  // contact (instead of on every growth, as the paper's form does).
-  bool only_new_area = false;
+  // Physics beyond the baseline (charge_mechanisms.hpp): the active charge
+  // sub-models, with their parameters at the run's humidity. Empty: the
+  // baseline condenser model. At most one of each keyword.
+  ChargeSubModels mechanisms;
   bool wall_charge_field = true;              // deposited wall charge acts on later contacts
   bool particle_field = true;                 // other particles' charges act on contacts
   // Electrostatic forces on the particles: q_i E(x_i) (other particles and

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include <memory>
+#include <span>
 
 #include "tribo/dem/charge_transfer.hpp"
 #include "tribo/dem/contact_field.hpp"
@@ -61,9 +62,6 @@ struct SimulationOptions {
   int pipelined_step_max_threads = 2;
   ChargingOptions charging;                                      // tribocharging (off by default)
   WallMeshOptions wall_mesh;                                     // patches holding the wall charge
-  // Faraday cup: leave particles touching a wall at the measurement out of
-  // the collected charge and mass.
-  bool exclude_wall_held_from_collection = false;
 
   // Empty when valid; else one message naming the field, range and value.
   std::string Validate() const;
@@ -100,6 +98,10 @@ struct BedDiagnostics {
   double collected_mass_kg = 0.0;
   double charge_per_mass_uC_per_kg = 0.0;  // collected_charge / collected_mass, in uC/kg
   std::int64_t charge_transfers = 0;     // loading increments that moved charge (cumulative)
+  // Where charge went besides particles and wall (charge_mechanisms.hpp):
+  // particle_charge + wall_charge + ledger.Lost_C() = ledger.initial_C.
+  ChargeLedger charge_ledger;
+  int held_on_wall = 0;                  // particles a WallAdhesion holds back from the cup
 };
 
 class Simulation {
@@ -143,6 +145,12 @@ class Simulation {
   }
   // The wall charge mesh, or nullptr when charging is off.
   const WallChargeMesh* wall_charge() const { return wall_charge_.get(); }
+  // The active charge mechanisms, folded (charging.mechanisms).
+  const ChargeMechanisms& charge_mechanisms() const { return mechanisms_; }
+  const ChargeLedger& charge_ledger() const { return ledger_; }
+  // Experiment impacts each wall patch has taken (a WallContamination's n;
+  // empty unless one is active).
+  std::span<const double> patch_impacts() const { return patch_impacts_; }
   // Refreshes of the contact field so far (of either part), and why.
   struct FieldRefreshCounts {
     std::int64_t interval = 0;            // field_update_interval_steps (both parts)
@@ -255,6 +263,11 @@ class Simulation {
   void SortParticlesSpatially();
   void CheckFinite() const;
   void CollectCounters();
+  // The continuous processes (leakage, wall relaxation) from the time they
+  // were last applied to now, exactly: each charge times exp(-alpha dt / tau).
+  void RelaxCharges();
+  // Caps particle i's charge at the breakdown limit, the excess to the ledger.
+  void LimitCharge(std::size_t i, double image_factor);
   // dA of a contact whose area is now `area` (history in/out); 0 when not growing.
   double AreaIncrement(double area_m2, double& last_area_m2, double& max_area_m2) const;
   // q_i E(x_i) + image force for every particle (charging.electrostatic_forces),
@@ -282,6 +295,17 @@ class Simulation {
   // Charging history of the wall contacts (index kNumWalls i + w).
   std::vector<double> wall_contact_area_m2_, wall_max_contact_area_m2_, wall_pending_area_m2_;
   std::unique_ptr<WallChargeMesh> wall_charge_;
+  ChargeMechanisms mechanisms_;
+  ContactAreaLaw area_law_;  // mechanisms_.area_law(), read in the contact loops
+  ChargeLedger ledger_;
+  // Vibration time up to which RelaxCharges has run.
+  double relaxed_until_s_ = 0.0;
+  bool initial_charge_given_ = false;
+  // WallContamination: experiment impacts per patch, and per wall-contact
+  // slot the factor on Delta phi fixed when the contact began (-1: begun,
+  // not yet committed, so its impact is still to be counted).
+  std::vector<double> patch_impacts_;
+  std::vector<double> wall_contact_potential_factor_;
   std::unique_ptr<ContactField> contact_field_;
   std::int64_t field_refreshes_ = 0;
   FieldRefreshCounts field_refresh_counts_;

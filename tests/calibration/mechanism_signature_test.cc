@@ -1,0 +1,63 @@
+// The signatures in q/m(t) that the README claims for the charge mechanisms,
+// in vibrated beds of the calibration tests' small bed (about 100 and 200
+// spheres): each mechanism against the baseline at the same packing.
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "../apps/simulate_test_support.hpp"
+#include "tribocal/fit_command.hpp"
+#include "tribocal/simulate_config.hpp"
+#include "tribo/calibration/dem_response.hpp"
+
+namespace tribo::calibration {
+namespace {
+
+using app::testing::ConfigText;
+using app::testing::TempFolder;
+
+constexpr double kTime_s = 2.0;  // experiment time, 0.02 s of vibration at alpha = 100
+
+DemBed BedWith(const TempFolder& tmp, const std::function<void(ConfigText&)>& mechanisms) {
+  ConfigText text = ConfigText::SmallCalibrationBed();
+  text.Set("insertion", "z_max_m", "0.014");
+  mechanisms(text);
+  app::testing::WriteText(tmp.config(), text.Render());
+  return app::BedFromConfig(app::ReadSimulateConfig(tmp.config().string()), 1);
+}
+
+double LateQPerM(const DemBed& bed, double mass_g) {
+  return SimulateChargeSeries(bed, BedCondition{mass_g, 0.0, 0.0}, 0.8, kTime_s, 40.0).q_per_m_uC_per_kg.back();
+}
+
+TEST(MechanismSignature, LeakageLowersLateQPerMByAFractionNearlyIndependentOfMass) {
+  TempFolder tmp;
+  const DemBed base = BedWith(tmp, [](ConfigText&) {});
+  const DemBed leak = BedWith(tmp, [](ConfigText& c) { c.Set("charging.leakage", "time_constant_s", "1.0"); });
+  double ratio[2];
+  const double masses[2] = {0.05, 0.1};
+  for (int k = 0; k < 2; ++k) {
+    const double b = LateQPerM(base, masses[k]), l = LateQPerM(leak, masses[k]);
+    ASSERT_LT(b, 0.0);
+    ratio[k] = l / b;
+    std::printf("mass %.2f g: baseline %.4f, leakage %.4f uC/kg, ratio %.3f\n", masses[k], b, l, ratio[k]);
+  }
+  for (const double r : ratio) EXPECT_LT(r, 0.85) << "late q/m below the baseline";
+  EXPECT_NEAR(ratio[0], ratio[1], 0.1 * ratio[0]) << "a relative drop that changes little with mass loading";
+}
+
+TEST(MechanismSignature, InitialChargeOffsetsTheStartAndBreakdownCapsTheCharge) {
+  TempFolder tmp;
+  const DemBed start = BedWith(tmp, [](ConfigText& c) { c.Set("charging.initial_charge", "q_per_m_uC_per_kg", "-0.5"); });
+  const auto series = SimulateChargeSeries(start, BedCondition{0.05, 0.0, 0.0}, 0.8, kTime_s, 40.0);
+  EXPECT_NEAR(series.q_per_m_uC_per_kg.front(), -0.5, 1e-9);
+  const DemBed base = BedWith(tmp, [](ConfigText&) {});
+  const DemBed capped =
+      BedWith(tmp, [](ConfigText& c) { c.Set("charging.breakdown", "breakdown_field_V_per_m", "1.0e4"); });
+  const double b = LateQPerM(base, 0.05), k = LateQPerM(capped, 0.05);
+  std::printf("baseline %.4f, breakdown at 0.01 MV/m %.4f uC/kg\n", b, k);
+  EXPECT_LT(std::abs(k), 0.9 * std::abs(b)) << "the cap holds q/m below the baseline";
+}
+
+}  // namespace
+}  // namespace tribo::calibration
