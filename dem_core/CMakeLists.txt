@@ -4,6 +4,7 @@ add_library(tribo_dem_core
   src/cell_list.cpp
   src/charge_histogram.cpp
   src/charge_mechanisms.cpp
+  src/charge_record.cpp
   src/charge_transfer.cpp
   src/contact_field.cpp
   src/container.cpp

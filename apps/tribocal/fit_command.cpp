@@ -18,6 +18,7 @@
 #include "simulate_config.hpp"
 #include "tribo/calibration/forward_model.hpp"
 #include "tribo/calibration/humidity_curve_fit.hpp"
+#include "tribo/calibration/reduced_kinetics.hpp"
 #include "tribo/calibration/response_cache.hpp"
 #include "tribo/calibration/result_tables.hpp"
 #include "tribo/calibration/run_group.hpp"
@@ -65,6 +66,10 @@ FitInputs ReadInputs(const FitRequest& request) {
     throw ConfigError(c.Where("charging.electrostatic_forces") +
                       ": charging.electrostatic_forces must be false for a fit (with forces, q/m is not "
                       "proportional to Delta phi, which the fit's forward model uses); got true");
+  if (request.forward_model != "coupled" && request.forward_model != "reduced")
+    throw ConfigError("--forward-model must be \"coupled\" or \"reduced\"; got \"" + request.forward_model + "\"");
+  if (request.realizations < 1 || request.realizations > 100)
+    throw ConfigError("--realizations must be in [1, 100]; got " + std::to_string(request.realizations));
   in.bed = BedFromConfig(c, request.threads);
   // A humidity whose readings are all at time 0 says nothing of Delta phi
   // (no charge has moved yet).
@@ -144,7 +149,8 @@ class Staging {
 
 const std::vector<std::string> kFitOutputs = {
     "work_function_fit.csv", "residuals.csv", "predicted_curves.csv", "humidity_curves.csv", "delta_phi_curve.csv",
-    "humidity_curve.toml",   "fit.json",      "fit.h5",               "fit.png",             "q_per_m.png"};
+    "humidity_curve.toml",   "fit.json",      "fit.h5",               "fit.png",             "q_per_m.png",
+    "fidelity.csv"};
 const std::vector<std::string> kValidateOutputs = {"validation.csv", "validation_summary.csv", "validation.json",
                                                    "validation.h5", "validation.png"};
 
@@ -160,60 +166,109 @@ std::string CacheDirectory(const FitRequest& request, const fs::path& out_dir) {
   return dir == "none" ? "" : dir;
 }
 
-// Responses for every bed condition: from the cache when it has one long
-// enough, else simulated (and stored); the conditions are shared out over
-// the MPI ranks, and every rank gets every response.
-std::map<BedCondition, ChargingResponse> Responses(const FitInputs& in, const FitRequest& request,
-                                                   const fs::path& out_dir, const calibration::RunGroup& group,
-                                                   FitReport& report, nlohmann::json& record) {
+// What the forward model is built from: per bed condition and realization
+// (packing), the response at 1 eV and, for the reduced model, the run's record.
+struct ForwardRuns {
+  std::map<BedCondition, std::vector<ChargingResponse>> responses;
+  calibration::ReducedChargingModel::Records records;
+};
+
+// Every bed condition and realization: from the cache when it has the run
+// long enough, else simulated (and stored); the runs are shared out over
+// the MPI ranks, and every rank gets every response (and record).
+ForwardRuns Responses(const FitInputs& in, const FitRequest& request, const fs::path& out_dir,
+                      const calibration::RunGroup& group, FitReport& report, nlohmann::json& record) {
   const calibration::ResponseCache cache(CacheDirectory(request, out_dir));
+  const calibration::RecordCache records(CacheDirectory(request, out_dir));
+  const bool reduced = request.forward_model == "reduced";
   const std::vector<std::pair<BedCondition, double>> conditions(in.longest_time_s.begin(), in.longest_time_s.end());
-  // The key: what makes the run (the config as written, the condition and
-  // the threads, which fix the order of the force sums), not how long it ran.
-  auto key_of = [&](const BedCondition& condition) {
-    return "tribocal charging response 1\nbuild " TRIBOCAL_BUILD_ID "\nthreads " +
-           std::to_string(in.bed.simulation.num_threads) + "\n" + condition.Describe() + "\nconfig:\n" + in.config_text;
+  const auto k_runs = static_cast<std::size_t>(request.realizations);
+  // Realization r packs the bed with insertion seed (the config's) + r.
+  auto bed_of = [&](std::size_t r) {
+    calibration::DemBed bed = in.bed;
+    bed.insertion.seed += r;
+    return bed;
   };
-  // Each result travels as [from_cache, packed response].
-  const auto shared = group.Share(conditions.size(), [&](std::size_t k) {
-    const auto& [condition, time] = conditions[k];
-    const std::string key = key_of(condition);
-    std::optional<ChargingResponse> r = cache.Load(key);
-    const bool cached = r && r->Covers(time);
+  // The key: what makes the run (the config as written, the condition, the
+  // seed and the threads, which fix the order of the force sums), not how
+  // long it ran.
+  auto key_of = [&](const BedCondition& condition, std::size_t r) {
+    return "tribocal charging response 1\nbuild " TRIBOCAL_BUILD_ID "\nthreads " +
+           std::to_string(in.bed.simulation.num_threads) + "\n" + condition.Describe() +
+           (r > 0 ? "\ninsertion.seed " + std::to_string(bed_of(r).insertion.seed) : std::string()) + "\nconfig:\n" +
+           in.config_text;
+  };
+  auto record_key = [&](const BedCondition& condition, std::size_t r) {
+    return "tribocal charge record 2\n" + key_of(condition, r);
+  };
+  // Each result travels as [from_cache, packed response, packed record (reduced)].
+  const auto shared = group.Share(conditions.size() * k_runs, [&](std::size_t k) {
+    const auto& [condition, time] = conditions[k / k_runs];
+    const std::size_t r = k % k_runs;
+    const std::string key = key_of(condition, r);
+    std::optional<ChargingResponse> response = cache.Load(key);
+    std::optional<dem::ChargeRecord> charge_record;
+    bool cached = response && response->Covers(time);
+    if (cached && reduced) {
+      charge_record = records.Load(record_key(condition, r));
+      cached = charge_record && !charge_record->sample_vibration_time_s.empty() &&
+               charge_record->acceleration * charge_record->sample_vibration_time_s.back() >= response->time_s.back();
+    }
     if (!cached) {
-      std::string label = "fit: bed " + std::to_string(k + 1) + "/" + std::to_string(conditions.size()) + " (" +
-                          condition.Describe() + ")";
+      std::string label = "fit: bed " + std::to_string(k / k_runs + 1) + "/" + std::to_string(conditions.size()) + " (" +
+                          condition.Describe() + (k_runs > 1 ? ", packing " + std::to_string(r + 1) : "") + ")";
       if (group.size() > 1) label += " on rank " + std::to_string(group.rank());
       ProgressBar bar(label, 1.0, request.progress);
-      r = calibration::SimulateChargingResponse(in.bed, condition, time, [&](std::int64_t done, std::int64_t total) {
-        bar.Update(static_cast<double>(done) / static_cast<double>(total));
-      });
+      const calibration::DemBed bed = bed_of(r);
+      if (const std::string why = calibration::CheckLinearity(bed); !why.empty()) throw ConfigError(why);
+      dem::ChargeRecord fresh;
+      const calibration::ChargeSeries series = calibration::SimulateChargeSeries(
+          bed, condition, 1.0, time, std::nullopt,
+          [&](std::int64_t done, std::int64_t total) { bar.Update(static_cast<double>(done) / static_cast<double>(total)); },
+          reduced ? &fresh : nullptr);
       bar.Finish();
-      cache.Store(key, *r);
+      response = ChargingResponse{series.time_s, series.q_per_m_uC_per_kg};
+      cache.Store(key, *response);
+      if (reduced) {
+        records.Store(record_key(condition, r), fresh);
+        charge_record = std::move(fresh);
+      }
     }
     std::vector<double> packed{cached ? 1.0 : 0.0};
-    const std::vector<double> response = r->Packed();
-    packed.insert(packed.end(), response.begin(), response.end());
+    const std::vector<double> p = response->Packed();
+    packed.insert(packed.end(), p.begin(), p.end());
+    if (reduced) {
+      const std::vector<double> q = calibration::PackRecord(*charge_record);
+      packed.insert(packed.end(), q.begin(), q.end());
+    }
     return packed;
   });
-  std::map<BedCondition, ChargingResponse> responses;
-  for (std::size_t k = 0; k < conditions.size(); ++k) {
-    const auto& condition = conditions[k].first;
+  ForwardRuns runs;
+  for (std::size_t k = 0; k < shared.size(); ++k) {
+    const auto& condition = conditions[k / k_runs].first;
+    const std::size_t r = k % k_runs;
     const std::vector<double>& p = shared[k];
     const bool cached = p[0] != 0.0;
-    ChargingResponse r = ChargingResponse::Unpacked(p.data() + 1);
+    ChargingResponse response = ChargingResponse::Unpacked(p.data() + 1);
+    const std::size_t response_size = 1 + 2 * response.time_s.size();
+    if (reduced)
+      runs.records[condition].push_back(std::make_shared<const dem::ChargeRecord>(
+          calibration::UnpackRecord(p.data() + 1 + response_size, p.size() - 1 - response_size)));
     ++(cached ? report.from_cache : report.simulated);
     record.push_back({{"mass_loading_g", condition.mass_loading_g},
                       {"frequency_hz", condition.frequency_hz > 0 ? nlohmann::json(condition.frequency_hz) : nlohmann::json()},
                       {"amplitude_mm", condition.amplitude_mm > 0 ? nlohmann::json(condition.amplitude_mm) : nlohmann::json()},
                       {"spheres", calibration::SpheresForMass(in.bed, condition.mass_loading_g)},
-                      {"simulated_to_experiment_time_s", r.time_s.back()},
+                      {"insertion_seed", bed_of(r).insertion.seed},
+                      {"simulated_to_experiment_time_s", response.time_s.back()},
                       {"from_cache", cached},
                       {"rank", static_cast<int>(k % static_cast<std::size_t>(group.size()))},
-                      {"cache_file", cache.enabled() ? nlohmann::json(cache.PathFor(key_of(condition))) : nlohmann::json()}});
-    responses.emplace(condition, std::move(r));
+                      {"cache_file", cache.enabled() ? nlohmann::json(cache.PathFor(key_of(condition, r))) : nlohmann::json()},
+                      {"record_file", reduced && records.enabled() ? nlohmann::json(records.PathFor(record_key(condition, r)))
+                                                                 : nlohmann::json()}});
+    runs.responses[condition].push_back(std::move(response));
   }
-  return responses;
+  return runs;
 }
 
 nlohmann::json InputsRecord(const FitInputs& in, const FitRequest& request, const char* command) {
@@ -225,8 +280,16 @@ nlohmann::json InputsRecord(const FitInputs& in, const FitRequest& request, cons
           {"config_text", in.config_text},
           {"threads", in.bed.simulation.num_threads},
           {"acceleration", in.bed.simulation.charging.acceleration},
-          {"forward_model", "coupled DEM at 1 eV per bed condition, q/m scaled by Delta phi (exact: charging "
-                            "without electrostatic forces is linear in Delta phi)"}};
+          {"forward_model", request.forward_model == "reduced"
+                                ? "reduced: the charge model replayed on the record of the coupled DEM run at 1 eV per "
+                                  "bed condition (reduced_kinetics.hpp; for the baseline the DEM to rounding)"
+                                : "coupled DEM at 1 eV per bed condition, q/m scaled by Delta phi (exact: charging "
+                                  "without electrostatic forces is linear in Delta phi)"},
+          {"realizations", request.realizations},
+          {"model_variance", request.realizations > 1
+                                 ? "the variance of q/m over the realizations (packings), at the fitted Delta phi, is "
+                                   "added to each reading's sigma^2 and Delta phi fitted again"
+                                 : "none (one packing)"}};
 }
 
 calibration::ResultTable FitsTable(const std::vector<WorkFunctionFit>& fits) {
@@ -442,7 +505,7 @@ void PlotFit(const fs::path& dir, const std::vector<CurveFit>& curves, const fs:
 // q/m(t) the fit predicts for every (humidity, bed condition) of the table,
 // at the simulated samples up to the condition's longest reading there.
 calibration::ResultTable PredictedCurvesTable(const ExperimentTable& table, const std::vector<WorkFunctionFit>& fits,
-                                              const calibration::LinearResponseModel& model) {
+                                              const std::map<BedCondition, ChargingResponse>& responses) {
   std::vector<double> rh, mass, time, q;
   for (const auto& f : fits) {
     std::map<BedCondition, double> longest;
@@ -451,7 +514,7 @@ calibration::ResultTable PredictedCurvesTable(const ExperimentTable& table, cons
       t = std::max(t, m.time_s);
     }
     for (const auto& [condition, until] : longest) {
-      const ChargingResponse& r = model.responses().at(condition);
+      const ChargingResponse& r = responses.at(condition);
       for (std::size_t k = 0; k < r.time_s.size() && r.time_s[k] <= until; ++k) {
         rh.push_back(f.rh_percent);
         mass.push_back(condition.mass_loading_g);
@@ -520,10 +583,61 @@ void CheckHoldout(const FitInputs& in, const FitRequest& request);
 struct PreparedRun {
   FitInputs inputs;
   std::unique_ptr<Staging> staging;
-  std::optional<calibration::LinearResponseModel> model;
+  std::unique_ptr<calibration::ForwardModel> model;
+  // q/m per eV of the forward model (the mean over the realizations), and
+  // its variance over them (empty for one realization).
+  std::map<BedCondition, ChargingResponse> responses, variance;
   FitReport report;
   nlohmann::json record;
 };
+
+// The mean and the variance (n - 1) over the realizations, on the first's samples.
+void MeanAndVariance(const std::map<BedCondition, std::vector<ChargingResponse>>& runs,
+                     std::map<BedCondition, ChargingResponse>& mean, std::map<BedCondition, ChargingResponse>& variance) {
+  for (const auto& [condition, list] : runs) {
+    ChargingResponse m = list.front(), v = list.front();
+    const std::size_t n = m.time_s.size(), k = list.size();
+    for (std::size_t j = 0; j < n; ++j) {
+      double sum = 0.0, sum2 = 0.0;
+      for (const auto& r : list) {
+        const double x = r.At(m.time_s[j]);
+        sum += x;
+        sum2 += x * x;
+      }
+      m.q_per_m_uC_per_kg_per_eV[j] = sum / static_cast<double>(k);
+      v.q_per_m_uC_per_kg_per_eV[j] =
+          k > 1 ? std::max(0.0, (sum2 - sum * sum / static_cast<double>(k)) / static_cast<double>(k - 1)) : 0.0;
+    }
+    mean.emplace(condition, std::move(m));
+    if (k > 1) variance.emplace(condition, std::move(v));
+  }
+}
+
+// The readings with the packings' scatter added to their variance:
+// sigma^2 + (Delta phi(RH) Var(q/m per eV)(t)), Delta phi from the first fit.
+std::vector<Measurement> WithModelVariance(std::span<const Measurement> rows, double work_function_difference_eV,
+                                           const std::map<BedCondition, ChargingResponse>& variance) {
+  std::vector<Measurement> out(rows.begin(), rows.end());
+  if (variance.empty()) return out;
+  for (Measurement& m : out) {
+    const double var = variance.at(BedCondition::Of(m)).At(m.time_s);
+    m.sigma_uC_per_kg = std::sqrt(m.sigma_uC_per_kg * m.sigma_uC_per_kg +
+                                  work_function_difference_eV * work_function_difference_eV * var);
+  }
+  return out;
+}
+
+// Delta phi at one humidity; with realizations, fitted again with the model
+// variance at the first estimate.
+WorkFunctionFit FitOneHumidity(std::span<const Measurement> rows, const calibration::ForwardModel& model,
+                               const std::map<BedCondition, ChargingResponse>& variance) {
+  WorkFunctionFit fit = calibration::FitWorkFunction(rows, model);
+  if (variance.empty() || !fit.converged) return fit;
+  const std::vector<Measurement> inflated = WithModelVariance(rows, fit.work_function_difference_eV, variance);
+  WorkFunctionFit again = calibration::FitWorkFunction(inflated, model);
+  again.rh_percent = fit.rh_percent;
+  return again;
+}
 
 std::optional<PreparedRun> Prepare(const FitRequest& request, const char* command,
                                    const std::vector<std::string>& outputs,
@@ -546,11 +660,83 @@ std::optional<PreparedRun> Prepare(const FitRequest& request, const char* comman
   run.report.ranks = group.size();
   run.record = InputsRecord(run.inputs, request, command);
   nlohmann::json responses_record = nlohmann::json::array();
-  run.model.emplace(Responses(run.inputs, request, out_dir, group, run.report, responses_record));
+  ForwardRuns runs = Responses(run.inputs, request, out_dir, group, run.report, responses_record);
+  MeanAndVariance(runs.responses, run.responses, run.variance);
+  if (request.forward_model == "reduced")
+    run.model = std::make_unique<calibration::ReducedChargingModel>(std::move(runs.records));
+  else
+    run.model = std::make_unique<calibration::LinearResponseModel>(run.responses);
   run.record["responses"] = responses_record;
   run.record["mpi_ranks"] = group.size();
   if (!group.is_root()) return std::nullopt;
   return run;
+}
+
+// The fidelity check (fit --fidelity): the coupled DEM at the fitted Delta
+// phi of every humidity, for each of its bed conditions (the mean over the
+// realizations), against the forward model at every reading, in units of
+// the reading's sigma. Run on rank 0.
+calibration::ResultTable FidelityTable(const FitInputs& in, const FitRequest& request,
+                                       const std::vector<WorkFunctionFit>& fits, const calibration::ForwardModel& model,
+                                       FitReport& report, nlohmann::json& record) {
+  std::vector<double> rh_col, mass_col, time_col, model_col, dem_col, sigma_col, diff_col;
+  double sum2 = 0.0, worst = 0.0;
+  for (const WorkFunctionFit& f : fits) {
+    if (!f.converged) continue;
+    std::map<BedCondition, double> longest;
+    const auto rows = in.table.AtHumidity(f.rh_percent);
+    for (const auto& m : rows) longest[BedCondition::Of(m)] = std::max(longest[BedCondition::Of(m)], m.time_s);
+    for (const auto& [condition, until] : longest) {
+      std::vector<calibration::ChargeSeries> runs;
+      for (int r = 0; r < request.realizations; ++r) {
+        calibration::DemBed bed = in.bed;
+        bed.insertion.seed += static_cast<std::uint64_t>(r);
+        ProgressBar bar("fidelity: RH " + Text(f.rh_percent) + " %, " + condition.Describe(), 1.0, request.progress);
+        runs.push_back(calibration::SimulateChargeSeries(
+            bed, condition, f.work_function_difference_eV, until, std::nullopt,
+            [&](std::int64_t done, std::int64_t total) { bar.Update(static_cast<double>(done) / static_cast<double>(total)); }));
+        bar.Finish();
+      }
+      for (const auto& m : rows) {
+        if (BedCondition::Of(m) < condition || condition < BedCondition::Of(m)) continue;
+        double dem = 0.0;
+        for (const auto& run : runs) dem += ChargingResponse{run.time_s, run.q_per_m_uC_per_kg}.At(m.time_s);
+        dem /= static_cast<double>(runs.size());
+        const double predicted = model.Predict(f.work_function_difference_eV, m).q_per_m_uC_per_kg;
+        const double d = (predicted - dem) / m.sigma_uC_per_kg;
+        sum2 += d * d;
+        worst = std::max(worst, std::abs(d));
+        rh_col.push_back(f.rh_percent);
+        mass_col.push_back(m.mass_loading_g);
+        time_col.push_back(m.time_s);
+        model_col.push_back(predicted);
+        dem_col.push_back(dem);
+        sigma_col.push_back(m.sigma_uC_per_kg);
+        diff_col.push_back(d);
+      }
+    }
+  }
+  const double rms = diff_col.empty() ? Nan() : std::sqrt(sum2 / static_cast<double>(diff_col.size()));
+  report.fidelity_rms_sigma = rms;
+  report.fidelity_flagged = rms > 0.5;
+  record["fidelity"] = {{"rms_sigma", rms},
+                        {"max_abs_sigma", worst},
+                        {"readings", diff_col.size()},
+                        {"flagged", report.fidelity_flagged},
+                        {"threshold_rms_sigma", 0.5},
+                        {"what", "(forward model - coupled DEM at the fitted Delta phi) / sigma at every reading"}};
+  if (report.fidelity_flagged)
+    std::cerr << "tribocal: warning: the forward model differs from the coupled DEM by " << Text(rms)
+              << " sigma RMS at the fitted Delta phi (above 0.5): see fidelity.csv\n";
+  calibration::ResultTable t{"fidelity", {}};
+  t.Number("rh_percent", "%", rh_col)
+      .Number("mass_loading_g", "g", mass_col)
+      .Number("time_s", "s", time_col)
+      .Number("forward_model_uC_per_kg", "uC/kg", model_col)
+      .Number("coupled_dem_uC_per_kg", "uC/kg", dem_col)
+      .Number("sigma_uC_per_kg", "uC/kg", sigma_col)
+      .Number("difference_sigma", "1", diff_col);
+  return t;
 }
 
 FitReport NotRoot() {
@@ -602,12 +788,17 @@ FitReport RunFit(const FitRequest& request) {
   if (!prepared) return NotRoot();
   PreparedRun& run = *prepared;
   const FitInputs& in = run.inputs;
-  const calibration::LinearResponseModel& model = *run.model;
+  const calibration::ForwardModel& model = *run.model;
   FitReport& report = run.report;
   nlohmann::json& record = run.record;
   Staging& staging = *run.staging;
 
-  const std::vector<WorkFunctionFit> fits = calibration::FitWorkFunctionPerHumidity(in.table, model);
+  std::vector<WorkFunctionFit> fits;
+  for (const double rh : in.table.RelativeHumidities()) {
+    WorkFunctionFit f = FitOneHumidity(in.table.AtHumidity(rh), model, run.variance);
+    f.rh_percent = rh;
+    fits.push_back(std::move(f));
+  }
   report.humidities = static_cast<int>(fits.size());
   std::vector<CurveFit> curves;
   if (fits.size() >= 2) {
@@ -632,13 +823,18 @@ FitReport RunFit(const FitRequest& request) {
       "AICc and are not selected";
 
   std::vector<calibration::ResultTable> tables = {FitsTable(fits), ResidualsTable(fits),
-                                                  PredictedCurvesTable(in.table, fits, model)};
+                                                  PredictedCurvesTable(in.table, fits, run.responses)};
   if (!curves.empty()) {
     tables.push_back(CurvesTable(curves));
     tables.push_back(CurveGridTable(curves));
   }
   for (const auto& t : tables) WriteText(staging.File(t.name + ".csv"), t.FormatCsv());
-  tables.push_back(ResponsesTable(model.responses()));
+  tables.push_back(ResponsesTable(run.responses));
+  if (request.fidelity) {
+    const calibration::ResultTable t = FidelityTable(in, request, fits, model, report, record);
+    WriteText(staging.File(t.name + ".csv"), t.FormatCsv());
+    tables.push_back(t);
+  }
   if (selected >= 0) {
     const auto rhs = in.table.RelativeHumidities();
     WriteText(staging.File("humidity_curve.toml"),
@@ -695,7 +891,7 @@ FitReport RunValidate(const FitRequest& request) {
   if (!prepared) return NotRoot();
   PreparedRun& run = *prepared;
   const FitInputs& in = run.inputs;
-  const calibration::LinearResponseModel& model = *run.model;
+  const calibration::ForwardModel& model = *run.model;
   FitReport& report = run.report;
   nlohmann::json& record = run.record;
   Staging& staging = *run.staging;
@@ -710,7 +906,7 @@ FitReport RunValidate(const FitRequest& request) {
   for (const double rh : in.table.RelativeHumidities()) {
     std::vector<Measurement> fit_rows, held;
     for (const auto& m : in.table.AtHumidity(rh)) (is_held_out(m.mass_loading_g) ? held : fit_rows).push_back(m);
-    const WorkFunctionFit fit = calibration::FitWorkFunction(fit_rows, model);
+    const WorkFunctionFit fit = FitOneHumidity(fit_rows, model, run.variance);
     ++report.humidities;
     std::map<double, std::vector<double>> errors;  // per held-out mass: (predicted - measured) / sigma
     std::map<double, double> squares;               // per held-out mass: sum of (predicted - measured)^2
@@ -775,7 +971,7 @@ FitReport RunValidate(const FitRequest& request) {
   WriteText(staging.File("validation.csv"), rows.FormatCsv());
   WriteText(staging.File("validation_summary.csv"), summary.FormatCsv());
   calibration::WriteResultsHdf5(staging.File("validation.h5").string(), InputAttributes(record),
-                                {rows, summary, ResponsesTable(model.responses())});
+                                {rows, summary, ResponsesTable(run.responses)});
   WriteText(staging.File("validation.json"), JsonText(record));
   const fs::path png = staging.File("validation.png");
   if (request.plot) {

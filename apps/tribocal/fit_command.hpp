@@ -25,6 +25,17 @@ struct FitRequest {
   bool progress = true;
   bool plot = true;
   std::vector<double> holdout_mass_g;     // validate: the mass loadings predicted, not fitted
+  // "coupled": the DEM's responses at 1 eV, scaled by Delta phi; "reduced":
+  // the charge model replayed on each run's record (reduced_kinetics.hpp),
+  // the same for the baseline, and what carries the mechanisms.
+  std::string forward_model = "coupled";
+  // Packings per bed condition (insertion seeds seed, seed + 1, ...): the
+  // forward model is their mean, and for K >= 2 their variance enters the
+  // fit as a model variance added to sigma^2. In [1, 100].
+  int realizations = 1;
+  // fit: run the coupled DEM at the fitted Delta phi for every humidity and
+  // bed condition and report the forward model's difference in sigma.
+  bool fidelity = false;
 };
 
 struct FitReport {
@@ -37,6 +48,8 @@ struct FitReport {
   int curves = 0;                         // fit only: forms fitted
   double validation_rms_uC_per_kg = 0.0;  // validate only: over all held-out readings
   int ranks = 1;                          // MPI ranks that shared the simulations
+  double fidelity_rms_sigma = -1.0;       // fit --fidelity: RMS of (model - DEM) / sigma (-1: not run)
+  bool fidelity_flagged = false;          // above 0.5 sigma RMS
   bool wrote_results = true;              // false on the ranks other than 0
 };
 

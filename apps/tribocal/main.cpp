@@ -48,9 +48,19 @@ int main(int argc, char** argv) {
     command->add_option("-t,--threads", fit_threads, "OpenMP threads per simulation (overrides run.threads)");
     command->add_flag("-q,--quiet", fit_quiet, "no progress bars");
     command->add_flag("--no-plot", fit_no_plot, "do not write the PNG plot");
+    command->add_option("--forward-model", fit_request.forward_model,
+                        "coupled (the DEM's response at 1 eV, scaled) or reduced (the charge model replayed on the "
+                        "run's record)")
+        ->capture_default_str();
+    command->add_option("--realizations", fit_request.realizations,
+                        "packings per bed condition (seeds seed, seed+1, ...): their mean is the model, their "
+                        "variance is added to sigma^2")
+        ->capture_default_str();
   };
   CLI::App* fit = app.add_subcommand("fit", "Fit Delta phi at each humidity of a table, then Delta phi(RH) curve forms");
   add_fit_options(fit, "results/fit");
+  fit->add_flag("--fidelity", fit_request.fidelity,
+                "run the coupled DEM at the fitted Delta phi and report the forward model's difference in sigma");
   CLI::App* validate =
       app.add_subcommand("validate", "Fit Delta phi without some mass loadings and predict their readings");
   add_fit_options(validate, "results/validate");
@@ -120,6 +130,10 @@ int main(int argc, char** argv) {
                                        std::to_string(report.humidities) + " humidities)";
         std::printf("fit: %d readings at %d humidities; %d bed(s) simulated, %d from the cache; %s\n",
                     report.measurements, report.humidities, report.simulated, report.from_cache, curve.c_str());
+        if (report.fidelity_rms_sigma >= 0.0)
+          std::printf("fit: fidelity check: the forward model is %.3g sigma RMS from the coupled DEM at the fitted "
+                      "Delta phi%s\n",
+                      report.fidelity_rms_sigma, report.fidelity_flagged ? " (above 0.5: flagged)" : "");
         std::printf("fit: results in %s\n", report.output_directory.c_str());
       } else {
         const auto report = tribo::app::RunValidate(fit_request);

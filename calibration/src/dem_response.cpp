@@ -96,7 +96,8 @@ void CheckResponseRun(const DemBed& bed, const BedCondition& condition, double e
 
 ChargeSeries SimulateChargeSeries(const DemBed& bed, const BedCondition& condition, double work_function_difference_eV,
                                   double experiment_time_s, std::optional<double> rh_percent,
-                                  const std::function<void(std::int64_t, std::int64_t)>& progress) {
+                                  const std::function<void(std::int64_t, std::int64_t)>& progress,
+                                  dem::ChargeRecord* record) {
   ResponseRun run = PlanResponseRun(bed, condition, rh_percent);
   run.simulation.charging.work_function_difference_eV = work_function_difference_eV;
   const dem::SimulationOptions& options = run.simulation;
@@ -119,6 +120,10 @@ ChargeSeries SimulateChargeSeries(const DemBed& bed, const BedCondition& conditi
   } catch (const ConfigError& e) {
     throw ConfigError(Describe(condition) + " (" + std::to_string(run.insertion.count) + " spheres): " + e.what());
   }
+  if (record) {
+    *record = dem::ChargeRecord{};
+    sim->SetChargeRecord(record);
+  }
   // Stepped as `tribocal simulate` steps: charges committed at the samples.
   const std::int64_t total = settle_steps + vibration_steps;
   const std::int64_t tell_every = std::max<std::int64_t>(1, total / 50);
@@ -127,12 +132,14 @@ ChargeSeries SimulateChargeSeries(const DemBed& bed, const BedCondition& conditi
     if (step == settle_steps + 1) {
       sim->SetVibration(true);
       const dem::BedDiagnostics start = sim->Diagnostics();
+      sim->RecordSample();
       response.time_s.push_back(start.experiment_time_s);
       response.q_per_m_uC_per_kg.push_back(start.charge_per_mass_uC_per_kg);
     }
     sim->Step();
     if (step > settle_steps && (step - settle_steps) % sample_every == 0) {
       sim->CommitChargeTransfers();
+      sim->RecordSample();
       const dem::BedDiagnostics d = sim->Diagnostics();
       response.time_s.push_back(d.experiment_time_s);
       response.q_per_m_uC_per_kg.push_back(d.charge_per_mass_uC_per_kg);

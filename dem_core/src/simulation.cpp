@@ -248,6 +248,15 @@ void Simulation::CommitChargeTransfers() {
   // 3. The charge transfers, in order, each in the field of the charges as
   // the earlier ones have left them.
   const auto patch_charge = wall_charge_->charge_C();
+  if (record_ && !commits.empty()) {
+    ChargeRecord& r = *record_;
+    if (r.commit_first_event.empty()) r.commit_first_event.push_back(r.events());
+    r.commit_vibration_time_s.push_back(vibration_time_s_);
+    double total = 0.0;
+    for (const double q : p.charge_C) total += q;
+    r.commit_particle_charge_C.push_back(total);
+    r.commit_wall_charge_C.push_back(wall_charge_->TotalCharge_C());
+  }
   for (const PendingCommit& c : commits) {
     const ChargeEvent& e = c.event;
     const std::size_t i = e.i;
@@ -278,13 +287,40 @@ void Simulation::CommitChargeTransfers() {
       // the impacts its patch took before; each simulated impact stands for
       // alpha of experiment time.
       double contact_field = ch.ContactField_V_per_m();
-      if (!patch_impacts_.empty()) {
+      bool new_impact = false;
+      if (!wall_contact_potential_factor_.empty()) {
         double& factor = wall_contact_potential_factor_[e.slot];
         if (factor < 0.0) {
-          factor = mechanisms_.WallPotentialFactor(patch_impacts_[patch]);
-          patch_impacts_[patch] += ch.acceleration;
+          new_impact = true;
+          factor = 1.0;
+          if (!patch_impacts_.empty()) {
+            factor = mechanisms_.WallPotentialFactor(patch_impacts_[patch]);
+            patch_impacts_[patch] += ch.acceleration;
+          }
         }
         contact_field *= factor;
+      }
+      if (record_) {
+        ChargeRecord& r = *record_;
+        double wall_n = 0.0, own = 0.0;
+        if (ch.wall_charge_field) {
+          wall_n = ch.direct_contact_field ? wall_charge_->Field_V_per_m(c.contact).dot(c.outward)
+                                           : contact_field_->WallFieldAlong_V_per_m(*wall_charge_, i, c.contact, c.outward);
+          own = wall_charge_->PatchFieldAlongPerCharge_V_per_m_C(patch, c.contact, c.outward);
+        }
+        r.particle.push_back(p.id[i]);
+        r.partner.push_back(static_cast<std::uint32_t>(patch));
+        r.flags.push_back(ChargeRecord::kWall | (new_impact ? ChargeRecord::kNewImpact : 0));
+        r.transfer_m2.push_back(transfer);
+        r.new_area_transfer_m2.push_back(area_correction_pw_ * ch.acceleration * record_pending_new_area_m2_[e.slot]);
+        record_pending_new_area_m2_[e.slot] = 0.0;
+        r.area_low_m2.push_back(record_low_area_m2_[e.slot]);
+        r.area_high_m2.push_back(record_high_area_m2_[e.slot]);
+        r.particle_field_V_per_m.push_back(external_n - wall_n);
+        r.wall_field_V_per_m.push_back(wall_n - own * patch_charge[patch]);
+        r.own_patch_field_V_per_m_C.push_back(own);
+        r.uniform_field_V_per_m_per_C_per_kg.push_back(
+            DirectField_V_per_m(p.position_m, p.mass_kg, c.contact, i, kNoSource).dot(c.outward));
       }
       const double q_old = p.charge_C[i];
       const double q_new = ImplicitChargeUpdate(q_old, transfer, contact_field + external_n,
@@ -298,6 +334,25 @@ void Simulation::CommitChargeTransfers() {
     } else {
       const std::size_t j = e.partner;
       const double transfer = area_correction_pp_ * ch.acceleration * c.area_m2;
+      if (record_) {
+        ChargeRecord& rec = *record_;
+        double wall_n = 0.0;
+        if (ch.wall_charge_field)
+          wall_n = ch.direct_contact_field ? wall_charge_->Field_V_per_m(c.contact).dot(c.outward)
+                                           : contact_field_->WallFieldAlong_V_per_m(*wall_charge_, i, c.contact, c.outward);
+        rec.particle.push_back(p.id[i]);
+        rec.partner.push_back(p.id[j]);
+        rec.flags.push_back(0);
+        rec.transfer_m2.push_back(transfer);
+        rec.new_area_transfer_m2.push_back(0.0);
+        rec.area_low_m2.push_back(0.0);
+        rec.area_high_m2.push_back(0.0);
+        rec.particle_field_V_per_m.push_back(external_n - wall_n);
+        rec.wall_field_V_per_m.push_back(wall_n);
+        rec.own_patch_field_V_per_m_C.push_back(0.0);
+        rec.uniform_field_V_per_m_per_C_per_kg.push_back(
+            DirectField_V_per_m(p.position_m, p.mass_kg, c.contact, i, j).dot(c.outward));
+      }
       const double dq = PairChargeTransfer_C(p.charge_C[i], p.charge_C[j], r, p.radius_m[j], transfer, external_n);
       p.charge_C[i] += dq;
       p.charge_C[j] -= dq;
@@ -307,6 +362,65 @@ void Simulation::CommitChargeTransfers() {
       }
     }
     ++charge_transfers_;
+  }
+  if (record_ && !commits.empty()) record_->commit_first_event.push_back(record_->events());
+}
+
+void Simulation::SetChargeRecord(ChargeRecord* record) {
+  if (record && !wall_charge_) throw ConfigError("a charge record needs charging.enabled = true");
+  if (record && options_.charging.electrostatic_forces)
+    throw ConfigError("a charge record needs charging.electrostatic_forces = false: with the forces on, the "
+                      "mechanics depends on the charges and the record would not hold for another charge model");
+  record_ = record;
+  if (!record) return;
+  const std::size_t n = particles_.size();
+  const auto& ch = options_.charging;
+  ChargeRecord& r = *record;
+  r.mass_kg.assign(n, 0.0);
+  r.radius_m.assign(n, 0.0);
+  for (std::size_t i = 0; i < n; ++i) {
+    r.mass_kg[particles_.id[i]] = particles_.mass_kg[i];
+    r.radius_m[particles_.id[i]] = particles_.radius_m[i];
+  }
+  r.patch_wall.clear();
+  for (const WallPatch& patch : wall_charge_->patches()) r.patch_wall.push_back(static_cast<std::uint8_t>(patch.wall));
+  r.acceleration = ch.acceleration;
+  r.image_factor = ch.ImageFactor();
+  r.work_function_difference_eV = ch.work_function_difference_eV;
+  r.contact_field_V_per_m = ch.ContactField_V_per_m();
+  r.gravity_m_per_s2 = options_.gravity_m_per_s2;
+  r.wall_area_correction = area_correction_pw_;
+  r.grounded_wall = ch.grounded_wall;
+  if (wall_contact_potential_factor_.empty()) wall_contact_potential_factor_.assign(kNumWalls * n, 1.0);
+  record_max_area_m2_.assign(wall_contact_area_m2_.begin(), wall_contact_area_m2_.end());
+  record_pending_new_area_m2_.assign(kNumWalls * n, 0.0);
+  record_low_area_m2_.assign(kNumWalls * n, 0.0);
+  record_high_area_m2_.assign(kNumWalls * n, 0.0);
+}
+
+void Simulation::RecordSample() {
+  if (!record_) return;
+  ChargeRecord& r = *record_;
+  if (r.sample_first_touching.empty()) r.sample_first_touching.push_back(0);
+  r.sample_vibration_time_s.push_back(vibration_time_s_);
+  r.sample_commits.push_back(r.commits());
+  for (std::size_t i = 0; i < particles_.size(); ++i)
+    if (wall_contact_mask_[i] != 0) r.touching.push_back(particles_.id[i]);
+  r.sample_first_touching.push_back(r.touching.size());
+}
+
+void Simulation::RecordWallGrowth(std::size_t slot, double previous, double area, double increment) {
+  double& largest = record_max_area_m2_[slot];
+  const bool beyond = area > largest;
+  if (beyond && vibrating_) record_pending_new_area_m2_[slot] += area - largest;
+  if (beyond) largest = area;
+  if (increment > 0.0 && vibrating_) {
+    if (wall_pending_area_m2_[slot] == 0.0) {
+      record_low_area_m2_[slot] = previous;
+      record_high_area_m2_[slot] = area;
+    } else {
+      record_high_area_m2_[slot] = std::max(record_high_area_m2_[slot], area);
+    }
   }
 }
 
@@ -711,6 +825,7 @@ void Simulation::WallContacts(std::size_t i, double base_overlap_m, double lid_o
         mask = static_cast<std::uint8_t>(mask & ~bit);
         xi.setZero();
         if (wall_charge_) wall_contact_area_m2_[slot] = wall_max_contact_area_m2_[slot] = 0.0;
+        if (record_) record_max_area_m2_[slot] = 0.0;
       }
       continue;
     }
@@ -734,9 +849,10 @@ void Simulation::WallContacts(std::size_t i, double base_overlap_m, double lid_o
     force += f.normal_force_N * kin.normal + f.tangential_force_N;
     torque += lever * (-kin.normal.cross(f.tangential_force_N));
     if (wall_charge_) {
-      const double increment =
-          AreaIncrement(area_law_.Area_m2(r, kin.overlap_m, area_correction_pw_), wall_contact_area_m2_[slot],
-                        wall_max_contact_area_m2_[slot]);
+      const double area = area_law_.Area_m2(r, kin.overlap_m, area_correction_pw_);
+      const double previous = wall_contact_area_m2_[slot];
+      const double increment = AreaIncrement(area, wall_contact_area_m2_[slot], wall_max_contact_area_m2_[slot]);
+      if (record_) RecordWallGrowth(slot, previous, area, increment);
       if (increment > 0.0 && vibrating_) {  // settling only prepares the bed
         if (wall_pending_area_m2_[slot] == 0.0)
           events->push_back(ChargeEvent{static_cast<std::uint32_t>(i), static_cast<std::uint32_t>(w), true,

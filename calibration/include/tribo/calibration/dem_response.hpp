@@ -75,9 +75,12 @@ struct ChargeSeries {
 // tribo::ConfigError for a bed the simulation refuses (prefixed with the
 // condition).
 // At a humidity (rh_percent given) the bed's mechanisms act, resolved there.
+// With `record`, the run also records its charge transfers and samples into
+// it (Simulation::SetChargeRecord), for the reduced forward model.
 ChargeSeries SimulateChargeSeries(const DemBed& bed, const BedCondition& condition, double work_function_difference_eV,
                                   double experiment_time_s, std::optional<double> rh_percent = std::nullopt,
-                                  const std::function<void(std::int64_t, std::int64_t)>& progress = {});
+                                  const std::function<void(std::int64_t, std::int64_t)>& progress = {},
+                                  dem::ChargeRecord* record = nullptr);
 
 // The same at 1 eV: the response LinearResponseModel scales.
 ChargingResponse SimulateChargingResponse(const DemBed& bed, const BedCondition& condition, double experiment_time_s,

@@ -11,6 +11,7 @@
 #include <memory>
 #include <span>
 
+#include "tribo/dem/charge_record.hpp"
 #include "tribo/dem/charge_transfer.hpp"
 #include "tribo/dem/contact_field.hpp"
 #include "tribo/dem/container.hpp"
@@ -180,6 +181,16 @@ class Simulation {
   void SaveState(StateArchive& archive) const;
   void RestoreState(const StateArchive& archive);
 
+  // Records every charge transfer from now on into `record` (not owned; it
+  // must outlive the recording; nullptr stops). Call it before the
+  // vibration starts. Only a bed whose mechanics ignores the charges can be
+  // replayed: ConfigError when charging is off or electrostatic forces are
+  // on. A record is not part of a checkpoint.
+  void SetChargeRecord(ChargeRecord* record);
+  // Appends a sample to the record: the vibration time, the commits so far
+  // and the spheres touching a wall (call after CommitChargeTransfers).
+  void RecordSample();
+
  private:
   template <class Visitor>
   void VisitState(Visitor& v);
@@ -266,6 +277,8 @@ class Simulation {
   // The continuous processes (leakage, wall relaxation) from the time they
   // were last applied to now, exactly: each charge times exp(-alpha dt / tau).
   void RelaxCharges();
+  // The record's share of a wall contact's growth (SetChargeRecord).
+  void RecordWallGrowth(std::size_t slot, double previous_area_m2, double area_m2, double increment_m2);
   // Caps particle i's charge at the breakdown limit, the excess to the ledger.
   void LimitCharge(std::size_t i, double image_factor);
   // dA of a contact whose area is now `area` (history in/out); 0 when not growing.
@@ -306,6 +319,11 @@ class Simulation {
   // not yet committed, so its impact is still to be counted).
   std::vector<double> patch_impacts_;
   std::vector<double> wall_contact_potential_factor_;
+  // SetChargeRecord: the record, and per wall-contact slot the largest area
+  // of the contact, the new area pending, and the pending interval's
+  // first and largest area.
+  ChargeRecord* record_ = nullptr;
+  std::vector<double> record_max_area_m2_, record_pending_new_area_m2_, record_low_area_m2_, record_high_area_m2_;
   std::unique_ptr<ContactField> contact_field_;
   std::int64_t field_refreshes_ = 0;
   FieldRefreshCounts field_refresh_counts_;

@@ -1,0 +1,107 @@
+// The reduced forward model (DESIGN.md sec. 3, "Reduced charging kinetics"):
+// a charge model, the baseline or with any mechanisms of
+// tribo/dem/charge_mechanisms.hpp, replayed on the record of a mechanics-only
+// DEM run (dem::ChargeRecord) instead of running the DEM again.
+//
+// What it assumes, and where that fails:
+// - The mechanics does not depend on the charges (no electrostatic force),
+//   so every contact, its area growth and its time are those of the record.
+//   Wall adhesion holds spheres by their image force only at the
+//   measurement (the spheres the record saw touching a wall); a bed in which
+//   that force moves the spheres during the run is not replayed.
+// - The charge model is the DEM's, step for step: the same implicit update,
+//   the same sub-models (relaxation, breakdown cap, contamination factor,
+//   initial charge), in the recorded order.
+// - The field at a contact is the one approximation. Its own patch's part
+//   and the sphere's self and image field are exact; the rest, from the
+//   other particles and from the other patches, is the field the DEM found
+//   there in the recorded run, scaled by the ratio of the replay's total
+//   particle (wall) charge to the recorded one at that commit. That is exact
+//   for the baseline (the replay then reproduces the DEM to rounding) and
+//   for mechanisms that scale every charge alike; it misplaces the field
+//   where a mechanism reshapes the charge distribution (breakdown caps the
+//   strongly charged spheres, contamination the struck patches). An initial
+//   charge is not part of the ratio: its field is the recorded field of a
+//   charge in proportion to mass, times the initial charge left per kg
+//   (exact without spread while no contact has moved it).
+// - Area laws: new_area_only uses the recorded new area of each wall
+//   contact (exact); rough_contact rescales each wall event's area by the
+//   law between the interval's first and largest Hertz area (exact for one
+//   loading per commit interval). Pair contacts keep their recorded areas.
+#pragma once
+
+#include <map>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "tribo/calibration/forward_model.hpp"
+#include "tribo/dem/charge_mechanisms.hpp"
+#include "tribo/dem/charge_record.hpp"
+
+namespace tribo::calibration {
+
+// q/m at the record's samples (experiment time, ascending from 0).
+struct ReplayedSeries {
+  std::vector<double> time_s;
+  std::vector<double> q_per_m_uC_per_kg;
+  dem::ChargeLedger ledger;  // at the last sample
+  ChargingResponse AsResponse() const { return {time_s, q_per_m_uC_per_kg}; }
+};
+
+// Replays the charge model at `work_function_difference_eV` with the given
+// mechanisms on `record` (which must be valid: ChargeRecord::Validate).
+ReplayedSeries ReplayCharging(const dem::ChargeRecord& record, double work_function_difference_eV,
+                              const dem::ChargeMechanisms& mechanisms);
+
+// The reduced model of a table's bed conditions: one record per condition
+// and realization (packing); a prediction is the mean over the
+// realizations. As a ForwardModel it is the baseline (linear in Delta phi:
+// the replay at 1 eV, scaled); PredictWith adds mechanisms.
+class ReducedChargingModel : public ForwardModel {
+ public:
+  using Records = std::map<BedCondition, std::vector<std::shared_ptr<const dem::ChargeRecord>>>;
+  // Throws InputError for an invalid record, or realizations whose samples differ.
+  explicit ReducedChargingModel(Records records);
+
+  Prediction Predict(double work_function_difference_eV, const Measurement& condition) const override;
+  // q/m at the measurement's condition and time with these mechanisms.
+  double PredictWith(double work_function_difference_eV, const dem::ChargeMechanisms& mechanisms,
+                     const Measurement& condition) const;
+  // The whole series of one condition (the mean over its realizations).
+  ReplayedSeries Series(const BedCondition& condition, double work_function_difference_eV,
+                        const dem::ChargeMechanisms& mechanisms) const;
+  const Records& records() const { return records_; }
+  // The baseline replays at 1 eV (mean over realizations): q/m per eV.
+  const std::map<BedCondition, ChargingResponse>& responses() const { return baseline_; }
+
+ private:
+  const std::vector<std::shared_ptr<const dem::ChargeRecord>>& RecordsOf(const BedCondition& condition) const;
+  Records records_;
+  std::map<BedCondition, ChargingResponse> baseline_;
+};
+
+// A record as one array of doubles (for sending between MPI ranks; every
+// integer of a record is below 2^53, so exact), and back (InputError for a
+// damaged array).
+std::vector<double> PackRecord(const dem::ChargeRecord& record);
+dem::ChargeRecord UnpackRecord(const double* packed, std::size_t size);
+
+// Records kept on disk (HDF5, one file per record named by a hash of its
+// key; the key and a hash of the data are stored in the file and compared on
+// reading, so a collision or a damaged file is a miss).
+class RecordCache {
+ public:
+  explicit RecordCache(std::string directory) : directory_(std::move(directory)) {}
+  std::optional<dem::ChargeRecord> Load(const std::string& key) const;
+  // Temporary file, then rename. Throws tribo::InputError when it cannot write.
+  void Store(const std::string& key, const dem::ChargeRecord& record) const;
+  std::string PathFor(const std::string& key) const;
+  bool enabled() const { return !directory_.empty(); }
+
+ private:
+  std::string directory_;
+};
+
+}  // namespace tribo::calibration

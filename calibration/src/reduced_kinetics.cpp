@@ -1,0 +1,417 @@
+// The reduced forward model: the DEM's charge commit replayed on a record,
+// with the field approximation stated in reduced_kinetics.hpp; and the
+// records' HDF5 cache.
+#include "tribo/calibration/reduced_kinetics.hpp"
+
+#include <H5Cpp.h>
+#include <unistd.h>
+
+#include <cinttypes>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+
+#include "tribo/dem/charge_transfer.hpp"
+#include "tribo/dem/container.hpp"
+#include "tribo/dem/errors.hpp"
+
+namespace tribo::calibration {
+namespace fs = std::filesystem;
+
+namespace {
+
+// Hertz area a = pi r delta of a wall contact under the area law, in the
+// softened units of the record (c_A converts the overlap to the real one).
+double LawArea(const dem::ContactAreaLaw& law, double hertz_area_m2, double radius_m, double area_correction) {
+  return law.Area_m2(radius_m, hertz_area_m2 / (dem::kPi * radius_m), area_correction);
+}
+
+}  // namespace
+
+ReplayedSeries ReplayCharging(const dem::ChargeRecord& r, double work_function_difference_eV,
+                              const dem::ChargeMechanisms& mechanisms) {
+  const std::size_t n = r.mass_kg.size();
+  const double alpha = r.acceleration, beta = r.image_factor;
+  const double coulomb = 1.0 / (4.0 * dem::kPi * dem::kVacuumPermittivity_F_per_m);
+  // The record's fields were met at its own Delta phi; the baseline scales them.
+  const double scale = work_function_difference_eV / r.work_function_difference_eV;
+  const double drive = scale * r.contact_field_V_per_m;
+  const dem::ContactAreaLaw& law = mechanisms.area_law();
+  const bool contamination = mechanisms.has_wall_potential_factor();
+  const bool limit = mechanisms.has_charge_limit();
+
+  std::vector<double> q(n, 0.0), patch(r.patches(), 0.0), impacts, factor;
+  if (contamination) {
+    impacts.assign(r.patches(), 0.0);
+    factor.assign(dem::kNumWalls * n, 1.0);
+  }
+  dem::ChargeLedger ledger;
+  double particles = 0.0, wall = 0.0;  // running totals
+  auto cap = [&](std::uint32_t i) {
+    const double bound = mechanisms.ParticleChargeLimit_C(r.radius_m[i], beta);
+    if (std::abs(q[i]) <= bound) return;
+    const double capped = std::copysign(bound, q[i]);
+    ledger.discharged_C += q[i] - capped;
+    particles += capped - q[i];
+    q[i] = capped;
+  };
+  // The initial charge still on the particles: not part of the field ratio,
+  // its field is that of a charge in proportion to mass.
+  double initial = 0.0, total_mass = 0.0;
+  for (const double m : r.mass_kg) total_mass += m;
+  if (mechanisms.has_initial_charge()) {
+    for (std::uint32_t i = 0; i < n; ++i) {
+      q[i] = mechanisms.InitialCharge_C(i, r.mass_kg[i]);
+      ledger.initial_C += q[i];
+    }
+    particles = ledger.initial_C;
+    if (limit)
+      for (std::uint32_t i = 0; i < n; ++i) cap(i);
+    initial = particles;
+  }
+  // Leakage and wall relaxation, exact between any two times (experiment
+  // time alpha t_vib, as Simulation::RelaxCharges).
+  double relaxed_until = 0.0;
+  const double particle_rate = mechanisms.particle_decay_rate_per_s(), wall_rate = mechanisms.wall_decay_rate_per_s();
+  auto relax = [&](double vibration_time_s) {
+    const double dt = alpha * (vibration_time_s - relaxed_until);
+    relaxed_until = vibration_time_s;
+    if (!(dt > 0.0)) return;
+    if (particle_rate > 0.0) {
+      const double f = std::exp(-particle_rate * dt);
+      for (double& x : q) x *= f;
+      ledger.leaked_C += particles * (1.0 - f);
+      particles *= f;
+      initial *= f;
+    }
+    if (wall_rate > 0.0) {
+      const double f = std::exp(-wall_rate * dt);
+      for (double& x : patch) x *= f;
+      ledger.wall_relaxed_C += wall * (1.0 - f);
+      wall *= f;
+    }
+  };
+
+  ReplayedSeries out;
+  std::size_t commit = 0;
+  for (std::size_t s = 0; s < r.samples(); ++s) {
+    for (; commit < r.sample_commits[s]; ++commit) {
+      relax(r.commit_vibration_time_s[commit]);
+      // The far field's ratio: the replay's charge moved by contacts over the record's.
+      const double rec_p = r.commit_particle_charge_C[commit], rec_w = r.commit_wall_charge_C[commit];
+      const double ratio_p = rec_p != 0.0 ? (particles - initial) / rec_p : 0.0;
+      const double ratio_w = rec_w != 0.0 ? wall / rec_w : 0.0;
+      const double initial_per_kg = initial / total_mass;
+      for (std::uint64_t e = r.commit_first_event[commit]; e < r.commit_first_event[commit + 1]; ++e) {
+        const std::uint32_t i = r.particle[e];
+        const double radius = r.radius_m[i];
+        const double external = r.particle_field_V_per_m[e] * ratio_p + r.wall_field_V_per_m[e] * ratio_w +
+                                r.uniform_field_V_per_m_per_C_per_kg[e] * initial_per_kg;
+        if (r.flags[e] & dem::ChargeRecord::kWall) {
+          const std::uint32_t p = r.partner[e];
+          double contact_drive = drive;
+          if (contamination) {
+            double& f = factor[dem::kNumWalls * i + r.patch_wall[p]];
+            if (r.flags[e] & dem::ChargeRecord::kNewImpact) {
+              f = mechanisms.WallPotentialFactor(impacts[p]);
+              impacts[p] += alpha;
+            }
+            contact_drive *= f;
+          }
+          double transfer = law.only_new_area ? r.new_area_transfer_m2[e] : r.transfer_m2[e];
+          if (!law.IsHertz()) {
+            const double low = r.area_low_m2[e], high = r.area_high_m2[e], c_a = r.wall_area_correction;
+            transfer *= high > low ? (LawArea(law, high, radius, c_a) - LawArea(law, low, radius, c_a)) / (high - low)
+                                   : LawArea(law, high, radius, c_a) / high;
+          }
+          const double q_old = q[i];
+          const double q_new =
+              dem::ImplicitChargeUpdate(q_old, transfer, contact_drive + external + r.own_patch_field_V_per_m_C[e] * patch[p],
+                                        (1.0 + beta) * coulomb / (radius * radius));
+          q[i] = q_new;
+          particles += q_new - q_old;
+          if (r.grounded_wall) {
+            ledger.grounded_C += q_old - q_new;
+          } else {
+            patch[p] += q_old - q_new;
+            wall += q_old - q_new;
+          }
+          if (limit) cap(i);
+        } else {
+          const std::uint32_t j = r.partner[e];
+          const double dq =
+              dem::PairChargeTransfer_C(q[i], q[j], radius, r.radius_m[j], r.transfer_m2[e], external);
+          q[i] += dq;
+          q[j] -= dq;
+          if (limit) {
+            cap(i);
+            cap(j);
+          }
+        }
+      }
+    }
+    relax(r.sample_vibration_time_s[s]);
+    double charge = 0.0, mass = 0.0;
+    for (std::uint32_t i = 0; i < n; ++i) {
+      charge += q[i];
+      mass += r.mass_kg[i];
+    }
+    if (mechanisms.has_wall_hold()) {
+      for (std::uint64_t t = r.sample_first_touching[s]; t < r.sample_first_touching[s + 1]; ++t) {
+        const std::uint32_t i = r.touching[t];
+        if (mechanisms.HeldOnWall(q[i], r.radius_m[i], r.mass_kg[i], r.gravity_m_per_s2, beta)) {
+          charge -= q[i];
+          mass -= r.mass_kg[i];
+        }
+      }
+    }
+    out.time_s.push_back(alpha * r.sample_vibration_time_s[s]);
+    out.q_per_m_uC_per_kg.push_back(mass > 0.0 ? 1e6 * charge / mass : 0.0);
+  }
+  out.ledger = ledger;
+  return out;
+}
+
+ReducedChargingModel::ReducedChargingModel(Records records) : records_(std::move(records)) {
+  for (const auto& [condition, list] : records_) {
+    if (list.empty()) throw InputError("the reduced model has no record of the bed of " + condition.Describe());
+    for (const auto& record : list) {
+      if (const std::string why = record->Validate(); !why.empty())
+        throw InputError("charge record of the bed of " + condition.Describe() + ": " + why);
+      if (record->samples() < 2)
+        throw InputError("charge record of the bed of " + condition.Describe() + ": fewer than 2 samples");
+      if (record->sample_vibration_time_s != list.front()->sample_vibration_time_s)
+        throw InputError("charge records of the bed of " + condition.Describe() +
+                         ": the realizations were sampled at different times");
+    }
+    baseline_.emplace(condition, Series(condition, 1.0, dem::ChargeMechanisms{}).AsResponse());
+  }
+}
+
+const std::vector<std::shared_ptr<const dem::ChargeRecord>>& ReducedChargingModel::RecordsOf(
+    const BedCondition& condition) const {
+  const auto it = records_.find(condition);
+  if (it == records_.end())
+    throw InputError("the reduced model has no record of the bed of " + condition.Describe());
+  return it->second;
+}
+
+Prediction ReducedChargingModel::Predict(double work_function_difference_eV, const Measurement& m) const {
+  const auto it = baseline_.find(BedCondition::Of(m));
+  if (it == baseline_.end())
+    throw InputError("the reduced model has no record of the bed of " + BedCondition::Of(m).Describe());
+  const double per_eV = it->second.At(m.time_s);
+  return {work_function_difference_eV * per_eV, per_eV};
+}
+
+double ReducedChargingModel::PredictWith(double work_function_difference_eV, const dem::ChargeMechanisms& mechanisms,
+                                         const Measurement& m) const {
+  return Series(BedCondition::Of(m), work_function_difference_eV, mechanisms).AsResponse().At(m.time_s);
+}
+
+ReplayedSeries ReducedChargingModel::Series(const BedCondition& condition, double work_function_difference_eV,
+                                            const dem::ChargeMechanisms& mechanisms) const {
+  const auto& list = RecordsOf(condition);
+  ReplayedSeries mean = ReplayCharging(*list.front(), work_function_difference_eV, mechanisms);
+  if (list.size() == 1) return mean;
+  for (std::size_t k = 1; k < list.size(); ++k) {
+    const ReplayedSeries one = ReplayCharging(*list[k], work_function_difference_eV, mechanisms);
+    for (std::size_t j = 0; j < mean.q_per_m_uC_per_kg.size(); ++j) mean.q_per_m_uC_per_kg[j] += one.q_per_m_uC_per_kg[j];
+  }
+  for (double& q : mean.q_per_m_uC_per_kg) q /= static_cast<double>(list.size());
+  return mean;
+}
+
+// ----- The HDF5 cache of records ---------------------------------------------------
+
+namespace {
+
+std::uint64_t Fnv1a64(const void* data, std::size_t bytes, std::uint64_t h = 14695981039346656037ull) {
+  const auto* c = static_cast<const unsigned char*>(data);
+  for (std::size_t k = 0; k < bytes; ++k) {
+    h ^= c[k];
+    h *= 1099511628211ull;
+  }
+  return h;
+}
+
+std::string Hex(std::uint64_t h) {
+  char text[20];
+  std::snprintf(text, sizeof text, "%016" PRIx64, h);
+  return text;
+}
+
+template <typename T>
+const H5::PredType& TypeOf() {
+  if constexpr (std::is_same_v<T, double>) return H5::PredType::NATIVE_DOUBLE;
+  else if constexpr (std::is_same_v<T, std::uint64_t>) return H5::PredType::NATIVE_UINT64;
+  else if constexpr (std::is_same_v<T, std::uint32_t>) return H5::PredType::NATIVE_UINT32;
+  else return H5::PredType::NATIVE_UINT8;
+}
+
+// Visits every array and scalar of a record with its dataset name.
+template <class F>
+void VisitRecord(dem::ChargeRecord& r, F&& f) {
+  f("mass_kg", r.mass_kg);
+  f("radius_m", r.radius_m);
+  f("patch_wall", r.patch_wall);
+  f("commit_vibration_time_s", r.commit_vibration_time_s);
+  f("commit_particle_charge_C", r.commit_particle_charge_C);
+  f("commit_wall_charge_C", r.commit_wall_charge_C);
+  f("commit_first_event", r.commit_first_event);
+  f("particle", r.particle);
+  f("partner", r.partner);
+  f("flags", r.flags);
+  f("transfer_m2", r.transfer_m2);
+  f("new_area_transfer_m2", r.new_area_transfer_m2);
+  f("area_low_m2", r.area_low_m2);
+  f("area_high_m2", r.area_high_m2);
+  f("particle_field_V_per_m", r.particle_field_V_per_m);
+  f("wall_field_V_per_m", r.wall_field_V_per_m);
+  f("own_patch_field_V_per_m_C", r.own_patch_field_V_per_m_C);
+  f("uniform_field_V_per_m_per_C_per_kg", r.uniform_field_V_per_m_per_C_per_kg);
+  f("sample_vibration_time_s", r.sample_vibration_time_s);
+  f("sample_commits", r.sample_commits);
+  f("sample_first_touching", r.sample_first_touching);
+  f("touching", r.touching);
+}
+
+std::vector<double> Scalars(const dem::ChargeRecord& r) {
+  return {r.acceleration,  r.image_factor, r.work_function_difference_eV, r.contact_field_V_per_m,
+          r.gravity_m_per_s2, r.wall_area_correction, r.grounded_wall ? 1.0 : 0.0};
+}
+
+void SetScalars(dem::ChargeRecord& r, const std::vector<double>& s) {
+  r.acceleration = s.at(0);
+  r.image_factor = s.at(1);
+  r.work_function_difference_eV = s.at(2);
+  r.contact_field_V_per_m = s.at(3);
+  r.gravity_m_per_s2 = s.at(4);
+  r.wall_area_correction = s.at(5);
+  r.grounded_wall = s.at(6) != 0.0;
+}
+
+std::uint64_t DataHash(dem::ChargeRecord& r) {
+  std::uint64_t h = 14695981039346656037ull;
+  VisitRecord(r, [&](const char*, auto& v) { h = Fnv1a64(v.data(), v.size() * sizeof(v[0]), h); });
+  const std::vector<double> s = Scalars(r);
+  return Fnv1a64(s.data(), s.size() * sizeof(double), h);
+}
+
+void WriteString(H5::H5File& file, const char* name, const std::string& value) {
+  H5::StrType type(H5::PredType::C_S1, std::max<std::size_t>(1, value.size()));
+  H5::Attribute a = file.createAttribute(name, type, H5::DataSpace(H5S_SCALAR));
+  a.write(type, value);
+}
+
+std::string ReadString(H5::H5File& file, const char* name) {
+  H5::Attribute a = file.openAttribute(name);
+  std::string value;
+  a.read(a.getStrType(), value);
+  return value;
+}
+
+}  // namespace
+
+std::string RecordCache::PathFor(const std::string& key) const {
+  return (fs::path(directory_) / ("record_" + Hex(Fnv1a64(key.data(), key.size())) + ".h5")).string();
+}
+
+std::optional<dem::ChargeRecord> RecordCache::Load(const std::string& key) const {
+  if (!enabled()) return std::nullopt;
+  const std::string path = PathFor(key);
+  std::error_code ec;
+  if (!fs::is_regular_file(path, ec)) return std::nullopt;
+  H5::Exception::dontPrint();
+  try {
+    H5::H5File file(path, H5F_ACC_RDONLY);
+    if (ReadString(file, "key") != key) return std::nullopt;
+    dem::ChargeRecord r;
+    VisitRecord(r, [&](const char* name, auto& v) {
+      using T = typename std::remove_reference_t<decltype(v)>::value_type;
+      H5::DataSet d = file.openDataSet(name);
+      hsize_t dims[1] = {0};
+      if (d.getSpace().getSimpleExtentNdims() != 1) throw H5::Exception("rank", name);
+      d.getSpace().getSimpleExtentDims(dims);
+      v.resize(dims[0]);
+      if (dims[0] > 0) d.read(v.data(), TypeOf<T>());
+    });
+    std::vector<double> scalars(Scalars(r).size());
+    H5::DataSet d = file.openDataSet("scalars");
+    hsize_t dims[1] = {0};
+    d.getSpace().getSimpleExtentDims(dims);
+    if (dims[0] != scalars.size()) return std::nullopt;
+    d.read(scalars.data(), H5::PredType::NATIVE_DOUBLE);
+    SetScalars(r, scalars);
+    if (ReadString(file, "data_fnv1a") != Hex(DataHash(r)) || !r.Validate().empty()) return std::nullopt;
+    return r;
+  } catch (const H5::Exception&) {
+    return std::nullopt;
+  }
+}
+
+void RecordCache::Store(const std::string& key, const dem::ChargeRecord& record) const {
+  if (!enabled()) return;
+  std::error_code ec;
+  fs::create_directories(directory_, ec);
+  const std::string path = PathFor(key);
+  const std::string tmp = path + ".tmp" + std::to_string(::getpid());
+  dem::ChargeRecord r = record;  // the visitor takes mutable arrays
+  H5::Exception::dontPrint();
+  try {
+    H5::H5File file(tmp, H5F_ACC_TRUNC);
+    VisitRecord(r, [&](const char* name, auto& v) {
+      using T = typename std::remove_reference_t<decltype(v)>::value_type;
+      hsize_t dims[1] = {v.size()};
+      H5::DataSet d = file.createDataSet(name, TypeOf<T>(), H5::DataSpace(1, dims));
+      if (!v.empty()) d.write(v.data(), TypeOf<T>());
+    });
+    const std::vector<double> scalars = Scalars(r);
+    hsize_t dims[1] = {scalars.size()};
+    file.createDataSet("scalars", H5::PredType::NATIVE_DOUBLE, H5::DataSpace(1, dims))
+        .write(scalars.data(), H5::PredType::NATIVE_DOUBLE);
+    WriteString(file, "key", key);
+    WriteString(file, "data_fnv1a", Hex(DataHash(r)));
+    WriteString(file, "contents",
+                "tribocal charge record: every charge transfer of a mechanics-only DEM run (reduced_kinetics.hpp); "
+                "scalars = alpha, beta, Delta phi (eV), V_c/delta_c (V/m), g (m/s^2), c_A wall, grounded");
+  } catch (const H5::Exception& e) {
+    fs::remove(tmp, ec);
+    throw InputError(directory_ + ": cannot write the charge record (" + e.getDetailMsg() + ")");
+  }
+  fs::rename(tmp, path, ec);
+  if (ec) throw InputError(directory_ + ": cannot write the charge record (" + ec.message() + ")");
+}
+
+std::vector<double> PackRecord(const dem::ChargeRecord& record) {
+  dem::ChargeRecord r = record;  // the visitor takes mutable arrays
+  std::vector<double> out = Scalars(r);
+  VisitRecord(r, [&](const char*, auto& v) {
+    out.push_back(static_cast<double>(v.size()));
+    for (const auto x : v) out.push_back(static_cast<double>(x));
+  });
+  return out;
+}
+
+dem::ChargeRecord UnpackRecord(const double* packed, std::size_t size) {
+  dem::ChargeRecord r;
+  std::vector<double> scalars = Scalars(r);
+  if (size < scalars.size()) throw InputError("a packed charge record is too short");
+  scalars.assign(packed, packed + scalars.size());
+  SetScalars(r, scalars);
+  std::size_t at = scalars.size();
+  VisitRecord(r, [&](const char* name, auto& v) {
+    using T = typename std::remove_reference_t<decltype(v)>::value_type;
+    if (at >= size) throw InputError(std::string("a packed charge record ends before ") + name);
+    const auto n = static_cast<std::size_t>(packed[at++]);
+    if (n > size - at) throw InputError(std::string("a packed charge record ends within ") + name);
+    v.resize(n);
+    for (std::size_t k = 0; k < n; ++k) v[k] = static_cast<T>(packed[at + k]);
+    at += n;
+  });
+  if (const std::string why = r.Validate(); !why.empty()) throw InputError("a packed charge record: " + why);
+  return r;
+}
+
+}  // namespace tribo::calibration

@@ -1,0 +1,76 @@
+// What a mechanics-only charging run records so that a charge model can be
+// replayed on it with other parameters (the reduced forward model,
+// DESIGN.md sec. 3): every committed charge transfer with its area, partner
+// and the external field it met, the commit times and totals, and at each
+// sample which spheres touch a wall. With no electrostatic force the
+// mechanics does not depend on the charges, so the record holds for any
+// charge model on the same bed.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace tribo::dem {
+
+struct ChargeRecord {
+  // ----- The bed (by particle id, the index at creation) -----
+  std::vector<double> mass_kg;
+  std::vector<double> radius_m;
+  std::vector<std::uint8_t> patch_wall;  // the Wall (base, lid, side) of each wall patch
+  double acceleration = 1.0;             // alpha of the run
+  double image_factor = 0.0;             // beta
+  double work_function_difference_eV = 1.0;  // Delta phi of the run: the recorded fields scale with it
+  double contact_field_V_per_m = 0.0;    // V_c / delta_c of the run
+  double gravity_m_per_s2 = 0.0;
+  double wall_area_correction = 1.0;     // c_A of sphere-wall contacts
+  bool grounded_wall = false;
+
+  // ----- Commits that moved charge, in order -----
+  std::vector<double> commit_vibration_time_s;  // simulated time since the vibration began
+  std::vector<double> commit_particle_charge_C;  // sum over the particles at the commit's start
+  std::vector<double> commit_wall_charge_C;      // sum over the patches at the commit's start
+  std::vector<std::uint64_t> commit_first_event; // events [first[k], first[k+1]); one more entry than commits
+
+  // ----- Events (one per contact with area to commit), in commit order -----
+  enum Flags : std::uint8_t { kWall = 1, kNewImpact = 2 };
+  std::vector<std::uint32_t> particle;        // id of sphere i
+  std::vector<std::uint32_t> partner;         // id of sphere j, or the wall patch
+  std::vector<std::uint8_t> flags;            // kWall; kNewImpact: a wall contact's first commit
+  std::vector<double> transfer_m2;            // c_A alpha dA (the paper's rule: every growth)
+  // Wall events: c_A alpha dA beyond the largest area of the contact so far
+  // (new_area_only), and the Hertz area before the interval's first growth
+  // and the largest it reached (softened units; the rough-contact law).
+  std::vector<double> new_area_transfer_m2;
+  std::vector<double> area_low_m2, area_high_m2;
+  // The external field along the contact normal (outward from sphere i) at
+  // the commit, split: from the other particles, and from the wall charge
+  // without the contact's own patch (wall events) or all of it (pairs).
+  std::vector<double> particle_field_V_per_m;
+  std::vector<double> wall_field_V_per_m;
+  // Wall events: the own patch's field along the normal per coulomb on it.
+  std::vector<double> own_patch_field_V_per_m_C;
+  // The field along the normal of the other particles (not i, nor a pair's
+  // partner) if each carried 1 C per kg of its mass: what a charge spread
+  // over the bed in proportion to mass, as an initial charge is, adds there
+  // per C/kg (direct summation, at the commit's positions).
+  std::vector<double> uniform_field_V_per_m_per_C_per_kg;
+
+  // ----- Samples (taken by the caller after a commit) -----
+  std::vector<double> sample_vibration_time_s;
+  std::vector<std::uint64_t> sample_commits;          // commits recorded before the sample
+  std::vector<std::uint64_t> sample_first_touching;   // touching [first[s], first[s+1]); one more entry
+  std::vector<std::uint32_t> touching;                // ids of the spheres touching a wall
+
+  std::size_t events() const { return particle.size(); }
+  std::size_t commits() const { return commit_vibration_time_s.size(); }
+  std::size_t samples() const { return sample_vibration_time_s.size(); }
+  std::size_t patches() const { return patch_wall.size(); }
+  std::size_t MemoryBytes() const;
+  // Empty when the arrays agree in length and every index and offset is in
+  // range (a record read from a file is checked before a replay); else why not.
+  std::string Validate() const;
+};
+
+}  // namespace tribo::dem

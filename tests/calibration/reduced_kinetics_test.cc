@@ -1,0 +1,121 @@
+// The reduced forward model against the coupled DEM on the small calibration
+// bed: the baseline replay reproduces the DEM to rounding; each mechanism
+// replayed on the baseline's record against a DEM run with it switched on.
+#include "tribo/calibration/reduced_kinetics.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+
+#include "../apps/simulate_test_support.hpp"
+#include "tribocal/fit_command.hpp"
+#include "tribocal/simulate_config.hpp"
+#include "tribo/calibration/dem_response.hpp"
+#include "tribo/dem/errors.hpp"
+
+namespace tribo::calibration {
+namespace {
+
+using app::testing::ConfigText;
+using app::testing::TempFolder;
+
+constexpr double kTime_s = 2.0;      // experiment time
+constexpr double kDeltaPhi_eV = 0.8;
+
+DemBed SmallBed(const TempFolder& tmp) {
+  ConfigText text = ConfigText::SmallCalibrationBed();
+  text.Set("insertion", "z_max_m", "0.014");
+  app::testing::WriteText(tmp.config(), text.Render());
+  return app::BedFromConfig(app::ReadSimulateConfig(tmp.config().string()), 1);
+}
+
+dem::ChargeRecord RecordOf(const DemBed& bed, double mass_g) {
+  dem::ChargeRecord record;
+  SimulateChargeSeries(bed, BedCondition{mass_g, 0.0, 0.0}, 1.0, kTime_s, std::nullopt, {}, &record);
+  return record;
+}
+
+TEST(ReducedKinetics, TheBaselineReplayIsTheDemToRounding) {
+  TempFolder tmp;
+  const DemBed bed = SmallBed(tmp);
+  const BedCondition condition{0.05, 0.0, 0.0};
+  dem::ChargeRecord record;
+  const ChargeSeries dem_1 = SimulateChargeSeries(bed, condition, 1.0, kTime_s, std::nullopt, {}, &record);
+  ASSERT_EQ(record.Validate(), "");
+  EXPECT_GT(record.events(), 20u);
+  ASSERT_EQ(record.samples(), dem_1.time_s.size());
+  const ChargeSeries dem_08 = SimulateChargeSeries(bed, condition, kDeltaPhi_eV, kTime_s);
+  const ReplayedSeries replay = ReplayCharging(record, kDeltaPhi_eV, dem::ChargeMechanisms{});
+  ASSERT_EQ(replay.time_s, dem_08.time_s);
+  for (std::size_t k = 0; k < replay.time_s.size(); ++k)
+    EXPECT_NEAR(replay.q_per_m_uC_per_kg[k], dem_08.q_per_m_uC_per_kg[k], 1e-9 * std::abs(dem_08.q_per_m_uC_per_kg[k]) + 1e-15)
+        << "sample " << k;
+}
+
+// The largest |replay - DEM| over the samples, relative to the DEM's
+// largest |q/m|, for the bed with `setting` on.
+double MechanismMismatch(const DemBed& base, const dem::ChargeRecord& record, double mass_g,
+                         const dem::MechanismSetting& setting) {
+  DemBed with = base;
+  with.mechanisms = {setting};
+  const ChargeSeries dem = SimulateChargeSeries(with, BedCondition{mass_g, 0.0, 0.0}, kDeltaPhi_eV, kTime_s, 40.0);
+  const ReplayedSeries replay =
+      ReplayCharging(record, kDeltaPhi_eV, dem::ChargeMechanisms(dem::MakeSubModels(with.mechanisms, 40.0)));
+  double worst = 0.0, plateau = 0.0;
+  for (std::size_t k = 0; k < dem.time_s.size(); ++k) {
+    worst = std::max(worst, std::abs(replay.q_per_m_uC_per_kg[k] - dem.q_per_m_uC_per_kg[k]));
+    plateau = std::max(plateau, std::abs(dem.q_per_m_uC_per_kg[k]));
+  }
+  std::printf("%-20s mass %.2f g: DEM %.4f, replay %.4f uC/kg at %.1f s; worst difference %.2f %% of |q/m|max\n",
+              setting.keyword.c_str(), mass_g, dem.q_per_m_uC_per_kg.back(), replay.q_per_m_uC_per_kg.back(),
+              dem.time_s.back(), 100.0 * worst / plateau);
+  return worst / plateau;
+}
+
+dem::MechanismSetting Setting(const std::string& keyword, std::vector<double> values) {
+  dem::MechanismSetting s{keyword, {}};
+  for (const double v : values) s.parameters.push_back(dem::HumidityDependent::Constant(v));
+  return s;
+}
+
+TEST(ReducedKinetics, EveryMechanismReplaysWithinThreePercentOfTheDem) {
+  // Tolerance 3 % of the plateau (issue 14) at a moderate setting of each.
+  TempFolder tmp;
+  const DemBed bed = SmallBed(tmp);
+  for (const double mass : {0.05, 0.1}) {
+    const dem::ChargeRecord record = RecordOf(bed, mass);
+    for (const auto& s : {Setting("leakage", {1.0}), Setting("wall_relaxation", {0.5}), Setting("breakdown", {2e4}),
+                          Setting("initial_charge", {-0.1, 0.3, 1.0}), Setting("wall_adhesion", {0.0}),
+                          Setting("new_area_only", {}), Setting("rough_contact", {1.5, 1e-6}),
+                          Setting("wall_contamination", {0.5, 300.0})})
+      EXPECT_LT(MechanismMismatch(bed, record, mass, s), 0.03) << s.keyword << " at " << mass << " g";
+  }
+}
+
+TEST(ReducedKinetics, RecordsSurviveTheCacheExactly) {
+  TempFolder tmp;
+  const DemBed bed = SmallBed(tmp);
+  const dem::ChargeRecord record = RecordOf(bed, 0.05);
+  const RecordCache cache((tmp.case_dir() / "cache").string());
+  EXPECT_FALSE(cache.Load("a key").has_value());
+  cache.Store("a key", record);
+  const auto back = cache.Load("a key");
+  ASSERT_TRUE(back.has_value());
+  EXPECT_EQ(back->transfer_m2, record.transfer_m2);
+  EXPECT_EQ(back->touching, record.touching);
+  EXPECT_EQ(back->acceleration, record.acceleration);
+  EXPECT_FALSE(cache.Load("another key").has_value());
+  const std::vector<double> packed = PackRecord(record);
+  const dem::ChargeRecord unpacked = UnpackRecord(packed.data(), packed.size());
+  EXPECT_EQ(unpacked.particle_field_V_per_m, record.particle_field_V_per_m);
+  EXPECT_EQ(unpacked.commit_first_event, record.commit_first_event);
+  EXPECT_THROW(UnpackRecord(packed.data(), packed.size() / 2), InputError);
+  // A damaged file is a miss.
+  std::filesystem::resize_file(cache.PathFor("a key"), std::filesystem::file_size(cache.PathFor("a key")) / 2);
+  EXPECT_FALSE(cache.Load("a key").has_value());
+}
+
+}  // namespace
+}  // namespace tribo::calibration

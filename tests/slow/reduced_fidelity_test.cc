@@ -1,0 +1,87 @@
+// Fidelity of the reduced forward model (label slow, issue 14): on the
+// bundled calibration bed (data/configs/calibration_bed.toml, two threads) at
+// its three mass loadings, q/m replayed on the baseline's record against the
+// coupled DEM with each mechanism switched on, at the table's times 10-50 s,
+// Delta phi = 0.56 eV (the bed's curve at RH 50 %). Prints the table the
+// README quotes.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+
+#include "tribocal/fit_command.hpp"
+#include "tribocal/simulate_config.hpp"
+#include "tribo/calibration/dem_response.hpp"
+#include "tribo/calibration/reduced_kinetics.hpp"
+
+namespace tribo::calibration {
+namespace {
+
+constexpr double kDeltaPhi_eV = 0.56;
+constexpr double kTime_s = 50.0;
+const double kTimes_s[] = {10.0, 20.0, 30.0, 40.0, 50.0};
+
+const DemBed& Bed() {
+  static const DemBed bed = app::BedFromConfig(
+      app::ReadSimulateConfig(std::string(TRIBOCAL_SOURCE_DIR) + "/data/configs/calibration_bed.toml"), 2);
+  return bed;
+}
+
+dem::MechanismSetting Setting(const std::string& keyword, std::vector<double> values) {
+  dem::MechanismSetting s{keyword, {}};
+  for (const double v : values) s.parameters.push_back(dem::HumidityDependent::Constant(v));
+  return s;
+}
+
+// The largest |reduced - DEM| at the table's times over the plateau |q/m| (the
+// DEM's at 50 s); the baseline's record for the comparison.
+double Mismatch(const dem::ChargeRecord& record, double mass_g, const dem::MechanismSetting* setting,
+                const char* label) {
+  DemBed bed = Bed();
+  if (setting) bed.mechanisms = {*setting};
+  const ChargeSeries dem = SimulateChargeSeries(bed, BedCondition{mass_g, 0.0, 0.0}, kDeltaPhi_eV, kTime_s, 50.0);
+  const dem::ChargeMechanisms mechanisms(dem::MakeSubModels(bed.mechanisms, 50.0));
+  const ChargingResponse reduced = ReplayCharging(record, kDeltaPhi_eV, mechanisms).AsResponse();
+  const ChargingResponse full{dem.time_s, dem.q_per_m_uC_per_kg};
+  const double plateau = std::abs(full.At(kTime_s));
+  double worst = 0.0;
+  for (const double t : kTimes_s) worst = std::max(worst, std::abs(reduced.At(t) - full.At(t)));
+  std::printf("| %s | %.2f | %.3f | %.3f | %.2f %% |\n", label, mass_g, full.At(kTime_s), reduced.At(kTime_s),
+              100.0 * worst / plateau);
+  std::fflush(stdout);
+  return worst / plateau;
+}
+
+TEST(ReducedFidelity, BaselineWithinOnePercentAndEveryMechanismWithinThree) {
+  const struct {
+    const char* label;
+    dem::MechanismSetting setting;
+  } cases[] = {
+      {"leakage tau 100 s", Setting("leakage", {100.0})},
+      {"leakage tau 20 s", Setting("leakage", {20.0})},
+      {"wall_relaxation tau 100 s", Setting("wall_relaxation", {100.0})},
+      {"wall_relaxation tau 20 s", Setting("wall_relaxation", {20.0})},
+      {"breakdown 0.5 MV/m", Setting("breakdown", {5e5})},
+      {"breakdown 0.2 MV/m", Setting("breakdown", {2e5})},
+      {"initial_charge -2 uC/kg, s 0.3", Setting("initial_charge", {-2.0, 0.3, 1.0})},
+      {"initial_charge -8 uC/kg, s 0.5", Setting("initial_charge", {-8.0, 0.5, 1.0})},
+      {"wall_adhesion ratio 0.05", Setting("wall_adhesion", {0.05})},
+      {"wall_adhesion ratio 0.01", Setting("wall_adhesion", {0.01})},
+      {"new_area_only", Setting("new_area_only", {})},
+      {"rough_contact gamma 1.25", Setting("rough_contact", {1.25, 1e-6})},
+      {"rough_contact gamma 1.5", Setting("rough_contact", {1.5, 1e-6})},
+      {"wall_contamination f 0.3, n 1e4", Setting("wall_contamination", {0.3, 1e4})},
+      {"wall_contamination f 0.6, n 2e3", Setting("wall_contamination", {0.6, 2e3})},
+  };
+  std::printf("| setting | mass (g) | DEM q/m at 50 s (uC/kg) | reduced | worst difference at 10-50 s (of the plateau) |\n");
+  std::printf("|---|---|---|---|---|\n");
+  for (const double mass : {0.25, 0.5, 1.0}) {
+    dem::ChargeRecord record;
+    SimulateChargeSeries(Bed(), BedCondition{mass, 0.0, 0.0}, 1.0, kTime_s, std::nullopt, {}, &record);
+    EXPECT_LT(Mismatch(record, mass, nullptr, "baseline"), 0.01);
+    for (const auto& c : cases) EXPECT_LT(Mismatch(record, mass, &c.setting, c.label), 0.03) << c.label << ", " << mass << " g";
+  }
+}
+
+}  // namespace
+}  // namespace tribo::calibration
