@@ -30,8 +30,8 @@ double LawArea(const dem::ContactAreaLaw& law, double hertz_area_m2, double radi
 }  // namespace
 
 ReplayedSeries ReplayCharging(const dem::ChargeRecord& r, double work_function_difference_eV,
-                              const dem::ChargeMechanisms& mechanisms) {
-  const std::size_t n = r.mass_kg.size();
+                              const dem::ChargeMechanisms& mechanisms, bool keep_touching) {
+  const std::size_t n = r.mass_kg.size(), patches = r.patches();
   const double alpha = r.acceleration, beta = r.image_factor;
   const double coulomb = 1.0 / (4.0 * dem::kPi * dem::kVacuumPermittivity_F_per_m);
   // The record's fields were met at its own Delta phi; the baseline scales them.
@@ -41,20 +41,34 @@ ReplayedSeries ReplayCharging(const dem::ChargeRecord& r, double work_function_d
   const bool contamination = mechanisms.has_wall_potential_factor();
   const bool limit = mechanisms.has_charge_limit();
 
-  std::vector<double> q(n, 0.0), patch(r.patches(), 0.0), impacts, factor;
+  // Charges are stored divided by a common factor (particles' and wall's),
+  // so that a relaxation, which scales every charge alike, costs O(1):
+  // q_i = stored_i * scale_p. Renormalized before the factor underflows.
+  std::vector<double> q(n, 0.0), patch(patches, 0.0), impacts, factor, bound;
+  double scale_p = 1.0, scale_w = 1.0;
+  auto renormalize = [](std::vector<double>& v, double& s) {
+    for (double& x : v) x *= s;
+    s = 1.0;
+  };
   if (contamination) {
-    impacts.assign(r.patches(), 0.0);
+    impacts.assign(patches, 0.0);
     factor.assign(dem::kNumWalls * n, 1.0);
   }
+  if (limit) {
+    bound.resize(n);
+    for (std::uint32_t i = 0; i < n; ++i) bound[i] = mechanisms.ParticleChargeLimit_C(r.radius_m[i], beta);
+  }
+  std::vector<double> self(n);  // (1 + beta) / (4 pi eps0 r^2)
+  for (std::uint32_t i = 0; i < n; ++i) self[i] = (1.0 + beta) * coulomb / (r.radius_m[i] * r.radius_m[i]);
   dem::ChargeLedger ledger;
   double particles = 0.0, wall = 0.0;  // running totals
-  auto cap = [&](std::uint32_t i) {
-    const double bound = mechanisms.ParticleChargeLimit_C(r.radius_m[i], beta);
-    if (std::abs(q[i]) <= bound) return;
-    const double capped = std::copysign(bound, q[i]);
-    ledger.discharged_C += q[i] - capped;
-    particles += capped - q[i];
-    q[i] = capped;
+  // The breakdown cap on sphere i, whose charge is now `value`; returns the charge kept.
+  auto cap = [&](std::uint32_t i, double value) {
+    if (std::abs(value) <= bound[i]) return value;
+    const double capped = std::copysign(bound[i], value);
+    ledger.discharged_C += value - capped;
+    particles += capped - value;
+    return capped;
   };
   // The initial charge still on the particles: not part of the field ratio,
   // its field is that of a charge in proportion to mass.
@@ -67,7 +81,7 @@ ReplayedSeries ReplayCharging(const dem::ChargeRecord& r, double work_function_d
     }
     particles = ledger.initial_C;
     if (limit)
-      for (std::uint32_t i = 0; i < n; ++i) cap(i);
+      for (std::uint32_t i = 0; i < n; ++i) q[i] = cap(i, q[i]);
     initial = particles;
   }
   // Leakage and wall relaxation, exact between any two times (experiment
@@ -80,14 +94,16 @@ ReplayedSeries ReplayCharging(const dem::ChargeRecord& r, double work_function_d
     if (!(dt > 0.0)) return;
     if (particle_rate > 0.0) {
       const double f = std::exp(-particle_rate * dt);
-      for (double& x : q) x *= f;
+      scale_p *= f;
+      if (scale_p < 1e-150) renormalize(q, scale_p);
       ledger.leaked_C += particles * (1.0 - f);
       particles *= f;
       initial *= f;
     }
     if (wall_rate > 0.0) {
       const double f = std::exp(-wall_rate * dt);
-      for (double& x : patch) x *= f;
+      scale_w *= f;
+      if (scale_w < 1e-150) renormalize(patch, scale_w);
       ledger.wall_relaxed_C += wall * (1.0 - f);
       wall *= f;
     }
@@ -103,9 +119,9 @@ ReplayedSeries ReplayCharging(const dem::ChargeRecord& r, double work_function_d
       const double ratio_p = rec_p != 0.0 ? (particles - initial) / rec_p : 0.0;
       const double ratio_w = rec_w != 0.0 ? wall / rec_w : 0.0;
       const double initial_per_kg = initial / total_mass;
+      const double inv_p = 1.0 / scale_p, inv_w = 1.0 / scale_w;
       for (std::uint64_t e = r.commit_first_event[commit]; e < r.commit_first_event[commit + 1]; ++e) {
         const std::uint32_t i = r.particle[e];
-        const double radius = r.radius_m[i];
         const double external = r.particle_field_V_per_m[e] * ratio_p + r.wall_field_V_per_m[e] * ratio_w +
                                 r.uniform_field_V_per_m_per_C_per_kg[e] * initial_per_kg;
         if (r.flags[e] & dem::ChargeRecord::kWall) {
@@ -121,47 +137,45 @@ ReplayedSeries ReplayCharging(const dem::ChargeRecord& r, double work_function_d
           }
           double transfer = law.only_new_area ? r.new_area_transfer_m2[e] : r.transfer_m2[e];
           if (!law.IsHertz()) {
-            const double low = r.area_low_m2[e], high = r.area_high_m2[e], c_a = r.wall_area_correction;
+            const double radius = r.radius_m[i], low = r.area_low_m2[e], high = r.area_high_m2[e];
+            const double c_a = r.wall_area_correction;
             transfer *= high > low ? (LawArea(law, high, radius, c_a) - LawArea(law, low, radius, c_a)) / (high - low)
                                    : LawArea(law, high, radius, c_a) / high;
           }
-          const double q_old = q[i];
-          const double q_new =
-              dem::ImplicitChargeUpdate(q_old, transfer, contact_drive + external + r.own_patch_field_V_per_m_C[e] * patch[p],
-                                        (1.0 + beta) * coulomb / (radius * radius));
-          q[i] = q_new;
+          const double q_old = q[i] * scale_p;
+          double q_new = dem::ImplicitChargeUpdate(
+              q_old, transfer, contact_drive + external + r.own_patch_field_V_per_m_C[e] * patch[p] * scale_w, self[i]);
           particles += q_new - q_old;
           if (r.grounded_wall) {
             ledger.grounded_C += q_old - q_new;
           } else {
-            patch[p] += q_old - q_new;
+            patch[p] += (q_old - q_new) * inv_w;
             wall += q_old - q_new;
           }
-          if (limit) cap(i);
+          if (limit) q_new = cap(i, q_new);
+          q[i] = q_new * inv_p;
         } else {
           const std::uint32_t j = r.partner[e];
-          const double dq =
-              dem::PairChargeTransfer_C(q[i], q[j], radius, r.radius_m[j], r.transfer_m2[e], external);
-          q[i] += dq;
-          q[j] -= dq;
-          if (limit) {
-            cap(i);
-            cap(j);
-          }
+          const double qi = q[i] * scale_p, qj = q[j] * scale_p;
+          const double dq = dem::PairChargeTransfer_C(qi, qj, r.radius_m[i], r.radius_m[j], r.transfer_m2[e], external);
+          q[i] = (limit ? cap(i, qi + dq) : qi + dq) * inv_p;
+          q[j] = (limit ? cap(j, qj - dq) : qj - dq) * inv_p;
         }
       }
     }
     relax(r.sample_vibration_time_s[s]);
-    double charge = 0.0, mass = 0.0;
-    for (std::uint32_t i = 0; i < n; ++i) {
-      charge += q[i];
-      mass += r.mass_kg[i];
-    }
+    double charge = 0.0, mass = total_mass;
+    for (std::uint32_t i = 0; i < n; ++i) charge += q[i];
+    charge *= scale_p;
+    out.particle_charge_C.push_back(charge);
+    if (keep_touching)
+      for (std::uint64_t t = r.sample_first_touching[s]; t < r.sample_first_touching[s + 1]; ++t)
+        out.touching_charge_C.push_back(q[r.touching[t]] * scale_p);
     if (mechanisms.has_wall_hold()) {
       for (std::uint64_t t = r.sample_first_touching[s]; t < r.sample_first_touching[s + 1]; ++t) {
         const std::uint32_t i = r.touching[t];
-        if (mechanisms.HeldOnWall(q[i], r.radius_m[i], r.mass_kg[i], r.gravity_m_per_s2, beta)) {
-          charge -= q[i];
+        if (mechanisms.HeldOnWall(q[i] * scale_p, r.radius_m[i], r.mass_kg[i], r.gravity_m_per_s2, beta)) {
+          charge -= q[i] * scale_p;
           mass -= r.mass_kg[i];
         }
       }
@@ -208,6 +222,68 @@ Prediction ReducedChargingModel::Predict(double work_function_difference_eV, con
 double ReducedChargingModel::PredictWith(double work_function_difference_eV, const dem::ChargeMechanisms& mechanisms,
                                          const Measurement& m) const {
   return Series(BedCondition::Of(m), work_function_difference_eV, mechanisms).AsResponse().At(m.time_s);
+}
+
+bool LinearInDeltaPhi(const dem::ChargeMechanisms& mechanisms) {
+  return !mechanisms.has_charge_limit() && !mechanisms.has_initial_charge() && !mechanisms.has_wall_hold();
+}
+
+std::vector<ReplayedSeries> ReducedChargingModel::SeriesAt(const BedCondition& condition,
+                                                           std::span<const double> work_function_differences_eV,
+                                                           const dem::ChargeMechanisms& mechanisms) const {
+  std::vector<ReplayedSeries> out;
+  if (mechanisms.has_charge_limit()) {
+    for (const double phi : work_function_differences_eV) out.push_back(Series(condition, phi, mechanisms));
+    return out;
+  }
+  const bool hold = mechanisms.has_wall_hold(), initial = mechanisms.has_initial_charge();
+  dem::ChargeSubModels charging;  // the mechanisms without the initial charge
+  for (const auto& m : mechanisms.models())
+    if (m->InitialCharge_C(0, 1.0) == 0.0 && m->InitialCharge_C(1, 1.0) == 0.0) charging.push_back(m);
+  const dem::ChargeMechanisms without_initial(charging);
+  for (const auto& record : RecordsOf(condition)) {
+    const dem::ChargeRecord& r = *record;
+    const ReplayedSeries a = ReplayCharging(r, 1.0, without_initial, hold);
+    const std::optional<ReplayedSeries> b =
+        initial ? std::optional(ReplayCharging(r, 0.0, mechanisms, hold)) : std::nullopt;
+    double total_mass = 0.0;
+    for (const double m : r.mass_kg) total_mass += m;
+    for (std::size_t k = 0; k < work_function_differences_eV.size(); ++k) {
+      const double phi = work_function_differences_eV[k];
+      ReplayedSeries one;
+      one.time_s = a.time_s;
+      for (std::size_t s = 0; s < a.time_s.size(); ++s) {
+        double charge = phi * a.particle_charge_C[s] + (b ? b->particle_charge_C[s] : 0.0), mass = total_mass;
+        if (hold) {
+          for (std::uint64_t t = r.sample_first_touching[s]; t < r.sample_first_touching[s + 1]; ++t) {
+            const std::uint32_t i = r.touching[t];
+            const double q = phi * a.touching_charge_C[t] + (b ? b->touching_charge_C[t] : 0.0);
+            if (mechanisms.HeldOnWall(q, r.radius_m[i], r.mass_kg[i], r.gravity_m_per_s2, r.image_factor)) {
+              charge -= q;
+              mass -= r.mass_kg[i];
+            }
+          }
+        }
+        one.particle_charge_C.push_back(charge);
+        one.q_per_m_uC_per_kg.push_back(mass > 0.0 ? 1e6 * charge / mass : 0.0);
+      }
+      const dem::ChargeLedger& la = a.ledger;
+      const dem::ChargeLedger lb = b ? b->ledger : dem::ChargeLedger{};
+      one.ledger = {lb.initial_C, phi * la.leaked_C + lb.leaked_C, phi * la.wall_relaxed_C + lb.wall_relaxed_C,
+                    0.0, phi * la.grounded_C + lb.grounded_C};
+      if (out.size() <= k) {
+        out.push_back(std::move(one));
+      } else {  // the mean over the realizations
+        for (std::size_t s = 0; s < one.q_per_m_uC_per_kg.size(); ++s)
+          out[k].q_per_m_uC_per_kg[s] += one.q_per_m_uC_per_kg[s];
+      }
+    }
+  }
+  const auto realizations = static_cast<double>(RecordsOf(condition).size());
+  if (realizations > 1)
+    for (auto& series : out)
+      for (double& q : series.q_per_m_uC_per_kg) q /= realizations;
+  return out;
 }
 
 ReplayedSeries ReducedChargingModel::Series(const BedCondition& condition, double work_function_difference_eV,

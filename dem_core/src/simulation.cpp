@@ -335,23 +335,20 @@ void Simulation::CommitChargeTransfers() {
       const std::size_t j = e.partner;
       const double transfer = area_correction_pp_ * ch.acceleration * c.area_m2;
       if (record_) {
-        ChargeRecord& rec = *record_;
+        // Pair events are summed per pair until the next sample (RecordSample
+        // writes them): resting contacts commit at every interval, and their
+        // field-driven exchange is second order in q/m.
         double wall_n = 0.0;
         if (ch.wall_charge_field)
           wall_n = ch.direct_contact_field ? wall_charge_->Field_V_per_m(c.contact).dot(c.outward)
                                            : contact_field_->WallFieldAlong_V_per_m(*wall_charge_, i, c.contact, c.outward);
-        rec.particle.push_back(p.id[i]);
-        rec.partner.push_back(p.id[j]);
-        rec.flags.push_back(0);
-        rec.transfer_m2.push_back(transfer);
-        rec.new_area_transfer_m2.push_back(0.0);
-        rec.area_low_m2.push_back(0.0);
-        rec.area_high_m2.push_back(0.0);
-        rec.particle_field_V_per_m.push_back(external_n - wall_n);
-        rec.wall_field_V_per_m.push_back(wall_n);
-        rec.own_patch_field_V_per_m_C.push_back(0.0);
-        rec.uniform_field_V_per_m_per_C_per_kg.push_back(
-            DirectField_V_per_m(p.position_m, p.mass_kg, c.contact, i, j).dot(c.outward));
+        const bool forward = p.id[i] < p.id[j];
+        const std::uint64_t key = forward ? (std::uint64_t{p.id[i]} << 32 | p.id[j]) : (std::uint64_t{p.id[j]} << 32 | p.id[i]);
+        RecordedPair& pair = record_pairs_[key];
+        const double sign = forward ? 1.0 : -1.0;  // the fields along the normal outward from the lower id
+        pair.transfer_m2 += transfer;
+        pair.particle_field_m2_V_per_m += sign * transfer * (external_n - wall_n);
+        pair.wall_field_m2_V_per_m += sign * transfer * wall_n;
       }
       const double dq = PairChargeTransfer_C(p.charge_C[i], p.charge_C[j], r, p.radius_m[j], transfer, external_n);
       p.charge_C[i] += dq;
@@ -372,6 +369,7 @@ void Simulation::SetChargeRecord(ChargeRecord* record) {
     throw ConfigError("a charge record needs charging.electrostatic_forces = false: with the forces on, the "
                       "mechanics depends on the charges and the record would not hold for another charge model");
   record_ = record;
+  record_pairs_.clear();
   if (!record) return;
   const std::size_t n = particles_.size();
   const auto& ch = options_.charging;
@@ -401,6 +399,43 @@ void Simulation::SetChargeRecord(ChargeRecord* record) {
 void Simulation::RecordSample() {
   if (!record_) return;
   ChargeRecord& r = *record_;
+  if (!record_pairs_.empty()) {
+    // The pairs summed since the last sample, as one commit at this time
+    // (in the order of their ids), each with its transfer-weighted fields
+    // and the uniform field at its present contact point.
+    if (r.commit_first_event.empty()) r.commit_first_event.push_back(r.events());
+    r.commit_vibration_time_s.push_back(vibration_time_s_);
+    double total = 0.0;
+    for (const double q : particles_.charge_C) total += q;
+    r.commit_particle_charge_C.push_back(total);
+    r.commit_wall_charge_C.push_back(wall_charge_->TotalCharge_C());
+    std::vector<std::uint32_t> index_of(particles_.size());
+    for (std::uint32_t k = 0; k < particles_.size(); ++k) index_of[particles_.id[k]] = k;
+    std::vector<std::pair<std::uint64_t, RecordedPair>> pairs(record_pairs_.begin(), record_pairs_.end());
+    std::sort(pairs.begin(), pairs.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
+    for (const auto& [key, pair] : pairs) {
+      const auto a = static_cast<std::uint32_t>(key >> 32), b = static_cast<std::uint32_t>(key & 0xffffffffu);
+      const std::uint32_t ia = index_of[a], ib = index_of[b];
+      const Vec3 d = particles_.position_m[ib] - particles_.position_m[ia];
+      const double dist = d.norm();
+      const Vec3 outward = dist > 0.0 ? Vec3(d / dist) : Vec3::UnitZ();
+      const Vec3 contact = particles_.position_m[ia] + particles_.radius_m[ia] * outward;
+      r.particle.push_back(a);
+      r.partner.push_back(b);
+      r.flags.push_back(0);
+      r.transfer_m2.push_back(pair.transfer_m2);
+      r.new_area_transfer_m2.push_back(0.0);
+      r.area_low_m2.push_back(0.0);
+      r.area_high_m2.push_back(0.0);
+      r.particle_field_V_per_m.push_back(pair.particle_field_m2_V_per_m / pair.transfer_m2);
+      r.wall_field_V_per_m.push_back(pair.wall_field_m2_V_per_m / pair.transfer_m2);
+      r.own_patch_field_V_per_m_C.push_back(0.0);
+      r.uniform_field_V_per_m_per_C_per_kg.push_back(
+          DirectField_V_per_m(particles_.position_m, particles_.mass_kg, contact, ia, ib).dot(outward));
+    }
+    r.commit_first_event.push_back(r.events());
+    record_pairs_.clear();
+  }
   if (r.sample_first_touching.empty()) r.sample_first_touching.push_back(0);
   r.sample_vibration_time_s.push_back(vibration_time_s_);
   r.sample_commits.push_back(r.commits());

@@ -94,6 +94,31 @@ TEST(ReducedKinetics, EveryMechanismReplaysWithinThreePercentOfTheDem) {
   }
 }
 
+TEST(ReducedKinetics, SeveralDeltaPhiAtOnceEqualOneReplayEach) {
+  // SeriesAt's superposition (1 eV without the initial charge plus 0 eV with
+  // it) against a replay at each Delta phi; tolerance 1e-9 of |q/m| (rounding).
+  TempFolder tmp;
+  const DemBed bed = SmallBed(tmp);
+  auto record = std::make_shared<const dem::ChargeRecord>(RecordOf(bed, 0.05));
+  const ReducedChargingModel model({{BedCondition{0.05, 0.0, 0.0}, {record}}});
+  const std::vector<double> phis = {0.2, 0.8, 1.3};
+  for (const auto& settings : std::vector<std::vector<dem::MechanismSetting>>{
+           {Setting("leakage", {3.0})},
+           {Setting("initial_charge", {-0.2, 0.5, 3.0}), Setting("wall_adhesion", {0.0}), Setting("leakage", {3.0})},
+           {Setting("breakdown", {2e4}), Setting("wall_contamination", {0.5, 300.0})}}) {
+    const dem::ChargeMechanisms mechanisms(dem::MakeSubModels(settings, 40.0));
+    const auto at_once = model.SeriesAt(BedCondition{0.05, 0.0, 0.0}, phis, mechanisms);
+    ASSERT_EQ(at_once.size(), phis.size());
+    for (std::size_t k = 0; k < phis.size(); ++k) {
+      const ReplayedSeries one = ReplayCharging(*record, phis[k], mechanisms);
+      ASSERT_EQ(one.time_s, at_once[k].time_s);
+      for (std::size_t s = 0; s < one.time_s.size(); ++s)
+        EXPECT_NEAR(at_once[k].q_per_m_uC_per_kg[s], one.q_per_m_uC_per_kg[s], 1e-9 * std::abs(one.q_per_m_uC_per_kg[s]) + 1e-15)
+            << settings[0].keyword << ", Delta phi " << phis[k] << ", sample " << s;
+    }
+  }
+}
+
 TEST(ReducedKinetics, RecordsSurviveTheCacheExactly) {
   TempFolder tmp;
   const DemBed bed = SmallBed(tmp);

@@ -33,6 +33,7 @@
 #include <map>
 #include <memory>
 #include <optional>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -47,13 +48,23 @@ struct ReplayedSeries {
   std::vector<double> time_s;
   std::vector<double> q_per_m_uC_per_kg;
   dem::ChargeLedger ledger;  // at the last sample
+  std::vector<double> particle_charge_C;  // all particles' charge at each sample
+  // With keep_touching: the charge of each sphere the record lists as
+  // touching a wall at a sample (aligned with ChargeRecord::touching).
+  std::vector<double> touching_charge_C;
   ChargingResponse AsResponse() const { return {time_s, q_per_m_uC_per_kg}; }
 };
 
 // Replays the charge model at `work_function_difference_eV` with the given
 // mechanisms on `record` (which must be valid: ChargeRecord::Validate).
 ReplayedSeries ReplayCharging(const dem::ChargeRecord& record, double work_function_difference_eV,
-                              const dem::ChargeMechanisms& mechanisms);
+                              const dem::ChargeMechanisms& mechanisms, bool keep_touching = false);
+
+// Whether q/m stays proportional to Delta phi with these mechanisms: every
+// process is linear in the charges and in V_c/delta_c unless it caps a
+// charge (breakdown), adds one (initial charge) or sorts spheres by their
+// charge (adhesion).
+bool LinearInDeltaPhi(const dem::ChargeMechanisms& mechanisms);
 
 // The reduced model of a table's bed conditions: one record per condition
 // and realization (packing); a prediction is the mean over the
@@ -72,6 +83,14 @@ class ReducedChargingModel : public ForwardModel {
   // The whole series of one condition (the mean over its realizations).
   ReplayedSeries Series(const BedCondition& condition, double work_function_difference_eV,
                         const dem::ChargeMechanisms& mechanisms) const;
+  // The series at several Delta phi at once. Without a breakdown cap the
+  // replay is linear in Delta phi and the initial charge together, so two
+  // replays serve every Delta phi (one at 1 eV without the initial charge,
+  // one at 0 eV with it; adhesion then sorts the spheres of their sum), and
+  // one when q/m stays proportional to Delta phi (LinearInDeltaPhi); with the
+  // cap, one replay each.
+  std::vector<ReplayedSeries> SeriesAt(const BedCondition& condition, std::span<const double> work_function_differences_eV,
+                                       const dem::ChargeMechanisms& mechanisms) const;
   const Records& records() const { return records_; }
   // The baseline replays at 1 eV (mean over realizations): q/m per eV.
   const std::map<BedCondition, ChargingResponse>& responses() const { return baseline_; }

@@ -28,6 +28,10 @@ struct ChargeRecord {
   bool grounded_wall = false;
 
   // ----- Commits that moved charge, in order -----
+  // Wall events are those of each DEM commit; pair events (field-driven
+  // exchange between spheres, a second-order effect on q/m) are summed per
+  // pair between samples and recorded as one commit at the sample, with the
+  // transfer-weighted fields.
   std::vector<double> commit_vibration_time_s;  // simulated time since the vibration began
   std::vector<double> commit_particle_charge_C;  // sum over the particles at the commit's start
   std::vector<double> commit_wall_charge_C;      // sum over the patches at the commit's start

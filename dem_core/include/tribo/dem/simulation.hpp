@@ -6,6 +6,7 @@
 #include <array>
 #include <cstdint>
 #include <string>
+#include <unordered_map>
 #include <vector>
 
 #include <memory>
@@ -323,6 +324,10 @@ class Simulation {
   // of the contact, the new area pending, and the pending interval's
   // first and largest area.
   ChargeRecord* record_ = nullptr;
+  struct RecordedPair {  // a pair's transfers since the last sample
+    double transfer_m2 = 0.0, particle_field_m2_V_per_m = 0.0, wall_field_m2_V_per_m = 0.0;
+  };
+  std::unordered_map<std::uint64_t, RecordedPair> record_pairs_;
   std::vector<double> record_max_area_m2_, record_pending_new_area_m2_, record_low_area_m2_, record_high_area_m2_;
   std::unique_ptr<ContactField> contact_field_;
   std::int64_t field_refreshes_ = 0;
