@@ -29,22 +29,24 @@ double LawArea(const dem::ContactAreaLaw& law, double hertz_area_m2, double radi
 
 }  // namespace
 
-ReplayedSeries ReplayCharging(const dem::ChargeRecord& r, double work_function_difference_eV,
-                              const dem::ChargeMechanisms& mechanisms, bool keep_touching) {
-  const std::size_t n = r.mass_kg.size(), patches = r.patches();
+std::vector<ReplayedSeries> ReplayBatch(const dem::ChargeRecord& r, std::span<const double> phis,
+                                        const dem::ChargeMechanisms& mechanisms, bool keep_touching) {
+  const std::size_t n = r.mass_kg.size(), patches = r.patches(), K = phis.size();
   const double alpha = r.acceleration, beta = r.image_factor;
   const double coulomb = 1.0 / (4.0 * dem::kPi * dem::kVacuumPermittivity_F_per_m);
   // The record's fields were met at its own Delta phi; the baseline scales them.
-  const double scale = work_function_difference_eV / r.work_function_difference_eV;
-  const double drive = scale * r.contact_field_V_per_m;
+  std::vector<double> drive(K);
+  for (std::size_t k = 0; k < K; ++k) drive[k] = phis[k] / r.work_function_difference_eV * r.contact_field_V_per_m;
   const dem::ContactAreaLaw& law = mechanisms.area_law();
   const bool contamination = mechanisms.has_wall_potential_factor();
   const bool limit = mechanisms.has_charge_limit();
 
-  // Charges are stored divided by a common factor (particles' and wall's),
-  // so that a relaxation, which scales every charge alike, costs O(1):
-  // q_i = stored_i * scale_p. Renormalized before the factor underflows.
-  std::vector<double> q(n, 0.0), patch(patches, 0.0), impacts, factor, bound;
+  // State of the K replays side by side (entry K x + k), so that the record
+  // is read once for all. Charges are stored divided by a common factor
+  // (particles' and wall's), so that a relaxation, which scales every
+  // charge alike, costs O(1): q = stored * scale. Renormalized before the
+  // factor underflows.
+  std::vector<double> q(n * K, 0.0), patch(patches * K, 0.0), impacts, factor, bound;
   double scale_p = 1.0, scale_w = 1.0;
   auto renormalize = [](std::vector<double>& v, double& s) {
     for (double& x : v) x *= s;
@@ -60,29 +62,49 @@ ReplayedSeries ReplayCharging(const dem::ChargeRecord& r, double work_function_d
   }
   std::vector<double> self(n);  // (1 + beta) / (4 pi eps0 r^2)
   for (std::uint32_t i = 0; i < n; ++i) self[i] = (1.0 + beta) * coulomb / (r.radius_m[i] * r.radius_m[i]);
-  dem::ChargeLedger ledger;
-  double particles = 0.0, wall = 0.0;  // running totals
-  // The breakdown cap on sphere i, whose charge is now `value`; returns the charge kept.
-  auto cap = [&](std::uint32_t i, double value) {
+  // Layer correction: the particle field is the recorded one scaled, plus,
+  // per height layer, the layer field times the difference between the
+  // replay's charge per kg there and the scaled record's. Spheres are in the
+  // layers of the last sample.
+  constexpr int L = dem::ChargeRecord::kLayers;
+  std::vector<std::uint8_t> layer_of(n, 0);
+  std::vector<double> layer_mass(L, 0.0), layer_charge(K * L, 0.0), correction(K * L, 0.0);
+  auto assign_layers = [&](std::size_t sample) {
+    std::copy_n(r.sample_layer.begin() + static_cast<std::ptrdiff_t>(sample * n), n, layer_of.begin());
+    std::fill(layer_mass.begin(), layer_mass.end(), 0.0);
+    std::fill(layer_charge.begin(), layer_charge.end(), 0.0);
+    for (std::uint32_t i = 0; i < n; ++i) {
+      layer_mass[layer_of[i]] += r.mass_kg[i];
+      for (std::size_t k = 0; k < K; ++k) layer_charge[K * layer_of[i] + k] += q[K * i + k] * scale_p;
+    }
+  };
+  std::vector<dem::ChargeLedger> ledger(K);
+  std::vector<double> particles(K, 0.0), wall(K, 0.0);  // running totals
+  // The breakdown cap on sphere i, whose charge in replay k is now `value`; returns the charge kept.
+  auto cap = [&](std::uint32_t i, std::size_t k, double value) {
     if (std::abs(value) <= bound[i]) return value;
     const double capped = std::copysign(bound[i], value);
-    ledger.discharged_C += value - capped;
-    particles += capped - value;
+    ledger[k].discharged_C += value - capped;
+    particles[k] += capped - value;
     return capped;
   };
   // The initial charge still on the particles: not part of the field ratio,
   // its field is that of a charge in proportion to mass.
-  double initial = 0.0, total_mass = 0.0;
+  std::vector<double> initial(K, 0.0);
+  double total_mass = 0.0;
   for (const double m : r.mass_kg) total_mass += m;
   if (mechanisms.has_initial_charge()) {
-    for (std::uint32_t i = 0; i < n; ++i) {
-      q[i] = mechanisms.InitialCharge_C(i, r.mass_kg[i]);
-      ledger.initial_C += q[i];
+    for (std::size_t k = 0; k < K; ++k) {
+      for (std::uint32_t i = 0; i < n; ++i) {
+        double& x = q[K * i + k];
+        x = mechanisms.InitialCharge_C(i, r.mass_kg[i]);
+        ledger[k].initial_C += x;
+      }
+      particles[k] = ledger[k].initial_C;
+      if (limit)
+        for (std::uint32_t i = 0; i < n; ++i) q[K * i + k] = cap(i, k, q[K * i + k]);
+      initial[k] = particles[k];
     }
-    particles = ledger.initial_C;
-    if (limit)
-      for (std::uint32_t i = 0; i < n; ++i) q[i] = cap(i, q[i]);
-    initial = particles;
   }
   // Leakage and wall relaxation, exact between any two times (experiment
   // time alpha t_vib, as Simulation::RelaxCharges).
@@ -96,44 +118,61 @@ ReplayedSeries ReplayCharging(const dem::ChargeRecord& r, double work_function_d
       const double f = std::exp(-particle_rate * dt);
       scale_p *= f;
       if (scale_p < 1e-150) renormalize(q, scale_p);
-      ledger.leaked_C += particles * (1.0 - f);
-      particles *= f;
-      initial *= f;
+      for (std::size_t k = 0; k < K; ++k) {
+        ledger[k].leaked_C += particles[k] * (1.0 - f);
+        particles[k] *= f;
+        initial[k] *= f;
+      }
+      for (double& x : layer_charge) x *= f;
     }
     if (wall_rate > 0.0) {
       const double f = std::exp(-wall_rate * dt);
       scale_w *= f;
       if (scale_w < 1e-150) renormalize(patch, scale_w);
-      ledger.wall_relaxed_C += wall * (1.0 - f);
-      wall *= f;
+      for (std::size_t k = 0; k < K; ++k) {
+        ledger[k].wall_relaxed_C += wall[k] * (1.0 - f);
+        wall[k] *= f;
+      }
     }
   };
 
-  ReplayedSeries out;
+  std::vector<ReplayedSeries> out(K);
+  std::vector<double> ratio_p(K), ratio_w(K), initial_per_kg(K);
   std::size_t commit = 0;
   for (std::size_t s = 0; s < r.samples(); ++s) {
     for (; commit < r.sample_commits[s]; ++commit) {
       relax(r.commit_vibration_time_s[commit]);
       // The far field's ratio: the replay's charge moved by contacts over the record's.
       const double rec_p = r.commit_particle_charge_C[commit], rec_w = r.commit_wall_charge_C[commit];
-      const double ratio_p = rec_p != 0.0 ? (particles - initial) / rec_p : 0.0;
-      const double ratio_w = rec_w != 0.0 ? wall / rec_w : 0.0;
-      const double initial_per_kg = initial / total_mass;
+      for (std::size_t k = 0; k < K; ++k) {
+        ratio_p[k] = rec_p != 0.0 ? (particles[k] - initial[k]) / rec_p : 0.0;
+        ratio_w[k] = rec_w != 0.0 ? wall[k] / rec_w : 0.0;
+        initial_per_kg[k] = initial[k] / total_mass;
+        for (int c = 0; c < L; ++c)
+          correction[K * c + k] = (layer_mass[c] > 0.0 ? layer_charge[K * c + k] / layer_mass[c] : 0.0) -
+                                  ratio_p[k] * r.commit_layer_charge_C_per_kg[L * commit + c];
+      }
       const double inv_p = 1.0 / scale_p, inv_w = 1.0 / scale_w;
       for (std::uint64_t e = r.commit_first_event[commit]; e < r.commit_first_event[commit + 1]; ++e) {
         const std::uint32_t i = r.particle[e];
-        const double external = r.particle_field_V_per_m[e] * ratio_p + r.wall_field_V_per_m[e] * ratio_w +
-                                r.uniform_field_V_per_m_per_C_per_kg[e] * initial_per_kg;
+        const double pf = r.particle_field_V_per_m[e], wf = r.wall_field_V_per_m[e];
+        const float* g = &r.layer_field_V_per_m_per_C_per_kg[L * e];
+        // The layer correction of replay k.
+        auto layered = [&](std::size_t k) {
+          double sum = 0.0;
+          for (int c = 0; c < L; ++c) sum += g[c] * correction[K * c + k];
+          return sum;
+        };
         if (r.flags[e] & dem::ChargeRecord::kWall) {
           const std::uint32_t p = r.partner[e];
-          double contact_drive = drive;
+          double f = 1.0;
           if (contamination) {
-            double& f = factor[dem::kNumWalls * i + r.patch_wall[p]];
+            double& slot = factor[dem::kNumWalls * i + r.patch_wall[p]];
             if (r.flags[e] & dem::ChargeRecord::kNewImpact) {
-              f = mechanisms.WallPotentialFactor(impacts[p]);
+              slot = mechanisms.WallPotentialFactor(impacts[p]);
               impacts[p] += alpha;
             }
-            contact_drive *= f;
+            f = slot;
           }
           double transfer = law.only_new_area ? r.new_area_transfer_m2[e] : r.transfer_m2[e];
           if (!law.IsHertz()) {
@@ -142,49 +181,68 @@ ReplayedSeries ReplayCharging(const dem::ChargeRecord& r, double work_function_d
             transfer *= high > low ? (LawArea(law, high, radius, c_a) - LawArea(law, low, radius, c_a)) / (high - low)
                                    : LawArea(law, high, radius, c_a) / high;
           }
-          const double q_old = q[i] * scale_p;
-          double q_new = dem::ImplicitChargeUpdate(
-              q_old, transfer, contact_drive + external + r.own_patch_field_V_per_m_C[e] * patch[p] * scale_w, self[i]);
-          particles += q_new - q_old;
-          if (r.grounded_wall) {
-            ledger.grounded_C += q_old - q_new;
-          } else {
-            patch[p] += (q_old - q_new) * inv_w;
-            wall += q_old - q_new;
+          const double own = r.own_patch_field_V_per_m_C[e] * scale_w;
+          for (std::size_t k = 0; k < K; ++k) {
+            const double q_old = q[K * i + k] * scale_p;
+            const double external = pf * ratio_p[k] + wf * ratio_w[k] + layered(k) + own * patch[K * p + k];
+            double q_new = dem::ImplicitChargeUpdate(q_old, transfer, f * drive[k] + external, self[i]);
+            particles[k] += q_new - q_old;
+            if (r.grounded_wall) {
+              ledger[k].grounded_C += q_old - q_new;
+            } else {
+              patch[K * p + k] += (q_old - q_new) * inv_w;
+              wall[k] += q_old - q_new;
+            }
+            if (limit) q_new = cap(i, k, q_new);
+            layer_charge[K * layer_of[i] + k] += q_new - q_old;
+            q[K * i + k] = q_new * inv_p;
           }
-          if (limit) q_new = cap(i, q_new);
-          q[i] = q_new * inv_p;
         } else {
           const std::uint32_t j = r.partner[e];
-          const double qi = q[i] * scale_p, qj = q[j] * scale_p;
-          const double dq = dem::PairChargeTransfer_C(qi, qj, r.radius_m[i], r.radius_m[j], r.transfer_m2[e], external);
-          q[i] = (limit ? cap(i, qi + dq) : qi + dq) * inv_p;
-          q[j] = (limit ? cap(j, qj - dq) : qj - dq) * inv_p;
+          for (std::size_t k = 0; k < K; ++k) {
+            const double qi = q[K * i + k] * scale_p, qj = q[K * j + k] * scale_p;
+            const double external = pf * ratio_p[k] + wf * ratio_w[k] + layered(k);
+            const double dq = dem::PairChargeTransfer_C(qi, qj, r.radius_m[i], r.radius_m[j], r.transfer_m2[e], external);
+            const double qi_new = limit ? cap(i, k, qi + dq) : qi + dq, qj_new = limit ? cap(j, k, qj - dq) : qj - dq;
+            layer_charge[K * layer_of[i] + k] += qi_new - qi;
+            layer_charge[K * layer_of[j] + k] += qj_new - qj;
+            q[K * i + k] = qi_new * inv_p;
+            q[K * j + k] = qj_new * inv_p;
+          }
         }
       }
     }
     relax(r.sample_vibration_time_s[s]);
-    double charge = 0.0, mass = total_mass;
-    for (std::uint32_t i = 0; i < n; ++i) charge += q[i];
-    charge *= scale_p;
-    out.particle_charge_C.push_back(charge);
-    if (keep_touching)
-      for (std::uint64_t t = r.sample_first_touching[s]; t < r.sample_first_touching[s + 1]; ++t)
-        out.touching_charge_C.push_back(q[r.touching[t]] * scale_p);
-    if (mechanisms.has_wall_hold()) {
-      for (std::uint64_t t = r.sample_first_touching[s]; t < r.sample_first_touching[s + 1]; ++t) {
-        const std::uint32_t i = r.touching[t];
-        if (mechanisms.HeldOnWall(q[i] * scale_p, r.radius_m[i], r.mass_kg[i], r.gravity_m_per_s2, beta)) {
-          charge -= q[i] * scale_p;
-          mass -= r.mass_kg[i];
+    for (std::size_t k = 0; k < K; ++k) {
+      double charge = 0.0, mass = total_mass;
+      for (std::uint32_t i = 0; i < n; ++i) charge += q[K * i + k];
+      charge *= scale_p;
+      out[k].particle_charge_C.push_back(charge);
+      if (keep_touching)
+        for (std::uint64_t t = r.sample_first_touching[s]; t < r.sample_first_touching[s + 1]; ++t)
+          out[k].touching_charge_C.push_back(q[K * r.touching[t] + k] * scale_p);
+      if (mechanisms.has_wall_hold()) {
+        for (std::uint64_t t = r.sample_first_touching[s]; t < r.sample_first_touching[s + 1]; ++t) {
+          const std::uint32_t i = r.touching[t];
+          const double qi = q[K * i + k] * scale_p;
+          if (mechanisms.HeldOnWall(qi, r.radius_m[i], r.mass_kg[i], r.gravity_m_per_s2, beta)) {
+            charge -= qi;
+            mass -= r.mass_kg[i];
+          }
         }
       }
+      out[k].time_s.push_back(alpha * r.sample_vibration_time_s[s]);
+      out[k].q_per_m_uC_per_kg.push_back(mass > 0.0 ? 1e6 * charge / mass : 0.0);
     }
-    out.time_s.push_back(alpha * r.sample_vibration_time_s[s]);
-    out.q_per_m_uC_per_kg.push_back(mass > 0.0 ? 1e6 * charge / mass : 0.0);
+    assign_layers(s);
   }
-  out.ledger = ledger;
+  for (std::size_t k = 0; k < K; ++k) out[k].ledger = ledger[k];
   return out;
+}
+
+ReplayedSeries ReplayCharging(const dem::ChargeRecord& r, double work_function_difference_eV,
+                              const dem::ChargeMechanisms& mechanisms, bool keep_touching) {
+  return std::move(ReplayBatch(r, std::span(&work_function_difference_eV, 1), mechanisms, keep_touching).front());
 }
 
 ReducedChargingModel::ReducedChargingModel(Records records) : records_(std::move(records)) {
@@ -232,8 +290,21 @@ std::vector<ReplayedSeries> ReducedChargingModel::SeriesAt(const BedCondition& c
                                                            std::span<const double> work_function_differences_eV,
                                                            const dem::ChargeMechanisms& mechanisms) const {
   std::vector<ReplayedSeries> out;
-  if (mechanisms.has_charge_limit()) {
-    for (const double phi : work_function_differences_eV) out.push_back(Series(condition, phi, mechanisms));
+  if (mechanisms.has_charge_limit()) {  // nonlinear: a replay per Delta phi, side by side
+    for (const auto& record : RecordsOf(condition)) {
+      std::vector<ReplayedSeries> batch = ReplayBatch(*record, work_function_differences_eV, mechanisms);
+      if (out.empty()) {
+        out = std::move(batch);
+        continue;
+      }
+      for (std::size_t k = 0; k < out.size(); ++k)
+        for (std::size_t s = 0; s < out[k].q_per_m_uC_per_kg.size(); ++s)
+          out[k].q_per_m_uC_per_kg[s] += batch[k].q_per_m_uC_per_kg[s];
+    }
+    const auto realizations = static_cast<double>(RecordsOf(condition).size());
+    if (realizations > 1)
+      for (auto& series : out)
+        for (double& q : series.q_per_m_uC_per_kg) q /= realizations;
     return out;
   }
   const bool hold = mechanisms.has_wall_hold(), initial = mechanisms.has_initial_charge();
@@ -321,6 +392,7 @@ std::string Hex(std::uint64_t h) {
 template <typename T>
 const H5::PredType& TypeOf() {
   if constexpr (std::is_same_v<T, double>) return H5::PredType::NATIVE_DOUBLE;
+  else if constexpr (std::is_same_v<T, float>) return H5::PredType::NATIVE_FLOAT;
   else if constexpr (std::is_same_v<T, std::uint64_t>) return H5::PredType::NATIVE_UINT64;
   else if constexpr (std::is_same_v<T, std::uint32_t>) return H5::PredType::NATIVE_UINT32;
   else return H5::PredType::NATIVE_UINT8;
@@ -346,7 +418,9 @@ void VisitRecord(dem::ChargeRecord& r, F&& f) {
   f("particle_field_V_per_m", r.particle_field_V_per_m);
   f("wall_field_V_per_m", r.wall_field_V_per_m);
   f("own_patch_field_V_per_m_C", r.own_patch_field_V_per_m_C);
-  f("uniform_field_V_per_m_per_C_per_kg", r.uniform_field_V_per_m_per_C_per_kg);
+  f("layer_field_V_per_m_per_C_per_kg", r.layer_field_V_per_m_per_C_per_kg);
+  f("commit_layer_charge_C_per_kg", r.commit_layer_charge_C_per_kg);
+  f("sample_layer", r.sample_layer);
   f("sample_vibration_time_s", r.sample_vibration_time_s);
   f("sample_commits", r.sample_commits);
   f("sample_first_touching", r.sample_first_touching);
@@ -354,8 +428,8 @@ void VisitRecord(dem::ChargeRecord& r, F&& f) {
 }
 
 std::vector<double> Scalars(const dem::ChargeRecord& r) {
-  return {r.acceleration,  r.image_factor, r.work_function_difference_eV, r.contact_field_V_per_m,
-          r.gravity_m_per_s2, r.wall_area_correction, r.grounded_wall ? 1.0 : 0.0};
+  return {r.acceleration,     r.image_factor,         r.work_function_difference_eV, r.contact_field_V_per_m,
+          r.gravity_m_per_s2, r.wall_area_correction, r.grounded_wall ? 1.0 : 0.0,   r.layer_height_m};
 }
 
 void SetScalars(dem::ChargeRecord& r, const std::vector<double>& s) {
@@ -366,6 +440,7 @@ void SetScalars(dem::ChargeRecord& r, const std::vector<double>& s) {
   r.gravity_m_per_s2 = s.at(4);
   r.wall_area_correction = s.at(5);
   r.grounded_wall = s.at(6) != 0.0;
+  r.layer_height_m = s.at(7);
 }
 
 std::uint64_t DataHash(dem::ChargeRecord& r) {
@@ -451,7 +526,7 @@ void RecordCache::Store(const std::string& key, const dem::ChargeRecord& record)
     WriteString(file, "data_fnv1a", Hex(DataHash(r)));
     WriteString(file, "contents",
                 "tribocal charge record: every charge transfer of a mechanics-only DEM run (reduced_kinetics.hpp); "
-                "scalars = alpha, beta, Delta phi (eV), V_c/delta_c (V/m), g (m/s^2), c_A wall, grounded");
+                "scalars = alpha, beta, Delta phi (eV), V_c/delta_c (V/m), g (m/s^2), c_A wall, grounded, layer height (m)");
   } catch (const H5::Exception& e) {
     fs::remove(tmp, ec);
     throw InputError(directory_ + ": cannot write the charge record (" + e.getDetailMsg() + ")");

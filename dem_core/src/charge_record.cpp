@@ -9,7 +9,8 @@ std::size_t ChargeRecord::MemoryBytes() const {
          bytes(commit_particle_charge_C) + bytes(commit_wall_charge_C) + bytes(commit_first_event) + bytes(particle) +
          bytes(partner) + bytes(flags) + bytes(transfer_m2) + bytes(new_area_transfer_m2) + bytes(area_low_m2) +
          bytes(area_high_m2) + bytes(particle_field_V_per_m) + bytes(wall_field_V_per_m) +
-         bytes(own_patch_field_V_per_m_C) + bytes(uniform_field_V_per_m_per_C_per_kg) + bytes(sample_vibration_time_s) + bytes(sample_commits) +
+         bytes(own_patch_field_V_per_m_C) + bytes(layer_field_V_per_m_per_C_per_kg) +
+         bytes(commit_layer_charge_C_per_kg) + bytes(sample_layer) + bytes(sample_vibration_time_s) + bytes(sample_commits) +
          bytes(sample_first_touching) + bytes(touching);
 }
 
@@ -18,8 +19,10 @@ std::string ChargeRecord::Validate() const {
   if (radius_m.size() != n) return "radius_m has " + std::to_string(radius_m.size()) + " entries, mass_kg " + std::to_string(n);
   for (const auto size : {partner.size(), flags.size(), transfer_m2.size(), new_area_transfer_m2.size(), area_low_m2.size(),
                           area_high_m2.size(), particle_field_V_per_m.size(), wall_field_V_per_m.size(),
-                          own_patch_field_V_per_m_C.size(), uniform_field_V_per_m_per_C_per_kg.size()})
+                          own_patch_field_V_per_m_C.size()})
     if (size != e) return "the event arrays differ in length";
+  if (layer_field_V_per_m_per_C_per_kg.size() != e * kLayers) return "the layer fields do not match the events";
+  if (commit_layer_charge_C_per_kg.size() != c * kLayers) return "the layer charges do not match the commits";
   if (commit_particle_charge_C.size() != c || commit_wall_charge_C.size() != c ||
       commit_first_event.size() != (c == 0 ? 0 : c + 1))
     return "the commit arrays differ in length";
@@ -41,6 +44,9 @@ std::string ChargeRecord::Validate() const {
     if (sample_first_touching[k] > sample_first_touching[k + 1]) return "touching offsets decrease";
   }
   if (s > 0 && sample_first_touching.back() != touching.size()) return "touching offsets do not end at the list";
+  if (sample_layer.size() != s * n) return "the sample layers do not match the samples";
+  for (const auto layer : sample_layer)
+    if (layer >= kLayers) return "a sphere is in layer " + std::to_string(layer);
   for (const auto id : touching)
     if (id >= n) return "a touching sphere is " + std::to_string(id);
   return {};

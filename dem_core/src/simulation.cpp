@@ -248,15 +248,7 @@ void Simulation::CommitChargeTransfers() {
   // 3. The charge transfers, in order, each in the field of the charges as
   // the earlier ones have left them.
   const auto patch_charge = wall_charge_->charge_C();
-  if (record_ && !commits.empty()) {
-    ChargeRecord& r = *record_;
-    if (r.commit_first_event.empty()) r.commit_first_event.push_back(r.events());
-    r.commit_vibration_time_s.push_back(vibration_time_s_);
-    double total = 0.0;
-    for (const double q : p.charge_C) total += q;
-    r.commit_particle_charge_C.push_back(total);
-    r.commit_wall_charge_C.push_back(wall_charge_->TotalCharge_C());
-  }
+  if (record_ && !commits.empty()) RecordCommitStart();
   for (const PendingCommit& c : commits) {
     const ChargeEvent& e = c.event;
     const std::size_t i = e.i;
@@ -319,8 +311,7 @@ void Simulation::CommitChargeTransfers() {
         r.particle_field_V_per_m.push_back(external_n - wall_n);
         r.wall_field_V_per_m.push_back(wall_n - own * patch_charge[patch]);
         r.own_patch_field_V_per_m_C.push_back(own);
-        r.uniform_field_V_per_m_per_C_per_kg.push_back(
-            DirectField_V_per_m(p.position_m, p.mass_kg, c.contact, i, kNoSource).dot(c.outward));
+        RecordLayerFields(c.contact, c.outward, i, kNoSource);
       }
       const double q_old = p.charge_C[i];
       const double q_new = ImplicitChargeUpdate(q_old, transfer, contact_field + external_n,
@@ -389,11 +380,47 @@ void Simulation::SetChargeRecord(ChargeRecord* record) {
   r.gravity_m_per_s2 = options_.gravity_m_per_s2;
   r.wall_area_correction = area_correction_pw_;
   r.grounded_wall = ch.grounded_wall;
+  r.layer_height_m = 4.0 * particles_.MaxRadius_m();
+  record_layer_of_.assign(n, 0);
   if (wall_contact_potential_factor_.empty()) wall_contact_potential_factor_.assign(kNumWalls * n, 1.0);
   record_max_area_m2_.assign(wall_contact_area_m2_.begin(), wall_contact_area_m2_.end());
   record_pending_new_area_m2_.assign(kNumWalls * n, 0.0);
   record_low_area_m2_.assign(kNumWalls * n, 0.0);
   record_high_area_m2_.assign(kNumWalls * n, 0.0);
+}
+
+void Simulation::RecordCommitStart() {
+  ChargeRecord& r = *record_;
+  if (r.commit_first_event.empty()) r.commit_first_event.push_back(r.events());
+  r.commit_vibration_time_s.push_back(vibration_time_s_);
+  double total = 0.0;
+  for (const double q : particles_.charge_C) total += q;
+  r.commit_particle_charge_C.push_back(total);
+  r.commit_wall_charge_C.push_back(wall_charge_->TotalCharge_C());
+  double charge[ChargeRecord::kLayers] = {}, mass[ChargeRecord::kLayers] = {};
+  for (std::size_t k = 0; k < particles_.size(); ++k) {
+    const std::uint8_t layer = record_layer_of_[particles_.id[k]];
+    charge[layer] += particles_.charge_C[k];
+    mass[layer] += particles_.mass_kg[k];
+  }
+  for (int c = 0; c < ChargeRecord::kLayers; ++c)
+    r.commit_layer_charge_C_per_kg.push_back(mass[c] > 0.0 ? charge[c] / mass[c] : 0.0);
+}
+
+void Simulation::RecordLayerFields(const Vec3& contact, const Vec3& outward, std::size_t i, std::size_t j) {
+  const double coulomb = 1.0 / (4.0 * kPi * kVacuumPermittivity_F_per_m);
+  const double inverse_height = 1.0 / record_->layer_height_m;
+  double field[ChargeRecord::kLayers] = {};
+  const auto& p = particles_;
+  for (std::size_t s = 0; s < p.size(); ++s) {
+    if (s == i || s == j) continue;
+    const Vec3 d = contact - p.position_m[s];
+    const double d2 = d.squaredNorm();
+    if (!(d2 > 0.0)) continue;
+    const int layer = std::clamp(static_cast<int>(p.position_m[s].z() * inverse_height), 0, ChargeRecord::kLayers - 1);
+    field[layer] += coulomb * p.mass_kg[s] * d.dot(outward) / (d2 * std::sqrt(d2));
+  }
+  for (const double f : field) record_->layer_field_V_per_m_per_C_per_kg.push_back(static_cast<float>(f));
 }
 
 void Simulation::RecordSample() {
@@ -402,13 +429,8 @@ void Simulation::RecordSample() {
   if (!record_pairs_.empty()) {
     // The pairs summed since the last sample, as one commit at this time
     // (in the order of their ids), each with its transfer-weighted fields
-    // and the uniform field at its present contact point.
-    if (r.commit_first_event.empty()) r.commit_first_event.push_back(r.events());
-    r.commit_vibration_time_s.push_back(vibration_time_s_);
-    double total = 0.0;
-    for (const double q : particles_.charge_C) total += q;
-    r.commit_particle_charge_C.push_back(total);
-    r.commit_wall_charge_C.push_back(wall_charge_->TotalCharge_C());
+    // and the layer fields at its present contact point.
+    RecordCommitStart();
     std::vector<std::uint32_t> index_of(particles_.size());
     for (std::uint32_t k = 0; k < particles_.size(); ++k) index_of[particles_.id[k]] = k;
     std::vector<std::pair<std::uint64_t, RecordedPair>> pairs(record_pairs_.begin(), record_pairs_.end());
@@ -430,8 +452,7 @@ void Simulation::RecordSample() {
       r.particle_field_V_per_m.push_back(pair.particle_field_m2_V_per_m / pair.transfer_m2);
       r.wall_field_V_per_m.push_back(pair.wall_field_m2_V_per_m / pair.transfer_m2);
       r.own_patch_field_V_per_m_C.push_back(0.0);
-      r.uniform_field_V_per_m_per_C_per_kg.push_back(
-          DirectField_V_per_m(particles_.position_m, particles_.mass_kg, contact, ia, ib).dot(outward));
+      RecordLayerFields(contact, outward, ia, ib);
     }
     r.commit_first_event.push_back(r.events());
     record_pairs_.clear();
@@ -442,6 +463,11 @@ void Simulation::RecordSample() {
   for (std::size_t i = 0; i < particles_.size(); ++i)
     if (wall_contact_mask_[i] != 0) r.touching.push_back(particles_.id[i]);
   r.sample_first_touching.push_back(r.touching.size());
+  // The layers for the commits until the next sample.
+  for (std::size_t k = 0; k < particles_.size(); ++k)
+    record_layer_of_[particles_.id[k]] = static_cast<std::uint8_t>(std::clamp(
+        static_cast<int>(particles_.position_m[k].z() / r.layer_height_m), 0, ChargeRecord::kLayers - 1));
+  r.sample_layer.insert(r.sample_layer.end(), record_layer_of_.begin(), record_layer_of_.end());
 }
 
 void Simulation::RecordWallGrowth(std::size_t slot, double previous, double area, double increment) {

@@ -20,10 +20,12 @@
 //   for the baseline (the replay then reproduces the DEM to rounding) and
 //   for mechanisms that scale every charge alike; it misplaces the field
 //   where a mechanism reshapes the charge distribution (breakdown caps the
-//   strongly charged spheres, contamination the struck patches). An initial
-//   charge is not part of the ratio: its field is the recorded field of a
-//   charge in proportion to mass, times the initial charge left per kg
-//   (exact without spread while no contact has moved it).
+//   strongly charged spheres, contamination the struck patches). The
+//   particles' part is corrected layer by layer (eight height layers): the
+//   recorded field of each layer's spheres per C/kg times the difference
+//   between the replay's charge per kg there and the scaled record's. An
+//   initial charge is not part of the ratio and enters through that
+//   correction alone.
 // - Area laws: new_area_only uses the recorded new area of each wall
 //   contact (exact); rough_contact rescales each wall event's area by the
 //   law between the interval's first and largest Hertz area (exact for one
@@ -65,6 +67,10 @@ ReplayedSeries ReplayCharging(const dem::ChargeRecord& record, double work_funct
 // charge (breakdown), adds one (initial charge) or sorts spheres by their
 // charge (adhesion).
 bool LinearInDeltaPhi(const dem::ChargeMechanisms& mechanisms);
+
+// The same at several Delta phi side by side, reading the record once.
+std::vector<ReplayedSeries> ReplayBatch(const dem::ChargeRecord& record, std::span<const double> work_function_differences_eV,
+                                        const dem::ChargeMechanisms& mechanisms, bool keep_touching = false);
 
 // The reduced model of a table's bed conditions: one record per condition
 // and realization (packing); a prediction is the mean over the

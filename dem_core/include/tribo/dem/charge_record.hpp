@@ -24,6 +24,11 @@ struct ChargeRecord {
   double work_function_difference_eV = 1.0;  // Delta phi of the run: the recorded fields scale with it
   double contact_field_V_per_m = 0.0;    // V_c / delta_c of the run
   double gravity_m_per_s2 = 0.0;
+  // Height layers of the bed (z / layer_height_m, the last open above): the
+  // replay corrects the scaled particle field by the difference between its
+  // charge per kg in each layer and the record's.
+  static constexpr int kLayers = 8;
+  double layer_height_m = 2.0e-3;
   double wall_area_correction = 1.0;     // c_A of sphere-wall contacts
   bool grounded_wall = false;
 
@@ -35,6 +40,9 @@ struct ChargeRecord {
   std::vector<double> commit_vibration_time_s;  // simulated time since the vibration began
   std::vector<double> commit_particle_charge_C;  // sum over the particles at the commit's start
   std::vector<double> commit_wall_charge_C;      // sum over the patches at the commit's start
+  // Charge per kg of each layer at the commit's start (kLayers per commit),
+  // the spheres in the layers of the last sample.
+  std::vector<double> commit_layer_charge_C_per_kg;
   std::vector<std::uint64_t> commit_first_event; // events [first[k], first[k+1]); one more entry than commits
 
   // ----- Events (one per contact with area to commit), in commit order -----
@@ -56,16 +64,18 @@ struct ChargeRecord {
   // Wall events: the own patch's field along the normal per coulomb on it.
   std::vector<double> own_patch_field_V_per_m_C;
   // The field along the normal of the other particles (not i, nor a pair's
-  // partner) if each carried 1 C per kg of its mass: what a charge spread
-  // over the bed in proportion to mass, as an initial charge is, adds there
-  // per C/kg (direct summation, at the commit's positions).
-  std::vector<double> uniform_field_V_per_m_per_C_per_kg;
+  // partner) of each layer if each carried 1 C per kg of its mass (kLayers
+  // per event; direct summation at the commit's positions): their sum is
+  // what a charge spread in proportion to mass, as an initial charge is,
+  // adds there per C/kg.
+  std::vector<float> layer_field_V_per_m_per_C_per_kg;
 
   // ----- Samples (taken by the caller after a commit) -----
   std::vector<double> sample_vibration_time_s;
   std::vector<std::uint64_t> sample_commits;          // commits recorded before the sample
   std::vector<std::uint64_t> sample_first_touching;   // touching [first[s], first[s+1]); one more entry
   std::vector<std::uint32_t> touching;                // ids of the spheres touching a wall
+  std::vector<std::uint8_t> sample_layer;             // the layer of each sphere (by id) at each sample
 
   std::size_t events() const { return particle.size(); }
   std::size_t commits() const { return commit_vibration_time_s.size(); }
