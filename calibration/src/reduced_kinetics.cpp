@@ -30,7 +30,8 @@ double LawArea(const dem::ContactAreaLaw& law, double hertz_area_m2, double radi
 }  // namespace
 
 std::vector<ReplayedSeries> ReplayBatch(const dem::ChargeRecord& r, std::span<const double> phis,
-                                        const dem::ChargeMechanisms& mechanisms, bool keep_touching) {
+                                        const dem::ChargeMechanisms& mechanisms, bool keep_touching,
+                                        std::span<const double> initial_scale) {
   const std::size_t n = r.mass_kg.size(), patches = r.patches(), K = phis.size();
   const double alpha = r.acceleration, beta = r.image_factor;
   const double coulomb = 1.0 / (4.0 * dem::kPi * dem::kVacuumPermittivity_F_per_m);
@@ -97,7 +98,7 @@ std::vector<ReplayedSeries> ReplayBatch(const dem::ChargeRecord& r, std::span<co
     for (std::size_t k = 0; k < K; ++k) {
       for (std::uint32_t i = 0; i < n; ++i) {
         double& x = q[K * i + k];
-        x = mechanisms.InitialCharge_C(i, r.mass_kg[i]);
+        x = mechanisms.InitialCharge_C(i, r.mass_kg[i]) * (initial_scale.empty() ? 1.0 : initial_scale[k]);
         ledger[k].initial_C += x;
       }
       particles[k] = ledger[k].initial_C;
@@ -242,7 +243,7 @@ std::vector<ReplayedSeries> ReplayBatch(const dem::ChargeRecord& r, std::span<co
 
 ReplayedSeries ReplayCharging(const dem::ChargeRecord& r, double work_function_difference_eV,
                               const dem::ChargeMechanisms& mechanisms, bool keep_touching) {
-  return std::move(ReplayBatch(r, std::span(&work_function_difference_eV, 1), mechanisms, keep_touching).front());
+  return std::move(ReplayBatch(r, std::span(&work_function_difference_eV, 1), mechanisms, keep_touching, {}).front());
 }
 
 ReducedChargingModel::ReducedChargingModel(Records records) : records_(std::move(records)) {
@@ -292,7 +293,7 @@ std::vector<ReplayedSeries> ReducedChargingModel::SeriesAt(const BedCondition& c
   std::vector<ReplayedSeries> out;
   if (mechanisms.has_charge_limit()) {  // nonlinear: a replay per Delta phi, side by side
     for (const auto& record : RecordsOf(condition)) {
-      std::vector<ReplayedSeries> batch = ReplayBatch(*record, work_function_differences_eV, mechanisms);
+      std::vector<ReplayedSeries> batch = ReplayBatch(*record, work_function_differences_eV, mechanisms, false, {});
       if (out.empty()) {
         out = std::move(batch);
         continue;
@@ -308,15 +309,14 @@ std::vector<ReplayedSeries> ReducedChargingModel::SeriesAt(const BedCondition& c
     return out;
   }
   const bool hold = mechanisms.has_wall_hold(), initial = mechanisms.has_initial_charge();
-  dem::ChargeSubModels charging;  // the mechanisms without the initial charge
-  for (const auto& m : mechanisms.models())
-    if (m->InitialCharge_C(0, 1.0) == 0.0 && m->InitialCharge_C(1, 1.0) == 0.0) charging.push_back(m);
-  const dem::ChargeMechanisms without_initial(charging);
   for (const auto& record : RecordsOf(condition)) {
     const dem::ChargeRecord& r = *record;
-    const ReplayedSeries a = ReplayCharging(r, 1.0, without_initial, hold);
-    const std::optional<ReplayedSeries> b =
-        initial ? std::optional(ReplayCharging(r, 0.0, mechanisms, hold)) : std::nullopt;
+    // Side by side: 1 eV without the initial charge, and 0 eV with it.
+    const double phis[2] = {1.0, 0.0}, scales[2] = {0.0, 1.0};
+    std::vector<ReplayedSeries> parts =
+        ReplayBatch(r, std::span(phis, initial ? 2 : 1), mechanisms, hold, std::span(scales, initial ? 2 : 1));
+    const ReplayedSeries& a = parts[0];
+    const std::optional<ReplayedSeries> b = initial ? std::optional(std::move(parts[1])) : std::nullopt;
     double total_mass = 0.0;
     for (const double m : r.mass_kg) total_mass += m;
     for (std::size_t k = 0; k < work_function_differences_eV.size(); ++k) {

@@ -61,3 +61,45 @@ TEST(MechanismSignature, InitialChargeOffsetsTheStartAndBreakdownCapsTheCharge) 
 
 }  // namespace
 }  // namespace tribo::calibration
+
+namespace tribo::calibration {
+namespace {
+
+// q/m at 10 s of experiment time of the 0.1 g small bed shaken at `amplitude_m`
+// (20 Hz), settled for 0.15 s first (the spheres fall from up to 14 mm).
+double QPerMAtAmplitude(const TempFolder& tmp, double amplitude_m, const std::function<void(ConfigText&)>& mechanisms) {
+  const DemBed bed = BedWith(tmp, [&](ConfigText& c) {
+    c.Set("vibration", "amplitude_m", std::to_string(amplitude_m)).Set("run", "settle_time_s", "0.15");
+    mechanisms(c);
+  });
+  return SimulateChargeSeries(bed, BedCondition{0.1, 0.0, 0.0}, 0.8, 10.0, 40.0).q_per_m_uC_per_kg.back();
+}
+
+TEST(MechanismSignature, TheAreaLawsShowWhenTheVibrationIntensityChanges) {
+  // Against the baseline at the same amplitude: a rough contact (gamma 1.5)
+  // gains with the impact speed, new-area-only loses most where contacts
+  // last (weak shaking).
+  TempFolder tmp;
+  auto none = [](ConfigText&) {};
+  auto rough = [](ConfigText& c) { c.Set("charging.rough_contact", "overlap_exponent", "1.5"); };
+  auto new_area = [](ConfigText& c) { c.Set("charging.new_area_only", "enabled", "true"); };
+  double rough_ratio[2], new_ratio[2];
+  const double amplitudes[2] = {0.9e-3, 2.0e-3};  // Gamma 1.45 and 3.2
+  for (int k = 0; k < 2; ++k) {
+    const double base = QPerMAtAmplitude(tmp, amplitudes[k], none);
+    rough_ratio[k] = QPerMAtAmplitude(tmp, amplitudes[k], rough) / base;
+    new_ratio[k] = QPerMAtAmplitude(tmp, amplitudes[k], new_area) / base;
+    std::printf("A %.1f mm: baseline %.4f uC/kg; rough / baseline %.3f, new area / baseline %.3f\n",
+                1e3 * amplitudes[k], base, rough_ratio[k], new_ratio[k]);
+  }
+  EXPECT_GT(rough_ratio[1], rough_ratio[0] + 0.1);
+  EXPECT_LT(new_ratio[0], new_ratio[1]);
+  // Below Gamma = 1 the bed rests on the base and only breathes: the paper's
+  // form keeps charging on every growth, new-area-only stops.
+  const double resting = QPerMAtAmplitude(tmp, 0.3e-3, none), resting_new = QPerMAtAmplitude(tmp, 0.3e-3, new_area);
+  std::printf("A 0.3 mm (Gamma 0.48): baseline %.4f uC/kg, new area / baseline %.3f\n", resting, resting_new / resting);
+  EXPECT_LT(resting_new / resting, 0.5);
+}
+
+}  // namespace
+}  // namespace tribo::calibration

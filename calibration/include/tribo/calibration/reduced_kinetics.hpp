@@ -68,9 +68,12 @@ ReplayedSeries ReplayCharging(const dem::ChargeRecord& record, double work_funct
 // charge (adhesion).
 bool LinearInDeltaPhi(const dem::ChargeMechanisms& mechanisms);
 
-// The same at several Delta phi side by side, reading the record once.
+// The same at several Delta phi side by side, reading the record once;
+// replay k's initial charge is initial_scale[k] times the mechanisms' (all
+// 1 when empty).
 std::vector<ReplayedSeries> ReplayBatch(const dem::ChargeRecord& record, std::span<const double> work_function_differences_eV,
-                                        const dem::ChargeMechanisms& mechanisms, bool keep_touching = false);
+                                        const dem::ChargeMechanisms& mechanisms, bool keep_touching = false,
+                                        std::span<const double> initial_scale = {});
 
 // The reduced model of a table's bed conditions: one record per condition
 // and realization (packing); a prediction is the mean over the
