@@ -138,7 +138,7 @@ std::vector<ReplayedSeries> ReplayBatch(const dem::ChargeRecord& r, std::span<co
   };
 
   std::vector<ReplayedSeries> out(K);
-  std::vector<double> ratio_p(K), ratio_w(K), initial_per_kg(K);
+  std::vector<double> ratio_p(K), ratio_w(K);
   std::size_t commit = 0;
   for (std::size_t s = 0; s < r.samples(); ++s) {
     for (; commit < r.sample_commits[s]; ++commit) {
@@ -148,7 +148,6 @@ std::vector<ReplayedSeries> ReplayBatch(const dem::ChargeRecord& r, std::span<co
       for (std::size_t k = 0; k < K; ++k) {
         ratio_p[k] = rec_p != 0.0 ? (particles[k] - initial[k]) / rec_p : 0.0;
         ratio_w[k] = rec_w != 0.0 ? wall[k] / rec_w : 0.0;
-        initial_per_kg[k] = initial[k] / total_mass;
         for (int c = 0; c < L; ++c)
           correction[K * c + k] = (layer_mass[c] > 0.0 ? layer_charge[K * c + k] / layer_mass[c] : 0.0) -
                                   ratio_p[k] * r.commit_layer_charge_C_per_kg[L * commit + c];
