@@ -10,10 +10,9 @@
 // 2. One evaluation of the table: q/m at every reading (each humidity's
 //    Delta phi from the bed's [charging.humidity_curve]), i.e. a replay of
 //    every (humidity, condition), for the baseline and for each mechanism
-//    at a moderate setting; one core; median of --repeats. The baseline
-//    and the mechanisms that keep q/m proportional to Delta phi need one
-//    replay per condition (LinearInDeltaPhi); the others one per humidity
-//    and condition. "baseline (linear)" is the fit's path: the 1 eV replay scaled.
+//    at a moderate setting; one core; median of --repeats
+//    (ReducedChargingModel::SeriesAt: every humidity of a condition at once).
+//    "baseline (linear)" is the fit's path: the 1 eV replay scaled.
 //
 //   build/release/bench/reduced_model_bench [--table data/tables/default_experiment.csv]
 //       [--config data/configs/calibration_bed.toml] [--threads 2] [--repeats 7] [--cache DIR] [--no-dem]
@@ -62,8 +61,8 @@ Args Parse(int argc, char** argv) {
     };
     if (s == "--table") a.table = next();
     else if (s == "--config") a.config = next();
-    else if (s == "--threads") a.threads = std::stoi(next());
-    else if (s == "--repeats") a.repeats = std::stoi(next());
+    else if (s == "--threads") a.threads = bench::ParseNumber<int>("reduced_model_bench", s, next());
+    else if (s == "--repeats") a.repeats = bench::ParseNumber<int>("reduced_model_bench", s, next());
     else if (s == "--cache") a.cache = next();
     else if (s == "--no-dem") a.dem = false;
     else {

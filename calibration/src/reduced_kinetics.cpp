@@ -282,10 +282,6 @@ double ReducedChargingModel::PredictWith(double work_function_difference_eV, con
   return Series(BedCondition::Of(m), work_function_difference_eV, mechanisms).AsResponse().At(m.time_s);
 }
 
-bool LinearInDeltaPhi(const dem::ChargeMechanisms& mechanisms) {
-  return !mechanisms.has_charge_limit() && !mechanisms.has_initial_charge() && !mechanisms.has_wall_hold();
-}
-
 std::vector<ReplayedSeries> ReducedChargingModel::SeriesAt(const BedCondition& condition,
                                                            std::span<const double> work_function_differences_eV,
                                                            const dem::ChargeMechanisms& mechanisms) const {

@@ -34,10 +34,6 @@ std::string Number(double v) {
 
 }  // namespace
 
-double RelaxationFactor(double experiment_dt_s, double time_constant_s) {
-  return std::exp(-experiment_dt_s / time_constant_s);
-}
-
 double AirBreakdown::ParticleChargeLimit_C(double radius_m, double image_factor) const {
   return options_.breakdown_field_V_per_m * 4.0 * kPi * kVacuumPermittivity_F_per_m * radius_m * radius_m /
          (1.0 + image_factor);

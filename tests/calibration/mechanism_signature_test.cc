@@ -1,4 +1,4 @@
-// The signatures in q/m(t) that the README claims for the charge mechanisms,
+// The signatures in q/m(t) that docs/physics.md claims for the charge mechanisms,
 // in vibrated beds of the calibration tests' small bed (about 100 and 200
 // spheres): each mechanism against the baseline at the same packing.
 #include <gtest/gtest.h>

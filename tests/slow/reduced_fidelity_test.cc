@@ -3,7 +3,7 @@
 // its three mass loadings, q/m replayed on the baseline's record against the
 // coupled DEM with each mechanism switched on, at the table's times 10-50 s,
 // Delta phi = 0.56 eV (the bed's curve at RH 50 %). Prints the table the
-// README quotes.
+// docs/validation.md holds.
 #include <gtest/gtest.h>
 
 #include <cmath>

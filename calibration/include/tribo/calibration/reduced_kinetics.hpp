@@ -62,12 +62,6 @@ struct ReplayedSeries {
 ReplayedSeries ReplayCharging(const dem::ChargeRecord& record, double work_function_difference_eV,
                               const dem::ChargeMechanisms& mechanisms, bool keep_touching = false);
 
-// Whether q/m stays proportional to Delta phi with these mechanisms: every
-// process is linear in the charges and in V_c/delta_c unless it caps a
-// charge (breakdown), adds one (initial charge) or sorts spheres by their
-// charge (adhesion).
-bool LinearInDeltaPhi(const dem::ChargeMechanisms& mechanisms);
-
 // The same at several Delta phi side by side, reading the record once;
 // replay k's initial charge is initial_scale[k] times the mechanisms' (all
 // 1 when empty).
@@ -95,9 +89,9 @@ class ReducedChargingModel : public ForwardModel {
   // The series at several Delta phi at once. Without a breakdown cap the
   // replay is linear in Delta phi and the initial charge together, so two
   // replays serve every Delta phi (one at 1 eV without the initial charge,
-  // one at 0 eV with it; adhesion then sorts the spheres of their sum), and
-  // one when q/m stays proportional to Delta phi (LinearInDeltaPhi); with the
-  // cap, one replay each.
+  // one at 0 eV with it; adhesion then sorts the spheres of their sum; one
+  // replay without an initial charge); with the cap, one replay each, side
+  // by side in one pass.
   std::vector<ReplayedSeries> SeriesAt(const BedCondition& condition, std::span<const double> work_function_differences_eV,
                                        const dem::ChargeMechanisms& mechanisms) const;
   const Records& records() const { return records_; }

@@ -40,11 +40,9 @@ struct ContactAreaLaw {
   }
 };
 
-// Which experiment-time clock a relaxation runs on: a process with time
-// constant tau (experiment time) runs with tau / alpha in simulated time,
-// because every charge process is accelerated by alpha alike (DESIGN.md 2.2).
-// Returns exp(-experiment_dt / tau), exact for dq/dt = -q/tau over the step.
-double RelaxationFactor(double experiment_dt_s, double time_constant_s);
+// Times are experiment times: a process with time constant tau runs with
+// tau / alpha in simulated time, because every charge process is
+// accelerated by alpha alike (DESIGN.md 2.2; Simulation::RelaxCharges).
 
 // A charge sub-model: the hooks the charge commit calls. Each mechanism
 // overrides the hooks of its role and leaves the rest neutral. Sub-models are
