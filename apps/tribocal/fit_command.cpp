@@ -220,7 +220,6 @@ ForwardRuns Responses(const FitInputs& in, const FitRequest& request, const fs::
       if (group.size() > 1) label += " on rank " + std::to_string(group.rank());
       ProgressBar bar(label, 1.0, request.progress);
       const calibration::DemBed bed = bed_of(r);
-      if (const std::string why = calibration::CheckLinearity(bed); !why.empty()) throw ConfigError(why);
       dem::ChargeRecord fresh;
       const calibration::ChargeSeries series = calibration::SimulateChargeSeries(
           bed, condition, 1.0, time, std::nullopt,
