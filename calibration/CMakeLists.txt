@@ -3,6 +3,7 @@
 # dem_core; dem_core knows nothing of it.
 add_library(tribo_calibration
   src/dem_response.cpp
+  src/diagnosis.cpp
   src/experiment_table.cpp
   src/forward_model.cpp
   src/humidity_curve_fit.cpp

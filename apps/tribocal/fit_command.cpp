@@ -1,5 +1,7 @@
 #include "fit_command.hpp"
 
+#include "fit_runs.hpp"
+
 #include <omp.h>
 #include <unistd.h>
 
@@ -42,14 +44,6 @@ std::string Text(double value) { return calibration::RoundTripText(value); }
 double Nan() { return std::numeric_limits<double>::quiet_NaN(); }
 
 
-// Everything a fit reads, checked before any simulation starts.
-struct FitInputs {
-  ExperimentTable table;
-  SimulateConfig config;
-  std::string config_text;
-  calibration::DemBed bed;
-  std::map<BedCondition, double> longest_time_s;  // per bed condition of the table
-};
 
 FitInputs ReadInputs(const FitRequest& request) {
   FitInputs in;
@@ -97,55 +91,6 @@ FitInputs ReadInputs(const FitRequest& request) {
   return in;
 }
 
-// Results are written here and moved into the output folder only at the
-// end. `outputs` are all the names the command may write: those a run does
-// not write are removed from the folder when it commits, so that no file of
-// an earlier run sits beside the new ones. A failed run leaves the folder as
-// it was (an output folder it made, it removes again when nothing but the
-// response cache came into it).
-class Staging {
- public:
-  Staging(const fs::path& target, std::vector<std::string> outputs)
-      : target_(target), path_(target / ".partial-fit"), outputs_(std::move(outputs)) {
-    std::error_code ec;
-    made_target_ = !fs::exists(target_, ec);
-    fs::create_directories(target_, ec);
-    if (!ec) fs::remove_all(path_, ec);
-    if (!ec) fs::create_directories(path_, ec);
-    std::ofstream probe(path_ / "probe");
-    if (ec || !probe)
-      throw InputError("output folder '" + target_.string() + "' is not writable" + (ec ? " (" + ec.message() + ")" : ""));
-    probe.close();
-    fs::remove(path_ / "probe", ec);
-  }
-  Staging(const Staging&) = delete;  // its destructor removes the folder: one owner
-  Staging& operator=(const Staging&) = delete;
-  ~Staging() {
-    std::error_code ec;
-    fs::remove_all(path_, ec);
-    if (!committed_ && made_target_) fs::remove(target_, ec);  // only when empty
-  }
-  fs::path File(const std::string& name) {
-    names_.push_back(name);
-    return path_ / name;
-  }
-  void Commit() {
-    std::error_code ec;
-    for (const auto& name : outputs_)
-      if (!fs::exists(path_ / name, ec)) fs::remove(target_ / name, ec);  // an earlier run's
-    for (const auto& name : names_) {
-      if (!fs::exists(path_ / name, ec)) continue;  // e.g. a plot gnuplot did not make
-      fs::rename(path_ / name, target_ / name, ec);
-      if (ec) throw InputError("cannot move " + name + " into '" + target_.string() + "': " + ec.message());
-    }
-    committed_ = true;
-  }
-
- private:
-  fs::path target_, path_;
-  std::vector<std::string> outputs_, names_;
-  bool made_target_ = false, committed_ = false;
-};
 
 const std::vector<std::string> kFitOutputs = {
     "work_function_fit.csv", "residuals.csv", "predicted_curves.csv", "humidity_curves.csv", "delta_phi_curve.csv",
@@ -154,12 +99,16 @@ const std::vector<std::string> kFitOutputs = {
 const std::vector<std::string> kValidateOutputs = {"validation.csv", "validation_summary.csv", "validation.json",
                                                    "validation.h5", "validation.png"};
 
+}  // namespace
+
 void WriteText(const fs::path& path, const std::string& text) {
   std::ofstream out(path);
   out << text;
   out.flush();
   if (!out) throw InputError("cannot write " + path.string());
 }
+
+namespace {
 
 std::string CacheDirectory(const FitRequest& request, const fs::path& out_dir) {
   const std::string dir = request.cache_directory.value_or((out_dir / "responses").string());
@@ -440,6 +389,8 @@ calibration::ResultTable ResponsesTable(const std::map<BedCondition, ChargingRes
   return t;
 }
 
+}  // namespace
+
 calibration::ResultAttributes InputAttributes(const nlohmann::json& record) {
   calibration::ResultAttributes a;
   for (const auto& [key, value] : record.items()) {
@@ -449,6 +400,8 @@ calibration::ResultAttributes InputAttributes(const nlohmann::json& record) {
   }
   return a;
 }
+
+namespace {
 
 // The selected curve tabulated for `tribocal simulate` ([charging.humidity_curve],
 // piecewise linear), over the humidities the table covers.
@@ -466,6 +419,8 @@ std::string HumidityCurveToml(const CurveFit& c, double rh_lo, double rh_hi, con
          "]\n";
 }
 
+}  // namespace
+
 void RunGnuplot(const fs::path& script, const fs::path& png, const char* what) {
   const std::string command = "gnuplot '" + script.string() + "' > /dev/null 2>&1";
   const int status = std::system(command.c_str());
@@ -476,6 +431,8 @@ void RunGnuplot(const fs::path& script, const fs::path& png, const char* what) {
     std::cerr << "tribocal: warning: gnuplot failed or is missing; " << what << " not written\n";
   }
 }
+
+namespace {
 
 void PlotFit(const fs::path& dir, const std::vector<CurveFit>& curves, const fs::path& png) {
   const fs::path script = dir / "fit.gnuplot";
@@ -566,29 +523,18 @@ int SelectedIndex(const std::vector<CurveFit>& curves) {
   return !curves.empty() && curves.front().selectable() ? 0 : -1;
 }
 
+}  // namespace
+
 // nlohmann::json refuses invalid UTF-8 (a table's comment in Latin-1, say):
 // such bytes are replaced in the records, not fatal.
 std::string JsonText(const nlohmann::json& j) {
   return j.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) + "\n";
 }
 
-// What fit and validate share: every rank reads and checks the inputs
-// (plus `extra_check`), the root makes the staging folder, every rank can
-// write the response cache, the beds are simulated (shared out over the
-// ranks) or read from the cache. Returns nothing on the ranks other than 0,
-// which write no results.
+namespace {
+
 void CheckHoldout(const FitInputs& in, const FitRequest& request);
 
-struct PreparedRun {
-  FitInputs inputs;
-  std::unique_ptr<Staging> staging;
-  std::unique_ptr<calibration::ForwardModel> model;
-  // q/m per eV of the forward model (the mean over the realizations), and
-  // its variance over them (empty for one realization).
-  std::map<BedCondition, ChargingResponse> responses, variance;
-  FitReport report;
-  nlohmann::json record;
-};
 
 // The mean and the variance (n - 1) over the realizations, on the first's samples.
 void MeanAndVariance(const std::map<BedCondition, std::vector<ChargingResponse>>& runs,
@@ -638,6 +584,8 @@ WorkFunctionFit FitOneHumidity(std::span<const Measurement> rows, const calibrat
   return again;
 }
 
+}  // namespace
+
 std::optional<PreparedRun> Prepare(const FitRequest& request, const char* command,
                                    const std::vector<std::string>& outputs,
                                    void (*extra_check)(const FitInputs&, const FitRequest&)) {
@@ -670,6 +618,8 @@ std::optional<PreparedRun> Prepare(const FitRequest& request, const char* comman
   if (!group.is_root()) return std::nullopt;
   return run;
 }
+
+namespace {
 
 // The fidelity check (fit --fidelity): the coupled DEM at the fitted Delta
 // phi of every humidity, for each of its bed conditions (the mean over the

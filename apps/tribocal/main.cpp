@@ -7,6 +7,7 @@
 #include <cstdlib>
 #include <iostream>
 
+#include "diagnose_command.hpp"
 #include "fit_command.hpp"
 #include "simulate_command.hpp"
 #include "synthesize_command.hpp"
@@ -89,6 +90,24 @@ int main(int argc, char** argv) {
                          "folder of finished runs, kept (default: .TABLE.runs beside the table, removed at the end)");
   synthesize->add_option("-t,--threads", synth_threads, "OpenMP threads per simulation (overrides run.threads)");
 
+  tribo::app::DiagnoseRequest diag;
+  std::string diag_cache;
+  int diag_threads = 0;
+  bool diag_quiet = false, diag_no_plot = false, diag_no_fidelity = false, diag_no_pairs = false;
+  CLI::App* diagnose = app.add_subcommand(
+      "diagnose", "Locate where the baseline and a table differ, and name the physics the baseline left out");
+  diagnose->add_option("table", diag.table_path, "experiment table (CSV or HDF5)")->required();
+  diagnose->add_option("-c,--config", diag.config_path, "the bed: a `tribocal simulate` config without mechanisms")
+      ->required();
+  diagnose->add_option("-o,--output", diag.output_directory, "output folder")->capture_default_str();
+  diagnose->add_option("--cache", diag_cache, "folder of bed records and runs to reuse (default OUTPUT/responses; 'none')");
+  diagnose->add_option("-t,--threads", diag_threads, "OpenMP threads (overrides run.threads)");
+  diagnose->add_flag("-q,--quiet", diag_quiet, "no progress bars");
+  diagnose->add_flag("--no-plot", diag_no_plot, "do not write the PNG plots");
+  diagnose->add_flag("--no-fidelity", diag_no_fidelity,
+                     "skip the coupled-DEM check of the chosen model (it runs one bed per humidity and mass loading)");
+  diagnose->add_flag("--no-pairs", diag_no_pairs, "fit single mechanisms only");
+
   CLI11_PARSE(app, argc, argv);
   // fit, validate and synthesize share their simulations over MPI ranks
   // when an MPI launcher (mpirun, mpiexec, srun with PMI/PMIx) started
@@ -112,7 +131,7 @@ int main(int argc, char** argv) {
     ~MpiSession() {
       if (on) MPI_Finalize();
     }
-  } mpi((fit->parsed() || validate->parsed() || synthesize->parsed()) && launched_by_mpi(), &argc, &argv);
+  } mpi((fit->parsed() || validate->parsed() || synthesize->parsed() || diagnose->parsed()) && launched_by_mpi(), &argc, &argv);
   try {
     if (fit->parsed() || validate->parsed()) {
       if (!cache.empty()) fit_request.cache_directory = cache;
@@ -143,6 +162,24 @@ int main(int argc, char** argv) {
                     report.humidities, report.simulated, report.from_cache, report.validation_rms_uC_per_kg);
         std::printf("validate: results in %s\n", report.output_directory.c_str());
       }
+    }
+    if (diagnose->parsed()) {
+      if (!diag_cache.empty()) diag.cache_directory = diag_cache;
+      if (diagnose->count("--threads")) diag.threads = diag_threads;
+      diag.progress = !diag_quiet;
+      diag.plot = !diag_no_plot;
+      diag.fidelity = !diag_no_fidelity;
+      diag.pairs = !diag_no_pairs;
+      const auto report = tribo::app::RunDiagnose(diag);
+      if (!report.wrote_results) return 0;
+      std::printf("diagnose: %s.\n", report.headline.c_str());
+      std::printf("diagnose: %d candidates fitted; %d bed record(s) simulated, %d from the cache\n", report.candidates,
+                  report.simulated, report.from_cache);
+      if (report.fidelity_rms_sigma >= 0.0)
+        std::printf("diagnose: fidelity check: the reduced model is %.3g sigma RMS from the coupled DEM at %s's "
+                    "parameters%s\n",
+                    report.fidelity_rms_sigma, report.chosen.c_str(), report.fidelity_flagged ? " (above 0.5: flagged)" : "");
+      std::printf("diagnose: results in %s (read diagnosis.txt first)\n", report.output_directory.c_str());
     }
     if (synthesize->parsed()) {
       synth.progress = !synth_quiet;

@@ -127,8 +127,8 @@ const std::vector<MechanismSpec>& MechanismRegistry() {
                  {{"q_per_m_uC_per_kg", 0.0, -1000.0, 1000.0, false, false,
                    "(q/m)_0, the particles' mean charge per mass when the vibration starts"},
                   {"relative_spread", 0.0, 0.0, 10.0, false, false,
-                   "standard deviation of q_i / (m_i (q/m)_0) between particles"},
-                  {"seed", 1.0, 0.0, 9007199254740992.0, false, false, "seed of the spread (an integer)"}},
+                   "standard deviation of q_i / (m_i (q/m)_0) between particles", false},
+                  {"seed", 1.0, 0.0, 9007199254740992.0, false, false, "seed of the spread (an integer)", false}},
                  [](std::span<const double> v) {
                    return std::make_shared<const InitialCharge>(
                        InitialCharge::Options{v[0], v[1], static_cast<std::uint64_t>(v[2])});
@@ -149,7 +149,7 @@ const std::vector<MechanismSpec>& MechanismRegistry() {
                  {{"overlap_exponent", 1.5, 0.5, 3.0, false, false,
                    "gamma: A = pi r delta (delta / delta_ref)^(gamma - 1), 1 is Hertz, 3/2 area proportional to load"},
                   {"reference_overlap_m", 1.0e-6, 1e-9, 1e-3, false, true,
-                   "delta_ref: the real overlap where the law meets Hertz"}},
+                   "delta_ref: the real overlap where the law meets Hertz", false}},
                  [](std::span<const double> v) {
                    return std::make_shared<const RoughContactArea>(RoughContactArea::Options{v[0], v[1]});
                  }});

@@ -261,6 +261,9 @@ struct MechanismParameter {
   bool humidity_dependent = false;  // may be given per humidity (a law or a table)
   bool log_scale = false;     // spans decades: fitted in log
   std::string meaning;        // one line for messages and the README
+  // The diagnosis fits it; else it holds it at its default (a seed, a spread
+  // that leaves the mean q/m alone, a scale the fit cannot tell from another).
+  bool fitted = true;
 };
 
 struct MechanismSpec {

@@ -1,0 +1,39 @@
+// `tribocal diagnose TABLE -c BED.toml`: where the baseline and the readings
+// differ, and which physics the baseline left out (calibration::Diagnose on
+// the reduced forward model), checked against the coupled DEM at the chosen
+// model's fitted parameters. Writes diagnosis.txt, diagnosis.json,
+// diagnosis.h5 and the plots, all at once when it succeeds.
+#pragma once
+
+#include <optional>
+#include <string>
+
+namespace tribo::app {
+
+struct DiagnoseRequest {
+  std::string table_path;
+  std::string config_path;                 // the bed, as for `tribocal fit` (no mechanisms: the baseline)
+  std::string output_directory = "results/diagnose";
+  std::optional<std::string> cache_directory;  // records and fidelity runs (default OUTPUT/responses; "none")
+  std::optional<int> threads;
+  bool progress = true;
+  bool plot = true;
+  bool fidelity = true;                    // the coupled DEM at the chosen model's parameters
+  bool pairs = true;                       // also pairs of the three best mechanisms
+};
+
+struct DiagnoseReport {
+  std::string output_directory;
+  std::string verdict;                     // calibration::VerdictName
+  std::string headline;
+  std::string chosen;                      // the chosen candidate's name ("" when none)
+  int candidates = 0;
+  int simulated = 0, from_cache = 0;       // bed records
+  double fidelity_rms_sigma = -1.0;        // -1: not run
+  bool fidelity_flagged = false;
+  bool wrote_results = true;
+};
+
+DiagnoseReport RunDiagnose(const DiagnoseRequest& request);
+
+}  // namespace tribo::app

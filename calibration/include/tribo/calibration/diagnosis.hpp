@@ -1,0 +1,151 @@
+// The diagnosis (DESIGN.md sec. 1.3, 2.6): where the baseline charging model
+// and an experiment table disagree, and which physics of the mechanism
+// library (tribo/dem/charge_mechanisms.hpp) the baseline left out.
+//
+// Diagnose() fits the baseline (Delta phi per humidity), judges it against
+// the readings' uncertainties, maps its standardized residuals over RH x
+// mass loading x part of the charging curve, then fits every mechanism of
+// the registry (and pairs of the best) with the reduced forward model and
+// scores them by chi^2, AICc, BIC, a likelihood-ratio test against the
+// baseline and the error on held-out mass loadings. Its verdict comes from
+// those statistics alone: nothing of a table but its readings is read.
+//
+// How a candidate is fitted. A mechanism's parameter that the registry marks
+// humidity dependent is fitted per humidity, the others once for the table;
+// Delta phi is always per humidity. Without a breakdown cap or wall adhesion
+// the replay is linear in Delta phi and in the initial charge, so those are
+// solved in closed form for every value of the other parameters (variable
+// projection), and the search runs over the rest: NLopt's DIRECT-L over the
+// parameters shared by all humidities, a grid per humidity for the
+// per-humidity ones, then Ceres (bounded Levenberg-Marquardt, derivatives by
+// forward differences of the projected residuals) from the two best starts.
+// Log-scale parameters are searched in log10. Standard errors come from the
+// Jacobian of the weighted residuals at the optimum over all parameters;
+// a parameter on a bound of its range has none (its effect is below what the
+// readings resolve, or beyond the range).
+#pragma once
+
+#include <functional>
+#include <limits>
+#include <string>
+#include <vector>
+
+#include "tribo/calibration/experiment_table.hpp"
+#include "tribo/calibration/reduced_kinetics.hpp"
+#include "tribo/dem/charge_mechanisms.hpp"
+
+namespace tribo::calibration {
+
+// Upper tail of the chi^2 distribution, P(X >= chi2) for `dof` degrees of
+// freedom (regularized incomplete gamma; 1 for dof <= 0).
+double ChiSquareSurvival(double chi2, double dof);
+
+struct DiagnosisOptions {
+  // The baseline explains the table when the p-value of its chi^2 is at
+  // least this, and no candidate's likelihood-ratio test passes
+  // `lrt_significance` divided by the number of candidates (Bonferroni).
+  double significance = 0.01;
+  double lrt_significance = 1e-3;
+  // A candidate explains the table when its chi^2 p-value is at least this.
+  double acceptable_p_value = 1e-3;
+  // Two candidates within this AICc of each other explain it about equally.
+  double ambiguity_aicc = 2.0;
+  bool pairs = true;      // also fit pairs of the three best single mechanisms
+  bool held_out = true;   // the held-out-mass-loading error of every candidate
+  int threads = 0;        // OpenMP threads for the replays (0: all)
+  // Called with a line of progress ("leakage: fitted", ...) when set.
+  std::function<void(int done, int total, const std::string& what)> progress;
+};
+
+// One fitted mechanism parameter, at one humidity or shared by all (rh NaN).
+struct FittedParameter {
+  std::string mechanism;             // keyword
+  std::string name;                  // the registry's, with its unit
+  double rh_percent = std::numeric_limits<double>::quiet_NaN();
+  double value = 0.0;
+  double standard_error = std::numeric_limits<double>::quiet_NaN();  // NaN: at a bound, or not resolved
+  bool log_scale = false;
+  double log10_standard_error = std::numeric_limits<double>::quiet_NaN();  // of log10(value), log-scale ones
+  double lower = 0.0, upper = 0.0;   // the range searched
+  bool at_bound = false;
+};
+
+struct CandidateFit {
+  std::string name;                  // "baseline", "leakage", "leakage+initial_charge"
+  std::vector<std::string> mechanisms;
+  std::vector<double> rh_percent;    // the table's humidities, ascending
+  std::vector<double> delta_phi_eV, delta_phi_se_eV;  // per humidity
+  std::vector<FittedParameter> parameters;
+  // Every fitted quantity's name and their covariance (row-major), Delta
+  // phi first; parameters on a bound are left out.
+  std::vector<std::string> covariance_names;
+  std::vector<double> covariance;
+  std::vector<double> predicted_uC_per_kg;  // at every reading, table order
+  double chi2 = 0.0;
+  int readings = 0;
+  int fitted = 0;                    // k: Delta phi values plus mechanism parameters
+  double aicc = 0.0, bic = 0.0;
+  double p_value = 0.0;              // of chi^2 with readings - k degrees of freedom
+  double lrt_p_value = 1.0;          // against the baseline (1 for the baseline)
+  double held_out_rms_sigma = std::numeric_limits<double>::quiet_NaN();  // NaN: one mass loading only
+  double reduced_chi2() const { return readings > fitted ? chi2 / (readings - fitted) : std::numeric_limits<double>::quiet_NaN(); }
+  // The mechanisms as sub-model settings at humidity k (what the coupled DEM
+  // runs in the fidelity check), each parameter a constant there.
+  std::vector<dem::MechanismSetting> SettingsAt(std::size_t humidity) const;
+  std::vector<std::vector<std::vector<double>>> values;  // [humidity][mechanism][parameter], natural units
+};
+
+// A cell of the residual map: the baseline's standardized residuals
+// (model - reading) / sigma at one humidity, mass loading and part of the
+// charging curve.
+struct ResidualCell {
+  double rh_percent = 0.0;
+  double mass_loading_g = 0.0;
+  std::string phase;                 // "start", "rise", "plateau"
+  int readings = 0;
+  double mean_sigma = 0.0;           // mean standardized residual
+  double mean_relative = 0.0;        // mean (model - reading) / |reading|
+  double z = 0.0;                    // mean_sigma * sqrt(readings): significance of the cell
+};
+
+struct StructureTest {
+  std::string name;                  // "runs in time", "trend with time", ...
+  double statistic = 0.0;
+  double p_value = 1.0;
+  std::string meaning;
+};
+
+enum class Verdict {
+  kNoMissingPhysics,  // the baseline fits within the uncertainties
+  kExplained,         // a candidate is chosen (possibly with a runner-up within the AICc margin)
+  kNotExplained,      // the mismatch is real, and no candidate fits within the uncertainties
+};
+
+struct DiagnosisReport {
+  Verdict verdict = Verdict::kNoMissingPhysics;
+  std::string headline;              // the one line a person reads first
+  CandidateFit baseline;
+  std::vector<CandidateFit> candidates;  // ranked by AICc, best first
+  int chosen = -1;                   // into candidates (kExplained), else -1
+  std::vector<int> equally_good;     // other candidates within the AICc margin of the chosen
+  std::string distinguishing_measurement;  // what would tell the chosen and the equally good apart
+  std::vector<ResidualCell> residual_map;
+  std::vector<StructureTest> structure;
+  std::string location;              // the mismatch in words ("" when none)
+  std::string reasoning;             // why the chosen model (or none)
+  // Mechanisms this table could not have revealed at a typical setting:
+  // their effect there, after refitting Delta phi, within the noise.
+  std::vector<std::string> undetectable;
+  std::vector<std::string> undetectable_reason;
+  std::vector<std::string> lines;    // diagnosis.txt
+};
+
+// Throws tribo::InputError when the model has no record of one of the
+// table's bed conditions.
+DiagnosisReport Diagnose(const ExperimentTable& table, const ReducedChargingModel& model,
+                         const DiagnosisOptions& options = {});
+
+// "no missing physics detected", "explained", "not explained by the library".
+const char* VerdictName(Verdict verdict);
+
+}  // namespace tribo::calibration

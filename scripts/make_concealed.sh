@@ -1,0 +1,43 @@
+#!/usr/bin/env bash
+# Regenerates the concealed-effect tables of data/concealed/ with the coupled
+# DEM (`tribocal synthesize`), each from its config under
+# tests/data/concealed/ (the bundled calibration bed plus the mechanisms it
+# hides). The tables keep no trace of their settings: the comment lines that
+# synthesize writes (its command, which names the config) are replaced by one
+# neutral line, and the answer keys stay under tests/data/concealed/, read
+# only by the tests. Two threads: `tribocal diagnose --threads 2` with
+# data/configs/calibration_bed.toml then packs the same beds.
+# Usage: scripts/make_concealed.sh [NAME ...]   (default: every table)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+tribocal=./build/release/apps/tribocal
+keys=tests/data/concealed
+cache=results/concealed_runs
+
+# name | humidities | mass loadings | times | relative noise | noise seed
+tables=(
+  "c01|10,30,50,70,90|0.25,0.5,1|10,20,30,40,50|0.03|101"
+  "c02|30,60,90|0.25,0.5,1|10,20,30,40,50|0.02|102"
+  "c03|10,50,90|0.25,0.5,1|10,20,30,40,50|0.02|103"
+  "c04|10,50,90|0.25,0.5,1|10,20,30,40,50|0.03|104"
+  "c05|10,50,90|0.1,0.25,0.5|0,10,20,30,40,50|0.03|105"
+  "c06|10,50,90|0.25,0.5,1|10,20,30,40,50|0.03|106"
+  "c07|10,50,90|0.25,0.5,1|10,20,30,40,50|0.015|107"
+  "c08|10,50,90|0.25,0.5,1|10,20,30,40,50|0.03|108"
+  "c09|20,50,80|0.25,0.5,1|10,20,30,40,50|0.03|109"
+  "c10|10,50,90|0.1,0.25,0.5|0,10,20,30,40,50|0.03|110"
+  "c11|10,50,90|0.25,0.5,1|10,20,30,40,50|0.03|111"
+)
+
+for row in "${tables[@]}"; do
+  IFS='|' read -r name rh mass time noise seed <<<"$row"
+  if [[ $# -gt 0 && ! " $* " =~ " $name " ]]; then continue; fi
+  tmp=$(mktemp)
+  $tribocal synthesize -c "$keys/$name.toml" --rh "$rh" --mass "$mass" --time "$time" \
+    --noise "$noise" --noise-floor 0.05 --seed "$seed" --threads 2 --cache "$cache/$name" \
+    -o "$tmp" --answer-key "$keys/${name}_delta_phi.json" --quiet
+  { echo "# Synthetic: made by the full simulator (scripts/make_concealed.sh), not measured; its settings are kept apart."
+    grep -v '^#' "$tmp"; } > "data/concealed/$name.csv"
+  rm -f "$tmp"
+  echo "data/concealed/$name.csv"
+done
