@@ -14,27 +14,29 @@ tribocal=./build/release/apps/tribocal
 keys=tests/data/concealed
 cache=results/concealed_runs
 
-# name | humidities | mass loadings | times | relative noise | noise seed
+# name | humidities | mass loadings | times | relative noise | noise seed | noise floor (uC/kg)
+# (The initial-charge tables cross q/m = 0, where a relative noise alone
+# would claim a precision no electrometer has: their floor is 0.2 uC/kg.)
 tables=(
-  "c01|10,30,50,70,90|0.25,0.5,1|10,20,30,40,50|0.03|101"
-  "c02|30,60,90|0.25,0.5,1|10,20,30,40,50|0.02|102"
-  "c03|10,50,90|0.25,0.5,1|10,20,30,40,50|0.02|103"
-  "c04|10,50,90|0.25,0.5,1|10,20,30,40,50|0.03|104"
-  "c05|10,50,90|0.1,0.25,0.5|0,10,20,30,40,50|0.03|105"
-  "c06|10,50,90|0.25,0.5,1|10,20,30,40,50|0.03|106"
-  "c07|10,50,90|0.25,0.5,1|10,20,30,40,50|0.015|107"
-  "c08|10,50,90|0.25,0.5,1|10,20,30,40,50|0.03|108"
-  "c09|20,50,80|0.25,0.5,1|10,20,30,40,50|0.03|109"
-  "c10|10,50,90|0.1,0.25,0.5|0,10,20,30,40,50|0.03|110"
-  "c11|10,50,90|0.25,0.5,1|10,20,30,40,50|0.03|111"
+  "c01|10,30,50,70,90|0.25,0.5,1|10,20,30,40,50|0.03|101|0.05"
+  "c02|30,60,90|0.25,0.5,1|10,20,30,40,50|0.02|102|0.05"
+  "c03|10,50,90|0.25,0.5,1|10,20,30,40,50|0.02|103|0.05"
+  "c04|10,50,90|0.25,0.5,1|10,20,30,40,50|0.03|104|0.05"
+  "c05|10,50,90|0.1,0.25,0.5|5,10,20,30,40,50|0.03|105|0.2"
+  "c06|10,50,90|0.25,0.5,1|10,20,30,40,50|0.03|106|0.05"
+  "c07|10,50,90|0.25,0.5,1|10,20,30,40,50|0.015|107|0.05"
+  "c08|10,50,90|0.25,0.5,1|10,20,30,40,50|0.03|108|0.05"
+  "c09|20,50,80|0.25,0.5,1|10,20,30,40,50|0.03|109|0.05"
+  "c10|10,50,90|0.1,0.25,0.5|5,10,20,30,40,50|0.03|110|0.2"
+  "c11|10,50,90|0.25,0.5,1|10,20,30,40,50|0.03|111|0.05"
 )
 
 for row in "${tables[@]}"; do
-  IFS='|' read -r name rh mass time noise seed <<<"$row"
+  IFS='|' read -r name rh mass time noise seed floor <<<"$row"
   if [[ $# -gt 0 && ! " $* " =~ " $name " ]]; then continue; fi
   tmp=$(mktemp)
   $tribocal synthesize -c "$keys/$name.toml" --rh "$rh" --mass "$mass" --time "$time" \
-    --noise "$noise" --noise-floor 0.05 --seed "$seed" --threads 2 --cache "$cache/$name" \
+    --noise "$noise" --noise-floor "$floor" --seed "$seed" --threads 2 --cache "$cache/$name" \
     -o "$tmp" --answer-key "$keys/${name}_delta_phi.json" --quiet
   { echo "# Synthetic: made by the full simulator (scripts/make_concealed.sh), not measured; its settings are kept apart."
     grep -v '^#' "$tmp"; } > "data/concealed/$name.csv"

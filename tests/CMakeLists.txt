@@ -10,7 +10,9 @@ function(tribo_add_test name label)
   target_link_libraries(${name} PRIVATE tribocal_app tribo::calibration tribo::dem_core GTest::gtest_main hdf5::hdf5_cpp hdf5::hdf5)
   target_compile_definitions(${name} PRIVATE
     TRIBOCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
-    TRIBOCAL_BINARY="$<TARGET_FILE:tribocal>")
+    TRIBOCAL_BINARY="$<TARGET_FILE:tribocal>"
+    # Bed records the diagnosis tests share (kept between runs of the suite).
+    TRIBOCAL_TEST_CACHE_DIR="${CMAKE_BINARY_DIR}/test_cache")
   add_dependencies(${name} tribocal)
   gtest_discover_tests(${name} PROPERTIES LABELS ${label} DISCOVERY_TIMEOUT 60)
 endfunction()

@@ -40,7 +40,9 @@ nlohmann::json CandidateJson(const CandidateFit& c, double baseline_aicc) {
                       {"standard_error", NumberOrNull(p.standard_error)},
                       {"log10_standard_error", NumberOrNull(p.log10_standard_error)},
                       {"range", {p.lower, p.upper}},
-                      {"at_bound", p.at_bound}});
+                      {"at_bound", p.at_bound},
+                      {"no_effect", p.no_effect},
+                      {"error_from_profile", p.from_profile}});
   nlohmann::json phi = nlohmann::json::array();
   for (std::size_t h = 0; h < c.rh_percent.size(); ++h)
     phi.push_back({{"rh_percent", c.rh_percent[h]},
@@ -216,7 +218,8 @@ calibration::ResultTable StructureTable(const DiagnosisReport& r) {
 // humidity and bed condition of the table (each run kept in the cache).
 calibration::ResultTable FidelityTable(const FitInputs& in, const DiagnoseRequest& request, const CandidateFit& c,
                                        const calibration::ResponseCache& cache, nlohmann::json& record,
-                                       DiagnoseReport& report) {
+                                       DiagnoseReport& report, const std::string& name, std::vector<double>& dem_per_row) {
+  dem_per_row.assign(in.table.rows.size(), 0.0);
   std::vector<double> rh_col, mass_col, time_col, model_col, dem_col, sigma_col, diff_col;
   double sum2 = 0.0, worst = 0.0;
   const auto& rows = in.table.rows;
@@ -229,7 +232,7 @@ calibration::ResultTable FidelityTable(const FitInputs& in, const DiagnoseReques
     bed.mechanisms = c.SettingsAt(h);
     std::string values;
     for (const auto& m : c.values[h])
-      for (const double v : m) values += " " + Text(v);
+      for (const double v : m) values.append(" ").append(Text(v));
     for (const auto& [condition, until] : longest) {
       const std::string key = "tribocal diagnose fidelity run 1\nbuild " TRIBOCAL_BUILD_ID "\nthreads " +
                               std::to_string(bed.simulation.num_threads) + "\n" + condition.Describe() + "\nrh " +
@@ -249,6 +252,7 @@ calibration::ResultTable FidelityTable(const FitInputs& in, const DiagnoseReques
         const auto& m = rows[i];
         if (m.rh_percent != rh || BedCondition::Of(m) < condition || condition < BedCondition::Of(m)) continue;
         const double dem = run->At(m.time_s), model = c.predicted_uC_per_kg[i];
+        dem_per_row[i] = dem;
         const double d = (model - dem) / m.sigma_uC_per_kg;
         sum2 += d * d;
         worst = std::max(worst, std::abs(d));
@@ -264,14 +268,14 @@ calibration::ResultTable FidelityTable(const FitInputs& in, const DiagnoseReques
   }
   report.fidelity_rms_sigma = diff_col.empty() ? -1.0 : std::sqrt(sum2 / static_cast<double>(diff_col.size()));
   report.fidelity_flagged = report.fidelity_rms_sigma > 0.5;
-  record["fidelity"] = {{"candidate", c.name},
+  record[name] = {{"candidate", c.name},
                         {"rms_sigma", report.fidelity_rms_sigma},
                         {"max_abs_sigma", worst},
                         {"readings", diff_col.size()},
                         {"flagged", report.fidelity_flagged},
                         {"threshold_rms_sigma", 0.5},
                         {"what", "(reduced model - coupled DEM at the chosen model's fitted parameters) / sigma at every reading"}};
-  calibration::ResultTable t{"fidelity", {}};
+  calibration::ResultTable t{name, {}};
   t.Number("rh_percent", "%", rh_col)
       .Number("mass_loading_g", "g", mass_col)
       .Number("time_s", "s", time_col)
@@ -437,6 +441,7 @@ DiagnoseReport RunDiagnose(const DiagnoseRequest& request) {
 
   calibration::DiagnosisOptions options;
   options.pairs = request.pairs;
+  options.mechanisms = request.mechanisms;
   options.threads = run.inputs.bed.simulation.num_threads;
   std::unique_ptr<ProgressBar> bar;
   options.progress = [&](int done, int total, const std::string& what) {
@@ -479,19 +484,40 @@ DiagnoseReport RunDiagnose(const DiagnoseRequest& request) {
                                                   ResidualMapTable(r), StructureTable(r)};
   std::vector<std::string> lines = r.lines;
   if (request.fidelity && r.chosen >= 0) {
+    // The coupled DEM at the chosen model's parameters; its difference from
+    // the reduced model, held as a correction, refits the parameters (a
+    // defect correction), and the DEM runs again at the corrected ones.
     const std::string dir = request.cache_directory.value_or((fs::path(request.output_directory) / "responses").string());
     const calibration::ResponseCache cache(dir == "none" ? std::string() : dir);
-    const calibration::ResultTable t =
-        FidelityTable(run.inputs, request, r.candidates[static_cast<std::size_t>(r.chosen)], cache, record, report);
+    const CandidateFit& chosen = r.candidates[static_cast<std::size_t>(r.chosen)];
+    std::vector<double> dem, dem_after;
+    const calibration::ResultTable t = FidelityTable(run.inputs, request, chosen, cache, record, report, "fidelity", dem);
+    const double before = report.fidelity_rms_sigma;
+    std::vector<double> correction(dem.size());
+    for (std::size_t i = 0; i < dem.size(); ++i) correction[i] = dem[i] - chosen.predicted_uC_per_kg[i];
+    const CandidateFit corrected =
+        calibration::RefitWithCorrection(run.inputs.table, model, chosen, r.baseline, correction, options);
+    const calibration::ResultTable t2 =
+        FidelityTable(run.inputs, request, corrected, cache, record, report, "fidelity_after_correction", dem_after);
+    record["corrected"] = CandidateJson(corrected, r.baseline.aicc);
     tables.push_back(t);
+    tables.push_back(t2);
     WriteText(staging.File("fidelity.csv"), t.FormatCsv());
+    auto rms = [](double v) { return Text(std::round(v * 1000.0) / 1000.0); };
     lines.push_back("");
-    lines.push_back("Fidelity check: the coupled DEM at " + report.chosen + "'s fitted parameters differs from the reduced model by " +
-                    Text(std::round(report.fidelity_rms_sigma * 1000.0) / 1000.0) + " sigma RMS" +
-                    (report.fidelity_flagged ? " (above 0.5: the reduced model is not to be trusted here)" : " (below 0.5)") + ".");
+    lines.push_back("Fidelity check: the coupled DEM at " + report.chosen +
+                    "'s fitted parameters differs from the reduced model by " + rms(before) + " sigma RMS.");
+    lines.push_back("Corrected by the coupled DEM (its difference held as a correction and the parameters refitted): " +
+                    calibration::DescribeParameters(corrected) + "; Delta phi " + calibration::DescribeDeltaPhi(corrected) +
+                    "; chi^2/dof " + rms(corrected.reduced_chi2()) + ", held-out error " +
+                    rms(corrected.held_out_rms_sigma) + " sigma RMS.");
+    lines.push_back("At the corrected parameters the coupled DEM and the corrected reduced model differ by " +
+                    rms(report.fidelity_rms_sigma) + " sigma RMS" +
+                    (report.fidelity_flagged ? " (above 0.5: the reduced model is not to be trusted here)" : " (below 0.5)") +
+                    ".");
     if (report.fidelity_flagged)
       std::cerr << "tribocal: warning: the reduced model differs from the coupled DEM by " << report.fidelity_rms_sigma
-                << " sigma RMS at the chosen model's parameters (above 0.5): see fidelity.csv\n";
+                << " sigma RMS at the chosen model's corrected parameters (above 0.5): see diagnosis.h5\n";
   }
   std::string text;
   for (const auto& l : lines) text += l + "\n";

@@ -7,6 +7,7 @@
 
 #include <optional>
 #include <string>
+#include <vector>
 
 namespace tribo::app {
 
@@ -20,6 +21,7 @@ struct DiagnoseRequest {
   bool plot = true;
   bool fidelity = true;                    // the coupled DEM at the chosen model's parameters
   bool pairs = true;                       // also pairs of the three best mechanisms
+  std::vector<std::string> mechanisms;     // the mechanisms tried (empty: every one of the library)
 };
 
 struct DiagnoseReport {

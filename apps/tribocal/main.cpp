@@ -107,6 +107,8 @@ int main(int argc, char** argv) {
   diagnose->add_flag("--no-fidelity", diag_no_fidelity,
                      "skip the coupled-DEM check of the chosen model (it runs one bed per humidity and mass loading)");
   diagnose->add_flag("--no-pairs", diag_no_pairs, "fit single mechanisms only");
+  diagnose->add_option("--mechanisms", diag.mechanisms, "the mechanisms to try (comma-separated keywords; default: all)")
+      ->delimiter(',');
 
   CLI11_PARSE(app, argc, argv);
   // fit, validate and synthesize share their simulations over MPI ranks

@@ -6,6 +6,8 @@
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 #include <map>
 #include <mutex>
 #include <nlopt.hpp>
@@ -183,6 +185,11 @@ class Candidate {
     linear_size_ = linear_ ? L_.rh.size() + (initial_free_ >= 0 ? 1 : 0) : 0;
   }
 
+  // A correction added to every prediction (the coupled DEM's difference
+  // from the reduced model at an earlier fit), held fixed in the fit.
+  void SetOffset(std::vector<double> offset) { offset_ = std::move(offset); }
+  double Offset(std::size_t i) const { return offset_.empty() ? 0.0 : offset_[i]; }
+
   const std::vector<std::string>& keywords() const { return keywords_; }
   bool linear() const { return linear_; }
   const std::vector<Slot>& slots() const { return slots_; }
@@ -246,16 +253,20 @@ class Candidate {
     std::vector<double> a, b;
   };
   Basis Evaluate(std::span<const double> u) const;
+  // The same at several points at once: the replays they need are shared
+  // out over the threads together, and those of one condition and the same
+  // mechanism values (points that differ in Delta phi only) share a pass.
+  std::vector<Basis> EvaluateMany(const std::vector<std::vector<double>>& points) const;
 
   // Predictions at every reading from a basis and the linear coefficients.
   std::vector<double> Predict(const Basis& B, std::span<const double> coef) const {
     std::vector<double> p(L_.n());
     for (std::size_t i = 0; i < L_.n(); ++i) {
       if (!linear_) {
-        p[i] = B.a[i];
+        p[i] = B.a[i] + Offset(i);
         continue;
       }
-      p[i] = coef[static_cast<std::size_t>(L_.h[i])] * B.a[i];
+      p[i] = coef[static_cast<std::size_t>(L_.h[i])] * B.a[i] + Offset(i);
       if (initial_free_ >= 0) p[i] += coef[L_.rh.size()] * B.b[i];
     }
     return p;
@@ -272,7 +283,7 @@ class Candidate {
       const auto r = static_cast<Eigen::Index>(i);
       X(r, L_.h[i]) = B.a[i] / L_.sigma[i];
       if (initial_free_ >= 0) X(r, static_cast<Eigen::Index>(L_.rh.size())) = B.b[i] / L_.sigma[i];
-      Y(r) = L_.y[i] / L_.sigma[i];
+      Y(r) = (L_.y[i] - Offset(i)) / L_.sigma[i];
     }
     const Eigen::VectorXd x = X.colPivHouseholderQr().solve(Y);
     std::vector<double> coef(x.data(), x.data() + x.size());
@@ -286,7 +297,7 @@ class Candidate {
           for (std::size_t i = 0; i < L_.n(); ++i) {
             if (!active[i] || static_cast<std::size_t>(L_.h[i]) != h) continue;
             const double w = 1.0 / (L_.sigma[i] * L_.sigma[i]);
-            num += w * B.a[i] * (L_.y[i] - q0 * B.b[i]);
+            num += w * B.a[i] * (L_.y[i] - Offset(i) - q0 * B.b[i]);
             den += w * B.a[i] * B.a[i];
           }
           coef[h] = den > 0.0 ? num / den : 0.0;
@@ -300,7 +311,10 @@ class Candidate {
   // the linear coefficients projected out; coef receives them.
   std::vector<double> Residuals(std::span<const double> u, const std::vector<char>& active,
                                 std::vector<double>* coef = nullptr) const {
-    const Basis B = Evaluate(u);
+    return ResidualsOf(Evaluate(u), active, coef);
+  }
+  std::vector<double> ResidualsOf(const Basis& B, const std::vector<char>& active,
+                                  std::vector<double>* coef = nullptr) const {
     std::vector<double> c = linear_ ? SolveLinear(B, active) : std::vector<double>{};
     const std::vector<double> p = Predict(B, c);
     std::vector<double> r(L_.n(), 0.0);
@@ -317,6 +331,7 @@ class Candidate {
   std::vector<const dem::MechanismSpec*> specs_;
   std::vector<Free> frees_;
   std::vector<Slot> slots_;
+  std::vector<double> offset_;
   bool linear_ = true;
   int initial_free_ = -1;
   std::size_t linear_size_ = 0;
@@ -329,48 +344,55 @@ class Candidate {
 };
 
 Candidate::Basis Candidate::Evaluate(std::span<const double> u) const {
-  // The replays needed: per humidity and condition, the mechanisms' values
-  // and the Delta phi list (linear: 1, and 0 with the initial charge).
+  return EvaluateMany({std::vector<double>(u.begin(), u.end())}).front();
+}
+
+std::vector<Candidate::Basis> Candidate::EvaluateMany(const std::vector<std::vector<double>>& points) const {
+  // The replays needed: per point, humidity and condition, the mechanisms'
+  // values and the Delta phi list (linear: 1, and 0 with the initial
+  // charge); those of one condition and the same values share one replay
+  // (several Delta phi side by side).
   struct Need {
-    std::size_t c;
+    std::size_t c = 0;
     std::vector<std::vector<double>> values;
     std::vector<double> phis;
     std::vector<std::vector<double>> keys;
   };
-  const std::size_t H = L_.rh.size(), C = L_.conditions.size();
-  std::vector<std::vector<std::vector<double>>> key(H, std::vector<std::vector<double>>(C));
-  std::vector<std::vector<std::vector<double>>> key0(H, std::vector<std::vector<double>>(C));
-  std::map<std::vector<double>, Need> needs;  // by (c, flattened values)
+  const std::size_t H = L_.rh.size(), C = L_.conditions.size(), P = points.size();
   const bool initial = initial_free_ >= 0 && linear_;
+  using Keys = std::vector<std::vector<std::vector<double>>>;
+  std::vector<Keys> key(P, Keys(H, std::vector<std::vector<double>>(C))), key0 = key;
+  std::map<std::vector<double>, Need> needs;  // by (c, flattened values)
   {
     std::lock_guard<std::mutex> lock(mutex_);
     if (cache_.size() > 20000) cache_.clear();
-    for (std::size_t h = 0; h < H; ++h) {
-      const auto values = ValuesAt(u, h);
-      std::vector<double> flat;
-      for (const auto& v : values) flat.insert(flat.end(), v.begin(), v.end());
-      for (std::size_t c = 0; c < C; ++c) {
-        std::vector<double> group = {static_cast<double>(c)};
-        group.insert(group.end(), flat.begin(), flat.end());
+    for (std::size_t q = 0; q < P; ++q)
+      for (std::size_t h = 0; h < H; ++h) {
+        const auto values = ValuesAt(points[q], h);
+        std::vector<double> flat;
+        for (const auto& v : values) flat.insert(flat.end(), v.begin(), v.end());
         const std::vector<double> phis = linear_ ? (initial ? std::vector<double>{1.0, 0.0} : std::vector<double>{1.0})
-                                                 : std::vector<double>{DeltaPhiSlot(u, h)};
-        for (std::size_t k = 0; k < phis.size(); ++k) {
-          std::vector<double> full = group;
-          full.push_back(phis[k]);
-          (k == 0 ? key : key0)[h][c] = full;
-          if (cache_.count(full)) continue;
-          Need& need = needs[group];
-          if (need.keys.empty()) {
-            need.c = c;
-            need.values = values;
-          }
-          if (std::find(need.keys.begin(), need.keys.end(), full) == need.keys.end()) {
-            need.keys.push_back(full);
-            need.phis.push_back(phis[k]);
+                                                 : std::vector<double>{DeltaPhiSlot(points[q], h)};
+        for (std::size_t c = 0; c < C; ++c) {
+          std::vector<double> group = {static_cast<double>(c)};
+          group.insert(group.end(), flat.begin(), flat.end());
+          for (std::size_t k = 0; k < phis.size(); ++k) {
+            std::vector<double> full = group;
+            full.push_back(phis[k]);
+            (k == 0 ? key : key0)[q][h][c] = full;
+            if (cache_.count(full)) continue;
+            Need& need = needs[group];
+            if (need.keys.empty()) {
+              need.c = c;
+              need.values = values;
+            }
+            if (std::find(need.keys.begin(), need.keys.end(), full) == need.keys.end()) {
+              need.keys.push_back(full);
+              need.phis.push_back(phis[k]);
+            }
           }
         }
       }
-    }
   }
   std::vector<const Need*> list;
   for (const auto& [g, need] : needs) list.push_back(&need);
@@ -382,31 +404,35 @@ Candidate::Basis Candidate::Evaluate(std::span<const double> u) const {
     for (std::size_t m = 0; m < specs_.size(); ++m) models.push_back(specs_[m]->make(need.values[m]));
     const dem::ChargeMechanisms mechanisms(std::move(models));
     const auto series = model_.SeriesAt(L_.conditions[need.c], need.phis, mechanisms);
-    for (const auto& s : series) {
-      const ChargingResponse r = s.AsResponse();
+    for (const auto& one : series) {
+      const ChargingResponse r = one.AsResponse();
       std::vector<double> at;
       for (const double t : L_.times[need.c]) at.push_back(r.At(t));
       results[k].push_back(std::move(at));
     }
   }
-  Basis B;
-  B.a.resize(L_.n());
-  B.b.assign(L_.n(), 0.0);
+  std::vector<Basis> out(P);
   std::lock_guard<std::mutex> lock(mutex_);
   for (std::size_t k = 0; k < list.size(); ++k)
     for (std::size_t j = 0; j < list[k]->keys.size(); ++j) cache_[list[k]->keys[j]] = std::move(results[k][j]);
-  for (std::size_t i = 0; i < L_.n(); ++i) {
-    const auto h = static_cast<std::size_t>(L_.h[i]), c = static_cast<std::size_t>(L_.c[i]);
-    const double s1 = cache_.at(key[h][c])[static_cast<std::size_t>(L_.t[i])];
-    if (initial) {
-      const double s0 = cache_.at(key0[h][c])[static_cast<std::size_t>(L_.t[i])];
-      B.a[i] = s1 - s0;
-      B.b[i] = s0;
-    } else {
-      B.a[i] = s1;
+  for (std::size_t q = 0; q < P; ++q) {
+    Basis& B = out[q];
+    B.a.resize(L_.n());
+    B.b.assign(L_.n(), 0.0);
+    for (std::size_t i = 0; i < L_.n(); ++i) {
+      const auto h = static_cast<std::size_t>(L_.h[i]), c = static_cast<std::size_t>(L_.c[i]);
+      const auto t = static_cast<std::size_t>(L_.t[i]);
+      const double s1 = cache_.at(key[q][h][c])[t];
+      if (initial) {
+        const double s0 = cache_.at(key0[q][h][c])[t];
+        B.a[i] = s1 - s0;
+        B.b[i] = s0;
+      } else {
+        B.a[i] = s1;
+      }
     }
   }
-  return B;
+  return out;
 }
 
 // ----- Fitting a candidate -----------------------------------------------------------
@@ -420,18 +446,22 @@ class ProjectedCost final : public ceres::CostFunction {
   }
   bool Evaluate(double const* const* parameters, double* residuals, double** jacobians) const override {
     const std::size_t m = c_.slots().size(), n = active_.size();
-    std::vector<double> u(parameters[0], parameters[0] + m);
-    const std::vector<double> r = c_.Residuals(u, active_);
-    std::copy(r.begin(), r.end(), residuals);
-    if (jacobians && jacobians[0]) {
+    const std::vector<double> u(parameters[0], parameters[0] + m);
+    std::vector<std::vector<double>> points = {u};
+    std::vector<double> steps(m);
+    if (jacobians && jacobians[0])
       for (std::size_t j = 0; j < m; ++j) {
-        double step = c_.Step(j, u[j]);
-        if (u[j] + step > c_.Upper(j)) step = -step;
-        std::vector<double> v = u;
-        v[j] += step;
-        const std::vector<double> rj = c_.Residuals(v, active_);
-        for (std::size_t i = 0; i < n; ++i) jacobians[0][i * m + j] = (rj[i] - r[i]) / step;
+        steps[j] = c_.Step(j, u[j]);
+        if (u[j] + steps[j] > c_.Upper(j)) steps[j] = -steps[j];
+        points.push_back(u);
+        points.back()[j] += steps[j];
       }
+    const auto bases = c_.EvaluateMany(points);
+    const std::vector<double> r = c_.ResidualsOf(bases[0], active_);
+    std::copy(r.begin(), r.end(), residuals);
+    for (std::size_t j = 0; j + 1 < bases.size(); ++j) {
+      const std::vector<double> rj = c_.ResidualsOf(bases[j + 1], active_);
+      for (std::size_t i = 0; i < n; ++i) jacobians[0][i * m + j] = (rj[i] - r[i]) / steps[j];
     }
     return true;
   }
@@ -459,8 +489,8 @@ double Polish(const Candidate& candidate, std::vector<double>& u, const std::vec
   ceres::Solver::Options options;
   options.linear_solver_type = ceres::DENSE_QR;
   options.max_num_iterations = iterations;
-  options.function_tolerance = 1e-9;
-  options.parameter_tolerance = 1e-9;
+  options.function_tolerance = 1e-7;
+  options.parameter_tolerance = 1e-7;
   options.logging_type = ceres::SILENT;
   options.num_threads = 1;
   ceres::Solver::Summary summary;
@@ -485,14 +515,14 @@ std::vector<double> ScaledChi2PerHumidity(const Candidate& candidate, const Layo
   for (std::size_t i = 0; i < L.n(); ++i) {
     if (!active[i]) continue;
     const double w = 1.0 / (L.sigma[i] * L.sigma[i]);
-    num[static_cast<std::size_t>(L.h[i])] += w * B.a[i] * L.y[i];
+    num[static_cast<std::size_t>(L.h[i])] += w * B.a[i] * (L.y[i] - candidate.Offset(i));
     den[static_cast<std::size_t>(L.h[i])] += w * B.a[i] * B.a[i];
   }
   std::vector<double> s(L.rh.size());
   for (std::size_t h = 0; h < s.size(); ++h) s[h] = den[h] > 0.0 ? num[h] / den[h] : 1.0;
   for (std::size_t i = 0; i < L.n(); ++i) {
     if (!active[i]) continue;
-    const double d = (s[static_cast<std::size_t>(L.h[i])] * B.a[i] - L.y[i]) / L.sigma[i];
+    const double d = (s[static_cast<std::size_t>(L.h[i])] * B.a[i] + candidate.Offset(i) - L.y[i]) / L.sigma[i];
     per[static_cast<std::size_t>(L.h[i])] += d * d;
   }
   if (scale) *scale = s;
@@ -552,10 +582,17 @@ std::vector<std::vector<double>> GlobalStarts(const Candidate& candidate, const 
   for (const auto& [f, list] : per_rh) {
     constexpr int kGrid = 13;
     std::vector<double> best(L.rh.size(), std::numeric_limits<double>::infinity()), arg(L.rh.size());
+    std::vector<std::vector<double>> grid;
     for (int g = 0; g < kGrid; ++g) {
       std::vector<double> v = u;
       const double value = candidate.Lower(list[0]) + (candidate.Upper(list[0]) - candidate.Lower(list[0])) * g / (kGrid - 1);
       for (const std::size_t s : list) v[s] = value;
+      grid.push_back(std::move(v));
+    }
+    candidate.EvaluateMany(grid);  // the replays of every grid point at once, then from the cache
+    for (int g = 0; g < kGrid; ++g) {
+      const std::vector<double>& v = grid[static_cast<std::size_t>(g)];
+      const double value = v[list[0]];
       const std::vector<double> per = ScaledChi2PerHumidity(candidate, L, v, active);
       for (const std::size_t s : list) {
         const auto h = static_cast<std::size_t>(slots[s].h);
@@ -584,12 +621,37 @@ struct Solution {
   double chi2 = 0.0;
 };
 
+// A start from earlier fits: each mechanism's parameters from the fit that
+// holds it (a pair's from its mechanisms alone), Delta phi from `phi_from`.
+std::vector<double> StartFromSingles(const Candidate& candidate, const std::vector<const CandidateFit*>& singles,
+                                     const CandidateFit& phi_from) {
+  std::vector<double> u(candidate.slots().size());
+  for (std::size_t s = 0; s < u.size(); ++s) {
+    const Slot& slot = candidate.slots()[s];
+    const std::size_t h = slot.h >= 0 ? static_cast<std::size_t>(slot.h) : 0;
+    if (slot.free < 0) {
+      u[s] = phi_from.delta_phi_eV[h];
+      continue;
+    }
+    const Free& f = candidate.frees()[slot.free];
+    const std::string& keyword = candidate.spec(f.mechanism).keyword;
+    for (const CandidateFit* fit : singles)
+      for (std::size_t m = 0; m < fit->mechanisms.size(); ++m)
+        if (fit->mechanisms[m] == keyword) {
+          const double v = fit->values[h][m][static_cast<std::size_t>(f.index)];
+          u[s] = std::clamp(f.log_scale ? std::log10(v) : v, candidate.Lower(s), candidate.Upper(s));
+        }
+  }
+  return u;
+}
+
 Solution FitCandidate(const Candidate& candidate, const Layout& L, const std::vector<double>& baseline_delta_phi,
-                      const std::vector<char>& active) {
+                      const std::vector<char>& active, std::vector<std::vector<double>> starts = {}) {
   Solution best;
   best.chi2 = std::numeric_limits<double>::infinity();
-  for (std::vector<double> u : GlobalStarts(candidate, L, baseline_delta_phi, active)) {
-    const double chi2 = Polish(candidate, u, active, 60);
+  if (starts.empty()) starts = GlobalStarts(candidate, L, baseline_delta_phi, active);
+  for (std::vector<double> u : starts) {
+    const double chi2 = Polish(candidate, u, active, 40);
     if (chi2 < best.chi2) best = {u, {}, chi2};
   }
   candidate.Residuals(best.u, active, &best.coef);
@@ -622,18 +684,64 @@ CandidateFit Describe(const Candidate& candidate, const Layout& L, const Solutio
   std::vector<std::size_t> free_slots;
   for (std::size_t s = 0; s < slots.size(); ++s)
     if (!AtBound(candidate, s, sol.u[s])) free_slots.push_back(s);
-  const std::size_t ncol = free_slots.size() + sol.coef.size();
-  Eigen::MatrixXd J(static_cast<Eigen::Index>(L.n()), static_cast<Eigen::Index>(ncol));
+  // A slot whose unit change moves chi^2 by less than 1e-8 has no effect on
+  // the readings where it sits (a breakdown field above every sphere's
+  // field, say): not resolved, and not counted among the fitted quantities.
+  std::vector<Eigen::VectorXd> columns;
+  std::vector<std::size_t> no_effect, kept;
+  std::vector<std::vector<double>> points;
+  std::vector<double> steps;
+  for (const std::size_t s : free_slots) {
+    double step = candidate.Step(s, sol.u[s]);
+    if (sol.u[s] + step > candidate.Upper(s)) step = -step;
+    points.push_back(sol.u);
+    points.back()[s] += step;
+    steps.push_back(step);
+  }
+  const auto bases = candidate.EvaluateMany(points);
   for (std::size_t k = 0; k < free_slots.size(); ++k) {
     const std::size_t s = free_slots[k];
-    std::vector<double> v = sol.u;
-    double step = candidate.Step(s, v[s]);
-    if (v[s] + step > candidate.Upper(s)) step = -step;
-    v[s] += step;
-    const std::vector<double> p = candidate.Predict(candidate.Evaluate(v), sol.coef);
+    const double step = steps[k];
+    const std::vector<double> p = candidate.Predict(bases[k], sol.coef);
+    Eigen::VectorXd col(static_cast<Eigen::Index>(L.n()));
     for (std::size_t i = 0; i < L.n(); ++i)
-      J(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(k)) = (p[i] - fit.predicted_uC_per_kg[i]) / step / L.sigma[i];
+      col(static_cast<Eigen::Index>(i)) = (p[i] - fit.predicted_uC_per_kg[i]) / step / L.sigma[i];
+    if (col.squaredNorm() < 1e-8) {
+      no_effect.push_back(s);
+      continue;
+    }
+    kept.push_back(s);
+    columns.push_back(std::move(col));
   }
+  free_slots = kept;
+  // A flat slot may still move the readings in steps (wall adhesion holds a
+  // sphere or not): its error from the profile of chi^2 along it instead,
+  // the half-width of the range where chi^2 stays within 1 of its minimum
+  // (Delta phi refitted, the other parameters held).
+  std::map<std::size_t, double> profile_se;
+  {
+    const double chi2_min = Sum(ScaledChi2PerHumidity(candidate, L, sol.u, std::vector<char>(L.n(), 1)));
+    for (const std::size_t s : no_effect) {
+      const double d = 0.01 * (candidate.frees()[slots[s].free].log_scale ? 1.0 : candidate.Upper(s) - candidate.Lower(s));
+      constexpr int kSteps = 60;
+      std::vector<std::vector<double>> scan;
+      for (int k = -kSteps; k <= kSteps; ++k) {
+        scan.push_back(sol.u);
+        scan.back()[s] = std::clamp(sol.u[s] + k * d, candidate.Lower(s), candidate.Upper(s));
+      }
+      candidate.EvaluateMany(scan);
+      double reach[2] = {-1.0, -1.0};  // steps to chi^2_min + 1, below and above
+      for (int side = 0; side < 2; ++side)
+        for (int k = 1; k <= kSteps && reach[side] < 0.0; ++k) {
+          const auto& v = scan[static_cast<std::size_t>(kSteps + (side ? k : -k))];
+          if (Sum(ScaledChi2PerHumidity(candidate, L, v, std::vector<char>(L.n(), 1))) > chi2_min + 1.0) reach[side] = k;
+        }
+      if (reach[0] > 0.0 && reach[1] > 0.0) profile_se[s] = 0.5 * (reach[0] + reach[1]) * d;
+    }
+  }
+  const std::size_t ncol = free_slots.size() + sol.coef.size();
+  Eigen::MatrixXd J(static_cast<Eigen::Index>(L.n()), static_cast<Eigen::Index>(ncol));
+  for (std::size_t k = 0; k < free_slots.size(); ++k) J.col(static_cast<Eigen::Index>(k)) = columns[k];
   for (std::size_t j = 0; j < sol.coef.size(); ++j) {
     for (std::size_t i = 0; i < L.n(); ++i) {
       double d = 0.0;
@@ -649,7 +757,7 @@ CandidateFit Describe(const Candidate& candidate, const Layout& L, const Solutio
     if (eig.info() == Eigen::Success && eig.eigenvalues().minCoeff() > 1e-12 * std::max(1.0, eig.eigenvalues().maxCoeff()))
       cov = eig.eigenvectors() * eig.eigenvalues().cwiseInverse().asDiagonal() * eig.eigenvectors().transpose();
   }
-  fit.fitted = static_cast<int>(ncol);
+  fit.fitted = static_cast<int>(ncol + profile_se.size());
   auto se = [&](std::size_t col) { return std::sqrt(cov(static_cast<Eigen::Index>(col), static_cast<Eigen::Index>(col))); };
   // Delta phi per humidity.
   fit.delta_phi_eV.assign(L.rh.size(), kNan);
@@ -693,10 +801,21 @@ CandidateFit Describe(const Candidate& candidate, const Layout& L, const Solutio
   for (std::size_t s = 0; s < slots.size(); ++s) {
     if (slots[s].free < 0) continue;
     const auto it = std::find(free_slots.begin(), free_slots.end(), s);
-    const bool bound = it == free_slots.end();
-    const std::size_t col = bound ? 0 : static_cast<std::size_t>(it - free_slots.begin());
-    const std::string name = describe_free(candidate.frees()[slots[s].free], slots[s].h, sol.u[s], bound ? kNan : se(col), bound);
-    if (!bound) names.push_back({name, col});
+    const bool unresolved = it == free_slots.end();
+    const bool flat = std::find(no_effect.begin(), no_effect.end(), s) != no_effect.end();
+    const std::size_t col = unresolved ? 0 : static_cast<std::size_t>(it - free_slots.begin());
+    const std::string name = describe_free(candidate.frees()[slots[s].free], slots[s].h, sol.u[s],
+                                           unresolved ? kNan : se(col), unresolved && !flat);
+    if (flat && profile_se.count(s)) {  // resolved by its profile
+      FittedParameter& p = fit.parameters.back();
+      const Free& f = candidate.frees()[slots[s].free];
+      p.standard_error = f.log_scale ? p.value * std::log(10.0) * profile_se[s] : profile_se[s];
+      if (f.log_scale) p.log10_standard_error = profile_se[s];
+      p.from_profile = true;
+    } else if (flat) {
+      fit.parameters.back().no_effect = true;
+    }
+    if (!unresolved) names.push_back({name, col});
   }
   if (candidate.initial_free() >= 0 && candidate.linear()) {
     const std::size_t col = free_slots.size() + L.rh.size();
@@ -734,7 +853,7 @@ double HeldOutError(const Candidate& candidate, const Layout& L, const Solution&
     std::vector<char> active(L.n());
     for (std::size_t i = 0; i < L.n(); ++i) active[i] = L.mass[i] != m;
     std::vector<double> u = sol.u, coef;
-    Polish(candidate, u, active, 25);
+    Polish(candidate, u, active, 15);
     candidate.Residuals(u, active, &coef);
     const std::vector<double> p = candidate.Predict(candidate.Evaluate(u), coef);
     for (std::size_t i = 0; i < L.n(); ++i) {
@@ -756,6 +875,13 @@ const char* PhaseOf(double t, double t_max) {
 }
 
 std::vector<ResidualCell> ResidualMap(const Layout& L, const std::vector<double>& predicted) {
+  // Differences relative to the series' largest reading (one humidity and
+  // bed condition): a reading near zero does not blow them up.
+  std::map<std::pair<int, int>, double> largest;
+  for (std::size_t i = 0; i < L.n(); ++i) {
+    double& m = largest[{L.h[i], L.c[i]}];
+    m = std::max(m, std::abs(L.y[i]));
+  }
   std::map<std::tuple<double, double, int>, ResidualCell> cells;
   const char* phases[] = {"start", "rise", "plateau"};
   for (std::size_t i = 0; i < L.n(); ++i) {
@@ -769,7 +895,7 @@ std::vector<ResidualCell> ResidualMap(const Layout& L, const std::vector<double>
     cell.phase = phase;
     ++cell.readings;
     cell.mean_sigma += (predicted[i] - L.y[i]) / L.sigma[i];
-    cell.mean_relative += (std::abs(predicted[i]) - std::abs(L.y[i])) / std::max(std::abs(L.y[i]), L.sigma[i]);
+    cell.mean_relative += (std::abs(predicted[i]) - std::abs(L.y[i])) / std::max(largest[{L.h[i], L.c[i]}], L.sigma[i]);
   }
   std::vector<ResidualCell> out;
   for (auto& [key, cell] : cells) {
@@ -830,6 +956,12 @@ std::string RangeText(std::vector<double> v, const std::string& unit) {
   return s + unit;
 }
 
+std::string Percent(double v) {
+  char text[32];
+  std::snprintf(text, sizeof(text), v >= 10.0 ? "%.0f" : "%.1f", v);
+  return text;
+}
+
 // The mismatch in words, from the significant cells (|z| > 3) of the map.
 std::string LocationText(const Layout& L, const std::vector<ResidualCell>& map) {
   std::vector<double> all_mass = L.mass;
@@ -857,7 +989,9 @@ std::string LocationText(const Layout& L, const std::vector<ResidualCell>& map) 
       m.erase(std::unique(m.begin(), m.end()), m.end());
       out += std::string(out.empty() ? "" : "; ") + "in the " + phase + " (" + phase + " readings) at RH " +
              RangeText(rh, " %") + ", the model's |q/m| is " + (sign > 0 ? "above" : "below") + " the readings by " +
-             Num(rel.front(), 2) + "-" + Num(rel.back(), 2) + " %" +
+             (std::round(rel.front()) == std::round(rel.back()) ? Percent(rel.back())
+                                                                 : Percent(rel.front()) + "-" + Percent(rel.back())) +
+             " % of the series' largest reading" +
              (m.size() == all_mass.size() && all_mass.size() > 1 ? " at every mass loading"
                                                                  : " at mass loading " + RangeText(m, " g"));
     }
@@ -919,8 +1053,10 @@ std::string ParameterText(const CandidateFit& fit) {
     s += " = " + Num(p.value, 4);
     if (p.at_bound) {
       s += " (at the bound of [" + Num(p.lower) + ", " + Num(p.upper) + "]: not resolved)";
+    } else if (p.no_effect) {
+      s += " (no effect on the readings there: not resolved)";
     } else if (std::isfinite(p.standard_error)) {
-      s += " +- " + Num(p.standard_error, 2);
+      s += " +- " + Num(p.standard_error, 2) + (p.from_profile ? " (from the chi^2 profile)" : "");
     }
   }
   return s.empty() ? "no parameters" : s;
@@ -934,6 +1070,31 @@ std::string DeltaPhiText(const CandidateFit& fit) {
 }
 
 }  // namespace
+
+std::string DescribeParameters(const CandidateFit& fit) { return ParameterText(fit); }
+std::string DescribeDeltaPhi(const CandidateFit& fit) { return DeltaPhiText(fit); }
+
+CandidateFit RefitWithCorrection(const ExperimentTable& table, const ReducedChargingModel& model,
+                                 const CandidateFit& fit, const CandidateFit& baseline,
+                                 const std::vector<double>& correction_uC_per_kg, const DiagnosisOptions& options) {
+  QuietCeresLog();
+  const int saved_threads = omp_get_max_threads();
+  if (options.threads > 0) omp_set_num_threads(options.threads);
+  const Layout L = MakeLayout(table);
+  if (correction_uC_per_kg.size() != L.n())
+    throw InputError("diagnosis: a correction needs one value per reading (" + std::to_string(L.n()) + "), got " +
+                     std::to_string(correction_uC_per_kg.size()));
+  const std::vector<char> all(L.n(), 1);
+  Candidate c(L, model, fit.mechanisms);
+  c.SetOffset(correction_uC_per_kg);
+  const Solution sol = FitCandidate(c, L, baseline.delta_phi_eV, all, {StartFromSingles(c, {&fit}, fit)});
+  CandidateFit out = Describe(c, L, sol);
+  if (options.held_out) out.held_out_rms_sigma = HeldOutError(c, L, sol);
+  const double dchi2 = baseline.chi2 - out.chi2;
+  out.lrt_p_value = dchi2 > 0.0 ? ChiSquareSurvival(dchi2, std::max(1.0, static_cast<double>(out.fitted - baseline.fitted))) : 1.0;
+  if (options.threads > 0) omp_set_num_threads(saved_threads);
+  return out;
+}
 
 double ChiSquareSurvival(double chi2, double dof) {
   if (dof <= 0.0) return 1.0;
@@ -973,11 +1134,22 @@ DiagnosisReport Diagnose(const ExperimentTable& table, const ReducedChargingMode
 
   // The candidates: every mechanism of the registry alone, then pairs of the best.
   std::vector<std::vector<std::string>> singles;
-  for (const auto& spec : dem::MechanismRegistry()) singles.push_back({spec.keyword});
-  const int total = 1 + static_cast<int>(singles.size()) + (options.pairs ? 3 : 0);
+  for (const std::string& k : options.mechanisms)
+    if (!dem::FindMechanism(k)) {
+      std::string known;
+      for (const auto& spec : dem::MechanismRegistry()) known += (known.empty() ? "" : ", ") + spec.keyword;
+      throw InputError("diagnosis: no mechanism '" + k + "' (the library has " + known + ")");
+    }
+  for (const auto& spec : dem::MechanismRegistry())
+    if (options.mechanisms.empty() ||
+        std::find(options.mechanisms.begin(), options.mechanisms.end(), spec.keyword) != options.mechanisms.end())
+      singles.push_back({spec.keyword});
+  const int top_n = static_cast<int>(std::min<std::size_t>(3, singles.size()));
+  const int total = 1 + static_cast<int>(singles.size()) + (options.pairs ? top_n * (top_n - 1) / 2 : 0);
   int done = 0;
   auto tick = [&](const std::string& what) {
     ++done;
+    if (std::getenv("TRIBOCAL_TIMING")) std::fprintf(stderr, "%.2f s %s\n", omp_get_wtime(), what.c_str());
     if (options.progress) options.progress(done, total, what);
   };
 
@@ -988,9 +1160,18 @@ DiagnosisReport Diagnose(const ExperimentTable& table, const ReducedChargingMode
   tick("baseline");
   const std::vector<double>& phi0 = report.baseline.delta_phi_eV;
 
+  // Pairs start from the fits of their two mechanisms alone.
   auto fit_one = [&](const std::vector<std::string>& keywords) {
     const Candidate c(L, model, keywords);
-    const Solution sol = FitCandidate(c, L, phi0, all);
+    std::vector<std::vector<double>> starts;
+    if (keywords.size() > 1) {
+      std::vector<const CandidateFit*> parts;
+      for (const auto& k : keywords)
+        for (const auto& single : report.candidates)
+          if (single.mechanisms.size() == 1 && single.mechanisms[0] == k) parts.push_back(&single);
+      for (const CandidateFit* p : parts) starts.push_back(StartFromSingles(c, parts, *p));
+    }
+    const Solution sol = FitCandidate(c, L, phi0, all, starts);
     CandidateFit fit = Describe(c, L, sol);
     if (options.held_out) fit.held_out_rms_sigma = HeldOutError(c, L, sol);
     const double dchi2 = report.baseline.chi2 - fit.chi2;
@@ -1002,7 +1183,22 @@ DiagnosisReport Diagnose(const ExperimentTable& table, const ReducedChargingMode
   for (const auto& k : singles) report.candidates.push_back(fit_one(k));
   auto by_aicc = [](const CandidateFit& a, const CandidateFit& b) { return a.aicc < b.aicc; };
   std::sort(report.candidates.begin(), report.candidates.end(), by_aicc);
-  if (options.pairs) {
+  // Detection rests on the single mechanisms: the baseline's chi^2, and the
+  // best likelihood-ratio test (Bonferroni over the singles tried).
+  const double bonferroni = options.lrt_significance / static_cast<double>(std::max<std::size_t>(1, singles.size()));
+  const bool baseline_fails = report.baseline.p_value < options.significance;
+  const bool lrt_detects = !report.candidates.empty() && report.candidates.front().lrt_p_value < bonferroni &&
+                           report.candidates.front().aicc < report.baseline.aicc;
+  const bool detected = baseline_fails || lrt_detects;
+  // Pairs only where a single mechanism leaves a misfit: when one already
+  // fits within the uncertainties, a second could only fit the noise.
+  report.pairs_tried = options.pairs && detected && !report.candidates.empty() &&
+                       report.candidates.front().p_value < options.pairs_below_p_value;
+  if (!report.pairs_tried) {
+    done = total;
+    if (options.progress) options.progress(done, total, "");
+  }
+  if (report.pairs_tried) {
     // Two area laws replace the same area: not paired.
     auto area = [](const std::string& k) { return k == "new_area_only" || k == "rough_contact"; };
     std::vector<std::string> top;
@@ -1092,11 +1288,7 @@ DiagnosisReport Diagnose(const ExperimentTable& table, const ReducedChargingMode
 
   // The verdict.
   const CandidateFit& b = report.baseline;
-  const double bonferroni = options.lrt_significance / static_cast<double>(report.candidates.size());
-  const bool baseline_fails = b.p_value < options.significance;
-  const bool lrt_detects = !report.candidates.empty() && report.candidates.front().lrt_p_value < bonferroni &&
-                           report.candidates.front().aicc < b.aicc;
-  if (!baseline_fails && !lrt_detects) {
+  if (!detected) {
     report.verdict = Verdict::kNoMissingPhysics;
     report.headline = "No missing physics detected: the baseline fits within the uncertainties (chi^2/dof " +
                       Num(b.reduced_chi2()) + ", p = " + Num(b.p_value, 2) + ")";
@@ -1104,8 +1296,8 @@ DiagnosisReport Diagnose(const ExperimentTable& table, const ReducedChargingMode
                        (report.candidates.empty() ? std::string("none")
                                                   : report.candidates.front().name + ", likelihood-ratio p = " +
                                                         Num(report.candidates.front().lrt_p_value, 2)) +
-                       ", against " + Num(bonferroni, 2) + " after " + std::to_string(report.candidates.size()) +
-                       " candidates).";
+                       ", against " + Num(bonferroni, 2) + " after " + std::to_string(singles.size()) +
+                       " mechanisms).";
   } else {
     // Among the candidates within the AICc margin of the best, the one with
     // the fewest mechanisms (parsimony), then the lowest AICc.
@@ -1204,6 +1396,10 @@ DiagnosisReport Diagnose(const ExperimentTable& table, const ReducedChargingMode
   for (const auto& c : report.candidates)
     t.push_back("  " + c.name + ": " + Num(c.reduced_chi2()) + ", " + Num(c.p_value, 2) + ", " + Num(c.aicc - b.aicc, 4) +
                 ", " + Num(c.bic, 5) + ", " + Num(c.lrt_p_value, 2) + ", " + Num(c.held_out_rms_sigma));
+  if (!report.pairs_tried && options.pairs)
+    t.push_back(detected ? "  (pairs not tried: the best single mechanism fits within the uncertainties, p >= " +
+                               Num(options.pairs_below_p_value, 2) + ")"
+                         : "  (pairs not tried: no mismatch detected)");
   if (!report.undetectable.empty()) {
     t.push_back("");
     t.push_back("This table could not have revealed:");

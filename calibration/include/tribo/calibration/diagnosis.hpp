@@ -43,14 +43,20 @@ double ChiSquareSurvival(double chi2, double dof);
 struct DiagnosisOptions {
   // The baseline explains the table when the p-value of its chi^2 is at
   // least this, and no candidate's likelihood-ratio test passes
-  // `lrt_significance` divided by the number of candidates (Bonferroni).
+  // `lrt_significance` divided by the number of single mechanisms tried
+  // (Bonferroni).
   double significance = 0.01;
   double lrt_significance = 1e-3;
   // A candidate explains the table when its chi^2 p-value is at least this.
   double acceptable_p_value = 1e-3;
   // Two candidates within this AICc of each other explain it about equally.
   double ambiguity_aicc = 2.0;
-  bool pairs = true;      // also fit pairs of the three best single mechanisms
+  // Also fit pairs of the three best single mechanisms, when a mismatch is
+  // detected and the best single one leaves chi^2 with a p-value below this.
+  bool pairs = true;
+  double pairs_below_p_value = 0.05;
+  // The mechanisms tried (registry keywords); empty: every one.
+  std::vector<std::string> mechanisms;
   bool held_out = true;   // the held-out-mass-loading error of every candidate
   int threads = 0;        // OpenMP threads for the replays (0: all)
   // Called with a line of progress ("leakage: fitted", ...) when set.
@@ -68,6 +74,8 @@ struct FittedParameter {
   double log10_standard_error = std::numeric_limits<double>::quiet_NaN();  // of log10(value), log-scale ones
   double lower = 0.0, upper = 0.0;   // the range searched
   bool at_bound = false;
+  bool no_effect = false;            // moves no reading at its value: not resolved, not counted
+  bool from_profile = false;         // its effect comes in steps: the error from the chi^2 profile (+-1)
 };
 
 struct CandidateFit {
@@ -104,7 +112,7 @@ struct ResidualCell {
   std::string phase;                 // "start", "rise", "plateau"
   int readings = 0;
   double mean_sigma = 0.0;           // mean standardized residual
-  double mean_relative = 0.0;        // mean (model - reading) / |reading|
+  double mean_relative = 0.0;        // mean (|model| - |reading|) / the series' largest |reading|
   double z = 0.0;                    // mean_sigma * sqrt(readings): significance of the cell
 };
 
@@ -129,6 +137,7 @@ struct DiagnosisReport {
   int chosen = -1;                   // into candidates (kExplained), else -1
   std::vector<int> equally_good;     // other candidates within the AICc margin of the chosen
   std::string distinguishing_measurement;  // what would tell the chosen and the equally good apart
+  bool pairs_tried = false;
   std::vector<ResidualCell> residual_map;
   std::vector<StructureTest> structure;
   std::string location;              // the mismatch in words ("" when none)
@@ -144,6 +153,21 @@ struct DiagnosisReport {
 // table's bed conditions.
 DiagnosisReport Diagnose(const ExperimentTable& table, const ReducedChargingModel& model,
                          const DiagnosisOptions& options = {});
+
+// The fit of `fit`'s mechanisms again, from its parameters, with
+// `correction_uC_per_kg` (one per reading, table order) added to the reduced
+// model's predictions: the coupled DEM's difference from the reduced model
+// at `fit`'s parameters (the fidelity check's), so that the parameters come
+// out as the coupled DEM's to first order (a defect correction). Scores
+// against `baseline` as in Diagnose.
+CandidateFit RefitWithCorrection(const ExperimentTable& table, const ReducedChargingModel& model,
+                                 const CandidateFit& fit, const CandidateFit& baseline,
+                                 const std::vector<double>& correction_uC_per_kg, const DiagnosisOptions& options = {});
+
+// A fit's mechanism parameters ("leakage.time_constant_s at RH 50 % = 120
+// +- 15; ...") and its Delta phi per humidity, in words.
+std::string DescribeParameters(const CandidateFit& fit);
+std::string DescribeDeltaPhi(const CandidateFit& fit);
 
 // "no missing physics detected", "explained", "not explained by the library".
 const char* VerdictName(Verdict verdict);
