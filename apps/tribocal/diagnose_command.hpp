@@ -20,7 +20,7 @@ struct DiagnoseRequest {
   bool progress = true;
   bool plot = true;
   bool fidelity = true;                    // the coupled DEM at the chosen model's parameters
-  bool pairs = true;                       // also pairs of the three best mechanisms
+  bool pairs = true;                       // also the best mechanism paired with each other
   std::vector<std::string> mechanisms;     // the mechanisms tried (empty: every one of the library)
 };
 

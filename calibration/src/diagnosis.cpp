@@ -1132,7 +1132,7 @@ DiagnosisReport Diagnose(const ExperimentTable& table, const ReducedChargingMode
   const std::vector<char> all(L.n(), 1);
   DiagnosisReport report;
 
-  // The candidates: every mechanism of the registry alone, then pairs of the best.
+  // The candidates: every mechanism of the registry alone, then the best paired with each other.
   std::vector<std::vector<std::string>> singles;
   for (const std::string& k : options.mechanisms)
     if (!dem::FindMechanism(k)) {
@@ -1144,8 +1144,7 @@ DiagnosisReport Diagnose(const ExperimentTable& table, const ReducedChargingMode
     if (options.mechanisms.empty() ||
         std::find(options.mechanisms.begin(), options.mechanisms.end(), spec.keyword) != options.mechanisms.end())
       singles.push_back({spec.keyword});
-  const int top_n = static_cast<int>(std::min<std::size_t>(3, singles.size()));
-  const int total = 1 + static_cast<int>(singles.size()) + (options.pairs ? top_n * (top_n - 1) / 2 : 0);
+  const int total = 1 + static_cast<int>(singles.size()) + (options.pairs ? static_cast<int>(singles.size()) - 1 : 0);
   int done = 0;
   auto tick = [&](const std::string& what) {
     ++done;
@@ -1199,19 +1198,20 @@ DiagnosisReport Diagnose(const ExperimentTable& table, const ReducedChargingMode
     if (options.progress) options.progress(done, total, "");
   }
   if (report.pairs_tried) {
-    // Two area laws replace the same area: not paired.
+    // The best single mechanism with each of the others (forward selection:
+    // a second mechanism need not help alone, as a leakage hidden behind an
+    // initial charge); two area laws replace the same area and are not paired.
     auto area = [](const std::string& k) { return k == "new_area_only" || k == "rough_contact"; };
-    std::vector<std::string> top;
-    for (const auto& c : report.candidates)
-      if (top.size() < 3) top.push_back(c.mechanisms[0]);
-    for (std::size_t a = 0; a < top.size(); ++a)
-      for (std::size_t b = a + 1; b < top.size(); ++b) {
-        if (area(top[a]) && area(top[b])) {
-          tick("(two area laws: not paired)");
-          continue;
-        }
-        report.candidates.push_back(fit_one({top[a], top[b]}));
+    const std::string first = report.candidates.front().mechanisms[0];
+    std::vector<std::string> others;
+    for (std::size_t k = 1; k < report.candidates.size(); ++k) others.push_back(report.candidates[k].mechanisms[0]);
+    for (const std::string& other : others) {
+      if (area(first) && area(other)) {
+        tick("(two area laws: not paired)");
+        continue;
       }
+      report.candidates.push_back(fit_one({first, other}));
+    }
     std::sort(report.candidates.begin(), report.candidates.end(), by_aicc);
   }
 

@@ -48,9 +48,14 @@ inline void CheckConcealedTable(const std::string& name, bool fidelity) {
   }
   ASSERT_EQ(d["verdict"].get<std::string>(), "explained") << text;
   const auto& candidates = d["candidates"];
-  const auto chosen = std::find_if(candidates.begin(), candidates.end(),
-                                   [&](const auto& c) { return c["name"] == d["chosen"]; });
+  auto chosen = std::find_if(candidates.begin(), candidates.end(),
+                             [&](const auto& c) { return c["name"] == d["chosen"]; });
   ASSERT_NE(chosen, candidates.end());
+  // With the fidelity check the answer is the fit corrected by the coupled DEM.
+  if (fidelity) {
+    ASSERT_TRUE(d.contains("corrected")) << text;
+    chosen = d.find("corrected");
+  }
   std::set<std::string> found;
   for (const auto& k : (*chosen)["mechanisms"]) found.insert(k.get<std::string>());
   EXPECT_EQ(found, expect) << text;

@@ -1,5 +1,5 @@
-// `tribocal diagnose` on concealed-effect tables of data/concealed/ (three
-// mechanisms and a null table here; every table in
+// `tribocal diagnose` on concealed-effect tables of data/concealed/ (four
+// mechanisms and a null table here, without the fidelity check; every table in
 // tests/slow/concealed_diagnosis_test.cc), on the bundled table, and its
 // refusals.
 #include "concealed_diagnosis.hpp"
@@ -8,7 +8,8 @@ namespace tribo::app::testing {
 namespace {
 
 TEST(DiagnoseCli, FindsLeakageInC01) { CheckConcealedTable("c01", false); }
-TEST(DiagnoseCli, FindsWallRelaxationInC03) { CheckConcealedTable("c03", false); }
+TEST(DiagnoseCli, FindsAnInitialChargeInC05) { CheckConcealedTable("c05", false); }
+TEST(DiagnoseCli, FindsWallAdhesionInC06) { CheckConcealedTable("c06", false); }
 TEST(DiagnoseCli, FindsWallContaminationInC08) { CheckConcealedTable("c08", false); }
 TEST(DiagnoseCli, AddsNothingToTheNullTableC02) { CheckConcealedTable("c02", false); }
 

@@ -5,9 +5,9 @@
 // Diagnose() fits the baseline (Delta phi per humidity), judges it against
 // the readings' uncertainties, maps its standardized residuals over RH x
 // mass loading x part of the charging curve, then fits every mechanism of
-// the registry (and pairs of the best) with the reduced forward model and
-// scores them by chi^2, AICc, BIC, a likelihood-ratio test against the
-// baseline and the error on held-out mass loadings. Its verdict comes from
+// the registry (and the best one paired with each other) with the reduced
+// forward model and scores them by chi^2, AICc, BIC, a likelihood-ratio test
+// against the baseline and the error on held-out mass loadings. Its verdict comes from
 // those statistics alone: nothing of a table but its readings is read.
 //
 // How a candidate is fitted. A mechanism's parameter that the registry marks
@@ -51,8 +51,8 @@ struct DiagnosisOptions {
   double acceptable_p_value = 1e-3;
   // Two candidates within this AICc of each other explain it about equally.
   double ambiguity_aicc = 2.0;
-  // Also fit pairs of the three best single mechanisms, when a mismatch is
-  // detected and the best single one leaves chi^2 with a p-value below this.
+  // Also fit the best single mechanism paired with each of the others, when
+  // a mismatch is detected and it leaves chi^2 with a p-value below this.
   bool pairs = true;
   double pairs_below_p_value = 0.05;
   // The mechanisms tried (registry keywords); empty: every one.

@@ -1,0 +1,59 @@
+#!/usr/bin/env bash
+# Diagnoses every table of data/concealed/ (or those named) with the bundled
+# calibration bed, the fidelity check and its correction included, into
+# results/concealed/NAME/, then prints the identification table of the
+# README from the results and tests/data/concealed/answers.json.
+# Usage: scripts/diagnose_concealed.sh [--no-fidelity] [NAME ...]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+tribocal=${TRIBOCAL:-./build/release/apps/tribocal}  # another build: TRIBOCAL=path
+extra=()
+if [[ "${1:-}" == "--no-fidelity" ]]; then extra+=(--no-fidelity); shift; fi
+names=("$@")
+if [[ ${#names[@]} -eq 0 ]]; then
+  for f in data/concealed/*.csv; do names+=("$(basename "$f" .csv)"); done
+fi
+for name in "${names[@]}"; do
+  start=$(date +%s)
+  $tribocal diagnose "data/concealed/$name.csv" -c data/configs/calibration_bed.toml -o "results/concealed/$name" \
+    --cache results/responses --threads 2 -q "${extra[@]}" > /dev/null
+  echo "$name: $(( $(date +%s) - start )) s: $(sed -n 3p "results/concealed/$name/diagnosis.txt")" >&2
+done
+python3 - "${names[@]}" <<'PY'
+import json, math, sys
+answers = json.load(open("tests/data/concealed/answers.json"))["tables"]
+def truth(law, rh):
+    return law["value"] if "value" in law else law["value_at_0"] * math.exp(-rh / law["rh_scale_percent"])
+def num(v, d=3):
+    return "–" if v is None else f"{v:.{d}g}"
+print("| table | true mechanism (parameters) | found (fitted ± SE) | χ²/dof before → after | ΔAICc to runner-up | held-out σ RMS before → after |")
+print("|---|---|---|---|---|---|")
+for name in sys.argv[1:]:
+    d = json.load(open(f"results/concealed/{name}/diagnosis.json"))
+    a = answers[name]
+    true = " + ".join(a["expect"]) or "none"
+    if a.get("parameters"):
+        true += " (" + "; ".join(f"{k.split('.')[1]} " + (f"{v['value']:g}" if "value" in v else f"{v['value_at_0']:g} e^(−RH/{v['rh_scale_percent']:g})") for k, v in a["parameters"].items()) + ")"
+    if a.get("note"): true += " — " + a["note"].split(":")[0]
+    base = d["baseline"]
+    if d["chosen"] is None:
+        found = d["verdict"]
+        after, runner, held = "–", "–", "–"
+        best = d["candidates"][0]
+        print(f"| {name} | {true} | {found} (best: {best['name']}, ΔAICc {best['delta_aicc_to_baseline']:.1f}) | {base['reduced_chi2']:.2f} → – | – | {base['held_out_rms_sigma']:.2f} → – |")
+        continue
+    c = d.get("corrected") or next(x for x in d["candidates"] if x["name"] == d["chosen"])
+    ranked = d["candidates"]
+    k = next(i for i, x in enumerate(ranked) if x["name"] == d["chosen"])
+    others = [x for i, x in enumerate(ranked) if i != k]
+    runner = f"{others[0]['aicc'] - ranked[k]['aicc']:.1f} ({others[0]['name']})" if others else "–"
+    ps = []
+    for p in c["parameters"]:
+        rh = f" RH{p['rh_percent']:g}" if p["rh_percent"] is not None else ""
+        if p["at_bound"] or p["no_effect"] or p["standard_error"] is None:
+            ps.append(f"{p['name'].split('_')[0]}{rh} unresolved")
+        else:
+            ps.append(f"{p['name'].split('_')[0]}{rh} {p['value']:.3g} ± {p['standard_error']:.2g}")
+    found = d["chosen"] + " (" + "; ".join(ps) + ")"
+    print(f"| {name} | {true} | {found} | {base['reduced_chi2']:.2f} → {c['reduced_chi2']:.2f} | {runner} | {base['held_out_rms_sigma']:.2f} → {c['held_out_rms_sigma']:.2f} |")
+PY
