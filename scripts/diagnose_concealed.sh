@@ -3,17 +3,21 @@
 # calibration bed, the fidelity check and its correction included, into
 # results/concealed/NAME/, then prints the identification table of the
 # README from the results and tests/data/concealed/answers.json.
-# Usage: scripts/diagnose_concealed.sh [--no-fidelity] [NAME ...]
+# Usage: scripts/diagnose_concealed.sh [--no-fidelity | --table-only] [NAME ...]
+# (--table-only: the table from the results already there.)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 tribocal=${TRIBOCAL:-./build/release/apps/tribocal}  # another build: TRIBOCAL=path
 extra=()
+run=1
 if [[ "${1:-}" == "--no-fidelity" ]]; then extra+=(--no-fidelity); shift; fi
+if [[ "${1:-}" == "--table-only" ]]; then run=0; shift; fi
 names=("$@")
 if [[ ${#names[@]} -eq 0 ]]; then
   for f in data/concealed/*.csv; do names+=("$(basename "$f" .csv)"); done
 fi
 for name in "${names[@]}"; do
+  [[ $run == 1 ]] || break
   start=$(date +%s)
   $tribocal diagnose "data/concealed/$name.csv" -c data/configs/calibration_bed.toml -o "results/concealed/$name" \
     --cache results/responses --threads 2 -q "${extra[@]}" > /dev/null
@@ -24,8 +28,8 @@ import json, math, sys
 answers = json.load(open("tests/data/concealed/answers.json"))["tables"]
 def truth(law, rh):
     return law["value"] if "value" in law else law["value_at_0"] * math.exp(-rh / law["rh_scale_percent"])
-def num(v, d=3):
-    return "–" if v is None else f"{v:.{d}g}"
+SHORT = {"time_constant_s": "τ", "breakdown_field_V_per_m": "E_bd", "q_per_m_uC_per_kg": "(q/m)₀",
+         "hold_force_ratio": "hold ratio", "overlap_exponent": "γ", "coated_fraction": "f_c", "impacts_scale": "n_c"}
 print("| table | true mechanism (parameters) | found (fitted ± SE) | χ²/dof before → after | ΔAICc to runner-up | held-out σ RMS before → after |")
 print("|---|---|---|---|---|---|")
 for name in sys.argv[1:]:
@@ -33,7 +37,7 @@ for name in sys.argv[1:]:
     a = answers[name]
     true = " + ".join(a["expect"]) or "none"
     if a.get("parameters"):
-        true += " (" + "; ".join(f"{k.split('.')[1]} " + (f"{v['value']:g}" if "value" in v else f"{v['value_at_0']:g} e^(−RH/{v['rh_scale_percent']:g})") for k, v in a["parameters"].items()) + ")"
+        true += " (" + "; ".join(f"{SHORT[k.split('.')[1]]} " + (f"{v['value']:g}" if "value" in v else f"{v['value_at_0']:g} e^(−RH/{v['rh_scale_percent']:g})") for k, v in a["parameters"].items()) + ")"
     if a.get("note"): true += " — " + a["note"].split(":")[0]
     base = d["baseline"]
     if d["chosen"] is None:
@@ -49,11 +53,11 @@ for name in sys.argv[1:]:
     runner = f"{others[0]['aicc'] - ranked[k]['aicc']:.1f} ({others[0]['name']})" if others else "–"
     ps = []
     for p in c["parameters"]:
-        rh = f" RH{p['rh_percent']:g}" if p["rh_percent"] is not None else ""
+        rh = f" at {p['rh_percent']:g} %" if p["rh_percent"] is not None else ""
         if p["at_bound"] or p["no_effect"] or p["standard_error"] is None:
-            ps.append(f"{p['name'].split('_')[0]}{rh} unresolved")
+            ps.append(f"{SHORT[p['name']]}{rh} unresolved")
         else:
-            ps.append(f"{p['name'].split('_')[0]}{rh} {p['value']:.3g} ± {p['standard_error']:.2g}")
+            ps.append(f"{SHORT[p['name']]}{rh} {p['value']:.3g} ± {p['standard_error']:.2g}")
     found = d["chosen"] + " (" + "; ".join(ps) + ")"
     print(f"| {name} | {true} | {found} | {base['reduced_chi2']:.2f} → {c['reduced_chi2']:.2f} | {runner} | {base['held_out_rms_sigma']:.2f} → {c['held_out_rms_sigma']:.2f} |")
 PY
