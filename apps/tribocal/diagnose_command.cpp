@@ -418,6 +418,12 @@ DiagnoseReport RunDiagnose(const DiagnoseRequest& request) {
                         "[charging." + config.mechanisms.front().keyword +
                         "] switches a mechanism on (the diagnosis fits every mechanism itself): remove it");
   }
+  for (const std::string& k : request.mechanisms)
+    if (!dem::FindMechanism(k)) {
+      std::string known;
+      for (const auto& spec : dem::MechanismRegistry()) known += (known.empty() ? "" : ", ") + spec.keyword;
+      throw ConfigError("--mechanisms: no mechanism '" + k + "'; the library has " + known);
+    }
   FitRequest fit;
   fit.table_path = request.table_path;
   fit.config_path = request.config_path;

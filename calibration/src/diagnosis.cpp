@@ -7,7 +7,6 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
-#include <cstdlib>
 #include <map>
 #include <mutex>
 #include <nlopt.hpp>
@@ -1148,7 +1147,6 @@ DiagnosisReport Diagnose(const ExperimentTable& table, const ReducedChargingMode
   int done = 0;
   auto tick = [&](const std::string& what) {
     ++done;
-    if (std::getenv("TRIBOCAL_TIMING")) std::fprintf(stderr, "%.2f s %s\n", omp_get_wtime(), what.c_str());
     if (options.progress) options.progress(done, total, what);
   };
 

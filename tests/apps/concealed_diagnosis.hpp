@@ -82,8 +82,9 @@ inline void CheckConcealedTable(const std::string& name, bool fidelity) {
     }
   }
   EXPECT_GT(resolved, 0) << text;
+  // The final answer's check: the coupled DEM at the corrected parameters.
   if (fidelity) {
-    EXPECT_FALSE(d["fidelity"]["flagged"].get<bool>()) << text;
+    EXPECT_FALSE(d["fidelity_after_correction"]["flagged"].get<bool>()) << text;
   }
 }
 

@@ -43,5 +43,21 @@ TEST(DiagnoseCli, RefusesABedWithMechanismsAndWritesNothing) {
   EXPECT_FALSE(fs::exists(out));
 }
 
+TEST(DiagnoseCli, RefusesAnUnknownMechanismBeforeAnyRun) {
+  const std::string source = TRIBOCAL_SOURCE_DIR;
+  TempFolder tmp;
+  const std::string out = (tmp.root() / "diagnosis").string(), cache = (tmp.root() / "cache").string();
+  const RunResult r = RunTribocalCommand(
+      tmp, "diagnose",
+      {source + "/data/concealed/c01.csv", "-c", source + "/data/configs/calibration_bed.toml", "-o", out, "--cache",
+       cache, "--mechanisms", "leakage,humidity", "-q"});
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("--mechanisms: no mechanism 'humidity'; the library has leakage, wall_relaxation"),
+            std::string::npos)
+      << r.err;
+  EXPECT_FALSE(fs::exists(out));
+  EXPECT_TRUE(!fs::exists(cache) || fs::is_empty(cache));  // nothing simulated
+}
+
 }  // namespace
 }  // namespace tribo::app::testing
