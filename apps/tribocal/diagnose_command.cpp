@@ -418,12 +418,7 @@ DiagnoseReport RunDiagnose(const DiagnoseRequest& request) {
                         "[charging." + config.mechanisms.front().keyword +
                         "] switches a mechanism on (the diagnosis fits every mechanism itself): remove it");
   }
-  for (const std::string& k : request.mechanisms)
-    if (!dem::FindMechanism(k)) {
-      std::string known;
-      for (const auto& spec : dem::MechanismRegistry()) known += (known.empty() ? "" : ", ") + spec.keyword;
-      throw ConfigError("--mechanisms: no mechanism '" + k + "'; the library has " + known);
-    }
+  calibration::CheckMechanismKeywords(request.mechanisms, "--mechanisms");  // before any run
   FitRequest fit;
   fit.table_path = request.table_path;
   fit.config_path = request.config_path;

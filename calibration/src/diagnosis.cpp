@@ -968,8 +968,10 @@ std::string LocationText(const Layout& L, const std::vector<ResidualCell>& map) 
   all_mass.erase(std::unique(all_mass.begin(), all_mass.end()), all_mass.end());
   std::string out;
   std::vector<std::string> agree;
-  for (const char* phase : {"start", "rise", "plateau"}) {
-    bool any_cell = false;
+  const std::pair<const char*, const char*> phases[] = {
+      {"start", "early"}, {"rise", "during the rise"}, {"plateau", "on the plateau"}};
+  for (const auto& [phase, phrase] : phases) {
+    bool any_cell = false, flagged = false;
     for (const int sign : {1, -1}) {
       std::vector<double> rh, mass, rel;
       for (const auto& c : map) {
@@ -982,32 +984,27 @@ std::string LocationText(const Layout& L, const std::vector<ResidualCell>& map) 
         }
       }
       if (rh.empty()) continue;
+      flagged = true;
       std::sort(rel.begin(), rel.end());
       std::vector<double> m = mass;
       std::sort(m.begin(), m.end());
       m.erase(std::unique(m.begin(), m.end()), m.end());
-      out += std::string(out.empty() ? "" : "; ") + "in the " + phase + " (" + phase + " readings) at RH " +
-             RangeText(rh, " %") + ", the model's |q/m| is " + (sign > 0 ? "above" : "below") + " the readings by " +
+      out += std::string(out.empty() ? "" : "; ") + phrase + " at RH " + RangeText(rh, " %") + ", the model's |q/m| is " +
+             (sign > 0 ? "above" : "below") + " the readings by " +
              (std::round(rel.front()) == std::round(rel.back()) ? Percent(rel.back())
                                                                  : Percent(rel.front()) + "-" + Percent(rel.back())) +
              " % of the series' largest reading" +
              (m.size() == all_mass.size() && all_mass.size() > 1 ? " at every mass loading"
                                                                  : " at mass loading " + RangeText(m, " g"));
     }
-    bool flagged = out.find(std::string("in the ") + phase) != std::string::npos;
     if (any_cell && !flagged) agree.push_back(phase);
   }
   if (out.empty()) return "";
   if (!agree.empty()) {
     out += "; the ";
     for (std::size_t k = 0; k < agree.size(); ++k) out += (k ? (k + 1 == agree.size() ? " and " : ", ") : "") + agree[k];
-    out += agree.size() == 1 ? " readings agree" : " readings agree";
+    out += " readings agree";
   }
-  // "in the start (start readings)" reads better as "the early readings".
-  for (const auto& [from, to] : std::vector<std::pair<std::string, std::string>>{
-           {"in the start (start readings)", "early"}, {"in the rise (rise readings)", "during the rise"},
-           {"in the plateau (plateau readings)", "on the plateau"}})
-    for (std::size_t p = out.find(from); p != std::string::npos; p = out.find(from)) out.replace(p, from.size(), to);
   out[0] = static_cast<char>(std::toupper(out[0]));
   return out + ".";
 }
@@ -1068,7 +1065,34 @@ std::string DeltaPhiText(const CandidateFit& fit) {
   return s + " eV at RH " + RangeText(fit.rh_percent, " %");
 }
 
+// Sets OpenMP's thread count for a diagnosis and restores it on the way
+// out (also when a fit throws).
+class ThreadCount {
+ public:
+  explicit ThreadCount(int threads) : saved_(omp_get_max_threads()), set_(threads > 0) {
+    if (set_) omp_set_num_threads(threads);
+  }
+  ~ThreadCount() {
+    if (set_) omp_set_num_threads(saved_);
+  }
+  ThreadCount(const ThreadCount&) = delete;
+  ThreadCount& operator=(const ThreadCount&) = delete;
+
+ private:
+  int saved_;
+  bool set_;
+};
+
 }  // namespace
+
+void CheckMechanismKeywords(const std::vector<std::string>& keywords, const std::string& what) {
+  for (const std::string& k : keywords)
+    if (!dem::FindMechanism(k)) {
+      std::string known;
+      for (const auto& spec : dem::MechanismRegistry()) known += (known.empty() ? "" : ", ") + spec.keyword;
+      throw ConfigError(what + ": no mechanism '" + k + "'; the library has " + known);
+    }
+}
 
 std::string DescribeParameters(const CandidateFit& fit) { return ParameterText(fit); }
 std::string DescribeDeltaPhi(const CandidateFit& fit) { return DeltaPhiText(fit); }
@@ -1077,8 +1101,7 @@ CandidateFit RefitWithCorrection(const ExperimentTable& table, const ReducedChar
                                  const CandidateFit& fit, const CandidateFit& baseline,
                                  const std::vector<double>& correction_uC_per_kg, const DiagnosisOptions& options) {
   QuietCeresLog();
-  const int saved_threads = omp_get_max_threads();
-  if (options.threads > 0) omp_set_num_threads(options.threads);
+  const ThreadCount threads(options.threads);
   const Layout L = MakeLayout(table);
   if (correction_uC_per_kg.size() != L.n())
     throw InputError("diagnosis: a correction needs one value per reading (" + std::to_string(L.n()) + "), got " +
@@ -1091,7 +1114,6 @@ CandidateFit RefitWithCorrection(const ExperimentTable& table, const ReducedChar
   if (options.held_out) out.held_out_rms_sigma = HeldOutError(c, L, sol);
   const double dchi2 = baseline.chi2 - out.chi2;
   out.lrt_p_value = dchi2 > 0.0 ? ChiSquareSurvival(dchi2, std::max(1.0, static_cast<double>(out.fitted - baseline.fitted))) : 1.0;
-  if (options.threads > 0) omp_set_num_threads(saved_threads);
   return out;
 }
 
@@ -1123,8 +1145,8 @@ std::vector<dem::MechanismSetting> CandidateFit::SettingsAt(std::size_t humidity
 
 DiagnosisReport Diagnose(const ExperimentTable& table, const ReducedChargingModel& model, const DiagnosisOptions& options) {
   QuietCeresLog();
-  const int saved_threads = omp_get_max_threads();
-  if (options.threads > 0) omp_set_num_threads(options.threads);
+  const ThreadCount threads(options.threads);
+  CheckMechanismKeywords(options.mechanisms, "diagnosis: mechanisms");
   const Layout L = MakeLayout(table);
   for (const auto& c : L.conditions)
     if (!model.records().count(c)) throw InputError("diagnosis: the reduced model has no record of the bed of " + c.Describe());
@@ -1133,12 +1155,6 @@ DiagnosisReport Diagnose(const ExperimentTable& table, const ReducedChargingMode
 
   // The candidates: every mechanism of the registry alone, then the best paired with each other.
   std::vector<std::vector<std::string>> singles;
-  for (const std::string& k : options.mechanisms)
-    if (!dem::FindMechanism(k)) {
-      std::string known;
-      for (const auto& spec : dem::MechanismRegistry()) known += (known.empty() ? "" : ", ") + spec.keyword;
-      throw InputError("diagnosis: no mechanism '" + k + "' (the library has " + known + ")");
-    }
   for (const auto& spec : dem::MechanismRegistry())
     if (options.mechanisms.empty() ||
         std::find(options.mechanisms.begin(), options.mechanisms.end(), spec.keyword) != options.mechanisms.end())
@@ -1404,7 +1420,6 @@ DiagnosisReport Diagnose(const ExperimentTable& table, const ReducedChargingMode
     for (std::size_t k = 0; k < report.undetectable.size(); ++k)
       t.push_back("  " + report.undetectable[k] + ": " + report.undetectable_reason[k]);
   }
-  if (options.threads > 0) omp_set_num_threads(saved_threads);
   return report;
 }
 

@@ -164,6 +164,10 @@ CandidateFit RefitWithCorrection(const ExperimentTable& table, const ReducedChar
                                  const CandidateFit& fit, const CandidateFit& baseline,
                                  const std::vector<double>& correction_uC_per_kg, const DiagnosisOptions& options = {});
 
+// Throws tribo::ConfigError ("WHAT: no mechanism 'x'; the library has ...")
+// for a keyword no mechanism of the registry has.
+void CheckMechanismKeywords(const std::vector<std::string>& keywords, const std::string& what);
+
 // A fit's mechanism parameters ("leakage.time_constant_s at RH 50 % = 120
 // +- 15; ...") and its Delta phi per humidity, in words.
 std::string DescribeParameters(const CandidateFit& fit);
