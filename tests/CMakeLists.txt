@@ -3,8 +3,17 @@
 # minute), slow (long physics runs; excluded by default: ctest -L slow).
 include(GoogleTest)
 
+# Suites whose runs use two OpenMP threads: ctest counts them as two
+# processors, so that `ctest -j2` on two cores does not run a second test
+# beside them (four spinning threads on two cores slow both several-fold).
+set(tribo_two_thread_tests app_default_fit_test app_diagnose_cli_test)
+
 # tribo_add_test(<name> <label> <sources...>)
 function(tribo_add_test name label)
+  set(processors 1)
+  if(name IN_LIST tribo_two_thread_tests OR label STREQUAL "slow")
+    set(processors 2)
+  endif()
   add_executable(${name} ${ARGN})
   # HDF5 so that the tests can read the result files back.
   target_link_libraries(${name} PRIVATE tribocal_app tribo::calibration tribo::dem_core GTest::gtest_main hdf5::hdf5_cpp hdf5::hdf5)
@@ -14,7 +23,7 @@ function(tribo_add_test name label)
     # Bed records the diagnosis tests share (kept between runs of the suite).
     TRIBOCAL_TEST_CACHE_DIR="${CMAKE_BINARY_DIR}/test_cache")
   add_dependencies(${name} tribocal)
-  gtest_discover_tests(${name} PROPERTIES LABELS ${label} DISCOVERY_TIMEOUT 60)
+  gtest_discover_tests(${name} PROPERTIES LABELS ${label} PROCESSORS ${processors} DISCOVERY_TIMEOUT 60)
 endfunction()
 
 file(GLOB dem_unit_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/dem_core/*_test.cc)

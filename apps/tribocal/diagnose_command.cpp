@@ -42,7 +42,9 @@ nlohmann::json CandidateJson(const CandidateFit& c, double baseline_aicc) {
                       {"range", {p.lower, p.upper}},
                       {"at_bound", p.at_bound},
                       {"no_effect", p.no_effect},
-                      {"error_from_profile", p.from_profile}});
+                      {"error_from_profile", p.from_profile},
+                      {"range_2se", {NumberOrNull(p.range_2se_lower), NumberOrNull(p.range_2se_upper)}},
+                      {"range_2se_open", {p.range_open_lower, p.range_open_upper}}});
   nlohmann::json phi = nlohmann::json::array();
   for (std::size_t h = 0; h < c.rh_percent.size(); ++h)
     phi.push_back({{"rh_percent", c.rh_percent[h]},
@@ -67,6 +69,7 @@ nlohmann::json CandidateJson(const CandidateFit& c, double baseline_aicc) {
           {"bic", c.bic},
           {"lrt_p_value", c.lrt_p_value},
           {"held_out_rms_sigma", NumberOrNull(c.held_out_rms_sigma)},
+          {"errors_from_dem", c.errors_from_dem},
           {"delta_phi", phi},
           {"parameters", params},
           {"covariance_names", c.covariance_names},
@@ -109,7 +112,7 @@ calibration::ResultTable CandidatesTable(const DiagnosisReport& r) {
 
 calibration::ResultTable ParametersTable(const DiagnosisReport& r) {
   std::vector<std::string> cand, mech, name;
-  std::vector<double> rh, value, se, lse, lo, hi, bound;
+  std::vector<double> rh, value, se, lse, lo, hi, bound, r2lo, r2hi;
   auto add = [&](const CandidateFit& c) {
     for (std::size_t h = 0; h < c.rh_percent.size(); ++h) {
       cand.push_back(c.name);
@@ -122,6 +125,8 @@ calibration::ResultTable ParametersTable(const DiagnosisReport& r) {
       lo.push_back(-20.0);
       hi.push_back(20.0);
       bound.push_back(0.0);
+      r2lo.push_back(std::numeric_limits<double>::quiet_NaN());
+      r2hi.push_back(std::numeric_limits<double>::quiet_NaN());
     }
     for (const auto& p : c.parameters) {
       cand.push_back(c.name);
@@ -134,6 +139,8 @@ calibration::ResultTable ParametersTable(const DiagnosisReport& r) {
       lo.push_back(p.lower);
       hi.push_back(p.upper);
       bound.push_back(p.at_bound ? 1.0 : 0.0);
+      r2lo.push_back(p.range_2se_lower);
+      r2hi.push_back(p.range_2se_upper);
     }
   };
   add(r.baseline);
@@ -148,7 +155,9 @@ calibration::ResultTable ParametersTable(const DiagnosisReport& r) {
       .Number("log10_standard_error", "1", lse)
       .Number("lower", "the unit in the parameter's name", lo)
       .Number("upper", "the unit in the parameter's name", hi)
-      .Number("at_bound", "1", bound);
+      .Number("at_bound", "1", bound)
+      .Number("profile_2se_lower", "the unit in the parameter's name", r2lo)
+      .Number("profile_2se_upper", "the unit in the parameter's name", r2hi);
   return t;
 }
 
@@ -214,16 +223,34 @@ calibration::ResultTable StructureTable(const DiagnosisReport& r) {
   return t;
 }
 
-// The coupled DEM at the chosen model's fitted parameters, for every
-// humidity and bed condition of the table (each run kept in the cache).
-calibration::ResultTable FidelityTable(const FitInputs& in, const DiagnoseRequest& request, const CandidateFit& c,
-                                       const calibration::ResponseCache& cache, nlohmann::json& record,
-                                       DiagnoseReport& report, const std::string& name, std::vector<double>& dem_per_row) {
-  dem_per_row.assign(in.table.rows.size(), 0.0);
-  std::vector<double> rh_col, mass_col, time_col, model_col, dem_col, sigma_col, diff_col;
-  double sum2 = 0.0, worst = 0.0;
+// The largest change of a resolved mechanism parameter or Delta phi from
+// one fit to the next, in the newer fit's standard errors (log10 ones for
+// log-scale parameters); NaN when nothing is resolved in both.
+double LargestMove(const CandidateFit& from, const CandidateFit& to) {
+  double most = std::numeric_limits<double>::quiet_NaN();
+  auto consider = [&](double d) { most = std::isnan(most) ? d : std::max(most, d); };
+  for (std::size_t k = 0; k < to.parameters.size() && k < from.parameters.size(); ++k) {
+    const auto &a = from.parameters[k], &b = to.parameters[k];
+    if (b.log_scale && std::isfinite(b.log10_standard_error) && b.log10_standard_error > 0.0)
+      consider(std::abs(std::log10(b.value / a.value)) / b.log10_standard_error);
+    else if (!b.log_scale && std::isfinite(b.standard_error) && b.standard_error > 0.0)
+      consider(std::abs(b.value - a.value) / b.standard_error);
+  }
+  for (std::size_t h = 0; h < to.delta_phi_eV.size() && h < from.delta_phi_eV.size(); ++h)
+    if (std::isfinite(to.delta_phi_se_eV[h]) && to.delta_phi_se_eV[h] > 0.0)
+      consider(std::abs(to.delta_phi_eV[h] - from.delta_phi_eV[h]) / to.delta_phi_se_eV[h]);
+  return most;
+}
+
+// The coupled DEM at a fit's parameters for every bed condition of the
+// humidities `at` (all when empty), each run kept in the cache: q/m at the
+// table's readings there (NaN at the others).
+std::vector<double> DemAtFit(const FitInputs& in, const DiagnoseRequest& request, const CandidateFit& c,
+                             const calibration::ResponseCache& cache, const std::vector<std::size_t>& at = {}) {
   const auto& rows = in.table.rows;
+  std::vector<double> dem(rows.size(), std::numeric_limits<double>::quiet_NaN());
   for (std::size_t h = 0; h < c.rh_percent.size(); ++h) {
+    if (!at.empty() && std::find(at.begin(), at.end(), h) == at.end()) continue;
     const double rh = c.rh_percent[h];
     std::map<BedCondition, double> longest;
     for (const auto& m : rows)
@@ -240,7 +267,7 @@ calibration::ResultTable FidelityTable(const FitInputs& in, const DiagnoseReques
                               values + "\nconfig:\n" + in.config_text;
       std::optional<calibration::ChargingResponse> run = cache.Load(key);
       if (!run || !run->Covers(until)) {
-        ProgressBar bar("diagnose: fidelity, RH " + Text(rh) + " %, " + condition.Describe(), 1.0, request.progress);
+        ProgressBar bar("diagnose: coupled DEM, RH " + Text(rh) + " %, " + condition.Describe(), 1.0, request.progress);
         const calibration::ChargeSeries s = calibration::SimulateChargeSeries(
             bed, condition, c.delta_phi_eV[h], until, rh,
             [&](std::int64_t done, std::int64_t total) { bar.Update(static_cast<double>(done) / static_cast<double>(total)); });
@@ -250,20 +277,38 @@ calibration::ResultTable FidelityTable(const FitInputs& in, const DiagnoseReques
       }
       for (std::size_t i = 0; i < rows.size(); ++i) {
         const auto& m = rows[i];
-        if (m.rh_percent != rh || BedCondition::Of(m) < condition || condition < BedCondition::Of(m)) continue;
-        const double dem = run->At(m.time_s), model = c.predicted_uC_per_kg[i];
-        dem_per_row[i] = dem;
-        const double d = (model - dem) / m.sigma_uC_per_kg;
-        sum2 += d * d;
-        worst = std::max(worst, std::abs(d));
-        rh_col.push_back(rh);
-        mass_col.push_back(m.mass_loading_g);
-        time_col.push_back(m.time_s);
-        model_col.push_back(model);
-        dem_col.push_back(dem);
-        sigma_col.push_back(m.sigma_uC_per_kg);
-        diff_col.push_back(d);
+        if (m.rh_percent == rh && !(BedCondition::Of(m) < condition) && !(condition < BedCondition::Of(m)))
+          dem[i] = run->At(m.time_s);
       }
+    }
+  }
+  return dem;
+}
+
+// The coupled DEM at the chosen model's fitted parameters, for every
+// humidity and bed condition of the table, against the reduced model.
+calibration::ResultTable FidelityTable(const FitInputs& in, const DiagnoseRequest& request, const CandidateFit& c,
+                                       const calibration::ResponseCache& cache, nlohmann::json& record,
+                                       DiagnoseReport& report, const std::string& name, std::vector<double>& dem_per_row) {
+  dem_per_row = DemAtFit(in, request, c, cache);
+  std::vector<double> rh_col, mass_col, time_col, model_col, dem_col, sigma_col, diff_col;
+  double sum2 = 0.0, worst = 0.0;
+  const auto& rows = in.table.rows;
+  for (std::size_t h = 0; h < c.rh_percent.size(); ++h) {
+    for (std::size_t i = 0; i < rows.size(); ++i) {
+      const auto& m = rows[i];
+      if (m.rh_percent != c.rh_percent[h]) continue;
+      const double dem = dem_per_row[i], model = c.predicted_uC_per_kg[i];
+      const double d = (model - dem) / m.sigma_uC_per_kg;
+      sum2 += d * d;
+      worst = std::max(worst, std::abs(d));
+      rh_col.push_back(m.rh_percent);
+      mass_col.push_back(m.mass_loading_g);
+      time_col.push_back(m.time_s);
+      model_col.push_back(model);
+      dem_col.push_back(dem);
+      sigma_col.push_back(m.sigma_uC_per_kg);
+      diff_col.push_back(d);
     }
   }
   report.fidelity_rms_sigma = diff_col.empty() ? -1.0 : std::sqrt(sum2 / static_cast<double>(diff_col.size()));
@@ -487,7 +532,14 @@ DiagnoseReport RunDiagnose(const DiagnoseRequest& request) {
   if (request.fidelity && r.chosen >= 0) {
     // The coupled DEM at the chosen model's parameters; its difference from
     // the reduced model, held as a correction, refits the parameters (a
-    // defect correction), and the DEM runs again at the corrected ones.
+    // defect correction), and the DEM runs again at the corrected ones. The
+    // difference depends on the parameters it was taken at, so it is taken
+    // again at the newest parameters while the DEM still differs by more than
+    // 0.5 sigma RMS or a parameter moved by more than half its standard error
+    // in the last refit (at most kCorrectionRounds refits). The fixed point is
+    // where the reduced model's gradient of chi^2 vanishes with the DEM's own
+    // residuals: for readings the DEM makes exactly, the DEM's parameters.
+    constexpr int kCorrectionRounds = 3;
     const std::string dir = request.cache_directory.value_or((fs::path(request.output_directory) / "responses").string());
     const calibration::ResponseCache cache(dir == "none" ? std::string() : dir);
     const CandidateFit& chosen = r.candidates[static_cast<std::size_t>(r.chosen)];
@@ -496,10 +548,66 @@ DiagnoseReport RunDiagnose(const DiagnoseRequest& request) {
     const double before = report.fidelity_rms_sigma;
     std::vector<double> correction(dem.size());
     for (std::size_t i = 0; i < dem.size(); ++i) correction[i] = dem[i] - chosen.predicted_uC_per_kg[i];
-    const CandidateFit corrected =
-        calibration::RefitWithCorrection(run.inputs.table, model, chosen, r.baseline, correction, options);
-    const calibration::ResultTable t2 =
-        FidelityTable(run.inputs, request, corrected, cache, record, report, "fidelity_after_correction", dem_after);
+    CandidateFit corrected = chosen;
+    calibration::ResultTable t2{"fidelity_after_correction", {}};
+    nlohmann::json rounds = nlohmann::json::array();
+    for (int round = 1; round <= kCorrectionRounds; ++round) {
+      CandidateFit next = calibration::RefitWithCorrection(run.inputs.table, model, corrected, r.baseline, correction, options);
+      t2 = FidelityTable(run.inputs, request, next, cache, record, report, "fidelity_after_correction", dem_after);
+      const double moved = LargestMove(corrected, next);
+      rounds.push_back({{"round", round},
+                        {"rms_sigma", report.fidelity_rms_sigma},
+                        {"reduced_chi2", next.reduced_chi2()},
+                        {"largest_move_in_standard_errors", NumberOrNull(moved)}});
+      // The next correction: the DEM's difference from the reduced model
+      // alone (the prediction less the correction it was fitted with).
+      for (std::size_t i = 0; i < dem_after.size(); ++i)
+        correction[i] = dem_after[i] - (next.predicted_uC_per_kg[i] - correction[i]);
+      corrected = std::move(next);
+      if (!report.fidelity_flagged && !(moved > 0.5)) break;
+    }
+    record["correction_rounds"] = rounds;
+    // The corrected parameters' errors from the coupled DEM's own
+    // sensitivities: each searched parameter moved by its standard error,
+    // the DEM run at the humidities it acts on. (`correction` has moved on
+    // to the DEM's difference at the corrected parameters; the one the last
+    // refit used is rebuilt from its predictions.)
+    {
+      const FitInputs& inputs = run.inputs;
+      std::vector<double> fitted_with(dem_after.size());
+      for (std::size_t i = 0; i < fitted_with.size(); ++i)
+        fitted_with[i] = corrected.predicted_uC_per_kg[i] - (dem_after[i] - correction[i]);
+      std::vector<calibration::DemSensitivity> sensitivities;
+      for (std::size_t k = 0; k < corrected.parameters.size(); ++k) {
+        const auto& p = corrected.parameters[k];
+        if (p.at_bound || p.no_effect || p.from_profile || p.closed_form || !std::isfinite(p.standard_error)) continue;
+        const double step = p.log_scale ? p.log10_standard_error : p.standard_error;
+        const double moved = p.log_scale ? p.value * std::pow(10.0, step) : p.value + step;
+        if (moved > p.upper) continue;  // no room above: the reduced model's error stands
+        CandidateFit shifted = corrected;
+        const auto m = static_cast<std::size_t>(
+            std::find(corrected.mechanisms.begin(), corrected.mechanisms.end(), p.mechanism) - corrected.mechanisms.begin());
+        const dem::MechanismSpec* spec = dem::FindMechanism(p.mechanism);
+        std::size_t index = 0;
+        while (index < spec->parameters.size() && spec->parameters[index].name != p.name) ++index;
+        std::vector<std::size_t> at;
+        for (std::size_t h = 0; h < corrected.rh_percent.size(); ++h)
+          if (std::isnan(p.rh_percent) || corrected.rh_percent[h] == p.rh_percent) {
+            shifted.values[h][m][index] = moved;
+            at.push_back(h);
+          }
+        calibration::DemSensitivity d;
+        d.parameter = k;
+        d.step = step;
+        d.at_fit_uC_per_kg = dem_after;
+        d.shifted_uC_per_kg = dem_after;
+        const std::vector<double> moved_dem = DemAtFit(inputs, request, shifted, cache, at);
+        for (std::size_t i = 0; i < moved_dem.size(); ++i)
+          if (!std::isnan(moved_dem[i])) d.shifted_uC_per_kg[i] = moved_dem[i];
+        sensitivities.push_back(std::move(d));
+      }
+      calibration::ErrorsFromDemSensitivities(inputs.table, model, fitted_with, sensitivities, corrected, options);
+    }
     record["corrected"] = CandidateJson(corrected, r.baseline.aicc);
     tables.push_back(t);
     tables.push_back(t2);
@@ -508,7 +616,9 @@ DiagnoseReport RunDiagnose(const DiagnoseRequest& request) {
     lines.push_back("");
     lines.push_back("Fidelity check: the coupled DEM at " + report.chosen +
                     "'s fitted parameters differs from the reduced model by " + rms(before) + " sigma RMS.");
-    lines.push_back("Corrected by the coupled DEM (its difference held as a correction and the parameters refitted): " +
+    lines.push_back("Corrected by the coupled DEM (its difference held as a correction and the parameters refitted, " +
+                    std::to_string(rounds.size()) + (rounds.size() == 1 ? " round" : " rounds") +
+                    "; standard errors from the coupled DEM's sensitivities): " +
                     calibration::DescribeParameters(corrected) + "; Delta phi " + calibration::DescribeDeltaPhi(corrected) +
                     "; chi^2/dof " + rms(corrected.reduced_chi2()) + ", held-out error " +
                     rms(corrected.held_out_rms_sigma) + " sigma RMS.");

@@ -439,7 +439,9 @@ std::vector<Candidate::Basis> Candidate::EvaluateMany(const std::vector<std::vec
 // The projected residuals as a Ceres cost, derivatives by forward differences.
 class ProjectedCost final : public ceres::CostFunction {
  public:
-  ProjectedCost(const Candidate& candidate, const std::vector<char>& active) : c_(candidate), active_(active) {
+  // held: a slot kept at its value (a profile), whose column is not needed.
+  ProjectedCost(const Candidate& candidate, const std::vector<char>& active, int held = -1)
+      : c_(candidate), active_(active), held_(held) {
     set_num_residuals(static_cast<int>(active.size()));
     mutable_parameter_block_sizes()->push_back(static_cast<int>(candidate.slots().size()));
   }
@@ -450,6 +452,7 @@ class ProjectedCost final : public ceres::CostFunction {
     std::vector<double> steps(m);
     if (jacobians && jacobians[0])
       for (std::size_t j = 0; j < m; ++j) {
+        if (static_cast<int>(j) == held_) continue;
         steps[j] = c_.Step(j, u[j]);
         if (u[j] + steps[j] > c_.Upper(j)) steps[j] = -steps[j];
         points.push_back(u);
@@ -458,8 +461,13 @@ class ProjectedCost final : public ceres::CostFunction {
     const auto bases = c_.EvaluateMany(points);
     const std::vector<double> r = c_.ResidualsOf(bases[0], active_);
     std::copy(r.begin(), r.end(), residuals);
-    for (std::size_t j = 0; j + 1 < bases.size(); ++j) {
-      const std::vector<double> rj = c_.ResidualsOf(bases[j + 1], active_);
+    std::size_t next = 1;
+    for (std::size_t j = 0; j < m && jacobians && jacobians[0]; ++j) {
+      if (static_cast<int>(j) == held_) {
+        for (std::size_t i = 0; i < n; ++i) jacobians[0][i * m + j] = 0.0;
+        continue;
+      }
+      const std::vector<double> rj = c_.ResidualsOf(bases[next++], active_);
       for (std::size_t i = 0; i < n; ++i) jacobians[0][i * m + j] = (rj[i] - r[i]) / steps[j];
     }
     return true;
@@ -468,6 +476,7 @@ class ProjectedCost final : public ceres::CostFunction {
  private:
   const Candidate& c_;
   const std::vector<char>& active_;
+  int held_ = -1;
 };
 
 double Chi2(const std::vector<double>& r) {
@@ -476,11 +485,14 @@ double Chi2(const std::vector<double>& r) {
   return s;
 }
 
-// Ceres from u (bounded); returns the chi^2 reached.
-double Polish(const Candidate& candidate, std::vector<double>& u, const std::vector<char>& active, int iterations) {
-  if (u.empty()) return Chi2(candidate.Residuals(u, active));
+// Ceres from u (bounded), the slot `held` kept where it is; returns the
+// chi^2 reached.
+double Polish(const Candidate& candidate, std::vector<double>& u, const std::vector<char>& active, int iterations,
+              int held = -1) {
+  if (u.empty() || (u.size() == 1 && held == 0)) return Chi2(candidate.Residuals(u, active));
   ceres::Problem problem;
-  problem.AddResidualBlock(new ProjectedCost(candidate, active), nullptr, u.data());
+  problem.AddResidualBlock(new ProjectedCost(candidate, active, held), nullptr, u.data());
+  if (held >= 0) problem.SetManifold(u.data(), new ceres::SubsetManifold(static_cast<int>(u.size()), {held}));
   for (std::size_t s = 0; s < u.size(); ++s) {
     problem.SetParameterLowerBound(u.data(), static_cast<int>(s), candidate.Lower(s));
     problem.SetParameterUpperBound(u.data(), static_cast<int>(s), candidate.Upper(s));
@@ -662,8 +674,10 @@ bool AtBound(const Candidate& c, std::size_t s, double u) {
   return u <= c.Lower(s) + 1e-6 * span || u >= c.Upper(s) - 1e-6 * span;
 }
 
-// The scores and standard errors of a fitted candidate.
-CandidateFit Describe(const Candidate& candidate, const Layout& L, const Solution& sol) {
+// The scores and standard errors of a fitted candidate; `columns` replaces
+// the Jacobian's column of a slot by another (the coupled DEM's, weighted).
+CandidateFit Describe(const Candidate& candidate, const Layout& L, const Solution& sol,
+                      const std::map<std::size_t, Eigen::VectorXd>& columns_of = {}) {
   CandidateFit fit;
   fit.mechanisms = candidate.keywords();
   fit.name = fit.mechanisms.empty() ? "baseline" : "";
@@ -709,6 +723,7 @@ CandidateFit Describe(const Candidate& candidate, const Layout& L, const Solutio
       no_effect.push_back(s);
       continue;
     }
+    if (const auto it = columns_of.find(s); it != columns_of.end()) col = it->second;
     kept.push_back(s);
     columns.push_back(std::move(col));
   }
@@ -822,6 +837,7 @@ CandidateFit Describe(const Candidate& candidate, const Layout& L, const Solutio
     const double q0 = sol.coef[L.rh.size()];
     const bool bound = q0 <= f.lower || q0 >= f.upper;
     names.push_back({describe_free(f, -1, q0, se(col), bound), col});
+    fit.parameters.back().closed_form = true;
   }
   for (const auto& [name, col] : names) fit.covariance_names.push_back(name);
   for (const auto& [n1, c1] : names)
@@ -863,6 +879,54 @@ double HeldOutError(const Candidate& candidate, const Layout& L, const Solution&
     }
   }
   return std::sqrt(sum2 / static_cast<double>(count));
+}
+
+// The two-standard-error ranges of a fitted candidate's mechanism
+// parameters from the profile of chi^2: each parameter resolved by the
+// Jacobian is moved away from its optimum in steps of its standard error,
+// every other quantity refitted at each step (from the step before), until
+// chi^2 rises by 4; the crossing is interpolated in sqrt(Delta chi^2), which
+// is linear where chi^2 is a parabola.
+void ProfileRanges(const Candidate& candidate, const Solution& sol, std::size_t n, CandidateFit& fit) {
+  const std::vector<char> all(n, 1);
+  const auto& slots = candidate.slots();
+  std::size_t k = 0;  // fit.parameters follows the mechanism slots in order
+  for (std::size_t s = 0; s < slots.size(); ++s) {
+    if (slots[s].free < 0) continue;
+    FittedParameter& p = fit.parameters[k++];
+    if (p.at_bound || p.no_effect || p.from_profile || !std::isfinite(p.standard_error)) continue;
+    const double se = p.log_scale ? p.log10_standard_error : p.standard_error;
+    double ends[2];
+    bool open[2] = {false, false};
+    for (int side = 0; side < 2; ++side) {
+      const double dir = side ? 1.0 : -1.0, bound = side ? candidate.Upper(s) : candidate.Lower(s);
+      std::vector<double> u = sol.u;
+      double prev_x = sol.u[s], prev_d = 0.0;
+      ends[side] = bound;
+      open[side] = true;
+      for (const double steps : {1.0, 2.0, 3.0, 4.5, 7.0, 11.0, 17.0, 26.0}) {
+        double x = sol.u[s] + dir * steps * se;
+        const bool last = dir * (x - bound) >= 0.0;
+        if (last) x = bound;
+        u[s] = x;
+        const double d = Polish(candidate, u, all, 20, static_cast<int>(s)) - sol.chi2;
+        if (d >= 4.0) {
+          const double a = std::sqrt(std::max(prev_d, 0.0)), b = std::sqrt(d);
+          ends[side] = prev_x + (x - prev_x) * (2.0 - a) / (b - a);
+          open[side] = false;
+          break;
+        }
+        prev_x = x;
+        prev_d = d;
+        if (last) break;
+      }
+    }
+    auto natural = [&](double u) { return p.log_scale ? std::pow(10.0, u) : u; };
+    p.range_2se_lower = natural(ends[0]);
+    p.range_2se_upper = natural(ends[1]);
+    p.range_open_lower = open[0];
+    p.range_open_upper = open[1];
+  }
 }
 
 // ----- What the residuals say ------------------------------------------------------
@@ -1053,6 +1117,9 @@ std::string ParameterText(const CandidateFit& fit) {
       s += " (no effect on the readings there: not resolved)";
     } else if (std::isfinite(p.standard_error)) {
       s += " +- " + Num(p.standard_error, 2) + (p.from_profile ? " (from the chi^2 profile)" : "");
+      if (std::isfinite(p.range_2se_lower))
+        s += " (2-SE profile range " + Num(p.range_2se_lower) + (p.range_open_lower ? " (the bound)" : "") + " to " +
+             Num(p.range_2se_upper) + (p.range_open_upper ? " (the bound)" : "") + ")";
     }
   }
   return s.empty() ? "no parameters" : s;
@@ -1112,9 +1179,64 @@ CandidateFit RefitWithCorrection(const ExperimentTable& table, const ReducedChar
   const Solution sol = FitCandidate(c, L, baseline.delta_phi_eV, all, {StartFromSingles(c, {&fit}, fit)});
   CandidateFit out = Describe(c, L, sol);
   if (options.held_out) out.held_out_rms_sigma = HeldOutError(c, L, sol);
+  ProfileRanges(c, sol, L.n(), out);
   const double dchi2 = baseline.chi2 - out.chi2;
   out.lrt_p_value = dchi2 > 0.0 ? ChiSquareSurvival(dchi2, std::max(1.0, static_cast<double>(out.fitted - baseline.fitted))) : 1.0;
   return out;
+}
+
+void ErrorsFromDemSensitivities(const ExperimentTable& table, const ReducedChargingModel& model,
+                                const std::vector<double>& correction_uC_per_kg,
+                                const std::vector<DemSensitivity>& sensitivities, CandidateFit& fit,
+                                const DiagnosisOptions& options) {
+  QuietCeresLog();
+  const ThreadCount threads(options.threads);
+  const Layout L = MakeLayout(table);
+  if (correction_uC_per_kg.size() != L.n())
+    throw InputError("diagnosis: a correction needs one value per reading (" + std::to_string(L.n()) + "), got " +
+                     std::to_string(correction_uC_per_kg.size()));
+  Candidate c(L, model, fit.mechanisms);
+  c.SetOffset(correction_uC_per_kg);
+  Solution sol;
+  sol.u = StartFromSingles(c, {&fit}, fit);
+  sol.chi2 = Chi2(c.Residuals(sol.u, std::vector<char>(L.n(), 1), &sol.coef));
+  // The slot of each parameter: fit.parameters follows the mechanism slots.
+  std::vector<std::size_t> slot_of;
+  for (std::size_t s = 0; s < c.slots().size(); ++s)
+    if (c.slots()[s].free >= 0) slot_of.push_back(s);
+  std::map<std::size_t, Eigen::VectorXd> columns;
+  for (const DemSensitivity& d : sensitivities) {
+    if (d.parameter < fit.parameters.size() && fit.parameters[d.parameter].closed_form) continue;  // its column is exact
+    if (d.parameter >= slot_of.size() || d.shifted_uC_per_kg.size() != L.n() || d.at_fit_uC_per_kg.size() != L.n() ||
+        !(std::abs(d.step) > 0.0))
+      throw InputError("diagnosis: a DEM sensitivity needs a fitted parameter, a step and one value per reading");
+    Eigen::VectorXd col(static_cast<Eigen::Index>(L.n()));
+    for (std::size_t i = 0; i < L.n(); ++i)
+      col(static_cast<Eigen::Index>(i)) = (d.shifted_uC_per_kg[i] - d.at_fit_uC_per_kg[i]) / d.step / L.sigma[i];
+    columns[slot_of[d.parameter]] = col;
+  }
+  CandidateFit out = Describe(c, L, sol, columns);
+  for (std::size_t k = 0; k < fit.parameters.size() && k < out.parameters.size(); ++k) {
+    const FittedParameter& old = fit.parameters[k];
+    FittedParameter& now = out.parameters[k];
+    now.range_2se_lower = old.range_2se_lower;
+    now.range_2se_upper = old.range_2se_upper;
+    now.range_open_lower = old.range_open_lower;
+    now.range_open_upper = old.range_open_upper;
+    if (!std::isfinite(old.standard_error) || !std::isfinite(now.standard_error) || !std::isfinite(old.range_2se_lower))
+      continue;
+    // The profile's half-widths scaled by the ratio of errors, in the fit's coordinate.
+    const double r = now.standard_error / old.standard_error;
+    auto to_u = [&](double v) { return now.log_scale ? std::log10(v) : v; };
+    auto from_u = [&](double u) { return now.log_scale ? std::pow(10.0, u) : u; };
+    const double centre = to_u(now.value);
+    if (!old.range_open_lower) now.range_2se_lower = from_u(centre - r * (centre - to_u(old.range_2se_lower)));
+    if (!old.range_open_upper) now.range_2se_upper = from_u(centre + r * (to_u(old.range_2se_upper) - centre));
+  }
+  out.held_out_rms_sigma = fit.held_out_rms_sigma;
+  out.lrt_p_value = fit.lrt_p_value;
+  out.errors_from_dem = true;
+  fit = std::move(out);
 }
 
 double ChiSquareSurvival(double chi2, double dof) {
@@ -1328,6 +1450,14 @@ DiagnosisReport Diagnose(const ExperimentTable& table, const ReducedChargingMode
     if (acceptable) {
       report.verdict = Verdict::kExplained;
       report.chosen = chosen;
+      {  // the chosen model's profile ranges, from its candidate rebuilt at the fitted values
+        CandidateFit& fit = report.candidates[static_cast<std::size_t>(chosen)];
+        const Candidate cand(L, model, fit.mechanisms);
+        Solution sol;
+        sol.u = StartFromSingles(cand, {&fit}, fit);
+        sol.chi2 = Chi2(cand.Residuals(sol.u, all, &sol.coef));
+        ProfileRanges(cand, sol, L.n(), fit);
+      }
       for (std::size_t k = 0; k < report.candidates.size(); ++k) {
         const auto& o = report.candidates[k];
         if (static_cast<int>(k) == chosen || o.aicc - c.aicc >= options.ambiguity_aicc) continue;

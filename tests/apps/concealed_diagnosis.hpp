@@ -4,7 +4,9 @@
 // true mechanisms chosen ("no missing physics detected" for a null or weak
 // table), chi^2/dof after the refit in [0.5, 1.6], the held-out error
 // reduced, and every resolved parameter within 2 standard errors of the
-// truth (in log10 for log-scale parameters). The bed records are kept in
+// truth: within its two-standard-error range from the chi^2 profile where
+// the diagnosis gives one, else by its standard error (in log10 for
+// log-scale parameters). The bed records are kept in
 // one folder of the build tree, so the tables share them.
 #pragma once
 
@@ -73,7 +75,13 @@ inline void CheckConcealedTable(const std::string& name, bool fidelity) {
     ++resolved;
     const double rh = p["rh_percent"].is_null() ? 0.0 : p["rh_percent"].get<double>();
     const double truth = TruthAt(answer["parameters"][key], rh), value = p["value"].get<double>();
-    if (!p["log10_standard_error"].is_null()) {
+    // The chosen model's parameters carry their two-standard-error range
+    // from the chi^2 profile (asymmetric where chi^2 is not a parabola).
+    const auto& range = p["range_2se"];
+    if (!range[0].is_null() && !range[1].is_null()) {
+      EXPECT_GE(truth, range[0].get<double>()) << key << " at RH " << rh << ": fitted " << value << "\n" << text;
+      EXPECT_LE(truth, range[1].get<double>()) << key << " at RH " << rh << ": fitted " << value << "\n" << text;
+    } else if (!p["log10_standard_error"].is_null()) {
       EXPECT_LE(std::abs(std::log10(value) - std::log10(truth)), 2.0 * p["log10_standard_error"].get<double>())
           << key << " at RH " << rh << ": fitted " << value << ", truth " << truth << "\n" << text;
     } else {

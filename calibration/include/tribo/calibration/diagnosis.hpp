@@ -76,6 +76,16 @@ struct FittedParameter {
   bool at_bound = false;
   bool no_effect = false;            // moves no reading at its value: not resolved, not counted
   bool from_profile = false;         // its effect comes in steps: the error from the chi^2 profile (+-1)
+  bool closed_form = false;          // solved in closed form (q/m is linear in it): no search coordinate
+  // The two-standard-error range from the profile of chi^2 (every other
+  // quantity refitted, chi^2 within 4 of its minimum): value +- 2 SE for a
+  // parameter whose chi^2 is a parabola, asymmetric where it is not (a
+  // leakage time far beyond the vibration time, whose effect fades as it
+  // grows). An end that reaches the range searched is open there. NaN:
+  // not profiled (only the chosen model's parameters are).
+  double range_2se_lower = std::numeric_limits<double>::quiet_NaN();
+  double range_2se_upper = std::numeric_limits<double>::quiet_NaN();
+  bool range_open_lower = false, range_open_upper = false;
 };
 
 struct CandidateFit {
@@ -96,6 +106,7 @@ struct CandidateFit {
   double p_value = 0.0;              // of chi^2 with readings - k degrees of freedom
   double lrt_p_value = 1.0;          // against the baseline (1 for the baseline)
   double held_out_rms_sigma = std::numeric_limits<double>::quiet_NaN();  // NaN: one mass loading only
+  bool errors_from_dem = false;      // standard errors from the coupled DEM's sensitivities (ErrorsFromDemSensitivities)
   double reduced_chi2() const { return readings > fitted ? chi2 / (readings - fitted) : std::numeric_limits<double>::quiet_NaN(); }
   // The mechanisms as sub-model settings at humidity k (what the coupled DEM
   // runs in the fidelity check), each parameter a constant there.
@@ -163,6 +174,31 @@ DiagnosisReport Diagnose(const ExperimentTable& table, const ReducedChargingMode
 CandidateFit RefitWithCorrection(const ExperimentTable& table, const ReducedChargingModel& model,
                                  const CandidateFit& fit, const CandidateFit& baseline,
                                  const std::vector<double>& correction_uC_per_kg, const DiagnosisOptions& options = {});
+
+// The coupled DEM's response to one fitted mechanism parameter of a
+// corrected fit: q/m at every reading (table order) with the parameter
+// moved by `step` in the fit's coordinate (log10 of the value for
+// log-scale parameters), everything else held, and at the fit itself.
+// Readings the parameter cannot reach (other humidities, for a parameter
+// per humidity) carry the same value in both.
+struct DemSensitivity {
+  std::size_t parameter = 0;  // index into CandidateFit::parameters
+  double step = 0.0;
+  std::vector<double> shifted_uC_per_kg, at_fit_uC_per_kg;
+};
+
+// The standard errors (and two-standard-error profile ranges) of a fit
+// corrected by the coupled DEM (RefitWithCorrection's result, with the
+// correction it was fitted with), from the DEM's own sensitivities: the
+// reduced model's Jacobian with the columns of the given parameters
+// replaced by the DEM's differences. Where the reduced model is more (or
+// less) sensitive to a parameter than the DEM, its errors would be too
+// small (large); the profile ranges are stretched about the value by the
+// same ratio of errors.
+void ErrorsFromDemSensitivities(const ExperimentTable& table, const ReducedChargingModel& model,
+                                const std::vector<double>& correction_uC_per_kg,
+                                const std::vector<DemSensitivity>& sensitivities, CandidateFit& fit,
+                                const DiagnosisOptions& options = {});
 
 // Throws tribo::ConfigError ("WHAT: no mechanism 'x'; the library has ...")
 // for a keyword no mechanism of the registry has.
