@@ -5,6 +5,7 @@ add_library(tribocal_app
   tribocal/simulate_command.cpp
   tribocal/fit_command.cpp
   tribocal/diagnose_command.cpp
+  tribocal/export_command.cpp
   tribocal/synthesize_command.cpp
   tribocal/progress.cpp
 )

@@ -11,6 +11,7 @@ add_library(tribo_calibration
   src/response_cache.cpp
   src/result_tables.cpp
   src/run_group.cpp
+  src/statistics.cpp
   src/synthetic_table.cpp
   src/work_function_fit.cpp
 )

@@ -33,6 +33,7 @@ namespace fs = std::filesystem;
 using calibration::BedCondition;
 using calibration::ChargingResponse;
 using calibration::CurveFit;
+using calibration::CurveChoice;
 using calibration::ExperimentTable;
 using calibration::Measurement;
 using calibration::WorkFunctionFit;
@@ -303,17 +304,29 @@ calibration::ResultTable ResidualsTable(const std::vector<WorkFunctionFit>& fits
   return t;
 }
 
+nlohmann::json NumberOrNullJson(double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(); }
+
 nlohmann::json CurveJson(const CurveFit& c, int rank) {
-  nlohmann::json parameters, errors;
-  const auto names = calibration::CurveParameterNames(c.form);
+  nlohmann::json parameters = nlohmann::json::object(), errors = nlohmann::json::object();
+  const auto names = calibration::CurveParameterNames(c.form, c.parameters.size() / 2);
   for (std::size_t k = 0; k < names.size(); ++k) {
     parameters[names[k]] = c.parameters[k];
-    errors[names[k]] = std::isfinite(c.standard_errors[k]) ? nlohmann::json(c.standard_errors[k]) : nlohmann::json();
+    errors[names[k]] = NumberOrNullJson(c.standard_errors[k]);
+  }
+  nlohmann::json cov = nlohmann::json::array();
+  const std::size_t n = c.parameters.size();
+  for (std::size_t i = 0; i < n && c.covariance.size() == n * n; ++i) {
+    nlohmann::json row = nlohmann::json::array();
+    for (std::size_t j = 0; j < n; ++j) row.push_back(NumberOrNullJson(c.covariance[i * n + j]));
+    cov.push_back(row);
   }
   return {{"rank", rank},
           {"form", calibration::CurveFormName(c.form)},
           {"parameters", parameters},
           {"standard_errors", errors},
+          {"covariance", cov},
+          {"reduced_chi2", NumberOrNullJson(c.reduced_chi2())},
+          {"p_value", NumberOrNullJson(c.p_value)},
           {"chi2", c.chi2},
           {"aicc", c.aicc_defined ? nlohmann::json(c.aicc) : nlohmann::json()},
           {"leave_one_out_rms_eV", c.leave_one_out_defined ? nlohmann::json(c.leave_one_out_rms_eV) : nlohmann::json()},
@@ -322,17 +335,19 @@ nlohmann::json CurveJson(const CurveFit& c, int rank) {
 }
 
 calibration::ResultTable CurvesTable(const std::vector<CurveFit>& curves) {
-  std::vector<double> rank, k, chi2, aicc, loo, converged;
+  std::vector<double> rank, k, chi2, red, pval, aicc, loo, converged;
   std::vector<std::string> form, parameters;
   for (const auto& c : curves) {
-    const auto names = calibration::CurveParameterNames(c.form);
+    const auto names = calibration::CurveParameterNames(c.form, c.parameters.size() / 2);
     std::string params;
     for (std::size_t j = 0; j < names.size(); ++j)
       params += (j ? "; " : "") + names[j] + "=" + Text(c.parameters[j]) + " +- " + Text(c.standard_errors[j]);
     rank.push_back(static_cast<double>(rank.size() + 1));
     form.push_back(calibration::CurveFormName(c.form));
-    k.push_back(static_cast<double>(names.size()));
+    k.push_back(static_cast<double>(c.num_parameters));
     chi2.push_back(c.chi2);
+    red.push_back(c.reduced_chi2());
+    pval.push_back(c.p_value);
     aicc.push_back(c.aicc_defined ? c.aicc : Nan());
     loo.push_back(c.leave_one_out_defined ? c.leave_one_out_rms_eV : Nan());
     converged.push_back(c.converged ? 1.0 : 0.0);
@@ -343,10 +358,53 @@ calibration::ResultTable CurvesTable(const std::vector<CurveFit>& curves) {
       .Text("form", form)
       .Number("num_parameters", "1", k)
       .Number("chi2", "1", chi2)
+      .Number("reduced_chi2", "1", red)
+      .Number("p_value", "1", pval)
       .Number("aicc", "1", aicc)
       .Number("leave_one_out_rms_eV", "eV", loo)
       .Number("converged", "1", converged)
       .Text("parameters", parameters);
+  return t;
+}
+
+// Every curve's parameters and their covariance, one row per pair (what
+// `tribocal export` reads back to draw a curve's band).
+calibration::ResultTable CurveParametersTable(const std::vector<CurveFit>& curves) {
+  std::vector<std::string> form, name;
+  std::vector<double> value, se;
+  for (const auto& c : curves) {
+    const auto names = calibration::CurveParameterNames(c.form, c.parameters.size() / 2);
+    for (std::size_t j = 0; j < names.size(); ++j) {
+      form.push_back(calibration::CurveFormName(c.form));
+      name.push_back(names[j]);
+      value.push_back(c.parameters[j]);
+      se.push_back(c.standard_errors[j]);
+    }
+  }
+  calibration::ResultTable t{"curve_parameters", {}};
+  t.Text("form", form).Text("parameter", name).Number("value", "the unit in the parameter's name", value)
+      .Number("standard_error", "the unit in the parameter's name", se);
+  return t;
+}
+
+calibration::ResultTable CurveCovarianceTable(const std::vector<CurveFit>& curves) {
+  std::vector<std::string> form, row, column;
+  std::vector<double> cov;
+  for (const auto& c : curves) {
+    const auto names = calibration::CurveParameterNames(c.form, c.parameters.size() / 2);
+    const std::size_t n = names.size();
+    if (c.covariance.size() != n * n) continue;
+    for (std::size_t i = 0; i < n; ++i)
+      for (std::size_t j = 0; j < n; ++j) {
+        form.push_back(calibration::CurveFormName(c.form));
+        row.push_back(names[i]);
+        column.push_back(names[j]);
+        cov.push_back(c.covariance[i * n + j]);
+      }
+  }
+  calibration::ResultTable t{"curve_covariance", {}};
+  t.Text("form", form).Text("row_parameter", row).Text("column_parameter", column)
+      .Number("covariance", "the product of the two parameters' units", cov);
   return t;
 }
 
@@ -405,7 +463,8 @@ namespace {
 
 // The selected curve tabulated for `tribocal simulate` ([charging.humidity_curve],
 // piecewise linear), over the humidities the table covers.
-std::string HumidityCurveToml(const CurveFit& c, double rh_lo, double rh_hi, const std::string& source) {
+std::string HumidityCurveToml(const CurveFit& c, double rh_lo, double rh_hi, const std::string& source,
+                              const std::string& why) {
   std::ostringstream rh, phi;
   const int points = 21;
   for (int k = 0; k < points; ++k) {
@@ -414,7 +473,7 @@ std::string HumidityCurveToml(const CurveFit& c, double rh_lo, double rh_hi, con
     phi << (k ? ", " : "") << Text(c.Evaluate(x));
   }
   return "# Delta phi(RH) fitted by tribocal fit to " + source + ": the " + calibration::CurveFormName(c.form) +
-         " form (best AICc), tabulated over the table's humidities.\n# Paste into a `tribocal simulate` config.\n"
+         " curve (" + why + "), tabulated over the table's humidities.\n# Paste into a `tribocal simulate` config.\n"
          "[charging.humidity_curve]\nrh_percent = [" + rh.str() + "]\nwork_function_difference_eV = [" + phi.str() +
          "]\n";
 }
@@ -434,7 +493,8 @@ void RunGnuplot(const fs::path& script, const fs::path& png, const char* what) {
 
 namespace {
 
-void PlotFit(const fs::path& dir, const std::vector<CurveFit>& curves, const fs::path& png) {
+void PlotFit(const fs::path& dir, const std::vector<CurveFit>& curves, const std::optional<CurveChoice>& choice,
+             const fs::path& png) {
   const fs::path script = dir / "fit.gnuplot";
   {
     std::ofstream g(script);
@@ -445,10 +505,12 @@ void PlotFit(const fs::path& dir, const std::vector<CurveFit>& curves, const fs:
       << "plot '" << (dir / "work_function_fit.csv").string()
       << "' using 'rh_percent':'work_function_difference_eV':'standard_error_eV' with yerrorbars pt 7 title 'fitted per humidity'";
     for (std::size_t k = 0; k < curves.size(); ++k) {
+      const bool chosen = choice && curves[k].form == choice->curve.form;
       const bool best = k == 0 && curves[k].selectable();  // FitHumidityCurves ranks by AICc
       g << ", '" << (dir / "delta_phi_curve.csv").string() << "' using 1:" << k + 2 << " with lines lw "
-        << (best ? 2.5 : 1.0) << " title '" << calibration::CurveFormName(curves[k].form)
-        << (best ? " (best AICc)" : "") << "'";
+        << (chosen ? 2.5 : 1.0) << " title '" << calibration::CurveFormName(curves[k].form)
+        << (best ? (choice && choice->best_form_fails ? " (best AICc, fails its fit test)" : " (best AICc)") : "")
+        << (chosen && !best ? " (used: no form fits)" : "") << "'";
     }
     g << "\nset xlabel 'measured q/m [uC/kg]'\nset ylabel 'predicted q/m [uC/kg]'\nset key top left\n"
       << "plot '" << (dir / "residuals.csv").string()
@@ -515,12 +577,6 @@ void PlotCurves(const fs::path& dir, const ExperimentTable& table, const fs::pat
     g << "unset multiplot\n";
   }
   RunGnuplot(script, png, "q_per_m.png");
-}
-
-// The selected form: the first of FitHumidityCurves' ranking when it is
-// converged and has an AICc; -1 when none is.
-int SelectedIndex(const std::vector<CurveFit>& curves) {
-  return !curves.empty() && curves.front().selectable() ? 0 : -1;
 }
 
 }  // namespace
@@ -764,12 +820,22 @@ FitReport RunFit(const FitRequest& request) {
   nlohmann::json curves_json = nlohmann::json::array();
   for (std::size_t k = 0; k < curves.size(); ++k) curves_json.push_back(CurveJson(curves[k], static_cast<int>(k) + 1));
   record["humidity_curves"] = curves_json;
-  const int selected = SelectedIndex(curves);
-  record["selected_curve"] =
-      selected >= 0 ? nlohmann::json(calibration::CurveFormName(curves[selected].form)) : nlohmann::json();
+  // The curve to use: the best form by AICc, or the monotone curve when
+  // even that form fails its goodness-of-fit test.
+  const auto points = calibration::HumidityPoints(fits);
+  const std::optional<calibration::CurveChoice> choice = calibration::ChooseCurve(curves, points);
+  if (choice && choice->best_form_fails) {
+    curves.push_back(choice->curve);
+    record["humidity_curves"].push_back(CurveJson(choice->curve, static_cast<int>(curves.size())));
+    std::cerr << "tribocal: warning: " << choice->reason << "\n";
+  }
+  record["selected_curve"] = choice ? nlohmann::json(calibration::CurveFormName(choice->curve.form)) : nlohmann::json();
+  record["selected_curve_reason"] = choice ? nlohmann::json(choice->reason) : nlohmann::json();
+  record["best_form_fails"] = choice && choice->best_form_fails;
   record["selection"] =
-      "lowest AICc (chi^2 + 2k + 2k(k+1)/(n-k-1)) among converged fits; forms with n <= k + 1 humidities have no "
-      "AICc and are not selected";
+      "lowest AICc (chi^2 + 2k + 2k(k+1)/(n-k-1)) among converged fits, when it passes the goodness-of-fit test "
+      "(p >= 0.01 for chi^2 against the per-humidity standard errors), else the monotone curve; forms with n <= k + 1 "
+      "humidities have no AICc and are not selected";
 
   std::vector<calibration::ResultTable> tables = {FitsTable(fits), ResidualsTable(fits),
                                                   PredictedCurvesTable(in.table, fits, run.responses)};
@@ -778,17 +844,22 @@ FitReport RunFit(const FitRequest& request) {
     tables.push_back(CurveGridTable(curves));
   }
   for (const auto& t : tables) WriteText(staging.File(t.name + ".csv"), t.FormatCsv());
+  if (!curves.empty()) {
+    tables.push_back(CurveParametersTable(curves));
+    tables.push_back(CurveCovarianceTable(curves));
+  }
   tables.push_back(ResponsesTable(run.responses));
   if (request.fidelity) {
     const calibration::ResultTable t = FidelityTable(in, request, fits, model, report, record);
     WriteText(staging.File(t.name + ".csv"), t.FormatCsv());
     tables.push_back(t);
   }
-  if (selected >= 0) {
+  if (choice) {
     const auto rhs = in.table.RelativeHumidities();
     WriteText(staging.File("humidity_curve.toml"),
-              HumidityCurveToml(curves[selected], rhs.front(), rhs.back(), request.table_path));
-    report.selected_curve = calibration::CurveFormName(curves[selected].form);
+              HumidityCurveToml(choice->curve, rhs.front(), rhs.back(), request.table_path, choice->reason));
+    report.selected_curve = calibration::CurveFormName(choice->curve.form);
+    report.best_form_fails = choice->best_form_fails;
   }
   report.curves = static_cast<int>(curves.size());
   WriteText(staging.File("fit.json"), JsonText(record));
@@ -796,7 +867,7 @@ FitReport RunFit(const FitRequest& request) {
   const fs::path png = staging.File("fit.png");
   const fs::path curves_png = staging.File("q_per_m.png");
   if (request.plot) {
-    PlotFit(png.parent_path(), curves, png);
+    PlotFit(png.parent_path(), curves, choice ? std::optional<CurveChoice>(*choice) : std::nullopt, png);
     PlotCurves(png.parent_path(), in.table, curves_png);
   }
   staging.Commit();

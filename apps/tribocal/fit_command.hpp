@@ -46,6 +46,7 @@ struct FitReport {
   int from_cache = 0;                     // responses found in the cache
   std::string selected_curve;             // fit only: the form with the best AICc ("" when none)
   int curves = 0;                         // fit only: forms fitted
+  bool best_form_fails = false;           // fit only: the best form fails its goodness-of-fit test (monotone curve used)
   double validation_rms_uC_per_kg = 0.0;  // validate only: over all held-out readings
   int ranks = 1;                          // MPI ranks that shared the simulations
   double fidelity_rms_sigma = -1.0;       // fit --fidelity: RMS of (model - DEM) / sigma (-1: not run)

@@ -8,6 +8,7 @@
 #include <iostream>
 
 #include "diagnose_command.hpp"
+#include "export_command.hpp"
 #include "fit_command.hpp"
 #include "simulate_command.hpp"
 #include "synthesize_command.hpp"
@@ -110,6 +111,17 @@ int main(int argc, char** argv) {
   diagnose->add_option("--mechanisms", diag.mechanisms, "the mechanisms to try (comma-separated keywords; default: all)")
       ->delimiter(',');
 
+  tribo::app::ExportRequest exp;
+  std::string exp_form;
+  CLI::App* export_cmd = app.add_subcommand(
+      "export", "Write a fitted Delta phi(RH) curve on a humidity grid with its 1- and 2-sigma bands");
+  export_cmd->add_option("fit", exp.fit_path, "a `tribocal fit` output folder or its fit.h5")->required();
+  export_cmd->add_option("--form", exp_form, "the curve form (default: the one the fit selected)");
+  export_cmd->add_option("--rh", exp.rh_grid, "humidity grid in %: LO:HI:STEP or a,b,c (default: the fitted range, 1 % steps)");
+  export_cmd->add_option("--format", exp.format, "csv, json or toml (default: from -o's extension, else csv)");
+  export_cmd->add_option("-o,--output", exp.output_path, "the file to write (default: standard output)");
+  export_cmd->add_flag("--extrapolate", exp.extrapolate, "allow humidities outside the fitted range (marked in the output)");
+
   CLI11_PARSE(app, argc, argv);
   // fit, validate and synthesize share their simulations over MPI ranks
   // when an MPI launcher (mpirun, mpiexec, srun with PMI/PMIx) started
@@ -145,7 +157,8 @@ int main(int argc, char** argv) {
         if (!report.wrote_results) return 0;
         if (report.ranks > 1) std::printf("fit: simulations shared over %d MPI ranks\n", report.ranks);
         const std::string curve =
-            !report.selected_curve.empty() ? "best curve " + report.selected_curve
+            report.best_form_fails         ? "no form fits the humidity curve: the monotone curve is used"
+            : !report.selected_curve.empty() ? "best curve " + report.selected_curve
             : report.curves == 0           ? "no curve (one humidity)"
                                            : "no curve selected (no converged form has an AICc with " +
                                        std::to_string(report.humidities) + " humidities)";
@@ -182,6 +195,13 @@ int main(int argc, char** argv) {
                     "parameters%s\n",
                     report.fidelity_rms_sigma, report.chosen.c_str(), report.fidelity_flagged ? " (above 0.5: flagged)" : "");
       std::printf("diagnose: results in %s (read diagnosis.txt first)\n", report.output_directory.c_str());
+    }
+    if (export_cmd->parsed()) {
+      if (!exp_form.empty()) exp.form = exp_form;
+      const auto report = tribo::app::RunExport(exp);
+      if (!exp.output_path.empty())
+        std::printf("export: the %s curve at %zu humidities%s in %s\n", report.form.c_str(), report.points,
+                    report.extrapolated ? " (some extrapolated beyond the fitted range)" : "", exp.output_path.c_str());
     }
     if (synthesize->parsed()) {
       synth.progress = !synth_quiet;

@@ -56,6 +56,100 @@ std::string ResultTable::FormatCsv() const {
   return out.str();
 }
 
+const ResultColumn* ResultTable::Column(const std::string& name) const {
+  for (const auto& c : columns)
+    if (c.name == name) return &c;
+  return nullptr;
+}
+
+const ResultTable* ResultsFile::Table(const std::string& name) const {
+  for (const auto& t : tables)
+    if (t.name == name) return &t;
+  return nullptr;
+}
+
+const std::string* ResultsFile::Attribute(const std::string& name) const {
+  for (const auto& [key, value] : attributes)
+    if (key == name) return &value;
+  return nullptr;
+}
+
+namespace {
+
+std::string ReadStringAttribute(const H5::Attribute& a) {
+  const H5::DataType type = a.getDataType();
+  if (type.getClass() != H5T_STRING) return "";
+  std::string value;
+  a.read(a.getStrType(), value);
+  return value;
+}
+
+ResultColumn ReadColumn(const H5::Group& group, const std::string& name, const std::string& where) {
+  const H5::DataSet d = group.openDataSet(name);
+  const H5::DataSpace space = d.getSpace();
+  if (space.getSimpleExtentNdims() != 1) throw InputError(where + ": not a one-dimensional dataset");
+  hsize_t n = 0;
+  space.getSimpleExtentDims(&n);
+  ResultColumn c;
+  c.name = name;
+  if (d.attrExists("units")) c.units = ReadStringAttribute(d.openAttribute("units"));
+  const H5T_class_t cls = d.getTypeClass();
+  if (cls == H5T_FLOAT || cls == H5T_INTEGER) {
+    c.numbers.resize(n);
+    if (n > 0) d.read(c.numbers.data(), H5::PredType::NATIVE_DOUBLE);
+    return c;
+  }
+  if (cls != H5T_STRING) throw InputError(where + ": neither numbers nor strings");
+  const H5::StrType type = d.getStrType();
+  if (type.isVariableStr()) {
+    std::vector<char*> pointers(n, nullptr);
+    const H5::StrType memory(H5::PredType::C_S1, H5T_VARIABLE);
+    if (n > 0) d.read(pointers.data(), memory);
+    for (char* p : pointers) c.texts.emplace_back(p ? p : "");
+    if (n > 0) H5Dvlen_reclaim(memory.getId(), space.getId(), H5P_DEFAULT, pointers.data());
+  } else {
+    const std::size_t width = type.getSize();
+    std::vector<char> buffer(n * width);
+    if (n > 0) d.read(buffer.data(), type);
+    for (hsize_t r = 0; r < n; ++r) {
+      std::string t(buffer.data() + r * width, width);
+      t.erase(std::find(t.begin(), t.end(), '\0'), t.end());
+      c.texts.push_back(t);
+    }
+  }
+  return c;
+}
+
+}  // namespace
+
+ResultsFile ReadResultsHdf5(const std::string& path) {
+  ResultsFile out;
+  try {
+    H5::Exception::dontPrint();
+    if (H5::H5File::isHdf5(path) <= 0) throw InputError(path + ": not an HDF5 file");
+    const H5::H5File file(path, H5F_ACC_RDONLY);
+    for (int k = 0; k < file.getNumAttrs(); ++k) {
+      const H5::Attribute a = file.openAttribute(static_cast<unsigned>(k));
+      out.attributes.emplace_back(a.getName(), ReadStringAttribute(a));
+    }
+    for (hsize_t k = 0; k < file.getNumObjs(); ++k) {
+      const std::string name = file.getObjnameByIdx(k);
+      if (file.getObjTypeByIdx(k) != H5G_GROUP) continue;
+      const H5::Group group = file.openGroup(name);
+      ResultTable table{name, {}};
+      for (hsize_t j = 0; j < group.getNumObjs(); ++j) {
+        if (group.getObjTypeByIdx(j) != H5G_DATASET) continue;
+        const std::string column = group.getObjnameByIdx(j);
+        table.columns.push_back(ReadColumn(group, column, path + ": /" + name + "/" + column));
+      }
+      out.tables.push_back(std::move(table));
+    }
+  } catch (const H5::Exception& e) {
+    throw InputError(path + ": cannot read the results file (" + e.getDetailMsg() + ")");
+  }
+  return out;
+}
+
 void WriteResultsHdf5(const std::string& path, const ResultAttributes& inputs, const std::vector<ResultTable>& tables) {
   try {
     H5::Exception::dontPrint();

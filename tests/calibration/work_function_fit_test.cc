@@ -8,6 +8,7 @@
 #include <random>
 
 #include "tribo/calibration/humidity_curve_fit.hpp"
+#include "tribo/calibration/statistics.hpp"
 #include "tribo/dem/errors.hpp"
 
 namespace tribo::calibration {
@@ -141,7 +142,9 @@ TEST(HumidityCurveFit, EachFormRecoversItsOwnParameters) {
       {CurveForm::kLinear, {0.9, -0.008}},
       {CurveForm::kExponential, {0.9, 60.0}},
       {CurveForm::kLogistic, {0.8, 55.0, 12.0}},
-      {CurveForm::kGab, {0.85, 8.0, 0.8}}};
+      {CurveForm::kGab, {0.85, 8.0, 0.8}},
+      {CurveForm::kLogistic4, {0.8, 45.0, 10.0, 0.15}},
+      {CurveForm::kGabOffset, {0.85, 8.0, 0.8, 0.1}}};
   for (const auto& [form, truth] : cases) {
     const CurveFit fit = FitHumidityCurve(form, PointsOf(form, truth, 0.01));
     ASSERT_TRUE(fit.converged) << CurveFormName(form);
@@ -191,14 +194,110 @@ TEST(HumidityCurveFit, AiccPicksTheFormTheDataCameFrom) {
   std::normal_distribution<double> noise(0.0, 0.01);
   for (const auto& [form, truth] :
        std::vector<std::pair<CurveForm, std::vector<double>>>{{CurveForm::kLogistic, {0.8, 50.0, 8.0}},
-                                                              {CurveForm::kLinear, {0.9, -0.008}}}) {
+                                                              {CurveForm::kLinear, {0.9, -0.008}},
+                                                              {CurveForm::kLogistic4, {0.8, 50.0, 8.0, 0.25}}}) {
     auto points = PointsOf(form, truth, 0.01);
     for (auto& p : points) p.work_function_difference_eV += noise(rng);
     const auto fits = FitHumidityCurves(points);
-    ASSERT_EQ(fits.size(), 4u);
+    ASSERT_EQ(fits.size(), 6u);
     EXPECT_EQ(fits.front().form, form) << "first: " << CurveFormName(fits.front().form);
     for (std::size_t k = 1; k < fits.size(); ++k) EXPECT_LE(fits[k - 1].aicc, fits[k].aicc);
   }
+}
+
+TEST(HumidityCurveFit, EveryFormReportsItsGoodnessOfFit) {
+  // Points of a logistic with a wet limit of 0.25 eV, errors 0.01 eV: the
+  // three-parameter logistic (whose wet limit is 0) fails its test, the
+  // four-parameter one passes it.
+  const auto points = PointsOf(CurveForm::kLogistic4, {0.8, 50.0, 8.0, 0.25}, 0.01);
+  const CurveFit three = FitHumidityCurve(CurveForm::kLogistic, points);
+  const CurveFit four = FitHumidityCurve(CurveForm::kLogistic4, points);
+  EXPECT_EQ(three.num_parameters, 3);
+  EXPECT_NEAR(three.reduced_chi2(), three.chi2 / 4.0, 1e-12);
+  EXPECT_LT(three.p_value, 0.01) << three.chi2;
+  EXPECT_GT(four.p_value, 0.99) << four.chi2;  // exact points: chi^2 near 0
+  EXPECT_NEAR(three.p_value, ChiSquareSurvival(three.chi2, 4.0), 1e-15);
+}
+
+TEST(HumidityCurveFit, TheBandIsTheDeltaMethodOfTheCovariance) {
+  // sqrt(g' C g) with g from automatic differentiation, against central
+  // differences of the curve over its parameters.
+  std::mt19937_64 rng(11);
+  std::normal_distribution<double> noise(0.0, 0.01);
+  for (const CurveForm form : kAllCurveForms) {
+    const std::vector<double> truth = form == CurveForm::kLinear        ? std::vector<double>{0.9, -0.008}
+                                      : form == CurveForm::kExponential ? std::vector<double>{0.9, 60.0}
+                                      : form == CurveForm::kLogistic    ? std::vector<double>{0.8, 55.0, 12.0}
+                                      : form == CurveForm::kGab         ? std::vector<double>{0.85, 8.0, 0.8}
+                                      : form == CurveForm::kLogistic4   ? std::vector<double>{0.8, 45.0, 10.0, 0.15}
+                                                                        : std::vector<double>{0.85, 8.0, 0.8, 0.1};
+    auto points = PointsOf(form, truth, 0.01);
+    for (auto& p : points) p.work_function_difference_eV += noise(rng);
+    const CurveFit fit = FitHumidityCurve(form, points);
+    const std::size_t k = fit.parameters.size();
+    ASSERT_EQ(fit.covariance.size(), k * k) << CurveFormName(form);
+    for (const double rh : {5.0, 37.0, 72.0}) {
+      std::vector<double> g(k), p = fit.parameters;
+      for (std::size_t j = 0; j < k; ++j) {
+        const double h = 1e-6 * std::max(1.0, std::abs(p[j]));
+        p[j] = fit.parameters[j] + h;
+        const double up = EvaluateCurve(form, p, rh);
+        p[j] = fit.parameters[j] - h;
+        g[j] = (up - EvaluateCurve(form, p, rh)) / (2.0 * h);
+        p[j] = fit.parameters[j];
+      }
+      double var = 0.0;
+      for (std::size_t i = 0; i < k; ++i)
+        for (std::size_t j = 0; j < k; ++j) var += g[i] * fit.covariance[i * k + j] * g[j];
+      const double sigma = CurveSigma(form, fit.parameters, fit.covariance, rh);
+      EXPECT_GT(sigma, 0.0) << CurveFormName(form);
+      EXPECT_NEAR(sigma, std::sqrt(var), 1e-6 * std::sqrt(var)) << CurveFormName(form) << " at " << rh;
+    }
+  }
+}
+
+TEST(HumidityCurveFit, NoFormForAStaircaseGivesTheMonotoneCurve) {
+  // Two steps (0.8 eV dry, 0.5 eV between 35 and 50 %, 0.2 eV wet) with
+  // errors of 0.005 eV: no closed form follows both, so the choice falls to
+  // the monotone curve, which passes through the points and never rises.
+  std::vector<HumidityPoint> points;
+  for (const auto& [rh, phi] : std::vector<std::pair<double, double>>{
+           {10, 0.80}, {20, 0.80}, {35, 0.50}, {50, 0.50}, {65, 0.20}, {80, 0.20}, {90, 0.20}})
+    points.push_back({rh, phi, 0.005});
+  const auto fits = FitHumidityCurves(points);
+  const auto choice = ChooseCurve(fits, points);
+  ASSERT_TRUE(choice.has_value());
+  EXPECT_TRUE(choice->best_form_fails) << choice->reason;
+  EXPECT_LT(fits.front().p_value, 0.01);
+  EXPECT_EQ(choice->curve.form, CurveForm::kMonotone);
+  EXPECT_NE(choice->reason.find("no form describes the per-humidity values"), std::string::npos) << choice->reason;
+  for (const auto& q : points) EXPECT_NEAR(choice->curve.Evaluate(q.rh_percent), q.work_function_difference_eV, 1e-12);
+  for (double rh = 0.0; rh < 100.0; rh += 0.5)
+    EXPECT_LE(choice->curve.Evaluate(rh + 0.5), choice->curve.Evaluate(rh) + 1e-15) << rh;
+  // A shape a form has keeps its form.
+  const auto smooth = PointsOf(CurveForm::kLogistic, {0.8, 50.0, 8.0}, 0.01);
+  const auto kept = ChooseCurve(FitHumidityCurves(smooth), smooth);
+  ASSERT_TRUE(kept.has_value());
+  EXPECT_FALSE(kept->best_form_fails);
+  EXPECT_NE(kept->curve.form, CurveForm::kMonotone);
+}
+
+TEST(HumidityCurveFit, TheMonotoneCurvePoolsViolatorsIntoWeightedMeans) {
+  // A falling curve with one rise (30 -> 50 %): those two are pooled into
+  // their weighted mean, with the variance of that mean.
+  const std::vector<HumidityPoint> points = {{10, 0.9, 0.01}, {30, 0.6, 0.01}, {50, 0.7, 0.02}, {70, 0.3, 0.01}};
+  const CurveFit m = MonotoneCurve(points);
+  const double w1 = 1.0 / (0.01 * 0.01), w2 = 1.0 / (0.02 * 0.02), mean = (w1 * 0.6 + w2 * 0.7) / (w1 + w2);
+  EXPECT_EQ(m.num_parameters, 3);  // three blocks
+  EXPECT_NEAR(m.Evaluate(30.0), mean, 1e-12);
+  EXPECT_NEAR(m.Evaluate(50.0), mean, 1e-12);
+  EXPECT_NEAR(m.Evaluate(10.0), 0.9, 1e-12);
+  EXPECT_NEAR(m.Evaluate(0.0), 0.9, 1e-12);    // constant beyond the ends
+  EXPECT_NEAR(m.Evaluate(100.0), 0.3, 1e-12);
+  const std::size_t n = 4, k = 2 * n;
+  EXPECT_NEAR(m.covariance[(n + 1) * k + (n + 2)], 1.0 / (w1 + w2), 1e-15);
+  EXPECT_NEAR(CurveSigma(CurveForm::kMonotone, m.parameters, m.covariance, 30.0), std::sqrt(1.0 / (w1 + w2)), 1e-9);
+  EXPECT_NEAR(m.chi2, w1 * std::pow(mean - 0.6, 2) + w2 * std::pow(mean - 0.7, 2), 1e-9);
 }
 
 TEST(HumidityCurveFit, TooFewHumiditiesForAForm) {

@@ -32,13 +32,10 @@
 
 #include "tribo/calibration/experiment_table.hpp"
 #include "tribo/calibration/reduced_kinetics.hpp"
+#include "tribo/calibration/statistics.hpp"
 #include "tribo/dem/charge_mechanisms.hpp"
 
 namespace tribo::calibration {
-
-// Upper tail of the chi^2 distribution, P(X >= chi2) for `dof` degrees of
-// freedom (regularized incomplete gamma; 1 for dof <= 0).
-double ChiSquareSurvival(double chi2, double dof);
 
 struct DiagnosisOptions {
   // The baseline explains the table when the p-value of its chi^2 is at

@@ -1,11 +1,12 @@
 // Curve forms for Delta phi(RH) (DESIGN.md sec. 2.5), fitted to the
 // per-humidity fits (weights 1/standard error^2) and ranked by AICc, with the
-// leave-one-humidity-out prediction error of each form. Each fit is a global
-// search with NLopt over the shape parameters (controlled random search in
-// their bounds, fixed seed; the amplitude is solved for by linear least
-// squares at every point) and Ceres Solver from its result and from a few
-// fixed starts, the lowest chi^2 kept; Ceres' covariance gives the standard
-// errors.
+// leave-one-humidity-out prediction error of each form and its goodness of
+// fit (chi^2 against the per-humidity standard errors and its p-value). Each
+// fit is a global search with NLopt over the shape parameters (controlled
+// random search in their bounds, fixed seed; the amplitudes are solved for by
+// linear least squares at every point) and Ceres Solver from its result and
+// from a few fixed starts, the lowest chi^2 kept; Ceres' covariance gives the
+// standard errors.
 //   linear       Delta phi = a + b RH
 //   exponential  Delta phi = phi0 exp(-RH / RH_e)
 //   logistic     Delta phi = phi0 / (1 + exp((RH - RH_50) / w))
@@ -14,8 +15,18 @@
 //                theta(x) = C K x / ((1 - K x) (1 - K x + C K x)): the
 //                work-function difference screened by the adsorbed water,
 //                fully at saturation.
+//   logistic4    Delta phi = phi_wet + (phi_dry - phi_wet) / (1 + exp((RH - RH_50) / w)):
+//                a dry plateau and a wet limit that need not be zero.
+//   gab_offset   Delta phi = phi_wet + (phi0 - phi_wet) (1 - theta(x) / theta(1)):
+//                the isotherm's screening, incomplete at saturation.
+// and, for when no closed form fits, the monotone curve: the per-humidity
+// values made monotone by weighted isotonic regression (pool adjacent
+// violators) and joined by a monotone cubic (Fritsch-Carlson), constant
+// beyond the end humidities (MonotoneCurve).
 #pragma once
 
+#include <limits>
+#include <optional>
 #include <span>
 #include <string>
 #include <vector>
@@ -24,15 +35,28 @@
 
 namespace tribo::calibration {
 
-enum class CurveForm { kLinear, kExponential, kLogistic, kGab };
-inline constexpr CurveForm kAllCurveForms[] = {CurveForm::kLinear, CurveForm::kExponential, CurveForm::kLogistic,
-                                               CurveForm::kGab};
+enum class CurveForm { kLinear, kExponential, kLogistic, kGab, kLogistic4, kGabOffset, kMonotone };
+// The closed forms, each fitted by FitHumidityCurves.
+inline constexpr CurveForm kAllCurveForms[] = {CurveForm::kLinear,   CurveForm::kExponential, CurveForm::kLogistic,
+                                               CurveForm::kGab,      CurveForm::kLogistic4,   CurveForm::kGabOffset};
 
 std::string CurveFormName(CurveForm form);
-// Parameter names with units, in the order of CurveFit::parameters.
-std::vector<std::string> CurveParameterNames(CurveForm form);
+// The form of a name ("logistic4"); false when there is none.
+bool CurveFormOf(const std::string& name, CurveForm& form);
+// Parameter names with units, in the order of CurveFit::parameters (for the
+// monotone curve: rh_<k>_percent then delta_phi_<k>_eV for each knot k).
+std::vector<std::string> CurveParameterNames(CurveForm form, std::size_t knots = 0);
 // Delta phi in eV of `form` with `parameters` at rh_percent.
 double EvaluateCurve(CurveForm form, std::span<const double> parameters, double rh_percent);
+// The gradient of EvaluateCurve over the parameters (automatic
+// differentiation for the closed forms, exact for the monotone curve's
+// values; zero over its knot humidities, which are not fitted).
+std::vector<double> CurveGradient(CurveForm form, std::span<const double> parameters, double rh_percent);
+// The 1-sigma uncertainty of the curve at rh_percent from the parameters'
+// covariance (row-major, k x k) by the delta method, sqrt(g' C g) with g
+// the gradient; NaN when the covariance holds a NaN where g is not zero.
+double CurveSigma(CurveForm form, std::span<const double> parameters, std::span<const double> covariance,
+                  double rh_percent);
 
 // One humidity's Delta phi with its standard error: what the curves are fitted to.
 struct HumidityPoint {
@@ -45,8 +69,19 @@ struct CurveFit {
   CurveForm form = CurveForm::kLinear;
   std::vector<double> parameters;
   std::vector<double> standard_errors;  // from Ceres' covariance (NaN when it is singular)
+  // The parameters' covariance, row-major k x k (NaN rows and columns for a
+  // parameter on its bound; all NaN when singular).
+  std::vector<double> covariance;
   double chi2 = 0.0;
   int num_points = 0;
+  int num_parameters = 0;
+  // The goodness of fit: P(chi^2 >= this chi^2) for num_points -
+  // num_parameters degrees of freedom (NaN without a degree of freedom). A
+  // form with p < 0.01 does not describe the per-humidity values.
+  double p_value = 0.0;
+  double reduced_chi2() const {
+    return num_points > num_parameters ? chi2 / (num_points - num_parameters) : std::numeric_limits<double>::quiet_NaN();
+  }
   // chi^2 + 2k + 2k(k+1)/(n-k-1); only defined when n > k + 1.
   double aicc = 0.0;
   bool aicc_defined = false;
@@ -74,6 +109,25 @@ CurveFit FitHumidityCurve(CurveForm form, std::span<const HumidityPoint> points)
 // best AICc first; then converged fits without an AICc and then fits that
 // did not converge, each in the order of kAllCurveForms.
 std::vector<CurveFit> FitHumidityCurves(std::span<const HumidityPoint> points);
+
+// The monotone curve through the points (at least 2): see the header's
+// first lines. Its parameters are the knots (the points' humidities, then
+// their isotonic values, one value per point; pooled points share one); the
+// covariance of the values is that of the pooled weighted means. Not ranked
+// by AICc (selectable() is false); its chi^2 and p-value are against the
+// points like the forms'.
+CurveFit MonotoneCurve(std::span<const HumidityPoint> points);
+
+// The curve a researcher should use: the best form by AICc when it passes
+// its goodness-of-fit test (p >= 0.01), else the monotone curve (also when
+// no form has an AICc but the points allow a monotone curve). `fits` as
+// FitHumidityCurves returns them; nullopt when there are fewer than 2 points.
+struct CurveChoice {
+  CurveFit curve;
+  bool best_form_fails = false;  // the best form has p < 0.01
+  std::string reason;            // a sentence, for the output
+};
+std::optional<CurveChoice> ChooseCurve(std::span<const CurveFit> fits, std::span<const HumidityPoint> points);
 
 // The converged per-humidity fits with a positive standard error.
 std::vector<HumidityPoint> HumidityPoints(std::span<const WorkFunctionFit> fits);

@@ -31,6 +31,8 @@ struct ResultTable {
     return *this;
   }
   std::size_t rows() const;
+  // The column of that name; nullptr when the table has none.
+  const ResultColumn* Column(const std::string& name) const;
   // CSV with a header of the column names; numbers in shortest round-trip
   // form (NaN written empty), texts quoted when they hold a comma or quote.
   std::string FormatCsv() const;
@@ -41,5 +43,18 @@ using ResultAttributes = std::vector<std::pair<std::string, std::string>>;
 // Writes every table to `path` (created or overwritten). Throws
 // tribo::InputError when the file cannot be written.
 void WriteResultsHdf5(const std::string& path, const ResultAttributes& inputs, const std::vector<ResultTable>& tables);
+
+// A results file read back: the root's string attributes and every group
+// of one-dimensional datasets as a table (numbers as doubles, strings as
+// texts, columns in the file's name order, units from their attributes).
+struct ResultsFile {
+  ResultAttributes attributes;
+  std::vector<ResultTable> tables;
+  const ResultTable* Table(const std::string& name) const;
+  const std::string* Attribute(const std::string& name) const;
+};
+// Throws tribo::InputError ("PATH: ...") for a file that is not HDF5 or a
+// dataset that is neither 1-D numbers nor 1-D strings.
+ResultsFile ReadResultsHdf5(const std::string& path);
 
 }  // namespace tribo::calibration
