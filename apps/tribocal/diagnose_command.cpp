@@ -467,6 +467,7 @@ DiagnoseReport RunDiagnose(const DiagnoseRequest& request) {
   FitRequest fit;
   fit.table_path = request.table_path;
   fit.config_path = request.config_path;
+  fit.sigma = request.sigma;
   fit.output_directory = request.output_directory;
   fit.cache_directory = request.cache_directory;
   fit.threads = request.threads;

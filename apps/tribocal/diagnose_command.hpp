@@ -9,6 +9,8 @@
 #include <string>
 #include <vector>
 
+#include "tribo/calibration/experiment_table.hpp"
+
 namespace tribo::app {
 
 struct DiagnoseRequest {
@@ -22,6 +24,7 @@ struct DiagnoseRequest {
   bool fidelity = true;                    // the coupled DEM at the chosen model's parameters
   bool pairs = true;                       // also the best mechanism paired with each other
   std::vector<std::string> mechanisms;     // the mechanisms tried (empty: every one of the library)
+  calibration::SigmaOptions sigma;         // as for `tribocal fit`
 };
 
 struct DiagnoseReport {

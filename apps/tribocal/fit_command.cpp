@@ -48,7 +48,7 @@ double Nan() { return std::numeric_limits<double>::quiet_NaN(); }
 
 FitInputs ReadInputs(const FitRequest& request) {
   FitInputs in;
-  in.table = calibration::ReadExperimentTable(request.table_path);
+  in.table = calibration::ReadExperimentTable(request.table_path, request.sigma);
   in.config = ReadSimulateConfig(request.config_path);
   in.config_text = FileText(request.config_path);
   const SimulateConfig& c = in.config;
@@ -224,6 +224,15 @@ nlohmann::json InputsRecord(const FitInputs& in, const FitRequest& request, cons
   return {{"command", std::string("tribocal ") + command},
           {"table", request.table_path},
           {"table_comments", in.table.comments},
+          {"sigma_source", in.table.sigma_source},
+          {"table_dialect", in.table.dialect.empty() ? std::string("comma-separated") : in.table.dialect},
+          {"unused_columns", in.table.unused_columns.empty()
+                                 ? std::string("none")
+                                 : [&] {
+                                     std::string u;
+                                     for (const auto& c : in.table.unused_columns) u += (u.empty() ? "" : ", ") + c;
+                                     return u + ": read and checked, not used by the models";
+                                   }()},
           {"table_text", FileText(request.table_path)},
           {"config", request.config_path},
           {"config_text", in.config_text},

@@ -36,6 +36,9 @@ struct FitRequest {
   // fit: run the coupled DEM at the fitted Delta phi for every humidity and
   // bed condition and report the forward model's difference in sigma.
   bool fidelity = false;
+  // A table without a sigma column: sigma from the replicates (default) or
+  // max(relative |q/m|, floor) (--sigma-rel, --sigma-floor).
+  calibration::SigmaOptions sigma;
 };
 
 struct FitReport {

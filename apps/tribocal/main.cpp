@@ -39,6 +39,7 @@ int main(int argc, char** argv) {
   int fit_threads = 0;
   bool fit_quiet = false, fit_no_plot = false;
   std::string cache;
+  double sigma_rel = 0.0;
   auto add_fit_options = [&](CLI::App* command, const char* default_output) {
     fit_request.output_directory = default_output;
     command->add_option("table", fit_request.table_path,
@@ -54,6 +55,9 @@ int main(int argc, char** argv) {
                         "coupled (the DEM's response at 1 eV, scaled) or reduced (the charge model replayed on the "
                         "run's record)")
         ->capture_default_str();
+    command->add_option("--sigma-rel", sigma_rel,
+                        "a table without a sigma column: sigma = max(R |q/m|, floor) (default: from the replicates)");
+    command->add_option("--sigma-floor", fit_request.sigma.floor_uC_per_kg, "the smallest sigma with --sigma-rel, uC/kg");
     command->add_option("--realizations", fit_request.realizations,
                         "packings per bed condition (seeds seed, seed+1, ...): their mean is the model, their "
                         "variance is added to sigma^2")
@@ -108,6 +112,10 @@ int main(int argc, char** argv) {
   diagnose->add_flag("--no-fidelity", diag_no_fidelity,
                      "skip the coupled-DEM check of the chosen model (it runs one bed per humidity and mass loading)");
   diagnose->add_flag("--no-pairs", diag_no_pairs, "fit single mechanisms only");
+  double diag_sigma_rel = 0.0;
+  diagnose->add_option("--sigma-rel", diag_sigma_rel,
+                       "a table without a sigma column: sigma = max(R |q/m|, floor) (default: from the replicates)");
+  diagnose->add_option("--sigma-floor", diag.sigma.floor_uC_per_kg, "the smallest sigma with --sigma-rel, uC/kg");
   diagnose->add_option("--mechanisms", diag.mechanisms, "the mechanisms to try (comma-separated keywords; default: all)")
       ->delimiter(',');
 
@@ -150,6 +158,7 @@ int main(int argc, char** argv) {
     if (fit->parsed() || validate->parsed()) {
       if (!cache.empty()) fit_request.cache_directory = cache;
       if (fit->count("--threads") || validate->count("--threads")) fit_request.threads = fit_threads;
+      if (fit->count("--sigma-rel") || validate->count("--sigma-rel")) fit_request.sigma.relative = sigma_rel;
       fit_request.progress = !fit_quiet;
       fit_request.plot = !fit_no_plot;
       if (fit->parsed()) {
@@ -181,6 +190,7 @@ int main(int argc, char** argv) {
     if (diagnose->parsed()) {
       if (!diag_cache.empty()) diag.cache_directory = diag_cache;
       if (diagnose->count("--threads")) diag.threads = diag_threads;
+      if (diagnose->count("--sigma-rel")) diag.sigma.relative = diag_sigma_rel;
       diag.progress = !diag_quiet;
       diag.plot = !diag_no_plot;
       diag.fidelity = !diag_no_fidelity;

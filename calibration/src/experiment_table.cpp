@@ -5,6 +5,7 @@
 #include <charconv>
 #include <cmath>
 #include <fstream>
+#include <limits>
 #include <map>
 #include <sstream>
 #include <tuple>
@@ -22,11 +23,11 @@ std::string_view Trim(std::string_view s) {
   return s;
 }
 
-std::vector<std::string_view> SplitFields(std::string_view line) {
+std::vector<std::string_view> SplitFields(std::string_view line, char separator) {
   std::vector<std::string_view> fields;
   std::size_t start = 0;
   while (true) {
-    const std::size_t comma = line.find(',', start);
+    const std::size_t comma = line.find(separator, start);
     fields.push_back(Trim(line.substr(start, comma == std::string_view::npos ? std::string_view::npos : comma - start)));
     if (comma == std::string_view::npos) break;
     start = comma + 1;
@@ -43,8 +44,12 @@ std::string RequiredColumnList() {
 std::string AllowedColumns() {
   std::string optional;
   for (auto c : kOptionalColumns) optional += (optional.empty() ? "" : ", ") + std::string(c);
-  return RequiredColumnList() + " (required); " + optional + " (optional)";
+  return RequiredColumnList() + " (required; sigma_uC_per_kg may be left out for replicate readings or with "
+         "--sigma-rel); " + optional + " (optional)";
 }
+
+// The required columns a table must have (sigma can be made otherwise).
+bool MustHave(std::string_view column) { return column != "sigma_uC_per_kg"; }
 
 // A header name that is a known quantity with another or no unit gets a
 // message that names the unit the table must use.
@@ -139,8 +144,12 @@ class TableBuilder {
     m.mass_loading_g = r.InRange("mass_loading_g", required("mass_loading_g"), 0.0, true, kInf, true, "(0, inf) g");
     m.time_s = r.InRange("time_s", required("time_s"), 0.0, false, kInf, true, "[0, inf) s");
     m.q_per_m_uC_per_kg = r.Number("q_per_m_uC_per_kg", required("q_per_m_uC_per_kg"));
-    m.sigma_uC_per_kg =
-        r.InRange("sigma_uC_per_kg", required("sigma_uC_per_kg"), 0.0, true, kInf, true, "(0, inf) uC/kg");
+    if (const auto sigma = field("sigma_uC_per_kg")) {
+      m.sigma_uC_per_kg = r.InRange("sigma_uC_per_kg", *sigma, 0.0, true, kInf, true, "(0, inf) uC/kg");
+    } else {
+      m.sigma_uC_per_kg = std::numeric_limits<double>::quiet_NaN();  // made in Finish
+      has_sigma_ = false;
+    }
     if (auto v = optional("frequency_hz")) m.frequency_hz = r.InRange("frequency_hz", *v, 0.0, true, kInf, true, "(0, inf) Hz");
     if (auto v = optional("amplitude_mm")) m.amplitude_mm = r.InRange("amplitude_mm", *v, 0.0, true, kInf, true, "(0, inf) mm");
     if (auto v = optional("temperature_C"))
@@ -151,8 +160,10 @@ class TableBuilder {
 
     const Key key{m.rh_percent, m.mass_loading_g, m.time_s, m.frequency_hz.value_or(-1.0),
                   m.amplitude_mm.value_or(-1.0), m.temperature_C.value_or(-1000.0), m.replicate.value_or(-1)};
+    wheres_.push_back(where);
+    // Without a sigma column, rows of one condition are the replicates that make it.
     const auto [it, fresh] = seen_.emplace(key, place);
-    if (!fresh) {
+    if (!fresh && has_sigma_) {
       std::ostringstream out;
       out << where << ": duplicated condition (rh_percent " << m.rh_percent << ", mass_loading_g "
           << m.mass_loading_g << ", time_s " << m.time_s << ", and the same optional columns), first on "
@@ -162,11 +173,104 @@ class TableBuilder {
     table_.rows.push_back(m);
   }
 
+  // Gives every reading its sigma (see SigmaOptions) and notes the columns
+  // read but not used.
+  void Finish(const SigmaOptions& options) {
+    auto& rows = table_.rows;
+    for (const Measurement& m : rows) {
+      if (m.temperature_C) Note("temperature_C");
+      if (m.collected_fraction) Note("collected_fraction");
+    }
+    if (!options.relative && options.floor_uC_per_kg != 0.0)
+      throw InputError(table_.source + ": --sigma-floor is used with --sigma-rel only");
+    if (has_sigma_) {
+      if (options.relative)
+        throw InputError(table_.source + ": the table has a sigma_uC_per_kg column; --sigma-rel is for tables "
+                         "without one");
+      table_.sigma_source = "the table's sigma_uC_per_kg column";
+      return;
+    }
+    if (options.relative) {
+      const double r = *options.relative, floor = options.floor_uC_per_kg;
+      if (!(r > 0.0) || !std::isfinite(r))
+        throw InputError("--sigma-rel must be a relative uncertainty > 0; got " + std::to_string(r));
+      if (!(floor >= 0.0) || !std::isfinite(floor))
+        throw InputError("--sigma-floor must be >= 0 uC/kg; got " + std::to_string(floor));
+      for (std::size_t i = 0; i < rows.size(); ++i) {
+        rows[i].sigma_uC_per_kg = std::max(r * std::abs(rows[i].q_per_m_uC_per_kg), floor);
+        if (!(rows[i].sigma_uC_per_kg > 0.0))
+          throw InputError(wheres_[i] + ": q/m is 0 and --sigma-floor is 0, so sigma would be 0; give --sigma-floor");
+      }
+      std::ostringstream out;
+      out << "max(" << r << " |q/m|, " << floor << " uC/kg) for every reading (--sigma-rel, --sigma-floor)";
+      table_.sigma_source = out.str();
+      return;
+    }
+    // Pool the replicates of each condition: mean, standard error of the mean.
+    std::map<Key, std::vector<std::size_t>> groups;
+    std::vector<Key> order;
+    for (std::size_t i = 0; i < rows.size(); ++i) {
+      const Measurement& m = rows[i];
+      const Key key{m.rh_percent, m.mass_loading_g, m.time_s, m.frequency_hz.value_or(-1.0),
+                    m.amplitude_mm.value_or(-1.0), m.temperature_C.value_or(-1000.0), -1};
+      auto& g = groups[key];
+      if (g.empty()) order.push_back(key);
+      g.push_back(i);
+    }
+    std::vector<Measurement> pooled;
+    std::size_t fewest = rows.size(), most = 0;
+    for (const Key& key : order) {
+      const auto& g = groups[key];
+      const Measurement& first = rows[g.front()];
+      std::ostringstream condition;
+      condition << "rh_percent " << first.rh_percent << ", mass_loading_g " << first.mass_loading_g << ", time_s "
+                << first.time_s;
+      if (g.size() < 2)
+        throw InputError(wheres_[g.front()] + ": the table has no sigma_uC_per_kg column and the reading at " +
+                         condition.str() +
+                         " has no replicate; add a sigma_uC_per_kg column, or give --sigma-rel R (the instrument's "
+                         "relative uncertainty) with --sigma-floor F (uC/kg)");
+      double mean = 0.0;
+      for (const std::size_t i : g) mean += rows[i].q_per_m_uC_per_kg;
+      mean /= static_cast<double>(g.size());
+      double ss = 0.0;
+      for (const std::size_t i : g) ss += (rows[i].q_per_m_uC_per_kg - mean) * (rows[i].q_per_m_uC_per_kg - mean);
+      const double n = static_cast<double>(g.size());
+      const double se = std::sqrt(ss / (n - 1.0) / n);
+      if (!(se > 0.0))
+        throw InputError(wheres_[g.front()] + ": the " + std::to_string(g.size()) + " replicates at " +
+                         condition.str() +
+                         " agree exactly, so their standard error is 0; add a sigma_uC_per_kg column, or give "
+                         "--sigma-rel R with --sigma-floor F (uC/kg)");
+      Measurement m = first;
+      m.q_per_m_uC_per_kg = mean;
+      m.sigma_uC_per_kg = se;
+      m.replicate.reset();
+      m.readings = static_cast<int>(g.size());
+      pooled.push_back(m);
+      fewest = std::min(fewest, g.size());
+      most = std::max(most, g.size());
+    }
+    std::ostringstream out;
+    out << "the standard error of the mean of the replicates (" << rows.size() << " readings pooled into "
+        << pooled.size() << " conditions, " << fewest << (most > fewest ? "-" + std::to_string(most) : "")
+        << " each)";
+    table_.sigma_source = out.str();
+    rows = std::move(pooled);
+  }
+
  private:
+  void Note(const char* column) {
+    auto& u = table_.unused_columns;
+    if (std::find(u.begin(), u.end(), column) == u.end()) u.emplace_back(column);
+  }
+
   // Conditions seen so far, for duplicates: everything but the reading itself.
   using Key = std::tuple<double, double, double, double, double, double, std::int64_t>;
   ExperimentTable& table_;
   std::map<Key, std::string> seen_;
+  std::vector<std::string> wheres_;  // per row, for messages
+  bool has_sigma_ = true;
 };
 
 }  // namespace
@@ -193,10 +297,25 @@ std::vector<Measurement> ExperimentTable::AtHumidity(double rh_percent) const {
   return out;
 }
 
-ExperimentTable ParseExperimentTable(std::string_view text, const std::string& source) {
+// A field of a ';'-separated table with a decimal comma, as a number's text
+// ("1,5" -> "1.5"); a thousands separator is refused.
+std::string DecimalPoint(std::string_view field, const std::string& where, std::string_view name) {
+  std::string t(field);
+  const auto commas = std::count(t.begin(), t.end(), ',');
+  if (commas > 1 || (commas == 1 && t.find('.') != std::string::npos))
+    throw InputError(where + ": field '" + std::string(name) + "': '" + t +
+                     "' has a thousands separator; write the number without it (a ';'-separated table is read with "
+                     "decimal commas)");
+  std::replace(t.begin(), t.end(), ',', '.');
+  return t;
+}
+
+ExperimentTable ParseExperimentTable(std::string_view text, const std::string& source, const SigmaOptions& sigma) {
   ExperimentTable table;
   table.source = source;
   if (text.substr(0, 3) == "\xEF\xBB\xBF") text.remove_prefix(3);  // UTF-8 byte-order mark
+  char separator = ',';
+  std::vector<std::string> converted;  // the current row's fields with decimal points
 
   std::vector<std::string> columns;
   std::map<std::string, std::size_t> column_index;
@@ -215,7 +334,26 @@ ExperimentTable ParseExperimentTable(std::string_view text, const std::string& s
       if (columns.empty()) table.comments.emplace_back(Trim(line.substr(1)));
       continue;
     }
-    const auto fields = SplitFields(line);
+    if (columns.empty()) {  // the header sets the separator
+      const bool semicolon = line.find(';') != std::string_view::npos, comma = line.find(',') != std::string_view::npos;
+      if (semicolon && comma)
+        throw InputError(source + ":" + std::to_string(line_number) +
+                         ": the header mixes ',' and ';'; separate the columns by one of them");
+      if (semicolon) {
+        separator = ';';
+        table.dialect = "';'-separated, decimal commas";
+      }
+    } else if (separator == ',' && line.find(';') != std::string_view::npos) {
+      throw InputError(source + ":" + std::to_string(line_number) +
+                       ": ';' in a table whose header is comma-separated; use one separator throughout");
+    }
+    auto fields = SplitFields(line, separator);
+    if (separator == ';' && !columns.empty() && fields.size() == columns.size()) {
+      converted.clear();
+      for (std::size_t k = 0; k < fields.size(); ++k)
+        converted.push_back(DecimalPoint(fields[k], source + ":" + std::to_string(line_number), columns[k]));
+      for (std::size_t k = 0; k < fields.size(); ++k) fields[k] = converted[k];
+    }
     if (columns.empty()) {  // the header
       for (std::size_t k = 0; k < fields.size(); ++k) {
         const std::string name(fields[k]);
@@ -229,7 +367,7 @@ ExperimentTable ParseExperimentTable(std::string_view text, const std::string& s
         columns.push_back(name);
       }
       for (auto required : kRequiredColumns)
-        if (!column_index.count(std::string(required)))
+        if (MustHave(required) && !column_index.count(std::string(required)))
           throw InputError(source + ":" + std::to_string(line_number) + ": missing column '" +
                            std::string(required) + "'; required: " + RequiredColumnList());
       continue;
@@ -247,10 +385,11 @@ ExperimentTable ParseExperimentTable(std::string_view text, const std::string& s
   }
   if (columns.empty()) throw InputError(source + ": no header line (the first line that is not a '#' comment)");
   if (table.rows.empty()) throw InputError(source + ": the table has a header but no rows");
+  builder.Finish(sigma);
   return table;
 }
 
-ExperimentTable ReadExperimentTableHdf5(const std::string& path) {
+ExperimentTable ReadExperimentTableHdf5(const std::string& path, const SigmaOptions& sigma) {
   ExperimentTable table;
   table.source = path;
   H5::Exception::dontPrint();
@@ -311,7 +450,7 @@ ExperimentTable ReadExperimentTableHdf5(const std::string& path) {
     throw InputError(path + ": cannot read the experiment table (" + e.getDetailMsg() + ")");
   }
   for (auto required : kRequiredColumns)
-    if (!columns.count(std::string(required)))
+    if (MustHave(required) && !columns.count(std::string(required)))
       throw InputError(path + ": missing dataset /" + std::string(required) +
                        "; required: " + RequiredColumnList());
   TableBuilder builder(table);
@@ -324,20 +463,21 @@ ExperimentTable ReadExperimentTableHdf5(const std::string& path) {
     });
   }
   if (table.rows.empty()) throw InputError(path + ": the table has no rows");
+  builder.Finish(sigma);
   return table;
 }
 
-ExperimentTable ReadExperimentTable(const std::string& path) {
+ExperimentTable ReadExperimentTable(const std::string& path, const SigmaOptions& sigma) {
   const auto dot = path.find_last_of('.');
   std::string extension = dot == std::string::npos ? "" : path.substr(dot);
   for (char& c : extension) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  if (extension == ".h5" || extension == ".hdf5") return ReadExperimentTableHdf5(path);
+  if (extension == ".h5" || extension == ".hdf5") return ReadExperimentTableHdf5(path, sigma);
   std::ifstream in(path, std::ios::binary);
   if (!in) throw InputError(path + ": cannot open the experiment table");
   std::ostringstream text;
   text << in.rdbuf();
   if (in.bad()) throw InputError(path + ": cannot read the experiment table");
-  return ParseExperimentTable(text.str(), path);
+  return ParseExperimentTable(text.str(), path, sigma);
 }
 
 }  // namespace tribo::calibration

@@ -7,10 +7,12 @@
 
 #include <chrono>
 #include <nlohmann/json.hpp>
+#include <sstream>
 #include <thread>
 
 #include "../dem_core/hdf5_test_support.hpp"
 #include "simulate_test_support.hpp"
+#include "tribo/calibration/text.hpp"
 
 namespace tribo::app::testing {
 namespace {
@@ -139,6 +141,64 @@ TEST_F(FitCli, FitRecoversTheAnswerKeyAndReusesItsSimulations) {
   ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_NE(r.out.find("0 bed(s) simulated, 2 from the cache"), std::string::npos) << r.out;
   EXPECT_EQ(ReadText(fs::path(out) / "work_function_fit.csv"), first);
+}
+
+TEST_F(FitCli, ReplicatesWithoutSigmaFitAsTheTableWithItsSigma) {
+  // Each reading q +- sigma written as two replicates q + sigma and q - sigma,
+  // without a sigma column: pooled, they are q with the standard error
+  // sigma again, so the fit is the original one.
+  std::string replicates = "# replicates\nrh_percent,mass_loading_g,time_s,q_per_m_uC_per_kg\n";
+  bool header = false;
+  for (const auto& line : Lines(ReadText(table))) {
+    if (line.empty() || line[0] == '#') continue;
+    if (!header) {
+      header = true;
+      continue;
+    }
+    std::vector<std::string> f;
+    std::stringstream in(line);
+    for (std::string x; std::getline(in, x, ',');) f.push_back(x);
+    const double q = std::stod(f[3]), s = std::stod(f[4]);
+    for (const double v : {q + s, q - s})
+      replicates += f[0] + "," + f[1] + "," + f[2] + "," + calibration::RoundTripText(v) + "\n";
+  }
+  const fs::path pooled = tmp.case_dir() / "replicates.csv";
+  WriteText(pooled, replicates);
+  const std::string a = (tmp.root() / "a").string(), b = (tmp.root() / "b").string();
+  ASSERT_EQ(RunTribocalCommand(tmp, "fit", {table, "-c", tmp.config().string(), "-o", a, "-q", "--no-plot"}).exit_code, 0);
+  const RunResult r =
+      RunTribocalCommand(tmp, "fit", {pooled.string(), "-c", tmp.config().string(), "-o", b, "-q", "--no-plot"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto fa = nlohmann::json::parse(ReadText(fs::path(a) / "fit.json"));
+  const auto fb = nlohmann::json::parse(ReadText(fs::path(b) / "fit.json"));
+  EXPECT_EQ(fb["sigma_source"].get<std::string>(),
+            "the standard error of the mean of the replicates (24 readings pooled into 12 conditions, 2 each)");
+  EXPECT_EQ(fa["sigma_source"].get<std::string>(), "the table's sigma_uC_per_kg column");
+  for (int k = 0; k < 3; ++k) {
+    const auto &x = fa["work_function_fits"][k], &y = fb["work_function_fits"][k];
+    EXPECT_NEAR(y["work_function_difference_eV"].get<double>(), x["work_function_difference_eV"].get<double>(), 1e-9);
+    EXPECT_NEAR(y["standard_error_eV"].get<double>(), x["standard_error_eV"].get<double>(), 1e-9);
+  }
+  // One reading without sigma and without a replicate: one message, no results.
+  const fs::path single = tmp.case_dir() / "single.csv";
+  WriteText(single, "rh_percent,mass_loading_g,time_s,q_per_m_uC_per_kg\n20,0.05,1,-3\n");
+  const std::string c = (tmp.root() / "c").string();
+  const RunResult bad =
+      RunTribocalCommand(tmp, "fit", {single.string(), "-c", tmp.config().string(), "-o", c, "-q", "--no-plot"});
+  EXPECT_EQ(bad.exit_code, 2);
+  EXPECT_NE(bad.err.find(single.string() + ":2: the table has no sigma_uC_per_kg column and the reading at "
+                                            "rh_percent 20, mass_loading_g 0.05, time_s 1 has no replicate; add a "
+                                            "sigma_uC_per_kg column, or give --sigma-rel R"),
+            std::string::npos)
+      << bad.err;
+  EXPECT_FALSE(fs::exists(c));
+  // --sigma-rel gives it one.
+  const RunResult rel = RunTribocalCommand(
+      tmp, "fit", {single.string(), "-c", tmp.config().string(), "-o", c, "-q", "--no-plot", "--sigma-rel", "0.05"});
+  ASSERT_EQ(rel.exit_code, 0) << rel.err;
+  EXPECT_NE(nlohmann::json::parse(ReadText(fs::path(c) / "fit.json"))["sigma_source"].get<std::string>().find(
+                "max(0.05 |q/m|, 0 uC/kg)"),
+            std::string::npos);
 }
 
 TEST_F(FitCli, ARunLeavesNoFileOfAnEarlierOne) {

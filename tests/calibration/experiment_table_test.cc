@@ -5,6 +5,7 @@
 #include <H5Cpp.h>
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <string>
@@ -51,9 +52,97 @@ TEST(ExperimentTable, ReadsRequiredAndOptionalColumnsWithCommentsAndOddSpacing) 
   EXPECT_EQ(t.AtHumidity(30.0).size(), 2u);
 }
 
+TEST(ExperimentTable, ReadsWhatASpreadsheetWrites) {
+  // A byte-order mark, CRLF line ends, ';' separators and decimal commas:
+  // the same rows as the plain table.
+  const std::string plain = std::string(kHeader) + "30,5,60,-4.5,0.2\n50,10,120,-2.25,0.1\n";
+  const std::string excel =
+      "\xEF\xBB\xBFrh_percent;mass_loading_g;time_s;q_per_m_uC_per_kg;sigma_uC_per_kg\r\n"
+      "30;5;60;-4,5;0,2\r\n50;10;120;-2,25;0,1\r\n";
+  const ExperimentTable a = ParseExperimentTable(plain, "t.csv"), b = ParseExperimentTable(excel, "t.csv");
+  ASSERT_EQ(b.rows.size(), 2u);
+  for (std::size_t i = 0; i < 2; ++i) {
+    EXPECT_EQ(a.rows[i].q_per_m_uC_per_kg, b.rows[i].q_per_m_uC_per_kg);
+    EXPECT_EQ(a.rows[i].sigma_uC_per_kg, b.rows[i].sigma_uC_per_kg);
+    EXPECT_EQ(a.rows[i].time_s, b.rows[i].time_s);
+  }
+  EXPECT_EQ(b.dialect, "';'-separated, decimal commas");
+  EXPECT_TRUE(a.dialect.empty());
+  EXPECT_EQ(ErrorOf("rh_percent;mass_loading_g;time_s;q_per_m_uC_per_kg;sigma_uC_per_kg\n30;5;60;-1.234,5;0,2\n"),
+            "t.csv:2: field 'q_per_m_uC_per_kg': '-1.234,5' has a thousands separator; write the number without it "
+            "(a ';'-separated table is read with decimal commas)");
+  EXPECT_EQ(ErrorOf("rh_percent;mass_loading_g,time_s\n"),
+            "t.csv:1: the header mixes ',' and ';'; separate the columns by one of them");
+  EXPECT_EQ(ErrorOf(std::string(kHeader) + "30;5;60;-4,5;0,2\n"),
+            "t.csv:2: ';' in a table whose header is comma-separated; use one separator throughout");
+}
+
+TEST(ExperimentTable, ReplicatesWithoutSigmaArePooledIntoTheirMeanAndStandardError) {
+  const std::string text =
+      "rh_percent,mass_loading_g,time_s,q_per_m_uC_per_kg,temperature_C\n"
+      "30,5,60,-4.0,21\n30,5,60,-4.6,21\n30,5,60,-4.3,21\n"
+      "50,5,60,-2.0,21\n50,5,60,-2.2,21\n";
+  const ExperimentTable t = ParseExperimentTable(text, "t.csv");
+  ASSERT_EQ(t.rows.size(), 2u);
+  EXPECT_NEAR(t.rows[0].q_per_m_uC_per_kg, -4.3, 1e-12);
+  EXPECT_NEAR(t.rows[0].sigma_uC_per_kg, std::sqrt((0.09 + 0.09 + 0.0) / 2.0 / 3.0), 1e-12);
+  EXPECT_EQ(t.rows[0].readings, 3);
+  EXPECT_EQ(t.rows[0].line, 2);
+  EXPECT_NEAR(t.rows[1].q_per_m_uC_per_kg, -2.1, 1e-12);
+  EXPECT_NEAR(t.rows[1].sigma_uC_per_kg, 0.1, 1e-12);  // sqrt(0.02 / 1 / 2)
+  EXPECT_EQ(t.sigma_source,
+            "the standard error of the mean of the replicates (5 readings pooled into 2 conditions, 2-3 each)");
+  EXPECT_EQ(t.unused_columns, (std::vector<std::string>{"temperature_C"}));
+  // A replicate column numbers them; pooling ignores it.
+  const ExperimentTable numbered = ParseExperimentTable(
+      "rh_percent,mass_loading_g,time_s,q_per_m_uC_per_kg,replicate\n30,5,60,-4,0\n30,5,60,-5,1\n", "t.csv");
+  ASSERT_EQ(numbered.rows.size(), 1u);
+  EXPECT_NEAR(numbered.rows[0].sigma_uC_per_kg, 0.5, 1e-12);
+}
+
+TEST(ExperimentTable, ASingleReadingWithoutSigmaNamesTheTwoWaysOut) {
+  EXPECT_EQ(ErrorOf("rh_percent,mass_loading_g,time_s,q_per_m_uC_per_kg\n30,5,60,-4\n30,5,60,-4.4\n50,5,60,-2\n"),
+            "t.csv:4: the table has no sigma_uC_per_kg column and the reading at rh_percent 50, mass_loading_g 5, "
+            "time_s 60 has no replicate; add a sigma_uC_per_kg column, or give --sigma-rel R (the instrument's "
+            "relative uncertainty) with --sigma-floor F (uC/kg)");
+  EXPECT_NE(ErrorOf("rh_percent,mass_loading_g,time_s,q_per_m_uC_per_kg\n30,5,60,-4\n30,5,60,-4\n")
+                .find("t.csv:2: the 2 replicates at rh_percent 30, mass_loading_g 5, time_s 60 agree exactly"),
+            std::string::npos);
+}
+
+TEST(ExperimentTable, ARelativeUncertaintyGivesEveryReadingItsSigma) {
+  SigmaOptions o;
+  o.relative = 0.05;
+  o.floor_uC_per_kg = 0.1;
+  const ExperimentTable t = ParseExperimentTable(
+      "rh_percent,mass_loading_g,time_s,q_per_m_uC_per_kg\n30,5,60,-4\n30,5,60,-4.4\n50,5,60,-1\n", "t.csv", o);
+  ASSERT_EQ(t.rows.size(), 3u);  // not pooled
+  EXPECT_NEAR(t.rows[0].sigma_uC_per_kg, 0.2, 1e-15);
+  EXPECT_NEAR(t.rows[1].sigma_uC_per_kg, 0.22, 1e-15);
+  EXPECT_NEAR(t.rows[2].sigma_uC_per_kg, 0.1, 1e-15);  // the floor
+  EXPECT_NE(t.sigma_source.find("--sigma-rel"), std::string::npos);
+  auto error = [](const std::string& text, const SigmaOptions& options) {
+    try {
+      ParseExperimentTable(text, "t.csv", options);
+    } catch (const InputError& e) {
+      return std::string(e.what());
+    }
+    return std::string("(no error)");
+  };
+  EXPECT_EQ(error(std::string(kHeader) + "30,5,60,-4,0.2\n", o),
+            "t.csv: the table has a sigma_uC_per_kg column; --sigma-rel is for tables without one");
+  SigmaOptions floor_only;
+  floor_only.floor_uC_per_kg = 0.1;
+  EXPECT_EQ(error(std::string(kHeader) + "30,5,60,-4,0.2\n", floor_only), "t.csv: --sigma-floor is used with --sigma-rel only");
+  SigmaOptions no_floor;
+  no_floor.relative = 0.05;
+  EXPECT_EQ(error("rh_percent,mass_loading_g,time_s,q_per_m_uC_per_kg\n30,5,0,0\n", no_floor),
+            "t.csv:2: q/m is 0 and --sigma-floor is 0, so sigma would be 0; give --sigma-floor");
+}
+
 TEST(ExperimentTable, HeaderErrorsNameTheColumn) {
-  EXPECT_EQ(ErrorOf("rh_percent,mass_loading_g,time_s,q_per_m_uC_per_kg\n30,5,60,-4\n"),
-            "t.csv:1: missing column 'sigma_uC_per_kg'; required: rh_percent, mass_loading_g, time_s, "
+  EXPECT_EQ(ErrorOf("rh_percent,mass_loading_g,time_s,sigma_uC_per_kg\n30,5,60,0.1\n"),
+            "t.csv:1: missing column 'q_per_m_uC_per_kg'; required: rh_percent, mass_loading_g, time_s, "
             "q_per_m_uC_per_kg, sigma_uC_per_kg");
   EXPECT_EQ(ErrorOf("rh,mass_loading_g,time_s,q_per_m_uC_per_kg,sigma_uC_per_kg\n"),
             "t.csv:1: column 'rh' has no unit in its name: write rh_percent");
@@ -170,10 +259,17 @@ TEST(ExperimentTableHdf5, ErrorsNameTheDatasetOrTheRow) {
   p = WriteHdf5Table("tribocal_table_bad.h5", with("time_s", {60, 60}));
   EXPECT_EQ(Hdf5ErrorOf(p), p + ": dataset /time_s has 2 rows, /mass_loading_g has 3");
   auto missing = kHdf5Columns;
-  missing.erase(missing.begin() + 4);
+  missing.erase(missing.begin() + 3);
   p = WriteHdf5Table("tribocal_table_bad.h5", missing);
-  EXPECT_EQ(Hdf5ErrorOf(p), p + ": missing dataset /sigma_uC_per_kg; required: rh_percent, mass_loading_g, time_s, "
+  EXPECT_EQ(Hdf5ErrorOf(p), p + ": missing dataset /q_per_m_uC_per_kg; required: rh_percent, mass_loading_g, time_s, "
                                 "q_per_m_uC_per_kg, sigma_uC_per_kg");
+  auto no_sigma = kHdf5Columns;  // rows 1 and 2 are replicates, row 3 is alone
+  no_sigma.erase(no_sigma.begin() + 4);
+  p = WriteHdf5Table("tribocal_table_bad.h5", no_sigma);
+  EXPECT_EQ(Hdf5ErrorOf(p), p + ": row 3: the table has no sigma_uC_per_kg column and the reading at rh_percent 50, "
+                                "mass_loading_g 10, time_s 120 has no replicate; add a sigma_uC_per_kg column, or "
+                                "give --sigma-rel R (the instrument's relative uncertainty) with --sigma-floor F "
+                                "(uC/kg)");
   auto unknown = kHdf5Columns;
   unknown.push_back({"rh", {1, 2, 3}});
   p = WriteHdf5Table("tribocal_table_bad.h5", unknown);
