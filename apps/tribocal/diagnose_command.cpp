@@ -387,7 +387,8 @@ void PlotReadings(const fs::path& dir, const DiagnosisReport& r, const calibrati
         g << "EOD\n";
       }
     g << "set terminal pngcairo size 900," << 300 * masses.size() + 60 << " noenhanced\nset output '" << png.string()
-      << "'\nset grid\nset key outside right\nset multiplot layout " << masses.size()
+      << "'\nset grid\nset key outside right\nset autoscale xfix\n"
+      << "set offsets graph 0.02, graph 0.02, graph 0.05, graph 0.05\nset multiplot layout " << masses.size()
       << ",1 title 'tribocal diagnose: readings, baseline (dashed)" << (c ? " and " + c->name + " (solid)" : std::string())
       << "'\nset xlabel 'experiment time [s]'\nset ylabel 'q/m [uC/kg]'\n";
     for (std::size_t mi = 0; mi < masses.size(); ++mi) {
@@ -434,17 +435,28 @@ void PlotParameters(const fs::path& dir, const DiagnosisReport& r, const fs::pat
       g << r.baseline.rh_percent[h] << " " << r.baseline.delta_phi_eV[h] << " " << r.baseline.delta_phi_se_eV[h] << " "
         << (c ? c->delta_phi_eV[h] : 0.0) << " " << (c ? c->delta_phi_se_eV[h] : 0.0) << "\n";
     g << "EOD\n$par << EOD\n";
-    for (const auto* p : per_rh)
-      g << p->rh_percent << " " << p->value << " " << (std::isfinite(p->standard_error) ? p->standard_error : 0.0) << "\n";
+    // Error bars of one SE (in log10 for a log-scale parameter, so they stay positive).
+    for (const auto* p : per_rh) {
+      double lo = p->value, hi = p->value;
+      if (p->log_scale && std::isfinite(p->log10_standard_error)) {
+        lo = p->value / std::pow(10.0, p->log10_standard_error);
+        hi = p->value * std::pow(10.0, p->log10_standard_error);
+      } else if (std::isfinite(p->standard_error)) {
+        lo = p->value - p->standard_error;
+        hi = p->value + p->standard_error;
+      }
+      g << p->rh_percent << " " << p->value << " " << lo << " " << hi << "\n";
+    }
     g << "EOD\nset terminal pngcairo size 900," << (per_rh.empty() ? 420 : 780) << " noenhanced\nset output '"
-      << png.string() << "'\nset grid\nset multiplot layout " << (per_rh.empty() ? 1 : 2) << ",1\n"
-      << "set xlabel 'RH [%]'\nset ylabel 'Delta phi [eV]'\nset title 'Delta phi per humidity: baseline"
+      << png.string() << "'\nset grid\nset key outside right top\nset offsets graph 0.05, graph 0.05, graph 0.05, graph 0.05\n"
+      << "set multiplot layout " << (per_rh.empty() ? 1 : 2) << ",1\n"
+      << "set xlabel 'relative humidity [%]'\nset ylabel 'Delta phi [eV]'\nset title 'Delta phi per humidity: baseline"
       << (c ? " and " + c->name : std::string()) << "'\nplot $phi using 1:2:3 with yerrorlines pt 7 title 'baseline'"
       << (c ? ", $phi using 1:4:5 with yerrorlines pt 5 title '" + c->name + "'" : std::string()) << "\n";
     if (!per_rh.empty()) {
       g << "set title '" << per_rh.front()->mechanism << "." << per_rh.front()->name << " per humidity'\nset ylabel '"
         << per_rh.front()->name << "'\n" << (per_rh.front()->log_scale ? "set logscale y\n" : "")
-        << "plot $par using 1:2:3 with yerrorbars pt 7 notitle\n";
+        << "plot $par using 1:2:3:4 with yerrorbars pt 7 title 'fitted +- 1 SE'\n";
     }
     g << "unset multiplot\n";
   }

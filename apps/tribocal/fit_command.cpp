@@ -503,15 +503,36 @@ void RunGnuplot(const fs::path& script, const fs::path& png, const char* what) {
 namespace {
 
 void PlotFit(const fs::path& dir, const std::vector<CurveFit>& curves, const std::optional<CurveChoice>& choice,
-             const fs::path& png) {
+             double rh_lo, double rh_hi, const fs::path& png) {
   const fs::path script = dir / "fit.gnuplot";
   {
     std::ofstream g(script);
-    g << "set terminal pngcairo size 900,900 noenhanced\nset output '" << png.string() << "'\n"
+    // The chosen curve's 1- and 2-sigma bands (the delta method), over the fitted range.
+    const bool band = choice && std::isfinite(calibration::CurveSigma(choice->curve.form, choice->curve.parameters,
+                                                                      choice->curve.covariance, 0.5 * (rh_lo + rh_hi)));
+    if (band) {
+      g << "$band << EOD\n";
+      for (int k = 0; k <= 200; ++k) {
+        const double x = rh_lo + (rh_hi - rh_lo) * k / 200.0;
+        const double v = choice->curve.Evaluate(x);
+        const double s = calibration::CurveSigma(choice->curve.form, choice->curve.parameters, choice->curve.covariance, x);
+        g << Text(x) << " " << Text(v - 2 * s) << " " << Text(v + 2 * s) << " " << Text(v - s) << " " << Text(v + s)
+          << "\n";
+      }
+      g << "EOD\n";
+    }
+    const double pad = std::max(2.0, 0.05 * (rh_hi - rh_lo));
+    g << "set terminal pngcairo size 1000,900 noenhanced\nset output '" << png.string() << "'\n"
       << "set datafile separator ','\nset datafile columnheaders\nset grid\n"
       << "set multiplot layout 2,1 title 'tribocal fit'\n"
-      << "set xlabel 'relative humidity [%]'\nset ylabel 'work-function difference [eV]'\nset key top right\n"
-      << "plot '" << (dir / "work_function_fit.csv").string()
+      << "set xlabel 'relative humidity [%]'\nset ylabel 'work-function difference [eV]'\nset key outside right top\n"
+      << "set xrange [" << Text(std::max(0.0, rh_lo - pad)) << ":" << Text(std::min(100.0, rh_hi + pad)) << "]\n"
+      << "set offsets 0, 0, graph 0.05, graph 0.05\n"
+      << "plot ";
+    if (band)
+      g << "$band using 1:2:3 with filledcurves fc rgb '#d8e4f0' fs solid title '2 sigma band', "
+        << "$band using 1:4:5 with filledcurves fc rgb '#a9c4e0' fs solid title '1 sigma band', ";
+    g << "'" << (dir / "work_function_fit.csv").string()
       << "' using 'rh_percent':'work_function_difference_eV':'standard_error_eV' with yerrorbars pt 7 title 'fitted per humidity'";
     for (std::size_t k = 0; k < curves.size(); ++k) {
       const bool chosen = choice && curves[k].form == choice->curve.form;
@@ -521,7 +542,8 @@ void PlotFit(const fs::path& dir, const std::vector<CurveFit>& curves, const std
         << (best ? (choice && choice->best_form_fails ? " (best AICc, fails its fit test)" : " (best AICc)") : "")
         << (chosen && !best ? " (used: no form fits)" : "") << "'";
     }
-    g << "\nset xlabel 'measured q/m [uC/kg]'\nset ylabel 'predicted q/m [uC/kg]'\nset key top left\n"
+    g << "\nunset xrange\nset autoscale\nset offsets 0, 0, 0, 0\n"
+      << "set xlabel 'measured q/m [uC/kg]'\nset ylabel 'predicted q/m [uC/kg]'\nset key outside right top\n"
       << "plot '" << (dir / "residuals.csv").string()
       << "' using 'measured_uC_per_kg':'predicted_uC_per_kg' with points pt 7 title 'readings', x with lines dt 2 title 'predicted = measured'\n"
       << "unset multiplot\n";
@@ -569,6 +591,7 @@ void PlotCurves(const fs::path& dir, const ExperimentTable& table, const fs::pat
     std::ofstream g(script);
     g << "set terminal pngcairo size 900," << 300 * masses.size() + 60 << " noenhanced\nset output '" << png.string()
       << "'\nset datafile separator ','\nset datafile columnheaders\nset grid\nset key outside right\n"
+      << "set autoscale xfix\nset offsets graph 0.02, graph 0.02, graph 0.05, graph 0.05\n"
       << "set multiplot layout " << masses.size() << ",1 title 'tribocal fit: q/m readings (points) and the fit (lines)'\n"
       << "set xlabel 'experiment time [s]'\nset ylabel 'q/m [uC/kg]'\n";
     for (const double m : masses) {
@@ -876,7 +899,9 @@ FitReport RunFit(const FitRequest& request) {
   const fs::path png = staging.File("fit.png");
   const fs::path curves_png = staging.File("q_per_m.png");
   if (request.plot) {
-    PlotFit(png.parent_path(), curves, choice ? std::optional<CurveChoice>(*choice) : std::nullopt, png);
+    const auto rhs = in.table.RelativeHumidities();
+    PlotFit(png.parent_path(), curves, choice ? std::optional<CurveChoice>(*choice) : std::nullopt, rhs.front(),
+            rhs.back(), png);
     PlotCurves(png.parent_path(), in.table, curves_png);
   }
   staging.Commit();
@@ -1010,7 +1035,7 @@ FitReport RunValidate(const FitRequest& request) {
       g << "set terminal pngcairo size 900,600 noenhanced\nset output '" << png.string() << "'\n"
         << "set datafile separator ','\nset datafile columnheaders\nset grid\n"
         << "set title 'tribocal validate: held-out mass loadings'\n"
-        << "set xlabel 'measured q/m [uC/kg]'\nset ylabel 'predicted q/m [uC/kg]'\nset key top left\n"
+        << "set xlabel 'measured q/m [uC/kg]'\nset ylabel 'predicted q/m [uC/kg]'\nset key outside right top\n"
         << "plot '" << (png.parent_path() / "validation.csv").string()
         << "' using 'measured_uC_per_kg':'predicted_uC_per_kg' with points pt 7 title 'held-out readings', x with lines dt 2 title 'predicted = measured'\n";
     }

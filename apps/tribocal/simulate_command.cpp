@@ -296,7 +296,10 @@ void WritePlot(const RunFolder& staging, bool charging) {
       << "set datafile separator ','\nset datafile columnheaders\n"
       << "set multiplot layout " << (charging ? 3 : 2)
       << ",1 title 'tribocal simulate: vibrated bed (container frame)'\n"
-      << "set xlabel 'time t [s]'\nset grid\n"
+      << "set xlabel 'simulated time t [s]'\nset grid\n"
+      // Legends beside the panels, not over the curves; the time axis ends where the run ends.
+      << "set key outside right top\nset autoscale xfix\nset offsets 0, 0, graph 0.05, graph 0.05\n"
+      << "set lmargin at screen 0.11\nset rmargin at screen 0.76\n"  // the panels' axes aligned
       << "set ylabel 'centre-of-mass height [mm]'\n"
       << "plot '" << staging.File("timeseries.csv").string()
       << "' using 'time_s':(column('centre_of_mass_height_m')*1e3) with lines lw 1.5 title 'z_cm'\n"

@@ -569,6 +569,14 @@ std::optional<CurveChoice> ChooseCurve(std::span<const CurveFit> fits, std::span
   choice.best_form_fails = true;
   choice.reason = "no form describes the per-humidity values: even the best by AICc, " + judged +
                   ", fails (p < 0.01); the monotone curve through them is used instead";
+  // Forms with too many parameters for an AICc at these humidities may
+  // still pass: named, so that a researcher can ask for one (export --form).
+  std::string passing;
+  for (const CurveFit& f : fits)
+    if (f.converged && !f.aicc_defined && f.p_value >= 0.01)
+      passing += (passing.empty() ? "" : ", ") + CurveFormName(f.form) + " (p = " + fmt(f.p_value) + ")";
+  if (!passing.empty())
+    choice.reason += "; with too few humidities for an AICc, " + passing + " passes";
   return choice;
 }
 

@@ -39,9 +39,20 @@ TEST(DefaultFit, RecoversTheUnlabelledCurveAndPredictsTheHeldOutMass) {
     EXPECT_GT(chi2, 0.3);
     EXPECT_LT(chi2, 2.2);
   }
-  // Five humidities: every form has an AICc, and one is selected.
+  // Five humidities: the forms of up to 3 parameters have an AICc. The
+  // table's curve has a wet limit (0.18 eV at 100 %, the config's): the
+  // best of them by AICc fails its goodness-of-fit test, so the monotone
+  // curve is selected, and the four-parameter logistic, which has no AICc
+  // with five humidities, is named as passing.
   ASSERT_TRUE(fit["selected_curve"].is_string());
-  for (const auto& c : fit["humidity_curves"]) EXPECT_TRUE(c["aicc"].is_number());
+  for (const auto& c : fit["humidity_curves"])
+    if (c["form"] != "logistic4" && c["form"] != "gab_offset" && c["form"] != "monotone")
+      EXPECT_TRUE(c["aicc"].is_number()) << c["form"];
+  EXPECT_TRUE(fit["best_form_fails"].get<bool>());
+  EXPECT_EQ(fit["selected_curve"].get<std::string>(), "monotone");
+  const std::string reason = fit["selected_curve_reason"].get<std::string>();
+  EXPECT_NE(reason.find("even the best by AICc, logistic"), std::string::npos) << reason;
+  EXPECT_NE(reason.find("logistic4 (p = "), std::string::npos) << reason;
   EXPECT_TRUE(fs::exists(fs::path(fit_dir) / "humidity_curve.toml"));
 
   const std::string validate_dir = (tmp.root() / "validate").string();
