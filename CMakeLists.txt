@@ -24,12 +24,29 @@ find_package(Ceres REQUIRED)
 find_package(NLopt REQUIRED)
 find_package(MPI REQUIRED COMPONENTS CXX)
 
+include(GNUInstallDirs)
 add_subdirectory(dem_core)
 add_subdirectory(calibration)
 add_subdirectory(apps)
 if(TRIBOCAL_BUILD_BENCH)
   add_subdirectory(bench)
 endif()
+
+# `cmake --install`: the tribocal program, the two libraries with their
+# headers, and a CMake package (find_package(tribocal) gives tribo::dem_core
+# and tribo::calibration).
+include(CMakePackageConfigHelpers)
+install(TARGETS tribo_dem_core tribo_calibration EXPORT tribocalTargets
+        ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR} LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
+install(TARGETS tribocal RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(DIRECTORY dem_core/include/ calibration/include/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(EXPORT tribocalTargets NAMESPACE tribo:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/tribocal)
+configure_package_config_file(cmake/tribocalConfig.cmake.in ${CMAKE_CURRENT_BINARY_DIR}/tribocalConfig.cmake
+                              INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/tribocal)
+write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/tribocalConfigVersion.cmake
+                                 COMPATIBILITY SameMinorVersion)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/tribocalConfig.cmake ${CMAKE_CURRENT_BINARY_DIR}/tribocalConfigVersion.cmake
+        DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/tribocal)
 
 if(TRIBOCAL_BUILD_TESTS)
   find_package(GTest REQUIRED)

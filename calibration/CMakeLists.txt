@@ -16,7 +16,10 @@ add_library(tribo_calibration
   src/work_function_fit.cpp
 )
 add_library(tribo::calibration ALIAS tribo_calibration)
-target_include_directories(tribo_calibration PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_include_directories(tribo_calibration PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+                                                $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+# Installed as tribo::calibration (cmake/tribocalConfig.cmake).
+set_target_properties(tribo_calibration PROPERTIES EXPORT_NAME calibration)
 target_compile_features(tribo_calibration PUBLIC cxx_std_20)
 target_link_libraries(tribo_calibration
   PUBLIC tribo::dem_core

@@ -22,7 +22,10 @@ add_library(tribo_dem_core
   src/wall_charge.cpp
 )
 add_library(tribo::dem_core ALIAS tribo_dem_core)
-target_include_directories(tribo_dem_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_include_directories(tribo_dem_core PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+                                                $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+# Installed as tribo::dem_core (cmake/tribocalConfig.cmake).
+set_target_properties(tribo_dem_core PROPERTIES EXPORT_NAME dem_core)
 target_compile_features(tribo_dem_core PUBLIC cxx_std_20)
 target_link_libraries(tribo_dem_core
   PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX

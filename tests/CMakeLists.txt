@@ -49,3 +49,8 @@ foreach(source ${slow_tests})
   get_filename_component(stem ${source} NAME_WE)
   tribo_add_test(slow_${stem} slow ${source})
 endforeach()
+
+# The installed package: a small program configured and built against it.
+add_test(NAME Install.AConsumerBuildsAgainstTheInstalledPackage
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/install/check_install.sh ${CMAKE_BINARY_DIR})
+set_tests_properties(Install.AConsumerBuildsAgainstTheInstalledPackage PROPERTIES LABELS integration)
