@@ -13,6 +13,7 @@ endif()
 
 option(TRIBOCAL_BUILD_TESTS "Build the GoogleTest suites" ON)
 option(TRIBOCAL_BUILD_BENCH "Build the benchmark programs under bench/" ON)
+option(TRIBOCAL_BUILD_FUZZ "Build the libFuzzer harnesses under fuzz/ (clang; the fuzz preset)" OFF)
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(OpenMP REQUIRED COMPONENTS CXX)
@@ -30,6 +31,9 @@ add_subdirectory(calibration)
 add_subdirectory(apps)
 if(TRIBOCAL_BUILD_BENCH)
   add_subdirectory(bench)
+endif()
+if(TRIBOCAL_BUILD_FUZZ)
+  add_subdirectory(fuzz)
 endif()
 
 # `cmake --install`: the tribocal program, the two libraries with their

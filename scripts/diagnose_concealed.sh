@@ -4,10 +4,13 @@
 # results/concealed/NAME/, then prints the identification table of the
 # README from the results and tests/data/concealed/answers.json.
 # Usage: scripts/diagnose_concealed.sh [--no-fidelity | --table-only] [NAME ...]
-# (--table-only: the table from the results already there.)
+# (--table-only: the table from the results already there.) With the fidelity
+# check the table gives the corrected fit, and for log-scale parameters the
+# two-standard-error range of the chi^2 profile in brackets.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 tribocal=${TRIBOCAL:-./build/release/apps/tribocal}  # another build: TRIBOCAL=path
+cache=${TRIBOCAL_CACHE:-results/responses}            # the records and DEM runs of another build: TRIBOCAL_CACHE=dir
 extra=()
 run=1
 if [[ "${1:-}" == "--no-fidelity" ]]; then extra+=(--no-fidelity); shift; fi
@@ -20,7 +23,7 @@ for name in "${names[@]}"; do
   [[ $run == 1 ]] || break
   start=$(date +%s)
   $tribocal diagnose "data/concealed/$name.csv" -c data/configs/calibration_bed.toml -o "results/concealed/$name" \
-    --cache results/responses --threads 2 -q "${extra[@]}" > /dev/null
+    --cache "$cache" --threads 2 -q "${extra[@]}" > /dev/null
   echo "$name: $(( $(date +%s) - start )) s: $(sed -n 3p "results/concealed/$name/diagnosis.txt")" >&2
 done
 python3 - "${names[@]}" <<'PY'
@@ -57,7 +60,9 @@ for name in sys.argv[1:]:
         if p["at_bound"] or p["no_effect"] or p["standard_error"] is None:
             ps.append(f"{SHORT[p['name']]}{rh} unresolved")
         else:
-            ps.append(f"{SHORT[p['name']]}{rh} {p['value']:.3g} ± {p['standard_error']:.2g}")
+            r = p.get("range_2se") or [None, None]
+            span = f" [{r[0]:.3g}–{r[1]:.3g}]" if p["log10_standard_error"] is not None and r[0] is not None else ""
+            ps.append(f"{SHORT[p['name']]}{rh} {p['value']:.3g} ± {p['standard_error']:.2g}{span}")
     found = d["chosen"] + " (" + "; ".join(ps) + ")"
     print(f"| {name} | {true} | {found} | {base['reduced_chi2']:.2f} → {c['reduced_chi2']:.2f} | {runner} | {base['held_out_rms_sigma']:.2f} → {c['held_out_rms_sigma']:.2f} |")
 PY

@@ -365,7 +365,8 @@ namespace {
 // one). The far field with gradient at the 4k bench bed's 4,000 centres:
 // 11.4 ms with SSE2, 7.3 ms with AVX2, 5.4 ms with AVX-512 (this machine,
 // medians of 7, alternating runs).
-#if defined(__GNUC__) && defined(__x86_64__)
+// (GCC only: clang does not multiversion function templates.)
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
 #define TRIBO_LIST_SUM_CLONES __attribute__((target_clones("avx512f", "avx2", "default")))
 #else
 #define TRIBO_LIST_SUM_CLONES

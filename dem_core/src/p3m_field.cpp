@@ -143,7 +143,8 @@ inline void ShortRangeFactor(Real u, Real& s, Real& u_ds) {
 // In single precision, coordinates relative to the cells' origin (16 lanes
 // on AVX-512), branch-free over the sources, compiled for AVX-512 and AVX2
 // too (as the Barnes-Hut list sums).
-#if defined(__GNUC__) && defined(__x86_64__)
+// (GCC only: clang does not multiversion function templates.)
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
 #define TRIBO_PAIR_SUM_CLONES __attribute__((target_clones("avx512f", "avx2", "default")))
 #else
 #define TRIBO_PAIR_SUM_CLONES

@@ -3,9 +3,10 @@
 // tests/data/concealed/answers.json, and the criteria checked: the
 // true mechanisms chosen ("no missing physics detected" for a null or weak
 // table), chi^2/dof after the refit in [0.5, 1.6], the held-out error
-// reduced, and every resolved parameter within 2 standard errors of the
-// truth: within its two-standard-error range from the chi^2 profile where
-// the diagnosis gives one, else by its standard error (in log10 for
+// reduced, some parameter resolved, and, with the fidelity check, every
+// resolved parameter of the corrected answer within 2 standard errors of
+// the truth: within its two-standard-error range from the chi^2 profile
+// where the diagnosis gives one, else by its standard error (in log10 for
 // log-scale parameters). The bed records are kept in
 // one folder of the build tree, so the tables share them.
 #pragma once
@@ -66,8 +67,16 @@ inline void CheckConcealedTable(const std::string& name, bool fidelity) {
   EXPECT_GE(after, 0.5) << text;
   EXPECT_LE(after, 1.6) << text;
   EXPECT_LT((*chosen)["held_out_rms_sigma"].get<double>(), d["baseline"]["held_out_rms_sigma"].get<double>()) << text;
+  // The parameters against the truth: only for the answer corrected by the
+  // coupled DEM. Without the fidelity check they are the reduced model's,
+  // whose field approximation the check exists to correct (parameter
+  // recovery where the forward model is exact: diagnosis_test.cc).
   int resolved = 0;
   for (const auto& p : (*chosen)["parameters"]) {
+    if (!fidelity) {
+      if (!p["at_bound"].get<bool>() && !p["no_effect"].get<bool>() && !p["standard_error"].is_null()) ++resolved;
+      continue;
+    }
     const std::string key = p["mechanism"].get<std::string>() + "." + p["name"].get<std::string>();
     ASSERT_TRUE(answer["parameters"].contains(key)) << key;
     if (p["at_bound"].get<bool>() || p["no_effect"].get<bool>() || p["standard_error"].is_null())

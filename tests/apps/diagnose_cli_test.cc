@@ -1,5 +1,6 @@
 // `tribocal diagnose` on concealed-effect tables of data/concealed/ (four
-// mechanisms and a null table here, without the fidelity check; every table in
+// mechanisms and a null table here, identified without the fidelity check;
+// every table with it, and its parameters against the truth, in
 // tests/slow/concealed_diagnosis_test.cc), on the bundled table, and its
 // refusals.
 #include "concealed_diagnosis.hpp"

@@ -104,6 +104,12 @@ TEST_F(DiagnosisOnReplayedTables, NamesLeakageAndRecoversItsTimeConstants) {
     EXPECT_EQ(p.name, "time_constant_s");
     ASSERT_FALSE(p.at_bound);
     EXPECT_LE(std::abs(std::log10(p.value / tau[h])), 2.0 * p.log10_standard_error) << p.value;
+    // The chosen model's two-SE range from the chi^2 profile holds the value and the truth.
+    ASSERT_TRUE(std::isfinite(p.range_2se_lower) && std::isfinite(p.range_2se_upper));
+    EXPECT_LT(p.range_2se_lower, p.value);
+    EXPECT_GT(p.range_2se_upper, p.value);
+    EXPECT_LE(p.range_2se_lower, tau[h]);
+    EXPECT_GE(p.range_2se_upper, tau[h]);
   }
   for (const double phi : {0.8, 0.5}) {
     const std::size_t h = phi == 0.8 ? 0 : 1;
