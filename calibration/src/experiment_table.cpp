@@ -420,6 +420,10 @@ ExperimentTable ReadExperimentTableHdf5(const std::string& path, const SigmaOpti
         throw InputError(path + ": dataset /" + name + " must be one-dimensional (one value per row)");
       hsize_t n = 0;
       space.getSimpleExtentDims(&n);
+      constexpr hsize_t kMaxRows = 1'000'000;  // a damaged file may claim any length
+      if (n > kMaxRows)
+        throw InputError(path + ": dataset /" + name + " has " + std::to_string(n) + " rows; an experiment table "
+                         "has at most " + std::to_string(kMaxRows));
       const H5T_class_t type = d.getTypeClass();
       std::vector<std::string> text(n);
       if (type == H5T_INTEGER) {

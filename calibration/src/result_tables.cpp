@@ -90,6 +90,11 @@ ResultColumn ReadColumn(const H5::Group& group, const std::string& name, const s
   if (space.getSimpleExtentNdims() != 1) throw InputError(where + ": not a one-dimensional dataset");
   hsize_t n = 0;
   space.getSimpleExtentDims(&n);
+  // A damaged file may claim any length: no table of tribocal's is longer.
+  constexpr hsize_t kMaxRows = 10'000'000;
+  if (n > kMaxRows)
+    throw InputError(where + ": " + std::to_string(n) + " rows, more than the " + std::to_string(kMaxRows) +
+                     " a results table holds (a damaged file?)");
   ResultColumn c;
   c.name = name;
   if (d.attrExists("units")) c.units = ReadStringAttribute(d.openAttribute("units"));
@@ -104,7 +109,13 @@ ResultColumn ReadColumn(const H5::Group& group, const std::string& name, const s
   if (type.isVariableStr()) {
     std::vector<char*> pointers(n, nullptr);
     const H5::StrType memory(H5::PredType::C_S1, H5T_VARIABLE);
-    if (n > 0) d.read(pointers.data(), memory);
+    try {
+      if (n > 0) d.read(pointers.data(), memory);
+    } catch (const H5::Exception&) {
+      // A read that failed part-way has allocated some strings already.
+      H5Dvlen_reclaim(memory.getId(), space.getId(), H5P_DEFAULT, pointers.data());
+      throw;
+    }
     for (char* p : pointers) c.texts.emplace_back(p ? p : "");
     if (n > 0) H5Dvlen_reclaim(memory.getId(), space.getId(), H5P_DEFAULT, pointers.data());
   } else {

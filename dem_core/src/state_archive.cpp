@@ -46,14 +46,16 @@ bool WriteEntry(hid_t file, hid_t lcpl, const std::string& name, const std::vect
 struct ReadContext {
   StateArchive* archive;
   std::string error;
+  std::uintmax_t file_bytes = 0;  // archives are written uncompressed: no entry is larger
 };
 
 template <typename T>
-bool ReadEntry(hid_t set, hid_t type, std::vector<T>& out) {
+bool ReadEntry(hid_t set, hid_t type, std::vector<T>& out, std::uintmax_t file_bytes) {
   Handle space(H5Dget_space(set), H5Sclose);
   if (!space.ok() || H5Sget_simple_extent_ndims(space.get()) != 1) return false;
   hsize_t dims[1] = {0};
   H5Sget_simple_extent_dims(space.get(), dims, nullptr);
+  if (dims[0] > file_bytes / sizeof(T)) return false;  // a damaged file claiming more than it holds
   out.resize(dims[0]);
   return out.empty() || H5Dread(set, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, out.data()) >= 0;
 }
@@ -68,10 +70,10 @@ herr_t VisitObject(hid_t root, const char* name, const H5O_info_t* info, void* d
     const H5T_class_t kind = H5Tget_class(type.get());
     const std::size_t size = H5Tget_size(type.get());
     StateArchive& a = *context.archive;
-    if (kind == H5T_FLOAT && size == 8) ok = ReadEntry(set.get(), H5T_NATIVE_DOUBLE, a.doubles[name]);
-    else if (kind == H5T_INTEGER && size == 8) ok = ReadEntry(set.get(), H5T_NATIVE_INT64, a.integers[name]);
-    else if (kind == H5T_INTEGER && size == 4) ok = ReadEntry(set.get(), H5T_NATIVE_UINT32, a.indices[name]);
-    else if (kind == H5T_INTEGER && size == 1) ok = ReadEntry(set.get(), H5T_NATIVE_UINT8, a.bytes[name]);
+    if (kind == H5T_FLOAT && size == 8) ok = ReadEntry(set.get(), H5T_NATIVE_DOUBLE, a.doubles[name], context.file_bytes);
+    else if (kind == H5T_INTEGER && size == 8) ok = ReadEntry(set.get(), H5T_NATIVE_INT64, a.integers[name], context.file_bytes);
+    else if (kind == H5T_INTEGER && size == 4) ok = ReadEntry(set.get(), H5T_NATIVE_UINT32, a.indices[name], context.file_bytes);
+    else if (kind == H5T_INTEGER && size == 1) ok = ReadEntry(set.get(), H5T_NATIVE_UINT8, a.bytes[name], context.file_bytes);
     else ok = false;
   }
   if (!ok) {
@@ -148,7 +150,12 @@ StateArchive ReadStateArchive(const std::string& path, std::vector<std::pair<std
   void* handler_data = nullptr;
   H5Eget_auto2(H5E_DEFAULT, &handler, &handler_data);
   H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
-  ReadContext context{&archive, {}};
+  ReadContext context{&archive, {}, 0};
+  {
+    std::error_code ec;
+    context.file_bytes = std::filesystem::file_size(path, ec);
+    if (ec) context.file_bytes = 0;
+  }
   bool ok;
   {
     Handle file(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
