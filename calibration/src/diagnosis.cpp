@@ -1133,15 +1133,23 @@ void CheckMechanismKeywords(const std::vector<std::string>& keywords, const std:
 std::string DescribeParameters(const CandidateFit& fit) { return ParameterText(fit); }
 std::string DescribeDeltaPhi(const CandidateFit& fit) { return DeltaPhiText(fit); }
 
+namespace {
+// The table's layout, with a correction of one value per reading checked against it.
+Layout LayoutWithCorrection(const ExperimentTable& table, const std::vector<double>& correction_uC_per_kg) {
+  Layout L = MakeLayout(table);
+  if (correction_uC_per_kg.size() != L.n())
+    throw InputError("diagnosis: a correction needs one value per reading (" + std::to_string(L.n()) + "), got " +
+                     std::to_string(correction_uC_per_kg.size()));
+  return L;
+}
+}  // namespace
+
 CandidateFit RefitWithCorrection(const ExperimentTable& table, const ReducedChargingModel& model,
                                  const CandidateFit& fit, const CandidateFit& baseline,
                                  const std::vector<double>& correction_uC_per_kg, const DiagnosisOptions& options) {
   QuietCeresLog();
   const ThreadCount threads(options.threads);
-  const Layout L = MakeLayout(table);
-  if (correction_uC_per_kg.size() != L.n())
-    throw InputError("diagnosis: a correction needs one value per reading (" + std::to_string(L.n()) + "), got " +
-                     std::to_string(correction_uC_per_kg.size()));
+  const Layout L = LayoutWithCorrection(table, correction_uC_per_kg);
   const std::vector<char> all(L.n(), 1);
   Candidate c(L, model, fit.mechanisms);
   c.SetOffset(correction_uC_per_kg);
@@ -1160,10 +1168,7 @@ void ErrorsFromDemSensitivities(const ExperimentTable& table, const ReducedCharg
                                 const DiagnosisOptions& options) {
   QuietCeresLog();
   const ThreadCount threads(options.threads);
-  const Layout L = MakeLayout(table);
-  if (correction_uC_per_kg.size() != L.n())
-    throw InputError("diagnosis: a correction needs one value per reading (" + std::to_string(L.n()) + "), got " +
-                     std::to_string(correction_uC_per_kg.size()));
+  const Layout L = LayoutWithCorrection(table, correction_uC_per_kg);
   Candidate c(L, model, fit.mechanisms);
   c.SetOffset(correction_uC_per_kg);
   Solution sol;
