@@ -213,8 +213,12 @@ ExportReport RunExport(const ExportRequest& request) {
   std::string params;
   for (std::size_t j = 0; j < curve.names.size(); ++j)
     params += (j ? ", " : "") + curve.names[j] + " = " + Text(curve.parameters[j]);
-  const std::string fit_text = "chi^2/dof " + Text(curve.reduced_chi2) + ", p = " + Text(curve.p_value) +
-                               " against the per-humidity standard errors; AICc " + Text(curve.aicc);
+  // The goodness of fit, where it is defined (the monotone curve through
+  // monotone values has no degree of freedom left, and no AICc).
+  std::string fit_text = std::isfinite(curve.p_value) ? "chi^2/dof " + Text(curve.reduced_chi2) + ", p = " +
+                                                            Text(curve.p_value) + " against the per-humidity standard errors"
+                                                      : "chi^2 " + Text(curve.chi2) + ", no degree of freedom left";
+  fit_text += std::isfinite(curve.aicc) ? "; AICc " + Text(curve.aicc) : "; no AICc";
   const std::string band_text =
       band ? "sigma from the parameters' covariance by the delta method, sqrt(g' C g) with g the curve's gradient "
              "over its parameters; bands at 1 and 2 sigma"
