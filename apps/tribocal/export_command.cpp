@@ -192,8 +192,8 @@ ExportReport RunExport(const ExportRequest& request) {
   std::vector<double> grid =
       request.rh_grid.empty() ? ParseGrid(Text(lo) + ":" + Text(hi) + ":1") : ParseGrid(request.rh_grid);
   if (request.rh_grid.empty() && grid.back() < hi - 1e-9) grid.push_back(hi);  // the range's end, off the 1 % steps
-  std::size_t outside = 0;
-  for (const double x : grid) outside += (x < lo - 1e-9 || x > hi + 1e-9) ? 1 : 0;
+  auto beyond = [&](double x) { return x < lo - 1e-9 || x > hi + 1e-9; };  // outside the fitted range
+  const auto outside = static_cast<std::size_t>(std::count_if(grid.begin(), grid.end(), beyond));
   if (outside > 0 && !request.extrapolate)
     throw ConfigError("--rh: " + std::to_string(outside) + " of the " + std::to_string(grid.size()) +
                       " humidities lie outside the fitted range " + Text(lo) + "-" + Text(hi) + " % of " + where +
@@ -205,8 +205,7 @@ ExportReport RunExport(const ExportRequest& request) {
   std::vector<Row> rows;
   for (const double x : grid)
     rows.push_back({x, calibration::EvaluateCurve(curve.form, curve.parameters, x),
-                    calibration::CurveSigma(curve.form, curve.parameters, curve.covariance, x),
-                    x < lo - 1e-9 || x > hi + 1e-9});
+                    calibration::CurveSigma(curve.form, curve.parameters, curve.covariance, x), beyond(x)});
   const bool band = std::all_of(rows.begin(), rows.end(), [](const Row& r) { return std::isfinite(r.sigma); });
 
   const std::string table = Attribute(file, "table"), config = Attribute(file, "config");

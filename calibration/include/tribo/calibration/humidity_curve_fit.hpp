@@ -49,8 +49,9 @@ std::vector<std::string> CurveParameterNames(CurveForm form, std::size_t knots =
 // Delta phi in eV of `form` with `parameters` at rh_percent.
 double EvaluateCurve(CurveForm form, std::span<const double> parameters, double rh_percent);
 // The gradient of EvaluateCurve over the parameters (automatic
-// differentiation for the closed forms, exact for the monotone curve's
-// values; zero over its knot humidities, which are not fitted).
+// differentiation for the closed forms, central differences over the
+// monotone curve's values; zero over its knot humidities, which are not
+// fitted).
 std::vector<double> CurveGradient(CurveForm form, std::span<const double> parameters, double rh_percent);
 // The 1-sigma uncertainty of the curve at rh_percent from the parameters'
 // covariance (row-major, k x k) by the delta method, sqrt(g' C g) with g
