@@ -12,6 +12,7 @@ add_library(tribo_dem_core
   src/hdf5_output.cpp
   src/humidity_curve.cpp
   src/insertion.cpp
+  src/isolated_read.cpp
   src/material.cpp
   src/neighbor_list.cpp
   src/p3m_field.cpp

@@ -575,7 +575,7 @@ SimulateReport RunSimulate(const SimulateConfig& config, const SimulateOverrides
   // The snapshot and charge files from the frames.
   auto assemble = [&]<typename Frame>(const char* kind, long count, auto& writer) {
     for (long k = 0; k < count; ++k) {
-      const dem::StateArchive archive = dem::ReadStateArchive(staging.Frame(kind, k).string(), nullptr, "frame");
+      const dem::StateArchive archive = dem::ReadOwnStateArchive(staging.Frame(kind, k).string(), nullptr, "frame");
       dem::StateLoader loader(archive, "");
       Frame frame;
       frame.VisitState(loader);

@@ -13,6 +13,7 @@
 #include <H5Cpp.h>
 
 #include "tribo/dem/errors.hpp"
+#include "tribo/dem/isolated_read.hpp"
 
 namespace tribo::calibration {
 namespace {
@@ -389,12 +390,23 @@ ExperimentTable ParseExperimentTable(std::string_view text, const std::string& s
   return table;
 }
 
-ExperimentTable ReadExperimentTableHdf5(const std::string& path, const SigmaOptions& sigma) {
-  ExperimentTable table;
-  table.source = path;
-  H5::Exception::dontPrint();
-  std::map<std::string, std::vector<std::string>> columns;  // every value as text, for the row checks
+namespace {
+
+// What an HDF5 experiment table holds before the row checks: every value as
+// text, the comment lines, and the number of rows.
+struct Hdf5Columns {
+  std::vector<std::string> comments;
+  std::map<std::string, std::vector<std::string>> columns;
   std::size_t rows = 0;
+};
+
+// The HDF5 part of the read, in whichever process runs it.
+Hdf5Columns ReadHdf5Columns(const std::string& path) {
+  Hdf5Columns out;
+  std::vector<std::string>& comments = out.comments;
+  H5::Exception::dontPrint();
+  auto& columns = out.columns;
+  std::size_t& rows = out.rows;
   std::string first_column;
   try {
     H5::H5File file;
@@ -408,7 +420,7 @@ ExperimentTable ReadExperimentTableHdf5(const std::string& path, const SigmaOpti
       std::string text;
       a.read(a.getStrType(), text);
       std::istringstream lines(text);
-      for (std::string line; std::getline(lines, line);) table.comments.emplace_back(Trim(line));
+      for (std::string line; std::getline(lines, line);) comments.emplace_back(Trim(line));
     }
     for (hsize_t k = 0; k < file.getNumObjs(); ++k) {
       const std::string name = file.getObjnameByIdx(k);
@@ -452,6 +464,36 @@ ExperimentTable ReadExperimentTableHdf5(const std::string& path, const SigmaOpti
     }
   } catch (const H5::Exception& e) {
     throw InputError(path + ": cannot read the experiment table (" + e.getDetailMsg() + ")");
+  }
+  return out;
+}
+
+}  // namespace
+
+ExperimentTable ReadExperimentTableHdf5(const std::string& path, const SigmaOptions& sigma) {
+  ExperimentTable table;
+  table.source = path;
+  const std::string bytes = dem::ReadInChildProcess(path, "experiment table", [&] {
+    const Hdf5Columns read = ReadHdf5Columns(path);
+    dem::ByteWriter w;
+    w.Strings(read.comments);
+    w.Count(read.rows);
+    w.Count(read.columns.size());
+    for (const auto& [name, values] : read.columns) {
+      w.String(name);
+      w.Strings(values);
+    }
+    return w.Take();
+  });
+  dem::ByteReader r(bytes, path);
+  table.comments = r.Strings();
+  const std::size_t rows = r.Count();
+  std::map<std::string, std::vector<std::string>> columns;
+  for (std::uint64_t n = r.Count(), k = 0; k < n; ++k) {
+    std::string name = r.String();
+    std::vector<std::string> values = r.Strings();
+    if (values.size() != rows) throw InputError(path + ": the child process that read the file handed back damaged data");
+    columns.emplace(std::move(name), std::move(values));
   }
   for (auto required : kRequiredColumns)
     if (MustHave(required) && !columns.count(std::string(required)))

@@ -8,6 +8,7 @@
 #include <sstream>
 
 #include "tribo/dem/errors.hpp"
+#include "tribo/dem/isolated_read.hpp"
 
 namespace tribo::calibration {
 namespace {
@@ -131,9 +132,8 @@ ResultColumn ReadColumn(const H5::Group& group, const std::string& name, const s
   return c;
 }
 
-}  // namespace
-
-ResultsFile ReadResultsHdf5(const std::string& path) {
+// The read itself, in whichever process runs it.
+ResultsFile ReadResultsHere(const std::string& path) {
   ResultsFile out;
   try {
     H5::Exception::dontPrint();
@@ -157,6 +157,51 @@ ResultsFile ReadResultsHdf5(const std::string& path) {
     }
   } catch (const H5::Exception& e) {
     throw InputError(path + ": cannot read the results file (" + e.getDetailMsg() + ")");
+  }
+  return out;
+}
+
+}  // namespace
+
+ResultsFile ReadResultsHdf5(const std::string& path) {
+  const std::string bytes = dem::ReadInChildProcess(path, "results file", [&] {
+    const ResultsFile file = ReadResultsHere(path);
+    dem::ByteWriter w;
+    w.Count(file.attributes.size());
+    for (const auto& [key, value] : file.attributes) {
+      w.String(key);
+      w.String(value);
+    }
+    w.Count(file.tables.size());
+    for (const auto& table : file.tables) {
+      w.String(table.name);
+      w.Count(table.columns.size());
+      for (const auto& c : table.columns) {
+        w.String(c.name);
+        w.String(c.units);
+        w.Array(c.numbers);
+        w.Strings(c.texts);
+      }
+    }
+    return w.Take();
+  });
+  dem::ByteReader r(bytes, path);
+  ResultsFile out;
+  for (std::uint64_t n = r.Count(), k = 0; k < n; ++k) {
+    std::string key = r.String();
+    out.attributes.emplace_back(std::move(key), r.String());
+  }
+  for (std::uint64_t n = r.Count(), k = 0; k < n; ++k) {
+    ResultTable table{r.String(), {}};
+    for (std::uint64_t m = r.Count(), j = 0; j < m; ++j) {
+      ResultColumn c;
+      c.name = r.String();
+      c.units = r.String();
+      c.numbers = r.Array<double>();
+      c.texts = r.Strings();
+      table.columns.push_back(std::move(c));
+    }
+    out.tables.push_back(std::move(table));
   }
   return out;
 }

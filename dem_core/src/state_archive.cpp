@@ -2,6 +2,8 @@
 // (the '/' in names make groups), typed double, int64, uint32 or uint8.
 #include "tribo/dem/state_archive.hpp"
 
+#include "tribo/dem/isolated_read.hpp"
+
 #include <hdf5.h>
 
 #include <cstdio>
@@ -141,8 +143,12 @@ void WriteStateArchive(const std::string& path, const StateArchive& archive,
   }
 }
 
-StateArchive ReadStateArchive(const std::string& path, std::vector<std::pair<std::string, std::string>>* attributes,
-                              const std::string& kind) {
+namespace {
+
+using Attributes = std::vector<std::pair<std::string, std::string>>;
+
+// The read itself, in whichever process runs it; `attributes` may be null.
+StateArchive ReadArchiveHere(const std::string& path, Attributes* attributes, const std::string& kind) {
   StateArchive archive;
   archive.source = path;
   // HDF5's own error stack would print to stderr; the message below says it.
@@ -171,6 +177,61 @@ StateArchive ReadStateArchive(const std::string& path, std::vector<std::pair<std
   H5Eset_auto2(H5E_DEFAULT, handler, handler_data);
   if (!ok) throw InputError(path + ": cannot read the " + kind + ": " + context.error);
   return archive;
+}
+
+template <typename T>
+void EncodeEntries(ByteWriter& w, const std::map<std::string, std::vector<T>>& entries) {
+  w.Count(entries.size());
+  for (const auto& [name, values] : entries) {
+    w.String(name);
+    w.Array(values);
+  }
+}
+
+template <typename T>
+void DecodeEntries(ByteReader& r, std::map<std::string, std::vector<T>>& entries) {
+  for (std::uint64_t n = r.Count(), k = 0; k < n; ++k) {
+    std::string name = r.String();
+    entries[std::move(name)] = r.Array<T>();
+  }
+}
+
+}  // namespace
+
+StateArchive ReadStateArchive(const std::string& path, Attributes* attributes, const std::string& kind) {
+  const std::string bytes = ReadInChildProcess(path, kind, [&] {
+    Attributes found;
+    const StateArchive archive = ReadArchiveHere(path, attributes ? &found : nullptr, kind);
+    ByteWriter w;
+    EncodeEntries(w, archive.doubles);
+    EncodeEntries(w, archive.integers);
+    EncodeEntries(w, archive.indices);
+    EncodeEntries(w, archive.bytes);
+    w.Count(found.size());
+    for (const auto& [key, value] : found) {
+      w.String(key);
+      w.String(value);
+    }
+    return w.Take();
+  });
+  ByteReader r(bytes, path);
+  StateArchive archive;
+  archive.source = path;
+  DecodeEntries(r, archive.doubles);
+  DecodeEntries(r, archive.integers);
+  DecodeEntries(r, archive.indices);
+  DecodeEntries(r, archive.bytes);
+  Attributes found;
+  for (std::uint64_t n = r.Count(), k = 0; k < n; ++k) {
+    std::string key = r.String();
+    found.emplace_back(std::move(key), r.String());
+  }
+  if (attributes) *attributes = std::move(found);
+  return archive;
+}
+
+StateArchive ReadOwnStateArchive(const std::string& path, Attributes* attributes, const std::string& kind) {
+  return ReadArchiveHere(path, attributes, kind);
 }
 
 }  // namespace tribo::dem

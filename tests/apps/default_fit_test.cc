@@ -45,9 +45,11 @@ TEST(DefaultFit, RecoversTheUnlabelledCurveAndPredictsTheHeldOutMass) {
   // curve is selected, and the four-parameter logistic, which has no AICc
   // with five humidities, is named as passing.
   ASSERT_TRUE(fit["selected_curve"].is_string());
-  for (const auto& c : fit["humidity_curves"])
-    if (c["form"] != "logistic4" && c["form"] != "gab_offset" && c["form"] != "monotone")
+  for (const auto& c : fit["humidity_curves"]) {
+    if (c["form"] != "logistic4" && c["form"] != "gab_offset" && c["form"] != "monotone") {
       EXPECT_TRUE(c["aicc"].is_number()) << c["form"];
+    }
+  }
   EXPECT_TRUE(fit["best_form_fails"].get<bool>());
   EXPECT_EQ(fit["selected_curve"].get<std::string>(), "monotone");
   const std::string reason = fit["selected_curve_reason"].get<std::string>();

@@ -37,7 +37,9 @@ TEST(ResultsFile, ReadsBackWhatWasWritten) {
 // Every HDF5 reader on every damaged file: tribocal's own error, nothing else.
 TEST(ResultsFile, TheDamagedFilesTheFuzzerFoundAreRefused) {
   for (const char* name : {"results_huge_dimension.h5", "results_vlen_read_fails.h5", "table_damaged_object_header.h5",
-                           "checkpoint_damaged_root.h5", "checkpoint_damaged_heap.h5"}) {
+                           "checkpoint_damaged_root.h5", "checkpoint_damaged_heap.h5",
+                           // HDF5 reads freed memory on this one: contained in the reading child process.
+                           "checkpoint_hdf5_use_after_free.h5"}) {
     const std::string path = kFuzz + name;
     ASSERT_TRUE(std::filesystem::exists(path)) << path;
     auto refused = [&](auto&& read) {

@@ -80,7 +80,9 @@ ExperimentTable ReadExperimentTable(const std::string& path, const SigmaOptions&
 // HDF5: one 1-D numeric dataset per column in the root group, named as the
 // CSV columns, all of one length; an optional string attribute "comments"
 // on the root (lines) says how the table was made. Messages name the row
-// ("t.h5: row 3: field 'rh_percent': ...").
+// ("t.h5: row 3: field 'rh_percent': ..."). HDF5 reads the file in a child
+// process (tribo/dem/isolated_read.hpp): a damaged file cannot crash or
+// hang the caller.
 ExperimentTable ReadExperimentTableHdf5(const std::string& path, const SigmaOptions& sigma = {});
 // The same from text; `source` names it in messages.
 ExperimentTable ParseExperimentTable(std::string_view text, const std::string& source,

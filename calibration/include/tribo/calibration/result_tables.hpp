@@ -54,7 +54,9 @@ struct ResultsFile {
   const std::string* Attribute(const std::string& name) const;
 };
 // Throws tribo::InputError ("PATH: ...") for a file that is not HDF5 or a
-// dataset that is neither 1-D numbers nor 1-D strings.
+// dataset that is neither 1-D numbers nor 1-D strings. HDF5 reads the file
+// in a child process (tribo/dem/isolated_read.hpp): a damaged file cannot
+// crash or hang the caller.
 ResultsFile ReadResultsHdf5(const std::string& path);
 
 }  // namespace tribo::calibration

@@ -36,10 +36,17 @@ void WriteStateArchive(const std::string& path, const StateArchive& archive,
                        const std::vector<std::pair<std::string, std::string>>& attributes,
                        const std::string& kind = "checkpoint");
 // Reads an archive written by WriteStateArchive, and its string attributes.
-// Throws InputError naming the file and `kind` when it cannot be read.
+// Throws InputError naming the file and `kind` when it cannot be read. The
+// file is read by HDF5 in a child process (ReadInChildProcess,
+// isolated_read.hpp), so a damaged checkpoint cannot crash or hang the caller.
 StateArchive ReadStateArchive(const std::string& path,
                               std::vector<std::pair<std::string, std::string>>* attributes = nullptr,
                               const std::string& kind = "checkpoint");
+// The same read in this process, for the files a run wrote itself moments
+// before (its frames), where a child process per file would only cost time.
+StateArchive ReadOwnStateArchive(const std::string& path,
+                                 std::vector<std::pair<std::string, std::string>>* attributes = nullptr,
+                                 const std::string& kind = "frame");
 
 namespace detail {
 template <int Rows, int Cols>
