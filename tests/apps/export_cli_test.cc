@@ -181,6 +181,10 @@ TEST_F(ExportCli, BadRequestsAreOneMessageAndNoFile) {
   refused({*fit_dir_, "--format", "xlsx"}, "--format xlsx: allowed are csv, json, toml");
   refused({(tmp_->case_dir() / "nowhere").string()}, "no such file (give a `tribocal fit` output folder or its fit.h5)");
   refused({tmp_->config().string()}, "not an HDF5 file");
+  // A file on which HDF5 itself reads freed memory (found by fuzzing): the
+  // reading child process dies, tribocal says so and writes nothing.
+  const std::string hostile = std::string(TRIBOCAL_SOURCE_DIR) + "/tests/data/fuzz/checkpoint_hdf5_use_after_free.h5";
+  refused({hostile}, hostile + ": cannot read the results file");
 }
 
 }  // namespace
