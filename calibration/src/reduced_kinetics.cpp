@@ -6,6 +6,7 @@
 #include <H5Cpp.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cinttypes>
 #include <cmath>
 #include <cstdio>
@@ -81,11 +82,13 @@ std::vector<ReplayedSeries> ReplayBatch(const dem::ChargeRecord& r, std::span<co
   };
   std::vector<dem::ChargeLedger> ledger(K);
   std::vector<double> particles(K, 0.0), wall(K, 0.0);  // running totals
+  // Per replay: the charge lost to the gas, and scratch for one event.
+  std::vector<double> discharged(K, 0.0), external(K), moved(K);
   // The breakdown cap on sphere i, whose charge in replay k is now `value`; returns the charge kept.
   auto cap = [&](std::uint32_t i, std::size_t k, double value) {
     if (std::abs(value) <= bound[i]) return value;
     const double capped = std::copysign(bound[i], value);
-    ledger[k].discharged_C += value - capped;
+    discharged[k] += value - capped;
     particles[k] += capped - value;
     return capped;
   };
@@ -156,13 +159,16 @@ std::vector<ReplayedSeries> ReplayBatch(const dem::ChargeRecord& r, std::span<co
       for (std::uint64_t e = r.commit_first_event[commit]; e < r.commit_first_event[commit + 1]; ++e) {
         const std::uint32_t i = r.particle[e];
         const double pf = r.particle_field_V_per_m[e], wf = r.wall_field_V_per_m[e];
+        // The external field of each replay: the recorded far fields scaled,
+        // plus the layer correction (loops over k, the replays side by side,
+        // so that they vectorize).
         const float* g = &r.layer_field_V_per_m_per_C_per_kg[L * e];
-        // The layer correction of replay k.
-        auto layered = [&](std::size_t k) {
-          double sum = 0.0;
-          for (int c = 0; c < L; ++c) sum += g[c] * correction[K * c + k];
-          return sum;
-        };
+        for (std::size_t k = 0; k < K; ++k) external[k] = pf * ratio_p[k] + wf * ratio_w[k];
+        for (int c = 0; c < L; ++c) {
+          const double gc = g[c];
+          const double* corr = &correction[K * c];
+          for (std::size_t k = 0; k < K; ++k) external[k] += gc * corr[k];
+        }
         if (r.flags[e] & dem::ChargeRecord::kWall) {
           const std::uint32_t p = r.partner[e];
           double f = 1.0;
@@ -181,33 +187,59 @@ std::vector<ReplayedSeries> ReplayBatch(const dem::ChargeRecord& r, std::span<co
             transfer *= high > low ? (LawArea(law, high, radius, c_a) - LawArea(law, low, radius, c_a)) / (high - low)
                                    : LawArea(law, high, radius, c_a) / high;
           }
+          // The implicit update (dem::ImplicitChargeUpdate), its constants hoisted.
+          const double c = dem::kVacuumPermittivity_F_per_m * transfer, inverse = 1.0 / (1.0 + c * self[i]);
           const double own = r.own_patch_field_V_per_m_C[e] * scale_w;
+          double* qi = &q[K * i];
+          double* pk = &patch[K * p];
+          double* layer_i = &layer_charge[K * layer_of[i]];
           for (std::size_t k = 0; k < K; ++k) {
-            const double q_old = q[K * i + k] * scale_p;
-            const double external = pf * ratio_p[k] + wf * ratio_w[k] + layered(k) + own * patch[K * p + k];
-            double q_new = dem::ImplicitChargeUpdate(q_old, transfer, f * drive[k] + external, self[i]);
-            particles[k] += q_new - q_old;
-            if (r.grounded_wall) {
-              ledger[k].grounded_C += q_old - q_new;
-            } else {
-              patch[K * p + k] += (q_old - q_new) * inv_w;
-              wall[k] += q_old - q_new;
+            const double q_old = qi[k] * scale_p;
+            const double q_new = (q_old - c * (f * drive[k] + external[k] + own * pk[k])) * inverse;
+            moved[k] = q_old - q_new;
+            double kept = q_new;
+            if (limit) {
+              kept = std::clamp(q_new, -bound[i], bound[i]);
+              discharged[k] += q_new - kept;
             }
-            if (limit) q_new = cap(i, k, q_new);
-            layer_charge[K * layer_of[i] + k] += q_new - q_old;
-            q[K * i + k] = q_new * inv_p;
+            particles[k] += kept - q_old;
+            layer_i[k] += kept - q_old;
+            qi[k] = kept * inv_p;
+          }
+          if (r.grounded_wall) {
+            for (std::size_t k = 0; k < K; ++k) ledger[k].grounded_C += moved[k];
+          } else {
+            for (std::size_t k = 0; k < K; ++k) {
+              pk[k] += moved[k] * inv_w;
+              wall[k] += moved[k];
+            }
           }
         } else {
           const std::uint32_t j = r.partner[e];
+          // dem::PairChargeTransfer_C, its constants hoisted.
+          const double c = dem::kVacuumPermittivity_F_per_m * r.transfer_m2[e];
+          const double ki = coulomb / (r.radius_m[i] * r.radius_m[i]), kj = coulomb / (r.radius_m[j] * r.radius_m[j]);
+          const double gain = -c / (1.0 + c * (ki + kj));
+          double* qi = &q[K * i];
+          double* qj = &q[K * j];
+          double* layer_i = &layer_charge[K * layer_of[i]];
+          double* layer_j = &layer_charge[K * layer_of[j]];
           for (std::size_t k = 0; k < K; ++k) {
-            const double qi = q[K * i + k] * scale_p, qj = q[K * j + k] * scale_p;
-            const double external = pf * ratio_p[k] + wf * ratio_w[k] + layered(k);
-            const double dq = dem::PairChargeTransfer_C(qi, qj, r.radius_m[i], r.radius_m[j], r.transfer_m2[e], external);
-            const double qi_new = limit ? cap(i, k, qi + dq) : qi + dq, qj_new = limit ? cap(j, k, qj - dq) : qj - dq;
-            layer_charge[K * layer_of[i] + k] += qi_new - qi;
-            layer_charge[K * layer_of[j] + k] += qj_new - qj;
-            q[K * i + k] = qi_new * inv_p;
-            q[K * j + k] = qj_new * inv_p;
+            const double a = qi[k] * scale_p, b = qj[k] * scale_p;
+            const double dq = gain * (external[k] + ki * a - kj * b);
+            double a_new = a + dq, b_new = b - dq;
+            if (limit) {
+              const double a_kept = std::clamp(a_new, -bound[i], bound[i]), b_kept = std::clamp(b_new, -bound[j], bound[j]);
+              const double lost = (a_new - a_kept) + (b_new - b_kept);
+              discharged[k] += lost;
+              particles[k] -= lost;
+              a_new = a_kept;
+              b_new = b_kept;
+            }
+            layer_i[k] += a_new - a;
+            layer_j[k] += b_new - b;
+            qi[k] = a_new * inv_p;
+            qj[k] = b_new * inv_p;
           }
         }
       }
@@ -236,7 +268,10 @@ std::vector<ReplayedSeries> ReplayBatch(const dem::ChargeRecord& r, std::span<co
     }
     assign_layers(s);
   }
-  for (std::size_t k = 0; k < K; ++k) out[k].ledger = ledger[k];
+  for (std::size_t k = 0; k < K; ++k) {
+    out[k].ledger = ledger[k];
+    out[k].ledger.discharged_C = discharged[k];
+  }
   return out;
 }
 

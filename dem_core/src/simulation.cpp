@@ -412,7 +412,10 @@ void Simulation::RecordLayerFields(const Vec3& contact, const Vec3& outward, std
   const double inverse_height = 1.0 / record_->layer_height_m;
   double field[ChargeRecord::kLayers] = {};
   const auto& p = particles_;
-  for (std::size_t s = 0; s < p.size(); ++s) {
+  // Without the particle field no charge on a sphere acts on a contact, an
+  // initial charge's neither: the layer fields are zero.
+  const std::size_t sources = options_.charging.particle_field ? p.size() : 0;
+  for (std::size_t s = 0; s < sources; ++s) {
     if (s == i || s == j) continue;
     const Vec3 d = contact - p.position_m[s];
     const double d2 = d.squaredNorm();

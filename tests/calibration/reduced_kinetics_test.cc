@@ -96,6 +96,24 @@ TEST(ReducedKinetics, EveryMechanismReplaysWithinThreePercentOfTheDem) {
   }
 }
 
+TEST(ReducedKinetics, WithoutTheParticleFieldAnInitialChargeActsOnNoContact) {
+  // With charging.particle_field = false the DEM lets no sphere's charge act
+  // on a contact, an initial charge's neither; the record's layer fields are
+  // then zero, and the replay of an initial charge as large as the bed's own
+  // charge follows the DEM as the baseline does (tolerance 1 % of |q/m|max;
+  // with the layer fields of the particles recorded anyway, the replay added
+  // the initial charge's field that the DEM never sees).
+  TempFolder tmp;
+  ConfigText text = ConfigText::SmallCalibrationBed();
+  text.Set("insertion", "z_max_m", "0.014");
+  text.Set("charging", "particle_field", "false");
+  app::testing::WriteText(tmp.config(), text.Render());
+  const DemBed bed = app::BedFromConfig(app::ReadSimulateConfig(tmp.config().string()), 1);
+  const dem::ChargeRecord record = RecordOf(bed, 0.1);
+  for (const float f : record.layer_field_V_per_m_per_C_per_kg) ASSERT_EQ(f, 0.0f);
+  EXPECT_LT(MechanismMismatch(bed, record, 0.1, Setting("initial_charge", {-3.0, 0.5, 1.0})), 0.01);
+}
+
 TEST(ReducedKinetics, SeveralDeltaPhiAtOnceEqualOneReplayEach) {
   // SeriesAt's superposition (1 eV without the initial charge plus 0 eV with
   // it) against a replay at each Delta phi; tolerance 1e-9 of |q/m| (rounding).

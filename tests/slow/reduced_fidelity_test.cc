@@ -8,6 +8,8 @@
 
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
+#include <string>
 
 #include "tribocal/fit_command.hpp"
 #include "tribocal/simulate_config.hpp"
@@ -73,13 +75,19 @@ TEST(ReducedFidelity, BaselineWithinOnePercentAndEveryMechanismWithinThree) {
       {"wall_contamination f 0.3, n 1e4", Setting("wall_contamination", {0.3, 1e4})},
       {"wall_contamination f 0.6, n 2e3", Setting("wall_contamination", {0.6, 2e3})},
   };
+  // TRIBOCAL_FIDELITY_ONLY=word: only the settings whose label contains it
+  // (for a look at one mechanism; the test then checks those alone).
+  const char* only = std::getenv("TRIBOCAL_FIDELITY_ONLY");
   std::printf("| setting | mass (g) | DEM q/m at 50 s (uC/kg) | reduced | worst difference at 10-50 s (of the plateau) |\n");
   std::printf("|---|---|---|---|---|\n");
   for (const double mass : {0.25, 0.5, 1.0}) {
     dem::ChargeRecord record;
     SimulateChargeSeries(Bed(), BedCondition{mass, 0.0, 0.0}, 1.0, kTime_s, std::nullopt, {}, &record);
     EXPECT_LT(Mismatch(record, mass, nullptr, "baseline"), 0.01);
-    for (const auto& c : cases) EXPECT_LT(Mismatch(record, mass, &c.setting, c.label), 0.03) << c.label << ", " << mass << " g";
+    for (const auto& c : cases) {
+      if (only != nullptr && std::string(c.label).find(only) == std::string::npos) continue;
+      EXPECT_LT(Mismatch(record, mass, &c.setting, c.label), 0.03) << c.label << ", " << mass << " g";
+    }
   }
 }
 
