@@ -7,6 +7,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <array>
 #include <cinttypes>
 #include <cmath>
 #include <cstdio>
@@ -28,16 +29,19 @@ double LawArea(const dem::ContactAreaLaw& law, double hertz_area_m2, double radi
   return law.Area_m2(radius_m, hertz_area_m2 / (dem::kPi * radius_m), area_correction);
 }
 
-}  // namespace
-
-std::vector<ReplayedSeries> ReplayBatch(const dem::ChargeRecord& r, std::span<const double> phis,
-                                        const dem::ChargeMechanisms& mechanisms, bool keep_touching,
-                                        std::span<const double> initial_scale) {
-  const std::size_t n = r.mass_kg.size(), patches = r.patches(), K = phis.size();
+// ReplayBatch with the number of side-by-side replays, phis.size(), fixed at
+// compile time: the loops over them unroll and their running sums stay in
+// registers.
+template <std::size_t Width>
+std::vector<ReplayedSeries> ReplayBatchOfWidth(const dem::ChargeRecord& r, std::span<const double> phis,
+                                               const dem::ChargeMechanisms& mechanisms, bool keep_touching,
+                                               std::span<const double> initial_scale) {
+  const std::size_t n = r.mass_kg.size(), patches = r.patches();
+  constexpr std::size_t K = Width;
+  using PerReplay = std::array<double, Width>;
   const double alpha = r.acceleration, beta = r.image_factor;
-  const double coulomb = 1.0 / (4.0 * dem::kPi * dem::kVacuumPermittivity_F_per_m);
   // The record's fields were met at its own Delta phi; the baseline scales them.
-  std::vector<double> drive(K);
+  PerReplay drive;
   for (std::size_t k = 0; k < K; ++k) drive[k] = phis[k] / r.work_function_difference_eV * r.contact_field_V_per_m;
   const dem::ContactAreaLaw& law = mechanisms.area_law();
   const bool contamination = mechanisms.has_wall_potential_factor();
@@ -62,39 +66,60 @@ std::vector<ReplayedSeries> ReplayBatch(const dem::ChargeRecord& r, std::span<co
     bound.resize(n);
     for (std::uint32_t i = 0; i < n; ++i) bound[i] = mechanisms.ParticleChargeLimit_C(r.radius_m[i], beta);
   }
-  std::vector<double> self(n);  // (1 + beta) / (4 pi eps0 r^2)
-  for (std::uint32_t i = 0; i < n; ++i) self[i] = (1.0 + beta) * coulomb / (r.radius_m[i] * r.radius_m[i]);
+  // Per sphere: its own surface field per coulomb, 1 / (4 pi eps0 r^2), and with its wall image, times (1 + beta).
+  std::vector<double> own_field(n), self(n);
+  for (std::uint32_t i = 0; i < n; ++i) {
+    own_field[i] = dem::PairIncrement::SurfaceFieldPerCharge(r.radius_m[i]);
+    self[i] = (1.0 + beta) * own_field[i];
+  }
   // Layer correction: the particle field is the recorded one scaled, plus,
   // per height layer, the layer field times the difference between the
   // replay's charge per kg there and the scaled record's. Spheres are in the
-  // layers of the last sample.
+  // layers of the last sample (all in layer 0 before the first); a sphere
+  // that changes layer at a sample carries its mass and charge along.
   constexpr int L = dem::ChargeRecord::kLayers;
   std::vector<std::uint8_t> layer_of(n, 0);
-  std::vector<double> layer_mass(L, 0.0), layer_charge(K * L, 0.0), correction(K * L, 0.0);
+  // layer_charge: L x K, each layer's charge in each replay; correction: per layer and replay.
+  std::vector<double> layer_mass(L, 0.0), layer_charge(K * L, 0.0);
+  std::array<PerReplay, L> correction;
+  std::vector<std::uint32_t> layer_count(L, 0);
+  layer_count[0] = static_cast<std::uint32_t>(n);
   auto assign_layers = [&](std::size_t sample) {
-    std::copy_n(r.sample_layer.begin() + static_cast<std::ptrdiff_t>(sample * n), n, layer_of.begin());
-    std::fill(layer_mass.begin(), layer_mass.end(), 0.0);
-    std::fill(layer_charge.begin(), layer_charge.end(), 0.0);
+    const std::uint8_t* next = &r.sample_layer[sample * n];
     for (std::uint32_t i = 0; i < n; ++i) {
-      layer_mass[layer_of[i]] += r.mass_kg[i];
-      for (std::size_t k = 0; k < K; ++k) layer_charge[K * layer_of[i] + k] += q[K * i + k] * scale_p;
+      if (i % 8 == 0 && i + 8 <= n && std::memcmp(next + i, &layer_of[i], 8) == 0) {  // most spheres stay
+        i += 7;
+        continue;
+      }
+      const std::uint8_t from = layer_of[i], to = next[i];
+      if (from == to) continue;
+      layer_mass[to] += r.mass_kg[i];
+      ++layer_count[to];
+      for (std::size_t k = 0; k < K; ++k) layer_charge[K * to + k] += q[K * i + k] * scale_p;
+      if (--layer_count[from] == 0) {  // empty: exactly nothing, not a rounding residue
+        layer_mass[from] = 0.0;
+        std::fill_n(&layer_charge[K * from], K, 0.0);
+      } else {
+        layer_mass[from] -= r.mass_kg[i];
+        for (std::size_t k = 0; k < K; ++k) layer_charge[K * from + k] -= q[K * i + k] * scale_p;
+      }
+      layer_of[i] = to;
     }
   };
   std::vector<dem::ChargeLedger> ledger(K);
-  std::vector<double> particles(K, 0.0), wall(K, 0.0);  // running totals
+  PerReplay particles{}, wall{};  // running totals
   // Per replay: the charge lost to the gas, and scratch for one event.
-  std::vector<double> discharged(K, 0.0), external(K), moved(K);
-  // The breakdown cap on sphere i, whose charge in replay k is now `value`; returns the charge kept.
+  PerReplay discharged{}, external, moved;
+  // The breakdown cap on sphere i, whose charge in replay k is now `value`
+  // (not yet counted in the particles' total); returns the charge kept.
   auto cap = [&](std::uint32_t i, std::size_t k, double value) {
-    if (std::abs(value) <= bound[i]) return value;
-    const double capped = std::copysign(bound[i], value);
-    discharged[k] += value - capped;
-    particles[k] += capped - value;
-    return capped;
+    const double kept = dem::ChargeKeptUnderCap_C(value, bound[i]);
+    discharged[k] += value - kept;
+    return kept;
   };
   // The initial charge still on the particles: not part of the field ratio,
   // its field is that of a charge in proportion to mass.
-  std::vector<double> initial(K, 0.0);
+  PerReplay initial{};
   double total_mass = 0.0;
   for (const double m : r.mass_kg) total_mass += m;
   if (mechanisms.has_initial_charge()) {
@@ -103,13 +128,14 @@ std::vector<ReplayedSeries> ReplayBatch(const dem::ChargeRecord& r, std::span<co
         double& x = q[K * i + k];
         x = mechanisms.InitialCharge_C(i, r.mass_kg[i]) * (initial_scale.empty() ? 1.0 : initial_scale[k]);
         ledger[k].initial_C += x;
+        if (limit) x = cap(i, k, x);
+        particles[k] += x;
       }
-      particles[k] = ledger[k].initial_C;
-      if (limit)
-        for (std::uint32_t i = 0; i < n; ++i) q[K * i + k] = cap(i, k, q[K * i + k]);
       initial[k] = particles[k];
+      layer_charge[k] = particles[k];  // every sphere in layer 0
     }
   }
+  layer_mass[0] = total_mass;
   // Leakage and wall relaxation, exact between any two times (experiment
   // time alpha t_vib, as Simulation::RelaxCharges).
   double relaxed_until = 0.0;
@@ -141,7 +167,7 @@ std::vector<ReplayedSeries> ReplayBatch(const dem::ChargeRecord& r, std::span<co
   };
 
   std::vector<ReplayedSeries> out(K);
-  std::vector<double> ratio_p(K), ratio_w(K);
+  PerReplay ratio_p, ratio_w;
   std::size_t commit = 0;
   for (std::size_t s = 0; s < r.samples(); ++s) {
     for (; commit < r.sample_commits[s]; ++commit) {
@@ -152,7 +178,7 @@ std::vector<ReplayedSeries> ReplayBatch(const dem::ChargeRecord& r, std::span<co
         ratio_p[k] = rec_p != 0.0 ? (particles[k] - initial[k]) / rec_p : 0.0;
         ratio_w[k] = rec_w != 0.0 ? wall[k] / rec_w : 0.0;
         for (int c = 0; c < L; ++c)
-          correction[K * c + k] = (layer_mass[c] > 0.0 ? layer_charge[K * c + k] / layer_mass[c] : 0.0) -
+          correction[c][k] = (layer_mass[c] > 0.0 ? layer_charge[K * c + k] / layer_mass[c] : 0.0) -
                                   ratio_p[k] * r.commit_layer_charge_C_per_kg[L * commit + c];
       }
       const double inv_p = 1.0 / scale_p, inv_w = 1.0 / scale_w;
@@ -160,14 +186,12 @@ std::vector<ReplayedSeries> ReplayBatch(const dem::ChargeRecord& r, std::span<co
         const std::uint32_t i = r.particle[e];
         const double pf = r.particle_field_V_per_m[e], wf = r.wall_field_V_per_m[e];
         // The external field of each replay: the recorded far fields scaled,
-        // plus the layer correction (loops over k, the replays side by side,
-        // so that they vectorize).
+        // plus the layer correction.
         const float* g = &r.layer_field_V_per_m_per_C_per_kg[L * e];
         for (std::size_t k = 0; k < K; ++k) external[k] = pf * ratio_p[k] + wf * ratio_w[k];
         for (int c = 0; c < L; ++c) {
           const double gc = g[c];
-          const double* corr = &correction[K * c];
-          for (std::size_t k = 0; k < K; ++k) external[k] += gc * corr[k];
+          for (std::size_t k = 0; k < K; ++k) external[k] += gc * correction[c][k];
         }
         if (r.flags[e] & dem::ChargeRecord::kWall) {
           const std::uint32_t p = r.partner[e];
@@ -187,21 +211,16 @@ std::vector<ReplayedSeries> ReplayBatch(const dem::ChargeRecord& r, std::span<co
             transfer *= high > low ? (LawArea(law, high, radius, c_a) - LawArea(law, low, radius, c_a)) / (high - low)
                                    : LawArea(law, high, radius, c_a) / high;
           }
-          // The implicit update (dem::ImplicitChargeUpdate), its constants hoisted.
-          const double c = dem::kVacuumPermittivity_F_per_m * transfer, inverse = 1.0 / (1.0 + c * self[i]);
+          const dem::WallIncrement update(transfer, self[i]);
           const double own = r.own_patch_field_V_per_m_C[e] * scale_w;
           double* qi = &q[K * i];
           double* pk = &patch[K * p];
           double* layer_i = &layer_charge[K * layer_of[i]];
           for (std::size_t k = 0; k < K; ++k) {
             const double q_old = qi[k] * scale_p;
-            const double q_new = (q_old - c * (f * drive[k] + external[k] + own * pk[k])) * inverse;
+            const double q_new = update(q_old, f * drive[k] + external[k] + own * pk[k]);
             moved[k] = q_old - q_new;
-            double kept = q_new;
-            if (limit) {
-              kept = std::clamp(q_new, -bound[i], bound[i]);
-              discharged[k] += q_new - kept;
-            }
+            const double kept = limit ? cap(i, k, q_new) : q_new;
             particles[k] += kept - q_old;
             layer_i[k] += kept - q_old;
             qi[k] = kept * inv_p;
@@ -216,39 +235,41 @@ std::vector<ReplayedSeries> ReplayBatch(const dem::ChargeRecord& r, std::span<co
           }
         } else {
           const std::uint32_t j = r.partner[e];
-          // dem::PairChargeTransfer_C, its constants hoisted.
-          const double c = dem::kVacuumPermittivity_F_per_m * r.transfer_m2[e];
-          const double ki = coulomb / (r.radius_m[i] * r.radius_m[i]), kj = coulomb / (r.radius_m[j] * r.radius_m[j]);
-          const double gain = -c / (1.0 + c * (ki + kj));
+          const dem::PairIncrement update(r.transfer_m2[e], {own_field[i], own_field[j]});
           double* qi = &q[K * i];
           double* qj = &q[K * j];
-          double* layer_i = &layer_charge[K * layer_of[i]];
-          double* layer_j = &layer_charge[K * layer_of[j]];
+          PerReplay to_i, to_j;  // what each sphere gained
           for (std::size_t k = 0; k < K; ++k) {
             const double a = qi[k] * scale_p, b = qj[k] * scale_p;
-            const double dq = gain * (external[k] + ki * a - kj * b);
+            const double dq = update(a, b, external[k]);
             double a_new = a + dq, b_new = b - dq;
             if (limit) {
-              const double a_kept = std::clamp(a_new, -bound[i], bound[i]), b_kept = std::clamp(b_new, -bound[j], bound[j]);
-              const double lost = (a_new - a_kept) + (b_new - b_kept);
-              discharged[k] += lost;
-              particles[k] -= lost;
+              const double a_kept = cap(i, k, a_new), b_kept = cap(j, k, b_new);
+              particles[k] += (a_kept - a_new) + (b_kept - b_new);
               a_new = a_kept;
               b_new = b_kept;
             }
-            layer_i[k] += a_new - a;
-            layer_j[k] += b_new - b;
+            to_i[k] = a_new - a;
+            to_j[k] = b_new - b;
             qi[k] = a_new * inv_p;
             qj[k] = b_new * inv_p;
+          }
+          double* layer_i = &layer_charge[K * layer_of[i]];
+          double* layer_j = &layer_charge[K * layer_of[j]];
+          if (layer_i == layer_j) {
+            for (std::size_t k = 0; k < K; ++k) layer_i[k] += to_i[k] + to_j[k];
+          } else {
+            for (std::size_t k = 0; k < K; ++k) {
+              layer_i[k] += to_i[k];
+              layer_j[k] += to_j[k];
+            }
           }
         }
       }
     }
     relax(r.sample_vibration_time_s[s]);
     for (std::size_t k = 0; k < K; ++k) {
-      double charge = 0.0, mass = total_mass;
-      for (std::uint32_t i = 0; i < n; ++i) charge += q[K * i + k];
-      charge *= scale_p;
+      double charge = particles[k], mass = total_mass;  // the running total
       out[k].particle_charge_C.push_back(charge);
       if (keep_touching)
         for (std::uint64_t t = r.sample_first_touching[s]; t < r.sample_first_touching[s + 1]; ++t)
@@ -273,6 +294,37 @@ std::vector<ReplayedSeries> ReplayBatch(const dem::ChargeRecord& r, std::span<co
     out[k].ledger.discharged_C = discharged[k];
   }
   return out;
+}
+
+}  // namespace
+
+std::vector<ReplayedSeries> ReplayBatch(const dem::ChargeRecord& r, std::span<const double> phis,
+                                        const dem::ChargeMechanisms& mechanisms, bool keep_touching,
+                                        std::span<const double> initial_scale) {
+  // Up to 8 replays in one pass over the record; more in passes of 8.
+  constexpr std::size_t kMaxWidth = 8;
+  if (phis.size() > kMaxWidth) {
+    std::vector<ReplayedSeries> out;
+    for (std::size_t first = 0; first < phis.size(); first += kMaxWidth) {
+      const std::size_t count = std::min(kMaxWidth, phis.size() - first);
+      std::vector<ReplayedSeries> part =
+          ReplayBatch(r, phis.subspan(first, count), mechanisms, keep_touching,
+                      initial_scale.empty() ? initial_scale : initial_scale.subspan(first, count));
+      for (auto& series : part) out.push_back(std::move(series));
+    }
+    return out;
+  }
+  switch (phis.size()) {
+    case 0: return {};
+    case 1: return ReplayBatchOfWidth<1>(r, phis, mechanisms, keep_touching, initial_scale);
+    case 2: return ReplayBatchOfWidth<2>(r, phis, mechanisms, keep_touching, initial_scale);
+    case 3: return ReplayBatchOfWidth<3>(r, phis, mechanisms, keep_touching, initial_scale);
+    case 4: return ReplayBatchOfWidth<4>(r, phis, mechanisms, keep_touching, initial_scale);
+    case 5: return ReplayBatchOfWidth<5>(r, phis, mechanisms, keep_touching, initial_scale);
+    case 6: return ReplayBatchOfWidth<6>(r, phis, mechanisms, keep_touching, initial_scale);
+    case 7: return ReplayBatchOfWidth<7>(r, phis, mechanisms, keep_touching, initial_scale);
+    default: return ReplayBatchOfWidth<8>(r, phis, mechanisms, keep_touching, initial_scale);
+  }
 }
 
 ReplayedSeries ReplayCharging(const dem::ChargeRecord& r, double work_function_difference_eV,

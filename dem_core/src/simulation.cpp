@@ -514,11 +514,9 @@ void Simulation::RelaxCharges() {
 
 void Simulation::LimitCharge(std::size_t i, double image_factor) {
   double& q = particles_.charge_C[i];
-  const double limit = mechanisms_.ParticleChargeLimit_C(particles_.radius_m[i], image_factor);
-  if (std::abs(q) <= limit) return;
-  const double capped = std::copysign(limit, q);
-  ledger_.discharged_C += q - capped;
-  q = capped;
+  const double kept = ChargeKeptUnderCap_C(q, mechanisms_.ParticleChargeLimit_C(particles_.radius_m[i], image_factor));
+  ledger_.discharged_C += q - kept;
+  q = kept;
 }
 
 void Simulation::FollowChargeGrowth() {

@@ -3,6 +3,7 @@
 // DEM's charge commit (Simulation) and by the calibration's reduced model.
 #pragma once
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <functional>
@@ -126,6 +127,12 @@ class AirBreakdown final : public ChargeSubModel {
  private:
   Options options_;
 };
+
+// The breakdown cap applied to one sphere's charge q: the charge it keeps,
+// |kept| <= limit_C (ChargeMechanisms::ParticleChargeLimit_C); q - kept is
+// lost to the gas (ChargeLedger::discharged_C). Branch-free, so that the
+// reduced model's side-by-side replays vectorize.
+inline double ChargeKeptUnderCap_C(double q_C, double limit_C) { return std::clamp(q_C, -limit_C, limit_C); }
 
 // 4. Charge from handling before the vibration: q_i = m_i (q/m)_0 (1 + s z_i)
 // with z_i a standard normal drawn from (seed, id).

@@ -107,29 +107,63 @@ inline double HertzContactArea_m2(double effective_radius_m, double overlap_m) {
   return kPi * effective_radius_m * overlap_m;
 }
 
-// One loading increment of particle i's charge, solved implicitly in q:
+// One loading increment of particle i's charge against a wall, solved
+// implicitly in q:
 //   q_new = q_old - eps0 c_A alpha dA (V_c/delta_c + E_ext,n + s q_new),
 // with s = (1 + beta) / (4 pi eps0 r^2) the particle's own surface field
 // (with its wall image) per coulomb, along the outward normal at the contact.
-//   transfer_m2 = c_A alpha dA (>= 0), driving_field = V_c/delta_c + E_ext,n.
+// The constants of one increment are computed once, so that a caller can
+// apply the increment to many charge states (the reduced model's replays
+// side by side) with a multiplication each.
+struct WallIncrement {
+  // transfer_m2 = c_A alpha dA (>= 0); self_field = s.
+  WallIncrement(double transfer_m2, double self_field_V_per_m_per_C)
+      : c(kVacuumPermittivity_F_per_m * transfer_m2), inverse(1.0 / (1.0 + c * self_field_V_per_m_per_C)) {}
+  // q_new for the particle's charge q_old and driving_field = V_c/delta_c + E_ext,n.
+  double operator()(double q_old_C, double driving_field_V_per_m) const {
+    return (q_old_C - c * driving_field_V_per_m) * inverse;
+  }
+  double c;        // eps0 c_A alpha dA
+  double inverse;  // 1 / (1 + c s)
+};
+
 inline double ImplicitChargeUpdate(double q_old_C, double transfer_m2, double driving_field_V_per_m,
                                    double self_field_V_per_m_per_C) {
-  const double c = kVacuumPermittivity_F_per_m * transfer_m2;
-  return (q_old_C - c * driving_field_V_per_m) / (1.0 + c * self_field_V_per_m_per_C);
+  return WallIncrement(transfer_m2, self_field_V_per_m_per_C)(q_old_C, driving_field_V_per_m);
 }
 
 // Charge moved from j to i at one loading increment of a contact between two
 // spheres of the same material (V_c = 0, driven by the field alone), solved
 // implicitly: with n the unit vector from i's centre to the contact point,
-//   E_n = E_ext . n + (q_i'/r_i^2 - q_j'/r_j^2) / (4 pi eps0),  q_i' = q_i + dq, q_j' = q_j - dq,
-//   dq = -eps0 c_A alpha dA E_n. Returns dq (added to i, taken from j).
+//   E_n = E_ext . n + k_i q_i' - k_j q_j',  q_i' = q_i + dq, q_j' = q_j - dq,
+//   k = 1 / (4 pi eps0 r^2),  dq = -eps0 c_A alpha dA E_n,
+// so dq = gain (E_ext . n + k_i q_i - k_j q_j) with gain = -c / (1 + c (k_i + k_j)).
+// Constants once per increment, as WallIncrement.
+struct PairIncrement {
+  // k = 1 / (4 pi eps0 r^2): a sphere's own surface field per coulomb (no image).
+  static double SurfaceFieldPerCharge(double radius_m) {
+    return 1.0 / (4.0 * kPi * kVacuumPermittivity_F_per_m * radius_m * radius_m);
+  }
+  struct SurfaceFields {  // k_i and k_j, when known (a replay computes them once per sphere)
+    double k_i, k_j;
+  };
+  PairIncrement(double r_i_m, double r_j_m, double transfer_m2)
+      : PairIncrement(transfer_m2, SurfaceFields{SurfaceFieldPerCharge(r_i_m), SurfaceFieldPerCharge(r_j_m)}) {}
+  PairIncrement(double transfer_m2, SurfaceFields k)
+      : k_i(k.k_i), k_j(k.k_j),
+        gain(-kVacuumPermittivity_F_per_m * transfer_m2 /
+             (1.0 + kVacuumPermittivity_F_per_m * transfer_m2 * (k_i + k_j))) {}
+  // dq (added to i, taken from j) for the charges q_i, q_j and the external field along n.
+  double operator()(double q_i_C, double q_j_C, double external_field_n_V_per_m) const {
+    return gain * (external_field_n_V_per_m + k_i * q_i_C - k_j * q_j_C);
+  }
+  double k_i, k_j;  // SurfaceFieldPerCharge of each sphere
+  double gain;      // -c / (1 + c (k_i + k_j))
+};
+
 inline double PairChargeTransfer_C(double q_i_C, double q_j_C, double r_i_m, double r_j_m,
                                    double transfer_m2, double external_field_n_V_per_m) {
-  const double c = kVacuumPermittivity_F_per_m * transfer_m2;
-  const double k = 1.0 / (4.0 * kPi * kVacuumPermittivity_F_per_m);
-  const double own = k * (q_i_C / (r_i_m * r_i_m) - q_j_C / (r_j_m * r_j_m));
-  return -c * (external_field_n_V_per_m + own) /
-         (1.0 + c * k * (1.0 / (r_i_m * r_i_m) + 1.0 / (r_j_m * r_j_m)));
+  return PairIncrement(r_i_m, r_j_m, transfer_m2)(q_i_C, q_j_C, external_field_n_V_per_m);
 }
 
 // Saturation charge of the self-limited model (no external field):
