@@ -6,7 +6,8 @@
 // 1. For each bed condition of the table, the coupled DEM at 1 eV with its
 //    charge record (data/configs/calibration_bed.toml, --threads), timed, or
 //    the record from --cache when it is there (then the DEM is timed on a
-//    plain run without recording, unless --no-dem).
+//    plain run without recording, unless --no-dem); and the record of an
+//    initial charge's relaxation (SimulateRelaxationRecord, not timed).
 // 2. One evaluation of the table: q/m at every reading (each humidity's
 //    Delta phi from the bed's [charging.humidity_curve]), i.e. a replay of
 //    every (humidity, condition), for the baseline and for each mechanism
@@ -93,12 +94,12 @@ int main(int argc, char** argv) {
 
   std::printf("reduced_model_bench: %zu readings, %zu humidities, %zu bed conditions; DEM on %d threads\n",
               table.rows.size(), table.RelativeHumidities().size(), longest.size(), args.threads);
-  calibration::ReducedChargingModel::Records records;
+  calibration::ReducedChargingModel::Records records, relaxation;
   double dem_total_s = 0.0;
   for (const auto& [condition, time] : longest) {
     const std::string key = "reduced_model_bench 1\n" + condition.Describe() + "\nthreads " +
                             std::to_string(args.threads) + "\n" + app::FileText(args.config);
-    std::optional<dem::ChargeRecord> record = cache.Load(key);
+    std::optional<dem::ChargeRecord> record = cache.Load(key), relaxed = cache.Load("relaxation\n" + key);
     double dem_s = -1.0, recording_s = -1.0;
     if (!record) {
       record.emplace();
@@ -106,6 +107,11 @@ int main(int argc, char** argv) {
       calibration::SimulateChargeSeries(bed, condition, 1.0, time, std::nullopt, {}, &*record);
       recording_s = Seconds(t0, Clock::now());
       cache.Store(key, *record);
+    }
+    if (!relaxed) {  // the record of an initial charge's relaxation (the initial_charge row)
+      relaxed.emplace();
+      calibration::SimulateRelaxationRecord(bed, condition, time, {}, &*relaxed);
+      cache.Store("relaxation\n" + key, *relaxed);
     }
     if (args.dem) {
       const auto t0 = Clock::now();
@@ -118,8 +124,9 @@ int main(int argc, char** argv) {
                 static_cast<double>(record->MemoryBytes()) / 1e6, dem_s,
                 recording_s > 0 ? (", with recording " + std::to_string(recording_s) + " s").c_str() : "");
     records[condition].push_back(std::make_shared<const dem::ChargeRecord>(std::move(*record)));
+    relaxation[condition].push_back(std::make_shared<const dem::ChargeRecord>(std::move(*relaxed)));
   }
-  const calibration::ReducedChargingModel model(std::move(records));
+  const calibration::ReducedChargingModel model(std::move(records), std::move(relaxation));
 
   const std::vector<std::pair<std::string, std::vector<dem::MechanismSetting>>> variants = {
       {"baseline (linear)", {}},

@@ -117,10 +117,11 @@ std::string CacheDirectory(const FitRequest& request, const fs::path& out_dir) {
 }
 
 // What the forward model is built from: per bed condition and realization
-// (packing), the response at 1 eV and, for the reduced model, the run's record.
+// (packing), the response at 1 eV and, for the reduced model, the run's record
+// and the record of an initial charge's relaxation on the same packing.
 struct ForwardRuns {
   std::map<BedCondition, std::vector<ChargingResponse>> responses;
-  calibration::ReducedChargingModel::Records records;
+  calibration::ReducedChargingModel::Records records, relaxation;
 };
 
 // Every bed condition and realization: from the cache when it has the run
@@ -149,20 +150,29 @@ ForwardRuns Responses(const FitInputs& in, const FitRequest& request, const fs::
            in.config_text;
   };
   auto record_key = [&](const BedCondition& condition, std::size_t r) {
-    return "tribocal charge record 2\n" + key_of(condition, r);
+    return "tribocal charge record 3\n" + key_of(condition, r);
   };
-  // Each result travels as [from_cache, packed response, packed record (reduced)].
+  auto relaxation_key = [&](const BedCondition& condition, std::size_t r) {
+    return "tribocal initial-charge relaxation record 1\n" + key_of(condition, r);
+  };
+  // Does a record reach the response's last time?
+  auto covers = [](const std::optional<dem::ChargeRecord>& record, const ChargingResponse& response) {
+    return record && !record->sample_vibration_time_s.empty() &&
+           record->acceleration * record->sample_vibration_time_s.back() >= response.time_s.back();
+  };
+  // Each result travels as [from_cache, packed response, and for the reduced
+  // model: size, packed record, size, packed relaxation record].
   const auto shared = group.Share(conditions.size() * k_runs, [&](std::size_t k) {
     const auto& [condition, time] = conditions[k / k_runs];
     const std::size_t r = k % k_runs;
     const std::string key = key_of(condition, r);
     std::optional<ChargingResponse> response = cache.Load(key);
-    std::optional<dem::ChargeRecord> charge_record;
+    std::optional<dem::ChargeRecord> charge_record, relaxation_record;
     bool cached = response && response->Covers(time);
     if (cached && reduced) {
       charge_record = records.Load(record_key(condition, r));
-      cached = charge_record && !charge_record->sample_vibration_time_s.empty() &&
-               charge_record->acceleration * charge_record->sample_vibration_time_s.back() >= response->time_s.back();
+      relaxation_record = records.Load(relaxation_key(condition, r));
+      cached = covers(charge_record, *response) && covers(relaxation_record, *response);
     }
     if (!cached) {
       std::string label = "fit: bed " + std::to_string(k / k_runs + 1) + "/" + std::to_string(conditions.size()) + " (" +
@@ -179,16 +189,30 @@ ForwardRuns Responses(const FitInputs& in, const FitRequest& request, const fs::
       response = ChargingResponse{series.time_s, series.q_per_m_uC_per_kg};
       cache.Store(key, *response);
       if (reduced) {
+        ProgressBar relaxing(label + ", initial-charge relaxation", 1.0, request.progress);
+        dem::ChargeRecord relaxed;
+        calibration::SimulateRelaxationRecord(
+            bed, condition, time,
+            [&](std::int64_t done, std::int64_t total) {
+              relaxing.Update(static_cast<double>(done) / static_cast<double>(total));
+            },
+            &relaxed);
+        relaxing.Finish();
         records.Store(record_key(condition, r), fresh);
+        records.Store(relaxation_key(condition, r), relaxed);
         charge_record = std::move(fresh);
+        relaxation_record = std::move(relaxed);
       }
     }
     std::vector<double> packed{cached ? 1.0 : 0.0};
     const std::vector<double> p = response->Packed();
     packed.insert(packed.end(), p.begin(), p.end());
     if (reduced) {
-      const std::vector<double> q = calibration::PackRecord(*charge_record);
-      packed.insert(packed.end(), q.begin(), q.end());
+      for (const dem::ChargeRecord* one : {&*charge_record, &*relaxation_record}) {
+        const std::vector<double> q = calibration::PackRecord(*one);
+        packed.push_back(static_cast<double>(q.size()));
+        packed.insert(packed.end(), q.begin(), q.end());
+      }
     }
     return packed;
   });
@@ -200,9 +224,15 @@ ForwardRuns Responses(const FitInputs& in, const FitRequest& request, const fs::
     const bool cached = p[0] != 0.0;
     ChargingResponse response = ChargingResponse::Unpacked(p.data() + 1);
     const std::size_t response_size = 1 + 2 * response.time_s.size();
-    if (reduced)
-      runs.records[condition].push_back(std::make_shared<const dem::ChargeRecord>(
-          calibration::UnpackRecord(p.data() + 1 + response_size, p.size() - 1 - response_size)));
+    if (reduced) {
+      std::size_t at = 1 + response_size;
+      for (auto* into : {&runs.records, &runs.relaxation}) {
+        const auto size = at < p.size() ? static_cast<std::size_t>(p[at]) : 0;
+        if (at >= p.size() || size > p.size() - at - 1) throw InputError("a charge record arrived damaged from its rank");
+        (*into)[condition].push_back(std::make_shared<const dem::ChargeRecord>(calibration::UnpackRecord(p.data() + at + 1, size)));
+        at += 1 + size;
+      }
+    }
     ++(cached ? report.from_cache : report.simulated);
     record.push_back({{"mass_loading_g", condition.mass_loading_g},
                       {"frequency_hz", condition.frequency_hz > 0 ? nlohmann::json(condition.frequency_hz) : nlohmann::json()},
@@ -214,7 +244,10 @@ ForwardRuns Responses(const FitInputs& in, const FitRequest& request, const fs::
                       {"rank", static_cast<int>(k % static_cast<std::size_t>(group.size()))},
                       {"cache_file", cache.enabled() ? nlohmann::json(cache.PathFor(key_of(condition, r))) : nlohmann::json()},
                       {"record_file", reduced && records.enabled() ? nlohmann::json(records.PathFor(record_key(condition, r)))
-                                                                 : nlohmann::json()}});
+                                                                 : nlohmann::json()},
+                      {"relaxation_record_file", reduced && records.enabled()
+                                                     ? nlohmann::json(records.PathFor(relaxation_key(condition, r)))
+                                                     : nlohmann::json()}});
     runs.responses[condition].push_back(std::move(response));
   }
   return runs;
@@ -698,7 +731,7 @@ std::optional<PreparedRun> Prepare(const FitRequest& request, const char* comman
   ForwardRuns runs = Responses(run.inputs, request, out_dir, group, run.report, responses_record);
   MeanAndVariance(runs.responses, run.responses, run.variance);
   if (request.forward_model == "reduced")
-    run.model = std::make_unique<calibration::ReducedChargingModel>(std::move(runs.records));
+    run.model = std::make_unique<calibration::ReducedChargingModel>(std::move(runs.records), std::move(runs.relaxation));
   else
     run.model = std::make_unique<calibration::LinearResponseModel>(run.responses);
   run.record["responses"] = responses_record;

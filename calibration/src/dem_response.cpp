@@ -94,6 +94,18 @@ void CheckResponseRun(const DemBed& bed, const BedCondition& condition, double e
   }
 }
 
+ChargeSeries SimulateRelaxationRecord(const DemBed& bed, const BedCondition& condition, double experiment_time_s,
+                                      const std::function<void(std::int64_t, std::int64_t)>& progress,
+                                      dem::ChargeRecord* record) {
+  if (const std::string why = CheckLinearity(bed); !why.empty()) throw ConfigError(Describe(condition) + ": " + why);
+  DemBed relaxing = bed;
+  relaxing.mechanisms = {dem::MechanismSetting{"initial_charge",
+                                               {dem::HumidityDependent::Constant(kRelaxationCharge_uC_per_kg),
+                                                dem::HumidityDependent::Constant(0.0), dem::HumidityDependent::Constant(1.0)}}};
+  // The humidity only resolves the (constant) setting.
+  return SimulateChargeSeries(relaxing, condition, 0.0, experiment_time_s, 50.0, progress, record);
+}
+
 ChargeSeries SimulateChargeSeries(const DemBed& bed, const BedCondition& condition, double work_function_difference_eV,
                                   double experiment_time_s, std::optional<double> rh_percent,
                                   const std::function<void(std::int64_t, std::int64_t)>& progress,

@@ -40,9 +40,16 @@ std::vector<ReplayedSeries> ReplayBatchOfWidth(const dem::ChargeRecord& r, std::
   constexpr std::size_t K = Width;
   using PerReplay = std::array<double, Width>;
   const double alpha = r.acceleration, beta = r.image_factor;
-  // The record's fields were met at its own Delta phi; the baseline scales them.
+  // The record's fields were met at its own Delta phi; the baseline scales
+  // them. A record made at Delta phi = 0 (an initial charge's relaxation)
+  // has no contact field to scale: it replays Delta phi = 0 alone.
   PerReplay drive;
-  for (std::size_t k = 0; k < K; ++k) drive[k] = phis[k] / r.work_function_difference_eV * r.contact_field_V_per_m;
+  for (std::size_t k = 0; k < K; ++k) {
+    if (phis[k] != 0.0 && r.work_function_difference_eV == 0.0)
+      throw InputError("a charge record made at Delta phi = 0 replays only Delta phi = 0; asked for " +
+                       std::to_string(phis[k]) + " eV");
+    drive[k] = phis[k] == 0.0 ? 0.0 : phis[k] / r.work_function_difference_eV * r.contact_field_V_per_m;
+  }
   const dem::ContactAreaLaw& law = mechanisms.area_law();
   const bool contamination = mechanisms.has_wall_potential_factor();
   const bool limit = mechanisms.has_charge_limit();
@@ -117,8 +124,12 @@ std::vector<ReplayedSeries> ReplayBatchOfWidth(const dem::ChargeRecord& r, std::
     discharged[k] += value - kept;
     return kept;
   };
-  // The initial charge still on the particles: not part of the field ratio,
-  // its field is that of a charge in proportion to mass.
+  // The initial charge still on the particles: on a baseline record not part
+  // of the field ratio, its field is that of a charge in proportion to mass
+  // (the layer correction); on the record of an initial charge's relaxation
+  // (initial_charge_C != 0) the recorded fields hold it, and the ratio is of
+  // all the particles' charge.
+  const bool initial_in_record = r.initial_charge_C != 0.0;
   PerReplay initial{};
   double total_mass = 0.0;
   for (const double m : r.mass_kg) total_mass += m;
@@ -131,7 +142,7 @@ std::vector<ReplayedSeries> ReplayBatchOfWidth(const dem::ChargeRecord& r, std::
         if (limit) x = cap(i, k, x);
         particles[k] += x;
       }
-      initial[k] = particles[k];
+      if (!initial_in_record) initial[k] = particles[k];
       layer_charge[k] = particles[k];  // every sphere in layer 0
     }
   }
@@ -332,7 +343,26 @@ ReplayedSeries ReplayCharging(const dem::ChargeRecord& r, double work_function_d
   return std::move(ReplayBatch(r, std::span(&work_function_difference_eV, 1), mechanisms, keep_touching, {}).front());
 }
 
-ReducedChargingModel::ReducedChargingModel(Records records) : records_(std::move(records)) {
+ReducedChargingModel::ReducedChargingModel(Records records, Records relaxation)
+    : records_(std::move(records)), relaxation_(std::move(relaxation)) {
+  for (const auto& [condition, list] : relaxation_) {
+    const auto base = records_.find(condition);
+    if (base == records_.end() || base->second.size() != list.size())
+      throw InputError("the initial-charge relaxation records of the bed of " + condition.Describe() +
+                       " do not match its charge records (one per realization)");
+    for (std::size_t k = 0; k < list.size(); ++k) {
+      const dem::ChargeRecord& a = *base->second[k];
+      const dem::ChargeRecord& b = *list[k];
+      if (const std::string why = b.Validate(); !why.empty())
+        throw InputError("initial-charge relaxation record of the bed of " + condition.Describe() + ": " + why);
+      // The same mechanics: the same samples and the same spheres touching a wall at each.
+      if (b.initial_charge_C == 0.0 || b.work_function_difference_eV != 0.0 ||
+          b.sample_vibration_time_s != a.sample_vibration_time_s || b.touching != a.touching ||
+          b.mass_kg != a.mass_kg)
+        throw InputError("the initial-charge relaxation record of the bed of " + condition.Describe() +
+                         " is not a run at 0 eV with an initial charge on the same mechanics as its charge record");
+    }
+  }
   for (const auto& [condition, list] : records_) {
     if (list.empty()) throw InputError("the reduced model has no record of the bed of " + condition.Describe());
     for (const auto& record : list) {
@@ -391,12 +421,24 @@ std::vector<ReplayedSeries> ReducedChargingModel::SeriesAt(const BedCondition& c
     return out;
   }
   const bool hold = mechanisms.has_wall_hold(), initial = mechanisms.has_initial_charge();
-  for (const auto& record : RecordsOf(condition)) {
-    const dem::ChargeRecord& r = *record;
-    // Side by side: 1 eV without the initial charge, and 0 eV with it.
-    const double phis[2] = {1.0, 0.0}, scales[2] = {0.0, 1.0};
-    std::vector<ReplayedSeries> parts =
-        ReplayBatch(r, std::span(phis, initial ? 2 : 1), mechanisms, hold, std::span(scales, initial ? 2 : 1));
+  const auto relaxation = relaxation_.find(condition);
+  const auto& list = RecordsOf(condition);
+  for (std::size_t realization = 0; realization < list.size(); ++realization) {
+    const dem::ChargeRecord& r = *list[realization];
+    // 1 eV without the initial charge, and 0 eV with it: on the record of the
+    // initial charge's relaxation when there is one, else side by side on
+    // the charge record.
+    std::vector<ReplayedSeries> parts;
+    if (initial && relaxation != relaxation_.end()) {
+      const double one = 1.0, zero = 0.0;
+      parts = ReplayBatch(r, std::span(&one, 1), mechanisms, hold, std::span(&zero, 1));
+      parts.push_back(std::move(
+          ReplayBatch(*relaxation->second[realization], std::span(&zero, 1), mechanisms, hold, std::span(&one, 1))
+              .front()));
+    } else {
+      const double phis[2] = {1.0, 0.0}, scales[2] = {0.0, 1.0};
+      parts = ReplayBatch(r, std::span(phis, initial ? 2 : 1), mechanisms, hold, std::span(scales, initial ? 2 : 1));
+    }
     const ReplayedSeries& a = parts[0];
     const std::optional<ReplayedSeries> b = initial ? std::optional(std::move(parts[1])) : std::nullopt;
     double total_mass = 0.0;
@@ -441,15 +483,7 @@ std::vector<ReplayedSeries> ReducedChargingModel::SeriesAt(const BedCondition& c
 
 ReplayedSeries ReducedChargingModel::Series(const BedCondition& condition, double work_function_difference_eV,
                                             const dem::ChargeMechanisms& mechanisms) const {
-  const auto& list = RecordsOf(condition);
-  ReplayedSeries mean = ReplayCharging(*list.front(), work_function_difference_eV, mechanisms);
-  if (list.size() == 1) return mean;
-  for (std::size_t k = 1; k < list.size(); ++k) {
-    const ReplayedSeries one = ReplayCharging(*list[k], work_function_difference_eV, mechanisms);
-    for (std::size_t j = 0; j < mean.q_per_m_uC_per_kg.size(); ++j) mean.q_per_m_uC_per_kg[j] += one.q_per_m_uC_per_kg[j];
-  }
-  for (double& q : mean.q_per_m_uC_per_kg) q /= static_cast<double>(list.size());
-  return mean;
+  return std::move(SeriesAt(condition, std::span(&work_function_difference_eV, 1), mechanisms).front());
 }
 
 // ----- The HDF5 cache of records ---------------------------------------------------
@@ -511,7 +545,8 @@ void VisitRecord(dem::ChargeRecord& r, F&& f) {
 
 std::vector<double> Scalars(const dem::ChargeRecord& r) {
   return {r.acceleration,     r.image_factor,         r.work_function_difference_eV, r.contact_field_V_per_m,
-          r.gravity_m_per_s2, r.wall_area_correction, r.grounded_wall ? 1.0 : 0.0,   r.layer_height_m};
+          r.gravity_m_per_s2, r.wall_area_correction, r.grounded_wall ? 1.0 : 0.0,   r.layer_height_m,
+          r.initial_charge_C};
 }
 
 void SetScalars(dem::ChargeRecord& r, const std::vector<double>& s) {
@@ -523,6 +558,7 @@ void SetScalars(dem::ChargeRecord& r, const std::vector<double>& s) {
   r.wall_area_correction = s.at(5);
   r.grounded_wall = s.at(6) != 0.0;
   r.layer_height_m = s.at(7);
+  r.initial_charge_C = s.at(8);
 }
 
 std::uint64_t DataHash(dem::ChargeRecord& r) {
@@ -608,7 +644,8 @@ void RecordCache::Store(const std::string& key, const dem::ChargeRecord& record)
     WriteString(file, "data_fnv1a", Hex(DataHash(r)));
     WriteString(file, "contents",
                 "tribocal charge record: every charge transfer of a mechanics-only DEM run (reduced_kinetics.hpp); "
-                "scalars = alpha, beta, Delta phi (eV), V_c/delta_c (V/m), g (m/s^2), c_A wall, grounded, layer height (m)");
+                "scalars = alpha, beta, Delta phi (eV), V_c/delta_c (V/m), g (m/s^2), c_A wall, grounded, layer height (m), "
+                "the run's initial charge (C)");
   } catch (const H5::Exception& e) {
     fs::remove(tmp, ec);
     throw InputError(directory_ + ": cannot write the charge record (" + e.getDetailMsg() + ")");

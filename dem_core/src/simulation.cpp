@@ -381,6 +381,7 @@ void Simulation::SetChargeRecord(ChargeRecord* record) {
   r.wall_area_correction = area_correction_pw_;
   r.grounded_wall = ch.grounded_wall;
   r.layer_height_m = 4.0 * particles_.MaxRadius_m();
+  r.initial_charge_C = ledger_.initial_C;
   record_layer_of_.assign(n, 0);
   if (wall_contact_potential_factor_.empty()) wall_contact_potential_factor_.assign(kNumWalls * n, 1.0);
   record_max_area_m2_.assign(wall_contact_area_m2_.begin(), wall_contact_area_m2_.end());
@@ -570,6 +571,7 @@ void Simulation::SetVibration(bool on) {
       particles_.charge_C[i] += q;
       ledger_.initial_C += q;
     }
+    if (record_) record_->initial_charge_C = ledger_.initial_C;
     if (mechanisms_.has_charge_limit())
       for (std::size_t i = 0; i < particles_.size(); ++i) LimitCharge(i, options_.charging.ImageFactor());
     if (contact_field_) RefreshField();  // the scaled far field cannot grow from zero charge

@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <memory>
 
 #include "../apps/simulate_test_support.hpp"
 #include "tribocal/fit_command.hpp"
@@ -112,6 +113,60 @@ TEST(ReducedKinetics, WithoutTheParticleFieldAnInitialChargeActsOnNoContact) {
   const dem::ChargeRecord record = RecordOf(bed, 0.1);
   for (const float f : record.layer_field_V_per_m_per_C_per_kg) ASSERT_EQ(f, 0.0f);
   EXPECT_LT(MechanismMismatch(bed, record, 0.1, Setting("initial_charge", {-3.0, 0.5, 1.0})), 0.01);
+}
+
+// The largest |model - DEM| over the samples relative to the DEM's largest
+// |q/m|, at kDeltaPhi_eV with `setting` on.
+double ModelMismatch(const DemBed& base, const ReducedChargingModel& model, const BedCondition& condition,
+                     const dem::MechanismSetting& setting, const char* which) {
+  DemBed with = base;
+  with.mechanisms = {setting};
+  const ChargeSeries dem = SimulateChargeSeries(with, condition, kDeltaPhi_eV, kTime_s, 40.0);
+  const ReplayedSeries replay =
+      model.Series(condition, kDeltaPhi_eV, dem::ChargeMechanisms(dem::MakeSubModels(with.mechanisms, 40.0)));
+  double worst = 0.0, plateau = 0.0;
+  for (std::size_t k = 0; k < dem.time_s.size(); ++k) {
+    worst = std::max(worst, std::abs(replay.q_per_m_uC_per_kg[k] - dem.q_per_m_uC_per_kg[k]));
+    plateau = std::max(plateau, std::abs(dem.q_per_m_uC_per_kg[k]));
+  }
+  std::printf("%s: DEM %.5f, model %.5f uC/kg at %.1f s; worst difference %.2e of |q/m|max\n", which,
+              dem.q_per_m_uC_per_kg.back(), replay.q_per_m_uC_per_kg.back(), dem.time_s.back(), worst / plateau);
+  return worst / plateau;
+}
+
+TEST(ReducedKinetics, TheRelaxationRecordReplaysAnInitialChargeAsTheDem) {
+  // The charge dynamics is linear in Delta phi and the initial charge (with
+  // the field summed directly at every commit: the fast fields' refreshes
+  // follow the charge and are not), so a uniform initial charge (no spread)
+  // replayed on the record of its own relaxation, plus the baseline replay,
+  // is the DEM to rounding (tolerance 1e-6 of |q/m|max, as the baseline's);
+  // with a spread between spheres, which that record does not hold, within
+  // 1 %. The same charge, as large as the bed's own, on the charge record
+  // alone is printed for comparison.
+  TempFolder tmp;
+  ConfigText text = ConfigText::SmallCalibrationBed();
+  text.Set("insertion", "z_max_m", "0.014");
+  text.Set("charging", "direct_contact_field", "true");
+  app::testing::WriteText(tmp.config(), text.Render());
+  const DemBed bed = app::BedFromConfig(app::ReadSimulateConfig(tmp.config().string()), 1);
+  const BedCondition condition{0.1, 0.0, 0.0};
+  auto record = std::make_shared<dem::ChargeRecord>(), relaxation = std::make_shared<dem::ChargeRecord>();
+  SimulateChargeSeries(bed, condition, 1.0, kTime_s, std::nullopt, {}, record.get());
+  SimulateRelaxationRecord(bed, condition, kTime_s, {}, relaxation.get());
+  ASSERT_EQ(relaxation->Validate(), "");
+  EXPECT_EQ(relaxation->work_function_difference_eV, 0.0);
+  EXPECT_NE(relaxation->initial_charge_C, 0.0);
+  const ReducedChargingModel with({{condition, {record}}}, {{condition, {relaxation}}});
+  const ReducedChargingModel without({{condition, {record}}});
+  const auto uniform = Setting("initial_charge", {-3.0, 0.0, 1.0}), spread = Setting("initial_charge", {-3.0, 0.5, 1.0});
+  EXPECT_LT(ModelMismatch(bed, with, condition, uniform, "uniform, relaxation record"), 1e-6);
+  EXPECT_LT(ModelMismatch(bed, with, condition, spread, "spread 0.5, relaxation record"), 0.01);
+  ModelMismatch(bed, without, condition, uniform, "uniform, charge record alone");
+  // That record replays Delta phi = 0 alone, and is refused as the relaxation of other mechanics.
+  EXPECT_THROW(ReplayCharging(*relaxation, 0.5, dem::ChargeMechanisms{}), InputError);
+  EXPECT_THROW(ReducedChargingModel({{condition, {record}}}, {{condition, {record}}}), InputError);
+  auto other = std::make_shared<const dem::ChargeRecord>(RecordOf(bed, 0.05));
+  EXPECT_THROW(ReducedChargingModel({{condition, {other}}}, {{condition, {relaxation}}}), InputError);
 }
 
 TEST(ReducedKinetics, SeveralDeltaPhiAtOnceEqualOneReplayEach) {

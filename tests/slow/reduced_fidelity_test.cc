@@ -1,6 +1,7 @@
 // Fidelity of the reduced forward model (label slow, issue 14): on the
 // bundled calibration bed (data/configs/calibration_bed.toml, two threads) at
-// its three mass loadings, q/m replayed on the baseline's record against the
+// its three mass loadings, q/m of the reduced model (the baseline's record and
+// the record of an initial charge's relaxation, as a fit builds it) against the
 // coupled DEM with each mechanism switched on, at the table's times 10-50 s,
 // Delta phi = 0.56 eV (the bed's curve at RH 50 %). Prints the table the
 // docs/validation.md holds.
@@ -9,6 +10,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <memory>
 #include <string>
 
 #include "tribocal/fit_command.hpp"
@@ -36,14 +38,15 @@ dem::MechanismSetting Setting(const std::string& keyword, std::vector<double> va
 }
 
 // The largest |reduced - DEM| at the table's times over the plateau |q/m| (the
-// DEM's at 50 s); the baseline's record for the comparison.
-double Mismatch(const dem::ChargeRecord& record, double mass_g, const dem::MechanismSetting* setting,
+// DEM's at 50 s).
+double Mismatch(const ReducedChargingModel& model, double mass_g, const dem::MechanismSetting* setting,
                 const char* label) {
   DemBed bed = Bed();
   if (setting) bed.mechanisms = {*setting};
-  const ChargeSeries dem = SimulateChargeSeries(bed, BedCondition{mass_g, 0.0, 0.0}, kDeltaPhi_eV, kTime_s, 50.0);
+  const BedCondition condition{mass_g, 0.0, 0.0};
+  const ChargeSeries dem = SimulateChargeSeries(bed, condition, kDeltaPhi_eV, kTime_s, 50.0);
   const dem::ChargeMechanisms mechanisms(dem::MakeSubModels(bed.mechanisms, 50.0));
-  const ChargingResponse reduced = ReplayCharging(record, kDeltaPhi_eV, mechanisms).AsResponse();
+  const ChargingResponse reduced = model.Series(condition, kDeltaPhi_eV, mechanisms).AsResponse();
   const ChargingResponse full{dem.time_s, dem.q_per_m_uC_per_kg};
   const double plateau = std::abs(full.At(kTime_s));
   double worst = 0.0;
@@ -81,12 +84,15 @@ TEST(ReducedFidelity, BaselineWithinOnePercentAndEveryMechanismWithinThree) {
   std::printf("| setting | mass (g) | DEM q/m at 50 s (uC/kg) | reduced | worst difference at 10-50 s (of the plateau) |\n");
   std::printf("|---|---|---|---|---|\n");
   for (const double mass : {0.25, 0.5, 1.0}) {
-    dem::ChargeRecord record;
-    SimulateChargeSeries(Bed(), BedCondition{mass, 0.0, 0.0}, 1.0, kTime_s, std::nullopt, {}, &record);
-    EXPECT_LT(Mismatch(record, mass, nullptr, "baseline"), 0.01);
+    const BedCondition condition{mass, 0.0, 0.0};
+    auto record = std::make_shared<dem::ChargeRecord>(), relaxation = std::make_shared<dem::ChargeRecord>();
+    SimulateChargeSeries(Bed(), condition, 1.0, kTime_s, std::nullopt, {}, record.get());
+    SimulateRelaxationRecord(Bed(), condition, kTime_s, {}, relaxation.get());
+    const ReducedChargingModel model({{condition, {record}}}, {{condition, {relaxation}}});
+    EXPECT_LT(Mismatch(model, mass, nullptr, "baseline"), 0.01);
     for (const auto& c : cases) {
       if (only != nullptr && std::string(c.label).find(only) == std::string::npos) continue;
-      EXPECT_LT(Mismatch(record, mass, &c.setting, c.label), 0.03) << c.label << ", " << mass << " g";
+      EXPECT_LT(Mismatch(model, mass, &c.setting, c.label), 0.03) << c.label << ", " << mass << " g";
     }
   }
 }

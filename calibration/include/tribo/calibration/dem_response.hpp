@@ -82,6 +82,17 @@ ChargeSeries SimulateChargeSeries(const DemBed& bed, const BedCondition& conditi
                                   const std::function<void(std::int64_t, std::int64_t)>& progress = {},
                                   dem::ChargeRecord* record = nullptr);
 
+// The run whose record is the initial charge's relaxation on the bed of
+// `condition` (ReducedChargingModel): the bed's baseline run at Delta phi = 0
+// with a uniform initial charge of kRelaxationCharge_uC_per_kg (no spread)
+// and no other mechanism. With no electrostatic force the mechanics is the
+// baseline run's, so the two records hold the same contacts; the charge
+// dynamics is linear, so the charge's size is only a reference.
+inline constexpr double kRelaxationCharge_uC_per_kg = -10.0;
+ChargeSeries SimulateRelaxationRecord(const DemBed& bed, const BedCondition& condition, double experiment_time_s,
+                                      const std::function<void(std::int64_t, std::int64_t)>& progress,
+                                      dem::ChargeRecord* record);
+
 // The same at 1 eV: the response LinearResponseModel scales.
 ChargingResponse SimulateChargingResponse(const DemBed& bed, const BedCondition& condition, double experiment_time_s,
                                           const std::function<void(std::int64_t, std::int64_t)>& progress = {});

@@ -25,7 +25,13 @@
 //   recorded field of each layer's spheres per C/kg times the difference
 //   between the replay's charge per kg there and the scaled record's. An
 //   initial charge is not part of the ratio and enters through that
-//   correction alone.
+//   correction alone, unless the model has the record of an initial
+//   charge's relaxation (a DEM run at 0 eV with a uniform initial charge on
+//   the same mechanics): the part of q/m that the initial charge makes is
+//   then replayed on that record, whose fields hold the relaxing charge's
+//   own distribution (exact for a uniform initial charge without another
+//   mechanism; with a breakdown cap, which makes the two parts interact,
+//   the charge record serves alone).
 // - Area laws: new_area_only uses the recorded new area of each wall
 //   contact (exact); rough_contact rescales each wall event's area by the
 //   law between the interval's first and largest Hertz area (exact for one
@@ -76,8 +82,12 @@ std::vector<ReplayedSeries> ReplayBatch(const dem::ChargeRecord& record, std::sp
 class ReducedChargingModel : public ForwardModel {
  public:
   using Records = std::map<BedCondition, std::vector<std::shared_ptr<const dem::ChargeRecord>>>;
-  // Throws InputError for an invalid record, or realizations whose samples differ.
-  explicit ReducedChargingModel(Records records);
+  // `records`: per condition and realization, the record of the baseline run
+  // (any Delta phi). `relaxation` (optional, per condition): for each of those
+  // realizations the record of an initial charge's relaxation at 0 eV
+  // (RelaxationRun). Throws InputError for an invalid record, realizations
+  // whose samples differ, or a relaxation record of other mechanics.
+  explicit ReducedChargingModel(Records records, Records relaxation = {});
 
   Prediction Predict(double work_function_difference_eV, const Measurement& condition) const override;
   // q/m at the measurement's condition and time with these mechanisms.
@@ -95,12 +105,13 @@ class ReducedChargingModel : public ForwardModel {
   std::vector<ReplayedSeries> SeriesAt(const BedCondition& condition, std::span<const double> work_function_differences_eV,
                                        const dem::ChargeMechanisms& mechanisms) const;
   const Records& records() const { return records_; }
+  const Records& relaxation_records() const { return relaxation_; }
   // The baseline replays at 1 eV (mean over realizations): q/m per eV.
   const std::map<BedCondition, ChargingResponse>& responses() const { return baseline_; }
 
  private:
   const std::vector<std::shared_ptr<const dem::ChargeRecord>>& RecordsOf(const BedCondition& condition) const;
-  Records records_;
+  Records records_, relaxation_;
   std::map<BedCondition, ChargingResponse> baseline_;
 };
 

@@ -31,6 +31,11 @@ struct ChargeRecord {
   double layer_height_m = 2.0e-3;
   double wall_area_correction = 1.0;     // c_A of sphere-wall contacts
   bool grounded_wall = false;
+  // The initial charge the run gave its particles (InitialCharge; 0 for a
+  // baseline record). When not 0 the recorded fields and totals include it:
+  // the record of an initial charge's relaxation, which the reduced model
+  // replays at Delta phi = 0 with its own field ratio.
+  double initial_charge_C = 0.0;
 
   // ----- Commits that moved charge, in order -----
   // Wall events are those of each DEM commit; pair events (field-driven
