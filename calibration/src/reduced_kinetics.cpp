@@ -358,7 +358,7 @@ ReducedChargingModel::ReducedChargingModel(Records records, Records relaxation)
       // The same mechanics: the same samples and the same spheres touching a wall at each.
       if (b.initial_charge_C == 0.0 || b.work_function_difference_eV != 0.0 ||
           b.sample_vibration_time_s != a.sample_vibration_time_s || b.touching != a.touching ||
-          b.mass_kg != a.mass_kg)
+          b.sample_first_touching != a.sample_first_touching || b.mass_kg != a.mass_kg)
         throw InputError("the initial-charge relaxation record of the bed of " + condition.Describe() +
                          " is not a run at 0 eV with an initial charge on the same mechanics as its charge record");
     }
