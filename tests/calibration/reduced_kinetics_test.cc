@@ -194,6 +194,36 @@ TEST(ReducedKinetics, SeveralDeltaPhiAtOnceEqualOneReplayEach) {
   }
 }
 
+TEST(ReducedKinetics, MoreThanEightReplaysRunInPassesOfEight) {
+  // ReplayBatch runs up to 8 replays side by side in one pass over the
+  // record (a compile-time width) and more in passes of 8: eleven Delta phi
+  // with the breakdown cap (nonlinear, so a replay each) and an initial
+  // charge above the cap, scaled per replay, against one replay each (tolerance 1e-12 of
+  // |q/m|: the same arithmetic in another order of the replays).
+  TempFolder tmp;
+  const DemBed bed = SmallBed(tmp);
+  const dem::ChargeRecord record = RecordOf(bed, 0.05);
+  const std::vector<dem::MechanismSetting> settings = {Setting("breakdown", {2e4}),
+                                                        Setting("initial_charge", {-3.0, 0.5, 3.0})};
+  const dem::ChargeMechanisms mechanisms(dem::MakeSubModels(settings, 40.0));
+  std::vector<double> phis, scales;
+  for (int k = 0; k < 11; ++k) {
+    phis.push_back(0.1 + 0.15 * k);
+    scales.push_back(0.5 + 0.1 * k);
+  }
+  const std::vector<ReplayedSeries> batch = ReplayBatch(record, phis, mechanisms, false, scales);
+  ASSERT_EQ(batch.size(), phis.size());
+  for (std::size_t k = 0; k < phis.size(); ++k) {
+    const ReplayedSeries one = ReplayBatch(record, std::span(&phis[k], 1), mechanisms, false, std::span(&scales[k], 1)).front();
+    ASSERT_EQ(one.time_s, batch[k].time_s);
+    ASSERT_NE(one.ledger.discharged_C, 0.0);  // the cap acts
+    EXPECT_NEAR(one.ledger.discharged_C, batch[k].ledger.discharged_C, 1e-12 * std::abs(one.ledger.discharged_C));
+    for (std::size_t s = 0; s < one.time_s.size(); ++s)
+      EXPECT_NEAR(batch[k].q_per_m_uC_per_kg[s], one.q_per_m_uC_per_kg[s], 1e-12 * std::abs(one.q_per_m_uC_per_kg[s]) + 1e-18)
+          << "replay " << k << ", sample " << s;
+  }
+}
+
 TEST(ReducedKinetics, RecordsSurviveTheCacheExactly) {
   TempFolder tmp;
   const DemBed bed = SmallBed(tmp);
