@@ -25,9 +25,11 @@ using app::testing::TempFolder;
 constexpr double kTime_s = 2.0;      // experiment time
 constexpr double kDeltaPhi_eV = 0.8;
 
-DemBed SmallBed(const TempFolder& tmp) {
+// The small calibration bed, with one [charging] key set when given.
+DemBed SmallBed(const TempFolder& tmp, const char* charging_key = nullptr, const char* value = nullptr) {
   ConfigText text = ConfigText::SmallCalibrationBed();
   text.Set("insertion", "z_max_m", "0.014");
+  if (charging_key) text.Set("charging", charging_key, value);
   app::testing::WriteText(tmp.config(), text.Render());
   return app::BedFromConfig(app::ReadSimulateConfig(tmp.config().string()), 1);
 }
@@ -57,24 +59,36 @@ TEST(ReducedKinetics, TheBaselineReplayIsTheDem) {
         << "sample " << k;
 }
 
-// The largest |replay - DEM| over the samples, relative to the DEM's
-// largest |q/m|, for the bed with `setting` on.
-double MechanismMismatch(const DemBed& base, const dem::ChargeRecord& record, double mass_g,
-                         const dem::MechanismSetting& setting) {
+// The coupled DEM of `condition` at kDeltaPhi_eV with `setting` on (at RH 40 %).
+ChargeSeries DemWith(const DemBed& base, const BedCondition& condition, const dem::MechanismSetting& setting) {
   DemBed with = base;
   with.mechanisms = {setting};
-  const ChargeSeries dem = SimulateChargeSeries(with, BedCondition{mass_g, 0.0, 0.0}, kDeltaPhi_eV, kTime_s, 40.0);
-  const ReplayedSeries replay =
-      ReplayCharging(record, kDeltaPhi_eV, dem::ChargeMechanisms(dem::MakeSubModels(with.mechanisms, 40.0)));
+  return SimulateChargeSeries(with, condition, kDeltaPhi_eV, kTime_s, 40.0);
+}
+
+dem::ChargeMechanisms MechanismsOf(const dem::MechanismSetting& setting) {
+  return dem::ChargeMechanisms(dem::MakeSubModels(std::vector{setting}, 40.0));
+}
+
+// The largest |reduced - DEM| over the samples relative to the DEM's largest
+// |q/m|, printed with `what`.
+double WorstOverPlateau(const ChargeSeries& dem, const ReplayedSeries& reduced, const std::string& what) {
   double worst = 0.0, plateau = 0.0;
   for (std::size_t k = 0; k < dem.time_s.size(); ++k) {
-    worst = std::max(worst, std::abs(replay.q_per_m_uC_per_kg[k] - dem.q_per_m_uC_per_kg[k]));
+    worst = std::max(worst, std::abs(reduced.q_per_m_uC_per_kg[k] - dem.q_per_m_uC_per_kg[k]));
     plateau = std::max(plateau, std::abs(dem.q_per_m_uC_per_kg[k]));
   }
-  std::printf("%-20s mass %.2f g: DEM %.4f, replay %.4f uC/kg at %.1f s; worst difference %.2f %% of |q/m|max\n",
-              setting.keyword.c_str(), mass_g, dem.q_per_m_uC_per_kg.back(), replay.q_per_m_uC_per_kg.back(),
-              dem.time_s.back(), 100.0 * worst / plateau);
+  std::printf("%s: DEM %.5f, reduced %.5f uC/kg at %.1f s; worst difference %.2e of |q/m|max\n", what.c_str(),
+              dem.q_per_m_uC_per_kg.back(), reduced.q_per_m_uC_per_kg.back(), dem.time_s.back(), worst / plateau);
   return worst / plateau;
+}
+
+// The same for a replay on `record` of the bed with `setting` on.
+double MechanismMismatch(const DemBed& base, const dem::ChargeRecord& record, double mass_g,
+                         const dem::MechanismSetting& setting) {
+  const ChargeSeries dem = DemWith(base, BedCondition{mass_g, 0.0, 0.0}, setting);
+  return WorstOverPlateau(dem, ReplayCharging(record, kDeltaPhi_eV, MechanismsOf(setting)),
+                          setting.keyword + " at " + std::to_string(mass_g) + " g");
 }
 
 dem::MechanismSetting Setting(const std::string& keyword, std::vector<double> values) {
@@ -105,33 +119,10 @@ TEST(ReducedKinetics, WithoutTheParticleFieldAnInitialChargeActsOnNoContact) {
   // with the layer fields of the particles recorded anyway, the replay added
   // the initial charge's field that the DEM never sees).
   TempFolder tmp;
-  ConfigText text = ConfigText::SmallCalibrationBed();
-  text.Set("insertion", "z_max_m", "0.014");
-  text.Set("charging", "particle_field", "false");
-  app::testing::WriteText(tmp.config(), text.Render());
-  const DemBed bed = app::BedFromConfig(app::ReadSimulateConfig(tmp.config().string()), 1);
+  const DemBed bed = SmallBed(tmp, "particle_field", "false");
   const dem::ChargeRecord record = RecordOf(bed, 0.1);
   for (const float f : record.layer_field_V_per_m_per_C_per_kg) ASSERT_EQ(f, 0.0f);
   EXPECT_LT(MechanismMismatch(bed, record, 0.1, Setting("initial_charge", {-3.0, 0.5, 1.0})), 0.01);
-}
-
-// The largest |model - DEM| over the samples relative to the DEM's largest
-// |q/m|, at kDeltaPhi_eV with `setting` on.
-double ModelMismatch(const DemBed& base, const ReducedChargingModel& model, const BedCondition& condition,
-                     const dem::MechanismSetting& setting, const char* which) {
-  DemBed with = base;
-  with.mechanisms = {setting};
-  const ChargeSeries dem = SimulateChargeSeries(with, condition, kDeltaPhi_eV, kTime_s, 40.0);
-  const ReplayedSeries replay =
-      model.Series(condition, kDeltaPhi_eV, dem::ChargeMechanisms(dem::MakeSubModels(with.mechanisms, 40.0)));
-  double worst = 0.0, plateau = 0.0;
-  for (std::size_t k = 0; k < dem.time_s.size(); ++k) {
-    worst = std::max(worst, std::abs(replay.q_per_m_uC_per_kg[k] - dem.q_per_m_uC_per_kg[k]));
-    plateau = std::max(plateau, std::abs(dem.q_per_m_uC_per_kg[k]));
-  }
-  std::printf("%s: DEM %.5f, model %.5f uC/kg at %.1f s; worst difference %.2e of |q/m|max\n", which,
-              dem.q_per_m_uC_per_kg.back(), replay.q_per_m_uC_per_kg.back(), dem.time_s.back(), worst / plateau);
-  return worst / plateau;
 }
 
 TEST(ReducedKinetics, TheRelaxationRecordReplaysAnInitialChargeAsTheDem) {
@@ -144,11 +135,7 @@ TEST(ReducedKinetics, TheRelaxationRecordReplaysAnInitialChargeAsTheDem) {
   // 1 %. The same charge, as large as the bed's own, on the charge record
   // alone is printed for comparison.
   TempFolder tmp;
-  ConfigText text = ConfigText::SmallCalibrationBed();
-  text.Set("insertion", "z_max_m", "0.014");
-  text.Set("charging", "direct_contact_field", "true");
-  app::testing::WriteText(tmp.config(), text.Render());
-  const DemBed bed = app::BedFromConfig(app::ReadSimulateConfig(tmp.config().string()), 1);
+  const DemBed bed = SmallBed(tmp, "direct_contact_field", "true");
   const BedCondition condition{0.1, 0.0, 0.0};
   auto record = std::make_shared<dem::ChargeRecord>(), relaxation = std::make_shared<dem::ChargeRecord>();
   SimulateChargeSeries(bed, condition, 1.0, kTime_s, std::nullopt, {}, record.get());
@@ -159,9 +146,15 @@ TEST(ReducedKinetics, TheRelaxationRecordReplaysAnInitialChargeAsTheDem) {
   const ReducedChargingModel with({{condition, {record}}}, {{condition, {relaxation}}});
   const ReducedChargingModel without({{condition, {record}}});
   const auto uniform = Setting("initial_charge", {-3.0, 0.0, 1.0}), spread = Setting("initial_charge", {-3.0, 0.5, 1.0});
-  EXPECT_LT(ModelMismatch(bed, with, condition, uniform, "uniform, relaxation record"), 1e-6);
-  EXPECT_LT(ModelMismatch(bed, with, condition, spread, "spread 0.5, relaxation record"), 0.01);
-  ModelMismatch(bed, without, condition, uniform, "uniform, charge record alone");
+  const ChargeSeries dem_uniform = DemWith(bed, condition, uniform), dem_spread = DemWith(bed, condition, spread);
+  EXPECT_LT(WorstOverPlateau(dem_uniform, with.Series(condition, kDeltaPhi_eV, MechanismsOf(uniform)),
+                             "uniform, relaxation record"),
+            1e-6);
+  EXPECT_LT(WorstOverPlateau(dem_spread, with.Series(condition, kDeltaPhi_eV, MechanismsOf(spread)),
+                             "spread 0.5, relaxation record"),
+            0.01);
+  WorstOverPlateau(dem_uniform, without.Series(condition, kDeltaPhi_eV, MechanismsOf(uniform)),
+                   "uniform, charge record alone");
   // That record replays Delta phi = 0 alone, and is refused as the relaxation of other mechanics.
   EXPECT_THROW(ReplayCharging(*relaxation, 0.5, dem::ChargeMechanisms{}), InputError);
   EXPECT_THROW(ReducedChargingModel({{condition, {record}}}, {{condition, {record}}}), InputError);
