@@ -31,8 +31,10 @@ double LawArea(const dem::ContactAreaLaw& law, double hertz_area_m2, double radi
 
 // ReplayBatch with the number of side-by-side replays, phis.size(), fixed at
 // compile time: the loops over them unroll and their running sums stay in
-// registers.
-template <std::size_t Width>
+// registers. Near: the particle field of the breakdown replay (the near
+// spheres from the replay's charges, the far ones corrected per group)
+// instead of the scaled field corrected per height layer.
+template <std::size_t Width, bool Near>
 std::vector<ReplayedSeries> ReplayBatchOfWidth(const dem::ChargeRecord& r, std::span<const double> phis,
                                                const dem::ChargeMechanisms& mechanisms, bool keep_touching,
                                                std::span<const double> initial_scale) {
@@ -84,7 +86,11 @@ std::vector<ReplayedSeries> ReplayBatchOfWidth(const dem::ChargeRecord& r, std::
   // replay's charge per kg there and the scaled record's. Spheres are in the
   // layers of the last sample (all in layer 0 before the first); a sphere
   // that changes layer at a sample carries its mass and charge along.
-  constexpr int L = dem::ChargeRecord::kLayers;
+  // With Near the "layers" are the record's groups of the far spheres.
+  constexpr int L = Near ? dem::ChargeRecord::kGroups : dem::ChargeRecord::kLayers;
+  const std::vector<std::uint8_t>& sample_zone = Near ? r.sample_group : r.sample_layer;
+  const std::vector<double>& commit_zone_charge = Near ? r.commit_group_charge_C_per_kg : r.commit_layer_charge_C_per_kg;
+  const std::vector<float>& zone_field = Near ? r.far_group_field_V_per_m_per_C_per_kg : r.layer_field_V_per_m_per_C_per_kg;
   std::vector<std::uint8_t> layer_of(n, 0);
   // layer_charge: L x K, each layer's charge in each replay; correction: per layer and replay.
   std::vector<double> layer_mass(L, 0.0), layer_charge(K * L, 0.0);
@@ -92,7 +98,7 @@ std::vector<ReplayedSeries> ReplayBatchOfWidth(const dem::ChargeRecord& r, std::
   std::vector<std::uint32_t> layer_count(L, 0);
   layer_count[0] = static_cast<std::uint32_t>(n);
   auto assign_layers = [&](std::size_t sample) {
-    const std::uint8_t* next = &r.sample_layer[sample * n];
+    const std::uint8_t* next = &sample_zone[sample * n];
     for (std::uint32_t i = 0; i < n; ++i) {
       if (i % 8 == 0 && i + 8 <= n && std::memcmp(next + i, &layer_of[i], 8) == 0) {  // most spheres stay
         i += 7;
@@ -181,6 +187,15 @@ std::vector<ReplayedSeries> ReplayBatchOfWidth(const dem::ChargeRecord& r, std::
   PerReplay ratio_p, ratio_w;
   std::size_t commit = 0;
   for (std::size_t s = 0; s < r.samples(); ++s) {
+    // The sample's pairs summed until it, each applied after the commit it
+    // names (ChargeRecord::apply_after_commit), in the last commit before it.
+    std::uint64_t deferred = 0, deferred_end = 0;
+    if (r.sample_commits[s] > commit) {
+      const std::size_t holder = r.sample_commits[s] - 1;
+      deferred = r.commit_first_event[holder];
+      deferred_end = r.commit_first_event[holder + 1];
+      if (deferred == deferred_end || r.apply_after_commit[deferred] == holder) deferred = deferred_end = 0;
+    }
     for (; commit < r.sample_commits[s]; ++commit) {
       relax(r.commit_vibration_time_s[commit]);
       // The far field's ratio: the replay's charge moved by contacts over the record's.
@@ -190,19 +205,36 @@ std::vector<ReplayedSeries> ReplayBatchOfWidth(const dem::ChargeRecord& r, std::
         ratio_w[k] = rec_w != 0.0 ? wall[k] / rec_w : 0.0;
         for (int c = 0; c < L; ++c)
           correction[c][k] = (layer_mass[c] > 0.0 ? layer_charge[K * c + k] / layer_mass[c] : 0.0) -
-                                  ratio_p[k] * r.commit_layer_charge_C_per_kg[L * commit + c];
+                                  ratio_p[k] * commit_zone_charge[L * commit + c];
       }
       const double inv_p = 1.0 / scale_p, inv_w = 1.0 / scale_w;
-      for (std::uint64_t e = r.commit_first_event[commit]; e < r.commit_first_event[commit + 1]; ++e) {
+      const std::uint64_t first = r.commit_first_event[commit], last = r.commit_first_event[commit + 1];
+      if (first < last && r.apply_after_commit[first] != commit) continue;  // the summed pairs, applied already
+      // The commit's events, then the summed pairs applied after it.
+      std::uint64_t run_end = deferred;
+      while (run_end < deferred_end && r.apply_after_commit[run_end] == commit) ++run_end;
+      for (int part = 0; part < 2; ++part)
+      for (std::uint64_t e = part == 0 ? first : deferred, end = part == 0 ? last : run_end; e < end; ++e) {
         const std::uint32_t i = r.particle[e];
-        const double pf = r.particle_field_V_per_m[e], wf = r.wall_field_V_per_m[e];
+        const double pf = r.particle_field_V_per_m[e] - (Near ? r.near_particle_field_V_per_m[e] : 0.0);
+        const double wf = r.wall_field_V_per_m[e];
         // The external field of each replay: the recorded far fields scaled,
         // plus the layer correction.
-        const float* g = &r.layer_field_V_per_m_per_C_per_kg[L * e];
+        const float* g = &zone_field[L * e];
         for (std::size_t k = 0; k < K; ++k) external[k] = pf * ratio_p[k] + wf * ratio_w[k];
         for (int c = 0; c < L; ++c) {
           const double gc = g[c];
           for (std::size_t k = 0; k < K; ++k) external[k] += gc * correction[c][k];
+        }
+        // The near spheres' field, from the replay's own charges.
+        if constexpr (Near) {
+          PerReplay near{};
+          for (std::uint64_t t = r.event_first_near[e]; t < r.event_first_near[e + 1]; ++t) {
+            const double f_t = r.near_field_V_per_m_per_C[t];
+            const double* q_t = &q[K * r.near_source[t]];
+            for (std::size_t k = 0; k < K; ++k) near[k] += f_t * q_t[k];
+          }
+          for (std::size_t k = 0; k < K; ++k) external[k] += near[k] * scale_p;
         }
         if (r.flags[e] & dem::ChargeRecord::kWall) {
           const std::uint32_t p = r.partner[e];
@@ -277,6 +309,7 @@ std::vector<ReplayedSeries> ReplayBatchOfWidth(const dem::ChargeRecord& r, std::
           }
         }
       }
+      deferred = run_end;
     }
     relax(r.sample_vibration_time_s[s]);
     for (std::size_t k = 0; k < K; ++k) {
@@ -307,6 +340,16 @@ std::vector<ReplayedSeries> ReplayBatchOfWidth(const dem::ChargeRecord& r, std::
   return out;
 }
 
+// The breakdown cap replays with the near field (ReplayBatchOfWidth's Near).
+template <std::size_t Width>
+std::vector<ReplayedSeries> ReplayOfWidth(const dem::ChargeRecord& r, std::span<const double> phis,
+                                          const dem::ChargeMechanisms& mechanisms, bool keep_touching,
+                                          std::span<const double> initial_scale) {
+  if (mechanisms.has_charge_limit())
+    return ReplayBatchOfWidth<Width, true>(r, phis, mechanisms, keep_touching, initial_scale);
+  return ReplayBatchOfWidth<Width, false>(r, phis, mechanisms, keep_touching, initial_scale);
+}
+
 }  // namespace
 
 std::vector<ReplayedSeries> ReplayBatch(const dem::ChargeRecord& r, std::span<const double> phis,
@@ -327,14 +370,14 @@ std::vector<ReplayedSeries> ReplayBatch(const dem::ChargeRecord& r, std::span<co
   }
   switch (phis.size()) {
     case 0: return {};
-    case 1: return ReplayBatchOfWidth<1>(r, phis, mechanisms, keep_touching, initial_scale);
-    case 2: return ReplayBatchOfWidth<2>(r, phis, mechanisms, keep_touching, initial_scale);
-    case 3: return ReplayBatchOfWidth<3>(r, phis, mechanisms, keep_touching, initial_scale);
-    case 4: return ReplayBatchOfWidth<4>(r, phis, mechanisms, keep_touching, initial_scale);
-    case 5: return ReplayBatchOfWidth<5>(r, phis, mechanisms, keep_touching, initial_scale);
-    case 6: return ReplayBatchOfWidth<6>(r, phis, mechanisms, keep_touching, initial_scale);
-    case 7: return ReplayBatchOfWidth<7>(r, phis, mechanisms, keep_touching, initial_scale);
-    default: return ReplayBatchOfWidth<8>(r, phis, mechanisms, keep_touching, initial_scale);
+    case 1: return ReplayOfWidth<1>(r, phis, mechanisms, keep_touching, initial_scale);
+    case 2: return ReplayOfWidth<2>(r, phis, mechanisms, keep_touching, initial_scale);
+    case 3: return ReplayOfWidth<3>(r, phis, mechanisms, keep_touching, initial_scale);
+    case 4: return ReplayOfWidth<4>(r, phis, mechanisms, keep_touching, initial_scale);
+    case 5: return ReplayOfWidth<5>(r, phis, mechanisms, keep_touching, initial_scale);
+    case 6: return ReplayOfWidth<6>(r, phis, mechanisms, keep_touching, initial_scale);
+    case 7: return ReplayOfWidth<7>(r, phis, mechanisms, keep_touching, initial_scale);
+    default: return ReplayOfWidth<8>(r, phis, mechanisms, keep_touching, initial_scale);
   }
 }
 
@@ -535,6 +578,14 @@ void VisitRecord(dem::ChargeRecord& r, F&& f) {
   f("wall_field_V_per_m", r.wall_field_V_per_m);
   f("own_patch_field_V_per_m_C", r.own_patch_field_V_per_m_C);
   f("layer_field_V_per_m_per_C_per_kg", r.layer_field_V_per_m_per_C_per_kg);
+  f("near_particle_field_V_per_m", r.near_particle_field_V_per_m);
+  f("event_first_near", r.event_first_near);
+  f("near_source", r.near_source);
+  f("near_field_V_per_m_per_C", r.near_field_V_per_m_per_C);
+  f("far_group_field_V_per_m_per_C_per_kg", r.far_group_field_V_per_m_per_C_per_kg);
+  f("apply_after_commit", r.apply_after_commit);
+  f("commit_group_charge_C_per_kg", r.commit_group_charge_C_per_kg);
+  f("sample_group", r.sample_group);
   f("commit_layer_charge_C_per_kg", r.commit_layer_charge_C_per_kg);
   f("sample_layer", r.sample_layer);
   f("sample_vibration_time_s", r.sample_vibration_time_s);
@@ -546,7 +597,8 @@ void VisitRecord(dem::ChargeRecord& r, F&& f) {
 std::vector<double> Scalars(const dem::ChargeRecord& r) {
   return {r.acceleration,     r.image_factor,         r.work_function_difference_eV, r.contact_field_V_per_m,
           r.gravity_m_per_s2, r.wall_area_correction, r.grounded_wall ? 1.0 : 0.0,   r.layer_height_m,
-          r.initial_charge_C};
+          r.initial_charge_C, r.near_radius_m,    r.ring_edge_m[0],       r.ring_edge_m[1],
+          r.ring_edge_m[2]};
 }
 
 void SetScalars(dem::ChargeRecord& r, const std::vector<double>& s) {
@@ -559,6 +611,8 @@ void SetScalars(dem::ChargeRecord& r, const std::vector<double>& s) {
   r.grounded_wall = s.at(6) != 0.0;
   r.layer_height_m = s.at(7);
   r.initial_charge_C = s.at(8);
+  r.near_radius_m = s.at(9);
+  for (int k = 0; k < 3; ++k) r.ring_edge_m[k] = s.at(10 + k);
 }
 
 std::uint64_t DataHash(dem::ChargeRecord& r) {
@@ -645,7 +699,7 @@ void RecordCache::Store(const std::string& key, const dem::ChargeRecord& record)
     WriteString(file, "contents",
                 "tribocal charge record: every charge transfer of a mechanics-only DEM run (reduced_kinetics.hpp); "
                 "scalars = alpha, beta, Delta phi (eV), V_c/delta_c (V/m), g (m/s^2), c_A wall, grounded, layer height (m), "
-                "the run's initial charge (C)");
+                "the run's initial charge (C), near radius (m), the 3 ring edges from the side wall (m)");
   } catch (const H5::Exception& e) {
     fs::remove(tmp, ec);
     throw InputError(directory_ + ": cannot write the charge record (" + e.getDetailMsg() + ")");

@@ -10,6 +10,9 @@ std::size_t ChargeRecord::MemoryBytes() const {
          bytes(partner) + bytes(flags) + bytes(transfer_m2) + bytes(new_area_transfer_m2) + bytes(area_low_m2) +
          bytes(area_high_m2) + bytes(particle_field_V_per_m) + bytes(wall_field_V_per_m) +
          bytes(own_patch_field_V_per_m_C) + bytes(layer_field_V_per_m_per_C_per_kg) +
+         bytes(commit_group_charge_C_per_kg) + bytes(near_particle_field_V_per_m) + bytes(event_first_near) +
+         bytes(near_source) + bytes(near_field_V_per_m_per_C) + bytes(far_group_field_V_per_m_per_C_per_kg) +
+         bytes(apply_after_commit) + bytes(sample_group) +
          bytes(commit_layer_charge_C_per_kg) + bytes(sample_layer) + bytes(sample_vibration_time_s) + bytes(sample_commits) +
          bytes(sample_first_touching) + bytes(touching);
 }
@@ -23,6 +26,17 @@ std::string ChargeRecord::Validate() const {
     if (size != e) return "the event arrays differ in length";
   if (layer_field_V_per_m_per_C_per_kg.size() != e * kLayers) return "the layer fields do not match the events";
   if (commit_layer_charge_C_per_kg.size() != c * kLayers) return "the layer charges do not match the commits";
+  if (commit_group_charge_C_per_kg.size() != c * kGroups) return "the group charges do not match the commits";
+  if (near_particle_field_V_per_m.size() != e || apply_after_commit.size() != e ||
+      far_group_field_V_per_m_per_C_per_kg.size() != e * kGroups)
+    return "the near-field arrays do not match the events";
+  if (event_first_near.size() != e + 1 || event_first_near.front() != 0 || event_first_near.back() != near_source.size())
+    return "the near offsets do not span the near spheres";
+  for (std::size_t k = 0; k < e; ++k)
+    if (event_first_near[k] > event_first_near[k + 1]) return "near offsets decrease";
+  if (near_field_V_per_m_per_C.size() != near_source.size()) return "the near fields do not match the near spheres";
+  for (const auto id : near_source)
+    if (id >= n) return "a near sphere is " + std::to_string(id);
   if (commit_particle_charge_C.size() != c || commit_wall_charge_C.size() != c ||
       commit_first_event.size() != (c == 0 ? 0 : c + 1))
     return "the commit arrays differ in length";
@@ -44,9 +58,32 @@ std::string ChargeRecord::Validate() const {
     if (sample_first_touching[k] > sample_first_touching[k + 1]) return "touching offsets decrease";
   }
   if (s > 0 && sample_first_touching.back() != touching.size()) return "touching offsets do not end at the list";
+  // An event applied after an earlier commit is one of pairs summed until a
+  // sample: its commit is the sample's last, its commit after the sample
+  // before, and such events come in the order of the commits they follow.
+  std::vector<std::uint8_t> holds_sums(c, 0);
+  for (std::size_t k = 0; k < s; ++k) {
+    const std::uint64_t first = k == 0 ? 0 : sample_commits[k - 1];
+    if (sample_commits[k] < first) return "sample " + std::to_string(k) + " follows fewer commits than the one before";
+    if (sample_commits[k] == first) continue;
+    const std::uint64_t last = sample_commits[k] - 1;
+    holds_sums[last] = 1;
+    for (std::uint64_t v = commit_first_event[last]; v < commit_first_event[last + 1]; ++v)
+      if (apply_after_commit[v] > last ||
+          (apply_after_commit[v] != last &&
+           (apply_after_commit[v] < first || (v > commit_first_event[last] && apply_after_commit[v] < apply_after_commit[v - 1]))))
+        return "event " + std::to_string(v) + " is applied after a commit of another sample or out of order";
+  }
+  for (std::size_t k = 0; k < c; ++k)
+    if (!holds_sums[k])
+      for (std::uint64_t v = commit_first_event[k]; v < commit_first_event[k + 1]; ++v)
+        if (apply_after_commit[v] != k) return "event " + std::to_string(v) + " is applied after another commit";
   if (sample_layer.size() != s * n) return "the sample layers do not match the samples";
   for (const auto layer : sample_layer)
     if (layer >= kLayers) return "a sphere is in layer " + std::to_string(layer);
+  if (sample_group.size() != s * n) return "the sample groups do not match the samples";
+  for (const auto group : sample_group)
+    if (group >= kGroups) return "a sphere is in group " + std::to_string(group);
   for (const auto id : touching)
     if (id >= n) return "a touching sphere is " + std::to_string(id);
   return {};

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <iomanip>
 #include <sstream>
+#include <tuple>
 
 #include "tribo/dem/errors.hpp"
 #include "tribo/dem/field_solver.hpp"
@@ -311,7 +312,8 @@ void Simulation::CommitChargeTransfers() {
         r.particle_field_V_per_m.push_back(external_n - wall_n);
         r.wall_field_V_per_m.push_back(wall_n - own * patch_charge[patch]);
         r.own_patch_field_V_per_m_C.push_back(own);
-        RecordLayerFields(c.contact, c.outward, i, kNoSource);
+        r.apply_after_commit.push_back(static_cast<std::uint32_t>(r.commits() - 1));
+        RecordEventFields(c.contact, c.outward, i, kNoSource);
       }
       const double q_old = p.charge_C[i];
       const double q_new = ImplicitChargeUpdate(q_old, transfer, contact_field + external_n,
@@ -340,6 +342,7 @@ void Simulation::CommitChargeTransfers() {
         pair.transfer_m2 += transfer;
         pair.particle_field_m2_V_per_m += sign * transfer * (external_n - wall_n);
         pair.wall_field_m2_V_per_m += sign * transfer * wall_n;
+        pair.commit_m2 += transfer * static_cast<double>(record_->commits() - 1);
       }
       const double dq = PairChargeTransfer_C(p.charge_C[i], p.charge_C[j], r, p.radius_m[j], transfer, external_n);
       p.charge_C[i] += dq;
@@ -380,7 +383,17 @@ void Simulation::SetChargeRecord(ChargeRecord* record) {
   r.gravity_m_per_s2 = options_.gravity_m_per_s2;
   r.wall_area_correction = area_correction_pw_;
   r.grounded_wall = ch.grounded_wall;
-  r.layer_height_m = 4.0 * particles_.MaxRadius_m();
+  const double radius = particles_.MaxRadius_m();
+  r.layer_height_m = 4.0 * radius;
+  // The breakdown replay's near spheres and groups (ChargeRecord): near
+  // within 3 radii of a contact point (about 10 spheres in the calibration
+  // bed), rings at 2, 6 and 12 radii from the side wall.
+  r.near_radius_m = 3.0 * radius;
+  r.ring_edge_m[0] = 2.0 * radius;
+  r.ring_edge_m[1] = 6.0 * radius;
+  r.ring_edge_m[2] = 12.0 * radius;
+  if (r.event_first_near.empty()) r.event_first_near.push_back(r.near_source.size());
+  record_group_of_.assign(n, 0);
   r.initial_charge_C = ledger_.initial_C;
   record_layer_of_.assign(n, 0);
   if (wall_contact_potential_factor_.empty()) wall_contact_potential_factor_.assign(kNumWalls * n, 1.0);
@@ -398,48 +411,85 @@ void Simulation::RecordCommitStart() {
   for (const double q : particles_.charge_C) total += q;
   r.commit_particle_charge_C.push_back(total);
   r.commit_wall_charge_C.push_back(wall_charge_->TotalCharge_C());
-  double charge[ChargeRecord::kLayers] = {}, mass[ChargeRecord::kLayers] = {};
-  for (std::size_t k = 0; k < particles_.size(); ++k) {
-    const std::uint8_t layer = record_layer_of_[particles_.id[k]];
-    charge[layer] += particles_.charge_C[k];
-    mass[layer] += particles_.mass_kg[k];
-  }
-  for (int c = 0; c < ChargeRecord::kLayers; ++c)
-    r.commit_layer_charge_C_per_kg.push_back(mass[c] > 0.0 ? charge[c] / mass[c] : 0.0);
+  // Charge per kg of each layer and of each group (the spheres where the last sample saw them).
+  auto per_kg = [&](const std::vector<std::uint8_t>& zone_of, int zones, std::vector<double>& out) {
+    double charge[ChargeRecord::kGroups] = {}, mass[ChargeRecord::kGroups] = {};
+    for (std::size_t k = 0; k < particles_.size(); ++k) {
+      const std::uint8_t zone = zone_of[particles_.id[k]];
+      charge[zone] += particles_.charge_C[k];
+      mass[zone] += particles_.mass_kg[k];
+    }
+    for (int c = 0; c < zones; ++c) out.push_back(mass[c] > 0.0 ? charge[c] / mass[c] : 0.0);
+  };
+  static_assert(ChargeRecord::kLayers <= ChargeRecord::kGroups);
+  per_kg(record_layer_of_, ChargeRecord::kLayers, r.commit_layer_charge_C_per_kg);
+  per_kg(record_group_of_, ChargeRecord::kGroups, r.commit_group_charge_C_per_kg);
 }
 
-void Simulation::RecordLayerFields(const Vec3& contact, const Vec3& outward, std::size_t i, std::size_t j) {
+std::uint8_t Simulation::RecordGroupOf(const Vec3& x) const {
+  const ChargeRecord& r = *record_;
+  const int band = std::clamp(static_cast<int>(x.z() / r.layer_height_m), 0, ChargeRecord::kHeightBands - 1);
+  const double from_side = options_.container.radius_m - std::hypot(x.x(), x.y());
+  int ring = 0;
+  while (ring < ChargeRecord::kRings - 1 && from_side > r.ring_edge_m[ring]) ++ring;
+  return static_cast<std::uint8_t>(band + ChargeRecord::kHeightBands * ring);
+}
+
+void Simulation::RecordEventFields(const Vec3& contact, const Vec3& outward, std::size_t i, std::size_t j) {
   const double coulomb = 1.0 / (4.0 * kPi * kVacuumPermittivity_F_per_m);
-  const double inverse_height = 1.0 / record_->layer_height_m;
-  double field[ChargeRecord::kLayers] = {};
+  ChargeRecord& r = *record_;
+  const double inverse_height = 1.0 / r.layer_height_m, near2 = r.near_radius_m * r.near_radius_m;
+  double layer_field[ChargeRecord::kLayers] = {}, group_field[ChargeRecord::kGroups] = {}, near = 0.0;
   const auto& p = particles_;
   // Without the particle field no charge on a sphere acts on a contact, an
-  // initial charge's neither: the layer fields are zero.
+  // initial charge's neither: the fields are zero and no sphere is near.
   const std::size_t sources = options_.charging.particle_field ? p.size() : 0;
   for (std::size_t s = 0; s < sources; ++s) {
     if (s == i || s == j) continue;
     const Vec3 d = contact - p.position_m[s];
     const double d2 = d.squaredNorm();
     if (!(d2 > 0.0)) continue;
+    const double per_charge = coulomb * d.dot(outward) / (d2 * std::sqrt(d2));
     const int layer = std::clamp(static_cast<int>(p.position_m[s].z() * inverse_height), 0, ChargeRecord::kLayers - 1);
-    field[layer] += coulomb * p.mass_kg[s] * d.dot(outward) / (d2 * std::sqrt(d2));
+    layer_field[layer] += p.mass_kg[s] * per_charge;
+    if (d2 < near2) {
+      const auto stored = static_cast<float>(per_charge);
+      r.near_source.push_back(p.id[s]);
+      r.near_field_V_per_m_per_C.push_back(stored);
+      near += static_cast<double>(stored) * p.charge_C[s];
+    } else {
+      group_field[record_group_of_[p.id[s]]] += p.mass_kg[s] * per_charge;
+    }
   }
-  for (const double f : field) record_->layer_field_V_per_m_per_C_per_kg.push_back(static_cast<float>(f));
+  for (const double f : layer_field) r.layer_field_V_per_m_per_C_per_kg.push_back(static_cast<float>(f));
+  for (const double f : group_field) r.far_group_field_V_per_m_per_C_per_kg.push_back(static_cast<float>(f));
+  r.near_particle_field_V_per_m.push_back(near);
+  r.event_first_near.push_back(r.near_source.size());
 }
 
 void Simulation::RecordSample() {
   if (!record_) return;
   ChargeRecord& r = *record_;
   if (!record_pairs_.empty()) {
-    // The pairs summed since the last sample, as one commit at this time
-    // (in the order of their ids), each with its transfer-weighted fields
-    // and the layer fields at its present contact point.
+    // The pairs summed since the last sample, as one commit at this time,
+    // each with its transfer-weighted fields, the layer fields and near
+    // spheres at its present contact point, and the commit of its
+    // transfer-weighted mean to be applied after (in that order, then by ids).
+    const std::uint64_t first_commit = r.sample_commits.empty() ? 0 : r.sample_commits.back();
+    const auto last_commit = static_cast<double>(r.commits() - 1);
     RecordCommitStart();
     std::vector<std::uint32_t> index_of(particles_.size());
     for (std::uint32_t k = 0; k < particles_.size(); ++k) index_of[particles_.id[k]] = k;
-    std::vector<std::pair<std::uint64_t, RecordedPair>> pairs(record_pairs_.begin(), record_pairs_.end());
-    std::sort(pairs.begin(), pairs.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
-    for (const auto& [key, pair] : pairs) {
+    std::vector<std::tuple<std::uint32_t, std::uint64_t, RecordedPair>> pairs;
+    pairs.reserve(record_pairs_.size());
+    for (const auto& [key, pair] : record_pairs_) {
+      const double mean = std::clamp(pair.commit_m2 / pair.transfer_m2, static_cast<double>(first_commit), last_commit);
+      pairs.emplace_back(static_cast<std::uint32_t>(std::lround(mean)), key, pair);
+    }
+    std::sort(pairs.begin(), pairs.end(), [](const auto& a, const auto& b) {
+      return std::get<0>(a) != std::get<0>(b) ? std::get<0>(a) < std::get<0>(b) : std::get<1>(a) < std::get<1>(b);
+    });
+    for (const auto& [target, key, pair] : pairs) {
       const auto a = static_cast<std::uint32_t>(key >> 32), b = static_cast<std::uint32_t>(key & 0xffffffffu);
       const std::uint32_t ia = index_of[a], ib = index_of[b];
       const Vec3 d = particles_.position_m[ib] - particles_.position_m[ia];
@@ -456,7 +506,8 @@ void Simulation::RecordSample() {
       r.particle_field_V_per_m.push_back(pair.particle_field_m2_V_per_m / pair.transfer_m2);
       r.wall_field_V_per_m.push_back(pair.wall_field_m2_V_per_m / pair.transfer_m2);
       r.own_patch_field_V_per_m_C.push_back(0.0);
-      RecordLayerFields(contact, outward, ia, ib);
+      r.apply_after_commit.push_back(target);
+      RecordEventFields(contact, outward, ia, ib);
     }
     r.commit_first_event.push_back(r.events());
     record_pairs_.clear();
@@ -472,6 +523,8 @@ void Simulation::RecordSample() {
     record_layer_of_[particles_.id[k]] = static_cast<std::uint8_t>(std::clamp(
         static_cast<int>(particles_.position_m[k].z() / r.layer_height_m), 0, ChargeRecord::kLayers - 1));
   r.sample_layer.insert(r.sample_layer.end(), record_layer_of_.begin(), record_layer_of_.end());
+  for (std::size_t k = 0; k < particles_.size(); ++k) record_group_of_[particles_.id[k]] = RecordGroupOf(particles_.position_m[k]);
+  r.sample_group.insert(r.sample_group.end(), record_group_of_.begin(), record_group_of_.end());
 }
 
 void Simulation::RecordWallGrowth(std::size_t slot, double previous, double area, double increment) {

@@ -217,6 +217,56 @@ TEST(ReducedKinetics, MoreThanEightReplaysRunInPassesOfEight) {
   }
 }
 
+// The breakdown replay's parts of the record: the near spheres of each event
+// (within near_radius_m of its contact point, so at most the bed), the pairs
+// summed until a sample and applied after the commit of their mean; and
+// Validate refuses a record whose events name the wrong commit or sphere.
+TEST(ReducedKinetics, TheRecordListsNearSpheresAndWhereSummedPairsApply) {
+  TempFolder tmp;
+  const DemBed bed = SmallBed(tmp);
+  const dem::ChargeRecord record = RecordOf(bed, 0.05);
+  ASSERT_EQ(record.Validate(), "");
+  EXPECT_GT(record.near_source.size(), 0u);
+  EXPECT_DOUBLE_EQ(record.near_radius_m, 3.0 * record.radius_m.front());
+  std::size_t summed = 0, deferred = 0;
+  for (std::size_t c = 0; c < record.commits(); ++c)
+    for (std::uint64_t e = record.commit_first_event[c]; e < record.commit_first_event[c + 1]; ++e) {
+      ASSERT_LE(record.event_first_near[e + 1] - record.event_first_near[e], record.mass_kg.size() - 1);
+      if (record.flags[e] & dem::ChargeRecord::kWall) {
+        EXPECT_EQ(record.apply_after_commit[e], c);
+      } else {
+        ++summed;
+        if (record.apply_after_commit[e] < c) ++deferred;
+      }
+    }
+  EXPECT_GT(summed, 0u);
+  EXPECT_EQ(deferred, summed);  // a pair's mean lies at or before the last commit of the interval
+  auto refused = [&](auto&& damage) {
+    dem::ChargeRecord bad = record;
+    damage(bad);
+    return bad.Validate();
+  };
+  std::size_t wall_event = 0;
+  while (!(record.flags[wall_event] & dem::ChargeRecord::kWall)) ++wall_event;
+  EXPECT_NE(refused([&](dem::ChargeRecord& r) { r.apply_after_commit[wall_event] += 1; }), "");
+  EXPECT_NE(refused([&](dem::ChargeRecord& r) { r.near_source.back() = static_cast<std::uint32_t>(r.mass_kg.size()); }),
+            "");
+  EXPECT_NE(refused([&](dem::ChargeRecord& r) { r.event_first_near.pop_back(); }), "");
+  EXPECT_NE(refused([&](dem::ChargeRecord& r) { r.sample_group.back() = dem::ChargeRecord::kGroups; }), "");
+  // A summed pair applied after a commit of the sample before its own.
+  std::size_t after = 0;  // the first sample after a commit
+  while (after < record.samples() && record.sample_commits[after] == 0) ++after;
+  ASSERT_LT(after, record.samples());
+  std::uint64_t pair_event = record.events();
+  for (std::uint64_t e = record.commit_first_event[record.sample_commits[after]]; e < record.events(); ++e)
+    if (!(record.flags[e] & dem::ChargeRecord::kWall)) {
+      pair_event = e;
+      break;
+    }
+  ASSERT_LT(pair_event, record.events());
+  EXPECT_NE(refused([&](dem::ChargeRecord& r) { r.apply_after_commit[pair_event] = 0; }), "");
+}
+
 TEST(ReducedKinetics, RecordsSurviveTheCacheExactly) {
   TempFolder tmp;
   const DemBed bed = SmallBed(tmp);
@@ -229,6 +279,11 @@ TEST(ReducedKinetics, RecordsSurviveTheCacheExactly) {
   EXPECT_EQ(back->transfer_m2, record.transfer_m2);
   EXPECT_EQ(back->touching, record.touching);
   EXPECT_EQ(back->acceleration, record.acceleration);
+  EXPECT_EQ(back->near_source, record.near_source);
+  EXPECT_EQ(back->near_field_V_per_m_per_C, record.near_field_V_per_m_per_C);
+  EXPECT_EQ(back->apply_after_commit, record.apply_after_commit);
+  EXPECT_EQ(back->sample_group, record.sample_group);
+  EXPECT_EQ(back->ring_edge_m[2], record.ring_edge_m[2]);
   EXPECT_FALSE(cache.Load("another key").has_value());
   const std::vector<double> packed = PackRecord(record);
   const dem::ChargeRecord unpacked = UnpackRecord(packed.data(), packed.size());

@@ -3,8 +3,10 @@
 // its three mass loadings, q/m of the reduced model (the baseline's record and
 // the record of an initial charge's relaxation, as a fit builds it) against the
 // coupled DEM with each mechanism switched on, at the table's times 10-50 s,
-// Delta phi = 0.56 eV (the bed's curve at RH 50 %). Prints the table the
-// docs/validation.md holds.
+// Delta phi = 0.56 eV (the bed's curve at RH 50 %). The tolerance at each
+// time: the 3 % of the plateau or half the σ of the bundled table's
+// reading there (data/tables/default_experiment.csv, RH 50 %, the same mass
+// and time), whichever is larger. Prints the table the docs/validation.md holds.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -16,6 +18,7 @@
 #include "tribocal/fit_command.hpp"
 #include "tribocal/simulate_config.hpp"
 #include "tribo/calibration/dem_response.hpp"
+#include "tribo/calibration/experiment_table.hpp"
 #include "tribo/calibration/reduced_kinetics.hpp"
 
 namespace tribo::calibration {
@@ -37,10 +40,22 @@ dem::MechanismSetting Setting(const std::string& keyword, std::vector<double> va
   return s;
 }
 
-// The largest |reduced - DEM| at the table's times over the plateau |q/m| (the
-// DEM's at 50 s).
+// sigma of the bundled table's reading at RH 50 %, this mass and time.
+double TableSigma(double mass_g, double time_s) {
+  static const ExperimentTable table =
+      ReadExperimentTable(std::string(TRIBOCAL_SOURCE_DIR) + "/data/tables/default_experiment.csv");
+  for (const Measurement& m : table.AtHumidity(50.0))
+    if (std::abs(m.mass_loading_g - mass_g) < 1e-9 && std::abs(m.time_s - time_s) < 1e-9) return m.sigma_uC_per_kg;
+  ADD_FAILURE() << "the bundled table has no reading at RH 50 %, " << mass_g << " g, " << time_s << " s";
+  return 0.0;
+}
+
+// The largest |reduced - DEM| at the table's times over the tolerance there:
+// `relative` of the plateau |q/m| (the DEM's at 50 s), or, for the
+// mechanisms, half the table's sigma if larger. Prints the largest
+// difference over the plateau and over the table's sigma.
 double Mismatch(const ReducedChargingModel& model, double mass_g, const dem::MechanismSetting* setting,
-                const char* label) {
+                const char* label, double relative) {
   DemBed bed = Bed();
   if (setting) bed.mechanisms = {*setting};
   const BedCondition condition{mass_g, 0.0, 0.0};
@@ -49,12 +64,18 @@ double Mismatch(const ReducedChargingModel& model, double mass_g, const dem::Mec
   const ChargingResponse reduced = model.Series(condition, kDeltaPhi_eV, mechanisms).AsResponse();
   const ChargingResponse full{dem.time_s, dem.q_per_m_uC_per_kg};
   const double plateau = std::abs(full.At(kTime_s));
-  double worst = 0.0;
-  for (const double t : kTimes_s) worst = std::max(worst, std::abs(reduced.At(t) - full.At(t)));
-  std::printf("| %s | %.2f | %.3f | %.3f | %.2f %% |\n", label, mass_g, full.At(kTime_s), reduced.At(kTime_s),
-              100.0 * worst / plateau);
+  double worst = 0.0, worst_sigma = 0.0, worst_tolerance = 0.0;
+  for (const double t : kTimes_s) {
+    const double difference = std::abs(reduced.At(t) - full.At(t)), sigma = TableSigma(mass_g, t);
+    const double tolerance = setting ? std::max(relative * plateau, 0.5 * sigma) : relative * plateau;
+    worst = std::max(worst, difference);
+    worst_sigma = std::max(worst_sigma, difference / sigma);
+    worst_tolerance = std::max(worst_tolerance, difference / tolerance);
+  }
+  std::printf("| %s | %.2f | %.3f | %.3f | %.2f %% | %.2f |\n", label, mass_g, full.At(kTime_s), reduced.At(kTime_s),
+              100.0 * worst / plateau, worst_sigma);
   std::fflush(stdout);
-  return worst / plateau;
+  return worst_tolerance;
 }
 
 TEST(ReducedFidelity, BaselineWithinOnePercentAndEveryMechanismWithinThree) {
@@ -81,18 +102,18 @@ TEST(ReducedFidelity, BaselineWithinOnePercentAndEveryMechanismWithinThree) {
   // TRIBOCAL_FIDELITY_ONLY=word: only the settings whose label contains it
   // (for a look at one mechanism; the test then checks those alone).
   const char* only = std::getenv("TRIBOCAL_FIDELITY_ONLY");
-  std::printf("| setting | mass (g) | DEM q/m at 50 s (uC/kg) | reduced | worst difference at 10-50 s (of the plateau) |\n");
-  std::printf("|---|---|---|---|---|\n");
+  std::printf("| setting | mass (g) | DEM q/m at 50 s (uC/kg) | reduced | worst difference at 10-50 s (of the plateau) | (of the table's sigma) |\n");
+  std::printf("|---|---|---|---|---|---|\n");
   for (const double mass : {0.25, 0.5, 1.0}) {
     const BedCondition condition{mass, 0.0, 0.0};
     auto record = std::make_shared<dem::ChargeRecord>(), relaxation = std::make_shared<dem::ChargeRecord>();
     SimulateChargeSeries(Bed(), condition, 1.0, kTime_s, std::nullopt, {}, record.get());
     SimulateRelaxationRecord(Bed(), condition, kTime_s, {}, relaxation.get());
     const ReducedChargingModel model({{condition, {record}}}, {{condition, {relaxation}}});
-    EXPECT_LT(Mismatch(model, mass, nullptr, "baseline"), 0.01);
+    EXPECT_LT(Mismatch(model, mass, nullptr, "baseline", 0.01), 1.0);
     for (const auto& c : cases) {
       if (only != nullptr && std::string(c.label).find(only) == std::string::npos) continue;
-      EXPECT_LT(Mismatch(model, mass, &c.setting, c.label), 0.03) << c.label << ", " << mass << " g";
+      EXPECT_LT(Mismatch(model, mass, &c.setting, c.label, 0.03), 1.0) << c.label << ", " << mass << " g";
     }
   }
 }

@@ -32,6 +32,15 @@
 //   own distribution (exact for a uniform initial charge without another
 //   mechanism; with a breakdown cap, which makes the two parts interact,
 //   the charge record serves alone).
+// - With a breakdown cap, which clamps each sphere and so reshapes the charge
+//   distribution most, the particles' part is split instead: the spheres
+//   within 3 radii of the contact point are summed from the replay's own
+//   charges (exact), and the far ones' recorded field is scaled and
+//   corrected per group (4 height bands times 4 rings from the side wall).
+// - Pair contacts are summed per pair between samples; each sum is applied
+//   after the commit of its transfer-weighted mean, not in the DEM's order
+//   among the wall contacts (a second-order error in q/m, which a breakdown
+//   cap feels: pairs spread the charge a wall contact gives a capped sphere).
 // - Area laws: new_area_only uses the recorded new area of each wall
 //   contact (exact); rough_contact rescales each wall event's area by the
 //   law between the interval's first and largest Hertz area (exact for one

@@ -29,6 +29,15 @@ struct ChargeRecord {
   // charge per kg in each layer and the record's.
   static constexpr int kLayers = 8;
   double layer_height_m = 2.0e-3;
+  // The near field of a replay with the breakdown cap, which reshapes the
+  // charge distribution where the recorded run's scaled fields cannot follow
+  // it: the spheres within near_radius_m of a contact point are summed from
+  // the replay's own charges, and the far ones are corrected per group
+  // (kGroups: 4 height bands of layer_height_m, the last open above, times 4
+  // rings bounded at these distances from the side wall).
+  static constexpr int kHeightBands = 4, kRings = 4, kGroups = kHeightBands * kRings;
+  double near_radius_m = 0.0;
+  double ring_edge_m[kRings - 1] = {0.0, 0.0, 0.0};
   double wall_area_correction = 1.0;     // c_A of sphere-wall contacts
   bool grounded_wall = false;
   // The initial charge the run gave its particles (InitialCharge; 0 for a
@@ -41,13 +50,16 @@ struct ChargeRecord {
   // Wall events are those of each DEM commit; pair events (field-driven
   // exchange between spheres, a second-order effect on q/m) are summed per
   // pair between samples and recorded as one commit at the sample, with the
-  // transfer-weighted fields.
+  // transfer-weighted fields. Each such pair event is applied after the
+  // commit of its transfer-weighted mean (apply_after_commit): the midpoint
+  // of its transfers rather than their end, which a breakdown cap feels.
   std::vector<double> commit_vibration_time_s;  // simulated time since the vibration began
   std::vector<double> commit_particle_charge_C;  // sum over the particles at the commit's start
   std::vector<double> commit_wall_charge_C;      // sum over the patches at the commit's start
   // Charge per kg of each layer at the commit's start (kLayers per commit),
   // the spheres in the layers of the last sample.
   std::vector<double> commit_layer_charge_C_per_kg;
+  std::vector<double> commit_group_charge_C_per_kg;  // the same per group (kGroups per commit)
   std::vector<std::uint64_t> commit_first_event; // events [first[k], first[k+1]); one more entry than commits
 
   // ----- Events (one per contact with area to commit), in commit order -----
@@ -74,6 +86,19 @@ struct ChargeRecord {
   // what a charge spread in proportion to mass, as an initial charge is,
   // adds there per C/kg.
   std::vector<float> layer_field_V_per_m_per_C_per_kg;
+  // For the breakdown replay: the part of particle_field_V_per_m from the
+  // spheres within near_radius_m of the contact point; each of those with
+  // its field along the normal per coulomb on it (events [first[e],
+  // first[e+1]) of near_source, one more entry than events); and the far
+  // spheres' fields per group at 1 C/kg, as the layer fields (kGroups per event).
+  std::vector<double> near_particle_field_V_per_m;
+  std::vector<std::uint64_t> event_first_near;
+  std::vector<std::uint32_t> near_source;
+  std::vector<float> near_field_V_per_m_per_C;
+  std::vector<float> far_group_field_V_per_m_per_C_per_kg;
+  // The commit after whose events each event is applied: its own, or for a
+  // pair summed until a sample the one of its transfer-weighted mean.
+  std::vector<std::uint32_t> apply_after_commit;
 
   // ----- Samples (taken by the caller after a commit) -----
   std::vector<double> sample_vibration_time_s;
@@ -81,6 +106,7 @@ struct ChargeRecord {
   std::vector<std::uint64_t> sample_first_touching;   // touching [first[s], first[s+1]); one more entry
   std::vector<std::uint32_t> touching;                // ids of the spheres touching a wall
   std::vector<std::uint8_t> sample_layer;             // the layer of each sphere (by id) at each sample
+  std::vector<std::uint8_t> sample_group;             // its group at each sample
 
   std::size_t events() const { return particle.size(); }
   std::size_t commits() const { return commit_vibration_time_s.size(); }

@@ -280,8 +280,11 @@ class Simulation {
   void RelaxCharges();
   // A commit's time and the particles' and wall's totals at its start, into the record.
   void RecordCommitStart();
-  // The record's layer fields of an event at `contact` (spheres i and j left out).
-  void RecordLayerFields(const Vec3& contact, const Vec3& outward, std::size_t i, std::size_t j);
+  // The record's layer fields, near spheres and far group fields of an event
+  // at `contact` (spheres i and j left out).
+  void RecordEventFields(const Vec3& contact, const Vec3& outward, std::size_t i, std::size_t j);
+  // The record's group (ChargeRecord::kGroups) of a sphere at x.
+  std::uint8_t RecordGroupOf(const Vec3& x) const;
   // The record's share of a wall contact's growth (SetChargeRecord).
   void RecordWallGrowth(std::size_t slot, double previous_area_m2, double area_m2, double increment_m2);
   // Caps particle i's charge at the breakdown limit, the excess to the ledger.
@@ -330,9 +333,10 @@ class Simulation {
   ChargeRecord* record_ = nullptr;
   struct RecordedPair {  // a pair's transfers since the last sample
     double transfer_m2 = 0.0, particle_field_m2_V_per_m = 0.0, wall_field_m2_V_per_m = 0.0;
+    double commit_m2 = 0.0;  // sum of transfer x commit index
   };
   std::unordered_map<std::uint64_t, RecordedPair> record_pairs_;
-  std::vector<std::uint8_t> record_layer_of_;  // by id, as of the last sample
+  std::vector<std::uint8_t> record_layer_of_, record_group_of_;  // by id, as of the last sample
   std::vector<double> record_max_area_m2_, record_pending_new_area_m2_, record_low_area_m2_, record_high_area_m2_;
   std::unique_ptr<ContactField> contact_field_;
   std::int64_t field_refreshes_ = 0;
