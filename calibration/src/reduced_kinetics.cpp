@@ -190,13 +190,18 @@ std::vector<ReplayedSeries> ReplayBatchOfWidth(const dem::ChargeRecord& r, std::
     // The sample's pairs summed until it, each applied after the commit it
     // names (ChargeRecord::apply_after_commit), in the last commit before it.
     std::uint64_t deferred = 0, deferred_end = 0;
+    std::size_t holder = r.commits();  // none
     if (r.sample_commits[s] > commit) {
-      const std::size_t holder = r.sample_commits[s] - 1;
-      deferred = r.commit_first_event[holder];
-      deferred_end = r.commit_first_event[holder + 1];
-      if (deferred == deferred_end || r.apply_after_commit[deferred] == holder) deferred = deferred_end = 0;
+      const std::size_t last = r.sample_commits[s] - 1;
+      const std::uint64_t begin = r.commit_first_event[last], end = r.commit_first_event[last + 1];
+      if (begin < end && r.apply_after_commit[begin] != last) {
+        holder = last;
+        deferred = begin;
+        deferred_end = end;
+      }
     }
     for (; commit < r.sample_commits[s]; ++commit) {
+      if (commit == holder) continue;  // its summed pairs are applied after the commits they name
       relax(r.commit_vibration_time_s[commit]);
       // The far field's ratio: the replay's charge moved by contacts over the record's.
       const double rec_p = r.commit_particle_charge_C[commit], rec_w = r.commit_wall_charge_C[commit];
@@ -209,7 +214,6 @@ std::vector<ReplayedSeries> ReplayBatchOfWidth(const dem::ChargeRecord& r, std::
       }
       const double inv_p = 1.0 / scale_p, inv_w = 1.0 / scale_w;
       const std::uint64_t first = r.commit_first_event[commit], last = r.commit_first_event[commit + 1];
-      if (first < last && r.apply_after_commit[first] != commit) continue;  // the summed pairs, applied already
       // The commit's events, then the summed pairs applied after it.
       std::uint64_t run_end = deferred;
       while (run_end < deferred_end && r.apply_after_commit[run_end] == commit) ++run_end;

@@ -385,13 +385,9 @@ void Simulation::SetChargeRecord(ChargeRecord* record) {
   r.grounded_wall = ch.grounded_wall;
   const double radius = particles_.MaxRadius_m();
   r.layer_height_m = 4.0 * radius;
-  // The breakdown replay's near spheres and groups (ChargeRecord): near
-  // within 3 radii of a contact point (about 10 spheres in the calibration
-  // bed), rings at 2, 6 and 12 radii from the side wall.
-  r.near_radius_m = 3.0 * radius;
-  r.ring_edge_m[0] = 2.0 * radius;
-  r.ring_edge_m[1] = 6.0 * radius;
-  r.ring_edge_m[2] = 12.0 * radius;
+  // The breakdown replay's near spheres and groups (ChargeRecord).
+  r.near_radius_m = ChargeRecord::kNearRadii * radius;
+  for (int k = 0; k < ChargeRecord::kRings - 1; ++k) r.ring_edge_m[k] = ChargeRecord::kRingEdgeRadii[k] * radius;
   if (r.event_first_near.empty()) r.event_first_near.push_back(r.near_source.size());
   record_group_of_.assign(n, 0);
   r.initial_charge_C = ledger_.initial_C;

@@ -227,7 +227,7 @@ TEST(ReducedKinetics, TheRecordListsNearSpheresAndWhereSummedPairsApply) {
   const dem::ChargeRecord record = RecordOf(bed, 0.05);
   ASSERT_EQ(record.Validate(), "");
   EXPECT_GT(record.near_source.size(), 0u);
-  EXPECT_DOUBLE_EQ(record.near_radius_m, 3.0 * record.radius_m.front());
+  EXPECT_DOUBLE_EQ(record.near_radius_m, dem::ChargeRecord::kNearRadii * record.radius_m.front());
   std::size_t summed = 0, deferred = 0;
   for (std::size_t c = 0; c < record.commits(); ++c)
     for (std::uint64_t e = record.commit_first_event[c]; e < record.commit_first_event[c + 1]; ++e) {

@@ -36,6 +36,10 @@ struct ChargeRecord {
   // (kGroups: 4 height bands of layer_height_m, the last open above, times 4
   // rings bounded at these distances from the side wall).
   static constexpr int kHeightBands = 4, kRings = 4, kGroups = kHeightBands * kRings;
+  // In units of the largest sphere radius: near within 3 radii (about 10
+  // spheres in the calibration bed), rings at 2, 6 and 12 from the side wall.
+  static constexpr double kNearRadii = 3.0;
+  static constexpr double kRingEdgeRadii[kRings - 1] = {2.0, 6.0, 12.0};
   double near_radius_m = 0.0;
   double ring_edge_m[kRings - 1] = {0.0, 0.0, 0.0};
   double wall_area_correction = 1.0;     // c_A of sphere-wall contacts
@@ -87,7 +91,8 @@ struct ChargeRecord {
   // adds there per C/kg.
   std::vector<float> layer_field_V_per_m_per_C_per_kg;
   // For the breakdown replay: the part of particle_field_V_per_m from the
-  // spheres within near_radius_m of the contact point; each of those with
+  // spheres within near_radius_m of the contact point (for a pair summed
+  // until a sample, at the sample's positions and charges); each of those with
   // its field along the normal per coulomb on it (events [first[e],
   // first[e+1]) of near_source, one more entry than events); and the far
   // spheres' fields per group at 1 C/kg, as the layer fields (kGroups per event).
