@@ -80,6 +80,74 @@ dem::MechanismSetting Setting(const std::string& keyword, std::vector<double> va
   return s;
 }
 
+// One evaluation of the table with the breakdown cap at E_bd, from the model's table or (direct) a replay per
+// Delta phi and record, side by side; returns a checksum.
+double BreakdownEvaluation(const calibration::ReducedChargingModel& model, const calibration::ExperimentTable& table,
+                           const std::map<calibration::BedCondition, double>& longest, const app::SimulateConfig& config,
+                           double field_V_per_m, bool direct) {
+  const std::vector<dem::MechanismSetting> settings = {Setting("breakdown", {field_V_per_m})};
+  const dem::ChargeMechanisms mechanisms(dem::MakeSubModels(settings, 50.0));
+  const auto humidities = table.RelativeHumidities();
+  std::vector<double> phis;
+  for (const double rh : humidities) phis.push_back(config.humidity_curve->Evaluate(rh));
+  double checksum = 0.0;
+  for (const auto& [condition, time] : longest) {
+    const auto& records = model.records().at(condition);
+    std::vector<calibration::ReplayedSeries> series =
+        direct ? calibration::ReplayBatch(*records.front(), phis, mechanisms) : model.SeriesAt(condition, phis, mechanisms);
+    for (std::size_t k = 1; direct && k < records.size(); ++k) {  // the mean over the realizations
+      const auto more = calibration::ReplayBatch(*records[k], phis, mechanisms);
+      for (std::size_t h = 0; h < phis.size(); ++h)
+        for (std::size_t t = 0; t < more[h].q_per_m_uC_per_kg.size(); ++t)
+          series[h].q_per_m_uC_per_kg[t] += (more[h].q_per_m_uC_per_kg[t] - series[h].q_per_m_uC_per_kg[t]) / (k + 1.0);
+    }
+    for (std::size_t h = 0; h < humidities.size(); ++h) {
+      const calibration::ChargingResponse response = series[h].AsResponse();
+      for (const auto& m : table.AtHumidity(humidities[h]))
+        if (!(calibration::BedCondition::Of(m) < condition) && !(condition < calibration::BedCondition::Of(m)))
+          checksum += response.At(m.time_s);
+    }
+  }
+  return checksum;
+}
+
+// The breakdown rows: a replay per Delta phi (what the table is made of);
+// the table's first evaluation (its nodes made, on a fresh model each
+// repeat); and later evaluations as a search makes them, at E_bd 1 % apart
+// (a new node now and then).
+void BreakdownRows(const calibration::ReducedChargingModel& model, const calibration::ExperimentTable& table,
+                   const std::map<calibration::BedCondition, double>& longest, const app::SimulateConfig& config,
+                   double field_V_per_m, int repeats, double dem_total_s) {
+  std::vector<double> direct, first, later;
+  double checksum = 0.0;
+  for (int r = 0; r < repeats; ++r) {
+    auto t0 = Clock::now();
+    checksum += BreakdownEvaluation(model, table, longest, config, field_V_per_m, true);
+    direct.push_back(Seconds(t0, Clock::now()));
+    const calibration::ReducedChargingModel fresh(model.records(), model.relaxation_records());
+    t0 = Clock::now();
+    checksum += BreakdownEvaluation(fresh, table, longest, config, field_V_per_m, false);
+    first.push_back(Seconds(t0, Clock::now()));
+  }
+  checksum += BreakdownEvaluation(model, table, longest, config, field_V_per_m, false);  // the first, not timed
+  for (int r = 1; r <= 4 * repeats; ++r) {
+    const auto t0 = Clock::now();
+    checksum += BreakdownEvaluation(model, table, longest, config, field_V_per_m * (1.0 + 0.01 * r), false);
+    later.push_back(Seconds(t0, Clock::now()));
+  }
+  auto row = [&](const char* name, const std::vector<double>& times) {
+    const double ms = 1e3 * Median(times);
+    std::printf("| %s | %.2f | %s |\n", name, ms,
+                dem_total_s > 0 ? std::to_string(static_cast<long>(dem_total_s * 1e3 / ms)).c_str() : "-");
+  };
+  row("breakdown (replayed, a replay per Delta phi)", direct);
+  row("breakdown (table, first evaluation)", first);
+  row("breakdown (table, later evaluations, E_bd 1 % apart)", later);
+  std::printf("  (breakdown table, later evaluations: slowest %.2f ms of %zu)\n",
+              1e3 * *std::max_element(later.begin(), later.end()), later.size());
+  if (checksum == 0.0) std::printf("(checksum 0)\n");
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -97,7 +165,7 @@ int main(int argc, char** argv) {
   calibration::ReducedChargingModel::Records records, relaxation;
   double dem_total_s = 0.0;
   for (const auto& [condition, time] : longest) {
-    const std::string key = "reduced_model_bench 1\n" + condition.Describe() + "\nthreads " +
+    const std::string key = "reduced_model_bench 2\n" + condition.Describe() + "\nthreads " +
                             std::to_string(args.threads) + "\n" + app::FileText(args.config);
     std::optional<dem::ChargeRecord> record = cache.Load(key), relaxed = cache.Load("relaxation\n" + key);
     double dem_s = -1.0, recording_s = -1.0;
@@ -144,6 +212,11 @@ int main(int argc, char** argv) {
               args.repeats);
   std::printf("| model | ms per evaluation | coupled DEM of the same conditions / evaluation |\n|---|---|---|\n");
   for (const auto& [name, settings] : variants) {
+    if (name == "breakdown") {
+      BreakdownRows(model, table, longest, config, settings.front().parameters.front().At(50.0), args.repeats,
+                    dem_total_s);
+      continue;
+    }
     const dem::ChargeMechanisms mechanisms(dem::MakeSubModels(settings, 50.0));
     std::vector<double> times;
     double checksum = 0.0;

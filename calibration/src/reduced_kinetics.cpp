@@ -9,6 +9,7 @@
 #include <algorithm>
 #include <array>
 #include <cinttypes>
+#include <climits>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -185,23 +186,30 @@ std::vector<ReplayedSeries> ReplayBatchOfWidth(const dem::ChargeRecord& r, std::
 
   std::vector<ReplayedSeries> out(K);
   PerReplay ratio_p, ratio_w;
-  std::size_t commit = 0;
-  for (std::size_t s = 0; s < r.samples(); ++s) {
-    // The sample's pairs summed until it, each applied after the commit it
-    // names (ChargeRecord::apply_after_commit), in the last commit before it.
-    std::uint64_t deferred = 0, deferred_end = 0;
-    std::size_t holder = r.commits();  // none
-    if (r.sample_commits[s] > commit) {
-      const std::size_t last = r.sample_commits[s] - 1;
-      const std::uint64_t begin = r.commit_first_event[last], end = r.commit_first_event[last + 1];
-      if (begin < end && r.apply_after_commit[begin] != last) {
-        holder = last;
+  // The next sum commit (ChargeRecord::kPairSumCommits) from commit `from`
+  // on, and the range of its events: summed pairs, each applied after the
+  // earlier commit it names (ChargeRecord::apply_after_commit).
+  std::size_t holder = 0;
+  std::uint64_t deferred = 0, deferred_end = 0;
+  auto find_holder = [&](std::size_t from) {
+    for (holder = from; holder < r.commits(); ++holder) {
+      const std::uint64_t begin = r.commit_first_event[holder], end = r.commit_first_event[holder + 1];
+      if (begin < end && r.apply_after_commit[begin] != holder) {
         deferred = begin;
         deferred_end = end;
+        return;
       }
     }
+    deferred = deferred_end = 0;
+  };
+  find_holder(0);
+  std::size_t commit = 0;
+  for (std::size_t s = 0; s < r.samples(); ++s) {
     for (; commit < r.sample_commits[s]; ++commit) {
-      if (commit == holder) continue;  // its summed pairs are applied after the commits they name
+      if (commit == holder) {  // its summed pairs were applied after the commits they name
+        find_holder(commit + 1);
+        continue;
+      }
       relax(r.commit_vibration_time_s[commit]);
       // The far field's ratio: the replay's charge moved by contacts over the record's.
       const double rec_p = r.commit_particle_charge_C[commit], rec_w = r.commit_wall_charge_C[commit];
@@ -354,6 +362,47 @@ std::vector<ReplayedSeries> ReplayOfWidth(const dem::ChargeRecord& r, std::span<
   return ReplayBatchOfWidth<Width, false>(r, phis, mechanisms, keep_touching, initial_scale);
 }
 
+// The breakdown table (ReducedChargingModel::CapTable): nodes at
+// y_j = 10^(j / kCapNodesPerDecade) eV with the cap at kCapReferenceField.
+constexpr double kCapReferenceField_V_per_m = 1.0e6;
+constexpr int kCapNodesPerDecade = 32;
+
+double CapNode_eV(int j) { return std::pow(10.0, static_cast<double>(j) / kCapNodesPerDecade); }
+
+// E_bd when the breakdown cap is all that a replay reads of `mechanisms`
+// beyond the baseline (Hertz areas on every growth, no relaxation,
+// contamination, initial charge or adhesion) and it is a surface field
+// (the limit goes as r^2); else 0.
+double ScalingCapField_V_per_m(const dem::ChargeMechanisms& m, double image_factor) {
+  if (!m.has_charge_limit() || m.has_wall_potential_factor() || m.has_initial_charge() || m.has_wall_hold() ||
+      !m.area_law().IsHertz() || m.area_law().only_new_area || m.particle_decay_rate_per_s() != 0.0 ||
+      m.wall_decay_rate_per_s() != 0.0)
+    return 0.0;
+  auto field = [&](double radius_m) {
+    return m.ParticleChargeLimit_C(radius_m, image_factor) * (1.0 + image_factor) *
+           dem::PairIncrement::SurfaceFieldPerCharge(radius_m);
+  };
+  const double a = field(1e-3), b = field(2e-4);
+  return std::isfinite(a) && a > 0.0 && std::fabs(a - b) <= 1e-12 * a ? a : 0.0;
+}
+
+// out += w * s over what a series carries (q/m, the particles' charge, the ledger).
+void AddScaled(ReplayedSeries& out, const ReplayedSeries& s, double w) {
+  if (out.time_s.empty()) {
+    out.time_s = s.time_s;
+    out.q_per_m_uC_per_kg.assign(s.q_per_m_uC_per_kg.size(), 0.0);
+    out.particle_charge_C.assign(s.particle_charge_C.size(), 0.0);
+  }
+  for (std::size_t k = 0; k < s.q_per_m_uC_per_kg.size(); ++k) out.q_per_m_uC_per_kg[k] += w * s.q_per_m_uC_per_kg[k];
+  for (std::size_t k = 0; k < s.particle_charge_C.size(); ++k) out.particle_charge_C[k] += w * s.particle_charge_C[k];
+  dem::ChargeLedger& l = out.ledger;
+  l.initial_C += w * s.ledger.initial_C;
+  l.leaked_C += w * s.ledger.leaked_C;
+  l.wall_relaxed_C += w * s.ledger.wall_relaxed_C;
+  l.discharged_C += w * s.ledger.discharged_C;
+  l.grounded_C += w * s.ledger.grounded_C;
+}
+
 }  // namespace
 
 std::vector<ReplayedSeries> ReplayBatch(const dem::ChargeRecord& r, std::span<const double> phis,
@@ -391,7 +440,10 @@ ReplayedSeries ReplayCharging(const dem::ChargeRecord& r, double work_function_d
 }
 
 ReducedChargingModel::ReducedChargingModel(Records records, Records relaxation)
-    : records_(std::move(records)), relaxation_(std::move(relaxation)) {
+    : records_(std::move(records)),
+      relaxation_(std::move(relaxation)),
+      cap_reference_(dem::ChargeSubModels{std::make_shared<dem::AirBreakdown>(
+          dem::AirBreakdown::Options{kCapReferenceField_V_per_m})}) {
   for (const auto& [condition, list] : relaxation_) {
     const auto base = records_.find(condition);
     if (base == records_.end() || base->second.size() != list.size())
@@ -421,6 +473,7 @@ ReducedChargingModel::ReducedChargingModel(Records records, Records relaxation)
         throw InputError("charge records of the bed of " + condition.Describe() +
                          ": the realizations were sampled at different times");
     }
+    for (const auto& record : list) cap_tables_.emplace(record.get(), std::make_shared<CapTable>());
     baseline_.emplace(condition, Series(condition, 1.0, dem::ChargeMechanisms{}).AsResponse());
   }
 }
@@ -450,8 +503,19 @@ std::vector<ReplayedSeries> ReducedChargingModel::SeriesAt(const BedCondition& c
                                                            std::span<const double> work_function_differences_eV,
                                                            const dem::ChargeMechanisms& mechanisms) const {
   std::vector<ReplayedSeries> out;
+  const auto& records = RecordsOf(condition);
+  if (const double field = ScalingCapField_V_per_m(mechanisms, records.front()->image_factor); field > 0.0) {
+    // The cap alone: from each record's table, the mean over the realizations.
+    const auto realizations = static_cast<double>(records.size());
+    out.resize(work_function_differences_eV.size());
+    for (const auto& record : records) {
+      const std::vector<ReplayedSeries> one = cap_tables_.at(record.get())->SeriesAt(*record, work_function_differences_eV, field, cap_reference_);
+      for (std::size_t k = 0; k < one.size(); ++k) AddScaled(out[k], one[k], 1.0 / realizations);
+    }
+    return out;
+  }
   if (mechanisms.has_charge_limit()) {  // nonlinear: a replay per Delta phi, side by side
-    for (const auto& record : RecordsOf(condition)) {
+    for (const auto& record : records) {
       std::vector<ReplayedSeries> batch = ReplayBatch(*record, work_function_differences_eV, mechanisms, false, {});
       if (out.empty()) {
         out = std::move(batch);
@@ -531,6 +595,71 @@ std::vector<ReplayedSeries> ReducedChargingModel::SeriesAt(const BedCondition& c
 ReplayedSeries ReducedChargingModel::Series(const BedCondition& condition, double work_function_difference_eV,
                                             const dem::ChargeMechanisms& mechanisms) const {
   return std::move(SeriesAt(condition, std::span(&work_function_difference_eV, 1), mechanisms).front());
+}
+
+std::vector<ReplayedSeries> ReducedChargingModel::CapTable::SeriesAt(const dem::ChargeRecord& record,
+                                                                     std::span<const double> phis_eV,
+                                                                     double field_V_per_m,
+                                                                     const dem::ChargeMechanisms& reference) {
+  // The replay at (Delta phi, E_bd) is Delta phi h(y) with y = |Delta phi|
+  // E_ref / E_bd and h the reference replay at y divided by y (every charge
+  // scales with the drive and the cap together; a sign change flips every
+  // charge). h is cubic in log y between the four nodes around y.
+  std::lock_guard<std::mutex> lock(mutex);
+  std::vector<double> ys(phis_eV.size());
+  std::vector<int> missing;
+  for (std::size_t k = 0; k < phis_eV.size(); ++k) {
+    ys[k] = std::fabs(phis_eV[k]) * kCapReferenceField_V_per_m / field_V_per_m;
+    if (!std::isfinite(ys[k]))
+      throw InputError("the breakdown replay needs a finite Delta phi; asked for " + std::to_string(phis_eV[k]) + " eV");
+    if (ys[k] == 0.0 || (uncapped_above != INT_MIN && ys[k] <= CapNode_eV(uncapped_above))) continue;
+    const int j = static_cast<int>(std::floor(std::log10(ys[k]) * kCapNodesPerDecade));
+    for (int m = j - 1; m <= j + 2; ++m)
+      if (!nodes.count(m) && (uncapped_above == INT_MIN || m > uncapped_above) &&
+          std::find(missing.begin(), missing.end(), m) == missing.end())
+        missing.push_back(m);
+  }
+  if (!missing.empty()) {
+    std::vector<double> at;
+    for (const int m : missing) at.push_back(CapNode_eV(m));
+    std::vector<ReplayedSeries> made = ReplayBatch(record, at, reference, false, {});
+    for (std::size_t k = 0; k < missing.size(); ++k) {
+      // A node whose cap never acted is the linear replay: so is every y below it.
+      if (made[k].ledger.discharged_C == 0.0 && (uncapped_above == INT_MIN || missing[k] > uncapped_above))
+        uncapped_above = missing[k];
+      nodes.emplace(missing[k], std::move(made[k]));
+    }
+  }
+  // Node m's series divided by its y; below the highest uncapped node, that node's.
+  auto h = [&](int m) -> std::pair<const ReplayedSeries*, double> {
+    const int at = uncapped_above != INT_MIN && m < uncapped_above ? uncapped_above : m;
+    return {&nodes.at(at), 1.0 / CapNode_eV(at)};
+  };
+  std::vector<ReplayedSeries> out(phis_eV.size());
+  for (std::size_t k = 0; k < phis_eV.size(); ++k) {
+    const double phi = phis_eV[k];
+    if (ys[k] == 0.0) {  // no drive, no charge: the record's times, zeros
+      for (const double t : record.sample_vibration_time_s) out[k].time_s.push_back(record.acceleration * t);
+      out[k].q_per_m_uC_per_kg.assign(record.samples(), 0.0);
+      out[k].particle_charge_C.assign(record.samples(), 0.0);
+      continue;
+    }
+    if (uncapped_above != INT_MIN && ys[k] <= CapNode_eV(uncapped_above)) {
+      const auto [node, per_y] = h(uncapped_above);
+      AddScaled(out[k], *node, phi * per_y);
+      continue;
+    }
+    const double u = std::log10(ys[k]) * kCapNodesPerDecade;
+    const int j = static_cast<int>(std::floor(u));
+    const double t = u - j;
+    const double w[4] = {-t * (t - 1.0) * (t - 2.0) / 6.0, (t + 1.0) * (t - 1.0) * (t - 2.0) / 2.0,
+                         -(t + 1.0) * t * (t - 2.0) / 2.0, (t + 1.0) * t * (t - 1.0) / 6.0};
+    for (int a = 0; a < 4; ++a) {
+      const auto [node, per_y] = h(j - 1 + a);
+      AddScaled(out[k], *node, w[a] * phi * per_y);
+    }
+  }
+  return out;
 }
 
 // ----- The HDF5 cache of records ---------------------------------------------------

@@ -58,26 +58,29 @@ std::string ChargeRecord::Validate() const {
     if (sample_first_touching[k] > sample_first_touching[k + 1]) return "touching offsets decrease";
   }
   if (s > 0 && sample_first_touching.back() != touching.size()) return "touching offsets do not end at the list";
-  // An event applied after an earlier commit is one of pairs summed until a
-  // sample: its commit is the sample's last, its commit after the sample
-  // before, and such events come in the order of the commits they follow.
-  std::vector<std::uint8_t> holds_sums(c, 0);
-  for (std::size_t k = 0; k < s; ++k) {
-    const std::uint64_t first = k == 0 ? 0 : sample_commits[k - 1];
-    if (sample_commits[k] < first) return "sample " + std::to_string(k) + " follows fewer commits than the one before";
-    if (sample_commits[k] == first) continue;
-    const std::uint64_t last = sample_commits[k] - 1;
-    holds_sums[last] = 1;
-    for (std::uint64_t v = commit_first_event[last]; v < commit_first_event[last + 1]; ++v)
-      if (apply_after_commit[v] > last ||
-          (apply_after_commit[v] != last &&
-           (apply_after_commit[v] < first || (v > commit_first_event[last] && apply_after_commit[v] < apply_after_commit[v - 1]))))
-        return "event " + std::to_string(v) + " is applied after a commit of another sample or out of order";
-  }
-  for (std::size_t k = 0; k < c; ++k)
-    if (!holds_sums[k])
-      for (std::uint64_t v = commit_first_event[k]; v < commit_first_event[k + 1]; ++v)
+  // An event applied after an earlier commit is one of pairs summed over
+  // the commits since the sum commit (or the sample) before: it is in a sum
+  // commit, whose events all name such commits, in ascending order. Every
+  // other commit's events are applied after it.
+  for (std::size_t k = 0; k < s; ++k)
+    if (k > 0 && sample_commits[k] < sample_commits[k - 1])
+      return "sample " + std::to_string(k) + " follows fewer commits than the one before";
+  std::uint64_t window = 0;  // the first commit the next sum commit may name
+  std::size_t next_sample = 0;
+  for (std::size_t k = 0; k < c; ++k) {
+    while (next_sample < s && sample_commits[next_sample] <= k) window = std::max<std::uint64_t>(window, sample_commits[next_sample++]);
+    const std::uint64_t begin = commit_first_event[k], end = commit_first_event[k + 1];
+    if (begin < end && apply_after_commit[begin] != k) {  // a sum commit
+      for (std::uint64_t v = begin; v < end; ++v)
+        if (apply_after_commit[v] >= k || apply_after_commit[v] < window ||
+            (v > begin && apply_after_commit[v] < apply_after_commit[v - 1]))
+          return "event " + std::to_string(v) + " is applied after a commit of another window or out of order";
+      window = k + 1;
+    } else {
+      for (std::uint64_t v = begin; v < end; ++v)
         if (apply_after_commit[v] != k) return "event " + std::to_string(v) + " is applied after another commit";
+    }
+  }
   if (sample_layer.size() != s * n) return "the sample layers do not match the samples";
   for (const auto layer : sample_layer)
     if (layer >= kLayers) return "a sphere is in layer " + std::to_string(layer);

@@ -328,9 +328,10 @@ void Simulation::CommitChargeTransfers() {
       const std::size_t j = e.partner;
       const double transfer = area_correction_pp_ * ch.acceleration * c.area_m2;
       if (record_) {
-        // Pair events are summed per pair until the next sample (RecordSample
-        // writes them): resting contacts commit at every interval, and their
-        // field-driven exchange is second order in q/m.
+        // Pair events are summed per pair over kPairSumCommits commits or
+        // until the next sample (FlushRecordedPairs writes them): resting
+        // contacts commit at every interval, and their field-driven exchange
+        // is second order in q/m.
         double wall_n = 0.0;
         if (ch.wall_charge_field)
           wall_n = ch.direct_contact_field ? wall_charge_->Field_V_per_m(c.contact).dot(c.outward)
@@ -354,7 +355,10 @@ void Simulation::CommitChargeTransfers() {
     }
     ++charge_transfers_;
   }
-  if (record_ && !commits.empty()) record_->commit_first_event.push_back(record_->events());
+  if (record_ && !commits.empty()) {
+    record_->commit_first_event.push_back(record_->events());
+    if (record_->commits() - record_pairs_first_commit_ >= ChargeRecord::kPairSumCommits) FlushRecordedPairs();
+  }
 }
 
 void Simulation::SetChargeRecord(ChargeRecord* record) {
@@ -364,6 +368,7 @@ void Simulation::SetChargeRecord(ChargeRecord* record) {
                       "mechanics depends on the charges and the record would not hold for another charge model");
   record_ = record;
   record_pairs_.clear();
+  record_pairs_first_commit_ = record ? record->commits() : 0;
   if (!record) return;
   const std::size_t n = particles_.size();
   const auto& ch = options_.charging;
@@ -463,15 +468,14 @@ void Simulation::RecordEventFields(const Vec3& contact, const Vec3& outward, std
   r.event_first_near.push_back(r.near_source.size());
 }
 
-void Simulation::RecordSample() {
-  if (!record_) return;
+void Simulation::FlushRecordedPairs() {
   ChargeRecord& r = *record_;
   if (!record_pairs_.empty()) {
-    // The pairs summed since the last sample, as one commit at this time,
+    // The pairs summed since the last flush, as one commit at this time,
     // each with its transfer-weighted fields, the layer fields and near
     // spheres at its present contact point, and the commit of its
     // transfer-weighted mean to be applied after (in that order, then by ids).
-    const std::uint64_t first_commit = r.sample_commits.empty() ? 0 : r.sample_commits.back();
+    const auto first_commit = static_cast<double>(record_pairs_first_commit_);
     const auto last_commit = static_cast<double>(r.commits() - 1);
     RecordCommitStart();
     std::vector<std::uint32_t> index_of(particles_.size());
@@ -479,7 +483,7 @@ void Simulation::RecordSample() {
     std::vector<std::tuple<std::uint32_t, std::uint64_t, RecordedPair>> pairs;
     pairs.reserve(record_pairs_.size());
     for (const auto& [key, pair] : record_pairs_) {
-      const double mean = std::clamp(pair.commit_m2 / pair.transfer_m2, static_cast<double>(first_commit), last_commit);
+      const double mean = std::clamp(pair.commit_m2 / pair.transfer_m2, first_commit, last_commit);
       pairs.emplace_back(static_cast<std::uint32_t>(std::lround(mean)), key, pair);
     }
     std::sort(pairs.begin(), pairs.end(), [](const auto& a, const auto& b) {
@@ -508,6 +512,13 @@ void Simulation::RecordSample() {
     r.commit_first_event.push_back(r.events());
     record_pairs_.clear();
   }
+  record_pairs_first_commit_ = r.commits();
+}
+
+void Simulation::RecordSample() {
+  if (!record_) return;
+  ChargeRecord& r = *record_;
+  FlushRecordedPairs();
   if (r.sample_first_touching.empty()) r.sample_first_touching.push_back(0);
   r.sample_vibration_time_s.push_back(vibration_time_s_);
   r.sample_commits.push_back(r.commits());

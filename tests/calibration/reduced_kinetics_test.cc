@@ -5,6 +5,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -217,13 +218,87 @@ TEST(ReducedKinetics, MoreThanEightReplaysRunInPassesOfEight) {
   }
 }
 
+// The breakdown cap alone scales: the replay at (Delta phi, E_bd) times 3 is
+// the one at (3 Delta phi, 3 E_bd), and at -Delta phi it is the negative
+// (tolerance 1e-12 of the plateau: the same arithmetic on scaled numbers).
+TEST(ReducedKinetics, TheBreakdownReplayScalesWithTheDriveAndTheCapTogether) {
+  TempFolder tmp;
+  const DemBed bed = SmallBed(tmp);
+  const dem::ChargeRecord record = RecordOf(bed, 0.05);
+  const dem::ChargeMechanisms at(dem::MakeSubModels(std::vector{Setting("breakdown", {2e4})}, 40.0));
+  const dem::ChargeMechanisms tripled(dem::MakeSubModels(std::vector{Setting("breakdown", {6e4})}, 40.0));
+  const ReplayedSeries one = ReplayCharging(record, 0.7, at), three = ReplayCharging(record, 2.1, tripled);
+  const ReplayedSeries negative = ReplayCharging(record, -0.7, at);
+  ASSERT_NE(one.ledger.discharged_C, 0.0);  // the cap acts
+  const double plateau = std::abs(three.q_per_m_uC_per_kg.back());
+  for (std::size_t s = 0; s < one.time_s.size(); ++s) {
+    EXPECT_NEAR(3.0 * one.q_per_m_uC_per_kg[s], three.q_per_m_uC_per_kg[s], 1e-12 * plateau) << "sample " << s;
+    EXPECT_NEAR(-one.q_per_m_uC_per_kg[s], negative.q_per_m_uC_per_kg[s], 1e-12 * plateau) << "sample " << s;
+  }
+  EXPECT_NEAR(3.0 * one.ledger.discharged_C, three.ledger.discharged_C, 1e-12 * std::abs(three.ledger.discharged_C));
+}
+
+// The reduced model's table of the cap alone (ReducedChargingModel::CapTable)
+// against a replay at each Delta phi and E_bd: within 0.5 % of the plateau
+// where the cap acts (a sixth of the fidelity test's 3 %; interpolation
+// between nodes 7 % apart in Delta phi), and exactly (1e-9) where it never
+// does. With another mechanism beside the cap the model replays directly.
+TEST(ReducedKinetics, TheBreakdownTableFollowsTheReplay) {
+  TempFolder tmp;
+  const DemBed bed = SmallBed(tmp);
+  const BedCondition condition{0.05, 0.0, 0.0};
+  auto record = std::make_shared<const dem::ChargeRecord>(RecordOf(bed, 0.05));
+  const ReducedChargingModel model({{condition, {record}}});
+  const std::vector<double> phis = {-0.9, 0.05, 0.31, 0.8, 1.7};
+  int capped = 0;
+  for (const double field : {1e4, 2e4, 5e4, 1e6}) {
+    const dem::ChargeMechanisms mechanisms(dem::MakeSubModels(std::vector{Setting("breakdown", {field})}, 40.0));
+    for (int pass = 0; pass < 2; ++pass) {  // the second from the nodes the first made
+      const auto tabulated = model.SeriesAt(condition, phis, mechanisms);
+      ASSERT_EQ(tabulated.size(), phis.size());
+      for (std::size_t k = 0; k < phis.size(); ++k) {
+        const ReplayedSeries direct = ReplayCharging(*record, phis[k], mechanisms);
+        ASSERT_EQ(direct.time_s, tabulated[k].time_s);
+        const bool acts = direct.ledger.discharged_C != 0.0;
+        capped += acts && pass == 0;
+        double plateau = 0.0;
+        for (const double q : direct.q_per_m_uC_per_kg) plateau = std::max(plateau, std::abs(q));
+        const double tolerance = acts ? 5e-3 * plateau : 1e-9 * plateau;
+        double worst = 0.0;
+        for (std::size_t s = 0; s < direct.time_s.size(); ++s) {
+          EXPECT_NEAR(tabulated[k].q_per_m_uC_per_kg[s], direct.q_per_m_uC_per_kg[s], tolerance)
+              << "E_bd " << field << ", Delta phi " << phis[k] << ", sample " << s;
+          worst = std::max(worst, std::abs(tabulated[k].q_per_m_uC_per_kg[s] - direct.q_per_m_uC_per_kg[s]));
+        }
+        if (pass == 0)
+          std::printf("E_bd %g V/m, Delta phi %g eV: %s, worst difference %.2e of |q/m|max\n", field, phis[k],
+                      acts ? "capped" : "never capped", worst / plateau);
+        EXPECT_NEAR(tabulated[k].ledger.discharged_C, direct.ledger.discharged_C,
+                    acts ? 5e-2 * std::abs(direct.ledger.discharged_C) : 1e-30);
+      }
+    }
+  }
+  EXPECT_GE(capped, 8);  // most settings are capped; 1 MV/m and 0.05 eV are not
+  // The cap with leakage: no scaling, a replay each.
+  const dem::ChargeMechanisms both(
+      dem::MakeSubModels(std::vector{Setting("breakdown", {2e4}), Setting("leakage", {3.0})}, 40.0));
+  const ReplayedSeries direct = ReplayCharging(*record, 0.8, both);
+  EXPECT_EQ(model.Series(condition, 0.8, both).q_per_m_uC_per_kg, direct.q_per_m_uC_per_kg);
+}
+
 // The breakdown replay's parts of the record: the near spheres of each event
 // (within near_radius_m of its contact point, so at most the bed), the pairs
-// summed until a sample and applied after the commit of their mean; and
+// summed over a few commits and applied after the commit of their mean; and
 // Validate refuses a record whose events name the wrong commit or sphere.
 TEST(ReducedKinetics, TheRecordListsNearSpheresAndWhereSummedPairsApply) {
   TempFolder tmp;
-  const DemBed bed = SmallBed(tmp);
+  // Samples 10 times sparser than the small bed's, so that more than
+  // kPairSumCommits commits fall between two of them.
+  ConfigText text = ConfigText::SmallCalibrationBed();
+  text.Set("insertion", "z_max_m", "0.014");
+  text.Set("output", "sample_interval_s", "5.0e-3");
+  app::testing::WriteText(tmp.config(), text.Render());
+  const DemBed bed = app::BedFromConfig(app::ReadSimulateConfig(tmp.config().string()), 1);
   const dem::ChargeRecord record = RecordOf(bed, 0.05);
   ASSERT_EQ(record.Validate(), "");
   EXPECT_GT(record.near_source.size(), 0u);
@@ -241,6 +316,30 @@ TEST(ReducedKinetics, TheRecordListsNearSpheresAndWhereSummedPairsApply) {
     }
   EXPECT_GT(summed, 0u);
   EXPECT_EQ(deferred, summed);  // a pair's mean lies at or before the last commit of the interval
+  // Sum commits: each after at most kPairSumCommits commits since the sum
+  // commit or sample before, naming only those; more than one per sample.
+  std::vector<std::size_t> sum_commits;
+  std::uint64_t window = 0;
+  std::size_t next_sample = 0;
+  for (std::size_t c = 0; c < record.commits(); ++c) {
+    while (next_sample < record.samples() && record.sample_commits[next_sample] <= c)
+      window = std::max<std::uint64_t>(window, record.sample_commits[next_sample++]);
+    const std::uint64_t begin = record.commit_first_event[c], end = record.commit_first_event[c + 1];
+    if (begin == end || record.apply_after_commit[begin] == c) continue;
+    sum_commits.push_back(c);
+    EXPECT_LE(c - window, dem::ChargeRecord::kPairSumCommits) << "sum commit " << c;
+    for (std::uint64_t e = begin; e < end; ++e) {
+      EXPECT_GE(record.apply_after_commit[e], window) << "event " << e;
+      EXPECT_LT(record.apply_after_commit[e], c) << "event " << e;
+    }
+    window = c + 1;
+  }
+  std::size_t by_count = 0;  // sum commits not at a sample
+  for (const std::size_t c : sum_commits)
+    by_count += std::find(record.sample_commits.begin(), record.sample_commits.end(), c + 1) == record.sample_commits.end();
+  std::printf("%zu commits, %zu samples, %zu sum commits (%zu not at a sample)\n", record.commits(), record.samples(),
+              sum_commits.size(), by_count);
+  EXPECT_GT(by_count, 0u);
   auto refused = [&](auto&& damage) {
     dem::ChargeRecord bad = record;
     damage(bad);
@@ -265,6 +364,14 @@ TEST(ReducedKinetics, TheRecordListsNearSpheresAndWhereSummedPairsApply) {
     }
   ASSERT_LT(pair_event, record.events());
   EXPECT_NE(refused([&](dem::ChargeRecord& r) { r.apply_after_commit[pair_event] = 0; }), "");
+  // A summed pair applied after a commit before the sum commit before its own.
+  ASSERT_GE(sum_commits.size(), 2u);
+  const std::size_t second = 1;
+  EXPECT_NE(refused([&](dem::ChargeRecord& r) {
+              r.apply_after_commit[r.commit_first_event[sum_commits[second]]] =
+                  static_cast<std::uint32_t>(sum_commits[second - 1] - 1);
+            }),
+            "");
 }
 
 TEST(ReducedKinetics, RecordsSurviveTheCacheExactly) {

@@ -37,18 +37,23 @@
 //   within 3 radii of the contact point are summed from the replay's own
 //   charges (exact), and the far ones' recorded field is scaled and
 //   corrected per group (4 height bands times 4 rings from the side wall).
-// - Pair contacts are summed per pair between samples; each sum is applied
-//   after the commit of its transfer-weighted mean, not in the DEM's order
-//   among the wall contacts (a second-order error in q/m, which a breakdown
-//   cap feels: pairs spread the charge a wall contact gives a capped sphere).
+//   The cap alone is read from a table of such replays in Delta phi / E_bd
+//   (CapTable: exact scaling, cubic interpolation between nodes 7 % apart).
+// - Pair contacts are summed per pair over 8 commits (or until a sample);
+//   each sum is applied after the commit of its transfer-weighted mean, not
+//   in the DEM's order among the wall contacts (a second-order error in q/m,
+//   which a breakdown cap feels: pairs spread the charge a wall contact
+//   gives a capped sphere).
 // - Area laws: new_area_only uses the recorded new area of each wall
 //   contact (exact); rough_contact rescales each wall event's area by the
 //   law between the interval's first and largest Hertz area (exact for one
 //   loading per commit interval). Pair contacts keep their recorded areas.
 #pragma once
 
+#include <climits>
 #include <map>
 #include <memory>
+#include <mutex>
 #include <optional>
 #include <span>
 #include <string>
@@ -109,8 +114,9 @@ class ReducedChargingModel : public ForwardModel {
   // replay is linear in Delta phi and the initial charge together, so two
   // replays serve every Delta phi (one at 1 eV without the initial charge,
   // one at 0 eV with it; adhesion then sorts the spheres of their sum; one
-  // replay without an initial charge); with the cap, one replay each, side
-  // by side in one pass.
+  // replay without an initial charge); with the cap alone, from each
+  // record's table (CapTable); with the cap and another mechanism, one
+  // replay each, side by side in one pass.
   std::vector<ReplayedSeries> SeriesAt(const BedCondition& condition, std::span<const double> work_function_differences_eV,
                                        const dem::ChargeMechanisms& mechanisms) const;
   const Records& records() const { return records_; }
@@ -119,8 +125,24 @@ class ReducedChargingModel : public ForwardModel {
   const std::map<BedCondition, ChargingResponse>& responses() const { return baseline_; }
 
  private:
+  // The breakdown cap alone: every charge of a replay scales with the drive
+  // and the cap together, so the replay at (Delta phi, E_bd) is E_bd / E_ref
+  // times the one at (Delta phi E_ref / E_bd, E_ref). One table per record
+  // of replays at E_ref = 1 MV/m, on a grid of Delta phi (32 nodes per
+  // decade, made when first needed, cubic in log Delta phi between them),
+  // serves every Delta phi and E_bd. Below the highest node at which the cap
+  // never acted the replay is the linear one, exactly.
+  struct CapTable {
+    std::mutex mutex;
+    std::map<int, ReplayedSeries> nodes;  // by j: Delta phi = 10^(j/32) eV
+    int uncapped_above = INT_MIN;        // the highest node at which no charge was discharged
+    std::vector<ReplayedSeries> SeriesAt(const dem::ChargeRecord& record, std::span<const double> phis_eV,
+                                         double field_V_per_m, const dem::ChargeMechanisms& reference);
+  };
   const std::vector<std::shared_ptr<const dem::ChargeRecord>>& RecordsOf(const BedCondition& condition) const;
   Records records_, relaxation_;
+  dem::ChargeMechanisms cap_reference_;  // the cap at E_ref alone
+  std::map<const dem::ChargeRecord*, std::shared_ptr<CapTable>> cap_tables_;  // one per record, fixed at construction
   std::map<BedCondition, ChargingResponse> baseline_;
 };
 

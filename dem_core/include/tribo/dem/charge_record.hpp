@@ -53,10 +53,12 @@ struct ChargeRecord {
   // ----- Commits that moved charge, in order -----
   // Wall events are those of each DEM commit; pair events (field-driven
   // exchange between spheres, a second-order effect on q/m) are summed per
-  // pair between samples and recorded as one commit at the sample, with the
+  // pair over kPairSumCommits commits, or until a sample if that comes
+  // first, and recorded as one commit after them (a "sum commit"), with the
   // transfer-weighted fields. Each such pair event is applied after the
   // commit of its transfer-weighted mean (apply_after_commit): the midpoint
   // of its transfers rather than their end, which a breakdown cap feels.
+  static constexpr std::uint64_t kPairSumCommits = 8;
   std::vector<double> commit_vibration_time_s;  // simulated time since the vibration began
   std::vector<double> commit_particle_charge_C;  // sum over the particles at the commit's start
   std::vector<double> commit_wall_charge_C;      // sum over the patches at the commit's start
@@ -91,8 +93,8 @@ struct ChargeRecord {
   // adds there per C/kg.
   std::vector<float> layer_field_V_per_m_per_C_per_kg;
   // For the breakdown replay: the part of particle_field_V_per_m from the
-  // spheres within near_radius_m of the contact point (for a pair summed
-  // until a sample, at the sample's positions and charges); each of those with
+  // spheres within near_radius_m of the contact point (for a summed pair, at
+  // the positions and charges of its sum commit); each of those with
   // its field along the normal per coulomb on it (events [first[e],
   // first[e+1]) of near_source, one more entry than events); and the far
   // spheres' fields per group at 1 C/kg, as the layer fields (kGroups per event).
@@ -102,7 +104,8 @@ struct ChargeRecord {
   std::vector<float> near_field_V_per_m_per_C;
   std::vector<float> far_group_field_V_per_m_per_C_per_kg;
   // The commit after whose events each event is applied: its own, or for a
-  // pair summed until a sample the one of its transfer-weighted mean.
+  // summed pair the one of its transfer-weighted mean, a commit after the
+  // sum commit before (and after the sample before), in ascending order.
   std::vector<std::uint32_t> apply_after_commit;
 
   // ----- Samples (taken by the caller after a commit) -----

@@ -280,6 +280,9 @@ class Simulation {
   void RelaxCharges();
   // A commit's time and the particles' and wall's totals at its start, into the record.
   void RecordCommitStart();
+  // The pairs summed since the last flush, as one commit of the record
+  // (ChargeRecord::kPairSumCommits).
+  void FlushRecordedPairs();
   // The record's layer fields, near spheres and far group fields of an event
   // at `contact` (spheres i and j left out).
   void RecordEventFields(const Vec3& contact, const Vec3& outward, std::size_t i, std::size_t j);
@@ -331,11 +334,12 @@ class Simulation {
   // of the contact, the new area pending, and the pending interval's
   // first and largest area.
   ChargeRecord* record_ = nullptr;
-  struct RecordedPair {  // a pair's transfers since the last sample
+  struct RecordedPair {  // a pair's transfers since the last flush
     double transfer_m2 = 0.0, particle_field_m2_V_per_m = 0.0, wall_field_m2_V_per_m = 0.0;
     double commit_m2 = 0.0;  // sum of transfer x commit index
   };
   std::unordered_map<std::uint64_t, RecordedPair> record_pairs_;
+  std::uint64_t record_pairs_first_commit_ = 0;  // the first commit they were summed over
   std::vector<std::uint8_t> record_layer_of_, record_group_of_;  // by id, as of the last sample
   std::vector<double> record_max_area_m2_, record_pending_new_area_m2_, record_low_area_m2_, record_high_area_m2_;
   std::unique_ptr<ContactField> contact_field_;
