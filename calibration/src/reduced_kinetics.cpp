@@ -14,6 +14,7 @@
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
+#include <limits>
 
 #include "tribo/dem/charge_transfer.hpp"
 #include "tribo/dem/container.hpp"
@@ -610,12 +611,11 @@ std::vector<ReplayedSeries> ReducedChargingModel::CapTable::SeriesAt(const dem::
   std::vector<int> missing;
   for (std::size_t k = 0; k < phis_eV.size(); ++k) {
     ys[k] = std::fabs(phis_eV[k]) * kCapReferenceField_V_per_m / field_V_per_m;
-    if (!std::isfinite(ys[k]))
-      throw InputError("the breakdown replay needs a finite Delta phi; asked for " + std::to_string(phis_eV[k]) + " eV");
-    if (ys[k] == 0.0 || (uncapped_above != INT_MIN && ys[k] <= CapNode_eV(uncapped_above))) continue;
+    if (!std::isfinite(ys[k]) ||  // a search's NaN gives NaN, as a replay would (no throw: OpenMP callers)
+        ys[k] == 0.0 || (linear_up_to != INT_MIN && ys[k] <= CapNode_eV(linear_up_to))) continue;
     const int j = static_cast<int>(std::floor(std::log10(ys[k]) * kCapNodesPerDecade));
     for (int m = j - 1; m <= j + 2; ++m)
-      if (!nodes.count(m) && (uncapped_above == INT_MIN || m > uncapped_above) &&
+      if (!nodes.count(m) && (linear_up_to == INT_MIN || m > linear_up_to) &&
           std::find(missing.begin(), missing.end(), m) == missing.end())
         missing.push_back(m);
   }
@@ -625,27 +625,30 @@ std::vector<ReplayedSeries> ReducedChargingModel::CapTable::SeriesAt(const dem::
     std::vector<ReplayedSeries> made = ReplayBatch(record, at, reference, false, {});
     for (std::size_t k = 0; k < missing.size(); ++k) {
       // A node whose cap never acted is the linear replay: so is every y below it.
-      if (made[k].ledger.discharged_C == 0.0 && (uncapped_above == INT_MIN || missing[k] > uncapped_above))
-        uncapped_above = missing[k];
+      if (made[k].ledger.discharged_C == 0.0 && (linear_up_to == INT_MIN || missing[k] > linear_up_to))
+        linear_up_to = missing[k];
       nodes.emplace(missing[k], std::move(made[k]));
     }
   }
-  // Node m's series divided by its y; below the highest uncapped node, that node's.
+  // Node m's series divided by its y; below linear_up_to, that node's. (Between
+  // linear_up_to and the next node the cap may not act yet either; there the
+  // cubic through capped nodes is used, within the interpolation's error.)
   auto h = [&](int m) -> std::pair<const ReplayedSeries*, double> {
-    const int at = uncapped_above != INT_MIN && m < uncapped_above ? uncapped_above : m;
+    const int at = linear_up_to != INT_MIN && m < linear_up_to ? linear_up_to : m;
     return {&nodes.at(at), 1.0 / CapNode_eV(at)};
   };
   std::vector<ReplayedSeries> out(phis_eV.size());
   for (std::size_t k = 0; k < phis_eV.size(); ++k) {
     const double phi = phis_eV[k];
-    if (ys[k] == 0.0) {  // no drive, no charge: the record's times, zeros
+    if (ys[k] == 0.0 || !std::isfinite(ys[k])) {  // no drive, no charge: the record's times, zeros (or NaN)
+      const double value = ys[k] == 0.0 ? 0.0 : std::numeric_limits<double>::quiet_NaN();
       for (const double t : record.sample_vibration_time_s) out[k].time_s.push_back(record.acceleration * t);
-      out[k].q_per_m_uC_per_kg.assign(record.samples(), 0.0);
-      out[k].particle_charge_C.assign(record.samples(), 0.0);
+      out[k].q_per_m_uC_per_kg.assign(record.samples(), value);
+      out[k].particle_charge_C.assign(record.samples(), value);
       continue;
     }
-    if (uncapped_above != INT_MIN && ys[k] <= CapNode_eV(uncapped_above)) {
-      const auto [node, per_y] = h(uncapped_above);
+    if (linear_up_to != INT_MIN && ys[k] <= CapNode_eV(linear_up_to)) {
+      const auto [node, per_y] = h(linear_up_to);
       AddScaled(out[k], *node, phi * per_y);
       continue;
     }

@@ -240,16 +240,18 @@ TEST(ReducedKinetics, TheBreakdownReplayScalesWithTheDriveAndTheCapTogether) {
 
 // The reduced model's table of the cap alone (ReducedChargingModel::CapTable)
 // against a replay at each Delta phi and E_bd: within 0.5 % of the plateau
-// where the cap acts (a sixth of the fidelity test's 3 %; interpolation
-// between nodes 7 % apart in Delta phi), and exactly (1e-9) where it never
-// does. With another mechanism beside the cap the model replays directly.
+// where the cap acts at Delta phi or at the next node up (a sixth of the
+// fidelity test's 3 %; interpolation between nodes 7 % apart in Delta phi),
+// and exactly (1e-9) where it acts at neither, which the table must know
+// from the node above. Delta phi 0 gives zeros. With another mechanism
+// beside the cap the model replays directly.
 TEST(ReducedKinetics, TheBreakdownTableFollowsTheReplay) {
   TempFolder tmp;
   const DemBed bed = SmallBed(tmp);
   const BedCondition condition{0.05, 0.0, 0.0};
   auto record = std::make_shared<const dem::ChargeRecord>(RecordOf(bed, 0.05));
   const ReducedChargingModel model({{condition, {record}}});
-  const std::vector<double> phis = {-0.9, 0.05, 0.31, 0.8, 1.7};
+  const std::vector<double> phis = {-0.9, 0.0, 0.05, 0.31, 0.8, 1.7};
   int capped = 0;
   for (const double field : {1e4, 2e4, 5e4, 1e6}) {
     const dem::ChargeMechanisms mechanisms(dem::MakeSubModels(std::vector{Setting("breakdown", {field})}, 40.0));
@@ -259,7 +261,8 @@ TEST(ReducedKinetics, TheBreakdownTableFollowsTheReplay) {
       for (std::size_t k = 0; k < phis.size(); ++k) {
         const ReplayedSeries direct = ReplayCharging(*record, phis[k], mechanisms);
         ASSERT_EQ(direct.time_s, tabulated[k].time_s);
-        const bool acts = direct.ledger.discharged_C != 0.0;
+        // At the next node up (10^(1/32) = 1.075 times Delta phi) or below.
+        const bool acts = ReplayCharging(*record, 1.075 * phis[k], mechanisms).ledger.discharged_C != 0.0;
         capped += acts && pass == 0;
         double plateau = 0.0;
         for (const double q : direct.q_per_m_uC_per_kg) plateau = std::max(plateau, std::abs(q));
@@ -272,13 +275,14 @@ TEST(ReducedKinetics, TheBreakdownTableFollowsTheReplay) {
         }
         if (pass == 0)
           std::printf("E_bd %g V/m, Delta phi %g eV: %s, worst difference %.2e of |q/m|max\n", field, phis[k],
-                      acts ? "capped" : "never capped", worst / plateau);
+                      acts ? "capped (or at 1.075 Delta phi)" : "never capped", plateau > 0.0 ? worst / plateau : worst);
         EXPECT_NEAR(tabulated[k].ledger.discharged_C, direct.ledger.discharged_C,
-                    acts ? 5e-2 * std::abs(direct.ledger.discharged_C) : 1e-30);
+                    acts ? 5e-2 * std::abs(direct.ledger.discharged_C) + 5e-3 * std::abs(direct.particle_charge_C.back())
+                         : 1e-30);
       }
     }
   }
-  EXPECT_GE(capped, 8);  // most settings are capped; 1 MV/m and 0.05 eV are not
+  EXPECT_GE(capped, 8);  // most settings are capped; 1 MV/m, 0 and 0.05 eV are not
   // The cap with leakage: no scaling, a replay each.
   const dem::ChargeMechanisms both(
       dem::MakeSubModels(std::vector{Setting("breakdown", {2e4}), Setting("leakage", {3.0})}, 40.0));

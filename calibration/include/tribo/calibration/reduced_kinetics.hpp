@@ -130,12 +130,16 @@ class ReducedChargingModel : public ForwardModel {
   // times the one at (Delta phi E_ref / E_bd, E_ref). One table per record
   // of replays at E_ref = 1 MV/m, on a grid of Delta phi (32 nodes per
   // decade, made when first needed, cubic in log Delta phi between them),
-  // serves every Delta phi and E_bd. Below the highest node at which the cap
-  // never acted the replay is the linear one, exactly.
+  // serves every Delta phi and E_bd. At and below the highest node at which
+  // the cap never acted the replay is the linear one, exactly. The table path
+  // averages the ledger and particle charge over the realizations too (the
+  // other paths give the first realization's; q/m is averaged by all).
   struct CapTable {
-    std::mutex mutex;
+    std::mutex mutex;  // held while nodes are made: threads on one record wait
     std::map<int, ReplayedSeries> nodes;  // by j: Delta phi = 10^(j/32) eV
-    int uncapped_above = INT_MIN;        // the highest node at which no charge was discharged
+    // The highest node made so far at which no charge was discharged: at and
+    // below it the replay is the linear one.
+    int linear_up_to = INT_MIN;
     std::vector<ReplayedSeries> SeriesAt(const dem::ChargeRecord& record, std::span<const double> phis_eV,
                                          double field_V_per_m, const dem::ChargeMechanisms& reference);
   };
