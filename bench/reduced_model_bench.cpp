@@ -80,13 +80,12 @@ dem::MechanismSetting Setting(const std::string& keyword, std::vector<double> va
   return s;
 }
 
-// One evaluation of the table with the breakdown cap at E_bd, from the model's table or (direct) a replay per
-// Delta phi and record, side by side; returns a checksum.
-double BreakdownEvaluation(const calibration::ReducedChargingModel& model, const calibration::ExperimentTable& table,
-                           const std::map<calibration::BedCondition, double>& longest, const app::SimulateConfig& config,
-                           double field_V_per_m, bool direct) {
-  const std::vector<dem::MechanismSetting> settings = {Setting("breakdown", {field_V_per_m})};
-  const dem::ChargeMechanisms mechanisms(dem::MakeSubModels(settings, 50.0));
+// One evaluation of the table with these mechanisms: from the model
+// (ReducedChargingModel::SeriesAt) or, direct, a replay per Delta phi and
+// record side by side; returns a checksum.
+double TableEvaluation(const calibration::ReducedChargingModel& model, const calibration::ExperimentTable& table,
+                       const std::map<calibration::BedCondition, double>& longest, const app::SimulateConfig& config,
+                       const dem::ChargeMechanisms& mechanisms, bool direct) {
   const auto humidities = table.RelativeHumidities();
   std::vector<double> phis;
   for (const double rh : humidities) phis.push_back(config.humidity_curve->Evaluate(rh));
@@ -109,6 +108,20 @@ double BreakdownEvaluation(const calibration::ReducedChargingModel& model, const
     }
   }
   return checksum;
+}
+
+double BreakdownEvaluation(const calibration::ReducedChargingModel& model, const calibration::ExperimentTable& table,
+                           const std::map<calibration::BedCondition, double>& longest, const app::SimulateConfig& config,
+                           double field_V_per_m, bool direct) {
+  const std::vector<dem::MechanismSetting> settings = {Setting("breakdown", {field_V_per_m})};
+  return TableEvaluation(model, table, longest, config, dem::ChargeMechanisms(dem::MakeSubModels(settings, 50.0)), direct);
+}
+
+// A row of the table: the median time per evaluation and the coupled DEM's over it.
+void PrintRow(const std::string& name, const std::vector<double>& times, double dem_total_s) {
+  const double ms = 1e3 * Median(times);
+  std::printf("| %s | %.2f | %s |\n", name.c_str(), ms,
+              dem_total_s > 0 ? std::to_string(static_cast<long>(dem_total_s * 1e3 / ms)).c_str() : "-");
 }
 
 // The breakdown rows: a replay per Delta phi (what the table is made of);
@@ -135,14 +148,9 @@ void BreakdownRows(const calibration::ReducedChargingModel& model, const calibra
     checksum += BreakdownEvaluation(model, table, longest, config, field_V_per_m * (1.0 + 0.01 * r), false);
     later.push_back(Seconds(t0, Clock::now()));
   }
-  auto row = [&](const char* name, const std::vector<double>& times) {
-    const double ms = 1e3 * Median(times);
-    std::printf("| %s | %.2f | %s |\n", name, ms,
-                dem_total_s > 0 ? std::to_string(static_cast<long>(dem_total_s * 1e3 / ms)).c_str() : "-");
-  };
-  row("breakdown (replayed, a replay per Delta phi)", direct);
-  row("breakdown (table, first evaluation)", first);
-  row("breakdown (table, later evaluations, E_bd 1 % apart)", later);
+  PrintRow("breakdown (replayed, a replay per Delta phi)", direct, dem_total_s);
+  PrintRow("breakdown (table, first evaluation)", first, dem_total_s);
+  PrintRow("breakdown (table, later evaluations, E_bd 1 % apart)", later, dem_total_s);
   std::printf("  (breakdown table, later evaluations: slowest %.2f ms of %zu)\n",
               1e3 * *std::max_element(later.begin(), later.end()), later.size());
   if (checksum == 0.0) std::printf("(checksum 0)\n");
@@ -222,28 +230,17 @@ int main(int argc, char** argv) {
     double checksum = 0.0;
     for (int r = 0; r < args.repeats; ++r) {
       const auto t0 = Clock::now();
-      const auto humidities = table.RelativeHumidities();
-      std::vector<double> phis;
-      for (const double rh : humidities) phis.push_back(config.humidity_curve->Evaluate(rh));
       if (name == "baseline (linear)") {
-        for (std::size_t h = 0; h < humidities.size(); ++h)
-          for (const auto& m : table.AtHumidity(humidities[h])) checksum += model.Predict(phis[h], m).q_per_m_uC_per_kg;
-      } else {
-        for (const auto& [condition, time] : longest) {
-          const auto series = model.SeriesAt(condition, phis, mechanisms);
-          for (std::size_t h = 0; h < humidities.size(); ++h) {
-            const calibration::ChargingResponse response = series[h].AsResponse();
-            for (const auto& m : table.AtHumidity(humidities[h]))
-              if (!(calibration::BedCondition::Of(m) < condition) && !(condition < calibration::BedCondition::Of(m)))
-                checksum += response.At(m.time_s);
-          }
+        for (const double rh : table.RelativeHumidities()) {
+          const double phi = config.humidity_curve->Evaluate(rh);
+          for (const auto& m : table.AtHumidity(rh)) checksum += model.Predict(phi, m).q_per_m_uC_per_kg;
         }
+      } else {
+        checksum += TableEvaluation(model, table, longest, config, mechanisms, false);
       }
       times.push_back(Seconds(t0, Clock::now()));
     }
-    const double ms = 1e3 * Median(times);
-    std::printf("| %s | %.1f | %s |\n", name.c_str(), ms,
-                dem_total_s > 0 ? std::to_string(static_cast<long>(dem_total_s * 1e3 / ms)).c_str() : "-");
+    PrintRow(name, times, dem_total_s);
     if (checksum == 0.0) std::printf("(checksum 0)\n");
   }
   if (dem_total_s > 0) std::printf("coupled DEM of the %zu conditions at 1 eV: %.2f s\n", longest.size(), dem_total_s);

@@ -503,38 +503,29 @@ double ReducedChargingModel::PredictWith(double work_function_difference_eV, con
 std::vector<ReplayedSeries> ReducedChargingModel::SeriesAt(const BedCondition& condition,
                                                            std::span<const double> work_function_differences_eV,
                                                            const dem::ChargeMechanisms& mechanisms) const {
-  std::vector<ReplayedSeries> out;
+  // Every path returns the mean over the realizations (AddScaled).
   const auto& records = RecordsOf(condition);
+  const double share = 1.0 / static_cast<double>(records.size());
+  std::vector<ReplayedSeries> out(work_function_differences_eV.size());
   if (const double field = ScalingCapField_V_per_m(mechanisms, records.front()->image_factor); field > 0.0) {
-    // The cap alone: from each record's table, the mean over the realizations.
-    const auto realizations = static_cast<double>(records.size());
-    out.resize(work_function_differences_eV.size());
+    // The cap alone: from each record's table.
     for (const auto& record : records) {
-      const std::vector<ReplayedSeries> one = cap_tables_.at(record.get())->SeriesAt(*record, work_function_differences_eV, field, cap_reference_);
-      for (std::size_t k = 0; k < one.size(); ++k) AddScaled(out[k], one[k], 1.0 / realizations);
+      const std::vector<ReplayedSeries> one =
+          cap_tables_.at(record.get())->SeriesAt(*record, work_function_differences_eV, field, cap_reference_);
+      for (std::size_t k = 0; k < one.size(); ++k) AddScaled(out[k], one[k], share);
     }
     return out;
   }
   if (mechanisms.has_charge_limit()) {  // nonlinear: a replay per Delta phi, side by side
     for (const auto& record : records) {
-      std::vector<ReplayedSeries> batch = ReplayBatch(*record, work_function_differences_eV, mechanisms, false, {});
-      if (out.empty()) {
-        out = std::move(batch);
-        continue;
-      }
-      for (std::size_t k = 0; k < out.size(); ++k)
-        for (std::size_t s = 0; s < out[k].q_per_m_uC_per_kg.size(); ++s)
-          out[k].q_per_m_uC_per_kg[s] += batch[k].q_per_m_uC_per_kg[s];
+      const std::vector<ReplayedSeries> batch = ReplayBatch(*record, work_function_differences_eV, mechanisms, false, {});
+      for (std::size_t k = 0; k < batch.size(); ++k) AddScaled(out[k], batch[k], share);
     }
-    const auto realizations = static_cast<double>(RecordsOf(condition).size());
-    if (realizations > 1)
-      for (auto& series : out)
-        for (double& q : series.q_per_m_uC_per_kg) q /= realizations;
     return out;
   }
   const bool hold = mechanisms.has_wall_hold(), initial = mechanisms.has_initial_charge();
   const auto relaxation = relaxation_.find(condition);
-  const auto& list = RecordsOf(condition);
+  const auto& list = records;
   for (std::size_t realization = 0; realization < list.size(); ++realization) {
     const dem::ChargeRecord& r = *list[realization];
     // 1 eV without the initial charge, and 0 eV with it: on the record of the
@@ -578,18 +569,9 @@ std::vector<ReplayedSeries> ReducedChargingModel::SeriesAt(const BedCondition& c
       const dem::ChargeLedger lb = b ? b->ledger : dem::ChargeLedger{};
       one.ledger = {lb.initial_C, phi * la.leaked_C + lb.leaked_C, phi * la.wall_relaxed_C + lb.wall_relaxed_C,
                     0.0, phi * la.grounded_C + lb.grounded_C};
-      if (out.size() <= k) {
-        out.push_back(std::move(one));
-      } else {  // the mean over the realizations
-        for (std::size_t s = 0; s < one.q_per_m_uC_per_kg.size(); ++s)
-          out[k].q_per_m_uC_per_kg[s] += one.q_per_m_uC_per_kg[s];
-      }
+      AddScaled(out[k], one, share);
     }
   }
-  const auto realizations = static_cast<double>(RecordsOf(condition).size());
-  if (realizations > 1)
-    for (auto& series : out)
-      for (double& q : series.q_per_m_uC_per_kg) q /= realizations;
   return out;
 }
 

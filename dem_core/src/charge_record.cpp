@@ -55,6 +55,8 @@ std::string ChargeRecord::Validate() const {
     return "the sample arrays differ in length";
   for (std::size_t k = 0; k < s; ++k) {
     if (sample_commits[k] > c) return "sample " + std::to_string(k) + " follows more commits than recorded";
+    if (k > 0 && sample_commits[k] < sample_commits[k - 1])
+      return "sample " + std::to_string(k) + " follows fewer commits than the one before";
     if (sample_first_touching[k] > sample_first_touching[k + 1]) return "touching offsets decrease";
   }
   if (s > 0 && sample_first_touching.back() != touching.size()) return "touching offsets do not end at the list";
@@ -62,9 +64,6 @@ std::string ChargeRecord::Validate() const {
   // the commits since the sum commit (or the sample) before: it is in a sum
   // commit, whose events all name such commits, in ascending order. Every
   // other commit's events are applied after it.
-  for (std::size_t k = 0; k < s; ++k)
-    if (k > 0 && sample_commits[k] < sample_commits[k - 1])
-      return "sample " + std::to_string(k) + " follows fewer commits than the one before";
   std::uint64_t window = 0;  // the first commit the next sum commit may name
   std::size_t next_sample = 0;
   for (std::size_t k = 0; k < c; ++k) {

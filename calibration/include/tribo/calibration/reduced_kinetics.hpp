@@ -110,7 +110,8 @@ class ReducedChargingModel : public ForwardModel {
   // The whole series of one condition (the mean over its realizations).
   ReplayedSeries Series(const BedCondition& condition, double work_function_difference_eV,
                         const dem::ChargeMechanisms& mechanisms) const;
-  // The series at several Delta phi at once. Without a breakdown cap the
+  // The series at several Delta phi at once (each the mean over the
+  // realizations of q/m, the particles' charge and the ledger). Without a breakdown cap the
   // replay is linear in Delta phi and the initial charge together, so two
   // replays serve every Delta phi (one at 1 eV without the initial charge,
   // one at 0 eV with it; adhesion then sorts the spheres of their sum; one
@@ -131,9 +132,7 @@ class ReducedChargingModel : public ForwardModel {
   // of replays at E_ref = 1 MV/m, on a grid of Delta phi (32 nodes per
   // decade, made when first needed, cubic in log Delta phi between them),
   // serves every Delta phi and E_bd. At and below the highest node at which
-  // the cap never acted the replay is the linear one, exactly. The table path
-  // averages the ledger and particle charge over the realizations too (the
-  // other paths give the first realization's; q/m is averaged by all).
+  // the cap never acted the replay is the linear one, exactly.
   struct CapTable {
     std::mutex mutex;  // held while nodes are made: threads on one record wait
     std::map<int, ReplayedSeries> nodes;  // by j: Delta phi = 10^(j/32) eV
