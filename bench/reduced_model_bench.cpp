@@ -173,7 +173,7 @@ int main(int argc, char** argv) {
   calibration::ReducedChargingModel::Records records, relaxation;
   double dem_total_s = 0.0;
   for (const auto& [condition, time] : longest) {
-    const std::string key = "reduced_model_bench 2\n" + condition.Describe() + "\nthreads " +
+    const std::string key = "reduced_model_bench 3\n" + condition.Describe() + "\nthreads " +
                             std::to_string(args.threads) + "\n" + app::FileText(args.config);
     std::optional<dem::ChargeRecord> record = cache.Load(key), relaxed = cache.Load("relaxation\n" + key);
     double dem_s = -1.0, recording_s = -1.0;

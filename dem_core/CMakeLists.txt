@@ -21,6 +21,7 @@ add_library(tribo_dem_core
   src/state_archive.cpp
   src/vibration.cpp
   src/wall_charge.cpp
+  src/wall_zones.cpp
 )
 add_library(tribo::dem_core ALIAS tribo_dem_core)
 target_include_directories(tribo_dem_core PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>

@@ -150,10 +150,10 @@ ForwardRuns Responses(const FitInputs& in, const FitRequest& request, const fs::
            in.config_text;
   };
   auto record_key = [&](const BedCondition& condition, std::size_t r) {
-    return "tribocal charge record 5\n" + key_of(condition, r);
+    return "tribocal charge record 6\n" + key_of(condition, r);
   };
   auto relaxation_key = [&](const BedCondition& condition, std::size_t r) {
-    return "tribocal initial-charge relaxation record 3\n" + key_of(condition, r);
+    return "tribocal initial-charge relaxation record 4\n" + key_of(condition, r);
   };
   // Does a record reach the response's last time?
   auto covers = [](const std::optional<dem::ChargeRecord>& record, const ChargingResponse& response) {

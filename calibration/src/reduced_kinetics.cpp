@@ -121,6 +121,11 @@ std::vector<ReplayedSeries> ReplayBatchOfWidth(const dem::ChargeRecord& r, std::
       layer_of[i] = to;
     }
   };
+  // With Near, the wall field likewise: each wall zone's charge in each
+  // replay (Z x K), and per zone and replay its difference from the scaled record's.
+  constexpr int Z = Near ? dem::ChargeRecord::kWallZones : 0;
+  std::vector<double> zone_charge(Z * K, 0.0);
+  std::array<PerReplay, Z> wall_correction;
   std::vector<dem::ChargeLedger> ledger(K);
   PerReplay particles{}, wall{};  // running totals
   // Per replay: the charge lost to the gas, and scratch for one event.
@@ -182,6 +187,7 @@ std::vector<ReplayedSeries> ReplayBatchOfWidth(const dem::ChargeRecord& r, std::
         ledger[k].wall_relaxed_C += wall[k] * (1.0 - f);
         wall[k] *= f;
       }
+      for (double& x : zone_charge) x *= f;
     }
   };
 
@@ -220,6 +226,8 @@ std::vector<ReplayedSeries> ReplayBatchOfWidth(const dem::ChargeRecord& r, std::
         for (int c = 0; c < L; ++c)
           correction[c][k] = (layer_mass[c] > 0.0 ? layer_charge[K * c + k] / layer_mass[c] : 0.0) -
                                   ratio_p[k] * commit_zone_charge[L * commit + c];
+        for (int z = 0; z < Z; ++z)
+          wall_correction[z][k] = zone_charge[K * z + k] - ratio_w[k] * r.commit_wall_zone_charge_C[Z * commit + z];
       }
       const double inv_p = 1.0 / scale_p, inv_w = 1.0 / scale_w;
       const std::uint64_t first = r.commit_first_event[commit], last = r.commit_first_event[commit + 1];
@@ -248,6 +256,11 @@ std::vector<ReplayedSeries> ReplayBatchOfWidth(const dem::ChargeRecord& r, std::
             for (std::size_t k = 0; k < K; ++k) near[k] += f_t * q_t[k];
           }
           for (std::size_t k = 0; k < K; ++k) external[k] += near[k] * scale_p;
+          const float* w = &r.wall_zone_field_V_per_m_per_C[Z * e];
+          for (int z = 0; z < Z; ++z) {
+            const double wz = w[z];
+            for (std::size_t k = 0; k < K; ++k) external[k] += wz * wall_correction[z][k];
+          }
         }
         if (r.flags[e] & dem::ChargeRecord::kWall) {
           const std::uint32_t p = r.partner[e];
@@ -288,6 +301,8 @@ std::vector<ReplayedSeries> ReplayBatchOfWidth(const dem::ChargeRecord& r, std::
               pk[k] += moved[k] * inv_w;
               wall[k] += moved[k];
             }
+            if constexpr (Near)
+              for (std::size_t k = 0; k < K; ++k) zone_charge[K * r.patch_zone[p] + k] += moved[k];
           }
         } else {
           const std::uint32_t j = r.partner[e];
@@ -366,7 +381,7 @@ std::vector<ReplayedSeries> ReplayOfWidth(const dem::ChargeRecord& r, std::span<
 // The breakdown table (ReducedChargingModel::CapTable): nodes at
 // y_j = 10^(j / kCapNodesPerDecade) eV with the cap at kCapReferenceField.
 constexpr double kCapReferenceField_V_per_m = 1.0e6;
-constexpr int kCapNodesPerDecade = 32;
+constexpr int kCapNodesPerDecade = 128;
 
 double CapNode_eV(int j) { return std::pow(10.0, static_cast<double>(j) / kCapNodesPerDecade); }
 
@@ -701,6 +716,9 @@ void VisitRecord(dem::ChargeRecord& r, F&& f) {
   f("near_source", r.near_source);
   f("near_field_V_per_m_per_C", r.near_field_V_per_m_per_C);
   f("far_group_field_V_per_m_per_C_per_kg", r.far_group_field_V_per_m_per_C_per_kg);
+  f("wall_zone_field_V_per_m_per_C", r.wall_zone_field_V_per_m_per_C);
+  f("patch_zone", r.patch_zone);
+  f("commit_wall_zone_charge_C", r.commit_wall_zone_charge_C);
   f("apply_after_commit", r.apply_after_commit);
   f("commit_group_charge_C_per_kg", r.commit_group_charge_C_per_kg);
   f("sample_group", r.sample_group);

@@ -12,6 +12,7 @@ std::size_t ChargeRecord::MemoryBytes() const {
          bytes(own_patch_field_V_per_m_C) + bytes(layer_field_V_per_m_per_C_per_kg) +
          bytes(commit_group_charge_C_per_kg) + bytes(near_particle_field_V_per_m) + bytes(event_first_near) +
          bytes(near_source) + bytes(near_field_V_per_m_per_C) + bytes(far_group_field_V_per_m_per_C_per_kg) +
+         bytes(patch_zone) + bytes(commit_wall_zone_charge_C) + bytes(wall_zone_field_V_per_m_per_C) +
          bytes(apply_after_commit) + bytes(sample_group) +
          bytes(commit_layer_charge_C_per_kg) + bytes(sample_layer) + bytes(sample_vibration_time_s) + bytes(sample_commits) +
          bytes(sample_first_touching) + bytes(touching);
@@ -27,6 +28,11 @@ std::string ChargeRecord::Validate() const {
   if (layer_field_V_per_m_per_C_per_kg.size() != e * kLayers) return "the layer fields do not match the events";
   if (commit_layer_charge_C_per_kg.size() != c * kLayers) return "the layer charges do not match the commits";
   if (commit_group_charge_C_per_kg.size() != c * kGroups) return "the group charges do not match the commits";
+  if (patch_zone.size() != patch_wall.size()) return "the patch zones do not match the patches";
+  for (const auto zone : patch_zone)
+    if (zone >= kWallZones) return "a patch is in wall zone " + std::to_string(zone);
+  if (commit_wall_zone_charge_C.size() != c * kWallZones) return "the wall zone charges do not match the commits";
+  if (wall_zone_field_V_per_m_per_C.size() != e * kWallZones) return "the wall zone fields do not match the events";
   if (near_particle_field_V_per_m.size() != e || apply_after_commit.size() != e ||
       far_group_field_V_per_m_per_C_per_kg.size() != e * kGroups)
     return "the near-field arrays do not match the events";

@@ -313,7 +313,7 @@ void Simulation::CommitChargeTransfers() {
         r.wall_field_V_per_m.push_back(wall_n - own * patch_charge[patch]);
         r.own_patch_field_V_per_m_C.push_back(own);
         r.apply_after_commit.push_back(static_cast<std::uint32_t>(r.commits() - 1));
-        RecordEventFields(c.contact, c.outward, i, kNoSource);
+        RecordEventFields(c.contact, c.outward, i, kNoSource, patch);
       }
       const double q_old = p.charge_C[i];
       const double q_new = ImplicitChargeUpdate(q_old, transfer, contact_field + external_n,
@@ -394,6 +394,8 @@ void Simulation::SetChargeRecord(ChargeRecord* record) {
   r.near_radius_m = ChargeRecord::kNearRadii * radius;
   for (int k = 0; k < ChargeRecord::kRings - 1; ++k) r.ring_edge_m[k] = ChargeRecord::kRingEdgeRadii[k] * radius;
   if (r.event_first_near.empty()) r.event_first_near.push_back(r.near_source.size());
+  record_wall_zones_ = std::make_unique<WallZones>(*wall_charge_, options_.container, r.layer_height_m);
+  r.patch_zone = record_wall_zones_->zone_of();
   record_group_of_.assign(n, 0);
   r.initial_charge_C = ledger_.initial_C;
   record_layer_of_.assign(n, 0);
@@ -425,6 +427,10 @@ void Simulation::RecordCommitStart() {
   static_assert(ChargeRecord::kLayers <= ChargeRecord::kGroups);
   per_kg(record_layer_of_, ChargeRecord::kLayers, r.commit_layer_charge_C_per_kg);
   per_kg(record_group_of_, ChargeRecord::kGroups, r.commit_group_charge_C_per_kg);
+  double zone_charge[ChargeRecord::kWallZones] = {};
+  const auto patch_charge = wall_charge_->charge_C();
+  for (std::size_t k = 0; k < patch_charge.size(); ++k) zone_charge[r.patch_zone[k]] += patch_charge[k];
+  r.commit_wall_zone_charge_C.insert(r.commit_wall_zone_charge_C.end(), std::begin(zone_charge), std::end(zone_charge));
 }
 
 std::uint8_t Simulation::RecordGroupOf(const Vec3& x) const {
@@ -436,7 +442,8 @@ std::uint8_t Simulation::RecordGroupOf(const Vec3& x) const {
   return static_cast<std::uint8_t>(band + ChargeRecord::kHeightBands * ring);
 }
 
-void Simulation::RecordEventFields(const Vec3& contact, const Vec3& outward, std::size_t i, std::size_t j) {
+void Simulation::RecordEventFields(const Vec3& contact, const Vec3& outward, std::size_t i, std::size_t j,
+                                   std::size_t own_patch) {
   const double coulomb = 1.0 / (4.0 * kPi * kVacuumPermittivity_F_per_m);
   ChargeRecord& r = *record_;
   const double inverse_height = 1.0 / r.layer_height_m, near2 = r.near_radius_m * r.near_radius_m;
@@ -466,6 +473,10 @@ void Simulation::RecordEventFields(const Vec3& contact, const Vec3& outward, std
   for (const double f : group_field) r.far_group_field_V_per_m_per_C_per_kg.push_back(static_cast<float>(f));
   r.near_particle_field_V_per_m.push_back(near);
   r.event_first_near.push_back(r.near_source.size());
+  // Each wall zone's field per coulomb spread evenly over it (WallZones).
+  WallZones::ZoneFields zone_field{};
+  if (options_.charging.wall_charge_field) zone_field = record_wall_zones_->FieldsPerCharge(contact, outward, own_patch);
+  for (const double f : zone_field) r.wall_zone_field_V_per_m_per_C.push_back(static_cast<float>(f));
 }
 
 void Simulation::FlushRecordedPairs() {
@@ -507,7 +518,7 @@ void Simulation::FlushRecordedPairs() {
       r.wall_field_V_per_m.push_back(pair.wall_field_m2_V_per_m / pair.transfer_m2);
       r.own_patch_field_V_per_m_C.push_back(0.0);
       r.apply_after_commit.push_back(target);
-      RecordEventFields(contact, outward, ia, ib);
+      RecordEventFields(contact, outward, ia, ib, SIZE_MAX);
     }
     r.commit_first_event.push_back(r.events());
     record_pairs_.clear();

@@ -239,9 +239,9 @@ TEST(ReducedKinetics, TheBreakdownReplayScalesWithTheDriveAndTheCapTogether) {
 }
 
 // The reduced model's table of the cap alone (ReducedChargingModel::CapTable)
-// against a replay at each Delta phi and E_bd: within 0.5 % of the plateau
-// where the cap acts at Delta phi or at the next node up (a sixth of the
-// fidelity test's 3 %; interpolation between nodes 7 % apart in Delta phi),
+// against a replay at each Delta phi and E_bd: within 0.1 % of the plateau
+// where the cap acts at Delta phi or at the next node up (a thirtieth of the
+// fidelity test's 3 %; interpolation between nodes 1.8 % apart in Delta phi),
 // and exactly (1e-9) where it acts at neither, which the table must know
 // from the node above. Delta phi 0 gives zeros. With another mechanism
 // beside the cap the model replays directly.
@@ -261,12 +261,12 @@ TEST(ReducedKinetics, TheBreakdownTableFollowsTheReplay) {
       for (std::size_t k = 0; k < phis.size(); ++k) {
         const ReplayedSeries direct = ReplayCharging(*record, phis[k], mechanisms);
         ASSERT_EQ(direct.time_s, tabulated[k].time_s);
-        // At the next node up (10^(1/32) = 1.075 times Delta phi) or below.
-        const bool acts = ReplayCharging(*record, 1.075 * phis[k], mechanisms).ledger.discharged_C != 0.0;
+        // At the next node up (10^(1/128) = 1.018 times Delta phi) or below.
+        const bool acts = ReplayCharging(*record, std::pow(10.0, 1.0 / 128) * phis[k], mechanisms).ledger.discharged_C != 0.0;
         capped += acts && pass == 0;
         double plateau = 0.0;
         for (const double q : direct.q_per_m_uC_per_kg) plateau = std::max(plateau, std::abs(q));
-        const double tolerance = acts ? 5e-3 * plateau : 1e-9 * plateau;
+        const double tolerance = acts ? 1e-3 * plateau : 1e-9 * plateau;
         double worst = 0.0;
         for (std::size_t s = 0; s < direct.time_s.size(); ++s) {
           EXPECT_NEAR(tabulated[k].q_per_m_uC_per_kg[s], direct.q_per_m_uC_per_kg[s], tolerance)
@@ -275,7 +275,7 @@ TEST(ReducedKinetics, TheBreakdownTableFollowsTheReplay) {
         }
         if (pass == 0)
           std::printf("E_bd %g V/m, Delta phi %g eV: %s, worst difference %.2e of |q/m|max\n", field, phis[k],
-                      acts ? "capped (or at 1.075 Delta phi)" : "never capped", plateau > 0.0 ? worst / plateau : worst);
+                      acts ? "capped (or at 1.018 Delta phi)" : "never capped", plateau > 0.0 ? worst / plateau : worst);
         EXPECT_NEAR(tabulated[k].ledger.discharged_C, direct.ledger.discharged_C,
                     acts ? 5e-2 * std::abs(direct.ledger.discharged_C) + 5e-3 * std::abs(direct.particle_charge_C.back())
                          : 1e-30);
@@ -394,6 +394,9 @@ TEST(ReducedKinetics, RecordsSurviveTheCacheExactly) {
   EXPECT_EQ(back->near_field_V_per_m_per_C, record.near_field_V_per_m_per_C);
   EXPECT_EQ(back->apply_after_commit, record.apply_after_commit);
   EXPECT_EQ(back->sample_group, record.sample_group);
+  EXPECT_EQ(back->patch_zone, record.patch_zone);
+  EXPECT_EQ(back->commit_wall_zone_charge_C, record.commit_wall_zone_charge_C);
+  EXPECT_EQ(back->wall_zone_field_V_per_m_per_C, record.wall_zone_field_V_per_m_per_C);
   EXPECT_EQ(back->ring_edge_m[2], record.ring_edge_m[2]);
   EXPECT_FALSE(cache.Load("another key").has_value());
   const std::vector<double> packed = PackRecord(record);

@@ -37,8 +37,11 @@
 //   within 3 radii of the contact point are summed from the replay's own
 //   charges (exact), and the far ones' recorded field is scaled and
 //   corrected per group (4 height bands times 4 rings from the side wall).
-//   The cap alone is read from a table of such replays in Delta phi / E_bd
-//   (CapTable: exact scaling, cubic interpolation between nodes 7 % apart).
+//   The wall's part is corrected likewise per wall zone (3 base rings, 4
+//   side bands, the lid; dem::WallZones): the cap makes the wall charge
+//   until its field stops the transfer where it is struck most, which one
+//   scale for the whole wall misplaces. The cap alone is read from a table of such replays in Delta phi / E_bd
+//   (CapTable: exact scaling, cubic interpolation between nodes 1.8 % apart).
 // - Pair contacts are summed per pair over 8 commits (or until a sample);
 //   each sum is applied after the commit of its transfer-weighted mean, not
 //   in the DEM's order among the wall contacts (a second-order error in q/m,
@@ -129,13 +132,13 @@ class ReducedChargingModel : public ForwardModel {
   // The breakdown cap alone: every charge of a replay scales with the drive
   // and the cap together, so the replay at (Delta phi, E_bd) is E_bd / E_ref
   // times the one at (Delta phi E_ref / E_bd, E_ref). One table per record
-  // of replays at E_ref = 1 MV/m, on a grid of Delta phi (32 nodes per
+  // of replays at E_ref = 1 MV/m, on a grid of Delta phi (128 nodes per
   // decade, made when first needed, cubic in log Delta phi between them),
   // serves every Delta phi and E_bd. At and below the highest node at which
   // the cap never acted the replay is the linear one, exactly.
   struct CapTable {
     std::mutex mutex;  // held while nodes are made: threads on one record wait
-    std::map<int, ReplayedSeries> nodes;  // by j: Delta phi = 10^(j/32) eV
+    std::map<int, ReplayedSeries> nodes;  // by j: Delta phi = 10^(j/128) eV
     // The highest node made so far at which no charge was discharged: at and
     // below it the replay is the linear one.
     int linear_up_to = INT_MIN;

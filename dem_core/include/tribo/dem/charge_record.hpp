@@ -42,6 +42,15 @@ struct ChargeRecord {
   static constexpr double kRingEdgeRadii[kRings - 1] = {2.0, 6.0, 12.0};
   double near_radius_m = 0.0;
   double ring_edge_m[kRings - 1] = {0.0, 0.0, 0.0};
+  // The breakdown replay's wall field likewise: beside the contact's own
+  // patch (exact), the wall charge's recorded field is scaled and corrected
+  // per wall zone (kWallZones: the base in kBaseRings rings of equal area,
+  // the side in bands bounded at these multiples of layer_height_m, the lid).
+  // The cap changes where the wall charges (it charges until its field stops
+  // the transfer), which one scale for the whole wall misses.
+  static constexpr int kBaseRings = 3, kSideBands = 4, kWallZones = kBaseRings + kSideBands + 1;
+  static constexpr double kSideBandEdgeLayers[kSideBands - 1] = {1.0, 2.0, 4.0};
+  std::vector<std::uint8_t> patch_zone;  // the wall zone of each patch
   double wall_area_correction = 1.0;     // c_A of sphere-wall contacts
   bool grounded_wall = false;
   // The initial charge the run gave its particles (InitialCharge; 0 for a
@@ -66,6 +75,7 @@ struct ChargeRecord {
   // the spheres in the layers of the last sample.
   std::vector<double> commit_layer_charge_C_per_kg;
   std::vector<double> commit_group_charge_C_per_kg;  // the same per group (kGroups per commit)
+  std::vector<double> commit_wall_zone_charge_C;     // each wall zone's charge at the start (kWallZones per commit)
   std::vector<std::uint64_t> commit_first_event; // events [first[k], first[k+1]); one more entry than commits
 
   // ----- Events (one per contact with area to commit), in commit order -----
@@ -103,6 +113,10 @@ struct ChargeRecord {
   std::vector<std::uint32_t> near_source;
   std::vector<float> near_field_V_per_m_per_C;
   std::vector<float> far_group_field_V_per_m_per_C_per_kg;
+  // For the breakdown replay: the field along the normal of each wall zone's
+  // charge, per coulomb spread evenly over the zone's area, without the
+  // contact's own patch (kWallZones per event).
+  std::vector<float> wall_zone_field_V_per_m_per_C;
   // The commit after whose events each event is applied: its own, or for a
   // summed pair the one of its transfer-weighted mean, a commit after the
   // sum commit before (and after the sample before), in ascending order.

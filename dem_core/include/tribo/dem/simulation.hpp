@@ -22,6 +22,7 @@
 #include "tribo/dem/state_archive.hpp"
 #include "tribo/dem/vibration.hpp"
 #include "tribo/dem/wall_charge.hpp"
+#include "tribo/dem/wall_zones.hpp"
 
 namespace tribo::dem {
 
@@ -285,7 +286,9 @@ class Simulation {
   void FlushRecordedPairs();
   // The record's layer fields, near spheres and far group fields of an event
   // at `contact` (spheres i and j left out).
-  void RecordEventFields(const Vec3& contact, const Vec3& outward, std::size_t i, std::size_t j);
+  // at `contact` (spheres i and j left out), and the wall zones' fields
+  // without patch `own_patch` (a wall event's; SIZE_MAX for a pair).
+  void RecordEventFields(const Vec3& contact, const Vec3& outward, std::size_t i, std::size_t j, std::size_t own_patch);
   // The record's group (ChargeRecord::kGroups) of a sphere at x.
   std::uint8_t RecordGroupOf(const Vec3& x) const;
   // The record's share of a wall contact's growth (SetChargeRecord).
@@ -341,6 +344,7 @@ class Simulation {
   std::unordered_map<std::uint64_t, RecordedPair> record_pairs_;
   std::uint64_t record_pairs_first_commit_ = 0;  // the first commit they were summed over
   std::vector<std::uint8_t> record_layer_of_, record_group_of_;  // by id, as of the last sample
+  std::unique_ptr<WallZones> record_wall_zones_;  // the record's wall zones (SetChargeRecord)
   std::vector<double> record_max_area_m2_, record_pending_new_area_m2_, record_low_area_m2_, record_high_area_m2_;
   std::unique_ptr<ContactField> contact_field_;
   std::int64_t field_refreshes_ = 0;
