@@ -33,9 +33,10 @@ double LawArea(const dem::ContactAreaLaw& law, double hertz_area_m2, double radi
 
 // ReplayBatch with the number of side-by-side replays, phis.size(), fixed at
 // compile time: the loops over them unroll and their running sums stay in
-// registers. Near: the particle field of the breakdown replay (the near
-// spheres from the replay's charges, the far ones corrected per group)
-// instead of the scaled field corrected per height layer.
+// registers. Near: the fields of the breakdown replay (the near spheres from
+// the replay's charges, the far ones corrected per group, the wall's field
+// corrected per wall zone) instead of the scaled field corrected per height
+// layer.
 template <std::size_t Width, bool Near>
 std::vector<ReplayedSeries> ReplayBatchOfWidth(const dem::ChargeRecord& r, std::span<const double> phis,
                                                const dem::ChargeMechanisms& mechanisms, bool keep_touching,
@@ -382,6 +383,7 @@ std::vector<ReplayedSeries> ReplayOfWidth(const dem::ChargeRecord& r, std::span<
 // y_j = 10^(j / kCapNodesPerDecade) eV with the cap at kCapReferenceField.
 constexpr double kCapReferenceField_V_per_m = 1.0e6;
 constexpr int kCapNodesPerDecade = 128;
+constexpr int kCapNodesAhead = 1;
 
 double CapNode_eV(int j) { return std::pow(10.0, static_cast<double>(j) / kCapNodesPerDecade); }
 
@@ -611,10 +613,15 @@ std::vector<ReplayedSeries> ReducedChargingModel::CapTable::SeriesAt(const dem::
     if (!std::isfinite(ys[k]) ||  // a search's NaN gives NaN, as a replay would (no throw: OpenMP callers)
         ys[k] == 0.0 || (linear_up_to != INT_MIN && ys[k] <= CapNode_eV(linear_up_to))) continue;
     const int j = static_cast<int>(std::floor(std::log10(ys[k]) * kCapNodesPerDecade));
-    for (int m = j - 1; m <= j + 2; ++m)
-      if (!nodes.count(m) && (linear_up_to == INT_MIN || m > linear_up_to) &&
-          std::find(missing.begin(), missing.end(), m) == missing.end())
-        missing.push_back(m);
+    auto lacks = [&](int m) { return !nodes.count(m) && (linear_up_to == INT_MIN || m > linear_up_to); };
+    bool stencil_complete = true;
+    for (int m = j - 1; m <= j + 2; ++m) stencil_complete = stencil_complete && !lacks(m);
+    if (stencil_complete) continue;
+    // The stencil and kCapNodesAhead nodes on either side: a search moving
+    // through Delta phi / E_bd then finds its next stencils made (the nodes
+    // are made side by side, in passes of up to 8 replays).
+    for (int m = j - 1 - kCapNodesAhead; m <= j + 2 + kCapNodesAhead; ++m)
+      if (lacks(m) && std::find(missing.begin(), missing.end(), m) == missing.end()) missing.push_back(m);
   }
   if (!missing.empty()) {
     std::vector<double> at;

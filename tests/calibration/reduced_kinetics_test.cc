@@ -238,6 +238,41 @@ TEST(ReducedKinetics, TheBreakdownReplayScalesWithTheDriveAndTheCapTogether) {
   EXPECT_NEAR(3.0 * one.ledger.discharged_C, three.ledger.discharged_C, 1e-12 * std::abs(three.ledger.discharged_C));
 }
 
+// The breakdown replay's own fields (the near spheres from its charges, the
+// far ones per group, the wall per zone) add nothing where every charge
+// scales alike: with a cap that never acts it is the replay without the cap,
+// at another Delta phi than the record's, alone and with wall relaxation
+// (which scales the zone charges as the wall's). Tolerance 3e-6 of the
+// plateau: the corrections vanish but where the replay's charges depart
+// from the scaled record's, as its summed pairs make them (measured 1.8e-10
+// alone, 4.5e-7 with relaxation; zone charges left unrelaxed gave 3.9e-5).
+TEST(ReducedKinetics, TheBreakdownReplaysFieldsVanishWhereEveryChargeScales) {
+  TempFolder tmp;
+  const DemBed bed = SmallBed(tmp);
+  const dem::ChargeRecord record = RecordOf(bed, 0.05);
+  for (const bool relaxing : {false, true}) {
+    std::vector<dem::MechanismSetting> without, with = {Setting("breakdown", {3e7})};
+    if (relaxing) {
+      without.push_back(Setting("wall_relaxation", {5.0}));
+      with.push_back(Setting("wall_relaxation", {5.0}));
+    }
+    const ReplayedSeries plain = ReplayCharging(record, 0.37, dem::ChargeMechanisms(dem::MakeSubModels(without, 40.0)));
+    const ReplayedSeries capped = ReplayCharging(record, 0.37, dem::ChargeMechanisms(dem::MakeSubModels(with, 40.0)));
+    ASSERT_EQ(capped.ledger.discharged_C, 0.0);  // the cap never acts
+    ASSERT_NE(plain.ledger.wall_relaxed_C != 0.0, !relaxing);
+    double plateau = 0.0;
+    for (const double q : plain.q_per_m_uC_per_kg) plateau = std::max(plateau, std::abs(q));
+    ASSERT_EQ(plain.time_s, capped.time_s);
+    double worst = 0.0;
+    for (std::size_t s = 0; s < plain.time_s.size(); ++s) {
+      EXPECT_NEAR(capped.q_per_m_uC_per_kg[s], plain.q_per_m_uC_per_kg[s], 3e-6 * plateau)
+          << (relaxing ? "with wall relaxation, " : "") << "sample " << s;
+      worst = std::max(worst, std::abs(capped.q_per_m_uC_per_kg[s] - plain.q_per_m_uC_per_kg[s]));
+    }
+    std::printf("%s: worst difference %.2e of |q/m|max\n", relaxing ? "with wall relaxation" : "alone", worst / plateau);
+  }
+}
+
 // The reduced model's table of the cap alone (ReducedChargingModel::CapTable)
 // against a replay at each Delta phi and E_bd: within 0.1 % of the plateau
 // where the cap acts at Delta phi or at the next node up (a thirtieth of the

@@ -40,7 +40,10 @@
 //   The wall's part is corrected likewise per wall zone (3 base rings, 4
 //   side bands, the lid; dem::WallZones): the cap makes the wall charge
 //   until its field stops the transfer where it is struck most, which one
-//   scale for the whole wall misplaces. The cap alone is read from a table of such replays in Delta phi / E_bd
+//   scale for the whole wall misplaces. (A zone's charge includes the
+//   contact's own patch, counted exactly apart: its difference from the
+//   scaled record is spread over the zone too, about a patch's share of the
+//   zone's area, 1 % in the calibration bed.) The cap alone is read from a table of such replays in Delta phi / E_bd
 //   (CapTable: exact scaling, cubic interpolation between nodes 1.8 % apart).
 // - Pair contacts are summed per pair over 8 commits (or until a sample);
 //   each sum is applied after the commit of its transfer-weighted mean, not

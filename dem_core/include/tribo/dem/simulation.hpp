@@ -285,7 +285,6 @@ class Simulation {
   // (ChargeRecord::kPairSumCommits).
   void FlushRecordedPairs();
   // The record's layer fields, near spheres and far group fields of an event
-  // at `contact` (spheres i and j left out).
   // at `contact` (spheres i and j left out), and the wall zones' fields
   // without patch `own_patch` (a wall event's; SIZE_MAX for a pair).
   void RecordEventFields(const Vec3& contact, const Vec3& outward, std::size_t i, std::size_t j, std::size_t own_patch);
