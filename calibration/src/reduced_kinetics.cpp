@@ -382,7 +382,7 @@ std::vector<ReplayedSeries> ReplayOfWidth(const dem::ChargeRecord& r, std::span<
 // The breakdown table (ReducedChargingModel::CapTable): nodes at
 // y_j = 10^(j / kCapNodesPerDecade) eV with the cap at kCapReferenceField.
 constexpr double kCapReferenceField_V_per_m = 1.0e6;
-constexpr int kCapNodesPerDecade = 128;
+constexpr int kCapNodesPerDecade = ReducedChargingModel::kCapNodesPerDecade;
 constexpr int kCapNodesAhead = 1;
 
 double CapNode_eV(int j) { return std::pow(10.0, static_cast<double>(j) / kCapNodesPerDecade); }

@@ -259,7 +259,7 @@ TEST(ReducedKinetics, TheBreakdownReplaysFieldsVanishWhereEveryChargeScales) {
     const ReplayedSeries plain = ReplayCharging(record, 0.37, dem::ChargeMechanisms(dem::MakeSubModels(without, 40.0)));
     const ReplayedSeries capped = ReplayCharging(record, 0.37, dem::ChargeMechanisms(dem::MakeSubModels(with, 40.0)));
     ASSERT_EQ(capped.ledger.discharged_C, 0.0);  // the cap never acts
-    ASSERT_NE(plain.ledger.wall_relaxed_C != 0.0, !relaxing);
+    ASSERT_EQ(plain.ledger.wall_relaxed_C != 0.0, relaxing);
     double plateau = 0.0;
     for (const double q : plain.q_per_m_uC_per_kg) plateau = std::max(plateau, std::abs(q));
     ASSERT_EQ(plain.time_s, capped.time_s);
@@ -296,8 +296,9 @@ TEST(ReducedKinetics, TheBreakdownTableFollowsTheReplay) {
       for (std::size_t k = 0; k < phis.size(); ++k) {
         const ReplayedSeries direct = ReplayCharging(*record, phis[k], mechanisms);
         ASSERT_EQ(direct.time_s, tabulated[k].time_s);
-        // At the next node up (10^(1/128) = 1.018 times Delta phi) or below.
-        const bool acts = ReplayCharging(*record, std::pow(10.0, 1.0 / 128) * phis[k], mechanisms).ledger.discharged_C != 0.0;
+        // At the next node up (1.018 times Delta phi) or below.
+        const double next_node = std::pow(10.0, 1.0 / ReducedChargingModel::kCapNodesPerDecade);
+        const bool acts = ReplayCharging(*record, next_node * phis[k], mechanisms).ledger.discharged_C != 0.0;
         capped += acts && pass == 0;
         double plateau = 0.0;
         for (const double q : direct.q_per_m_uC_per_kg) plateau = std::max(plateau, std::abs(q));

@@ -26,7 +26,7 @@ TEST(WallZones, RingsOfEqualAreaBandsByHeightAndTheLid) {
   const auto patches = bed.mesh.patches();
   double total = 0.0, base = 0.0;
   for (std::size_t k = 0; k < patches.size(); ++k) {
-    const int zone = bed.zones.ZoneOf(k);
+    const int zone = bed.zones.zone_of()[k];
     const WallPatch& p = patches[k];
     total += p.area_m2;
     if (p.wall == Wall::kBase) {
@@ -108,7 +108,7 @@ TEST(WallZones, ZoneFieldsAreTheFieldOfAnEvenlySpreadCharge) {
   const auto patches = bed.mesh.patches();
   auto q = bed.mesh.mutable_charge_C();
   for (std::size_t k = 0; k < patches.size(); ++k) {
-    const int z = bed.zones.ZoneOf(k);
+    const int z = bed.zones.zone_of()[k];
     q[k] = charge[z] * patches[k].area_m2 / bed.zones.Area_m2(z);
   }
   for (const Vec3& x : {Vec3(1e-3, 2e-3, 3e-3), Vec3(-6e-3, 4e-3, 1e-3), Vec3(0.0, -9e-3, 8e-3)}) {

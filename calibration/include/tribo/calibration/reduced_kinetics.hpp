@@ -43,8 +43,9 @@
 //   scale for the whole wall misplaces. (A zone's charge includes the
 //   contact's own patch, counted exactly apart: its difference from the
 //   scaled record is spread over the zone too, about a patch's share of the
-//   zone's area, 1 % in the calibration bed.) The cap alone is read from a table of such replays in Delta phi / E_bd
-//   (CapTable: exact scaling, cubic interpolation between nodes 1.8 % apart).
+//   zone's area, 1 % in the calibration bed.) The cap alone is read from a
+//   table of such replays in Delta phi / E_bd (CapTable: exact scaling,
+//   cubic interpolation between nodes 1.8 % apart).
 // - Pair contacts are summed per pair over 8 commits (or until a sample);
 //   each sum is applied after the commit of its transfer-weighted mean, not
 //   in the DEM's order among the wall contacts (a second-order error in q/m,
@@ -102,6 +103,8 @@ std::vector<ReplayedSeries> ReplayBatch(const dem::ChargeRecord& record, std::sp
 class ReducedChargingModel : public ForwardModel {
  public:
   using Records = std::map<BedCondition, std::vector<std::shared_ptr<const dem::ChargeRecord>>>;
+  // Nodes per decade of Delta phi / E_bd of the breakdown table (CapTable).
+  static constexpr int kCapNodesPerDecade = 128;
   // `records`: per condition and realization, the record of the baseline run
   // (any Delta phi). `relaxation` (optional, per condition): for each of those
   // realizations the record of an initial charge's relaxation at 0 eV

@@ -25,8 +25,7 @@ class WallZones {
   // of each zone grouped in clusters about `layer_height_m` across.
   WallZones(const WallChargeMesh& mesh, const CylinderContainer& container, double layer_height_m);
 
-  std::uint8_t ZoneOf(std::size_t patch) const { return zone_of_[patch]; }
-  const std::vector<std::uint8_t>& zone_of() const { return zone_of_; }
+  const std::vector<std::uint8_t>& zone_of() const { return zone_of_; }  // by patch
   double Area_m2(int zone) const { return area_m2_[static_cast<std::size_t>(zone)]; }
 
   // Each zone's field along `direction` at `point`, per coulomb spread evenly
