@@ -4,6 +4,7 @@
 add_library(tribo_calibration
   src/dem_response.cpp
   src/diagnosis.cpp
+  src/error_model.cpp
   src/experiment_table.cpp
   src/forward_model.cpp
   src/humidity_curve_fit.cpp
