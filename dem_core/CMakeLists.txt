@@ -1,6 +1,7 @@
 # tribo::dem_core: particles, contacts, walls, neighbour search, integrator
 # and HDF5 output of the vibrated-bed DEM. Knows nothing of calibration.
 add_library(tribo_dem_core
+  src/capillary_bridge.cpp
   src/cell_list.cpp
   src/charge_histogram.cpp
   src/charge_mechanisms.cpp
