@@ -8,6 +8,7 @@ add_library(tribo_calibration
   src/experiment_table.cpp
   src/forward_model.cpp
   src/humidity_curve_fit.cpp
+  src/laboratory_noise.cpp
   src/reduced_kinetics.cpp
   src/response_cache.cpp
   src/result_tables.cpp
