@@ -122,4 +122,28 @@ double StudentTTwoSided(double t, double dof) {
   return RegularizedBeta(dof / (dof + t * t), 0.5 * dof, 0.5);
 }
 
+RateInterval ClopperPearson(int successes, int trials, double confidence) {
+  RateInterval out;
+  if (trials < 1 || successes < 0 || successes > trials || !(confidence > 0.0 && confidence < 1.0)) {
+    out.rate = out.lower = out.upper = std::numeric_limits<double>::quiet_NaN();
+    return out;
+  }
+  const double tail = 0.5 * (1.0 - confidence), k = successes, n = trials;
+  out.rate = k / n;
+  // The rates at which P(X >= k) and P(X <= k) equal the tail: the beta
+  // quantiles, I_p(k, n - k + 1) = tail and I_p(k + 1, n - k) = 1 - tail, by
+  // bisection (I_p rises with p).
+  const auto solve = [](double a, double b, double target) {
+    double lo = 0.0, hi = 1.0;
+    for (int i = 0; i < 200 && hi - lo > 1e-15; ++i) {
+      const double mid = 0.5 * (lo + hi);
+      (RegularizedBeta(mid, a, b) < target ? lo : hi) = mid;
+    }
+    return 0.5 * (lo + hi);
+  };
+  out.lower = successes == 0 ? 0.0 : solve(k, n - k + 1.0, tail);
+  out.upper = successes == trials ? 1.0 : solve(k + 1.0, n - k, 1.0 - tail);
+  return out;
+}
+
 }  // namespace tribo::calibration

@@ -41,5 +41,22 @@ TEST(Statistics, TheFAndTTailsAreTabulated) {
   EXPECT_NEAR(RegularizedBeta(0.37, 1.0, 1.0), 0.37, 1e-14);
 }
 
+TEST(Statistics, TheClopperPearsonIntervalIsTabulated) {
+  // 0 of 100: [0, 0.0362] (the "rule of three" gives 0.03 one-sided at 95 %);
+  // 2 of 100: [0.00243, 0.0704]; 50 of 100: [0.3983, 0.6017].
+  const RateInterval none = ClopperPearson(0, 100);
+  EXPECT_EQ(none.lower, 0.0);
+  EXPECT_NEAR(none.upper, 0.0362, 1e-4);
+  const RateInterval two = ClopperPearson(2, 100);
+  EXPECT_NEAR(two.rate, 0.02, 1e-15);
+  EXPECT_NEAR(two.lower, 0.00243, 1e-5);
+  EXPECT_NEAR(two.upper, 0.0704, 1e-4);
+  const RateInterval half = ClopperPearson(50, 100);
+  EXPECT_NEAR(half.lower, 0.3983, 1e-4);
+  EXPECT_NEAR(half.upper, 0.6017, 1e-4);
+  EXPECT_EQ(ClopperPearson(30, 30).upper, 1.0);
+  EXPECT_TRUE(std::isnan(ClopperPearson(3, 2).rate));
+}
+
 }  // namespace
 }  // namespace tribo::calibration

@@ -24,4 +24,12 @@ double FSurvival(double f, double d1, double d2);
 // Two-sided tail of Student's t with `dof` degrees of freedom, P(|T| >= |t|).
 double StudentTTwoSided(double t, double dof);
 
+// The Clopper-Pearson interval of a binomial rate: `successes` of `trials`
+// (0 <= successes <= trials, trials >= 1) at `confidence` in (0, 1). Exact,
+// hence conservative: it covers the true rate at least that often.
+struct RateInterval {
+  double rate = 0.0, lower = 0.0, upper = 1.0;
+};
+RateInterval ClopperPearson(int successes, int trials, double confidence = 0.95);
+
 }  // namespace tribo::calibration
