@@ -362,9 +362,7 @@ namespace {
 // time by what the processor has (8 or 4 lanes instead of SSE2's 2; the
 // lanes' partial sums then add up in another order, so results differ in
 // rounding between such machines, not between runs or thread counts on
-// one). The far field with gradient at the 4k bench bed's 4,000 centres:
-// 11.4 ms with SSE2, 7.3 ms with AVX2, 5.4 ms with AVX-512 (this machine,
-// medians of 7, alternating runs).
+// one). The wider lanes make the far field clearly faster (docs/benchmarks.md).
 // (GCC only: clang does not multiversion function templates.)
 #if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
 #define TRIBO_LIST_SUM_CLONES __attribute__((target_clones("avx512f", "avx2", "default")))

@@ -57,11 +57,8 @@ struct ChargingOptions {
   // Between refreshes the far field holds the charges of the refresh,
   // scaled by the growth of the particles' (and the wall's) total charge
   // since; it is refreshed when a total has grown or shrunk by more than
-  // this factor. > 1. In the alpha = 2000 test bed (charging_test.cc) q/m
-  // is 0.65 % off direct summation at 1.2 and 1.3, 1.05 % at 1.5 and 2; in
-  // the 4k bench bed at 0.04-0.08 s of vibration (charging_bench
-  // --direct-field) -1.578 uC/kg direct against -1.579 at 1.2 and 1.5 and
-  // -1.580 at 2.
+  // this factor. > 1. A larger factor refreshes less often at a small cost
+  // in q/m against direct summation (docs/benchmarks.md).
   double field_refresh_charge_ratio = 1.3;
   // ... but only when the change that the scaling could misplace matters:
   // |scale - 1| times the largest far field at the refresh must exceed this
@@ -81,8 +78,7 @@ struct ChargingOptions {
   // increment equals the step-by-step updates to first order in
   // eps0 c_A alpha dA (1 + beta) / (4 pi eps0 r^2), about 0.1 for a whole
   // impact of a 1 mm sphere (Y = 50 MPa softened, 1 GPa real) at alpha = 100;
-  // the difference is second order in it (in a test bed at alpha = 2000, q/m
-  // moved by 0.65 %). The field is the one at the commit.
+  // the difference is second order in it. The field is the one at the commit.
   int charge_update_interval_steps = 50;      // >= 1
 
   std::string Validate() const;

@@ -48,29 +48,20 @@ struct ContactFieldOptions {
   // gradient carries the error at the contact point further, and the
   // refresh is the cost. It is evaluated per group of up to 32 particles
   // (BarnesHutField::FieldsAt), whose opening test is stricter than one per
-  // particle: at 0.7 the contact-field test's RMS errors at contact points
-  // were 0.77e-2 .. 0.80e-2 over its three seeds (0.6 with one walk per particle,
-  // as before: 0.99e-2 .. 1.02e-2; 0.8 grouped: 0.78e-2 .. 1.15e-2), and the
-  // field with gradient at the 4,000 particles of the bench bed took 12.4 ms
-  // against 22 ms (median of 7, alternating runs). The wall charge's field
-  // at the particle centres uses 0.6; at the anchors on the walls it keeps
-  // 0.4: the normal field at the wall is what a wall contact charges against (RMS error 4.8e-3 at
-  // 0.4, 1.3e-2 at 0.6 in the contact-field test, with exact patch squares
-  // within 5 extents; 4.0e-3 at 0.4 with the patch multipoles of
-  // WallChargeMesh::PatchField_V_per_m). Leaves of 16 particles (one walk
-  // per particle took 21 ms against 24 ms with 8 and 25 ms with 32). The
-  // wall trees keep 8 (16: more accurate, 2.7e-3, but slower).
+  // particle, so 0.7 grouped is as accurate as 0.6 per particle and faster.
+  // The wall charge's field at the particle centres uses 0.6; at the anchors
+  // on the walls it keeps 0.4: the normal field at the wall is what a wall
+  // contact charges against. Leaves of 16 particles; the wall trees keep 8.
+  // (The errors and timings behind these choices: docs/benchmarks.md.)
   BarnesHutField::Options particle_tree{0.7, 16, 32};
   // The solver of the particles' far field (field and gradient at every
   // particle at a refresh): the tree above or P3M (particle_mesh), whose
   // cost grows as N (config charging.field_solver = "barnes_hut" | "p3m").
   ParticleFieldSolver particle_solver = ParticleFieldSolver::kBarnesHut;
   // P3M for the particles. Its error at contact points is dominated by the
-  // far part's expansion about the centre (RMS 7.7e-3 .. 7.9e-3 in the
-  // contact-field test, as Barnes-Hut's 7.7e-3 .. 8.0e-3), so a mesh lighter
+  // far part's expansion about the centre, as Barnes-Hut's, so a mesh lighter
   // than the solver's own defaults serves: order 5, sigma = h, r_c = 3 sigma
-  // (order 4, sigma = 0.8 h gave 9.4e-3 .. 9.9e-3 there and put the charging
-  // test bed's q/m 1.2 % off direct summation, against 0.5 % now). Its
+  // (a lighter one still costs accuracy; docs/benchmarks.md). Its
   // spacing, unless given, is particle_mesh_spacing_in_diameters times the
   // mean particle diameter (the packing sets the charges' spacing where they
   // are; the bounding box of a vibrated bed would not), fixed at the first

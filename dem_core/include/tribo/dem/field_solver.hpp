@@ -29,8 +29,7 @@ class BarnesHutField {
  public:
   struct Options {
     // A cell of edge s at distance d is used as a multipole when s / d < this;
-    // in (0, 1]. With quadrupoles the RMS relative error on a random bed of
-    // 2000 charges was 6e-3, 1.5e-3, 3.4e-4, 8e-5 at 0.7, 0.5, 0.35, 0.25.
+    // in (0, 1]; smaller is more accurate and slower (docs/benchmarks.md).
     double opening_angle = 0.4;
     int leaf_size = 8;  // at most this many charges in a leaf cell, >= 1
     // FieldsAt with targets_are_sources walks the tree once per cell of at

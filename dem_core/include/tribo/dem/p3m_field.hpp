@@ -54,8 +54,7 @@ class P3MField {
     double spacing_per_charge = 1.0;
     // B-spline order p (mesh points per axis a charge is spread onto), in
     // [3, 7]; the field is continuous from p = 3, its gradient from p = 4.
-    // Higher orders are more accurate at the same h (RMS error on the
-    // bench's slab at sigma = h: 1.1e-3 at 4, 4.9e-4 at 5, 2.9e-4 at 6).
+    // Higher orders are more accurate at the same h (docs/benchmarks.md).
     int order = 6;
     // sigma / h: the split's Gaussian in mesh spacings, in [0.5, 4].
     double sigma_in_spacings = 1.0;

@@ -53,13 +53,9 @@ struct SimulationOptions {
   // list's largest partner offset, and each particle gets its second kick as
   // soon as its force is complete, so its data is read from memory once per
   // step. The same trajectory bit for bit; false is the plain two-pass step.
-  // bench/mechanics_bench --ab 0 (median of 8 blocks, two-pass time over
-  // one-pass time): one thread 0.97 at 4k (in cache, the interleaving only
-  // costs), 1.06, 1.02 and 0.985 at 16k, 1.02 and 1.05 at 64k (a gain of a
-  // few per cent at most, near the machine's noise). Two threads, since each
-  // thread writes its own block (boundary zones): 1.027 / 1.027 / 1.035 at
-  // 4k, 1.036 at 16k, 1.040 at 64k. Hence the defaults: one thread from
-  // 10,000 particles, two threads always (more were not measured here).
+  // The defaults follow the gain measured with bench/mechanics_bench --ab 0
+  // (docs/benchmarks.md): none for small beds on one thread, a few per cent
+  // on two threads (each writing its own block) at every size.
   bool pipelined_step = true;
   int pipelined_step_min_particles = 10000;  // for one thread
   int pipelined_step_max_threads = 2;
