@@ -16,9 +16,11 @@
 #include <filesystem>
 #include <limits>
 
+#include "tribo/dem/charge_relaxation.hpp"
 #include "tribo/dem/charge_transfer.hpp"
 #include "tribo/dem/container.hpp"
 #include "tribo/dem/errors.hpp"
+#include "tribo/dem/wall_impact_count.hpp"
 
 namespace tribo::calibration {
 namespace fs = std::filesystem;
@@ -78,11 +80,11 @@ std::vector<ReplayedSeries> ReplayBatchOfWidth(const dem::ChargeRecord& r, std::
     bound.resize(n);
     for (std::uint32_t i = 0; i < n; ++i) bound[i] = mechanisms.ParticleChargeLimit_C(r.radius_m[i], beta);
   }
-  // Per sphere: its own surface field per coulomb, 1 / (4 pi eps0 r^2), and with its wall image, times (1 + beta).
+  // Per sphere: its own surface field per coulomb, 1 / (4 pi eps0 r^2), and with its wall image (the DEM's).
   std::vector<double> own_field(n), self(n);
   for (std::uint32_t i = 0; i < n; ++i) {
     own_field[i] = dem::PairIncrement::SurfaceFieldPerCharge(r.radius_m[i]);
-    self[i] = (1.0 + beta) * own_field[i];
+    self[i] = dem::SelfFieldPerCharge(r.radius_m[i], beta);
   }
   // Layer correction: the particle field is the recorded one scaled, plus,
   // per height layer, the layer field times the difference between the
@@ -161,33 +163,27 @@ std::vector<ReplayedSeries> ReplayBatchOfWidth(const dem::ChargeRecord& r, std::
     }
   }
   layer_mass[0] = total_mass;
-  // Leakage and wall relaxation, exact between any two times (experiment
-  // time alpha t_vib, as Simulation::RelaxCharges).
-  double relaxed_until = 0.0;
-  const double particle_rate = mechanisms.particle_decay_rate_per_s(), wall_rate = mechanisms.wall_decay_rate_per_s();
+  // Leakage and wall relaxation, exact between any two times (the DEM's
+  // clock and decay, dem::ChargeRelaxation), on the common factors and the
+  // running totals.
+  dem::ChargeRelaxation relaxation(alpha, mechanisms);
   auto relax = [&](double vibration_time_s) {
-    const double dt = alpha * (vibration_time_s - relaxed_until);
-    relaxed_until = vibration_time_s;
-    if (!(dt > 0.0)) return;
-    if (particle_rate > 0.0) {
-      const double f = std::exp(-particle_rate * dt);
+    const dem::ChargeDecay decay = relaxation.AdvanceTo(vibration_time_s);
+    if (decay.particles_decay) {
+      const double f = decay.particle_factor;
       scale_p *= f;
       if (scale_p < 1e-150) renormalize(q, scale_p);
       for (std::size_t k = 0; k < K; ++k) {
-        ledger[k].leaked_C += particles[k] * (1.0 - f);
-        particles[k] *= f;
+        ledger[k].leaked_C += dem::Decay(particles[k], f);
         initial[k] *= f;
       }
       for (double& x : layer_charge) x *= f;
     }
-    if (wall_rate > 0.0) {
-      const double f = std::exp(-wall_rate * dt);
+    if (decay.wall_decays) {
+      const double f = decay.wall_factor;
       scale_w *= f;
       if (scale_w < 1e-150) renormalize(patch, scale_w);
-      for (std::size_t k = 0; k < K; ++k) {
-        ledger[k].wall_relaxed_C += wall[k] * (1.0 - f);
-        wall[k] *= f;
-      }
+      for (std::size_t k = 0; k < K; ++k) ledger[k].wall_relaxed_C += dem::Decay(wall[k], f);
       for (double& x : zone_charge) x *= f;
     }
   };
@@ -268,10 +264,7 @@ std::vector<ReplayedSeries> ReplayBatchOfWidth(const dem::ChargeRecord& r, std::
           double f = 1.0;
           if (contamination) {
             double& slot = factor[dem::kNumWalls * i + r.patch_wall[p]];
-            if (r.flags[e] & dem::ChargeRecord::kNewImpact) {
-              slot = mechanisms.WallPotentialFactor(impacts[p]);
-              impacts[p] += alpha;
-            }
+            if (r.flags[e] & dem::ChargeRecord::kNewImpact) slot = dem::CountWallImpact(mechanisms, impacts[p], alpha);
             f = slot;
           }
           double transfer = law.only_new_area ? r.new_area_transfer_m2[e] : r.transfer_m2[e];

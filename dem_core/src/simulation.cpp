@@ -9,6 +9,7 @@
 #include <tuple>
 
 #include "tribo/dem/errors.hpp"
+#include "tribo/dem/wall_impact_count.hpp"
 #include "tribo/dem/field_solver.hpp"
 #include "tribo/dem/hertz_mindlin.hpp"
 #include "parallel.hpp"
@@ -120,6 +121,7 @@ Simulation::Simulation(const SimulationOptions& options, ParticleArrays particle
     wall_charge_ = std::make_unique<WallChargeMesh>(options_.container, options_.wall_mesh);
     mechanisms_ = ChargeMechanisms(ch.mechanisms);
     area_law_ = mechanisms_.area_law();
+    relaxation_ = ChargeRelaxation(ch.acceleration, mechanisms_);
     if (mechanisms_.has_wall_potential_factor()) {
       patch_impacts_.assign(wall_charge_->size(), 0.0);
       wall_contact_potential_factor_.assign(kNumWalls * n, 1.0);
@@ -177,7 +179,6 @@ void Simulation::CommitChargeTransfers() {
   const auto& ch = options_.charging;
   auto& p = particles_;
   const double beta = ch.ImageFactor();
-  const double k = 1.0 / (4.0 * kPi * kVacuumPermittivity_F_per_m);
   const auto pair_pending = neighbors_.pending_area_m2();
   const ContactField* field = contact_field_.get();
   // 1. The contacts with area to commit (threads' events in thread order),
@@ -286,10 +287,7 @@ void Simulation::CommitChargeTransfers() {
         if (factor < 0.0) {
           new_impact = true;
           factor = 1.0;
-          if (!patch_impacts_.empty()) {
-            factor = mechanisms_.WallPotentialFactor(patch_impacts_[patch]);
-            patch_impacts_[patch] += ch.acceleration;
-          }
+          if (!patch_impacts_.empty()) factor = CountWallImpact(mechanisms_, patch_impacts_[patch], ch.acceleration);
         }
         contact_field *= factor;
       }
@@ -316,8 +314,7 @@ void Simulation::CommitChargeTransfers() {
         RecordEventFields(c.contact, c.outward, i, kNoSource, patch);
       }
       const double q_old = p.charge_C[i];
-      const double q_new = ImplicitChargeUpdate(q_old, transfer, contact_field + external_n,
-                                                (1.0 + beta) * k / (r * r));
+      const double q_new = ImplicitChargeUpdate(q_old, transfer, contact_field + external_n, SelfFieldPerCharge(r, beta));
       p.charge_C[i] = q_new;
       if (ch.grounded_wall)
         ledger_.grounded_C += q_old - q_new;
@@ -562,26 +559,11 @@ void Simulation::RecordWallGrowth(std::size_t slot, double previous, double area
 
 void Simulation::RelaxCharges() {
   if (!vibrating_) return;
-  // Experiment time: a process with time constant tau runs with tau / alpha
-  // in simulated time (DESIGN.md 2.2), so the decay over a simulated dt is
-  // exp(-alpha dt / tau).
-  const double dt_exp = options_.charging.acceleration * (vibration_time_s_ - relaxed_until_s_);
-  relaxed_until_s_ = vibration_time_s_;
-  if (!(dt_exp > 0.0)) return;
-  if (const double rate = mechanisms_.particle_decay_rate_per_s(); rate > 0.0) {
-    const double f = std::exp(-rate * dt_exp);
-    for (double& q : particles_.charge_C) {
-      ledger_.leaked_C += q * (1.0 - f);
-      q *= f;
-    }
-  }
-  if (const double rate = mechanisms_.wall_decay_rate_per_s(); rate > 0.0) {
-    const double f = std::exp(-rate * dt_exp);
-    for (double& q : wall_charge_->mutable_charge_C()) {
-      ledger_.wall_relaxed_C += q * (1.0 - f);
-      q *= f;
-    }
-  }
+  const ChargeDecay decay = relaxation_.AdvanceTo(vibration_time_s_);
+  if (decay.particles_decay)
+    for (double& q : particles_.charge_C) ledger_.leaked_C += Decay(q, decay.particle_factor);
+  if (decay.wall_decays)
+    for (double& q : wall_charge_->mutable_charge_C()) ledger_.wall_relaxed_C += Decay(q, decay.wall_factor);
 }
 
 void Simulation::LimitCharge(std::size_t i, double image_factor) {
@@ -630,7 +612,7 @@ void Simulation::CacheInverseMasses() {
 void Simulation::SetVibration(bool on) {
   if (on && !vibrating_) {
     vibration_time_s_ = 0.0;
-    relaxed_until_s_ = 0.0;
+    relaxation_.Restart();
     vibration_start_step_ = step_count_;
   }
   vibrating_ = on;
@@ -1232,7 +1214,7 @@ void Simulation::VisitState(Visitor& v) {
   v("ledger/wall_relaxed_C", ledger_.wall_relaxed_C);
   v("ledger/discharged_C", ledger_.discharged_C);
   v("ledger/grounded_C", ledger_.grounded_C);
-  v("relaxed_until_s", relaxed_until_s_);
+  relaxation_.VisitState(v, "relaxed_until_s");
   v("initial_charge_given", initial_charge_given_);
   v("collisions/particle_impacts", collisions_.particle_impacts);
   v("collisions/wall_impacts", collisions_.wall_impacts);

@@ -103,6 +103,14 @@ inline double HertzContactArea_m2(double effective_radius_m, double overlap_m) {
   return kPi * effective_radius_m * overlap_m;
 }
 
+// s = (1 + beta) / (4 pi eps0 r^2): a sphere's own surface field per coulomb
+// with its wall image (beta = ChargingOptions::ImageFactor), the self term of
+// WallIncrement. The DEM's wall contacts and the reduced replay both use it.
+inline double SelfFieldPerCharge(double radius_m, double image_factor) {
+  const double k = 1.0 / (4.0 * kPi * kVacuumPermittivity_F_per_m);
+  return (1.0 + image_factor) * k / (radius_m * radius_m);
+}
+
 // One loading increment of particle i's charge against a wall, solved
 // implicitly in q:
 //   q_new = q_old - eps0 c_A alpha dA (V_c/delta_c + E_ext,n + s q_new),

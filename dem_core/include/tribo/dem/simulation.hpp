@@ -13,6 +13,7 @@
 #include <span>
 
 #include "tribo/dem/charge_record.hpp"
+#include "tribo/dem/charge_relaxation.hpp"
 #include "tribo/dem/charge_transfer.hpp"
 #include "tribo/dem/contact_field.hpp"
 #include "tribo/dem/container.hpp"
@@ -320,8 +321,7 @@ class Simulation {
   ChargeMechanisms mechanisms_;
   ContactAreaLaw area_law_;  // mechanisms_.area_law(), read in the contact loops
   ChargeLedger ledger_;
-  // Vibration time up to which RelaxCharges has run.
-  double relaxed_until_s_ = 0.0;
+  ChargeRelaxation relaxation_;  // the clock of RelaxCharges
   bool initial_charge_given_ = false;
   // WallContamination: experiment impacts per patch, and per wall-contact
   // slot the factor on Delta phi fixed when the contact began (-1: begun,
