@@ -2,9 +2,11 @@
 # and HDF5 output of the vibrated-bed DEM. Knows nothing of calibration.
 add_library(tribo_dem_core
   src/cell_list.cpp
+  src/charge_commit.cpp
   src/charge_histogram.cpp
   src/charge_mechanisms.cpp
   src/charge_record.cpp
+  src/charge_record_writer.cpp
   src/charge_transfer.cpp
   src/contact_field.cpp
   src/container.cpp

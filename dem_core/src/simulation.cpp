@@ -6,10 +6,8 @@
 #include <cmath>
 #include <iomanip>
 #include <sstream>
-#include <tuple>
 
 #include "tribo/dem/errors.hpp"
-#include "tribo/dem/wall_impact_count.hpp"
 #include "tribo/dem/field_solver.hpp"
 #include "tribo/dem/hertz_mindlin.hpp"
 #include "parallel.hpp"
@@ -119,13 +117,6 @@ Simulation::Simulation(const SimulationOptions& options, ParticleArrays particle
     wall_max_contact_area_m2_.assign(kNumWalls * n, 0.0);
     wall_pending_area_m2_.assign(kNumWalls * n, 0.0);
     wall_charge_ = std::make_unique<WallChargeMesh>(options_.container, options_.wall_mesh);
-    mechanisms_ = ChargeMechanisms(ch.mechanisms);
-    area_law_ = mechanisms_.area_law();
-    relaxation_ = ChargeRelaxation(ch.acceleration, mechanisms_);
-    if (mechanisms_.has_wall_potential_factor()) {
-      patch_impacts_.assign(wall_charge_->size(), 0.0);
-      wall_contact_potential_factor_.assign(kNumWalls * n, 1.0);
-    }
     // c_A = (Y*_sim / Y*_real)^exponent per material pair (DESIGN.md 2.1).
     Material particle_real = options_.particle_material, wall_real = options_.wall_material;
     particle_real.young_modulus_Pa = ch.particle_real_young_modulus_Pa;
@@ -134,6 +125,10 @@ Simulation::Simulation(const SimulationOptions& options, ParticleArrays particle
                                          EffectiveYoungModulus(particle_real, wall_real), ch.area_exponent);
     area_correction_pp_ = AreaCorrection(pp_.effective_young_modulus_Pa,
                                          EffectiveYoungModulus(particle_real, particle_real), ch.area_exponent);
+    charge_commit_ = ChargeCommit(ch, options_.container, options_.num_threads,
+                                  ChargeCommit::AreaCorrections{area_correction_pw_, area_correction_pp_}, n,
+                                  wall_charge_->size());
+    area_law_ = charge_commit_.mechanisms().area_law();
     if (ch.electrostatic_forces) electrostatic_force_N_.assign(n, Vec3::Zero());
     // The direct-summation reference needs the contact field only for forces.
     if ((!ch.direct_contact_field && (ch.particle_field || ch.wall_charge_field)) || ch.electrostatic_forces) {
@@ -155,207 +150,23 @@ Simulation::Simulation(const SimulationOptions& options, ParticleArrays particle
   CollectCounters();
 }
 
-double Simulation::AreaIncrement(double area, double& last_area, double& max_area) const {
-  double increment;
-  if (area_law_.only_new_area) {
-    increment = area - max_area;
-    max_area = std::max(max_area, area);
-  } else {
-    increment = area - last_area;
-  }
-  last_area = area;
-  return increment > 0.0 ? increment : 0.0;
+ChargeCommit::Bed Simulation::CommitBed() {
+  return ChargeCommit::Bed{particles_,
+                           *wall_charge_,
+                           contact_field_.get(),
+                           neighbors_.pending_area_m2(),
+                           wall_pending_area_m2_,
+                           vibration_time_s_};
 }
 
-// The condenser model (DESIGN.md 2.2) for every contact with pending area:
-// wall contacts dq_i = -eps0 c_A alpha dA (V_c/delta_c + E_n) with the wall
-// receiving -dq_i at the contact point; particle pairs exchange charge driven
-// by the field alone. dA is the sum of the increments since the last commit;
-// the contact point, the normal and E_n (other particles and wall charge, from
-// the contact field) are taken at the commit, from the current positions.
 void Simulation::CommitChargeTransfers() {
   if (!wall_charge_) return;
-  RelaxCharges();
-  const auto& ch = options_.charging;
-  auto& p = particles_;
-  const double beta = ch.ImageFactor();
-  const auto pair_pending = neighbors_.pending_area_m2();
-  const ContactField* field = contact_field_.get();
-  // 1. The contacts with area to commit (threads' events in thread order),
-  // their contact points and normals.
-  auto& commits = commit_scratch_;
-  commits.clear();
-  for (auto& s : scratch_) {
-    for (const ChargeEvent& e : s.charge_events) {
-      const std::size_t i = e.i;
-      const Vec3& x = p.position_m[i];
-      const double r = p.radius_m[i];
-      PendingCommit c;
-      c.event = e;
-      if (e.with_wall) {
-        c.area_m2 = wall_pending_area_m2_[e.slot];
-        wall_pending_area_m2_[e.slot] = 0.0;
-        // The point of the wall nearest to the centre (also for a contact
-        // that has ended since its last increment).
-        const auto& box = options_.container;
-        const auto wall = static_cast<Wall>(e.partner);
-        if (wall == Wall::kSide) {
-          const double rho = std::hypot(x.x(), x.y());
-          const Vec3 radial = rho > 0.0 ? Vec3(x.x() / rho, x.y() / rho, 0.0) : Vec3::UnitX();
-          c.contact = Vec3(box.radius_m * radial.x(), box.radius_m * radial.y(), x.z());
-          c.outward = radial;
-        } else {
-          c.contact = Vec3(x.x(), x.y(), wall == Wall::kBase ? 0.0 : box.height_m);
-          c.outward = wall == Wall::kBase ? Vec3(-Vec3::UnitZ()) : Vec3(Vec3::UnitZ());
-        }
-      } else {
-        c.area_m2 = pair_pending[e.slot];
-        pair_pending[e.slot] = 0.0;
-        const Vec3 d = p.position_m[e.partner] - x;
-        const double dist = d.norm();
-        c.outward = dist > 0.0 ? Vec3(d / dist) : Vec3::UnitZ();
-        const double overlap = r + p.radius_m[e.partner] - dist;
-        c.contact = x + (r - 0.5 * overlap) * c.outward;
-      }
-      if (c.area_m2 > 0.0) commits.push_back(c);
-    }
-    s.charge_events.clear();
-  }
-  // 2. The external field along each contact normal, split into the far
-  // parts and per-coulomb terms of the near sources (the costly part:
-  // independent per contact, so spread over the threads; the result does
-  // not depend on their number). The reference direct summation is done in 3.
-  const auto num_commits = static_cast<std::uint32_t>(commits.size());
-  if (field && !ch.direct_contact_field) {
-    detail::RunOnThreads(options_.num_threads, num_commits, [&](int t, int num) {
-      const auto [first, last] = RowBlock(num_commits, t, num);
-      ThreadScratch& mine = scratch_[static_cast<std::size_t>(t)];
-      mine.commit_particle_terms.clear();
-      mine.commit_patch_terms.clear();
-      for (std::uint32_t m = first; m < last; ++m) {
-        PendingCommit& c = commits[m];
-        const ChargeEvent& e = c.event;
-        c.thread = t;
-        c.particle_terms_begin = static_cast<std::uint32_t>(mine.commit_particle_terms.size());
-        c.patch_terms_begin = static_cast<std::uint32_t>(mine.commit_patch_terms.size());
-        c.far_n_V_per_m = field->FieldAlongTerms(p, wall_charge_.get(), e.i, c.contact,
-                                                 e.with_wall ? kNoSource : e.partner, c.outward, ch.particle_field,
-                                                 ch.wall_charge_field, mine.commit_particle_terms,
-                                                 mine.commit_patch_terms);
-        c.particle_terms_end = static_cast<std::uint32_t>(mine.commit_particle_terms.size());
-        c.patch_terms_end = static_cast<std::uint32_t>(mine.commit_patch_terms.size());
-      }
-    });
-  }
-  // 3. The charge transfers, in order, each in the field of the charges as
-  // the earlier ones have left them.
-  const auto patch_charge = wall_charge_->charge_C();
-  if (record_ && !commits.empty()) RecordCommitStart();
-  for (const PendingCommit& c : commits) {
-    const ChargeEvent& e = c.event;
-    const std::size_t i = e.i;
-    const double r = p.radius_m[i];
-    double external_n = 0.0;
-    if (ch.direct_contact_field) {
-      Vec3 external = Vec3::Zero();
-      if (ch.particle_field)
-        external += DirectField_V_per_m(p.position_m, p.charge_C, c.contact, i, e.with_wall ? kNoSource : e.partner);
-      if (ch.wall_charge_field) external += wall_charge_->Field_V_per_m(c.contact);
-      external_n = external.dot(c.outward);
-    } else if (field) {
-      const ThreadScratch& terms = scratch_[static_cast<std::size_t>(c.thread)];
-      external_n = c.far_n_V_per_m;
-      for (std::uint32_t s = c.particle_terms_begin; s < c.particle_terms_end; ++s) {
-        const ContactField::SourceTerm& term = terms.commit_particle_terms[s];
-        external_n += p.charge_C[term.source] * term.per_charge;
-      }
-      for (std::uint32_t s = c.patch_terms_begin; s < c.patch_terms_end; ++s) {
-        const ContactField::SourceTerm& term = terms.commit_patch_terms[s];
-        external_n += patch_charge[term.source] * term.per_charge;
-      }
-    }
-    if (e.with_wall) {
-      const double transfer = area_correction_pw_ * ch.acceleration * c.area_m2;
-      const std::size_t patch = wall_charge_->PatchAt(static_cast<Wall>(e.partner), c.contact);
-      // WallContamination: a contact's Delta phi is set when it begins, by
-      // the impacts its patch took before; each simulated impact stands for
-      // alpha of experiment time.
-      double contact_field = ch.ContactField_V_per_m();
-      bool new_impact = false;
-      if (!wall_contact_potential_factor_.empty()) {
-        double& factor = wall_contact_potential_factor_[e.slot];
-        if (factor < 0.0) {
-          new_impact = true;
-          factor = 1.0;
-          if (!patch_impacts_.empty()) factor = CountWallImpact(mechanisms_, patch_impacts_[patch], ch.acceleration);
-        }
-        contact_field *= factor;
-      }
-      if (record_) {
-        ChargeRecord& r = *record_;
-        double wall_n = 0.0, own = 0.0;
-        if (ch.wall_charge_field) {
-          wall_n = ch.direct_contact_field ? wall_charge_->Field_V_per_m(c.contact).dot(c.outward)
-                                           : contact_field_->WallFieldAlong_V_per_m(*wall_charge_, i, c.contact, c.outward);
-          own = wall_charge_->PatchFieldAlongPerCharge_V_per_m_C(patch, c.contact, c.outward);
-        }
-        r.particle.push_back(p.id[i]);
-        r.partner.push_back(static_cast<std::uint32_t>(patch));
-        r.flags.push_back(ChargeRecord::kWall | (new_impact ? ChargeRecord::kNewImpact : 0));
-        r.transfer_m2.push_back(transfer);
-        r.new_area_transfer_m2.push_back(area_correction_pw_ * ch.acceleration * record_pending_new_area_m2_[e.slot]);
-        record_pending_new_area_m2_[e.slot] = 0.0;
-        r.area_low_m2.push_back(record_low_area_m2_[e.slot]);
-        r.area_high_m2.push_back(record_high_area_m2_[e.slot]);
-        r.particle_field_V_per_m.push_back(external_n - wall_n);
-        r.wall_field_V_per_m.push_back(wall_n - own * patch_charge[patch]);
-        r.own_patch_field_V_per_m_C.push_back(own);
-        r.apply_after_commit.push_back(static_cast<std::uint32_t>(r.commits() - 1));
-        RecordEventFields(c.contact, c.outward, i, kNoSource, patch);
-      }
-      const double q_old = p.charge_C[i];
-      const double q_new = ImplicitChargeUpdate(q_old, transfer, contact_field + external_n, SelfFieldPerCharge(r, beta));
-      p.charge_C[i] = q_new;
-      if (ch.grounded_wall)
-        ledger_.grounded_C += q_old - q_new;
-      else
-        wall_charge_->Deposit(patch, q_old - q_new);
-      if (mechanisms_.has_charge_limit()) LimitCharge(i, beta);
-    } else {
-      const std::size_t j = e.partner;
-      const double transfer = area_correction_pp_ * ch.acceleration * c.area_m2;
-      if (record_) {
-        // Pair events are summed per pair over kPairSumCommits commits or
-        // until the next sample (FlushRecordedPairs writes them): resting
-        // contacts commit at every interval, and their field-driven exchange
-        // is second order in q/m.
-        double wall_n = 0.0;
-        if (ch.wall_charge_field)
-          wall_n = ch.direct_contact_field ? wall_charge_->Field_V_per_m(c.contact).dot(c.outward)
-                                           : contact_field_->WallFieldAlong_V_per_m(*wall_charge_, i, c.contact, c.outward);
-        const bool forward = p.id[i] < p.id[j];
-        const std::uint64_t key = forward ? (std::uint64_t{p.id[i]} << 32 | p.id[j]) : (std::uint64_t{p.id[j]} << 32 | p.id[i]);
-        RecordedPair& pair = record_pairs_[key];
-        const double sign = forward ? 1.0 : -1.0;  // the fields along the normal outward from the lower id
-        pair.transfer_m2 += transfer;
-        pair.particle_field_m2_V_per_m += sign * transfer * (external_n - wall_n);
-        pair.wall_field_m2_V_per_m += sign * transfer * wall_n;
-        pair.commit_m2 += transfer * static_cast<double>(record_->commits() - 1);
-      }
-      const double dq = PairChargeTransfer_C(p.charge_C[i], p.charge_C[j], r, p.radius_m[j], transfer, external_n);
-      p.charge_C[i] += dq;
-      p.charge_C[j] -= dq;
-      if (mechanisms_.has_charge_limit()) {
-        LimitCharge(i, beta);
-        LimitCharge(j, beta);
-      }
-    }
-    ++charge_transfers_;
-  }
-  if (record_ && !commits.empty()) {
-    record_->commit_first_event.push_back(record_->events());
-    if (record_->commits() - record_pairs_first_commit_ >= ChargeRecord::kPairSumCommits) FlushRecordedPairs();
-  }
+  ChargeCommit::Bed bed = CommitBed();
+  // The continuous processes run on the vibration clock.
+  if (vibrating_) charge_commit_.Relax(bed);
+  // The contacts with area to commit: the threads' events in thread order.
+  for (auto& s : scratch_) charge_commit_.Gather(bed, s.charge_events);
+  charge_commit_.Commit(bed, record_writer_.get());
 }
 
 void Simulation::SetChargeRecord(ChargeRecord* record) {
@@ -363,214 +174,19 @@ void Simulation::SetChargeRecord(ChargeRecord* record) {
   if (record && options_.charging.electrostatic_forces)
     throw ConfigError("a charge record needs charging.electrostatic_forces = false: with the forces on, the "
                       "mechanics depends on the charges and the record would not hold for another charge model");
-  record_ = record;
-  record_pairs_.clear();
-  record_pairs_first_commit_ = record ? record->commits() : 0;
+  record_writer_.reset();
   if (!record) return;
-  const std::size_t n = particles_.size();
-  const auto& ch = options_.charging;
-  ChargeRecord& r = *record;
-  r.mass_kg.assign(n, 0.0);
-  r.radius_m.assign(n, 0.0);
-  for (std::size_t i = 0; i < n; ++i) {
-    r.mass_kg[particles_.id[i]] = particles_.mass_kg[i];
-    r.radius_m[particles_.id[i]] = particles_.radius_m[i];
-  }
-  r.patch_wall.clear();
-  for (const WallPatch& patch : wall_charge_->patches()) r.patch_wall.push_back(static_cast<std::uint8_t>(patch.wall));
-  r.acceleration = ch.acceleration;
-  r.image_factor = ch.ImageFactor();
-  r.work_function_difference_eV = ch.work_function_difference_eV;
-  r.contact_field_V_per_m = ch.ContactField_V_per_m();
-  r.gravity_m_per_s2 = options_.gravity_m_per_s2;
-  r.wall_area_correction = area_correction_pw_;
-  r.grounded_wall = ch.grounded_wall;
-  const double radius = particles_.MaxRadius_m();
-  r.layer_height_m = 4.0 * radius;
-  // The breakdown replay's near spheres and groups (ChargeRecord).
-  r.near_radius_m = ChargeRecord::kNearRadii * radius;
-  for (int k = 0; k < ChargeRecord::kRings - 1; ++k) r.ring_edge_m[k] = ChargeRecord::kRingEdgeRadii[k] * radius;
-  if (r.event_first_near.empty()) r.event_first_near.push_back(r.near_source.size());
-  record_wall_zones_ = std::make_unique<WallZones>(*wall_charge_, options_.container, r.layer_height_m);
-  r.patch_zone = record_wall_zones_->zone_of();
-  record_group_of_.assign(n, 0);
-  r.initial_charge_C = ledger_.initial_C;
-  record_layer_of_.assign(n, 0);
-  if (wall_contact_potential_factor_.empty()) wall_contact_potential_factor_.assign(kNumWalls * n, 1.0);
-  record_max_area_m2_.assign(wall_contact_area_m2_.begin(), wall_contact_area_m2_.end());
-  record_pending_new_area_m2_.assign(kNumWalls * n, 0.0);
-  record_low_area_m2_.assign(kNumWalls * n, 0.0);
-  record_high_area_m2_.assign(kNumWalls * n, 0.0);
-}
-
-void Simulation::RecordCommitStart() {
-  ChargeRecord& r = *record_;
-  if (r.commit_first_event.empty()) r.commit_first_event.push_back(r.events());
-  r.commit_vibration_time_s.push_back(vibration_time_s_);
-  double total = 0.0;
-  for (const double q : particles_.charge_C) total += q;
-  r.commit_particle_charge_C.push_back(total);
-  r.commit_wall_charge_C.push_back(wall_charge_->TotalCharge_C());
-  // Charge per kg of each layer and of each group (the spheres where the last sample saw them).
-  auto per_kg = [&](const std::vector<std::uint8_t>& zone_of, int zones, std::vector<double>& out) {
-    double charge[ChargeRecord::kGroups] = {}, mass[ChargeRecord::kGroups] = {};
-    for (std::size_t k = 0; k < particles_.size(); ++k) {
-      const std::uint8_t zone = zone_of[particles_.id[k]];
-      charge[zone] += particles_.charge_C[k];
-      mass[zone] += particles_.mass_kg[k];
-    }
-    for (int c = 0; c < zones; ++c) out.push_back(mass[c] > 0.0 ? charge[c] / mass[c] : 0.0);
-  };
-  static_assert(ChargeRecord::kLayers <= ChargeRecord::kGroups);
-  per_kg(record_layer_of_, ChargeRecord::kLayers, r.commit_layer_charge_C_per_kg);
-  per_kg(record_group_of_, ChargeRecord::kGroups, r.commit_group_charge_C_per_kg);
-  double zone_charge[ChargeRecord::kWallZones] = {};
-  const auto patch_charge = wall_charge_->charge_C();
-  for (std::size_t k = 0; k < patch_charge.size(); ++k) zone_charge[r.patch_zone[k]] += patch_charge[k];
-  r.commit_wall_zone_charge_C.insert(r.commit_wall_zone_charge_C.end(), std::begin(zone_charge), std::end(zone_charge));
-}
-
-std::uint8_t Simulation::RecordGroupOf(const Vec3& x) const {
-  const ChargeRecord& r = *record_;
-  const int band = std::clamp(static_cast<int>(x.z() / r.layer_height_m), 0, ChargeRecord::kHeightBands - 1);
-  const double from_side = options_.container.radius_m - std::hypot(x.x(), x.y());
-  int ring = 0;
-  while (ring < ChargeRecord::kRings - 1 && from_side > r.ring_edge_m[ring]) ++ring;
-  return static_cast<std::uint8_t>(band + ChargeRecord::kHeightBands * ring);
-}
-
-void Simulation::RecordEventFields(const Vec3& contact, const Vec3& outward, std::size_t i, std::size_t j,
-                                   std::size_t own_patch) {
-  const double coulomb = 1.0 / (4.0 * kPi * kVacuumPermittivity_F_per_m);
-  ChargeRecord& r = *record_;
-  const double inverse_height = 1.0 / r.layer_height_m, near2 = r.near_radius_m * r.near_radius_m;
-  double layer_field[ChargeRecord::kLayers] = {}, group_field[ChargeRecord::kGroups] = {}, near = 0.0;
-  const auto& p = particles_;
-  // Without the particle field no charge on a sphere acts on a contact, an
-  // initial charge's neither: the fields are zero and no sphere is near.
-  const std::size_t sources = options_.charging.particle_field ? p.size() : 0;
-  for (std::size_t s = 0; s < sources; ++s) {
-    if (s == i || s == j) continue;
-    const Vec3 d = contact - p.position_m[s];
-    const double d2 = d.squaredNorm();
-    if (!(d2 > 0.0)) continue;
-    const double per_charge = coulomb * d.dot(outward) / (d2 * std::sqrt(d2));
-    const int layer = std::clamp(static_cast<int>(p.position_m[s].z() * inverse_height), 0, ChargeRecord::kLayers - 1);
-    layer_field[layer] += p.mass_kg[s] * per_charge;
-    if (d2 < near2) {
-      const auto stored = static_cast<float>(per_charge);
-      r.near_source.push_back(p.id[s]);
-      r.near_field_V_per_m_per_C.push_back(stored);
-      near += static_cast<double>(stored) * p.charge_C[s];
-    } else {
-      group_field[record_group_of_[p.id[s]]] += p.mass_kg[s] * per_charge;
-    }
-  }
-  for (const double f : layer_field) r.layer_field_V_per_m_per_C_per_kg.push_back(static_cast<float>(f));
-  for (const double f : group_field) r.far_group_field_V_per_m_per_C_per_kg.push_back(static_cast<float>(f));
-  r.near_particle_field_V_per_m.push_back(near);
-  r.event_first_near.push_back(r.near_source.size());
-  // Each wall zone's field per coulomb spread evenly over it (WallZones).
-  WallZones::ZoneFields zone_field{};
-  if (options_.charging.wall_charge_field) zone_field = record_wall_zones_->FieldsPerCharge(contact, outward, own_patch);
-  for (const double f : zone_field) r.wall_zone_field_V_per_m_per_C.push_back(static_cast<float>(f));
-}
-
-void Simulation::FlushRecordedPairs() {
-  ChargeRecord& r = *record_;
-  if (!record_pairs_.empty()) {
-    // The pairs summed since the last flush, as one commit at this time,
-    // each with its transfer-weighted fields, the layer fields and near
-    // spheres at its present contact point, and the commit of its
-    // transfer-weighted mean to be applied after (in that order, then by ids).
-    const auto first_commit = static_cast<double>(record_pairs_first_commit_);
-    const auto last_commit = static_cast<double>(r.commits() - 1);
-    RecordCommitStart();
-    std::vector<std::uint32_t> index_of(particles_.size());
-    for (std::uint32_t k = 0; k < particles_.size(); ++k) index_of[particles_.id[k]] = k;
-    std::vector<std::tuple<std::uint32_t, std::uint64_t, RecordedPair>> pairs;
-    pairs.reserve(record_pairs_.size());
-    for (const auto& [key, pair] : record_pairs_) {
-      const double mean = std::clamp(pair.commit_m2 / pair.transfer_m2, first_commit, last_commit);
-      pairs.emplace_back(static_cast<std::uint32_t>(std::lround(mean)), key, pair);
-    }
-    std::sort(pairs.begin(), pairs.end(), [](const auto& a, const auto& b) {
-      return std::get<0>(a) != std::get<0>(b) ? std::get<0>(a) < std::get<0>(b) : std::get<1>(a) < std::get<1>(b);
-    });
-    for (const auto& [target, key, pair] : pairs) {
-      const auto a = static_cast<std::uint32_t>(key >> 32), b = static_cast<std::uint32_t>(key & 0xffffffffu);
-      const std::uint32_t ia = index_of[a], ib = index_of[b];
-      const Vec3 d = particles_.position_m[ib] - particles_.position_m[ia];
-      const double dist = d.norm();
-      const Vec3 outward = dist > 0.0 ? Vec3(d / dist) : Vec3::UnitZ();
-      const Vec3 contact = particles_.position_m[ia] + particles_.radius_m[ia] * outward;
-      r.particle.push_back(a);
-      r.partner.push_back(b);
-      r.flags.push_back(0);
-      r.transfer_m2.push_back(pair.transfer_m2);
-      r.new_area_transfer_m2.push_back(0.0);
-      r.area_low_m2.push_back(0.0);
-      r.area_high_m2.push_back(0.0);
-      r.particle_field_V_per_m.push_back(pair.particle_field_m2_V_per_m / pair.transfer_m2);
-      r.wall_field_V_per_m.push_back(pair.wall_field_m2_V_per_m / pair.transfer_m2);
-      r.own_patch_field_V_per_m_C.push_back(0.0);
-      r.apply_after_commit.push_back(target);
-      RecordEventFields(contact, outward, ia, ib, SIZE_MAX);
-    }
-    r.commit_first_event.push_back(r.events());
-    record_pairs_.clear();
-  }
-  record_pairs_first_commit_ = r.commits();
+  const ChargeRecordWriter::Bed bed{particles_, *wall_charge_, contact_field_.get(), vibration_time_s_};
+  const ChargeRecordWriter::Run run{options_.charging, options_.container, options_.gravity_m_per_s2,
+                                    area_correction_pw_, charge_commit_.ledger().initial_C};
+  record_writer_ = std::make_unique<ChargeRecordWriter>(*record, bed, run, wall_contact_area_m2_);
+  charge_commit_.TrackNewImpacts(particles_.size());
 }
 
 void Simulation::RecordSample() {
-  if (!record_) return;
-  ChargeRecord& r = *record_;
-  FlushRecordedPairs();
-  if (r.sample_first_touching.empty()) r.sample_first_touching.push_back(0);
-  r.sample_vibration_time_s.push_back(vibration_time_s_);
-  r.sample_commits.push_back(r.commits());
-  for (std::size_t i = 0; i < particles_.size(); ++i)
-    if (wall_contact_mask_[i] != 0) r.touching.push_back(particles_.id[i]);
-  r.sample_first_touching.push_back(r.touching.size());
-  // The layers for the commits until the next sample.
-  for (std::size_t k = 0; k < particles_.size(); ++k)
-    record_layer_of_[particles_.id[k]] = static_cast<std::uint8_t>(std::clamp(
-        static_cast<int>(particles_.position_m[k].z() / r.layer_height_m), 0, ChargeRecord::kLayers - 1));
-  r.sample_layer.insert(r.sample_layer.end(), record_layer_of_.begin(), record_layer_of_.end());
-  for (std::size_t k = 0; k < particles_.size(); ++k) record_group_of_[particles_.id[k]] = RecordGroupOf(particles_.position_m[k]);
-  r.sample_group.insert(r.sample_group.end(), record_group_of_.begin(), record_group_of_.end());
-}
-
-void Simulation::RecordWallGrowth(std::size_t slot, double previous, double area, double increment) {
-  double& largest = record_max_area_m2_[slot];
-  const bool beyond = area > largest;
-  if (beyond && vibrating_) record_pending_new_area_m2_[slot] += area - largest;
-  if (beyond) largest = area;
-  if (increment > 0.0 && vibrating_) {
-    if (wall_pending_area_m2_[slot] == 0.0) {
-      record_low_area_m2_[slot] = previous;
-      record_high_area_m2_[slot] = area;
-    } else {
-      record_high_area_m2_[slot] = std::max(record_high_area_m2_[slot], area);
-    }
-  }
-}
-
-void Simulation::RelaxCharges() {
-  if (!vibrating_) return;
-  const ChargeDecay decay = relaxation_.AdvanceTo(vibration_time_s_);
-  if (decay.particles_decay)
-    for (double& q : particles_.charge_C) ledger_.leaked_C += Decay(q, decay.particle_factor);
-  if (decay.wall_decays)
-    for (double& q : wall_charge_->mutable_charge_C()) ledger_.wall_relaxed_C += Decay(q, decay.wall_factor);
-}
-
-void Simulation::LimitCharge(std::size_t i, double image_factor) {
-  double& q = particles_.charge_C[i];
-  const double kept = ChargeKeptUnderCap_C(q, mechanisms_.ParticleChargeLimit_C(particles_.radius_m[i], image_factor));
-  ledger_.discharged_C += q - kept;
-  q = kept;
+  if (!record_writer_) return;
+  record_writer_->Sample(ChargeRecordWriter::Bed{particles_, *wall_charge_, contact_field_.get(), vibration_time_s_},
+                         wall_contact_mask_);
 }
 
 void Simulation::FollowChargeGrowth() {
@@ -612,21 +228,12 @@ void Simulation::CacheInverseMasses() {
 void Simulation::SetVibration(bool on) {
   if (on && !vibrating_) {
     vibration_time_s_ = 0.0;
-    relaxation_.Restart();
     vibration_start_step_ = step_count_;
   }
   vibrating_ = on;
   // InitialCharge: the charge from handling, when the vibration first starts.
-  if (on && wall_charge_ && mechanisms_.has_initial_charge() && !initial_charge_given_) {
-    initial_charge_given_ = true;
-    for (std::size_t i = 0; i < particles_.size(); ++i) {
-      const double q = mechanisms_.InitialCharge_C(particles_.id[i], particles_.mass_kg[i]);
-      particles_.charge_C[i] += q;
-      ledger_.initial_C += q;
-    }
-    if (record_) record_->initial_charge_C = ledger_.initial_C;
-    if (mechanisms_.has_charge_limit())
-      for (std::size_t i = 0; i < particles_.size(); ++i) LimitCharge(i, options_.charging.ImageFactor());
+  if (on && wall_charge_ && charge_commit_.GiveInitialCharge(particles_)) {
+    if (record_writer_) record_writer_->SetInitialCharge(charge_commit_.ledger().initial_C);
     if (contact_field_) RefreshField();  // the scaled far field cannot grow from zero charge
   }
 }
@@ -942,7 +549,7 @@ void Simulation::WallContacts(std::size_t i, double base_overlap_m, double lid_o
         mask = static_cast<std::uint8_t>(mask & ~bit);
         xi.setZero();
         if (wall_charge_) wall_contact_area_m2_[slot] = wall_max_contact_area_m2_[slot] = 0.0;
-        if (record_) record_max_area_m2_[slot] = 0.0;
+        if (record_writer_) record_writer_->WallContactEnded(slot);
       }
       continue;
     }
@@ -956,7 +563,7 @@ void Simulation::WallContacts(std::size_t i, double base_overlap_m, double lid_o
     kin.effective_mass_kg = p.mass_kg[i];
     if (!(mask & bit)) {
       mask |= bit;
-      if (!wall_contact_potential_factor_.empty() && vibrating_) wall_contact_potential_factor_[slot] = -1.0;
+      if (vibrating_) charge_commit_.BeginWallContact(slot);
       const double speed = -kin.relative_velocity_m_per_s.dot(kin.normal);
       ++counters.wall_impacts[w];
       counters.wall_impact_speed_sum_m_per_s += speed;
@@ -968,8 +575,10 @@ void Simulation::WallContacts(std::size_t i, double base_overlap_m, double lid_o
     if (wall_charge_) {
       const double area = area_law_.Area_m2(r, kin.overlap_m, area_correction_pw_);
       const double previous = wall_contact_area_m2_[slot];
-      const double increment = AreaIncrement(area, wall_contact_area_m2_[slot], wall_max_contact_area_m2_[slot]);
-      if (record_) RecordWallGrowth(slot, previous, area, increment);
+      const double increment =
+          AreaIncrement_m2(area_law_, area, wall_contact_area_m2_[slot], wall_max_contact_area_m2_[slot]);
+      if (record_writer_)
+        record_writer_->WallGrowth(slot, previous, area, increment, vibrating_, wall_pending_area_m2_[slot]);
       if (increment > 0.0 && vibrating_) {  // settling only prepares the bed
         if (wall_pending_area_m2_[slot] == 0.0)
           events->push_back(ChargeEvent{static_cast<std::uint32_t>(i), static_cast<std::uint32_t>(w), true,
@@ -1050,8 +659,9 @@ void Simulation::PairRows(std::uint32_t first, std::uint32_t last, ThreadScratch
         zone_torque[j - boundary] += lever_j * lever_torque;
       }
       if (charging) {
-        const double increment = AreaIncrement(area_law_.Area_m2(kin.effective_radius_m, kin.overlap_m, area_correction_pp_),
-                                               area[k], max_area[k]);
+        const double increment = AreaIncrement_m2(
+            area_law_, area_law_.Area_m2(kin.effective_radius_m, kin.overlap_m, area_correction_pp_), area[k],
+            max_area[k]);
         if (increment > 0.0 && vibrating_) {  // settling only prepares the bed
           if (pending[k] == 0.0) events.push_back(ChargeEvent{i, j, false, k});
           pending[k] += increment;
@@ -1138,12 +748,12 @@ BedDiagnostics Simulation::Diagnostics() const {
   }
   d.centre_of_mass_height_m = mz / mass;
   d.experiment_time_s = options_.charging.acceleration * d.vibration_time_s;
-  d.charge_transfers = charge_transfers_;
+  d.charge_transfers = charge_commit_.charge_transfers();
   const double beta = options_.charging.ImageFactor();
   for (std::size_t i = 0; i < p.size(); ++i) {
     d.particle_charge_C += p.charge_C[i];
-    if (wall_contact_mask_[i] != 0 && mechanisms_.has_wall_hold() &&
-        mechanisms_.HeldOnWall(p.charge_C[i], p.radius_m[i], p.mass_kg[i], options_.gravity_m_per_s2, beta)) {
+    if (wall_contact_mask_[i] != 0 && charge_commit_.mechanisms().has_wall_hold() &&
+        charge_commit_.mechanisms().HeldOnWall(p.charge_C[i], p.radius_m[i], p.mass_kg[i], options_.gravity_m_per_s2, beta)) {
       ++d.held_on_wall;
       continue;
     }
@@ -1152,7 +762,7 @@ BedDiagnostics Simulation::Diagnostics() const {
   }
   if (d.collected_mass_kg > 0.0) d.charge_per_mass_uC_per_kg = 1e6 * d.collected_charge_C / d.collected_mass_kg;
   if (wall_charge_) d.wall_charge_C = wall_charge_->TotalCharge_C();
-  d.charge_ledger = ledger_;
+  d.charge_ledger = charge_commit_.ledger();
   for (const std::uint8_t touching : neighbors_.in_contact()) d.particle_contacts += touching;
   d.collisions = collisions_;
   return d;
@@ -1206,16 +816,7 @@ void Simulation::VisitState(Visitor& v) {
   v("field_refresh_counts/wall_motion", field_refresh_counts_.wall_motion);
   v("field_refresh_counts/particle_charge", field_refresh_counts_.particle_charge);
   v("field_refresh_counts/wall_charge", field_refresh_counts_.wall_charge);
-  v("charge_transfers", charge_transfers_);
-  v.Sized("patch_impacts", patch_impacts_);
-  v.Sized("wall_contact_potential_factor", wall_contact_potential_factor_);
-  v("ledger/initial_C", ledger_.initial_C);
-  v("ledger/leaked_C", ledger_.leaked_C);
-  v("ledger/wall_relaxed_C", ledger_.wall_relaxed_C);
-  v("ledger/discharged_C", ledger_.discharged_C);
-  v("ledger/grounded_C", ledger_.grounded_C);
-  relaxation_.VisitState(v, "relaxed_until_s");
-  v("initial_charge_given", initial_charge_given_);
+  charge_commit_.VisitState(v);
   v("collisions/particle_impacts", collisions_.particle_impacts);
   v("collisions/wall_impacts", collisions_.wall_impacts);
   v("collisions/wall_impact_speed_sum_m_per_s", collisions_.wall_impact_speed_sum_m_per_s);

@@ -6,14 +6,14 @@
 #include <array>
 #include <cstdint>
 #include <string>
-#include <unordered_map>
 #include <vector>
 
 #include <memory>
 #include <span>
 
+#include "tribo/dem/charge_commit.hpp"
 #include "tribo/dem/charge_record.hpp"
-#include "tribo/dem/charge_relaxation.hpp"
+#include "tribo/dem/charge_record_writer.hpp"
 #include "tribo/dem/charge_transfer.hpp"
 #include "tribo/dem/contact_field.hpp"
 #include "tribo/dem/container.hpp"
@@ -23,7 +23,6 @@
 #include "tribo/dem/state_archive.hpp"
 #include "tribo/dem/vibration.hpp"
 #include "tribo/dem/wall_charge.hpp"
-#include "tribo/dem/wall_zones.hpp"
 
 namespace tribo::dem {
 
@@ -118,8 +117,8 @@ class Simulation {
     CommitChargeTransfers();
   }
   // Turns the area increments summed since the last commit into charge
-  // (charging.charge_update_interval_steps). Step() does this on its own
-  // schedule; call it before reading charges after single Step()s.
+  // (charging.charge_update_interval_steps; ChargeCommit). Step() does this
+  // on its own schedule; call it before reading charges after single Step()s.
   void CommitChargeTransfers();
 
   // Vibration off: settling under gravity. Turning it on starts the
@@ -146,11 +145,11 @@ class Simulation {
   // The wall charge mesh, or nullptr when charging is off.
   const WallChargeMesh* wall_charge() const { return wall_charge_.get(); }
   // The active charge mechanisms, folded (charging.mechanisms).
-  const ChargeMechanisms& charge_mechanisms() const { return mechanisms_; }
-  const ChargeLedger& charge_ledger() const { return ledger_; }
+  const ChargeMechanisms& charge_mechanisms() const { return charge_commit_.mechanisms(); }
+  const ChargeLedger& charge_ledger() const { return charge_commit_.ledger(); }
   // Experiment impacts each wall patch has taken (a WallContamination's n;
   // empty unless one is active).
-  std::span<const double> patch_impacts() const { return patch_impacts_; }
+  std::span<const double> patch_impacts() const { return charge_commit_.patch_impacts(); }
   // Refreshes of the contact field so far (of either part), and why.
   struct FieldRefreshCounts {
     std::int64_t interval = 0;            // field_update_interval_steps (both parts)
@@ -184,7 +183,7 @@ class Simulation {
   // must outlive the recording; nullptr stops). Call it before the
   // vibration starts. Only a bed whose mechanics ignores the charges can be
   // replayed: ConfigError when charging is off or electrostatic forces are
-  // on. A record is not part of a checkpoint.
+  // on. A record is not part of a checkpoint. (ChargeRecordWriter writes it.)
   void SetChargeRecord(ChargeRecord* record);
   // Appends a sample to the record: the vibration time, the commits so far
   // and the spheres touching a wall (call after CommitChargeTransfers).
@@ -195,29 +194,9 @@ class Simulation {
   void VisitState(Visitor& v);
   // Per-thread scratch: pair forces on partners beyond the thread's own
   // block (its boundary zone, the list's partner offset long), counters,
-  // and the largest displacement since the last neighbour build.
-  // A charging contact with area increments pending: recorded during the
-  // force passes when its first increment since the last commit arrives, and
-  // committed in a fixed order (deterministic, and the field it needs is not
-  // changing under it). The increments sum in the contact's pending slot.
-  struct ChargeEvent {
-    std::uint32_t i = 0;
-    std::uint32_t partner = 0;           // particle j, or the wall index
-    bool with_wall = false;
-    std::uint32_t slot = 0;              // pair index in the neighbour list, or kNumWalls i + w
-  };
-  // A contact's charge transfer being committed: where, along which normal
-  // (outward from particle i), over which area; the far part of the
-  // external field along the normal and where the near sources' terms are
-  // (ContactField::FieldAlongTerms; in scratch_[thread]'s commit_*_terms).
-  struct PendingCommit {
-    ChargeEvent event;
-    Vec3 contact = Vec3::Zero(), outward = Vec3::Zero();
-    double area_m2 = 0.0;
-    double far_n_V_per_m = 0.0;
-    int thread = 0;
-    std::uint32_t particle_terms_begin = 0, particle_terms_end = 0, patch_terms_begin = 0, patch_terms_end = 0;
-  };
+  // the largest displacement since the last neighbour build, and the
+  // charging contacts whose first increment since the last commit came in
+  // this thread (ChargeEvent).
   struct ThreadScratch {
     std::vector<Vec3> force_N;     // boundary zone: entry k is particle (block end) + k
     std::vector<Vec3> torque_N_m;
@@ -228,8 +207,6 @@ class Simulation {
     double next_displacement_m2 = 0.0;
     std::vector<ChargeEvent> charge_events;
     std::vector<ChargeEvent> pair_events;  // of the pipelined step, appended after its wall events
-    // CommitChargeTransfers' near-source terms of this thread's contacts.
-    std::vector<ContactField::SourceTerm> commit_particle_terms, commit_patch_terms;
   };
 
   double BodyAcceleration_m_per_s2() const;
@@ -273,26 +250,8 @@ class Simulation {
   void SortParticlesSpatially();
   void CheckFinite() const;
   void CollectCounters();
-  // The continuous processes (leakage, wall relaxation) from the time they
-  // were last applied to now, exactly: each charge times exp(-alpha dt / tau).
-  void RelaxCharges();
-  // A commit's time and the particles' and wall's totals at its start, into the record.
-  void RecordCommitStart();
-  // The pairs summed since the last flush, as one commit of the record
-  // (ChargeRecord::kPairSumCommits).
-  void FlushRecordedPairs();
-  // The record's layer fields, near spheres and far group fields of an event
-  // at `contact` (spheres i and j left out), and the wall zones' fields
-  // without patch `own_patch` (a wall event's; SIZE_MAX for a pair).
-  void RecordEventFields(const Vec3& contact, const Vec3& outward, std::size_t i, std::size_t j, std::size_t own_patch);
-  // The record's group (ChargeRecord::kGroups) of a sphere at x.
-  std::uint8_t RecordGroupOf(const Vec3& x) const;
-  // The record's share of a wall contact's growth (SetChargeRecord).
-  void RecordWallGrowth(std::size_t slot, double previous_area_m2, double area_m2, double increment_m2);
-  // Caps particle i's charge at the breakdown limit, the excess to the ledger.
-  void LimitCharge(std::size_t i, double image_factor);
-  // dA of a contact whose area is now `area` (history in/out); 0 when not growing.
-  double AreaIncrement(double area_m2, double& last_area_m2, double& max_area_m2) const;
+  // What the charge commit works on, now (charging on).
+  ChargeCommit::Bed CommitBed();
   // q_i E(x_i) + image force for every particle (charging.electrostatic_forces),
   // from the contact field's centre fields.
   void UpdateElectrostaticForces();
@@ -318,37 +277,18 @@ class Simulation {
   // Charging history of the wall contacts (index kNumWalls i + w).
   std::vector<double> wall_contact_area_m2_, wall_max_contact_area_m2_, wall_pending_area_m2_;
   std::unique_ptr<WallChargeMesh> wall_charge_;
-  ChargeMechanisms mechanisms_;
-  ContactAreaLaw area_law_;  // mechanisms_.area_law(), read in the contact loops
-  ChargeLedger ledger_;
-  ChargeRelaxation relaxation_;  // the clock of RelaxCharges
-  bool initial_charge_given_ = false;
-  // WallContamination: experiment impacts per patch, and per wall-contact
-  // slot the factor on Delta phi fixed when the contact began (-1: begun,
-  // not yet committed, so its impact is still to be counted).
-  std::vector<double> patch_impacts_;
-  std::vector<double> wall_contact_potential_factor_;
-  // SetChargeRecord: the record, and per wall-contact slot the largest area
-  // of the contact, the new area pending, and the pending interval's
-  // first and largest area.
-  ChargeRecord* record_ = nullptr;
-  struct RecordedPair {  // a pair's transfers since the last flush
-    double transfer_m2 = 0.0, particle_field_m2_V_per_m = 0.0, wall_field_m2_V_per_m = 0.0;
-    double commit_m2 = 0.0;  // sum of transfer x commit index
-  };
-  std::unordered_map<std::uint64_t, RecordedPair> record_pairs_;
-  std::uint64_t record_pairs_first_commit_ = 0;  // the first commit they were summed over
-  std::vector<std::uint8_t> record_layer_of_, record_group_of_;  // by id, as of the last sample
-  std::unique_ptr<WallZones> record_wall_zones_;  // the record's wall zones (SetChargeRecord)
-  std::vector<double> record_max_area_m2_, record_pending_new_area_m2_, record_low_area_m2_, record_high_area_m2_;
+  // The charge commit: the charge model at the contacts, its sub-models
+  // and ledger (default: charging off).
+  ChargeCommit charge_commit_;
+  ContactAreaLaw area_law_;  // the mechanisms' area law, read in the contact loops
+  // The charge record's writer while one is recorded (SetChargeRecord).
+  std::unique_ptr<ChargeRecordWriter> record_writer_;
   std::unique_ptr<ContactField> contact_field_;
   std::int64_t field_refreshes_ = 0;
   FieldRefreshCounts field_refresh_counts_;
   double area_correction_pw_ = 1.0, area_correction_pp_ = 1.0;  // c_A per material pair
-  std::int64_t charge_transfers_ = 0;
   std::vector<Vec3> electrostatic_force_N_;  // empty unless electrostatic forces are on
   std::vector<ThreadScratch> scratch_;
-  std::vector<PendingCommit> commit_scratch_;  // CommitChargeTransfers' contacts
   CollisionCounters collisions_;
   double time_s_ = 0.0;
   double vibration_time_s_ = 0.0;
