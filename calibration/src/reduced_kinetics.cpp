@@ -1,6 +1,5 @@
-// The reduced forward model: the DEM's charge commit replayed on a record,
-// with the field approximation stated in reduced_kinetics.hpp; and the
-// records' HDF5 cache.
+// The reduced forward model: the DEM's charge commit replayed on a charge record (the field
+// approximation is stated in reduced_kinetics.hpp), and the records' HDF5 cache.
 #include "tribo/calibration/reduced_kinetics.hpp"
 
 #include <H5Cpp.h>

@@ -1,6 +1,5 @@
-// Half Verlet list with a skin, built from the cell list in one pass into
-// per-thread buffers that are joined in row order, so the list does not
-// depend on the number of threads.
+// Half Verlet list with a skin, built from the cell list in one pass into per-thread
+// buffers joined in row order (so the list does not depend on the number of threads).
 #include "tribo/dem/neighbor_list.hpp"
 
 #include "parallel.hpp"

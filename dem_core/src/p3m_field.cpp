@@ -1,6 +1,5 @@
-// P3M field of point charges: Gaussian-split pairs within a cutoff on a cell
-// list, and the long-range part by B-spline spreading, a free-space FFT
-// convolution on a padded mesh and B-spline differentiation.
+// P3M field of point charges: Gaussian-split pairs within a cutoff on a cell list; the long
+// range by B-spline spreading, a free-space FFT convolution and B-spline differentiation.
 #include "tribo/dem/p3m_field.hpp"
 
 #include <omp.h>

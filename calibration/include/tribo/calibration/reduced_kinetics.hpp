@@ -11,7 +11,10 @@
 //   that force moves the spheres during the run is not replayed.
 // - The charge model is the DEM's, step for step: the same implicit update,
 //   the same sub-models (relaxation, breakdown cap, contamination factor,
-//   initial charge), in the recorded order.
+//   initial charge), in the recorded order. Both call the same dem_core
+//   pieces: dem::WallIncrement with dem::SelfFieldPerCharge, dem::PairIncrement,
+//   dem::ChargeRelaxation with dem::Decay, dem::CountWallImpact and
+//   dem::ChargeKeptUnderCap_C.
 // - The field at a contact is the one approximation. Its own patch's part
 //   and the sphere's self and image field are exact; the rest, from the
 //   other particles and from the other patches, is the field the DEM found
