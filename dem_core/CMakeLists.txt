@@ -3,9 +3,11 @@
 add_library(tribo_dem_core
   src/capillary_bridge.cpp
   src/cell_list.cpp
+  src/charge_commit.cpp
   src/charge_histogram.cpp
   src/charge_mechanisms.cpp
   src/charge_record.cpp
+  src/charge_record_writer.cpp
   src/charge_transfer.cpp
   src/contact_field.cpp
   src/container.cpp
