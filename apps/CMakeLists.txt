@@ -1,7 +1,5 @@
-# The tribocal command-line program. tribocal_app holds the config reading and
-# the subcommands so that the tests can drive them; main.cpp only parses arguments.
+# The tribocal command-line program. tribocal_app holds the subcommands so that the tests can drive them; main.cpp only parses arguments.
 add_library(tribocal_app
-  tribocal/simulate_config.cpp
   tribocal/simulate_command.cpp
   tribocal/fit_command.cpp
   tribocal/diagnose_command.cpp
@@ -12,7 +10,7 @@ add_library(tribocal_app
 target_include_directories(tribocal_app PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(tribocal_app
   PUBLIC tribo::dem_core tribo::calibration
-  PRIVATE tomlplusplus::tomlplusplus nlohmann_json::nlohmann_json)
+  PRIVATE nlohmann_json::nlohmann_json)
 
 # The build's identity, part of the response cache's keys (a simulator
 # changed since a response was cached must not reuse it): the git

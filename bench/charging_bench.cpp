@@ -40,7 +40,7 @@
 #include "tribo/dem/p3m_field.hpp"
 #include "tribo/dem/insertion.hpp"
 #include "tribo/dem/simulation.hpp"
-#include "tribocal/simulate_config.hpp"
+#include "tribo/dem/bed_config.hpp"
 #include "bench_support.hpp"
 
 namespace {
@@ -152,7 +152,7 @@ void TimeRefresh(const dem::SimulationOptions& o, const dem::Simulation& sim, in
 }
 
 void BedBenchmark(const Args& args) {
-  const app::SimulateConfig config = app::ReadSimulateConfig(args.config);
+  const dem::BedConfig config = dem::ReadBedConfig(args.config);
   dem::SimulationOptions base = config.simulation;
   base.num_threads = args.threads;
   if (args.margin_m > 0.0) base.charging.near_field_margin_m = args.margin_m;

@@ -34,7 +34,7 @@
 #include "tribo/dem/insertion.hpp"
 #include "tribo/dem/simulation.hpp"
 #include "tribo/dem/state_archive.hpp"
-#include "tribocal/simulate_config.hpp"
+#include "tribo/dem/bed_config.hpp"
 #include "bench_support.hpp"
 
 namespace {
@@ -96,7 +96,7 @@ double TimeBlock(dem::Simulation& sim, long steps) {
 int main(int argc, char** argv) {
   const Args args = Parse(argc, argv);
   try {
-    const app::SimulateConfig config = app::ReadSimulateConfig(args.config);
+    const dem::BedConfig config = dem::ReadBedConfig(args.config);
     std::printf("# %s, %d thread(s), warm-up %ld vibrated steps, %d blocks of %ld steps\n", args.config.c_str(),
                 args.threads, args.warmup, args.blocks, args.steps);
     std::printf("%8s %8s %14s %14s %8s %10s", "N", "R [mm]", "ns/p-step min", "ns/p-step med", "builds",

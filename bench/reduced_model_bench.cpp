@@ -30,8 +30,7 @@
 #include "tribo/calibration/dem_response.hpp"
 #include "tribo/calibration/experiment_table.hpp"
 #include "tribo/calibration/reduced_kinetics.hpp"
-#include "tribocal/fit_command.hpp"
-#include "tribocal/simulate_config.hpp"
+#include "tribo/dem/bed_config.hpp"
 
 namespace {
 
@@ -84,7 +83,7 @@ dem::MechanismSetting Setting(const std::string& keyword, std::vector<double> va
 // (ReducedChargingModel::SeriesAt) or, direct, a replay per Delta phi and
 // record side by side; returns a checksum.
 double TableEvaluation(const calibration::ReducedChargingModel& model, const calibration::ExperimentTable& table,
-                       const std::map<calibration::BedCondition, double>& longest, const app::SimulateConfig& config,
+                       const std::map<calibration::BedCondition, double>& longest, const dem::BedConfig& config,
                        const dem::ChargeMechanisms& mechanisms, bool direct) {
   const auto humidities = table.RelativeHumidities();
   std::vector<double> phis;
@@ -111,7 +110,7 @@ double TableEvaluation(const calibration::ReducedChargingModel& model, const cal
 }
 
 double BreakdownEvaluation(const calibration::ReducedChargingModel& model, const calibration::ExperimentTable& table,
-                           const std::map<calibration::BedCondition, double>& longest, const app::SimulateConfig& config,
+                           const std::map<calibration::BedCondition, double>& longest, const dem::BedConfig& config,
                            double field_V_per_m, bool direct) {
   const std::vector<dem::MechanismSetting> settings = {Setting("breakdown", {field_V_per_m})};
   return TableEvaluation(model, table, longest, config, dem::ChargeMechanisms(dem::MakeSubModels(settings, 50.0)), direct);
@@ -129,7 +128,7 @@ void PrintRow(const std::string& name, const std::vector<double>& times, double 
 // repeat); and later evaluations as a search makes them, at E_bd 1 % apart
 // (a new node now and then).
 void BreakdownRows(const calibration::ReducedChargingModel& model, const calibration::ExperimentTable& table,
-                   const std::map<calibration::BedCondition, double>& longest, const app::SimulateConfig& config,
+                   const std::map<calibration::BedCondition, double>& longest, const dem::BedConfig& config,
                    double field_V_per_m, int repeats, double dem_total_s) {
   std::vector<double> direct, first, later;
   double checksum = 0.0;
@@ -160,8 +159,8 @@ void BreakdownRows(const calibration::ReducedChargingModel& model, const calibra
 
 int main(int argc, char** argv) {
   const Args args = Parse(argc, argv);
-  const app::SimulateConfig config = app::ReadSimulateConfig(args.config);
-  const calibration::DemBed bed = app::BedFromConfig(config, args.threads);
+  const dem::BedConfig config = dem::ReadBedConfig(args.config);
+  const calibration::DemBed bed = calibration::BedFromConfig(config, args.threads);
   const calibration::ExperimentTable table = calibration::ReadExperimentTable(args.table);
   std::map<calibration::BedCondition, double> longest;
   for (const auto& m : table.rows)
@@ -174,7 +173,7 @@ int main(int argc, char** argv) {
   double dem_total_s = 0.0;
   for (const auto& [condition, time] : longest) {
     const std::string key = "reduced_model_bench 3\n" + condition.Describe() + "\nthreads " +
-                            std::to_string(args.threads) + "\n" + app::FileText(args.config);
+                            std::to_string(args.threads) + "\n" + config.source_text;
     std::optional<dem::ChargeRecord> record = cache.Load(key), relaxed = cache.Load("relaxation\n" + key);
     double dem_s = -1.0, recording_s = -1.0;
     if (!record) {

@@ -1,6 +1,7 @@
 # tribo::dem_core: particles, contacts, walls, neighbour search, integrator
 # and HDF5 output of the vibrated-bed DEM. Knows nothing of calibration.
 add_library(tribo_dem_core
+  src/bed_config.cpp
   src/cell_list.cpp
   src/charge_histogram.cpp
   src/charge_mechanisms.cpp
@@ -31,7 +32,7 @@ set_target_properties(tribo_dem_core PROPERTIES EXPORT_NAME dem_core)
 target_compile_features(tribo_dem_core PUBLIC cxx_std_20)
 target_link_libraries(tribo_dem_core
   PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX
-  PRIVATE hdf5::hdf5_cpp hdf5::hdf5)
+  PRIVATE hdf5::hdf5_cpp hdf5::hdf5 tomlplusplus::tomlplusplus)
 # The field solver's sums over its interaction lists vectorise only when sqrt
 # need not set errno and a comparison may not trap (nothing here reads errno
 # or enables floating-point traps; the values are the same).

@@ -469,7 +469,7 @@ DiagnoseReport RunDiagnose(const DiagnoseRequest& request) {
   // The bed must be the baseline: a config that switches mechanisms on
   // would hand the diagnosis its answer.
   {
-    const SimulateConfig config = ReadSimulateConfig(request.config_path);
+    const dem::BedConfig config = dem::ReadBedConfig(request.config_path);
     if (!config.mechanisms.empty())
       throw ConfigError(config.Where("charging." + config.mechanisms.front().keyword) + ": diagnose takes the baseline bed; "
                         "[charging." + config.mechanisms.front().keyword +

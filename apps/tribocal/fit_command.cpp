@@ -17,7 +17,7 @@
 #include <sstream>
 
 #include "progress.hpp"
-#include "simulate_config.hpp"
+#include "tribo/dem/bed_config.hpp"
 #include "tribo/calibration/forward_model.hpp"
 #include "tribo/calibration/humidity_curve_fit.hpp"
 #include "tribo/calibration/reduced_kinetics.hpp"
@@ -49,9 +49,9 @@ double Nan() { return std::numeric_limits<double>::quiet_NaN(); }
 FitInputs ReadInputs(const FitRequest& request) {
   FitInputs in;
   in.table = calibration::ReadExperimentTable(request.table_path, request.sigma);
-  in.config = ReadSimulateConfig(request.config_path);
-  in.config_text = FileText(request.config_path);
-  const SimulateConfig& c = in.config;
+  in.config = dem::ReadBedConfig(request.config_path);
+  in.config_text = in.config.source_text;
+  const dem::BedConfig& c = in.config;
   if (c.insertion_method != "random")
     throw ConfigError(c.Where("insertion.method") + ": insertion.method must be \"random\" for a fit (the bed is "
                       "built anew for each mass loading of the table); got \"" + c.insertion_method + "\"");
@@ -65,7 +65,7 @@ FitInputs ReadInputs(const FitRequest& request) {
     throw ConfigError("--forward-model must be \"coupled\" or \"reduced\"; got \"" + request.forward_model + "\"");
   if (request.realizations < 1 || request.realizations > 100)
     throw ConfigError("--realizations must be in [1, 100]; got " + std::to_string(request.realizations));
-  in.bed = BedFromConfig(c, request.threads);
+  in.bed = calibration::BedFromConfig(c, request.threads);
   // A humidity whose readings are all at time 0 says nothing of Delta phi
   // (no charge has moved yet).
   for (const double rh : in.table.RelativeHumidities()) {
@@ -833,24 +833,6 @@ std::string FileText(const std::string& path) {
   std::ostringstream text;
   text << in.rdbuf();
   return text.str();
-}
-
-calibration::DemBed BedFromConfig(const SimulateConfig& config, std::optional<int> threads) {
-  calibration::DemBed bed;
-  bed.simulation = config.simulation;
-  if (threads) {
-    if (*threads < 0 || *threads > 1024)
-      throw ConfigError("--threads must be in [0, 1024] (0: all cores); got " + std::to_string(*threads));
-    bed.simulation.num_threads = *threads == 0 ? omp_get_max_threads() : *threads;
-  }
-  bed.insertion = config.insertion;
-  bed.mean_sphere_mass_kg = config.mean_sphere_mass_kg;
-  bed.settle_time_s = config.settle_time_s;
-  bed.sample_interval_s = config.output.sample_interval_s;
-  // The mechanisms travel with their humidity laws, resolved per run.
-  bed.mechanisms = config.mechanisms;
-  bed.simulation.charging.mechanisms.clear();
-  return bed;
 }
 
 FitReport RunFit(const FitRequest& request) {

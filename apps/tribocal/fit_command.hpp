@@ -9,7 +9,7 @@
 #include <vector>
 
 #include "tribo/calibration/dem_response.hpp"
-#include "simulate_config.hpp"
+#include "tribo/dem/bed_config.hpp"
 #include "tribo/calibration/experiment_table.hpp"
 
 namespace tribo::app {
@@ -56,10 +56,6 @@ struct FitReport {
   bool fidelity_flagged = false;          // above 0.5 sigma RMS
   bool wrote_results = true;              // false on the ranks other than 0
 };
-
-// The bed of a `tribocal simulate` config as the calibration runs it;
-// `threads` replaces run.threads (0: all cores; in [0, 1024]).
-calibration::DemBed BedFromConfig(const SimulateConfig& config, std::optional<int> threads);
 
 // Makes `dir` if needed and checks that a file can be written in it
 // (InputError naming --cache and `what` otherwise); nothing for "".

@@ -14,7 +14,7 @@
 #include <vector>
 
 #include "fit_command.hpp"
-#include "simulate_config.hpp"
+#include "tribo/dem/bed_config.hpp"
 #include "tribo/calibration/dem_response.hpp"
 #include "tribo/calibration/experiment_table.hpp"
 #include "tribo/calibration/forward_model.hpp"
@@ -26,7 +26,7 @@ namespace tribo::app {
 // Everything a fit reads, checked before any simulation starts.
 struct FitInputs {
   calibration::ExperimentTable table;
-  SimulateConfig config;
+  dem::BedConfig config;
   std::string config_text;
   calibration::DemBed bed;
   std::map<calibration::BedCondition, double> longest_time_s;  // per bed condition of the table

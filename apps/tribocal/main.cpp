@@ -12,7 +12,7 @@
 #include "fit_command.hpp"
 #include "simulate_command.hpp"
 #include "synthesize_command.hpp"
-#include "simulate_config.hpp"
+#include "tribo/dem/bed_config.hpp"
 #include "tribo/calibration/run_group.hpp"
 #include "tribo/dem/errors.hpp"
 
@@ -226,7 +226,7 @@ int main(int argc, char** argv) {
                   synth.table_path.c_str(), synth.answer_key_path.c_str());
     }
     if (simulate->parsed()) {
-      const auto config = tribo::app::ReadSimulateConfig(config_path);
+      const auto config = tribo::dem::ReadBedConfig(config_path);
       if (!output.empty()) overrides.output_directory = output;
       if (simulate->count("--threads")) overrides.threads = threads;
       overrides.progress = !quiet;

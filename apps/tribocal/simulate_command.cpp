@@ -26,6 +26,7 @@
 #include <vector>
 
 #include "progress.hpp"
+#include "tribo/calibration/text.hpp"
 #include "tribo/dem/charge_histogram.hpp"
 #include "tribo/dem/errors.hpp"
 #include "tribo/dem/hdf5_output.hpp"
@@ -264,13 +265,6 @@ struct RunProgress {
   }
 };
 
-std::string FileText(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::ostringstream text;
-  text << in.rdbuf();
-  return text.str();
-}
-
 long PeakRssKiB() {
   rusage usage{};
   getrusage(RUSAGE_SELF, &usage);
@@ -278,13 +272,6 @@ long PeakRssKiB() {
 }
 
 std::int64_t Steps(double time_s, double dt) { return std::llround(time_s / dt); }
-
-// The shortest text that reads back as the same double, for the attributes.
-std::string RoundTripText(double value) {
-  char text[32];
-  const auto result = std::to_chars(text, text + sizeof(text), value);
-  return std::string(text, result.ptr);
-}
 
 void WritePlot(const RunFolder& staging, bool charging) {
   const fs::path script = staging.File("bed.gnuplot");
@@ -326,7 +313,7 @@ void WritePlot(const RunFolder& staging, bool charging) {
 
 }  // namespace
 
-SimulateReport RunSimulate(const SimulateConfig& config, const SimulateOverrides& overrides) {
+SimulateReport RunSimulate(const dem::BedConfig& config, const SimulateOverrides& overrides) {
   // From here on SIGINT/SIGTERM stop the run at its next sample, with a checkpoint.
   StopSignals stop_signals;
   dem::SimulationOptions options = config.simulation;
@@ -409,12 +396,12 @@ SimulateReport RunSimulate(const SimulateConfig& config, const SimulateOverrides
   attributes.emplace_back("tribocal.threads", std::to_string(options.num_threads));
   attributes.emplace_back("tribocal.frame", "container frame; z_c(t) = A sin(omega t_vib), t_vib from the end of settling");
   attributes.emplace_back("tribocal.particle_count", std::to_string(num_particles));
-  attributes.emplace_back("tribocal.mean_sphere_mass_kg", RoundTripText(mean_sphere_mass_kg));
-  attributes.emplace_back("tribocal.loaded_mass_g", RoundTripText(1e3 * loaded_mass_kg));
+  attributes.emplace_back("tribocal.mean_sphere_mass_kg", calibration::RoundTripText(mean_sphere_mass_kg));
+  attributes.emplace_back("tribocal.loaded_mass_g", calibration::RoundTripText(1e3 * loaded_mass_kg));
   if (charging.enabled) {
-    attributes.emplace_back("tribocal.work_function_difference_eV", RoundTripText(charging.work_function_difference_eV));
+    attributes.emplace_back("tribocal.work_function_difference_eV", calibration::RoundTripText(charging.work_function_difference_eV));
     if (config.relative_humidity_percent)
-      attributes.emplace_back("tribocal.relative_humidity_percent", RoundTripText(*config.relative_humidity_percent));
+      attributes.emplace_back("tribocal.relative_humidity_percent", calibration::RoundTripText(*config.relative_humidity_percent));
     attributes.emplace_back("tribocal.work_function_difference_source",
                             config.relative_humidity_percent
                                 ? "charging.humidity_curve at charging.relative_humidity_percent (piecewise linear)"
@@ -433,7 +420,7 @@ SimulateReport RunSimulate(const SimulateConfig& config, const SimulateOverrides
 
   // The checkpoint names what it belongs to: the config as written and the
   // thread count (the force sums' order, hence the bits, depend on it).
-  const std::string config_text = FileText(config.source_path);
+  const std::string& config_text = config.source_text;
   std::vector<dem::BedDiagnostics> samples;
   RunProgress progress;
   if (staging.resuming()) {

@@ -6,7 +6,7 @@
 #include <stdexcept>
 #include <string>
 
-#include "simulate_config.hpp"
+#include "tribo/dem/bed_config.hpp"
 
 namespace tribo::app {
 
@@ -56,6 +56,6 @@ struct SimulateReport {
 // output.checkpoint_interval_s of wall time and on SIGINT/SIGTERM) and its
 // frames; it stays when the run is killed or interrupted, so that
 // overrides.resume can continue it bit for bit, and goes when the run ends.
-SimulateReport RunSimulate(const SimulateConfig& config, const SimulateOverrides& overrides);
+SimulateReport RunSimulate(const dem::BedConfig& config, const SimulateOverrides& overrides);
 
 }  // namespace tribo::app

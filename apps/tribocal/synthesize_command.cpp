@@ -7,7 +7,7 @@
 #include <sstream>
 
 #include "progress.hpp"
-#include "simulate_config.hpp"
+#include "tribo/dem/bed_config.hpp"
 #include "fit_command.hpp"
 #include "tribo/calibration/run_group.hpp"
 #include "tribo/calibration/text.hpp"
@@ -55,7 +55,7 @@ void WriteAtomically(const std::string& path, const std::string& text) {
 
 // Everything checked before the first run (on every rank, so that an error
 // all meet is told once); the files only on the rank that writes them.
-void CheckRequest(const SimulateConfig& config, const SynthesizeRequest& request, bool writer) {
+void CheckRequest(const dem::BedConfig& config, const SynthesizeRequest& request, bool writer) {
   if (!config.humidity_curve)
     throw ConfigError(config.Where("charging.humidity_curve") +
                       ": synthesize needs [charging.humidity_curve] (with charging.relative_humidity_percent): "
@@ -69,7 +69,7 @@ void CheckRequest(const SimulateConfig& config, const SynthesizeRequest& request
       throw ConfigError(config.Where("charging.humidity_curve") + ": --rh " + Text(rh) +
                         " is outside the true curve's range [" + Text(config.humidity_curve->min_rh_percent()) + ", " +
                         Text(config.humidity_curve->max_rh_percent()) + "] %");
-  const calibration::DemBed bed = BedFromConfig(config, request.threads);
+  const calibration::DemBed bed = calibration::BedFromConfig(config, request.threads);
   const double longest = *std::max_element(o.time_s.begin(), o.time_s.end());
   for (const double rh : o.rh_percent)
     for (const double m : o.mass_loading_g)
@@ -101,22 +101,22 @@ std::string RunsDirectory(const SynthesizeRequest& request) {
 SynthesizeReport RunSynthesize(const SynthesizeRequest& request) {
   const calibration::RunGroup group = calibration::RunGroup::World();
   std::exception_ptr error;
-  std::optional<SimulateConfig> read;
+  std::optional<dem::BedConfig> read;
   try {
-    read.emplace(ReadSimulateConfig(request.config_path));
+    read.emplace(dem::ReadBedConfig(request.config_path));
     CheckRequest(*read, request, group.is_root());
     ProbeWritableFolder(RunsDirectory(request), "the folder of finished runs", group.rank());
   } catch (...) {
     error = std::current_exception();
   }
   group.Check(error);
-  const SimulateConfig& config = *read;
+  const dem::BedConfig& config = *read;
 
-  const calibration::DemBed bed = BedFromConfig(config, request.threads);
+  const calibration::DemBed bed = calibration::BedFromConfig(config, request.threads);
   const calibration::ResponseCache cache(RunsDirectory(request), "q_per_m_uC_per_kg");
   const calibration::SyntheticRunCache runs{&cache, "tribocal synthesize run 1\nbuild " TRIBOCAL_BUILD_ID "\nthreads " +
                                                         std::to_string(bed.simulation.num_threads) + "\nconfig:\n" +
-                                                        FileText(request.config_path)};
+                                                        config.source_text};
   SynthesizeReport report;
   report.runs = static_cast<int>(request.table.rh_percent.size() * request.table.mass_loading_g.size());
   std::unique_ptr<ProgressBar> bar;

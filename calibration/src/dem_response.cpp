@@ -1,5 +1,7 @@
 #include "tribo/calibration/dem_response.hpp"
 
+#include <omp.h>
+
 #include <algorithm>
 #include <cmath>
 #include <sstream>
@@ -165,6 +167,24 @@ ChargingResponse SimulateChargingResponse(const DemBed& bed, const BedCondition&
                                           const std::function<void(std::int64_t, std::int64_t)>& progress) {
   ChargeSeries at_1_eV = SimulateChargeSeries(bed, condition, 1.0, experiment_time_s, std::nullopt, progress);
   return {std::move(at_1_eV.time_s), std::move(at_1_eV.q_per_m_uC_per_kg)};
+}
+
+DemBed BedFromConfig(const dem::BedConfig& config, std::optional<int> threads) {
+  DemBed bed;
+  bed.simulation = config.simulation;
+  if (threads) {
+    if (*threads < 0 || *threads > 1024)
+      throw ConfigError("--threads must be in [0, 1024] (0: all cores); got " + std::to_string(*threads));
+    bed.simulation.num_threads = *threads == 0 ? omp_get_max_threads() : *threads;
+  }
+  bed.insertion = config.insertion;
+  bed.mean_sphere_mass_kg = config.mean_sphere_mass_kg;
+  bed.settle_time_s = config.settle_time_s;
+  bed.sample_interval_s = config.output.sample_interval_s;
+  // The mechanisms travel with their humidity laws, resolved per run.
+  bed.mechanisms = config.mechanisms;
+  bed.simulation.charging.mechanisms.clear();
+  return bed;
 }
 
 }  // namespace tribo::calibration

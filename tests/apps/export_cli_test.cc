@@ -9,7 +9,7 @@
 
 #include "simulate_test_support.hpp"
 #include "tribo/calibration/humidity_curve_fit.hpp"
-#include "tribocal/simulate_config.hpp"
+#include "tribo/dem/bed_config.hpp"
 
 namespace tribo::app::testing {
 namespace {
@@ -96,7 +96,7 @@ TEST_F(ExportCli, TheTomlFormIsWhatSimulateReads) {
                         .Set("charging.humidity_curve", "rh_percent", rh_line)
                         .Set("charging.humidity_curve", "work_function_difference_eV", phi_line)
                         .Render());
-  const SimulateConfig c = ReadSimulateConfig(config.string());
+  const dem::BedConfig c = dem::ReadBedConfig(config.string());
   const auto [form, p] = SelectedCurve();
   ASSERT_TRUE(c.humidity_curve.has_value());
   EXPECT_DOUBLE_EQ(c.humidity_curve->min_rh_percent(), 10.0);

@@ -8,7 +8,7 @@
 #include <cmath>
 
 #include "../apps/simulate_test_support.hpp"
-#include "tribocal/simulate_config.hpp"
+#include "tribo/dem/bed_config.hpp"
 #include "tribo/calibration/response_cache.hpp"
 #include "tribo/calibration/synthetic_table.hpp"
 #include "tribo/calibration/work_function_fit.hpp"
@@ -24,7 +24,7 @@ ConfigText ChargingBed() { return ConfigText::SmallCalibrationBed(); }
 
 DemBed BedOf(const ConfigText& text, const TempFolder& tmp) {
   app::testing::WriteText(tmp.config(), text.Render());
-  const app::SimulateConfig c = app::ReadSimulateConfig(tmp.config().string());
+  const dem::BedConfig c = dem::ReadBedConfig(tmp.config().string());
   DemBed bed;
   bed.simulation = c.simulation;
   bed.insertion = c.insertion;

@@ -10,8 +10,7 @@
 
 #include "../apps/simulate_test_support.hpp"
 #include "tribo/calibration/dem_response.hpp"
-#include "tribocal/fit_command.hpp"
-#include "tribocal/simulate_config.hpp"
+#include "tribo/dem/bed_config.hpp"
 
 namespace tribo::calibration {
 namespace {
@@ -40,7 +39,7 @@ class DiagnosisOnReplayedTables : public ::testing::Test {
     ConfigText text = ConfigText::SmallCalibrationBed();
     text.Set("insertion", "z_max_m", "0.014");
     app::testing::WriteText(tmp.config(), text.Render());
-    const DemBed bed = app::BedFromConfig(app::ReadSimulateConfig(tmp.config().string()), 1);
+    const DemBed bed = calibration::BedFromConfig(dem::ReadBedConfig(tmp.config().string()), 1);
     ReducedChargingModel::Records records;
     for (const double mass : {0.05, 0.1}) {
       auto record = std::make_shared<dem::ChargeRecord>();

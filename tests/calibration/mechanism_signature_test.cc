@@ -6,8 +6,7 @@
 #include <cmath>
 
 #include "../apps/simulate_test_support.hpp"
-#include "tribocal/fit_command.hpp"
-#include "tribocal/simulate_config.hpp"
+#include "tribo/dem/bed_config.hpp"
 #include "tribo/calibration/dem_response.hpp"
 
 namespace tribo::calibration {
@@ -23,7 +22,7 @@ DemBed BedWith(const TempFolder& tmp, const std::function<void(ConfigText&)>& me
   text.Set("insertion", "z_max_m", "0.014");
   mechanisms(text);
   app::testing::WriteText(tmp.config(), text.Render());
-  return app::BedFromConfig(app::ReadSimulateConfig(tmp.config().string()), 1);
+  return calibration::BedFromConfig(dem::ReadBedConfig(tmp.config().string()), 1);
 }
 
 double LateQPerM(const DemBed& bed, double mass_g) {

@@ -12,8 +12,7 @@
 #include <memory>
 
 #include "../apps/simulate_test_support.hpp"
-#include "tribocal/fit_command.hpp"
-#include "tribocal/simulate_config.hpp"
+#include "tribo/dem/bed_config.hpp"
 #include "tribo/calibration/dem_response.hpp"
 #include "tribo/dem/errors.hpp"
 
@@ -32,7 +31,7 @@ DemBed SmallBed(const TempFolder& tmp, const char* charging_key = nullptr, const
   text.Set("insertion", "z_max_m", "0.014");
   if (charging_key) text.Set("charging", charging_key, value);
   app::testing::WriteText(tmp.config(), text.Render());
-  return app::BedFromConfig(app::ReadSimulateConfig(tmp.config().string()), 1);
+  return calibration::BedFromConfig(dem::ReadBedConfig(tmp.config().string()), 1);
 }
 
 dem::ChargeRecord RecordOf(const DemBed& bed, double mass_g) {
@@ -338,7 +337,7 @@ TEST(ReducedKinetics, TheRecordListsNearSpheresAndWhereSummedPairsApply) {
   text.Set("insertion", "z_max_m", "0.014");
   text.Set("output", "sample_interval_s", "5.0e-3");
   app::testing::WriteText(tmp.config(), text.Render());
-  const DemBed bed = app::BedFromConfig(app::ReadSimulateConfig(tmp.config().string()), 1);
+  const DemBed bed = calibration::BedFromConfig(dem::ReadBedConfig(tmp.config().string()), 1);
   const dem::ChargeRecord record = RecordOf(bed, 0.05);
   ASSERT_EQ(record.Validate(), "");
   EXPECT_GT(record.near_source.size(), 0u);

@@ -15,8 +15,7 @@
 #include <memory>
 #include <string>
 
-#include "tribocal/fit_command.hpp"
-#include "tribocal/simulate_config.hpp"
+#include "tribo/dem/bed_config.hpp"
 #include "tribo/calibration/dem_response.hpp"
 #include "tribo/calibration/experiment_table.hpp"
 #include "tribo/calibration/reduced_kinetics.hpp"
@@ -29,8 +28,8 @@ constexpr double kTime_s = 50.0;
 const double kTimes_s[] = {10.0, 20.0, 30.0, 40.0, 50.0};
 
 const DemBed& Bed() {
-  static const DemBed bed = app::BedFromConfig(
-      app::ReadSimulateConfig(std::string(TRIBOCAL_SOURCE_DIR) + "/data/configs/calibration_bed.toml"), 2);
+  static const DemBed bed = calibration::BedFromConfig(
+      dem::ReadBedConfig(std::string(TRIBOCAL_SOURCE_DIR) + "/data/configs/calibration_bed.toml"), 2);
   return bed;
 }
 

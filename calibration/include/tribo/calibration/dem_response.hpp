@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "tribo/calibration/forward_model.hpp"
+#include "tribo/dem/bed_config.hpp"
 #include "tribo/dem/charge_mechanisms.hpp"
 #include "tribo/dem/insertion.hpp"
 #include "tribo/dem/simulation.hpp"
@@ -32,6 +33,11 @@ struct DemBed {
   // the fidelity check) take them: the linear response is the baseline's.
   std::vector<dem::MechanismSetting> mechanisms;
 };
+
+// The bed of a bed config (dem::ReadBedConfig) as the calibration runs it;
+// `threads` replaces run.threads (0: all cores; in [0, 1024]). Throws
+// tribo::ConfigError for threads outside that range.
+DemBed BedFromConfig(const dem::BedConfig& config, std::optional<int> threads);
 
 // Empty when q/m(t) of the bed is exactly proportional to Delta phi: charging
 // on, no electrostatic force on the mechanics (it would make the trajectory

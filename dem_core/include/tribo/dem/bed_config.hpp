@@ -1,5 +1,6 @@
-// Reading a `tribocal simulate` TOML config into the DEM core's plain structs.
-// Every error names the file, the line (when the key is in the file), the key,
+// The bed config (the TOML file every `tribocal` command takes) read into the
+// DEM core's plain structs, so that any program built on the library loads the
+// same files. Every error names the file, the line (when the key is in the file), the key,
 // the allowed range and the value received.
 #pragma once
 
@@ -14,9 +15,9 @@
 #include "tribo/dem/insertion.hpp"
 #include "tribo/dem/simulation.hpp"
 
-namespace tribo::app {
+namespace tribo::dem {
 
-struct OutputOptions {
+struct BedOutputOptions {
   std::string directory = "results/simulate";  // created if missing; must be writable
   double sample_interval_s = 4.0e-4;           // time-series sampling, >= time step
   double snapshot_interval_s = 0.01;           // particle snapshots; 0 = none
@@ -30,8 +31,9 @@ struct OutputOptions {
   double checkpoint_interval_s = 300.0;
 };
 
-struct SimulateConfig {
+struct BedConfig {
   std::string source_path;                 // the TOML file read
+  std::string source_text;                 // its bytes as read (what identifies the bed in cache keys)
   dem::SimulationOptions simulation;
   dem::InsertionOptions insertion;
   std::string insertion_method = "random";  // "random" or "file"
@@ -53,7 +55,7 @@ struct SimulateConfig {
   std::vector<dem::MechanismSetting> mechanisms;
   double settle_time_s = 0.05;             // vibration off, >= 0
   double vibration_time_s = 0.1;           // vibration on, >= 0
-  OutputOptions output;
+  BedOutputOptions output;
   dem::RunAttributes attributes;           // every key as given, for the result files
   std::map<std::string, int> key_lines;    // line of each dotted key given in the file
 
@@ -64,6 +66,6 @@ struct SimulateConfig {
 };
 
 // Throws ConfigError.
-SimulateConfig ReadSimulateConfig(const std::string& path);
+BedConfig ReadBedConfig(const std::string& path);
 
-}  // namespace tribo::app
+}  // namespace tribo::dem

@@ -1,12 +1,13 @@
-// TOML reader for `tribocal simulate`: a schema of the allowed keys per table,
+// The bed-config TOML reader (bed_config.hpp): a schema of the allowed keys per table,
 // type checks with file:line messages, then the library's own Validate().
-#include "simulate_config.hpp"
+#include "tribo/dem/bed_config.hpp"
 
 #include <omp.h>
 
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <fstream>
 #include <limits>
 #include <map>
 #include <optional>
@@ -17,7 +18,7 @@
 
 #include "tribo/dem/errors.hpp"
 
-namespace tribo::app {
+namespace tribo::dem {
 
 namespace {
 
@@ -208,7 +209,7 @@ class Reader {
 
 // Delta phi directly (charging.work_function_difference_eV) or from the
 // relative humidity through a tabulated curve; exactly one of the two.
-void ReadWorkFunctionDifference(Reader& in, SimulateConfig& c) {
+void ReadWorkFunctionDifference(Reader& in, BedConfig& c) {
   auto& ch = c.simulation.charging;
   const bool has_dphi = in.Find("charging.work_function_difference_eV") != nullptr;
   const bool has_rh = in.Find("charging.relative_humidity_percent") != nullptr;
@@ -265,7 +266,7 @@ void ReadWorkFunctionDifference(Reader& in, SimulateConfig& c) {
 // number, an array over the table's rh_percent, or a value at RH 0 with
 // <name>_rh_scale_percent (value exp(-RH / scale)); resolved at the run's
 // humidity into simulation.charging.mechanisms.
-void ReadMechanisms(Reader& in, SimulateConfig& c) {
+void ReadMechanisms(Reader& in, BedConfig& c) {
   for (const auto& spec : dem::MechanismRegistry()) {
     const std::string table = "charging." + spec.keyword;
     if (!in.Find(table)) continue;
@@ -324,7 +325,7 @@ void ReadMechanisms(Reader& in, SimulateConfig& c) {
 
 // insertion.count from particles.mass_loading_g: the nearest integer to the
 // mass over the mean sphere mass of the radius distribution, at least 1.
-void CountFromMass(Reader& in, SimulateConfig& c) {
+void CountFromMass(Reader& in, BedConfig& c) {
   const double density = c.simulation.particle_material.density_kg_per_m3;
   const double r_min = c.insertion.radius_min_m, r_max = c.insertion.radius_max_m;
   const bool valid = density > 0.0 && std::isfinite(density) && r_min > 0.0 && r_max >= r_min &&
@@ -355,7 +356,7 @@ void CountFromMass(Reader& in, SimulateConfig& c) {
 
 }  // namespace
 
-SimulateConfig ReadSimulateConfig(const std::string& path) {
+BedConfig ReadBedConfig(const std::string& path) {
   std::error_code ec;
   if (!std::filesystem::is_regular_file(path, ec))
     throw ConfigError(path + ": cannot open the config file (" +
@@ -375,8 +376,14 @@ SimulateConfig ReadSimulateConfig(const std::string& path) {
   Reader in(path, std::move(root));
   in.CheckKeys();
 
-  SimulateConfig c;
+  BedConfig c;
   c.source_path = path;
+  {
+    std::ifstream bytes(path, std::ios::binary);
+    std::ostringstream text;
+    text << bytes.rdbuf();
+    c.source_text = text.str();
+  }
   auto& s = c.simulation;
   auto& ins = c.insertion;
 
@@ -562,12 +569,12 @@ SimulateConfig ReadSimulateConfig(const std::string& path) {
   return c;
 }
 
-std::string SimulateConfig::Where(const std::string& dotted_key) const {
+std::string BedConfig::Where(const std::string& dotted_key) const {
   const auto it = key_lines.find(dotted_key);
   return it == key_lines.end() ? source_path : source_path + ":" + std::to_string(it->second);
 }
 
-std::string SimulateConfig::Locate(const std::string& message) const {
+std::string BedConfig::Locate(const std::string& message) const {
   // The key is the first word that looks like table.key (e.g. "run.time_step_s").
   std::istringstream words(message);
   std::string word;
@@ -579,4 +586,4 @@ std::string SimulateConfig::Locate(const std::string& message) const {
   return source_path + ": " + message;
 }
 
-}  // namespace tribo::app
+}  // namespace tribo::dem

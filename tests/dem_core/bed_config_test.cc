@@ -1,4 +1,4 @@
-// ReadSimulateConfig: every bad config is one tribo::ConfigError whose text
+// dem::ReadBedConfig (tribo/dem/bed_config.hpp): every bad config is one tribo::ConfigError whose text
 // names the file, the line (when the key is in the file), the key, the
 // allowed range and the value received. Exact texts are checked here; the
 // exit codes and the absence of output are checked in simulate_cli_test.cc.
@@ -11,18 +11,21 @@
 #include <tuple>
 #include <vector>
 
-#include "simulate_test_support.hpp"
+#include "../apps/simulate_test_support.hpp"
 #include "tribo/dem/errors.hpp"
-#include "tribocal/simulate_config.hpp"
+#include "tribo/dem/bed_config.hpp"
 
 namespace tribo::app::testing {
 namespace {
+
+using dem::BedConfig;
+using dem::ReadBedConfig;
 
 // The ConfigError text for `config`, or "" (and a test failure) when it reads.
 std::string ErrorOf(const TempFolder& tmp, const ConfigText& config) {
   WriteText(tmp.config(), config.Render());
   try {
-    ReadSimulateConfig(tmp.config().string());
+    ReadBedConfig(tmp.config().string());
   } catch (const ConfigError& e) {
     return e.what();
   } catch (const std::exception& e) {
@@ -35,10 +38,10 @@ std::string ErrorOf(const TempFolder& tmp, const ConfigText& config) {
 
 std::string At(const TempFolder& tmp, int line) { return tmp.config().string() + ":" + std::to_string(line) + ": "; }
 
-TEST(ReadSimulateConfig, ReadsTheSmallConfig) {
+TEST(ReadBedConfig, ReadsTheSmallConfig) {
   TempFolder tmp;
   WriteText(tmp.config(), ConfigText::Small().Render());
-  const SimulateConfig c = ReadSimulateConfig(tmp.config().string());
+  const BedConfig c = ReadBedConfig(tmp.config().string());
   EXPECT_EQ(c.source_path, tmp.config().string());
   EXPECT_EQ(c.insertion.count, 30);
   EXPECT_DOUBLE_EQ(c.radius_m, 0.5e-3);
@@ -62,26 +65,26 @@ TEST(ReadSimulateConfig, ReadsTheSmallConfig) {
   EXPECT_EQ(fs::path(c.output.directory), tmp.case_dir() / "out");
 }
 
-TEST(ReadSimulateConfig, RelativeParticleFileIsRelativeToTheConfigFolder) {
+TEST(ReadBedConfig, RelativeParticleFileIsRelativeToTheConfigFolder) {
   TempFolder tmp;
   auto config = ConfigText::Small();
   config.Set("insertion", "method", "\"file\"").Set("insertion", "file", "\"../packings/p.txt\"");
   WriteText(tmp.config(), config.Render());
-  const SimulateConfig c = ReadSimulateConfig(tmp.config().string());
+  const BedConfig c = ReadBedConfig(tmp.config().string());
   EXPECT_EQ(c.insertion_method, "file");
   EXPECT_EQ(fs::path(c.particle_file), tmp.root() / "packings" / "p.txt");
 }
 
-TEST(ReadSimulateConfig, AbsoluteOutputDirectoryIsKept) {
+TEST(ReadBedConfig, AbsoluteOutputDirectoryIsKept) {
   TempFolder tmp;
   auto config = ConfigText::Small();
   const fs::path out = tmp.root() / "elsewhere";
   config.Set("output", "directory", TomlString(out.string()));
   WriteText(tmp.config(), config.Render());
-  EXPECT_EQ(fs::path(ReadSimulateConfig(tmp.config().string()).output.directory), out);
+  EXPECT_EQ(fs::path(ReadBedConfig(tmp.config().string()).output.directory), out);
 }
 
-TEST(ReadSimulateConfig, UnknownKeyNamesTheKeyTheTableAndTheAllowedKeys) {
+TEST(ReadBedConfig, UnknownKeyNamesTheKeyTheTableAndTheAllowedKeys) {
   TempFolder tmp;
   auto config = ConfigText::Small();
   config.Set("particles", "colour", "1");
@@ -91,7 +94,7 @@ TEST(ReadSimulateConfig, UnknownKeyNamesTheKeyTheTableAndTheAllowedKeys) {
                 "poisson_ratio, radius_m, radius_max_m, radius_min_m, young_modulus_Pa");
 }
 
-TEST(ReadSimulateConfig, UnknownKeyInASubTable) {
+TEST(ReadBedConfig, UnknownKeyInASubTable) {
   TempFolder tmp;
   auto config = ConfigText::Small();
   config.Set("wall", "density_kg_per_m3", "2500.0");  // the wall's density is not an input
@@ -105,7 +108,7 @@ TEST(ReadSimulateConfig, UnknownKeyInASubTable) {
                                        "friction, restitution");
 }
 
-TEST(ReadSimulateConfig, UnknownTableNamesTheTableAndTheAllowedTables) {
+TEST(ReadBedConfig, UnknownTableNamesTheTableAndTheAllowedTables) {
   TempFolder tmp;
   auto config = ConfigText::Small();
   config.Set("foo", "x", "1");
@@ -118,7 +121,7 @@ TEST(ReadSimulateConfig, UnknownTableNamesTheTableAndTheAllowedTables) {
   EXPECT_NE(ErrorOf(tmp, contact).find("unknown table [contact.particle_lid]; allowed: "), std::string::npos);
 }
 
-TEST(ReadSimulateConfig, MissingKeyNamesTheKeyAndWhatItIs) {
+TEST(ReadBedConfig, MissingKeyNamesTheKeyAndWhatItIs) {
   TempFolder tmp;
   auto config = ConfigText::Small();
   config.Remove("particles", "count");
@@ -128,7 +131,7 @@ TEST(ReadSimulateConfig, MissingKeyNamesTheKeyAndWhatItIs) {
 }
 
 // Every key without a default is required.
-TEST(ReadSimulateConfig, EveryRequiredKeyIsReportedWhenMissing) {
+TEST(ReadBedConfig, EveryRequiredKeyIsReportedWhenMissing) {
   const std::vector<std::pair<std::string, std::string>> required = {
       {"particles", "count"},
       {"particles", "density_kg_per_m3"},
@@ -237,19 +240,19 @@ INSTANTIATE_TEST_SUITE_P(
       return name;
     });
 
-TEST(ReadSimulateConfig, FieldSolverIsBarnesHutUnlessP3MIsAsked) {
+TEST(ReadBedConfig, FieldSolverIsBarnesHutUnlessP3MIsAsked) {
   TempFolder tmp;
   auto config = ConfigText::Small();
   WriteText(tmp.config(), config.Render());
-  EXPECT_EQ(ReadSimulateConfig(tmp.config().string()).simulation.charging.field_solver,
+  EXPECT_EQ(ReadBedConfig(tmp.config().string()).simulation.charging.field_solver,
             dem::ParticleFieldSolver::kBarnesHut);
   config.Set("charging", "field_solver", "\"p3m\"");
   WriteText(tmp.config(), config.Render());
-  EXPECT_EQ(ReadSimulateConfig(tmp.config().string()).simulation.charging.field_solver,
+  EXPECT_EQ(ReadBedConfig(tmp.config().string()).simulation.charging.field_solver,
             dem::ParticleFieldSolver::kP3M);
 }
 
-TEST(ReadSimulateConfig, NearFieldMarginBelowTwoSkinsIsRefused) {
+TEST(ReadBedConfig, NearFieldMarginBelowTwoSkinsIsRefused) {
   // Checked where the skin is known (the whole run's options), for charging runs.
   TempFolder tmp;
   auto config = ConfigText::Small();
@@ -262,12 +265,12 @@ TEST(ReadSimulateConfig, NearFieldMarginBelowTwoSkinsIsRefused) {
       << ErrorOf(tmp, config);
 }
 
-TEST(ReadSimulateConfig, SnapshotIntervalZeroMeansNoSnapshots) {
+TEST(ReadBedConfig, SnapshotIntervalZeroMeansNoSnapshots) {
   TempFolder tmp;
   auto config = ConfigText::Small();
   config.Set("output", "snapshot_interval_s", "0.0");
   WriteText(tmp.config(), config.Render());
-  EXPECT_EQ(ReadSimulateConfig(tmp.config().string()).output.snapshot_interval_s, 0.0);
+  EXPECT_EQ(ReadBedConfig(tmp.config().string()).output.snapshot_interval_s, 0.0);
 }
 
 INSTANTIATE_TEST_SUITE_P(
@@ -283,15 +286,15 @@ INSTANTIATE_TEST_SUITE_P(
         TypeCase{"insertion", "method", "1", "insertion.method must be a string"}),
     [](const auto& info) { return info.param.key + "_" + std::to_string(info.index); });
 
-TEST(ReadSimulateConfig, IntegersAreAcceptedForNumbers) {
+TEST(ReadBedConfig, IntegersAreAcceptedForNumbers) {
   TempFolder tmp;
   auto config = ConfigText::Small();
   config.Set("particles", "density_kg_per_m3", "950");
   WriteText(tmp.config(), config.Render());
-  EXPECT_DOUBLE_EQ(ReadSimulateConfig(tmp.config().string()).simulation.particle_material.density_kg_per_m3, 950.0);
+  EXPECT_DOUBLE_EQ(ReadBedConfig(tmp.config().string()).simulation.particle_material.density_kg_per_m3, 950.0);
 }
 
-TEST(ReadSimulateConfig, InvalidTomlNamesFileAndLine) {
+TEST(ReadBedConfig, InvalidTomlNamesFileAndLine) {
   TempFolder tmp;
   auto config = ConfigText::Small();
   config.Set("contact.particle_particle", "friction", "= 0.3");
@@ -306,11 +309,11 @@ TEST(ReadSimulateConfig, InvalidTomlNamesFileAndLine) {
       << message2;
 }
 
-TEST(ReadSimulateConfig, DuplicateKeyIsInvalidToml) {
+TEST(ReadBedConfig, DuplicateKeyIsInvalidToml) {
   TempFolder tmp;
   WriteText(tmp.config(), ConfigText::Small().Render() + "[particles]\ncount = 40\n");
   try {
-    ReadSimulateConfig(tmp.config().string());
+    ReadBedConfig(tmp.config().string());
     FAIL() << "accepted a config with [particles] twice";
   } catch (const ConfigError& e) {
     EXPECT_NE(std::string(e.what()).find(tmp.config().string() + ":"), std::string::npos) << e.what();
@@ -318,18 +321,18 @@ TEST(ReadSimulateConfig, DuplicateKeyIsInvalidToml) {
   }
 }
 
-TEST(ReadSimulateConfig, MissingConfigFileNamesThePath) {
+TEST(ReadBedConfig, MissingConfigFileNamesThePath) {
   TempFolder tmp;
   const fs::path missing = tmp.case_dir() / "no_such.toml";
   try {
-    ReadSimulateConfig(missing.string());
+    ReadBedConfig(missing.string());
     FAIL() << "read a missing file";
   } catch (const ConfigError& e) {
     EXPECT_EQ(std::string(e.what()).rfind(missing.string() + ": ", 0), 0u) << e.what();
   }
 }
 
-TEST(ReadSimulateConfig, RadiusAndRadiusRangeAreExclusive) {
+TEST(ReadBedConfig, RadiusAndRadiusRangeAreExclusive) {
   TempFolder tmp;
   auto config = ConfigText::Small();
   config.Set("particles", "radius_min_m", "0.4e-3").Set("particles", "radius_max_m", "0.6e-3");
@@ -338,12 +341,12 @@ TEST(ReadSimulateConfig, RadiusAndRadiusRangeAreExclusive) {
                                       "particles.radius_max_m (polydisperse), not both");
 }
 
-TEST(ReadSimulateConfig, PolydisperseRange) {
+TEST(ReadBedConfig, PolydisperseRange) {
   TempFolder tmp;
   auto config = ConfigText::Small();
   config.Remove("particles", "radius_m").Set("particles", "radius_min_m", "0.4e-3").Set("particles", "radius_max_m", "0.6e-3");
   WriteText(tmp.config(), config.Render());
-  const SimulateConfig c = ReadSimulateConfig(tmp.config().string());
+  const BedConfig c = ReadBedConfig(tmp.config().string());
   EXPECT_DOUBLE_EQ(c.insertion.radius_min_m, 0.4e-3);
   EXPECT_DOUBLE_EQ(c.insertion.radius_max_m, 0.6e-3);
 
@@ -353,7 +356,7 @@ TEST(ReadSimulateConfig, PolydisperseRange) {
                                         "particles.radius_max_m must be >= radius_min_m (0.0006); got 0.0004");
 }
 
-TEST(ReadSimulateConfig, FileMethodNeedsAFileAndAMonodisperseRadius) {
+TEST(ReadBedConfig, FileMethodNeedsAFileAndAMonodisperseRadius) {
   TempFolder tmp;
   auto config = ConfigText::Small();
   config.Set("insertion", "method", "\"file\"");
@@ -365,7 +368,7 @@ TEST(ReadSimulateConfig, FileMethodNeedsAFileAndAMonodisperseRadius) {
 // "particles.radius_min_m must be > 0; got 0" without a line number, because
 // InsertionOptions::Validate runs before the radius_m check and names the
 // derived key radius_min_m, which is not in the file.
-TEST(ReadSimulateConfig, ZeroRadiusNamesTheKeyInTheFile) {
+TEST(ReadBedConfig, ZeroRadiusNamesTheKeyInTheFile) {
   TempFolder tmp;
   auto config = ConfigText::Small();
   config.Set("particles", "radius_m", "0.0");
@@ -374,7 +377,7 @@ TEST(ReadSimulateConfig, ZeroRadiusNamesTheKeyInTheFile) {
 
 // Regression: the same for a radius too large for the container:
 // "particles.radius_max_m must be below half the container radius" without a line.
-TEST(ReadSimulateConfig, TooLargeRadiusNamesTheKeyInTheFile) {
+TEST(ReadBedConfig, TooLargeRadiusNamesTheKeyInTheFile) {
   TempFolder tmp;
   auto config = ConfigText::Small();
   config.Set("particles", "radius_m", "0.003");
@@ -387,7 +390,7 @@ TEST(ReadSimulateConfig, TooLargeRadiusNamesTheKeyInTheFile) {
 // Regression: infinite (or overflowing) durations and intervals were
 // accepted; RunSimulate then turned them into std::llround(inf) =
 // INT64_MIN steps and "succeeded" with negative step counts.
-TEST(ReadSimulateConfig, InfiniteTimesAreRejected) {
+TEST(ReadBedConfig, InfiniteTimesAreRejected) {
   TempFolder tmp;
   for (const auto& [key, expected] : std::vector<std::pair<std::string, std::string>>{
            {"settle_time_s", "run.settle_time_s must be"},
@@ -419,12 +422,12 @@ ConfigText HumidityConfig() {
   return config;
 }
 
-TEST(ReadSimulateConfig, RelativeHumidityGivesDeltaPhiOnTheCurve) {
+TEST(ReadBedConfig, RelativeHumidityGivesDeltaPhiOnTheCurve) {
   // Tolerance 1e-12 eV: one linear interpolation in doubles.
   constexpr double kTol_eV = 1e-12;
   TempFolder tmp;
   WriteText(tmp.config(), HumidityConfig().Render());
-  const SimulateConfig c = ReadSimulateConfig(tmp.config().string());
+  const BedConfig c = ReadBedConfig(tmp.config().string());
   // 0.9 + (40 - 20) / (50 - 20) x (0.6 - 0.9) = 0.7
   EXPECT_NEAR(c.simulation.charging.work_function_difference_eV, 0.7, kTol_eV);
   ASSERT_TRUE(c.relative_humidity_percent.has_value());
@@ -439,37 +442,37 @@ TEST(ReadSimulateConfig, RelativeHumidityGivesDeltaPhiOnTheCurve) {
       .Set("charging", "humidity_curve", "{ rh_percent = [20, 50, 80], work_function_difference_eV = [0.9, 0.6, 0.2] }");
   WriteText(tmp.config(), inline_curve.Render());
   // 0.6 + (65 - 50) / 30 x (0.2 - 0.6) = 0.4
-  EXPECT_NEAR(ReadSimulateConfig(tmp.config().string()).simulation.charging.work_function_difference_eV, 0.4, kTol_eV);
+  EXPECT_NEAR(ReadBedConfig(tmp.config().string()).simulation.charging.work_function_difference_eV, 0.4, kTol_eV);
 
   // At the end points of the table, exactly the tabulated values.
   for (const auto& [rh, dphi] : std::vector<std::pair<std::string, double>>{{"20.0", 0.9}, {"80.0", 0.2}}) {
     auto edge = HumidityConfig();
     edge.Set("charging", "relative_humidity_percent", rh);
     WriteText(tmp.config(), edge.Render());
-    EXPECT_EQ(ReadSimulateConfig(tmp.config().string()).simulation.charging.work_function_difference_eV, dphi) << rh;
+    EXPECT_EQ(ReadBedConfig(tmp.config().string()).simulation.charging.work_function_difference_eV, dphi) << rh;
   }
   // The inputs are recorded for the result files.
   bool recorded = false;
-  for (const auto& [key, value] : ReadSimulateConfig(tmp.config().string()).attributes)
+  for (const auto& [key, value] : ReadBedConfig(tmp.config().string()).attributes)
     if (key == "config.charging.humidity_curve.rh_percent") recorded = true;
   EXPECT_TRUE(recorded);
 }
 
-TEST(ReadSimulateConfig, DeltaPhiGivenDirectlyHasNoHumidity) {
+TEST(ReadBedConfig, DeltaPhiGivenDirectlyHasNoHumidity) {
   TempFolder tmp;
   auto config = ConfigText::Small();
   config.Set("charging", "enabled", "true").Set("charging", "work_function_difference_eV", "0.35");
   WriteText(tmp.config(), config.Render());
-  const SimulateConfig c = ReadSimulateConfig(tmp.config().string());
+  const BedConfig c = ReadBedConfig(tmp.config().string());
   EXPECT_EQ(c.simulation.charging.work_function_difference_eV, 0.35);
   EXPECT_FALSE(c.relative_humidity_percent.has_value());
   EXPECT_FALSE(c.humidity_curve.has_value());
   // Mechanics only: neither is needed.
   WriteText(tmp.config(), ConfigText::Small().Render());
-  EXPECT_FALSE(ReadSimulateConfig(tmp.config().string()).simulation.charging.enabled);
+  EXPECT_FALSE(ReadBedConfig(tmp.config().string()).simulation.charging.enabled);
 }
 
-TEST(ReadSimulateConfig, RelativeHumidityOutsideTheCurveNamesTheRange) {
+TEST(ReadBedConfig, RelativeHumidityOutsideTheCurveNamesTheRange) {
   TempFolder tmp;
   for (const char* rh : {"90.0", "10"}) {
     auto config = HumidityConfig();
@@ -485,7 +488,7 @@ TEST(ReadSimulateConfig, RelativeHumidityOutsideTheCurveNamesTheRange) {
                                          "charging.relative_humidity_percent must be in [0, 100]; got 120");
 }
 
-TEST(ReadSimulateConfig, InvalidHumidityCurveNamesTheArrayAndTheEntry) {
+TEST(ReadBedConfig, InvalidHumidityCurveNamesTheArrayAndTheEntry) {
   TempFolder tmp;
   const std::string curve = "charging.humidity_curve";
   struct Case {
@@ -518,7 +521,7 @@ TEST(ReadSimulateConfig, InvalidHumidityCurveNamesTheArrayAndTheEntry) {
   }
 }
 
-TEST(ReadSimulateConfig, DeltaPhiAndRelativeHumidityAreExclusive) {
+TEST(ReadBedConfig, DeltaPhiAndRelativeHumidityAreExclusive) {
   TempFolder tmp;
   auto both = HumidityConfig();
   both.Set("charging", "work_function_difference_eV", "0.5");
@@ -563,7 +566,7 @@ TEST(ReadSimulateConfig, DeltaPhiAndRelativeHumidityAreExclusive) {
 
 double SphereMass_g(double radius_m) { return 1e3 * 950.0 * 4.0 / 3.0 * dem::kPi * radius_m * radius_m * radius_m; }
 
-TEST(ReadSimulateConfig, MassLoadingGivesTheNearestCount) {
+TEST(ReadBedConfig, MassLoadingGivesTheNearestCount) {
   TempFolder tmp;
   // 0.5 mm spheres of 950 kg/m^3 weigh 4.974e-4 g each.
   for (const auto& [spheres, expected] :
@@ -575,14 +578,14 @@ TEST(ReadSimulateConfig, MassLoadingGivesTheNearestCount) {
     mass << spheres * SphereMass_g(0.5e-3);
     config.Set("particles", "mass_loading_g", mass.str());
     WriteText(tmp.config(), config.Render());
-    const SimulateConfig c = ReadSimulateConfig(tmp.config().string());
+    const BedConfig c = ReadBedConfig(tmp.config().string());
     EXPECT_EQ(c.insertion.count, expected) << spheres << " spheres' mass";
     ASSERT_TRUE(c.mass_loading_g.has_value());
     EXPECT_NEAR(c.mean_sphere_mass_kg, 1e-3 * SphereMass_g(0.5e-3), 1e-12 * c.mean_sphere_mass_kg);
   }
 }
 
-TEST(ReadSimulateConfig, MassLoadingOfAPolydisperseBedUsesTheMeanSphereMass) {
+TEST(ReadBedConfig, MassLoadingOfAPolydisperseBedUsesTheMeanSphereMass) {
   TempFolder tmp;
   auto config = ConfigText::Small();
   config.Remove("particles", "count")
@@ -591,7 +594,7 @@ TEST(ReadSimulateConfig, MassLoadingOfAPolydisperseBedUsesTheMeanSphereMass) {
       .Set("particles", "radius_max_m", "0.7e-3")
       .Set("particles", "mass_loading_g", "0.02");
   WriteText(tmp.config(), config.Render());
-  const SimulateConfig c = ReadSimulateConfig(tmp.config().string());
+  const BedConfig c = ReadBedConfig(tmp.config().string());
   // <r^3> = (b^4 - a^4) / (4 (b - a)) = 1.45e-10 m^3 for radii uniform in [0.3, 0.7] mm,
   // so <m> = 950 x 4/3 pi x 1.45e-10 = 5.770e-7 kg and 0.02 g is 34.66 spheres.
   const double mean_mass = 950.0 * 4.0 / 3.0 * dem::kPi * 1.45e-10;
@@ -599,7 +602,7 @@ TEST(ReadSimulateConfig, MassLoadingOfAPolydisperseBedUsesTheMeanSphereMass) {
   EXPECT_EQ(c.insertion.count, 35);
 }
 
-TEST(ReadSimulateConfig, CountAndMassLoadingAreExclusiveAndChecked) {
+TEST(ReadBedConfig, CountAndMassLoadingAreExclusiveAndChecked) {
   TempFolder tmp;
   auto both = ConfigText::Small();
   both.Set("particles", "mass_loading_g", "0.015");
@@ -632,12 +635,12 @@ TEST(ReadSimulateConfig, CountAndMassLoadingAreExclusiveAndChecked) {
   EXPECT_NE(ErrorOf(tmp, crowded).find("insertion.max_attempts must be >= particles.count (5026)"), std::string::npos);
 }
 
-TEST(ReadSimulateConfig, ChargeHistogramOptions) {
+TEST(ReadBedConfig, ChargeHistogramOptions) {
   TempFolder tmp;
   auto config = ConfigText::Small();
   config.Set("output", "charge_histogram_bins", "32").Set("output", "charge_histogram_limit_C", "5e-11");
   WriteText(tmp.config(), config.Render());
-  const SimulateConfig c = ReadSimulateConfig(tmp.config().string());
+  const BedConfig c = ReadBedConfig(tmp.config().string());
   EXPECT_EQ(c.output.charge_histogram_bins, 32);
   EXPECT_EQ(c.output.charge_histogram_limit_C, 5e-11);
   for (const auto& [key, value, expected] : std::vector<std::tuple<std::string, std::string, std::string>>{
@@ -660,7 +663,7 @@ TEST(ReadSimulateConfig, ChargeHistogramOptions) {
 namespace tribo::app::testing {
 namespace {
 
-TEST(ReadSimulateConfig, MechanismTablesBecomeSubModelsAtTheRunsHumidity) {
+TEST(ReadBedConfig, MechanismTablesBecomeSubModelsAtTheRunsHumidity) {
   TempFolder tmp;
   auto config = HumidityConfig();  // RH 40 %
   config.Set("charging.leakage", "time_constant_s", "500.0")
@@ -670,7 +673,7 @@ TEST(ReadSimulateConfig, MechanismTablesBecomeSubModelsAtTheRunsHumidity) {
       .Set("charging.initial_charge", "q_per_m_uC_per_kg", "-2.0")
       .Set("charging.wall_adhesion", "enabled", "false");
   WriteText(tmp.config(), config.Render());
-  const SimulateConfig c = ReadSimulateConfig(tmp.config().string());
+  const BedConfig c = ReadBedConfig(tmp.config().string());
   ASSERT_EQ(c.mechanisms.size(), 3u);  // the disabled one is left out
   const auto& models = c.simulation.charging.mechanisms;
   ASSERT_EQ(models.size(), 3u);
@@ -682,7 +685,7 @@ TEST(ReadSimulateConfig, MechanismTablesBecomeSubModelsAtTheRunsHumidity) {
   EXPECT_NEAR(models[2]->InitialCharge_C(3, 1.0), -2.0e-6, 1e-18);
 }
 
-TEST(ReadSimulateConfig, MechanismErrorsNameTheKeyAndTheRange) {
+TEST(ReadBedConfig, MechanismErrorsNameTheKeyAndTheRange) {
   TempFolder tmp;
   auto out_of_range = HumidityConfig();
   out_of_range.Set("charging.leakage", "time_constant_s", "0.01");
