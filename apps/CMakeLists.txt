@@ -6,6 +6,9 @@ add_library(tribocal_app
   tribocal/export_command.cpp
   tribocal/synthesize_command.cpp
   tribocal/progress.cpp
+  tribocal/calibration_command.cpp
+  tribocal/output_folder.cpp
+  tribocal/plots.cpp
 )
 target_include_directories(tribocal_app PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(tribocal_app

@@ -48,11 +48,11 @@ int main(int argc, char** argv) {
   const fs::path work = fs::temp_directory_path() / ("tribocal_diagnose_bench_" + std::to_string(::getpid()));
   fs::remove_all(work);
   app::DiagnoseRequest request;
-  request.table_path = table;
-  request.config_path = config;
+  request.calibration.table_path = table;
+  request.calibration.config_path = config;
   request.output_directory = (work / "out").string();
   request.cache_directory = (work / "cache").string();
-  request.threads = threads;
+  request.calibration.threads = threads;
   request.progress = false;
   request.plot = false;
   request.fidelity = false;

@@ -1,14 +1,24 @@
 # tribo::calibration: experiment tables, forward models (spread over MPI
-# ranks), Ceres (and NLopt) fits of Delta phi per humidity, Delta phi(RH) curves. Uses
+# ranks), Ceres (and NLopt) fits of Delta phi per humidity, Delta phi(RH) curves,
+# validation, diagnosis and the calibration loop with its result files. Uses
 # dem_core; dem_core knows nothing of it.
 add_library(tribo_calibration
+  src/calibration_inputs.cpp
+  src/curve_export.cpp
+  src/dem_correction.cpp
   src/dem_response.cpp
   src/diagnosis.cpp
   src/experiment_table.cpp
+  src/fidelity_check.cpp
+  src/fit_delta_phi.cpp
   src/forward_model.cpp
+  src/forward_runs.cpp
+  src/holdout_validation.cpp
   src/humidity_curve_fit.cpp
+  src/model_variance.cpp
   src/reduced_kinetics.cpp
   src/response_cache.cpp
+  src/result_schema.cpp
   src/result_tables.cpp
   src/run_group.cpp
   src/statistics.cpp
@@ -23,7 +33,9 @@ set_target_properties(tribo_calibration PROPERTIES EXPORT_NAME calibration)
 target_compile_features(tribo_calibration PUBLIC cxx_std_20)
 target_link_libraries(tribo_calibration
   PUBLIC tribo::dem_core
-  PRIVATE Ceres::ceres NLopt::nlopt MPI::MPI_CXX hdf5::hdf5_cpp hdf5::hdf5)
+  PRIVATE Ceres::ceres NLopt::nlopt MPI::MPI_CXX hdf5::hdf5_cpp hdf5::hdf5
+          # header-only: the JSON records of result_schema; not needed by consumers
+          $<BUILD_INTERFACE:nlohmann_json::nlohmann_json>)
 # GCC 12 reports array bounds inside Ceres' Jet arithmetic (ceres/jet.h) for
 # the auto-differentiated curve residuals; the accesses are Ceres' own and in
 # bounds (the warning is a known false positive of -Warray-bounds on SSE code).

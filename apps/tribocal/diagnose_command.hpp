@@ -9,22 +9,21 @@
 #include <string>
 #include <vector>
 
-#include "tribo/calibration/experiment_table.hpp"
+#include "tribo/calibration/calibration_inputs.hpp"
 
 namespace tribo::app {
 
 struct DiagnoseRequest {
-  std::string table_path;
-  std::string config_path;                 // the bed, as for `tribocal fit` (no mechanisms: the baseline)
+  // The table, the bed (as for `tribocal fit`; no mechanisms: the baseline),
+  // --threads and the sigma options; the forward model is the reduced one.
+  calibration::CalibrationRequest calibration;
   std::string output_directory = "results/diagnose";
   std::optional<std::string> cache_directory;  // records and fidelity runs (default OUTPUT/responses; "none")
-  std::optional<int> threads;
   bool progress = true;
   bool plot = true;
   bool fidelity = true;                    // the coupled DEM at the chosen model's parameters
   bool pairs = true;                       // also the best mechanism paired with each other
   std::vector<std::string> mechanisms;     // the mechanisms tried (empty: every one of the library)
-  calibration::SigmaOptions sigma;         // as for `tribocal fit`
 };
 
 struct DiagnoseReport {

@@ -8,37 +8,25 @@
 #include <string>
 #include <vector>
 
-#include "tribo/calibration/dem_response.hpp"
-#include "tribo/dem/bed_config.hpp"
-#include "tribo/calibration/experiment_table.hpp"
+#include "tribo/calibration/calibration_inputs.hpp"
 
 namespace tribo::app {
 
 struct FitRequest {
-  std::string table_path;
-  std::string config_path;                // a `tribocal simulate` config: the bed
+  // The table, the bed config (a `tribocal simulate` config), --threads,
+  // --forward-model, --realizations and the sigma options; its cache folder
+  // comes from cache_directory below.
+  calibration::CalibrationRequest calibration;
   std::string output_directory = "results/fit";
   // Simulated responses are kept here and reused (default OUTPUT/responses);
   // "none" keeps none.
   std::optional<std::string> cache_directory;
-  std::optional<int> threads;             // replaces run.threads
   bool progress = true;
   bool plot = true;
   std::vector<double> holdout_mass_g;     // validate: the mass loadings predicted, not fitted
-  // "coupled": the DEM's responses at 1 eV, scaled by Delta phi; "reduced":
-  // the charge model replayed on each run's record (reduced_kinetics.hpp),
-  // the same for the baseline, and what carries the mechanisms.
-  std::string forward_model = "coupled";
-  // Packings per bed condition (insertion seeds seed, seed + 1, ...): the
-  // forward model is their mean, and for K >= 2 their variance enters the
-  // fit as a model variance added to sigma^2. In [1, 100].
-  int realizations = 1;
   // fit: run the coupled DEM at the fitted Delta phi for every humidity and
   // bed condition and report the forward model's difference in sigma.
   bool fidelity = false;
-  // A table without a sigma column: sigma from the replicates (default) or
-  // max(relative |q/m|, floor) (--sigma-rel, --sigma-floor).
-  calibration::SigmaOptions sigma;
 };
 
 struct FitReport {
@@ -56,12 +44,6 @@ struct FitReport {
   bool fidelity_flagged = false;          // above 0.5 sigma RMS
   bool wrote_results = true;              // false on the ranks other than 0
 };
-
-// Makes `dir` if needed and checks that a file can be written in it
-// (InputError naming --cache and `what` otherwise); nothing for "".
-void ProbeWritableFolder(const std::string& dir, const std::string& what, int rank);
-// The bytes of a file ("" when it cannot be read).
-std::string FileText(const std::string& path);
 
 // Both read and check every input before any simulation, and write their
 // results only when they succeed (into OUTPUT/.partial-fit first). Under

@@ -42,23 +42,23 @@ int main(int argc, char** argv) {
   double sigma_rel = 0.0;
   auto add_fit_options = [&](CLI::App* command, const char* default_output) {
     fit_request.output_directory = default_output;
-    command->add_option("table", fit_request.table_path,
+    command->add_option("table", fit_request.calibration.table_path,
                         "experiment table, CSV (see data/tables/default_experiment.csv)")->required();
-    command->add_option("-c,--config", fit_request.config_path,
+    command->add_option("-c,--config", fit_request.calibration.config_path,
                         "the bed: a `tribocal simulate` config (see data/configs/calibration_bed.toml)")->required();
     command->add_option("-o,--output", fit_request.output_directory, "output folder")->capture_default_str();
     command->add_option("--cache", cache, "folder of simulated responses to reuse (default OUTPUT/responses; 'none': no cache)");
     command->add_option("-t,--threads", fit_threads, "OpenMP threads per simulation (overrides run.threads)");
     command->add_flag("-q,--quiet", fit_quiet, "no progress bars");
     command->add_flag("--no-plot", fit_no_plot, "do not write the PNG plot");
-    command->add_option("--forward-model", fit_request.forward_model,
+    command->add_option("--forward-model", fit_request.calibration.forward_model,
                         "coupled (the DEM's response at 1 eV, scaled) or reduced (the charge model replayed on the "
                         "run's record)")
         ->capture_default_str();
     command->add_option("--sigma-rel", sigma_rel,
                         "a table without a sigma column: sigma = max(R |q/m|, floor) (default: from the replicates)");
-    command->add_option("--sigma-floor", fit_request.sigma.floor_uC_per_kg, "the smallest sigma with --sigma-rel, uC/kg");
-    command->add_option("--realizations", fit_request.realizations,
+    command->add_option("--sigma-floor", fit_request.calibration.sigma.floor_uC_per_kg, "the smallest sigma with --sigma-rel, uC/kg");
+    command->add_option("--realizations", fit_request.calibration.realizations,
                         "packings per bed condition (seeds seed, seed+1, ...): their mean is the model, their "
                         "variance is added to sigma^2")
         ->capture_default_str();
@@ -101,8 +101,8 @@ int main(int argc, char** argv) {
   bool diag_quiet = false, diag_no_plot = false, diag_no_fidelity = false, diag_no_pairs = false;
   CLI::App* diagnose = app.add_subcommand(
       "diagnose", "Locate where the baseline and a table differ, and name the physics the baseline left out");
-  diagnose->add_option("table", diag.table_path, "experiment table (CSV or HDF5)")->required();
-  diagnose->add_option("-c,--config", diag.config_path, "the bed: a `tribocal simulate` config without mechanisms")
+  diagnose->add_option("table", diag.calibration.table_path, "experiment table (CSV or HDF5)")->required();
+  diagnose->add_option("-c,--config", diag.calibration.config_path, "the bed: a `tribocal simulate` config without mechanisms")
       ->required();
   diagnose->add_option("-o,--output", diag.output_directory, "output folder")->capture_default_str();
   diagnose->add_option("--cache", diag_cache, "folder of bed records and runs to reuse (default OUTPUT/responses; 'none')");
@@ -115,7 +115,7 @@ int main(int argc, char** argv) {
   double diag_sigma_rel = 0.0;
   diagnose->add_option("--sigma-rel", diag_sigma_rel,
                        "a table without a sigma column: sigma = max(R |q/m|, floor) (default: from the replicates)");
-  diagnose->add_option("--sigma-floor", diag.sigma.floor_uC_per_kg, "the smallest sigma with --sigma-rel, uC/kg");
+  diagnose->add_option("--sigma-floor", diag.calibration.sigma.floor_uC_per_kg, "the smallest sigma with --sigma-rel, uC/kg");
   diagnose->add_option("--mechanisms", diag.mechanisms, "the mechanisms to try (comma-separated keywords; default: all)")
       ->delimiter(',');
 
@@ -157,8 +157,8 @@ int main(int argc, char** argv) {
   try {
     if (fit->parsed() || validate->parsed()) {
       if (!cache.empty()) fit_request.cache_directory = cache;
-      if (fit->count("--threads") || validate->count("--threads")) fit_request.threads = fit_threads;
-      if (fit->count("--sigma-rel") || validate->count("--sigma-rel")) fit_request.sigma.relative = sigma_rel;
+      if (fit->count("--threads") || validate->count("--threads")) fit_request.calibration.threads = fit_threads;
+      if (fit->count("--sigma-rel") || validate->count("--sigma-rel")) fit_request.calibration.sigma.relative = sigma_rel;
       fit_request.progress = !fit_quiet;
       fit_request.plot = !fit_no_plot;
       if (fit->parsed()) {
@@ -189,8 +189,8 @@ int main(int argc, char** argv) {
     }
     if (diagnose->parsed()) {
       if (!diag_cache.empty()) diag.cache_directory = diag_cache;
-      if (diagnose->count("--threads")) diag.threads = diag_threads;
-      if (diagnose->count("--sigma-rel")) diag.sigma.relative = diag_sigma_rel;
+      if (diagnose->count("--threads")) diag.calibration.threads = diag_threads;
+      if (diagnose->count("--sigma-rel")) diag.calibration.sigma.relative = diag_sigma_rel;
       diag.progress = !diag_quiet;
       diag.plot = !diag_no_plot;
       diag.fidelity = !diag_no_fidelity;

@@ -1,4 +1,4 @@
-// Progress bar with time-left estimate for long simulations.
+// Progress bar with time-left estimate for long simulations (progress.hpp).
 #include "progress.hpp"
 
 #include <unistd.h>
@@ -50,6 +50,19 @@ void ProgressBar::Update(double done) {
 
 void ProgressBar::Finish() {
   if (enabled_ && terminal_) std::fprintf(stderr, "\n");
+}
+
+void ProgressBars::Begin(const std::string& label, double total) {
+  bar_ = std::make_unique<ProgressBar>(label, total, enabled_);
+}
+
+void ProgressBars::Update(double done) {
+  if (bar_) bar_->Update(done);
+}
+
+void ProgressBars::End() {
+  if (bar_) bar_->Finish();
+  bar_.reset();
 }
 
 }  // namespace tribo::app

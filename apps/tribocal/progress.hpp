@@ -3,7 +3,10 @@
 #pragma once
 
 #include <chrono>
+#include <memory>
 #include <string>
+
+#include "tribo/calibration/progress.hpp"
 
 namespace tribo::app {
 
@@ -27,5 +30,18 @@ class ProgressBar {
 };
 
 std::string FormatDuration(double seconds);
+
+// The calibration loop's progress (calibration::Progress) as one bar per task.
+class ProgressBars : public calibration::Progress {
+ public:
+  explicit ProgressBars(bool enabled) : enabled_(enabled) {}
+  void Begin(const std::string& label, double total) override;
+  void Update(double done) override;
+  void End() override;
+
+ private:
+  bool enabled_;
+  std::unique_ptr<ProgressBar> bar_;
+};
 
 }  // namespace tribo::app

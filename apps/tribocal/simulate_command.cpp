@@ -25,6 +25,8 @@
 #include <type_traits>
 #include <vector>
 
+#include "output_folder.hpp"
+#include "plots.hpp"
 #include "progress.hpp"
 #include "tribo/calibration/text.hpp"
 #include "tribo/dem/charge_histogram.hpp"
@@ -41,53 +43,52 @@ namespace {
 
 // OUT/.partial, the run folder: the checkpoint, the frames written so far
 // (one small file each, so a killed run never leaves a torn one behind that
-// a checkpoint counts) and, under out/, the result files before Commit
-// moves them into OUT. A lock file keeps a second run out; a "committing"
-// file marks a Commit under way, which the next run into OUT finishes
-// before anything else. Removed by the destructor after Commit, and
-// without it unless Keep() was called (an interrupted run, or a failure
-// after a checkpoint) or the folder holds the checkpoint being resumed.
+// a checkpoint counts) and, in the output folder's staging folder out/, the
+// result files before Commit moves them into OUT. A lock file keeps a second
+// run out; the "committing" marker of a Commit under way is finished by the
+// next run into OUT before anything else. Removed by the destructor after
+// Commit, and without it unless Keep() was called (an interrupted run, or a
+// failure after a checkpoint) or the folder holds the checkpoint being resumed.
 class RunFolder {
  public:
-  RunFolder(const fs::path& target, bool resume) : target_(target), path_(target / ".partial") {
+  // `outputs`: the result names an earlier run may have left that this one
+  // might not write (OutputFolder::Commit removes those it did not).
+  RunFolder(const fs::path& target, bool resume, std::vector<std::string> outputs)
+      : target_(target), path_(target / ".partial") {
     std::error_code ec;
     fs::create_directories(path_, ec);
     if (ec) Unwritable(ec.message());
     lock_fd_ = ::open((path_ / "lock").c_str(), O_CREAT | O_RDWR, 0644);
     if (lock_fd_ < 0) Unwritable("cannot create files in it");
     if (::flock(lock_fd_, LOCK_EX | LOCK_NB) != 0) {
-      keep_ = true;  // another run's folder
       ::close(lock_fd_);
       lock_fd_ = -1;
       throw InputError("output.directory '" + target_.string() + "' is in use by another tribocal run (" +
                        (path_ / "lock").string() + " is locked)");
     }
-    if (fs::exists(path_ / kCommitting, ec)) {
-      FinishCommit();
+    if (OutputFolder::FinishInterruptedCommit(target_, kResults, [&] { RunDone(); })) {
       finished_earlier_commit_ = true;
       std::cerr << "tribocal: note: finished moving the results of a run into " << target_.string()
                 << " that was stopped while moving them\n";
     }
     const bool had_checkpoint = fs::exists(path_ / kCheckpoint, ec);
-    if (had_checkpoint && !resume) {
-      keep_ = true;  // an interrupted run's work: never removed here
+    if (had_checkpoint && !resume)  // an interrupted run's work: never removed here
       throw InputError("output.directory '" + target_.string() + "' holds the checkpoint of an interrupted run (" +
                        (path_ / kCheckpoint).string() +
                        "): continue it with --resume, or delete that folder to start afresh");
-    }
     resuming_ = resume && had_checkpoint;
-    // out/ is always made anew (a killed run's half-written results); the
-    // frames of a run without a checkpoint too.
-    for (const char* sub : {"frames", "out"}) {
-      if (resuming_ && std::string(sub) == "frames") continue;
-      fs::remove_all(path_ / sub, ec);
-      fs::create_directories(path_ / sub, ec);
+    // The frames of a run without a checkpoint are made anew, as the staged
+    // results always are (a killed run's half-written ones).
+    if (!resuming_) {
+      fs::remove_all(path_ / "frames", ec);
+      fs::create_directories(path_ / "frames", ec);
       if (ec) Unwritable(ec.message());
     }
-    std::ofstream probe(path_ / "out" / "probe");
-    if (!probe) Unwritable("cannot create files in it");
-    probe.close();
-    fs::remove(path_ / "out" / "probe", ec);
+    try {
+      results_.emplace(target_, std::move(outputs), kResults);
+    } catch (const InputError&) {
+      Unwritable("cannot create files in it");
+    }
   }
   ~RunFolder() {
     if (lock_fd_ >= 0) ::close(lock_fd_);
@@ -102,46 +103,28 @@ class RunFolder {
   bool finished_earlier_commit() const { return finished_earlier_commit_; }
   void Keep() { keep_ = true; }
   fs::path path() const { return path_; }
-  fs::path File(const std::string& name) const { return path_ / "out" / name; }
+  fs::path File(const std::string& name) const { return results_->File(name); }
   fs::path Checkpoint() const { return path_ / kCheckpoint; }
   fs::path Frame(const char* kind, long k) const {
     char name[64];
     std::snprintf(name, sizeof(name), "%s_%06ld.h5", kind, k);
     return path_ / "frames" / name;
   }
-  // Moves every result file into the target folder (same file system:
-  // rename), after removing `stale`: results of an earlier run that this run
-  // does not write and that would not match the new ones. The names to
-  // remove go to the "committing" file first, so that a run killed in
-  // between is finished by the next (FinishCommit).
-  void Commit(const std::vector<std::string>& stale = {}) {
-    {
-      std::ofstream marker(path_ / kCommitting);
-      for (const auto& name : stale) {
-        std::error_code ec;
-        if (!fs::exists(File(name), ec)) marker << name << "\n";
-      }
-      marker.close();
-      if (!marker) throw InputError((path_ / kCommitting).string() + ": cannot write");
-    }
-    FinishCommit();
+  // Moves every result file into the target folder; the checkpoint and the
+  // frames are done with once they are in place.
+  void Commit() {
+    results_->Commit([&] { RunDone(); });
     committed_ = true;
   }
 
  private:
   static constexpr const char* kCheckpoint = "checkpoint.h5";
-  static constexpr const char* kCommitting = "committing";
-  void FinishCommit() {
-    std::ifstream marker(path_ / kCommitting);
+  // The results are staged in .partial/out, which goes (or stays) with .partial.
+  static inline const OutputFolder::Layout kResults{".partial/out", ".partial/committing", true, false, false};
+  void RunDone() {
     std::error_code ec;
-    for (std::string name; std::getline(marker, name);)
-      if (!name.empty()) fs::remove(target_ / name, ec);
-    for (const auto& entry : fs::directory_iterator(path_ / "out", ec))
-      fs::rename(entry.path(), target_ / entry.path().filename());
-    // The results are in place: the checkpoint and frames are done with.
     fs::remove(path_ / kCheckpoint, ec);
     fs::remove_all(path_ / "frames", ec);
-    fs::remove(path_ / kCommitting, ec);
   }
   [[noreturn]] void Unwritable(const std::string& why) {
     throw InputError("output.directory '" + target_.string() + "' is not writable: " + why);
@@ -149,6 +132,7 @@ class RunFolder {
   fs::path target_, path_;
   int lock_fd_ = -1;
   bool keep_ = false, resuming_ = false, committed_ = false, finished_earlier_commit_ = false;
+  std::optional<OutputFolder> results_;  // OUT/.partial/out
 };
 
 // SIGINT / SIGTERM during the steps: the loop checkpoints at the next sample.
@@ -301,14 +285,7 @@ void WritePlot(const RunFolder& staging, bool charging) {
     }
     g << "unset multiplot\n";
   }
-  const std::string command = "gnuplot '" + script.string() + "' > /dev/null 2>&1";
-  const int status = std::system(command.c_str());
-  std::error_code ec;
-  fs::remove(script, ec);
-  if (status != 0) {
-    fs::remove(staging.File("bed.png"), ec);
-    std::cerr << "tribocal: warning: gnuplot failed or is missing; bed.png not written\n";
-  }
+  RunGnuplot(script, staging.File("bed.png"), "bed.png");
 }
 
 }  // namespace
@@ -348,7 +325,7 @@ SimulateReport RunSimulate(const dem::BedConfig& config, const SimulateOverrides
   dem::Simulation& sim = *simulation;
   std::optional<RunFolder> staging_holder;
   try {
-    staging_holder.emplace(out_dir, overrides.resume);
+    staging_holder.emplace(out_dir, overrides.resume, std::vector<std::string>{"charge.h5"});
   } catch (const InputError& e) {
     throw InputError(overrides.output_directory ? std::string("--output: ") + e.what() : config.Locate(e.what()));
   }
@@ -665,8 +642,9 @@ SimulateReport RunSimulate(const dem::BedConfig& config, const SimulateOverrides
               << "; the time-step check assumed the lower speed\n";
   }
   // A mechanics-only run in the folder of an earlier charging run: that run's
-  // charge maps would sit beside time series they do not belong to.
-  staging.Commit({"charge.h5"});
+  // charge maps (charge.h5, the folder's stale output) would sit beside time
+  // series they do not belong to.
+  staging.Commit();
   return report;
 }
 

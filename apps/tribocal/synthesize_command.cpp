@@ -1,3 +1,5 @@
+// `tribocal synthesize`: the request checked, calibration::SynthesizeTable run
+// (its runs kept in a folder of finished runs), and the table and answer key written.
 #include "synthesize_command.hpp"
 
 #include <algorithm>
@@ -6,9 +8,11 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#include "output_folder.hpp"
 #include "progress.hpp"
 #include "tribo/dem/bed_config.hpp"
-#include "fit_command.hpp"
+#include "tribo/calibration/calibration_inputs.hpp"
+#include "tribo/calibration/forward_runs.hpp"
 #include "tribo/calibration/run_group.hpp"
 #include "tribo/calibration/text.hpp"
 #include "tribo/dem/errors.hpp"
@@ -38,19 +42,6 @@ void CheckWritable(const std::string& path, const char* what) {
   if (ec || !out) throw InputError(std::string(what) + " '" + path + "' cannot be written");
   out.close();
   fs::remove(probe, ec);
-}
-
-void WriteAtomically(const std::string& path, const std::string& text) {
-  const std::string tmp = path + ".tmp";
-  {
-    std::ofstream out(tmp);
-    out << text;
-    out.flush();
-    if (!out) throw InputError("cannot write " + tmp);
-  }
-  std::error_code ec;
-  fs::rename(tmp, path, ec);
-  if (ec) throw InputError("cannot move " + tmp + " to " + path + ": " + ec.message());
 }
 
 // Everything checked before the first run (on every rank, so that an error
@@ -105,7 +96,7 @@ SynthesizeReport RunSynthesize(const SynthesizeRequest& request) {
   try {
     read.emplace(dem::ReadBedConfig(request.config_path));
     CheckRequest(*read, request, group.is_root());
-    ProbeWritableFolder(RunsDirectory(request), "the folder of finished runs", group.rank());
+    calibration::ProbeWritableFolder(RunsDirectory(request), "the folder of finished runs", group.rank());
   } catch (...) {
     error = std::current_exception();
   }
@@ -114,9 +105,9 @@ SynthesizeReport RunSynthesize(const SynthesizeRequest& request) {
 
   const calibration::DemBed bed = calibration::BedFromConfig(config, request.threads);
   const calibration::ResponseCache cache(RunsDirectory(request), "q_per_m_uC_per_kg");
-  const calibration::SyntheticRunCache runs{&cache, "tribocal synthesize run 1\nbuild " TRIBOCAL_BUILD_ID "\nthreads " +
-                                                        std::to_string(bed.simulation.num_threads) + "\nconfig:\n" +
-                                                        config.source_text};
+  const calibration::SyntheticRunCache runs{
+      &cache, calibration::RunKey("tribocal synthesize run 1", TRIBOCAL_BUILD_ID, bed.simulation.num_threads, "",
+                                  config.source_text)};
   SynthesizeReport report;
   report.runs = static_cast<int>(request.table.rh_percent.size() * request.table.mass_loading_g.size());
   std::unique_ptr<ProgressBar> bar;
@@ -156,8 +147,8 @@ SynthesizeReport RunSynthesize(const SynthesizeRequest& request) {
                         {"config", request.config_path},
                         {"rh_percent", made.true_rh_percent},
                         {"work_function_difference_eV", made.true_work_function_difference_eV}};
-  WriteAtomically(request.answer_key_path, key.dump(2) + "\n");
-  WriteAtomically(request.table_path, calibration::FormatExperimentTable(table));
+  WriteFileWhole(request.answer_key_path, key.dump(2) + "\n");
+  WriteFileWhole(request.table_path, calibration::FormatExperimentTable(table));
   std::error_code ec;
   if (!request.cache_directory) fs::remove_all(RunsDirectory(request), ec);  // its work is done
   return report;

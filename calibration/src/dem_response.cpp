@@ -1,3 +1,5 @@
+// The coupled-DEM runs of the forward model: the bed of a config, the run per
+// bed condition, and its q/m series and charge records (dem_response.hpp).
 #include "tribo/calibration/dem_response.hpp"
 
 #include <omp.h>

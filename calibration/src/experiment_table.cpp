@@ -1,3 +1,5 @@
+// Reading and checking experiment tables (CSV and HDF5) into measurements
+// (experiment_table.hpp).
 #include "tribo/calibration/experiment_table.hpp"
 
 #include <algorithm>
@@ -12,6 +14,7 @@
 
 #include <H5Cpp.h>
 
+#include "tribo/calibration/text.hpp"
 #include "tribo/dem/errors.hpp"
 #include "tribo/dem/isolated_read.hpp"
 
@@ -445,11 +448,7 @@ Hdf5Columns ReadHdf5Columns(const std::string& path) {
       } else if (type == H5T_FLOAT) {
         std::vector<double> v(n);
         if (n) d.read(v.data(), H5::PredType::NATIVE_DOUBLE);
-        for (hsize_t j = 0; j < n; ++j) {
-          char buffer[32];
-          const auto result = std::to_chars(buffer, buffer + sizeof buffer, v[j]);
-          text[j] = std::string(buffer, result.ptr);
-        }
+        for (hsize_t j = 0; j < n; ++j) text[j] = RoundTripText(v[j]);
       } else {
         throw InputError(path + ": dataset /" + name + " must hold numbers (integers or floating point)");
       }

@@ -1,3 +1,5 @@
+// Bed conditions, charging responses and the linear-response forward model
+// (forward_model.hpp).
 #include "tribo/calibration/forward_model.hpp"
 
 #include <algorithm>

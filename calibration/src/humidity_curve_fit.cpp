@@ -1,3 +1,5 @@
+// The Delta phi(RH) curve forms, their global fits, ranking and choice
+// (humidity_curve_fit.hpp).
 #include "tribo/calibration/humidity_curve_fit.hpp"
 
 #include <ceres/ceres.h>

@@ -1,3 +1,5 @@
+// Simulated charging responses kept on disk, keyed by what made them
+// (response_cache.hpp).
 #include "tribo/calibration/response_cache.hpp"
 
 #include <cinttypes>

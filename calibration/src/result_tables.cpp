@@ -1,24 +1,21 @@
+// Result tables as CSV and as HDF5 results files, written and read back
+// (result_tables.hpp).
 #include "tribo/calibration/result_tables.hpp"
 
 #include <H5Cpp.h>
 
 #include <algorithm>
-#include <charconv>
 #include <cmath>
 #include <sstream>
 
+#include "tribo/calibration/text.hpp"
 #include "tribo/dem/errors.hpp"
 #include "tribo/dem/isolated_read.hpp"
 
 namespace tribo::calibration {
 namespace {
 
-std::string NumberText(double value) {
-  if (std::isnan(value)) return "";
-  char text[32];
-  const auto result = std::to_chars(text, text + sizeof(text), value);
-  return std::string(text, result.ptr);
-}
+std::string NumberText(double value) { return std::isnan(value) ? std::string() : RoundTripText(value); }
 
 std::string Quoted(const std::string& s) {
   if (s.find_first_of(",\"\n") == std::string::npos) return s;

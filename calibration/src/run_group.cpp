@@ -1,3 +1,4 @@
+// Independent runs shared over MPI ranks, and errors told once (run_group.hpp).
 #include "tribo/calibration/run_group.hpp"
 
 #include <mpi.h>

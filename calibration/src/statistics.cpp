@@ -1,3 +1,4 @@
+// The chi^2 survival function of the goodness-of-fit tests (statistics.hpp).
 #include "tribo/calibration/statistics.hpp"
 
 #include <algorithm>

@@ -1,3 +1,5 @@
+// Experiment tables made by the full simulator with seeded noise
+// (synthetic_table.hpp).
 #include "tribo/calibration/synthetic_table.hpp"
 
 #include <algorithm>

@@ -1,3 +1,4 @@
+// The Ceres fit of Delta phi at one humidity (work_function_fit.hpp).
 #include "tribo/calibration/work_function_fit.hpp"
 
 #include <ceres/ceres.h>

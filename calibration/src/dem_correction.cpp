@@ -1,0 +1,211 @@
+// The coupled-DEM check and correction of a diagnosis (dem_correction.hpp).
+#include "tribo/calibration/dem_correction.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <map>
+
+#include "tribo/calibration/dem_response.hpp"
+#include "tribo/calibration/forward_runs.hpp"
+#include "tribo/calibration/response_cache.hpp"
+#include "tribo/calibration/text.hpp"
+#include "tribo/dem/errors.hpp"
+
+namespace tribo::calibration {
+
+void CheckBaselineBed(const dem::BedConfig& config) {
+  if (!config.mechanisms.empty())
+    throw ConfigError(config.Where("charging." + config.mechanisms.front().keyword) + ": diagnose takes the baseline bed; "
+                      "[charging." + config.mechanisms.front().keyword +
+                      "] switches a mechanism on (the diagnosis fits every mechanism itself): remove it");
+}
+
+namespace {
+
+constexpr double kNan = std::numeric_limits<double>::quiet_NaN();
+
+// The largest change of a resolved mechanism parameter or Delta phi from
+// one fit to the next, in the newer fit's standard errors (log10 ones for
+// log-scale parameters); NaN when nothing is resolved in both.
+double LargestMove(const CandidateFit& from, const CandidateFit& to) {
+  double most = kNan;
+  auto consider = [&](double d) { most = std::isnan(most) ? d : std::max(most, d); };
+  for (std::size_t k = 0; k < to.parameters.size() && k < from.parameters.size(); ++k) {
+    const auto &a = from.parameters[k], &b = to.parameters[k];
+    if (b.log_scale && std::isfinite(b.log10_standard_error) && b.log10_standard_error > 0.0)
+      consider(std::abs(std::log10(b.value / a.value)) / b.log10_standard_error);
+    else if (!b.log_scale && std::isfinite(b.standard_error) && b.standard_error > 0.0)
+      consider(std::abs(b.value - a.value) / b.standard_error);
+  }
+  for (std::size_t h = 0; h < to.delta_phi_eV.size() && h < from.delta_phi_eV.size(); ++h)
+    if (std::isfinite(to.delta_phi_se_eV[h]) && to.delta_phi_se_eV[h] > 0.0)
+      consider(std::abs(to.delta_phi_eV[h] - from.delta_phi_eV[h]) / to.delta_phi_se_eV[h]);
+  return most;
+}
+
+struct DemRuns {
+  const CalibrationInputs& in;
+  const ResponseCache cache;
+  const std::string& build_id;
+  Progress& progress;
+
+  // The coupled DEM at a fit's parameters for every bed condition of the
+  // humidities `at` (all when empty), each run kept in the cache: q/m at the
+  // table's readings there (NaN at the others).
+  std::vector<double> AtFit(const CandidateFit& c, const std::vector<std::size_t>& at = {}) const {
+    const auto& rows = in.table.rows;
+    std::vector<double> dem(rows.size(), kNan);
+    for (std::size_t h = 0; h < c.rh_percent.size(); ++h) {
+      if (!at.empty() && std::find(at.begin(), at.end(), h) == at.end()) continue;
+      const double rh = c.rh_percent[h];
+      std::map<BedCondition, double> longest;
+      for (const auto& m : rows)
+        if (m.rh_percent == rh) longest[BedCondition::Of(m)] = std::max(longest[BedCondition::Of(m)], m.time_s);
+      DemBed bed = in.bed;
+      bed.mechanisms = c.SettingsAt(h);
+      std::string values;
+      for (const auto& m : c.values[h])
+        for (const double v : m) values.append(" ").append(RoundTripText(v));
+      for (const auto& [condition, until] : longest) {
+        const std::string key =
+            RunKey("tribocal diagnose fidelity run 1", build_id, bed.simulation.num_threads,
+                   condition.Describe() + "\nrh " + RoundTripText(rh) + "\ndelta_phi_eV " +
+                       RoundTripText(c.delta_phi_eV[h]) + "\nmechanisms " + c.name + values,
+                   in.config.source_text);
+        std::optional<ChargingResponse> run = cache.Load(key);
+        if (!run || !run->Covers(until)) {
+          const ChargeSeries s = WithProgress(
+              progress, "diagnose: coupled DEM, RH " + RoundTripText(rh) + " %, " + condition.Describe(),
+              [&](const auto& on_steps) {
+                return SimulateChargeSeries(bed, condition, c.delta_phi_eV[h], until, rh, on_steps);
+              });
+          run = ChargingResponse{s.time_s, s.q_per_m_uC_per_kg};
+          cache.Store(key, *run);
+        }
+        for (std::size_t i = 0; i < rows.size(); ++i) {
+          const auto& m = rows[i];
+          if (m.rh_percent == rh && !(BedCondition::Of(m) < condition) && !(condition < BedCondition::Of(m)))
+            dem[i] = run->At(m.time_s);
+        }
+      }
+    }
+    return dem;
+  }
+};
+
+// The reduced model at `c` against the DEM's `dem` at every reading of c's humidities.
+FidelityCheck CandidateFidelity(const ExperimentTable& table, const CandidateFit& c, const std::vector<double>& dem,
+                                const FidelityOptions& options) {
+  std::vector<FidelityReading> readings;
+  for (std::size_t h = 0; h < c.rh_percent.size(); ++h)
+    for (std::size_t i = 0; i < table.rows.size(); ++i) {
+      const auto& m = table.rows[i];
+      if (m.rh_percent != c.rh_percent[h]) continue;
+      readings.push_back({m.rh_percent, m.mass_loading_g, m.time_s, c.predicted_uC_per_kg[i], dem[i],
+                          m.sigma_uC_per_kg, 0.0});
+    }
+  return CompareWithDem(std::move(readings), options);
+}
+
+std::string Rounded(double v) { return RoundTripText(std::round(v * 1000.0) / 1000.0); }
+
+// NaN (no reading) is told as -1, as the report has always done.
+double RmsOrMinusOne(const FidelityCheck& check) { return check.readings.empty() ? -1.0 : check.rms_sigma; }
+
+}  // namespace
+
+DemCorrection CorrectByDem(const CalibrationInputs& in, const ReducedChargingModel& model,
+                           const DiagnosisReport& r, const DiagnosisOptions& diagnosis, Progress& progress,
+                           const DemCorrectionOptions& options) {
+  const DemRuns dem_runs{in, ResponseCache(options.cache_directory), options.build_id, progress};
+  const CandidateFit& chosen = r.candidates[static_cast<std::size_t>(r.chosen)];
+  DemCorrection out;
+  out.candidate = chosen.name;
+  // The difference depends on the parameters it was taken at, so it is taken
+  // again at the newest parameters while the DEM still differs by more than
+  // the threshold or a parameter moved by more than largest_move standard
+  // errors in the last refit. The fixed point is where the reduced model's
+  // gradient of chi^2 vanishes with the DEM's own residuals: for readings the
+  // DEM makes exactly, the DEM's parameters.
+  const std::vector<double> dem = dem_runs.AtFit(chosen);
+  out.before = CandidateFidelity(in.table, chosen, dem, options.fidelity);
+  std::vector<double> dem_after;
+  std::vector<double> correction(dem.size());
+  for (std::size_t i = 0; i < dem.size(); ++i) correction[i] = dem[i] - chosen.predicted_uC_per_kg[i];
+  CandidateFit corrected = chosen;
+  for (int round = 1; round <= options.max_rounds; ++round) {
+    CandidateFit next = RefitWithCorrection(in.table, model, corrected, r.baseline, correction, diagnosis);
+    dem_after = dem_runs.AtFit(next);
+    out.after = CandidateFidelity(in.table, next, dem_after, options.fidelity);
+    const double moved = LargestMove(corrected, next);
+    out.rounds.push_back({round, RmsOrMinusOne(out.after), next.reduced_chi2(), moved});
+    // The next correction: the DEM's difference from the reduced model
+    // alone (the prediction less the correction it was fitted with).
+    for (std::size_t i = 0; i < dem_after.size(); ++i)
+      correction[i] = dem_after[i] - (next.predicted_uC_per_kg[i] - correction[i]);
+    corrected = std::move(next);
+    if (!out.after.flagged && !(moved > options.largest_move_standard_errors)) break;
+  }
+  // The corrected parameters' errors from the coupled DEM's own
+  // sensitivities: each searched parameter moved by its standard error,
+  // the DEM run at the humidities it acts on. (`correction` has moved on
+  // to the DEM's difference at the corrected parameters; the one the last
+  // refit used is rebuilt from its predictions.)
+  std::vector<double> fitted_with(dem_after.size());
+  for (std::size_t i = 0; i < fitted_with.size(); ++i)
+    fitted_with[i] = corrected.predicted_uC_per_kg[i] - (dem_after[i] - correction[i]);
+  std::vector<DemSensitivity> sensitivities;
+  for (std::size_t k = 0; k < corrected.parameters.size(); ++k) {
+    const auto& p = corrected.parameters[k];
+    if (p.at_bound || p.no_effect || p.from_profile || p.closed_form || !std::isfinite(p.standard_error)) continue;
+    const double step = p.log_scale ? p.log10_standard_error : p.standard_error;
+    const double moved = p.log_scale ? p.value * std::pow(10.0, step) : p.value + step;
+    if (moved > p.upper) continue;  // no room above: the reduced model's error stands
+    CandidateFit shifted = corrected;
+    const auto m = static_cast<std::size_t>(
+        std::find(corrected.mechanisms.begin(), corrected.mechanisms.end(), p.mechanism) - corrected.mechanisms.begin());
+    const dem::MechanismSpec* spec = dem::FindMechanism(p.mechanism);
+    std::size_t index = 0;
+    while (index < spec->parameters.size() && spec->parameters[index].name != p.name) ++index;
+    std::vector<std::size_t> at;
+    for (std::size_t h = 0; h < corrected.rh_percent.size(); ++h)
+      if (std::isnan(p.rh_percent) || corrected.rh_percent[h] == p.rh_percent) {
+        shifted.values[h][m][index] = moved;
+        at.push_back(h);
+      }
+    DemSensitivity d;
+    d.parameter = k;
+    d.step = step;
+    d.at_fit_uC_per_kg = dem_after;
+    d.shifted_uC_per_kg = dem_after;
+    const std::vector<double> moved_dem = dem_runs.AtFit(shifted, at);
+    for (std::size_t i = 0; i < moved_dem.size(); ++i)
+      if (!std::isnan(moved_dem[i])) d.shifted_uC_per_kg[i] = moved_dem[i];
+    sensitivities.push_back(std::move(d));
+  }
+  ErrorsFromDemSensitivities(in.table, model, fitted_with, sensitivities, corrected, diagnosis);
+  out.corrected = std::move(corrected);
+
+  const double threshold = options.fidelity.threshold_rms_sigma;
+  const double after = RmsOrMinusOne(out.after);
+  out.lines.push_back("");
+  out.lines.push_back("Fidelity check: the coupled DEM at " + out.candidate +
+                      "'s fitted parameters differs from the reduced model by " + Rounded(RmsOrMinusOne(out.before)) +
+                      " sigma RMS.");
+  out.lines.push_back("Corrected by the coupled DEM (its difference held as a correction and the parameters refitted, " +
+                      std::to_string(out.rounds.size()) + (out.rounds.size() == 1 ? " round" : " rounds") +
+                      "; standard errors from the coupled DEM's sensitivities): " +
+                      DescribeParameters(out.corrected) + "; Delta phi " + DescribeDeltaPhi(out.corrected) +
+                      "; chi^2/dof " + Rounded(out.corrected.reduced_chi2()) + ", held-out error " +
+                      Rounded(out.corrected.held_out_rms_sigma) + " sigma RMS.");
+  out.lines.push_back("At the corrected parameters the coupled DEM and the corrected reduced model differ by " +
+                      Rounded(after) + " sigma RMS" +
+                      (out.after.flagged ? " (above " + RoundTripText(threshold) +
+                                               ": the reduced model is not to be trusted here)"
+                                         : " (below " + RoundTripText(threshold) + ")") +
+                      ".");
+  return out;
+}
+
+}  // namespace tribo::calibration
