@@ -115,9 +115,17 @@ double RmsOrMinusOne(const FidelityCheck& check) { return check.readings.empty()
 
 }  // namespace
 
+std::string DemCorrectionOptions::Validate() const {
+  if (max_rounds < 1) return "max_rounds must be >= 1; got " + std::to_string(max_rounds);
+  if (!(largest_move_standard_errors >= 0.0) || !std::isfinite(largest_move_standard_errors))
+    return "largest_move_standard_errors must be finite and >= 0; got " + RoundTripText(largest_move_standard_errors);
+  return fidelity.Validate();
+}
+
 DemCorrection CorrectByDem(const CalibrationInputs& in, const ReducedChargingModel& model,
                            const DiagnosisReport& r, const DiagnosisOptions& diagnosis, Progress& progress,
                            const DemCorrectionOptions& options) {
+  if (const std::string m = options.Validate(); !m.empty()) throw ConfigError("DEM correction: " + m);
   const DemRuns dem_runs{in, ResponseCache(options.cache_directory), options.build_id, progress};
   const CandidateFit& chosen = r.candidates[static_cast<std::size_t>(r.chosen)];
   DemCorrection out;

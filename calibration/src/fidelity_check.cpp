@@ -7,10 +7,17 @@
 
 #include "tribo/calibration/dem_response.hpp"
 #include "tribo/calibration/text.hpp"
+#include "tribo/dem/errors.hpp"
 
 namespace tribo::calibration {
 
+std::string FidelityOptions::Validate() const {
+  if (threshold_rms_sigma > 0.0 && std::isfinite(threshold_rms_sigma)) return "";
+  return "threshold_rms_sigma must be finite and > 0; got " + RoundTripText(threshold_rms_sigma);
+}
+
 FidelityCheck CompareWithDem(std::vector<FidelityReading> readings, const FidelityOptions& options) {
+  if (const std::string m = options.Validate(); !m.empty()) throw ConfigError("fidelity check: " + m);
   FidelityCheck check;
   double sum2 = 0.0;
   for (FidelityReading& r : readings) {
@@ -28,6 +35,7 @@ FidelityCheck CompareWithDem(std::vector<FidelityReading> readings, const Fideli
 FidelityCheck CheckFitFidelity(const CalibrationInputs& in, const std::vector<WorkFunctionFit>& fits,
                                const ForwardModel& model, int realizations, Progress& progress,
                                const FidelityOptions& options) {
+  if (const std::string m = options.Validate(); !m.empty()) throw ConfigError("fidelity check: " + m);  // before any run
   std::vector<FidelityReading> readings;
   for (const WorkFunctionFit& f : fits) {
     if (!f.converged) continue;

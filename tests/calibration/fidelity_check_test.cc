@@ -7,6 +7,9 @@
 
 #include <cmath>
 
+#include "tribo/calibration/dem_correction.hpp"
+#include "tribo/dem/errors.hpp"
+
 namespace tribo::calibration {
 namespace {
 
@@ -41,6 +44,17 @@ TEST(FidelityCheck, FlagsAboveItsThresholdOnly) {
   const FidelityCheck c = CompareWithDem(Differences({0.3, -0.3}), strict);
   EXPECT_TRUE(c.flagged);
   EXPECT_EQ(c.threshold_rms_sigma, 0.2);
+}
+
+TEST(FidelityCheck, OptionsOutOfRangeAreRefusedByName) {
+  FidelityOptions zero;
+  zero.threshold_rms_sigma = 0.0;
+  EXPECT_EQ(zero.Validate(), "threshold_rms_sigma must be finite and > 0; got 0");
+  EXPECT_THROW(CompareWithDem(Differences({0.1}), zero), ConfigError);
+  DemCorrectionOptions none;
+  none.max_rounds = 0;
+  EXPECT_EQ(none.Validate(), "max_rounds must be >= 1; got 0");
+  EXPECT_EQ(DemCorrectionOptions{}.Validate(), "");
 }
 
 TEST(FidelityCheck, NoReadingIsNoRmsAndNoFlag) {

@@ -29,6 +29,8 @@ struct DemCorrectionOptions {
   // The DEM runs are kept here (and reused); "" keeps none.
   std::string cache_directory;
   std::string build_id;                  // as CalibrationRequest::build_id
+  // "" when valid, else the message naming the field, its range and the value.
+  std::string Validate() const;
 };
 
 struct CorrectionRound {
@@ -48,7 +50,8 @@ struct DemCorrection {
   std::vector<std::string> lines;
 };
 
-// For report.chosen >= 0. Progress tasks are labelled "diagnose: coupled DEM, ...".
+// For report.chosen >= 0. Progress tasks are labelled "diagnose: coupled DEM,
+// ...". Throws tribo::ConfigError for invalid options, before any run.
 DemCorrection CorrectByDem(const CalibrationInputs& inputs, const ReducedChargingModel& model,
                            const DiagnosisReport& report, const DiagnosisOptions& diagnosis, Progress& progress,
                            const DemCorrectionOptions& options);

@@ -6,6 +6,7 @@
 #pragma once
 
 #include <limits>
+#include <string>
 #include <vector>
 
 #include "tribo/calibration/calibration_inputs.hpp"
@@ -19,6 +20,8 @@ struct FidelityOptions {
   // The check flags a forward model whose RMS difference from the DEM is
   // above this many sigma. > 0.
   double threshold_rms_sigma = 0.5;
+  // "" when valid, else the message naming the field, its range and the value.
+  std::string Validate() const;
 };
 
 struct FidelityReading {
@@ -38,7 +41,8 @@ struct FidelityCheck {
 };
 
 // The check of readings whose model and DEM values are given: fills in each
-// difference_sigma, their RMS and largest magnitude, and the flag.
+// difference_sigma, their RMS and largest magnitude, and the flag. Throws
+// tribo::ConfigError for invalid options (as CheckFitFidelity does).
 FidelityCheck CompareWithDem(std::vector<FidelityReading> readings, const FidelityOptions& options = {});
 
 // fit --fidelity: the coupled DEM at the fitted Delta phi of every converged
