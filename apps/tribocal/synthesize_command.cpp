@@ -1,3 +1,5 @@
+// `tribocal synthesize`: the request checked, calibration::SynthesizeTable run
+// (its runs kept in a folder of finished runs), and the table and answer key written.
 #include "synthesize_command.hpp"
 
 #include <algorithm>
@@ -6,9 +8,11 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#include "output_folder.hpp"
 #include "progress.hpp"
-#include "simulate_config.hpp"
-#include "fit_command.hpp"
+#include "tribo/dem/bed_config.hpp"
+#include "tribo/calibration/calibration_inputs.hpp"
+#include "tribo/calibration/forward_runs.hpp"
 #include "tribo/calibration/run_group.hpp"
 #include "tribo/calibration/text.hpp"
 #include "tribo/dem/errors.hpp"
@@ -40,22 +44,9 @@ void CheckWritable(const std::string& path, const char* what) {
   fs::remove(probe, ec);
 }
 
-void WriteAtomically(const std::string& path, const std::string& text) {
-  const std::string tmp = path + ".tmp";
-  {
-    std::ofstream out(tmp);
-    out << text;
-    out.flush();
-    if (!out) throw InputError("cannot write " + tmp);
-  }
-  std::error_code ec;
-  fs::rename(tmp, path, ec);
-  if (ec) throw InputError("cannot move " + tmp + " to " + path + ": " + ec.message());
-}
-
 // Everything checked before the first run (on every rank, so that an error
 // all meet is told once); the files only on the rank that writes them.
-void CheckRequest(const SimulateConfig& config, const SynthesizeRequest& request, bool writer) {
+void CheckRequest(const dem::BedConfig& config, const SynthesizeRequest& request, bool writer) {
   if (!config.humidity_curve)
     throw ConfigError(config.Where("charging.humidity_curve") +
                       ": synthesize needs [charging.humidity_curve] (with charging.relative_humidity_percent): "
@@ -69,7 +60,7 @@ void CheckRequest(const SimulateConfig& config, const SynthesizeRequest& request
       throw ConfigError(config.Where("charging.humidity_curve") + ": --rh " + Text(rh) +
                         " is outside the true curve's range [" + Text(config.humidity_curve->min_rh_percent()) + ", " +
                         Text(config.humidity_curve->max_rh_percent()) + "] %");
-  const calibration::DemBed bed = BedFromConfig(config, request.threads);
+  const calibration::DemBed bed = calibration::BedFromConfig(config, request.threads);
   const double longest = *std::max_element(o.time_s.begin(), o.time_s.end());
   for (const double rh : o.rh_percent)
     for (const double m : o.mass_loading_g)
@@ -101,22 +92,22 @@ std::string RunsDirectory(const SynthesizeRequest& request) {
 SynthesizeReport RunSynthesize(const SynthesizeRequest& request) {
   const calibration::RunGroup group = calibration::RunGroup::World();
   std::exception_ptr error;
-  std::optional<SimulateConfig> read;
+  std::optional<dem::BedConfig> read;
   try {
-    read.emplace(ReadSimulateConfig(request.config_path));
+    read.emplace(dem::ReadBedConfig(request.config_path));
     CheckRequest(*read, request, group.is_root());
-    ProbeWritableFolder(RunsDirectory(request), "the folder of finished runs", group.rank());
+    calibration::ProbeWritableFolder(RunsDirectory(request), "the folder of finished runs", group.rank());
   } catch (...) {
     error = std::current_exception();
   }
   group.Check(error);
-  const SimulateConfig& config = *read;
+  const dem::BedConfig& config = *read;
 
-  const calibration::DemBed bed = BedFromConfig(config, request.threads);
+  const calibration::DemBed bed = calibration::BedFromConfig(config, request.threads);
   const calibration::ResponseCache cache(RunsDirectory(request), "q_per_m_uC_per_kg");
-  const calibration::SyntheticRunCache runs{&cache, "tribocal synthesize run 1\nbuild " TRIBOCAL_BUILD_ID "\nthreads " +
-                                                        std::to_string(bed.simulation.num_threads) + "\nconfig:\n" +
-                                                        FileText(request.config_path)};
+  const calibration::SyntheticRunCache runs{
+      &cache, calibration::RunKey("tribocal synthesize run 1", TRIBOCAL_BUILD_ID, bed.simulation.num_threads, "",
+                                  config.source_text)};
   SynthesizeReport report;
   report.runs = static_cast<int>(request.table.rh_percent.size() * request.table.mass_loading_g.size());
   std::unique_ptr<ProgressBar> bar;
@@ -156,8 +147,8 @@ SynthesizeReport RunSynthesize(const SynthesizeRequest& request) {
                         {"config", request.config_path},
                         {"rh_percent", made.true_rh_percent},
                         {"work_function_difference_eV", made.true_work_function_difference_eV}};
-  WriteAtomically(request.answer_key_path, key.dump(2) + "\n");
-  WriteAtomically(request.table_path, calibration::FormatExperimentTable(table));
+  WriteFileWhole(request.answer_key_path, key.dump(2) + "\n");
+  WriteFileWhole(request.table_path, calibration::FormatExperimentTable(table));
   std::error_code ec;
   if (!request.cache_directory) fs::remove_all(RunsDirectory(request), ec);  // its work is done
   return report;
