@@ -98,68 +98,181 @@ bool ChargeMechanisms::HeldOnWall(double q, double r, double m, double g, double
 
 // ----- Registry ---------------------------------------------------------------
 
+// Every field of an entry is filled in (MechanismSpec, MechanismParameter):
+// the diagnosis reads its linearity, no-effect limits, search ranges and
+// prose from here, and the registry test checks that none is left out.
 const std::vector<MechanismSpec>& MechanismRegistry() {
   static const std::vector<MechanismSpec> registry = [] {
+    constexpr double kInf = std::numeric_limits<double>::infinity();
     std::vector<MechanismSpec> r;
-    r.push_back({"leakage",
-                 "particle charge leakage",
-                 {{"time_constant_s", 100.0, 0.1, 1e7, true, true,
-                   "tau_p, experiment time: dq_i/dt = -q_i / tau_p"}},
-                 [](std::span<const double> v) {
+    r.push_back({.keyword = "leakage",
+                 .title = "particle charge leakage",
+                 .linearity = Linearity::kLinear,
+                 .signature = "charge leaks off the particles in proportion to their charge (surface conduction of "
+                              "adsorbed water), so |q/m| levels off below the baseline's plateau by a fraction that "
+                              "changes little with mass loading, and faster where the air is wetter",
+                 .physics = "surface conduction through adsorbed water carries each particle's charge away: "
+                            "dq_i/dt = -q_i / tau_p(RH)",
+                 .parameters = {{.name = "time_constant_s",
+                                 .default_value = 100.0,
+                                 .min_value = 0.1,
+                                 .max_value = 1e7,
+                                 .humidity_dependent = true,
+                                 .log_scale = true,
+                                 .meaning = "tau_p, experiment time: dq_i/dt = -q_i / tau_p",
+                                 .no_effect_value = kInf}},
+                 .make = [](std::span<const double> v) {
                    return std::make_shared<const ChargeLeakage>(ChargeLeakage::Options{v[0]});
                  }});
-    r.push_back({"wall_relaxation",
-                 "wall-charge relaxation",
-                 {{"time_constant_s", 100.0, 0.1, 1e7, true, true,
-                   "tau_w, experiment time: each wall patch's charge decays as exp(-t / tau_w)"}},
-                 [](std::span<const double> v) {
+    r.push_back({.keyword = "wall_relaxation",
+                 .title = "wall-charge relaxation",
+                 .linearity = Linearity::kLinear,
+                 .signature = "the glass loses its charge to the mount, which weakens the counter-field that slows "
+                              "the charging: the late |q/m| grows above the baseline's plateau",
+                 .physics = "the glass's surface conduction carries each wall patch's charge to the grounded mount: "
+                            "it decays as exp(-t / tau_w)",
+                 .parameters = {{.name = "time_constant_s",
+                                 .default_value = 100.0,
+                                 .min_value = 0.1,
+                                 .max_value = 1e7,
+                                 .humidity_dependent = true,
+                                 .log_scale = true,
+                                 .meaning = "tau_w, experiment time: each wall patch's charge decays as exp(-t / tau_w)",
+                                 .no_effect_value = kInf}},
+                 .make = [](std::span<const double> v) {
                    return std::make_shared<const WallChargeRelaxation>(WallChargeRelaxation::Options{v[0]});
                  }});
-    r.push_back({"breakdown",
-                 "air breakdown",
-                 {{"breakdown_field_V_per_m", 3.0e6, 1e4, 3e7, true, true,
-                   "E_bd: cap on a particle's surface field (own charge and image)"}},
-                 [](std::span<const double> v) {
+    r.push_back({.keyword = "breakdown",
+                 .title = "air breakdown",
+                 .linearity = Linearity::kNonlinear,  // the cap does not scale with Delta phi
+                 .signature = "the gas breaks down at the surface of a strongly charged sphere, which caps its "
+                              "charge: the strongest charging (dry air, small beds) is flattened most",
+                 .physics = "the gas breaks down where a sphere's surface field (own charge with its wall image) "
+                            "reaches E_bd: |q_i| <= 4 pi eps0 r_i^2 E_bd / (1 + beta)",
+                 .parameters = {{.name = "breakdown_field_V_per_m",
+                                 .default_value = 3.0e6,
+                                 .min_value = 1e4,
+                                 .max_value = 3e7,
+                                 .humidity_dependent = true,
+                                 .log_scale = true,
+                                 .meaning = "E_bd: cap on a particle's surface field (own charge and image)",
+                                 .no_effect_value = kInf}},
+                 .make = [](std::span<const double> v) {
                    return std::make_shared<const AirBreakdown>(AirBreakdown::Options{v[0]});
                  }});
-    r.push_back({"initial_charge",
-                 "initial charge from handling",
-                 {{"q_per_m_uC_per_kg", 0.0, -1000.0, 1000.0, false, false,
-                   "(q/m)_0, the particles' mean charge per mass when the vibration starts"},
-                  {"relative_spread", 0.0, 0.0, 10.0, false, false,
-                   "standard deviation of q_i / (m_i (q/m)_0) between particles", false},
-                  {"seed", 1.0, 0.0, 9007199254740992.0, false, false, "seed of the spread (an integer)", false}},
-                 [](std::span<const double> v) {
+    r.push_back({.keyword = "initial_charge",
+                 .title = "initial charge from handling",
+                 .linearity = Linearity::kLinear,  // affine: Delta phi's response plus (q/m)_0's
+                 .signature = "the particles carried charge from handling when the vibration started: the readings "
+                              "differ from the baseline most at the start, and the difference fades as the contacts "
+                              "charge them",
+                 .physics = "charge from handling before the vibration: q_i = m_i (q/m)_0 (1 + s z_i), z_i a "
+                            "standard normal per particle",
+                 .parameters = {{.name = "q_per_m_uC_per_kg",
+                                 .default_value = 0.0,
+                                 .min_value = -1000.0,
+                                 .max_value = 1000.0,
+                                 .meaning = "(q/m)_0, the particles' mean charge per mass when the vibration starts",
+                                 .no_effect_value = 0.0,
+                                 .linear_response = true,
+                                 .typical_fraction_of_largest_reading = 0.1},
+                                {.name = "relative_spread",
+                                 .default_value = 0.0,
+                                 .min_value = 0.0,
+                                 .max_value = 10.0,
+                                 .meaning = "standard deviation of q_i / (m_i (q/m)_0) between particles",
+                                 .fitted = false,
+                                 .no_effect_value = 0.0},
+                                {.name = "seed",
+                                 .default_value = 1.0,
+                                 .min_value = 0.0,
+                                 .max_value = 9007199254740992.0,
+                                 .meaning = "seed of the spread (an integer)",
+                                 .fitted = false,
+                                 .no_effect_value = 1.0}},
+                 .make = [](std::span<const double> v) {
                    return std::make_shared<const InitialCharge>(
                        InitialCharge::Options{v[0], v[1], static_cast<std::uint64_t>(v[2])});
                  }});
-    r.push_back({"wall_adhesion",
-                 "wall adhesion",
-                 {{"hold_force_ratio", 1.0, 0.0, 1e6, false, true,
-                   "a particle touching a wall is held when its image force is at least this many times its weight"}},
-                 [](std::span<const double> v) {
+    r.push_back({.keyword = "wall_adhesion",
+                 .title = "wall adhesion",
+                 .linearity = Linearity::kNonlinear,  // a sphere is held or not: a threshold on its charge
+                 .signature = "spheres held on the glass by their image force are not collected by the Faraday cup, "
+                              "so the collected |q/m| falls below the bed's, most where many spheres touch the wall",
+                 .physics = "a sphere touching a wall at the measurement is held by its image force "
+                            "beta q^2 / (16 pi eps0 r^2) when that reaches hold_force_ratio m g, and is not collected",
+                 .parameters = {{.name = "hold_force_ratio",
+                                 .default_value = 1.0,
+                                 .min_value = 0.0,
+                                 .max_value = 1e6,
+                                 .log_scale = true,
+                                 .meaning = "a particle touching a wall is held when its image force is at least "
+                                            "this many times its weight",
+                                 .no_effect_value = kInf,
+                                 // below 1e-3 of the weight every touching sphere is held alike
+                                 .diagnosis_min_value = 1e-3}},
+                 .make = [](std::span<const double> v) {
                    return std::make_shared<const WallAdhesion>(WallAdhesion::Options{v[0]});
                  }});
-    r.push_back({"new_area_only",
-                 "charge on new contact area only",
-                 {},
-                 [](std::span<const double>) { return std::make_shared<const NewAreaOnly>(); }});
-    r.push_back({"rough_contact",
-                 "rough-contact area law",
-                 {{"overlap_exponent", 1.5, 0.5, 3.0, false, false,
-                   "gamma: A = pi r delta (delta / delta_ref)^(gamma - 1), 1 is Hertz, 3/2 area proportional to load"},
-                  {"reference_overlap_m", 1.0e-6, 1e-9, 1e-3, false, true,
-                   "delta_ref: the real overlap where the law meets Hertz", false}},
-                 [](std::span<const double> v) {
+    r.push_back({.keyword = "new_area_only",
+                 .title = "charge on new contact area only",
+                 .linearity = Linearity::kLinear,
+                 .signature = "a contact charges only on area beyond the largest it had, so repeated loading of the "
+                              "same contact adds nothing: the charging slows where contacts breathe",
+                 .physics = "a contact moves charge only on area beyond the largest it has reached, not on every "
+                            "growth (the paper's form); no parameter, so no limit short of leaving it out",
+                 .exclusive_group = "area law",
+                 .parameters = {},
+                 .make = [](std::span<const double>) { return std::make_shared<const NewAreaOnly>(); }});
+    r.push_back({.keyword = "rough_contact",
+                 .title = "rough-contact area law",
+                 .linearity = Linearity::kLinear,
+                 .signature = "the charging area grows with the overlap faster than Hertz's (area in proportion to "
+                              "load), so hard impacts charge more than soft ones: q/m scales differently between mass "
+                              "loadings",
+                 .physics = "a rough or plastic contact's charging area grows as pi r delta (delta / delta_ref)^(gamma "
+                            "- 1) instead of Hertz's pi r delta",
+                 .exclusive_group = "area law",
+                 .parameters = {{.name = "overlap_exponent",
+                                 .default_value = 1.5,
+                                 .min_value = 0.5,
+                                 .max_value = 3.0,
+                                 .meaning = "gamma: A = pi r delta (delta / delta_ref)^(gamma - 1), 1 is Hertz, 3/2 "
+                                            "area proportional to load",
+                                 .no_effect_value = 1.0},
+                                {.name = "reference_overlap_m",
+                                 .default_value = 1.0e-6,
+                                 .min_value = 1e-9,
+                                 .max_value = 1e-3,
+                                 .log_scale = true,
+                                 .meaning = "delta_ref: the real overlap where the law meets Hertz",
+                                 .fitted = false,
+                                 .no_effect_value = 1.0e-6}},
+                 .make = [](std::span<const double> v) {
                    return std::make_shared<const RoughContactArea>(RoughContactArea::Options{v[0], v[1]});
                  }});
-    r.push_back({"wall_contamination",
-                 "wall contamination by polymer transfer",
-                 {{"coated_fraction", 0.5, 0.0, 1.0, false, false,
-                   "f_c: Delta phi of a fully coated wall patch is (1 - f_c) Delta phi"},
-                  {"impacts_scale", 1e4, 1.0, 1e12, false, true,
-                   "n_c: experiment impacts on a patch that coat it by 1 - 1/e of f_c"}},
-                 [](std::span<const double> v) {
+    r.push_back({.keyword = "wall_contamination",
+                 .title = "wall contamination by polymer transfer",
+                 .linearity = Linearity::kLinear,  // a factor on Delta phi set by the impact counts alone
+                 .signature = "polymer transferred to the glass lowers the wall's effective Delta phi as it is struck, "
+                              "so the charging slows with the impacts: the plateau falls below the baseline, more in "
+                              "beds that strike the wall more often",
+                 .physics = "polymer transferred to the glass coats it where it is struck: Delta phi_eff = Delta phi "
+                            "(1 - f_c (1 - exp(-n / n_c))), n the impacts a wall patch has taken",
+                 .parameters = {{.name = "coated_fraction",
+                                 .default_value = 0.5,
+                                 .min_value = 0.0,
+                                 .max_value = 1.0,
+                                 .meaning = "f_c: Delta phi of a fully coated wall patch is (1 - f_c) Delta phi",
+                                 .no_effect_value = 0.0},
+                                {.name = "impacts_scale",
+                                 .default_value = 1e4,
+                                 .min_value = 1.0,
+                                 .max_value = 1e12,
+                                 .log_scale = true,
+                                 .meaning = "n_c: experiment impacts on a patch that coat it by 1 - 1/e of f_c",
+                                 .no_effect_value = kInf}},
+                 .make = [](std::span<const double> v) {
                    return std::make_shared<const WallContamination>(WallContamination::Options{v[0], v[1]});
                  }});
     return r;

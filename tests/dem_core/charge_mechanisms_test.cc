@@ -5,8 +5,12 @@
 // the area laws; and the charge ledger balances with all of them on.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cctype>
 #include <cmath>
 #include <numeric>
+#include <string>
+#include <vector>
 
 #include "tribo/dem/charge_mechanisms.hpp"
 #include "tribo/dem/charge_transfer.hpp"
@@ -322,6 +326,94 @@ TEST(MechanismRegistry, KeywordsParametersAndRangeMessages) {
   ChargingOptions twice;
   twice.mechanisms = {Make("leakage", {10.0}), Make("leakage", {20.0})};
   EXPECT_EQ(twice.Validate(), "charging.leakage is given twice");
+}
+
+// Every registry entry states what a user of the mechanism needs to know
+// about it, so that nothing outside the registry branches on its keyword:
+// a new entry that leaves a field out fails here.
+TEST(MechanismRegistry, EveryEntryStatesItsLinearityNoEffectLimitAndProse) {
+  std::vector<std::string> keywords;
+  for (const MechanismSpec& spec : MechanismRegistry()) {
+    SCOPED_TRACE(spec.keyword);
+    EXPECT_FALSE(spec.keyword.empty());
+    EXPECT_FALSE(spec.title.empty());
+    EXPECT_NE(spec.linearity, Linearity::kUnstated) << "linear in Delta phi or not";
+    EXPECT_FALSE(spec.signature.empty()) << "the sentence the diagnosis gives for it";
+    EXPECT_FALSE(spec.physics.empty());
+    if (!spec.signature.empty()) {
+      EXPECT_TRUE(std::islower(static_cast<unsigned char>(spec.signature.front()))) << "starts in lower case";
+      EXPECT_NE(spec.signature.back(), '.') << "no final stop: the report adds it";
+    }
+    EXPECT_TRUE(spec.make) << "a factory";
+    int linear_responses = 0;
+    for (const MechanismParameter& p : spec.parameters) {
+      SCOPED_TRACE(p.name);
+      EXPECT_FALSE(p.meaning.empty());
+      EXPECT_LE(p.min_value, p.default_value);
+      EXPECT_LE(p.default_value, p.max_value);
+      EXPECT_FALSE(std::isnan(p.no_effect_value)) << "the no-effect limit is stated";
+      if (p.log_scale) {
+        EXPECT_GT(p.max_value, 0.0);
+      }
+      if (p.linear_response) {
+        ++linear_responses;
+        EXPECT_FALSE(p.log_scale) << "solved in closed form on its own scale";
+        EXPECT_TRUE(p.fitted);
+      }
+      EXPECT_LE(p.diagnosis_min_value, p.max_value);
+    }
+    EXPECT_LE(linear_responses, 1);
+    if (linear_responses > 0) {
+      EXPECT_EQ(spec.linearity, Linearity::kLinear);
+    }
+    keywords.push_back(spec.keyword);
+  }
+  std::sort(keywords.begin(), keywords.end());
+  EXPECT_EQ(std::adjacent_find(keywords.begin(), keywords.end()), keywords.end()) << "keywords are unique";
+}
+
+// The no-effect limit of every entry is one: the sub-model made at it (the
+// infinities the registry gives where a time constant or a field is beyond
+// reach) leaves every hook of the charge commit neutral.
+TEST(MechanismRegistry, EachNoEffectLimitLeavesTheChargeCommitAlone) {
+  for (const MechanismSpec& spec : MechanismRegistry()) {
+    if (spec.parameters.empty()) continue;  // on or off: its limit is leaving it out
+    SCOPED_TRACE(spec.keyword);
+    std::vector<double> limit;
+    for (const MechanismParameter& p : spec.parameters) limit.push_back(p.no_effect_value);
+    const ChargeMechanisms m(ChargeSubModels{spec.make(limit)});
+    EXPECT_EQ(m.particle_decay_rate_per_s(), 0.0);
+    EXPECT_EQ(m.wall_decay_rate_per_s(), 0.0);
+    EXPECT_FALSE(m.has_charge_limit());
+    EXPECT_FALSE(m.has_wall_potential_factor());
+    EXPECT_FALSE(m.has_initial_charge());
+    EXPECT_FALSE(m.has_wall_hold());
+    EXPECT_TRUE(m.area_law().IsHertz());
+    EXPECT_FALSE(m.area_law().only_new_area);
+    // And at its defaults it does something (else the diagnosis probes nothing).
+    std::vector<double> defaults;
+    for (const MechanismParameter& p : spec.parameters) defaults.push_back(p.default_value);
+    defaults.front() = spec.parameters.front().linear_response ? 1.0 : defaults.front();
+    const ChargeMechanisms on(ChargeSubModels{spec.make(defaults)});
+    const bool acts = on.particle_decay_rate_per_s() != 0.0 || on.wall_decay_rate_per_s() != 0.0 ||
+                      on.has_charge_limit() || on.has_wall_potential_factor() || on.has_initial_charge() ||
+                      on.has_wall_hold() || !on.area_law().IsHertz() || on.area_law().only_new_area;
+    EXPECT_TRUE(acts);
+  }
+}
+
+// Two contact-area laws replace the same law: they form one exclusive group.
+TEST(MechanismRegistry, TheAreaLawsFormOneExclusiveGroup) {
+  for (const MechanismSpec& spec : MechanismRegistry()) {
+    SCOPED_TRACE(spec.keyword);
+    const ChargeMechanisms on(ChargeSubModels{spec.make([&] {
+      std::vector<double> v;
+      for (const MechanismParameter& p : spec.parameters) v.push_back(p.default_value);
+      return v;
+    }())});
+    const bool area_law = !on.area_law().IsHertz() || on.area_law().only_new_area;
+    EXPECT_EQ(spec.exclusive_group == "area law", area_law);
+  }
 }
 
 }  // namespace

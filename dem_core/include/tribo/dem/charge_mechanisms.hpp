@@ -255,10 +255,14 @@ struct ChargeLedger {
 
 // ----- The registry: config keywords, parameters with units and bounds ------
 //
-// One table maps each mechanism's keyword to its parameters and a factory.
-// To add a mechanism: write its ChargeSubModel above, then add an entry to
-// MechanismRegistry() in charge_mechanisms.cpp; the config reader, the
-// reduced model and the diagnosis take their parameters and bounds from it.
+// One table maps each mechanism's keyword to its parameters, a factory and
+// everything else a user of the mechanism needs to know about it: whether a
+// replay is linear in Delta phi, its no-effect limit, its prose. To add a
+// mechanism: write its ChargeSubModel above, then add an entry to
+// MechanismRegistry() in charge_mechanisms.cpp, filling in every field
+// (the registry test fails on one left unstated); the config reader, the
+// reduced model and the diagnosis take all they need from it and do not
+// branch on its keyword.
 
 struct MechanismParameter {
   std::string name;           // config key, its unit in the name: "time_constant_s"
@@ -271,11 +275,49 @@ struct MechanismParameter {
   // The diagnosis fits it; else it holds it at its default (a seed, a spread
   // that leaves the mean q/m alone, a scale the fit cannot tell from another).
   bool fitted = true;
+  // Its no-effect limit: the value at which the sub-model does nothing (the
+  // other parameters at theirs), so that a fit reaching it says "absent".
+  // May be +-infinity (a time constant or a field beyond reach); a parameter
+  // that does not matter there (a seed, a reference overlap) gives its
+  // default. NaN: not stated, which the registry test rejects.
+  double no_effect_value = std::numeric_limits<double>::quiet_NaN();
+  // q/m is linear in it through a response of its own, added to that of
+  // Delta phi (a charge per mass at the start): where the mechanism is linear
+  // in Delta phi, the diagnosis solves it in closed form together with
+  // Delta phi (variable projection) instead of searching it. At most one per
+  // candidate is so solved; with more, the candidate is searched in full.
+  bool linear_response = false;
+  // The smallest value the diagnosis searches (the range is
+  // [max(min_value, this), max_value]): below it the readings cannot tell
+  // values apart. -infinity: from min_value.
+  double diagnosis_min_value = -std::numeric_limits<double>::infinity();
+  // The typical setting at which the diagnosis asks whether a table could
+  // have revealed the mechanism at all: when not 0, this fraction of the
+  // table's largest reading, with its sign (a charge per mass); else
+  // default_value.
+  double typical_fraction_of_largest_reading = 0.0;
+};
+
+// Whether q/m of a replay on frozen mechanics (DESIGN.md sec. 3, the
+// reduced model) is linear in Delta phi with the mechanism on.
+enum class Linearity {
+  kUnstated,   // not filled in: the registry test rejects it
+  kLinear,     // linear (affine with a linear_response parameter)
+  kNonlinear,  // a cap or a threshold on the charge: Delta phi is searched
 };
 
 struct MechanismSpec {
   std::string keyword;  // "leakage": the config table [charging.leakage]
   std::string title;    // "particle charge leakage"
+  Linearity linearity = Linearity::kUnstated;
+  // What it does to q/m(t), the sentence the diagnosis's reasoning gives for
+  // choosing it: starts in lower case, no final stop.
+  std::string signature;
+  // Its physical basis in one line, with the law it adds.
+  std::string physics;
+  // Mechanisms of one non-empty group replace the same law ("area law": the
+  // contact-area law), so the diagnosis never pairs two of them.
+  std::string exclusive_group = {};
   std::vector<MechanismParameter> parameters;
   // Builds the sub-model from one value per parameter (in the order above, checked).
   std::function<std::shared_ptr<const ChargeSubModel>(std::span<const double>)> make;
