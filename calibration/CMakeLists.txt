@@ -2,12 +2,19 @@
 # ranks), Ceres (and NLopt) fits of Delta phi per humidity, Delta phi(RH) curves. Uses
 # dem_core; dem_core knows nothing of it.
 add_library(tribo_calibration
+  src/candidate_fit.cpp
   src/dem_response.cpp
   src/diagnosis.cpp
+  src/diagnosis_candidate.cpp
+  src/diagnosis_layout.cpp
+  src/diagnosis_report.cpp
+  src/diagnosis_verdict.cpp
   src/experiment_table.cpp
   src/forward_model.cpp
   src/humidity_curve_fit.cpp
+  src/mechanism_detectability.cpp
   src/reduced_kinetics.cpp
+  src/residual_map.cpp
   src/response_cache.cpp
   src/result_tables.cpp
   src/run_group.cpp

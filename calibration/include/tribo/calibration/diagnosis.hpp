@@ -12,9 +12,11 @@
 //
 // How a candidate is fitted. A mechanism's parameter that the registry marks
 // humidity dependent is fitted per humidity, the others once for the table;
-// Delta phi is always per humidity. Without a breakdown cap or wall adhesion
-// the replay is linear in Delta phi and in the initial charge, so those are
-// solved in closed form for every value of the other parameters (variable
+// Delta phi is always per humidity. When every mechanism of a candidate is
+// linear in Delta phi (MechanismSpec::linearity: all but a cap or a
+// threshold on the charge), the replay is linear in Delta phi and in a
+// linear_response parameter (the initial charge), so those are solved in
+// closed form for every value of the other parameters (variable
 // projection), and the search runs over the rest: NLopt's DIRECT-L over the
 // parameters shared by all humidities, a grid per humidity for the
 // per-humidity ones, then Ceres (bounded Levenberg-Marquardt, derivatives by
@@ -22,7 +24,16 @@
 // Log-scale parameters are searched in log10. Standard errors come from the
 // Jacobian of the weighted residuals at the optimum over all parameters;
 // a parameter on a bound of its range has none (its effect is below what the
-// readings resolve, or beyond the range).
+// readings resolve, or beyond the range). Nothing here branches on a
+// mechanism's keyword: what a mechanism says about itself (linearity,
+// ranges searched, prose, exclusive groups) is on its registry entry.
+//
+// The pieces (internal, tribo/calibration/detail/): diagnosis_layout (the
+// table's readings indexed), diagnosis_candidate (a candidate's coordinates
+// and replays), candidate_fit (its fit, scores, errors and profiles),
+// residual_map (the map and the structure tests), mechanism_detectability
+// (what a table could not reveal), diagnosis_verdict (the decision) and
+// diagnosis_report (the words and diagnosis.txt).
 #pragma once
 
 #include <functional>

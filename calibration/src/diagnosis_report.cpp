@@ -1,0 +1,229 @@
+// The diagnosis in words (detail/diagnosis_report.hpp): the location of the
+// mismatch, the verdict's headline and reasoning, and diagnosis.txt.
+#include "tribo/calibration/detail/diagnosis_report.hpp"
+
+#include <algorithm>
+#include <cctype>
+#include <cmath>
+#include <cstdio>
+#include <sstream>
+#include <utility>
+
+#include "tribo/dem/charge_mechanisms.hpp"
+
+namespace tribo::calibration::detail {
+
+namespace {
+
+std::string Percent(double v) {
+  char text[32];
+  std::snprintf(text, sizeof(text), v >= 10.0 ? "%.0f" : "%.1f", v);
+  return text;
+}
+
+}  // namespace
+
+std::string Num(double v, int digits) {
+  std::ostringstream s;
+  s.precision(digits);
+  s << v;
+  return s.str();
+}
+
+std::string RangeText(std::vector<double> v, const std::string& unit) {
+  std::sort(v.begin(), v.end());
+  v.erase(std::unique(v.begin(), v.end()), v.end());
+  if (v.size() == 1) return Num(v[0]) + unit;
+  std::string s;
+  for (std::size_t k = 0; k < v.size(); ++k) s += (k ? ", " : "") + Num(v[k]);
+  return s + unit;
+}
+
+// The mismatch in words, from the significant cells (|z| > 3) of the map.
+std::string LocationText(const Layout& L, const std::vector<ResidualCell>& map) {
+  std::vector<double> all_mass = L.mass;
+  std::sort(all_mass.begin(), all_mass.end());
+  all_mass.erase(std::unique(all_mass.begin(), all_mass.end()), all_mass.end());
+  std::string out;
+  std::vector<std::string> agree;
+  const std::pair<const char*, const char*> phases[] = {
+      {"start", "early"}, {"rise", "during the rise"}, {"plateau", "on the plateau"}};
+  for (const auto& [phase, phrase] : phases) {
+    bool any_cell = false, flagged = false;
+    for (const int sign : {1, -1}) {
+      std::vector<double> rh, mass, rel;
+      for (const auto& c : map) {
+        if (c.phase != phase) continue;
+        any_cell = true;
+        if (std::abs(c.z) > 3.0 && (c.mean_relative > 0) == (sign > 0)) {
+          rh.push_back(c.rh_percent);
+          mass.push_back(c.mass_loading_g);
+          rel.push_back(100.0 * std::abs(c.mean_relative));
+        }
+      }
+      if (rh.empty()) continue;
+      flagged = true;
+      std::sort(rel.begin(), rel.end());
+      std::vector<double> m = mass;
+      std::sort(m.begin(), m.end());
+      m.erase(std::unique(m.begin(), m.end()), m.end());
+      out += std::string(out.empty() ? "" : "; ") + phrase + " at RH " + RangeText(rh, " %") + ", the model's |q/m| is " +
+             (sign > 0 ? "above" : "below") + " the readings by " +
+             (std::round(rel.front()) == std::round(rel.back()) ? Percent(rel.back())
+                                                                 : Percent(rel.front()) + "-" + Percent(rel.back())) +
+             " % of the series' largest reading" +
+             (m.size() == all_mass.size() && all_mass.size() > 1 ? " at every mass loading"
+                                                                 : " at mass loading " + RangeText(m, " g"));
+    }
+    if (any_cell && !flagged) agree.push_back(phase);
+  }
+  if (out.empty()) return "";
+  if (!agree.empty()) {
+    out += "; the ";
+    for (std::size_t k = 0; k < agree.size(); ++k) out += (k ? (k + 1 == agree.size() ? " and " : ", ") : "") + agree[k];
+    out += " readings agree";
+  }
+  out[0] = static_cast<char>(std::toupper(out[0]));
+  return out + ".";
+}
+
+std::string SignatureOf(const std::string& keyword) {
+  const dem::MechanismSpec* spec = dem::FindMechanism(keyword);
+  return spec ? spec->signature : keyword;
+}
+
+std::string ParameterText(const CandidateFit& fit) {
+  std::string s;
+  for (const auto& p : fit.parameters) {
+    s += (s.empty() ? "" : "; ") + p.mechanism + "." + p.name;
+    if (!std::isnan(p.rh_percent)) s += " at RH " + Num(p.rh_percent) + " %";
+    s += " = " + Num(p.value, 4);
+    if (p.at_bound) {
+      s += " (at the bound of [" + Num(p.lower) + ", " + Num(p.upper) + "]: not resolved)";
+    } else if (p.no_effect) {
+      s += " (no effect on the readings there: not resolved)";
+    } else if (std::isfinite(p.standard_error)) {
+      s += " +- " + Num(p.standard_error, 2) + (p.from_profile ? " (from the chi^2 profile)" : "");
+      if (std::isfinite(p.range_2se_lower))
+        s += " (2-SE profile range " + Num(p.range_2se_lower) + (p.range_open_lower ? " (the bound)" : "") + " to " +
+             Num(p.range_2se_upper) + (p.range_open_upper ? " (the bound)" : "") + ")";
+    }
+  }
+  return s.empty() ? "no parameters" : s;
+}
+
+std::string DeltaPhiText(const CandidateFit& fit) {
+  std::string s;
+  for (std::size_t h = 0; h < fit.rh_percent.size(); ++h)
+    s += (h ? ", " : "") + Num(fit.delta_phi_eV[h], 4) + (std::isfinite(fit.delta_phi_se_eV[h]) ? " +- " + Num(fit.delta_phi_se_eV[h], 2) : "");
+  return s + " eV at RH " + RangeText(fit.rh_percent, " %");
+}
+
+void ExplainVerdict(const Layout& L, const Detection& detection, int attempt, const DiagnosisOptions& options,
+                    DiagnosisReport& report) {
+  const CandidateFit& b = report.baseline;
+  if (report.verdict == Verdict::kNoMissingPhysics) {
+    report.headline = "No missing physics detected: the baseline fits within the uncertainties (chi^2/dof " +
+                      Num(b.reduced_chi2()) + ", p = " + Num(b.p_value, 2) + ")";
+    report.reasoning = "No mechanism improves the fit beyond chance (best: " +
+                       (report.candidates.empty() ? std::string("none")
+                                                  : report.candidates.front().name + ", likelihood-ratio p = " +
+                                                        Num(report.candidates.front().lrt_p_value, 2)) +
+                       ", against " + Num(detection.bonferroni, 2) + " after " +
+                       std::to_string(detection.mechanisms_tried) + " mechanisms).";
+    return;
+  }
+  const int chosen = attempt;
+  const CandidateFit& c = report.candidates[static_cast<std::size_t>(chosen)];
+  if (report.verdict == Verdict::kNotExplained) {
+    report.headline = "Mismatch located, not explained by the library: the best attempt, " + c.name +
+                      ", leaves chi^2/dof " + Num(c.reduced_chi2()) + " (p = " + Num(c.p_value, 2) + ")";
+    report.reasoning = (report.location.empty() ? std::string() : report.location + " ") +
+                       "No mechanism of the library, alone or in the pairs tried, brings chi^2 within the "
+                       "uncertainties (p >= " + Num(options.acceptable_p_value, 2) + "). Best attempt " + c.name + ": " +
+                       ParameterText(c) + "; chi^2/dof " + Num(b.reduced_chi2()) + " -> " + Num(c.reduced_chi2()) + ".";
+    return;
+  }
+  report.headline = "Missing physics: " + c.name + " (chi^2/dof " + Num(b.reduced_chi2()) + " -> " +
+                    Num(c.reduced_chi2()) + ")";
+  if (!report.equally_good.empty()) {
+    const auto& o = report.candidates[static_cast<std::size_t>(report.equally_good.front())];
+    report.headline += "; " + o.name + " explains it about as well (AICc " + Num(o.aicc - c.aicc, 2) + " higher)";
+    // Where their predictions part most, in sigma.
+    std::size_t at = 0;
+    double most = -1.0;
+    for (std::size_t i = 0; i < L.n(); ++i) {
+      const double d = std::abs(c.predicted_uC_per_kg[i] - o.predicted_uC_per_kg[i]) / L.sigma[i];
+      if (d > most) {
+        most = d;
+        at = i;
+      }
+    }
+    const auto& times = L.times[static_cast<std::size_t>(L.c[at])];
+    std::vector<double> masses = L.mass;
+    std::sort(masses.begin(), masses.end());
+    std::string where = "at RH " + Num(L.rh[static_cast<std::size_t>(L.h[at])]) + " %, " + Num(L.mass[at]) + " g, " +
+                        Num(L.time[at]) + " s their predictions differ most (" + Num(most, 2) + " sigma)";
+    std::string how = "repeated readings there";
+    if (L.time[at] == times.back()) how += ", or longer vibration times, where they part further";
+    if (L.mass[at] == masses.front() || L.mass[at] == masses.back())
+      how += std::string(", or a mass loading beyond ") + Num(L.mass[at]) + " g";
+    report.distinguishing_measurement = where + ": " + how + " would tell " + c.name + " and " + o.name + " apart";
+  }
+  std::string why;
+  for (const auto& k : c.mechanisms) {
+    const std::string signature = SignatureOf(k);
+    why += (why.empty() ? "" : " And ") + std::string(1, static_cast<char>(std::toupper(signature[0]))) +
+           signature.substr(1) + ".";
+  }
+  report.reasoning = (report.location.empty() ? std::string() : report.location + " ") + why +
+                     " Fitted: " + ParameterText(c) + ". Delta phi " + DeltaPhiText(c) + " (baseline: " +
+                     DeltaPhiText(b) + "). chi^2/dof " + Num(b.reduced_chi2()) + " -> " + Num(c.reduced_chi2()) +
+                     ", AICc " + Num(b.aicc - c.aicc, 3) + " lower than the baseline's" +
+                     (report.candidates.size() > 1
+                          ? ", " + Num((chosen == 0 ? report.candidates[1].aicc : report.candidates[0].aicc) - c.aicc, 3) +
+                                " to the " + (chosen == 0 ? "runner-up (" + report.candidates[1].name + ")"
+                                                          : "best (" + report.candidates[0].name + ")")
+                          : std::string()) +
+                     ", likelihood-ratio p = " + Num(c.lrt_p_value, 2) + ", held-out error " +
+                     Num(b.held_out_rms_sigma) + " -> " + Num(c.held_out_rms_sigma) + " sigma RMS.";
+}
+
+std::vector<std::string> ReportLines(const std::string& source, const DiagnosisReport& report,
+                                     const Detection& detection, const DiagnosisOptions& options) {
+  const CandidateFit& b = report.baseline;
+  std::vector<std::string> t;
+  t.push_back("tribocal diagnose: " + source);
+  t.push_back("");
+  t.push_back(report.headline + ".");
+  t.push_back("");
+  t.push_back("Baseline: Delta phi " + DeltaPhiText(b) + "; chi^2 " + Num(b.chi2, 4) + " for " +
+              std::to_string(b.readings - b.fitted) + " degrees of freedom (chi^2/dof " + Num(b.reduced_chi2()) +
+              ", p = " + Num(b.p_value, 2) + "); held-out-mass error " + Num(b.held_out_rms_sigma) + " sigma RMS.");
+  t.push_back("Residual structure (baseline):");
+  for (const auto& s : report.structure)
+    t.push_back("  " + s.name + ": statistic " + Num(s.statistic) + ", p = " + Num(s.p_value, 2));
+  t.push_back(report.location.empty() ? "Location: no cell of RH x mass loading x phase departs beyond 3 sigma."
+                                      : "Location: " + report.location);
+  t.push_back("");
+  t.push_back(report.reasoning);
+  if (!report.distinguishing_measurement.empty()) t.push_back("To tell them apart: " + report.distinguishing_measurement + ".");
+  t.push_back("");
+  t.push_back("Candidates (by AICc): name, chi^2/dof, p, dAICc to the baseline, BIC, LRT p, held-out sigma RMS");
+  for (const auto& c : report.candidates)
+    t.push_back("  " + c.name + ": " + Num(c.reduced_chi2()) + ", " + Num(c.p_value, 2) + ", " + Num(c.aicc - b.aicc, 4) +
+                ", " + Num(c.bic, 5) + ", " + Num(c.lrt_p_value, 2) + ", " + Num(c.held_out_rms_sigma));
+  if (!report.pairs_tried && options.pairs)
+    t.push_back(detection.detected ? "  (pairs not tried: the best single mechanism fits within the uncertainties, p >= " +
+                                         Num(options.pairs_below_p_value, 2) + ")"
+                                   : "  (pairs not tried: no mismatch detected)");
+  if (!report.undetectable.empty()) {
+    t.push_back("");
+    t.push_back("This table could not have revealed:");
+    for (std::size_t k = 0; k < report.undetectable.size(); ++k)
+      t.push_back("  " + report.undetectable[k] + ": " + report.undetectable_reason[k]);
+  }
+  return t;
+}
+
+}  // namespace tribo::calibration::detail
