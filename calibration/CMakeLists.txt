@@ -4,10 +4,15 @@
 # dem_core; dem_core knows nothing of it.
 add_library(tribo_calibration
   src/calibration_inputs.cpp
+  src/candidate_fit.cpp
   src/curve_export.cpp
   src/dem_correction.cpp
   src/dem_response.cpp
   src/diagnosis.cpp
+  src/diagnosis_candidate.cpp
+  src/diagnosis_layout.cpp
+  src/diagnosis_report.cpp
+  src/diagnosis_verdict.cpp
   src/error_model.cpp
   src/experiment_table.cpp
   src/fidelity_check.cpp
@@ -17,8 +22,10 @@ add_library(tribo_calibration
   src/holdout_validation.cpp
   src/humidity_curve_fit.cpp
   src/laboratory_noise.cpp
+  src/mechanism_detectability.cpp
   src/model_variance.cpp
   src/reduced_kinetics.cpp
+  src/residual_map.cpp
   src/response_cache.cpp
   src/result_schema.cpp
   src/result_tables.cpp
