@@ -43,7 +43,7 @@ struct ContactAreaLaw {
 
 // Times are experiment times: a process with time constant tau runs with
 // tau / alpha in simulated time, because every charge process is
-// accelerated by alpha alike (DESIGN.md 2.2; Simulation::RelaxCharges).
+// accelerated by alpha alike (DESIGN.md 2.2; dem::ChargeRelaxation).
 
 // A charge sub-model: the hooks the charge commit calls. Each mechanism
 // overrides the hooks of its role and leaves the rest neutral. Sub-models are
