@@ -33,7 +33,7 @@ SigmaScale EstimateSigmaScale(double chi2, int dof, double confidence) {
 double ScaleFreeImprovementPValue(double chi2_simple, int fitted_simple, double chi2_rich, int fitted_rich,
                                   int readings) {
   const int extra = fitted_rich - fitted_simple, rest = readings - fitted_rich;
-  if (rest <= 0) return std::numeric_limits<double>::quiet_NaN();
+  if (rest <= 0 || std::isnan(chi2_simple) || std::isnan(chi2_rich)) return std::numeric_limits<double>::quiet_NaN();
   if (extra <= 0 || !(chi2_simple > chi2_rich)) return 1.0;
   if (!(chi2_rich > 0.0)) return 0.0;
   const double f = ((chi2_simple - chi2_rich) / extra) / (chi2_rich / rest);
@@ -73,7 +73,7 @@ double PooledVariance::SigmaOfMean(double q_per_m_uC_per_kg, int readings) const
 }
 
 double PooledVariance::GoodnessOfFitPValue(double chi2, int fit_dof) const {
-  if (fit_dof <= 0) return std::numeric_limits<double>::quiet_NaN();
+  if (fit_dof <= 0 || dof <= 0) return std::numeric_limits<double>::quiet_NaN();
   return FSurvival(chi2 / fit_dof, fit_dof, dof);
 }
 

@@ -52,9 +52,20 @@ LaboratoryTable DrawLaboratoryTable(std::span<const Measurement> clean, const La
   }
   std::sort(out.bad_rows.begin(), out.bad_rows.end());
   const bool pooled = noise.replicates >= 2;
+  // A vibration of its own is part of a row's condition: kept when every
+  // clean row gives it.
+  const auto every = [&](auto has) {
+    const auto n = std::count_if(clean.begin(), clean.end(), has);
+    if (n != 0 && static_cast<std::size_t>(n) != clean.size())
+      throw InputError("laboratory noise: the clean rows give frequency_hz and amplitude_mm all or none");
+    return n != 0;
+  };
+  const bool frequency = every([](const Measurement& m) { return m.frequency_hz.has_value(); });
+  const bool amplitude = every([](const Measurement& m) { return m.amplitude_mm.has_value(); });
   std::ostringstream csv;
   csv << "# laboratory noise drawn on a clean series (seed " << seed << ")\n";
-  csv << "rh_percent,mass_loading_g,time_s,q_per_m_uC_per_kg," << (pooled ? "replicate" : "sigma_uC_per_kg") << "\n";
+  csv << "rh_percent,mass_loading_g,time_s,q_per_m_uC_per_kg," << (pooled ? "replicate" : "sigma_uC_per_kg")
+      << (frequency ? ",frequency_hz" : "") << (amplitude ? ",amplitude_mm" : "") << "\n";
   for (std::size_t i = 0; i < clean.size(); ++i) {
     const Measurement& m = clean[i];
     const double truth = m.q_per_m_uC_per_kg;
@@ -69,6 +80,8 @@ LaboratoryTable DrawLaboratoryTable(std::span<const Measurement> clean, const La
         csv << k;
       else
         csv << RoundTripText(noise.quoted_sigma_factor * sigma);
+      if (frequency) csv << "," << RoundTripText(*m.frequency_hz);
+      if (amplitude) csv << "," << RoundTripText(*m.amplitude_mm);
       csv << "\n";
     }
   }

@@ -114,11 +114,13 @@ double RegularizedBeta(double x, double a, double b) {
 }
 
 double FSurvival(double f, double d1, double d2) {
+  if (std::isnan(f) || !(d1 > 0.0) || !(d2 > 0.0)) return std::numeric_limits<double>::quiet_NaN();
   if (!(f > 0.0)) return 1.0;
   return RegularizedBeta(d2 / (d2 + d1 * f), 0.5 * d2, 0.5 * d1);
 }
 
 double StudentTTwoSided(double t, double dof) {
+  if (std::isnan(t) || !(dof > 0.0)) return std::numeric_limits<double>::quiet_NaN();
   return RegularizedBeta(dof / (dof + t * t), 0.5 * dof, 0.5);
 }
 

@@ -228,6 +228,7 @@ void Simulation::CacheInverseMasses() {
 void Simulation::SetVibration(bool on) {
   if (on && !vibrating_) {
     vibration_time_s_ = 0.0;
+    charge_commit_.RestartRelaxation();
     vibration_start_step_ = step_count_;
   }
   vibrating_ = on;

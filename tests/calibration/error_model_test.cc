@@ -169,6 +169,7 @@ TEST(ErrorModel, ThePooledVarianceRecoversItsLaw) {
   EXPECT_NEAR(floor_only.floor_uC_per_kg, 0.3, 1e-9);
   EXPECT_EQ(floor_only.relative, 0.0);
   EXPECT_EQ(floor_only.dof, 800 - 1);
+  EXPECT_TRUE(std::isnan(PooledVariance{}.GoodnessOfFitPValue(10.0, 8)));  // a law without degrees of freedom
 }
 
 TEST(ErrorModel, APooledVarianceNeedsThreeConditions) {

@@ -84,6 +84,31 @@ TEST(LaboratoryNoise, ReplicatesArePooledAsATableWithoutSigma) {
       << t.table.sigma_source;
 }
 
+TEST(LaboratoryNoise, AVibrationOfItsOwnStaysPartOfTheCondition) {
+  // The same (RH, mass, time) at two frequencies: two conditions, never
+  // pooled as replicates of one.
+  std::vector<Measurement> clean = Clean();
+  const std::size_t n = clean.size();
+  for (std::size_t i = 0; i < n; ++i) {
+    clean[i].frequency_hz = 20.0;
+    clean[i].amplitude_mm = 1.5;
+    Measurement other = clean[i];
+    other.frequency_hz = 30.0;
+    clean.push_back(other);
+  }
+  LaboratoryNoise noise;
+  noise.replicates = 2;
+  const LaboratoryTable t = DrawLaboratoryTable(clean, noise, 4);
+  ASSERT_EQ(t.table.rows.size(), clean.size());
+  for (std::size_t i = 0; i < clean.size(); ++i) {
+    EXPECT_EQ(t.table.rows[i].frequency_hz, clean[i].frequency_hz);
+    EXPECT_EQ(t.table.rows[i].amplitude_mm, 1.5);
+    EXPECT_EQ(t.table.rows[i].readings, 2);
+  }
+  clean.back().amplitude_mm.reset();
+  EXPECT_THROW(DrawLaboratoryTable(clean, noise, 4), InputError);
+}
+
 TEST(LaboratoryNoise, BadNoiseIsNamed) {
   LaboratoryNoise n;
   n.replicates = 0;

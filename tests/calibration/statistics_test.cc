@@ -36,6 +36,9 @@ TEST(Statistics, TheFAndTTailsAreTabulated) {
   EXPECT_NEAR(StudentTTwoSided(2.5, 7), FSurvival(6.25, 1, 7), 1e-12);
   EXPECT_NEAR(FSurvival(2.0, 4, 1e7), ChiSquareSurvival(8.0, 4), 1e-5);
   EXPECT_DOUBLE_EQ(FSurvival(0.0, 3, 9), 1.0);
+  EXPECT_TRUE(std::isnan(FSurvival(std::nan(""), 3, 9)));
+  EXPECT_TRUE(std::isnan(FSurvival(2.0, 3, 0)));
+  EXPECT_TRUE(std::isnan(StudentTTwoSided(1.0, 0)));
   // I_x(a, b) = 1 - I_{1-x}(b, a); I_x(1, 1) = x.
   EXPECT_NEAR(RegularizedBeta(0.3, 2.5, 4.0), 1.0 - RegularizedBeta(0.7, 4.0, 2.5), 1e-13);
   EXPECT_NEAR(RegularizedBeta(0.37, 1.0, 1.0), 0.37, 1e-14);

@@ -96,6 +96,27 @@ TEST(ChargeLeakage, LoneChargedSphereDecaysExponentially) {
   EXPECT_LT(std::abs(sim.particles().charge_C[0]), 0.3 * std::abs(q0)) << "the test must cover > 1 tau";
 }
 
+TEST(ChargeLeakage, ARestartedVibrationLeaksFromItsOwnStart) {
+  // Vibration stopped and started again: its clock starts from 0, and the
+  // leakage runs from there (not from where the first vibration left it).
+  auto o = BounceBox(100.0);
+  o.container = {0.01, 0.01};
+  o.time_step_s = 3e-6;
+  const double tau_s = 1.5;
+  o.charging.mechanisms = {Make("initial_charge", {-20.0, 0.0, 1.0}), Make("leakage", {tau_s})};
+  Simulation sim(o, OneSphere(0.005, 0.0));
+  sim.SetVibration(true);
+  sim.Run(4000);
+  sim.SetVibration(false);
+  sim.Run(100);
+  sim.SetVibration(true);
+  const double q_restart = sim.particles().charge_C[0];
+  sim.Run(1237);
+  const double t_exp = o.charging.acceleration * sim.vibration_time_s();
+  ASSERT_GT(t_exp, 0.0);
+  EXPECT_NEAR(sim.particles().charge_C[0] / (q_restart * std::exp(-t_exp / tau_s)), 1.0, 1e-6) << "t_exp " << t_exp;
+}
+
 TEST(WallChargeRelaxation, WallTotalDecaysExponentially) {
   // Charge the walls by a few bounces, then hold the sphere still between
   // base and lid: the wall total decays as exp(-alpha t / tau_w).

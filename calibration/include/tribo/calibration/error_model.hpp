@@ -33,7 +33,7 @@ SigmaScale EstimateSigmaScale(double chi2, int dof, double confidence = 0.95);
 // over a simpler one when the sigma's common scale is unknown: the F-test
 // F = ((chi2_simple - chi2_rich) / (k_rich - k_simple)) / (chi2_rich / (n - k_rich)),
 // which a wrong scale leaves unchanged. 1 when the rich model is no better
-// or has no more quantities; NaN when n <= k_rich.
+// or has no more quantities; NaN when n <= k_rich or a chi^2 is NaN.
 double ScaleFreeImprovementPValue(double chi2_simple, int fitted_simple, double chi2_rich, int fitted_rich,
                                   int readings);
 
@@ -82,7 +82,7 @@ struct PooledVariance {
   // scatter is independent of their means). With a law of two constants
   // each condition's sigma is less certain than that, so the rate at which
   // a true model fails runs somewhat above the nominal level for few
-  // replicates (error_model_test measures it).
+  // replicates (error_model_test measures it). NaN when either dof is 0.
   double GoodnessOfFitPValue(double chi2, int fit_dof) const;
   std::string Describe() const;     // "sqrt((0.031 q/m)^2 + (0.048 uC/kg)^2), 118 dof"
 };

@@ -41,8 +41,10 @@ struct LaboratoryTable {
 };
 
 // One draw of `noise` on the clean readings (their q/m the truth; sigma and
-// line ignored). The same clean rows, noise and seed give the same table.
-// Throws tribo::InputError for invalid noise.
+// line ignored; a vibration of their own, frequency_hz and amplitude_mm,
+// kept). The same clean rows, noise and seed give the same table. Throws
+// tribo::InputError for invalid noise, or when only some rows give a
+// vibration of their own.
 LaboratoryTable DrawLaboratoryTable(std::span<const Measurement> clean, const LaboratoryNoise& noise,
                                     std::uint64_t seed);
 

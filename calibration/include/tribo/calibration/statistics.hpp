@@ -19,9 +19,10 @@ double NormalUpperQuantile(double p);
 // Regularized incomplete beta I_x(a, b) for a, b > 0 and x in [0, 1].
 double RegularizedBeta(double x, double a, double b);
 // Upper tail of Fisher's F distribution with (d1, d2) degrees of freedom,
-// P(F >= f) (1 for f <= 0).
+// P(F >= f) (1 for f <= 0; NaN for a NaN f or degrees of freedom <= 0).
 double FSurvival(double f, double d1, double d2);
-// Two-sided tail of Student's t with `dof` degrees of freedom, P(|T| >= |t|).
+// Two-sided tail of Student's t with `dof` degrees of freedom, P(|T| >= |t|)
+// (NaN for a NaN t or dof <= 0).
 double StudentTTwoSided(double t, double dof);
 
 // The Clopper-Pearson interval of a binomial rate: `successes` of `trials`

@@ -94,6 +94,9 @@ class ChargeCommit {
   // also into `record` when given.
   void Commit(Bed& bed, ChargeRecordWriter* record);
 
+  // The vibration (re)starts at vibration time 0: the continuous processes
+  // run from there.
+  void RestartRelaxation() { relaxation_.Restart(); }
   // InitialCharge: gives the particles the charge from handling, once
   // (later calls do nothing); true when it did.
   bool GiveInitialCharge(ParticleArrays& particles);
