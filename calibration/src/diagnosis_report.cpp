@@ -138,8 +138,7 @@ void ExplainVerdict(const Layout& L, const Detection& detection, int attempt, co
   if (report.verdict == Verdict::kNotExplained) {
     report.headline = "Mismatch located, not explained by the library: the best attempt, " + c.name +
                       ", leaves chi^2/dof " + Num(c.reduced_chi2()) + " (p = " + Num(c.p_value, 2) + ")";
-    report.reasoning = (report.location.empty() ? std::string() : report.location + " ") +
-                       "No mechanism of the library, alone or in the pairs tried, brings chi^2 within the "
+    report.reasoning = "No mechanism of the library, alone or in the pairs tried, brings chi^2 within the "
                        "uncertainties (p >= " + Num(options.acceptable_p_value, 2) + "). Best attempt " + c.name + ": " +
                        ParameterText(c) + "; chi^2/dof " + Num(b.reduced_chi2()) + " -> " + Num(c.reduced_chi2()) + ".";
     return;
@@ -176,7 +175,7 @@ void ExplainVerdict(const Layout& L, const Detection& detection, int attempt, co
     why += (why.empty() ? "" : " And ") + std::string(1, static_cast<char>(std::toupper(signature[0]))) +
            signature.substr(1) + ".";
   }
-  report.reasoning = (report.location.empty() ? std::string() : report.location + " ") + why +
+  report.reasoning = why +
                      " Fitted: " + ParameterText(c) + ". Delta phi " + DeltaPhiText(c) + " (baseline: " +
                      DeltaPhiText(b) + "). chi^2/dof " + Num(b.reduced_chi2()) + " -> " + Num(c.reduced_chi2()) +
                      ", AICc " + Num(b.aicc - c.aicc, 3) + " lower than the baseline's" +

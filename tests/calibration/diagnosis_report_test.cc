@@ -73,6 +73,34 @@ TEST(DiagnosisReportText, ParametersAndDeltaPhi) {
   EXPECT_EQ(ParameterText(CandidateFit{}), "no parameters");
 }
 
+TEST(DiagnosisReportText, DiagnosisTxtGivesTheLocationOnce) {
+  // A mismatch the library does not explain: the location paragraph stands
+  // on its own line, and the reasoning does not repeat it.
+  DiagnosisReport r;
+  r.verdict = Verdict::kNotExplained;
+  r.location = "the readings at RH 50 %, 1 g, plateau lie below the model (z 4.2)";
+  CandidateFit c;
+  c.name = "leakage";
+  c.rh_percent = {50.0};
+  c.delta_phi_eV = {0.5};
+  c.delta_phi_se_eV = {0.01};
+  c.readings = 10;
+  c.fitted = 2;
+  c.chi2 = 40.0;
+  r.baseline = c;
+  r.baseline.name = "baseline";
+  r.candidates = {c};
+  const Layout layout;
+  const Detection detection{true, 1e-4, 1};
+  ExplainVerdict(layout, detection, 0, DiagnosisOptions{}, r);
+  std::string text;
+  for (const auto& line : ReportLines("t.csv", r, detection, DiagnosisOptions{})) text += line + "\n";
+  std::size_t count = 0;
+  for (std::size_t at = text.find(r.location); at != std::string::npos; at = text.find(r.location, at + 1)) ++count;
+  EXPECT_EQ(count, 1u) << text;
+  EXPECT_NE(text.find("Location: " + r.location), std::string::npos) << text;
+}
+
 TEST(DiagnosisReportText, TheSignatureComesFromTheRegistry) {
   for (const auto& spec : dem::MechanismRegistry()) EXPECT_EQ(SignatureOf(spec.keyword), spec.signature);
   EXPECT_EQ(SignatureOf("magic"), "magic");

@@ -30,7 +30,8 @@ std::string ParameterText(const CandidateFit& fit);
 std::string DeltaPhiText(const CandidateFit& fit);
 
 // report.headline, report.reasoning and report.distinguishing_measurement
-// for the verdict DecideVerdict reached, resting on candidate `attempt`.
+// for the verdict DecideVerdict reached, resting on candidate `attempt`. The
+// reasoning leaves the location out: diagnosis.txt gives it once, on its own line.
 void ExplainVerdict(const Layout& L, const Detection& detection, int attempt, const DiagnosisOptions& options,
                     DiagnosisReport& report);
 
