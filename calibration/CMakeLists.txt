@@ -13,6 +13,7 @@ add_library(tribo_calibration
   src/diagnosis_layout.cpp
   src/diagnosis_report.cpp
   src/diagnosis_verdict.cpp
+  src/diagnosis_weights.cpp
   src/error_model.cpp
   src/experiment_table.cpp
   src/fidelity_check.cpp

@@ -21,7 +21,7 @@ DiagnoseReport RunDiagnose(const DiagnoseRequest& request) {
   calibration::CheckMechanismKeywords(request.mechanisms, "--mechanisms");  // before any run
   calibration::CalibrationRequest fit = request.calibration;
   fit.forward_model = "reduced";
-  fit.realizations = 1;
+  fit.realizations = request.realizations;
   fit = CalibrationRequestOf(std::move(fit), request.cache_directory, request.output_directory);
   std::optional<CalibrationCommand> command =
       PrepareCommand(fit, request.output_directory, calibration::DiagnoseOutputNames(), request.progress);
@@ -41,6 +41,8 @@ DiagnoseReport RunDiagnose(const DiagnoseRequest& request) {
   options.pairs = request.pairs;
   options.mechanisms = request.mechanisms;
   options.threads = run.inputs.bed.simulation.num_threads;
+  options.sigma_trusted = request.sigma_trusted;
+  options.keep_all = request.keep_all;
   ProgressBars bars(request.progress);
   bool fitting = false;
   options.progress = [&](int done, int total, const std::string&) {

@@ -24,6 +24,9 @@ struct DiagnoseRequest {
   bool fidelity = true;                    // the coupled DEM at the chosen model's parameters
   bool pairs = true;                       // also the best mechanism paired with each other
   std::vector<std::string> mechanisms;     // the mechanisms tried (empty: every one of the library)
+  bool sigma_trusted = false;              // --sigma trusted: the quoted sigma are exact (no free scale)
+  bool keep_all = false;                   // --keep-all: no reading is set aside as bad
+  int realizations = 1;                    // --realizations K: packings per bed condition, their mean replayed
 };
 
 struct DiagnoseReport {
@@ -35,6 +38,7 @@ struct DiagnoseReport {
   int simulated = 0, from_cache = 0;       // bed records
   double fidelity_rms_sigma = -1.0;        // -1: not run
   bool fidelity_flagged = false;
+  std::vector<std::string> warnings;       // printed by the caller
   bool wrote_results = true;
 };
 

@@ -118,6 +118,17 @@ int main(int argc, char** argv) {
   diagnose->add_option("--sigma-floor", diag.calibration.sigma.floor_uC_per_kg, "the smallest sigma with --sigma-rel, uC/kg");
   diagnose->add_option("--mechanisms", diag.mechanisms, "the mechanisms to try (comma-separated keywords; default: all)")
       ->delimiter(',');
+  std::string diag_sigma = "free";
+  diagnose
+      ->add_option("--sigma", diag_sigma,
+                   "free: the sigma's common scale is a nuisance (a misfit with white residuals blames the sigma); "
+                   "trusted: the quoted sigma are exact")
+      ->check(CLI::IsMember({"free", "trusted"}))
+      ->capture_default_str();
+  diagnose->add_flag("--keep-all", diag.keep_all, "set no reading aside as bad (they are still listed)");
+  diagnose->add_option("--realizations", diag.realizations, "packings per bed condition (insertion seeds seed..seed+K-1), their mean replayed")
+      ->check(CLI::Range(1, 100))
+      ->capture_default_str();
 
   tribo::app::ExportRequest exp;
   std::string exp_form;
@@ -195,6 +206,7 @@ int main(int argc, char** argv) {
       diag.plot = !diag_no_plot;
       diag.fidelity = !diag_no_fidelity;
       diag.pairs = !diag_no_pairs;
+      diag.sigma_trusted = diag_sigma == "trusted";
       const auto report = tribo::app::RunDiagnose(diag);
       if (!report.wrote_results) return 0;
       std::printf("diagnose: %s.\n", report.headline.c_str());

@@ -254,8 +254,9 @@ CandidateFit DescribeFit(const Candidate& candidate, const Layout& L, const Solu
   fit.rh_percent = L.rh;
   const auto B = candidate.Evaluate(sol.u);
   fit.predicted_uC_per_kg = candidate.Predict(B, sol.coef);
-  fit.readings = static_cast<int>(L.n());
+  fit.readings = static_cast<int>(L.weighed());
   for (std::size_t i = 0; i < L.n(); ++i) {
+    if (!L.active[i]) continue;
     const double d = (fit.predicted_uC_per_kg[i] - L.y[i]) / L.sigma[i];
     fit.chi2 += d * d;
   }
@@ -287,7 +288,7 @@ CandidateFit DescribeFit(const Candidate& candidate, const Layout& L, const Solu
     const std::vector<double> p = candidate.Predict(bases[k], sol.coef);
     Eigen::VectorXd col(static_cast<Eigen::Index>(L.n()));
     for (std::size_t i = 0; i < L.n(); ++i)
-      col(static_cast<Eigen::Index>(i)) = (p[i] - fit.predicted_uC_per_kg[i]) / step / L.sigma[i];
+      col(static_cast<Eigen::Index>(i)) = L.active[i] ? (p[i] - fit.predicted_uC_per_kg[i]) / step / L.sigma[i] : 0.0;
     if (col.squaredNorm() < 1e-8) {
       no_effect.push_back(s);
       continue;
@@ -303,7 +304,7 @@ CandidateFit DescribeFit(const Candidate& candidate, const Layout& L, const Solu
   // (Delta phi refitted, the other parameters held).
   std::map<std::size_t, double> profile_se;
   {
-    const double chi2_min = Sum(ScaledChi2PerHumidity(candidate, L, sol.u, std::vector<char>(L.n(), 1)));
+    const double chi2_min = Sum(ScaledChi2PerHumidity(candidate, L, sol.u, L.active));
     for (const std::size_t s : no_effect) {
       const double d = 0.01 * (candidate.frees()[slots[s].free].log_scale ? 1.0 : candidate.Upper(s) - candidate.Lower(s));
       constexpr int kSteps = 60;
@@ -317,7 +318,7 @@ CandidateFit DescribeFit(const Candidate& candidate, const Layout& L, const Solu
       for (int side = 0; side < 2; ++side)
         for (int k = 1; k <= kSteps && reach[side] < 0.0; ++k) {
           const auto& v = scan[static_cast<std::size_t>(kSteps + (side ? k : -k))];
-          if (Sum(ScaledChi2PerHumidity(candidate, L, v, std::vector<char>(L.n(), 1))) > chi2_min + 1.0) reach[side] = k;
+          if (Sum(ScaledChi2PerHumidity(candidate, L, v, L.active)) > chi2_min + 1.0) reach[side] = k;
         }
       if (reach[0] > 0.0 && reach[1] > 0.0) profile_se[s] = 0.5 * (reach[0] + reach[1]) * d;
     }
@@ -330,7 +331,7 @@ CandidateFit DescribeFit(const Candidate& candidate, const Layout& L, const Solu
       double d = 0.0;
       if (j < L.rh.size()) d = static_cast<std::size_t>(L.h[i]) == j ? B.a[i] : 0.0;
       else d = B.b[i];
-      J(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(free_slots.size() + j)) = d / L.sigma[i];
+      J(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(free_slots.size() + j)) = L.active[i] ? d / L.sigma[i] : 0.0;
     }
   }
   Eigen::MatrixXd cov = Eigen::MatrixXd::Constant(static_cast<Eigen::Index>(ncol), static_cast<Eigen::Index>(ncol), kNan);
@@ -432,13 +433,13 @@ double HeldOutError(const Candidate& candidate, const Layout& L, const Solution&
   std::size_t count = 0;
   for (const double m : masses) {
     std::vector<char> active(L.n());
-    for (std::size_t i = 0; i < L.n(); ++i) active[i] = L.mass[i] != m;
+    for (std::size_t i = 0; i < L.n(); ++i) active[i] = L.mass[i] != m && L.active[i];
     std::vector<double> u = sol.u, coef;
     Polish(candidate, u, active, 15);
     candidate.Residuals(u, active, &coef);
     const std::vector<double> p = candidate.Predict(candidate.Evaluate(u), coef);
     for (std::size_t i = 0; i < L.n(); ++i) {
-      if (active[i]) continue;
+      if (active[i] || !L.active[i]) continue;
       const double d = (p[i] - L.y[i]) / L.sigma[i];
       sum2 += d * d;
       ++count;
@@ -447,8 +448,8 @@ double HeldOutError(const Candidate& candidate, const Layout& L, const Solution&
   return std::sqrt(sum2 / static_cast<double>(count));
 }
 
-void ProfileRanges(const Candidate& candidate, const Solution& sol, std::size_t n, CandidateFit& fit) {
-  const std::vector<char> all(n, 1);
+void ProfileRanges(const Candidate& candidate, const Solution& sol, const Layout& L, CandidateFit& fit) {
+  const std::vector<char>& all = L.active;
   const auto& slots = candidate.slots();
   std::size_t k = 0;  // fit.parameters follows the mechanism slots in order
   for (std::size_t s = 0; s < slots.size(); ++s) {
@@ -498,7 +499,7 @@ double LikelihoodRatioPValue(const CandidateFit& fit, const CandidateFit& baseli
 Solution SolutionOf(const Candidate& candidate, const Layout& L, const CandidateFit& fit) {
   Solution sol;
   sol.u = StartFromSingles(candidate, {&fit}, fit);
-  sol.chi2 = Chi2(candidate.Residuals(sol.u, std::vector<char>(L.n(), 1), &sol.coef));
+  sol.chi2 = Chi2(candidate.Residuals(sol.u, L.active, &sol.coef));
   return sol;
 }
 

@@ -96,14 +96,14 @@ struct DemRuns {
 
 // The reduced model at `c` against the DEM's `dem` at every reading of c's humidities.
 FidelityCheck CandidateFidelity(const ExperimentTable& table, const CandidateFit& c, const std::vector<double>& dem,
-                                const FidelityOptions& options) {
+                                const std::vector<double>& sigma, const FidelityOptions& options) {
   std::vector<FidelityReading> readings;
   for (std::size_t h = 0; h < c.rh_percent.size(); ++h)
     for (std::size_t i = 0; i < table.rows.size(); ++i) {
       const auto& m = table.rows[i];
       if (m.rh_percent != c.rh_percent[h]) continue;
       readings.push_back({m.rh_percent, m.mass_loading_g, m.time_s, c.predicted_uC_per_kg[i], dem[i],
-                          m.sigma_uC_per_kg, 0.0});
+                          sigma.empty() ? m.sigma_uC_per_kg : sigma[i], 0.0});
     }
   return CompareWithDem(std::move(readings), options);
 }
@@ -127,6 +127,10 @@ DemCorrection CorrectByDem(const CalibrationInputs& in, const ReducedChargingMod
                            const DemCorrectionOptions& options) {
   if (const std::string m = options.Validate(); !m.empty()) throw ConfigError("DEM correction: " + m);
   const DemRuns dem_runs{in, ResponseCache(options.cache_directory), options.build_id, progress};
+  // The refits weigh the readings as the diagnosis did (its sigma, its set-asides).
+  DiagnosisOptions weighed = diagnosis;
+  weighed.weights = r.weights;
+  const std::vector<double>& sigma = r.weights.sigma_uC_per_kg;
   const CandidateFit& chosen = r.candidates[static_cast<std::size_t>(r.chosen)];
   DemCorrection out;
   out.candidate = chosen.name;
@@ -137,15 +141,15 @@ DemCorrection CorrectByDem(const CalibrationInputs& in, const ReducedChargingMod
   // gradient of chi^2 vanishes with the DEM's own residuals: for readings the
   // DEM makes exactly, the DEM's parameters.
   const std::vector<double> dem = dem_runs.AtFit(chosen);
-  out.before = CandidateFidelity(in.table, chosen, dem, options.fidelity);
+  out.before = CandidateFidelity(in.table, chosen, dem, sigma, options.fidelity);
   std::vector<double> dem_after;
   std::vector<double> correction(dem.size());
   for (std::size_t i = 0; i < dem.size(); ++i) correction[i] = dem[i] - chosen.predicted_uC_per_kg[i];
   CandidateFit corrected = chosen;
   for (int round = 1; round <= options.max_rounds; ++round) {
-    CandidateFit next = RefitWithCorrection(in.table, model, corrected, r.baseline, correction, diagnosis);
+    CandidateFit next = RefitWithCorrection(in.table, model, corrected, r.baseline, correction, weighed);
     dem_after = dem_runs.AtFit(next);
-    out.after = CandidateFidelity(in.table, next, dem_after, options.fidelity);
+    out.after = CandidateFidelity(in.table, next, dem_after, sigma, options.fidelity);
     const double moved = LargestMove(corrected, next);
     out.rounds.push_back({round, RmsOrMinusOne(out.after), next.reduced_chi2(), moved});
     // The next correction: the DEM's difference from the reduced model
@@ -192,7 +196,7 @@ DemCorrection CorrectByDem(const CalibrationInputs& in, const ReducedChargingMod
       if (!std::isnan(moved_dem[i])) d.shifted_uC_per_kg[i] = moved_dem[i];
     sensitivities.push_back(std::move(d));
   }
-  ErrorsFromDemSensitivities(in.table, model, fitted_with, sensitivities, corrected, diagnosis);
+  ErrorsFromDemSensitivities(in.table, model, fitted_with, sensitivities, corrected, weighed);
   out.corrected = std::move(corrected);
 
   const double threshold = options.fidelity.threshold_rms_sigma;

@@ -15,6 +15,7 @@
 #include "tribo/calibration/detail/diagnosis_layout.hpp"
 #include "tribo/calibration/detail/diagnosis_report.hpp"
 #include "tribo/calibration/detail/diagnosis_verdict.hpp"
+#include "tribo/calibration/detail/diagnosis_weights.hpp"
 #include "tribo/calibration/detail/mechanism_detectability.hpp"
 #include "tribo/calibration/detail/residual_map.hpp"
 #include "tribo/calibration/work_function_fit.hpp"
@@ -65,15 +66,16 @@ CandidateFit RefitWithCorrection(const ExperimentTable& table, const ReducedChar
                                  const std::vector<double>& correction_uC_per_kg, const DiagnosisOptions& options) {
   QuietCeresLog();
   const ThreadCount threads(options.threads);
-  const Layout L = detail::LayoutWithCorrection(table, correction_uC_per_kg);
-  const std::vector<char> all(L.n(), 1);
+  const ReadingWeights w = detail::WeighReadings(table, options);
+  const Layout L = detail::LayoutWithCorrection(table, correction_uC_per_kg, w.sigma_uC_per_kg, w.weighed);
   Candidate c(L, model, fit.mechanisms);
   c.SetOffset(correction_uC_per_kg);
-  const Solution sol = detail::FitCandidate(c, L, baseline.delta_phi_eV, all, {detail::StartFromSingles(c, {&fit}, fit)});
+  const Solution sol =
+      detail::FitCandidate(c, L, baseline.delta_phi_eV, L.active, {detail::StartFromSingles(c, {&fit}, fit)});
   CandidateFit out = detail::DescribeFit(c, L, sol);
   if (options.held_out) out.held_out_rms_sigma = detail::HeldOutError(c, L, sol);
-  detail::ProfileRanges(c, sol, L.n(), out);
-  out.lrt_p_value = detail::LikelihoodRatioPValue(out, baseline);
+  detail::ProfileRanges(c, sol, L, out);
+  detail::Score(out, &baseline, w);
   return out;
 }
 
@@ -83,7 +85,8 @@ void ErrorsFromDemSensitivities(const ExperimentTable& table, const ReducedCharg
                                 const DiagnosisOptions& options) {
   QuietCeresLog();
   const ThreadCount threads(options.threads);
-  const Layout L = detail::LayoutWithCorrection(table, correction_uC_per_kg);
+  const ReadingWeights w = detail::WeighReadings(table, options);
+  const Layout L = detail::LayoutWithCorrection(table, correction_uC_per_kg, w.sigma_uC_per_kg, w.weighed);
   Candidate c(L, model, fit.mechanisms);
   c.SetOffset(correction_uC_per_kg);
   const Solution sol = detail::SolutionOf(c, L, fit);
@@ -121,7 +124,9 @@ void ErrorsFromDemSensitivities(const ExperimentTable& table, const ReducedCharg
     if (!old.range_open_upper) now.range_2se_upper = from_u(centre + r * (to_u(old.range_2se_upper) - centre));
   }
   out.held_out_rms_sigma = fit.held_out_rms_sigma;
+  out.p_value = fit.p_value;
   out.lrt_p_value = fit.lrt_p_value;
+  out.f_p_value = fit.f_p_value;
   out.errors_from_dem = true;
   fit = std::move(out);
 }
@@ -137,15 +142,24 @@ std::vector<dem::MechanismSetting> CandidateFit::SettingsAt(std::size_t humidity
   return out;
 }
 
-DiagnosisReport Diagnose(const ExperimentTable& table, const ReducedChargingModel& model, const DiagnosisOptions& options) {
-  QuietCeresLog();
-  const ThreadCount threads(options.threads);
-  CheckMechanismKeywords(options.mechanisms, "diagnosis: mechanisms");
-  const Layout L = detail::MakeLayout(table);
-  for (const auto& c : L.conditions)
-    if (!model.records().count(c)) throw InputError("diagnosis: the reduced model has no record of the bed of " + c.Describe());
-  const std::vector<char> all(L.n(), 1);
+namespace {
+
+// One diagnosis of the table with its readings weighed by `w`: the fits, the
+// residuals' structure and the verdict; the lines are written by the caller
+// once it knows what was set aside.
+struct Pass {
   DiagnosisReport report;
+  detail::Detection detection;
+};
+
+Pass DiagnoseWeighed(const ExperimentTable& table, const ReducedChargingModel& model, const DiagnosisOptions& options,
+                     const ReadingWeights& w) {
+  const Layout L = detail::MakeLayout(table, w.sigma_uC_per_kg, w.weighed);
+  const std::vector<char>& all = L.active;
+  Pass pass;
+  DiagnosisReport& report = pass.report;
+  report.weights = w;
+  report.sigma_trusted = options.sigma_trusted;
 
   // The candidates: every mechanism of the registry alone, then the best paired with each other.
   std::vector<std::vector<std::string>> singles;
@@ -164,6 +178,7 @@ DiagnosisReport Diagnose(const ExperimentTable& table, const ReducedChargingMode
   const Solution base_sol = detail::FitCandidate(base, L, {}, all);
   report.baseline = detail::DescribeFit(base, L, base_sol);
   if (options.held_out) report.baseline.held_out_rms_sigma = detail::HeldOutError(base, L, base_sol);
+  detail::Score(report.baseline, nullptr, w);
   tick("baseline");
   const std::vector<double>& phi0 = report.baseline.delta_phi_eV;
 
@@ -181,15 +196,28 @@ DiagnosisReport Diagnose(const ExperimentTable& table, const ReducedChargingMode
     const Solution sol = detail::FitCandidate(c, L, phi0, all, starts);
     CandidateFit fit = detail::DescribeFit(c, L, sol);
     if (options.held_out) fit.held_out_rms_sigma = detail::HeldOutError(c, L, sol);
-    fit.lrt_p_value = detail::LikelihoodRatioPValue(fit, report.baseline);
+    detail::Score(fit, &report.baseline, w);
     tick(fit.name);
     return fit;
   };
   for (const auto& k : singles) report.candidates.push_back(fit_one(k));
   auto by_aicc = [](const CandidateFit& a, const CandidateFit& b) { return a.aicc < b.aicc; };
   std::sort(report.candidates.begin(), report.candidates.end(), by_aicc);
+
+  // What the baseline's residuals say.
+  report.residual_map = detail::ResidualMap(L, report.baseline.predicted_uC_per_kg);
+  report.structure = detail::StructureTests(L, report.baseline.predicted_uC_per_kg);
+  {
+    const CandidateFit& b = report.baseline;
+    const double birge = b.readings > b.fitted ? std::sqrt(b.chi2 / (b.readings - b.fitted)) : 1.0;
+    report.baseline_structured = detail::Structured(report.structure, options) ||
+                                 detail::CellsDepart(report.residual_map, birge, options) ||
+                                 birge > options.max_sigma_scale;
+  }
+
   // Detection rests on the single mechanisms.
-  const detail::Detection detection = detail::DetectMismatch(report, singles.size(), options);
+  pass.detection = detail::DetectMismatch(report, singles.size(), options);
+  const detail::Detection& detection = pass.detection;
   report.pairs_tried = detail::PairsWanted(detection, report, options);
   if (!report.pairs_tried) {
     done = total;
@@ -212,25 +240,83 @@ DiagnosisReport Diagnose(const ExperimentTable& table, const ReducedChargingMode
     }
     std::sort(report.candidates.begin(), report.candidates.end(), by_aicc);
   }
-
-  // What the baseline's residuals say.
-  report.residual_map = detail::ResidualMap(L, report.baseline.predicted_uC_per_kg);
-  report.structure = detail::StructureTests(L, report.baseline.predicted_uC_per_kg);
-  report.location = detail::LocationText(L, report.residual_map);
+  if (detection.detected) report.location = detail::LocationText(L, report.residual_map);
 
   // Which mechanisms this table could not have revealed.
   detail::ListUndetectable(L, model, report);
 
-  // The verdict; the chosen model's profile ranges (from its candidate
-  // rebuilt at the fitted values) before the reasoning quotes them.
-  const int attempt = detail::DecideVerdict(detection, options, report);
+  // The verdict (a candidate that misfits may still explain the table when
+  // the sigma scale is free and its residuals carry no structure); the
+  // chosen model's profile ranges (from its candidate rebuilt at the fitted
+  // values) before the reasoning quotes them.
+  auto white = [&](const CandidateFit& c) {
+    const double birge = c.readings > c.fitted ? std::sqrt(c.chi2 / (c.readings - c.fitted)) : 1.0;
+    return !detail::Structured(detail::StructureTests(L, c.predicted_uC_per_kg), options) &&
+           !detail::CellsDepart(detail::ResidualMap(L, c.predicted_uC_per_kg), birge, options);
+  };
+  report.attempt = detail::DecideVerdict(detection, options, white, report);
   if (report.verdict == Verdict::kExplained) {
     CandidateFit& fit = report.candidates[static_cast<std::size_t>(report.chosen)];
     const Candidate cand(L, model, fit.mechanisms);
-    detail::ProfileRanges(cand, detail::SolutionOf(cand, L, fit), L.n(), fit);
+    detail::ProfileRanges(cand, detail::SolutionOf(cand, L, fit), L, fit);
   }
-  detail::ExplainVerdict(L, detection, attempt, options, report);
-  report.lines = detail::ReportLines(table.source, report, detection, options);
+  const CandidateFit& rests_on =
+      report.attempt >= 0 ? report.candidates[static_cast<std::size_t>(report.attempt)] : report.baseline;
+  if (rests_on.readings > rests_on.fitted)
+    report.sigma_scale = EstimateSigmaScale(rests_on.chi2, rests_on.readings - rests_on.fitted);
+  detail::ExplainVerdict(L, detection, report.attempt, options, report);
+  return pass;
+}
+
+}  // namespace
+
+DiagnosisReport Diagnose(const ExperimentTable& table, const ReducedChargingModel& model, const DiagnosisOptions& options) {
+  QuietCeresLog();
+  const ThreadCount threads(options.threads);
+  CheckMechanismKeywords(options.mechanisms, "diagnosis: mechanisms");
+  {
+    const Layout L = detail::MakeLayout(table);
+    for (const auto& c : L.conditions)
+      if (!model.records().count(c)) throw InputError("diagnosis: the reduced model has no record of the bed of " + c.Describe());
+  }
+  // The packings' scatter joins sigma before anything is judged by it.
+  auto weigh = [&](const std::vector<char>& weighed) {
+    ReadingWeights w = detail::WeighReadings(table, options, weighed);
+    if (!options.weights) detail::AddPackingScatter(detail::MakeLayout(table, w.sigma_uC_per_kg, w.weighed), model, w);
+    return w;
+  };
+  const ReadingWeights w = weigh({});
+  Pass pass = DiagnoseWeighed(table, model, options, w);
+  if (!options.weights) {
+    // Bad readings: those too far from the model the verdict rests on to
+    // belong to the noise are set aside and the table diagnosed again, so
+    // that one reading cannot pass for physics (nor bend a parameter).
+    const DiagnosisReport& first = pass.report;
+    const Layout L = detail::MakeLayout(table, w.sigma_uC_per_kg, w.weighed);
+    // Under the baseline first: a candidate may bend to absorb a bad
+    // reading and leave its neighbour off instead.
+    detail::BadReadingSearch search = detail::SearchBadReadings(table, L, first.baseline.predicted_uC_per_kg, options);
+    if ((search.found.empty() || !search.why_not.empty()) && first.attempt >= 0) {
+      detail::BadReadingSearch other = detail::SearchBadReadings(
+          table, L, first.candidates[static_cast<std::size_t>(first.attempt)].predicted_uC_per_kg, options);
+      if (!other.found.empty() || search.found.empty()) search = std::move(other);
+    }
+    std::vector<BadReadingEntry> bad = std::move(search.found);
+    const std::string& why_not = search.why_not;
+    if (!bad.empty() && (options.keep_all || !why_not.empty())) {
+      pass.report.bad_readings_kept = std::move(bad);
+      pass.report.bad_readings_note = options.keep_all ? "kept in (--keep-all)" : "not set aside: " + why_not;
+    } else if (!bad.empty()) {
+      std::vector<char> weighed = w.weighed;
+      for (const BadReadingEntry& b : bad) weighed[b.row] = 0;
+      const std::string with_every = first.headline;
+      pass = DiagnoseWeighed(table, model, options, weigh(weighed));
+      pass.report.bad_readings = std::move(bad);
+      pass.report.with_every_reading = with_every;
+    }
+  }
+  DiagnosisReport& report = pass.report;
+  report.lines = detail::ReportLines(table.source, report, pass.detection, options);
   return report;
 }
 

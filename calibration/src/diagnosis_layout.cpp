@@ -10,7 +10,14 @@
 
 namespace tribo::calibration::detail {
 
-Layout MakeLayout(const ExperimentTable& table) {
+std::size_t Layout::weighed() const {
+  return static_cast<std::size_t>(std::count(active.begin(), active.end(), 1));
+}
+
+Layout MakeLayout(const ExperimentTable& table, const std::vector<double>& sigma, const std::vector<char>& active) {
+  const std::size_t n = table.rows.size();
+  if ((!sigma.empty() && sigma.size() != n) || (!active.empty() && active.size() != n))
+    throw InputError("diagnosis: the readings' weights need one value per reading (" + std::to_string(n) + ")");
   Layout L;
   L.rh = table.RelativeHumidities();
   std::set<BedCondition> conditions;
@@ -36,11 +43,14 @@ Layout MakeLayout(const ExperimentTable& table) {
     L.mass.push_back(m.mass_loading_g);
     L.line.push_back(m.line);
   }
+  if (!sigma.empty()) L.sigma = sigma;
+  L.active = active.empty() ? std::vector<char>(n, 1) : active;
   return L;
 }
 
-Layout LayoutWithCorrection(const ExperimentTable& table, const std::vector<double>& correction_uC_per_kg) {
-  Layout L = MakeLayout(table);
+Layout LayoutWithCorrection(const ExperimentTable& table, const std::vector<double>& correction_uC_per_kg,
+                            const std::vector<double>& sigma, const std::vector<char>& active) {
+  Layout L = MakeLayout(table, sigma, active);
   if (correction_uC_per_kg.size() != L.n())
     throw InputError("diagnosis: a correction needs one value per reading (" + std::to_string(L.n()) + "), got " +
                      std::to_string(correction_uC_per_kg.size()));

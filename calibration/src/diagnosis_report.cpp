@@ -9,6 +9,7 @@
 #include <sstream>
 #include <utility>
 
+#include "tribo/calibration/detail/diagnosis_weights.hpp"
 #include "tribo/dem/charge_mechanisms.hpp"
 
 namespace tribo::calibration::detail {
@@ -119,25 +120,73 @@ std::string DeltaPhiText(const CandidateFit& fit) {
   return s + " eV at RH " + RangeText(fit.rh_percent, " %");
 }
 
+// The packings' part of sigma, in words.
+std::string PackingText(const ReadingWeights& w, const CandidateFit& baseline) {
+  if (w.packing_sigma_uC_per_kg.empty())
+    return ", one packing per bed condition (the packings' scatter is not in sigma; --realizations K >= 2 measures it "
+           "and adds it)";
+  std::vector<double> rel;
+  for (std::size_t i = 0; i < w.packing_sigma_uC_per_kg.size() && i < baseline.predicted_uC_per_kg.size(); ++i)
+    if (baseline.predicted_uC_per_kg[i] != 0.0)
+      rel.push_back(w.packing_sigma_uC_per_kg[i] / std::abs(baseline.predicted_uC_per_kg[i]));
+  std::sort(rel.begin(), rel.end());
+  return ", with the scatter over " + std::to_string(w.realizations) +
+         " packings added in quadrature (median " + Num(rel.empty() ? 0.0 : 100.0 * rel[rel.size() / 2], 2) +
+         " % of |q/m|)";
+}
+
+std::string SigmaScaleText(const SigmaScale& s) {
+  return "Birge ratio " + Num(s.birge_ratio, 3) + ", 95 % interval " + Num(s.lower, 3) + "-" + Num(s.upper, 3);
+}
+
 void ExplainVerdict(const Layout& L, const Detection& detection, int attempt, const DiagnosisOptions& options,
                     DiagnosisReport& report) {
   const CandidateFit& b = report.baseline;
+  const std::string test = options.sigma_trusted ? "likelihood-ratio p = " : "F-test p = ";
+  const SigmaScale& scale = report.sigma_scale;
+  if (!options.sigma_trusted && scale.underestimated())
+    report.sigma_note = "the uncertainties look underestimated by about " + Num(scale.birge_ratio, 2) + "x (" +
+                        SigmaScaleText(scale) + ")";
+  else if (!options.sigma_trusted && scale.overestimated())
+    report.sigma_note = "the uncertainties look overestimated: the residuals are about " + Num(scale.birge_ratio, 2) +
+                        " times the quoted sigma (" + SigmaScaleText(scale) + ")";
   if (report.verdict == Verdict::kNoMissingPhysics) {
+    const std::string best =
+        report.candidates.empty()
+            ? std::string("none")
+            : report.candidates.front().name + ", " + test + Num(ImprovementPValue(report.candidates.front(), options), 2);
+    if (detection.sigma_only) {
+      report.headline = "No physics indicated: the baseline's residuals carry no structure, but chi^2/dof is " +
+                        Num(b.reduced_chi2(), 3) + " (p = " + Num(b.p_value, 2) + "): " +
+                        (report.sigma_note.empty() ? "the uncertainties look underestimated" : report.sigma_note);
+      report.reasoning = "Every structure test of the baseline's residuals reads chance (smallest p = " +
+                         Num(std::min_element(report.structure.begin(), report.structure.end(),
+                                              [](const StructureTest& a, const StructureTest& c) {
+                                                return a.p_value < c.p_value;
+                                              })->p_value, 2) +
+                         ", against " + Num(options.structure_significance, 2) + " over " +
+                         std::to_string(report.structure.size()) +
+                         " tests), and no mechanism improves the fit beyond chance with the sigma's common scale free "
+                         "(best: " + best + ", against " + Num(detection.bonferroni, 2) + " after " +
+                         std::to_string(detection.mechanisms_tried) +
+                         " mechanisms). Missing physics leaves structured residuals; a common error in sigma leaves "
+                         "white ones. With --sigma trusted the misfit counts as a mismatch.";
+      return;
+    }
     report.headline = "No missing physics detected: the baseline fits within the uncertainties (chi^2/dof " +
                       Num(b.reduced_chi2()) + ", p = " + Num(b.p_value, 2) + ")";
-    report.reasoning = "No mechanism improves the fit beyond chance (best: " +
-                       (report.candidates.empty() ? std::string("none")
-                                                  : report.candidates.front().name + ", likelihood-ratio p = " +
-                                                        Num(report.candidates.front().lrt_p_value, 2)) +
-                       ", against " + Num(detection.bonferroni, 2) + " after " +
-                       std::to_string(detection.mechanisms_tried) + " mechanisms).";
+    report.reasoning = "No mechanism improves the fit beyond chance (best: " + best + ", against " +
+                       Num(detection.bonferroni, 2) + " after " + std::to_string(detection.mechanisms_tried) +
+                       " mechanisms).";
+    if (!report.sigma_note.empty()) report.reasoning += " Note: " + report.sigma_note + ".";
     return;
   }
   const int chosen = attempt;
   const CandidateFit& c = report.candidates[static_cast<std::size_t>(chosen)];
   if (report.verdict == Verdict::kNotExplained) {
     report.headline = "Mismatch located, not explained by the library: the best attempt, " + c.name +
-                      ", leaves chi^2/dof " + Num(c.reduced_chi2()) + " (p = " + Num(c.p_value, 2) + ")";
+                      ", leaves chi^2/dof " + Num(c.reduced_chi2()) + " (p = " + Num(c.p_value, 2) + ")" +
+                      (options.sigma_trusted ? "" : " with structured residuals");
     report.reasoning = "No mechanism of the library, alone or in the pairs tried, brings chi^2 within the "
                        "uncertainties (p >= " + Num(options.acceptable_p_value, 2) + "). Best attempt " + c.name + ": " +
                        ParameterText(c) + "; chi^2/dof " + Num(b.reduced_chi2()) + " -> " + Num(c.reduced_chi2()) + ".";
@@ -145,6 +194,8 @@ void ExplainVerdict(const Layout& L, const Detection& detection, int attempt, co
   }
   report.headline = "Missing physics: " + c.name + " (chi^2/dof " + Num(b.reduced_chi2()) + " -> " +
                     Num(c.reduced_chi2()) + ")";
+  if (c.p_value < options.acceptable_p_value && !report.sigma_note.empty())
+    report.headline += "; its residuals carry no structure, so " + report.sigma_note;
   if (!report.equally_good.empty()) {
     const auto& o = report.candidates[static_cast<std::size_t>(report.equally_good.front())];
     report.headline += "; " + o.name + " explains it about as well (AICc " + Num(o.aicc - c.aicc, 2) + " higher)";
@@ -184,7 +235,7 @@ void ExplainVerdict(const Layout& L, const Detection& detection, int attempt, co
                                 " to the " + (chosen == 0 ? "runner-up (" + report.candidates[1].name + ")"
                                                           : "best (" + report.candidates[0].name + ")")
                           : std::string()) +
-                     ", likelihood-ratio p = " + Num(c.lrt_p_value, 2) + ", held-out error " +
+                     ", " + test + Num(ImprovementPValue(c, options), 2) + ", held-out error " +
                      Num(b.held_out_rms_sigma) + " -> " + Num(c.held_out_rms_sigma) + " sigma RMS.";
 }
 
@@ -196,6 +247,34 @@ std::vector<std::string> ReportLines(const std::string& source, const DiagnosisR
   t.push_back("");
   t.push_back(report.headline + ".");
   t.push_back("");
+  const ReadingWeights& w = report.weights;
+  t.push_back(std::string("Uncertainties: ") +
+              (w.pooled ? "sigma of each mean from the variance law pooled over the replicates of every condition, " +
+                              w.pooled->Describe() + " (not each condition's standard error, whose 1-2 degrees of "
+                              "freedom would make a correct model fail)"
+                        : "the table's sigma") +
+              PackingText(report.weights, report.baseline) +
+              (options.sigma_trusted ? "; taken as exact (--sigma trusted)."
+                                     : "; their common scale is free (a mechanism is named only when its F-test "
+                                       "passes), " + SigmaScaleText(report.sigma_scale) + " for the model the verdict rests on."));
+  if (!report.bad_readings.empty()) {
+    t.push_back("Bad readings set aside (|z| beyond " +
+                Num(BadReadingThreshold(static_cast<int>(w.weighed.size()), options.bad_reading_significance), 3) +
+                ", the Bonferroni-normal threshold for " + std::to_string(w.weighed.size()) +
+                " readings); the verdict above is without them (--keep-all keeps them):");
+    for (const auto& r : report.bad_readings)
+      t.push_back("  line " + std::to_string(r.line) + " (RH " + Num(r.rh_percent) + " %, " + Num(r.mass_loading_g) +
+                  " g, " + Num(r.time_s) + " s): q/m " + Num(r.q_per_m_uC_per_kg, 4) + " uC/kg, model " +
+                  Num(r.predicted_uC_per_kg, 4) + ", z = " + Num(r.z, 3));
+    t.push_back("  With every reading weighed: " + report.with_every_reading + ".");
+  }
+  if (!report.bad_readings_kept.empty()) {
+    t.push_back("Readings beyond the bad-reading threshold, " + report.bad_readings_note + ":");
+    for (const auto& r : report.bad_readings_kept)
+      t.push_back("  line " + std::to_string(r.line) + " (RH " + Num(r.rh_percent) + " %, " + Num(r.mass_loading_g) +
+                  " g, " + Num(r.time_s) + " s): q/m " + Num(r.q_per_m_uC_per_kg, 4) + " uC/kg, model " +
+                  Num(r.predicted_uC_per_kg, 4) + ", z = " + Num(r.z, 3));
+  }
   t.push_back("Baseline: Delta phi " + DeltaPhiText(b) + "; chi^2 " + Num(b.chi2, 4) + " for " +
               std::to_string(b.readings - b.fitted) + " degrees of freedom (chi^2/dof " + Num(b.reduced_chi2()) +
               ", p = " + Num(b.p_value, 2) + "); held-out-mass error " + Num(b.held_out_rms_sigma) + " sigma RMS.");
@@ -208,10 +287,11 @@ std::vector<std::string> ReportLines(const std::string& source, const DiagnosisR
   t.push_back(report.reasoning);
   if (!report.distinguishing_measurement.empty()) t.push_back("To tell them apart: " + report.distinguishing_measurement + ".");
   t.push_back("");
-  t.push_back("Candidates (by AICc): name, chi^2/dof, p, dAICc to the baseline, BIC, LRT p, held-out sigma RMS");
+  t.push_back("Candidates (by AICc): name, chi^2/dof, p, dAICc to the baseline, BIC, LRT p, F-test p, held-out sigma RMS");
   for (const auto& c : report.candidates)
     t.push_back("  " + c.name + ": " + Num(c.reduced_chi2()) + ", " + Num(c.p_value, 2) + ", " + Num(c.aicc - b.aicc, 4) +
-                ", " + Num(c.bic, 5) + ", " + Num(c.lrt_p_value, 2) + ", " + Num(c.held_out_rms_sigma));
+                ", " + Num(c.bic, 5) + ", " + Num(c.lrt_p_value, 2) + ", " + Num(c.f_p_value, 2) + ", " +
+                Num(c.held_out_rms_sigma));
   if (!report.pairs_tried && options.pairs)
     t.push_back(detection.detected ? "  (pairs not tried: the best single mechanism fits within the uncertainties, p >= " +
                                          Num(options.pairs_below_p_value, 2) + ")"

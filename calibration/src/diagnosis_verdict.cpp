@@ -2,6 +2,8 @@
 // pairs, parsimony among equally good candidates, and the verdict's name.
 #include "tribo/calibration/detail/diagnosis_verdict.hpp"
 
+#include "tribo/calibration/detail/diagnosis_weights.hpp"
+
 #include <algorithm>
 #include <string>
 
@@ -13,10 +15,16 @@ Detection DetectMismatch(const DiagnosisReport& report, std::size_t mechanisms_t
   Detection d;
   d.mechanisms_tried = mechanisms_tried;
   d.bonferroni = options.lrt_significance / static_cast<double>(std::max<std::size_t>(1, mechanisms_tried));
-  const bool baseline_fails = report.baseline.p_value < options.significance;
-  const bool lrt_detects = !report.candidates.empty() && report.candidates.front().lrt_p_value < d.bonferroni &&
-                           report.candidates.front().aicc < report.baseline.aicc;
-  d.detected = baseline_fails || lrt_detects;
+  d.baseline_fails = report.baseline.p_value < options.significance;
+  d.improvement = !report.candidates.empty() &&
+                  ImprovementPValue(report.candidates.front(), options) < d.bonferroni &&
+                  report.candidates.front().aicc < report.baseline.aicc;
+  if (options.sigma_trusted) {
+    d.detected = d.baseline_fails || d.improvement;
+  } else {
+    d.detected = d.improvement || (d.baseline_fails && report.baseline_structured);
+    d.sigma_only = d.baseline_fails && !d.detected;
+  }
   return d;
 }
 
@@ -25,7 +33,8 @@ bool PairsWanted(const Detection& detection, const DiagnosisReport& report, cons
          report.candidates.front().p_value < options.pairs_below_p_value;
 }
 
-int DecideVerdict(const Detection& detection, const DiagnosisOptions& options, DiagnosisReport& report) {
+int DecideVerdict(const Detection& detection, const DiagnosisOptions& options,
+                  const std::function<bool(const CandidateFit&)>& white, DiagnosisReport& report) {
   if (!detection.detected) {
     report.verdict = Verdict::kNoMissingPhysics;
     return -1;
@@ -40,7 +49,10 @@ int DecideVerdict(const Detection& detection, const DiagnosisOptions& options, D
       chosen = static_cast<int>(k);
   }
   const CandidateFit& c = report.candidates[static_cast<std::size_t>(chosen)];
-  const bool acceptable = c.p_value >= options.acceptable_p_value && c.aicc < b.aicc;
+  const bool fits = c.p_value >= options.acceptable_p_value ||
+                    (!options.sigma_trusted && c.reduced_chi2() <= options.max_sigma_scale * options.max_sigma_scale &&
+                     white && white(c));
+  const bool acceptable = fits && c.aicc <= b.aicc - options.explained_margin_aicc;
   if (!acceptable) {
     report.verdict = Verdict::kNotExplained;
     return chosen;

@@ -44,7 +44,7 @@ void ListUndetectable(const Layout& L, const ReducedChargingModel& model, Diagno
       for (std::size_t h = 0; h < L.rh.size(); ++h) {
         double num = 0.0, den = 0.0;
         for (std::size_t i = 0; i < L.n(); ++i) {
-          if (static_cast<std::size_t>(L.h[i]) != h) continue;
+          if (static_cast<std::size_t>(L.h[i]) != h || !L.active[i]) continue;
           const double w = 1.0 / (L.sigma[i] * L.sigma[i]);
           const double extra = closed >= 0 ? q0 * B.b[i] : 0.0;
           num += w * B.a[i] * (report.baseline.predicted_uC_per_kg[i] - extra);
@@ -57,6 +57,7 @@ void ListUndetectable(const Layout& L, const ReducedChargingModel& model, Diagno
     } else {
       std::vector<double> num(L.rh.size(), 0.0), den(L.rh.size(), 0.0);
       for (std::size_t i = 0; i < L.n(); ++i) {
+        if (!L.active[i]) continue;
         const double w = 1.0 / (L.sigma[i] * L.sigma[i]);
         num[static_cast<std::size_t>(L.h[i])] += w * B.a[i] * report.baseline.predicted_uC_per_kg[i];
         den[static_cast<std::size_t>(L.h[i])] += w * B.a[i] * B.a[i];
@@ -69,6 +70,7 @@ void ListUndetectable(const Layout& L, const ReducedChargingModel& model, Diagno
     }
     double effect = 0.0;
     for (std::size_t i = 0; i < L.n(); ++i) {
+      if (!L.active[i]) continue;
       const double d = (p[i] - report.baseline.predicted_uC_per_kg[i]) / L.sigma[i];
       effect += d * d;
     }

@@ -42,12 +42,14 @@ std::vector<ResidualCell> ResidualMap(const Layout& L, const std::vector<double>
   // bed condition): a reading near zero does not blow them up.
   std::map<std::pair<int, int>, double> largest;
   for (std::size_t i = 0; i < L.n(); ++i) {
+    if (!L.active[i]) continue;
     double& m = largest[{L.h[i], L.c[i]}];
     m = std::max(m, std::abs(L.y[i]));
   }
   std::map<std::tuple<double, double, int>, ResidualCell> cells;
   const char* phases[] = {"start", "rise", "plateau"};
   for (std::size_t i = 0; i < L.n(); ++i) {
+    if (!L.active[i]) continue;
     const auto& times = L.times[static_cast<std::size_t>(L.c[i])];
     const char* phase = PhaseOf(L.time[i], times.back());
     const int p = static_cast<int>(std::find_if(std::begin(phases), std::end(phases),
@@ -72,14 +74,22 @@ std::vector<ResidualCell> ResidualMap(const Layout& L, const std::vector<double>
 
 std::vector<StructureTest> StructureTests(const Layout& L, const std::vector<double>& predicted) {
   std::vector<StructureTest> out;
-  // Rows in the order (RH, mass loading, time).
-  std::vector<std::size_t> order(L.n());
-  std::iota(order.begin(), order.end(), 0);
+  // The weighed rows in the order (RH, mass loading, time).
+  std::vector<std::size_t> order;
+  for (std::size_t i = 0; i < L.n(); ++i)
+    if (L.active[i]) order.push_back(i);
   std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) {
     return std::tuple(L.h[a], L.mass[a], L.time[a]) < std::tuple(L.h[b], L.mass[b], L.time[b]);
   });
   std::vector<double> z(L.n());
   for (std::size_t i = 0; i < L.n(); ++i) z[i] = (predicted[i] - L.y[i]) / L.sigma[i];
+  std::vector<double> time, mass, rh, zw;
+  for (const std::size_t i : order) {
+    time.push_back(L.time[i]);
+    mass.push_back(L.mass[i]);
+    rh.push_back(L.rh[static_cast<std::size_t>(L.h[i])]);
+    zw.push_back(z[i]);
+  }
   double pos = 0.0, neg = 0.0, runs = 0.0;
   int last = 0;
   for (const std::size_t i : order) {
@@ -99,13 +109,11 @@ std::vector<StructureTest> StructureTests(const Layout& L, const std::vector<dou
   } else {
     out.push_back({"runs of one sign", runs, n > 2 ? 0.0 : 1.0, "every residual has the same sign"});
   }
-  const auto [rt, pt] = Correlation(L.time, z);
+  const auto [rt, pt] = Correlation(time, zw);
   out.push_back({"trend with time", rt, pt, "correlation of the standardized residuals with the vibration time"});
-  const auto [rm, pm] = Correlation(L.mass, z);
+  const auto [rm, pm] = Correlation(mass, zw);
   out.push_back({"trend with mass loading", rm, pm, "correlation of the standardized residuals with the mass loading"});
-  std::vector<double> rh(L.n());
-  for (std::size_t i = 0; i < L.n(); ++i) rh[i] = L.rh[static_cast<std::size_t>(L.h[i])];
-  const auto [rr, pr] = Correlation(rh, z);
+  const auto [rr, pr] = Correlation(rh, zw);
   out.push_back({"trend with humidity", rr, pr, "correlation of the standardized residuals with the relative humidity"});
   return out;
 }

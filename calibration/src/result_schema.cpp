@@ -394,6 +394,7 @@ json CandidateRecord(const CandidateFit& c, double baseline_aicc) {
           {"delta_aicc_to_baseline", NumberOrNull(c.aicc - baseline_aicc)},
           {"bic", c.bic},
           {"lrt_p_value", c.lrt_p_value},
+          {"f_test_p_value", c.f_p_value},
           {"held_out_rms_sigma", NumberOrNull(c.held_out_rms_sigma)},
           {"errors_from_dem", c.errors_from_dem},
           {"delta_phi", phi},
@@ -427,6 +428,7 @@ ResultTable CandidatesTable(const DiagnosisReport& r) {
       .Number("delta_aicc_to_baseline", "1", Numbers(all, [&](C c) { return c->aicc - baseline_aicc; }))
       .Number("bic", "1", Numbers(all, [](C c) { return c->bic; }))
       .Number("lrt_p_value", "1", Numbers(all, [](C c) { return c->lrt_p_value; }))
+      .Number("f_test_p_value", "1", Numbers(all, [](C c) { return c->f_p_value; }))
       .Number("held_out_rms_sigma", "1", Numbers(all, [](C c) { return c->held_out_rms_sigma; }));
   return t;
 }
@@ -482,8 +484,12 @@ ResultTable ReadingsTable(const ExperimentTable& table, const DiagnosisReport& r
       .Number("mass_loading_g", "g", Numbers(rows, [](const M& m) { return m.mass_loading_g; }))
       .Number("time_s", "s", Numbers(rows, [](const M& m) { return m.time_s; }))
       .Number("measured_uC_per_kg", "uC/kg", Numbers(rows, [](const M& m) { return m.q_per_m_uC_per_kg; }))
-      .Number("sigma_uC_per_kg", "uC/kg", Numbers(rows, [](const M& m) { return m.sigma_uC_per_kg; }))
-      .Number("baseline_uC_per_kg", "uC/kg", r.baseline.predicted_uC_per_kg)
+      .Number("sigma_uC_per_kg", "uC/kg", Numbers(rows, [](const M& m) { return m.sigma_uC_per_kg; }));
+  // The sigma the diagnosis weighed each reading by, and whether it was set aside.
+  if (r.weights.sigma_uC_per_kg.size() == rows.size()) t.Number("sigma_weighed_uC_per_kg", "uC/kg", r.weights.sigma_uC_per_kg);
+  if (r.weights.weighed.size() == rows.size())
+    t.Number("weighed", "1", Numbers(r.weights.weighed, [](char w) { return w ? 1.0 : 0.0; }));
+  t.Number("baseline_uC_per_kg", "uC/kg", r.baseline.predicted_uC_per_kg)
       .Number(r.chosen >= 0 ? "chosen_uC_per_kg" : "best_candidate_uC_per_kg", "uC/kg", chosen);
   return t;
 }
@@ -663,6 +669,28 @@ ResultFiles DiagnosisResultFiles(const PreparedCalibration& run, const Diagnosis
   record["distinguishing_measurement"] = r.distinguishing_measurement;
   record["location"] = r.location;
   record["reasoning"] = r.reasoning;
+  json uncertainties = {{"sigma_scale_free", !r.sigma_trusted},
+                        {"birge_ratio", r.sigma_scale.birge_ratio},
+                        {"birge_ratio_95_interval", {r.sigma_scale.lower, r.sigma_scale.upper}},
+                        {"note", r.sigma_note},
+                        {"baseline_residuals_structured", r.baseline_structured}};
+  if (r.weights.pooled)
+    uncertainties["pooled_variance"] = {{"relative", r.weights.pooled->relative},
+                                        {"floor_uC_per_kg", r.weights.pooled->floor_uC_per_kg},
+                                        {"dof", r.weights.pooled->dof}};
+  record["uncertainties"] = uncertainties;
+  auto readings_json = [](const std::vector<BadReadingEntry>& list) {
+    json out = json::array();
+    for (const BadReadingEntry& b : list)
+      out.push_back({{"line", b.line}, {"rh_percent", b.rh_percent}, {"mass_loading_g", b.mass_loading_g},
+                     {"time_s", b.time_s}, {"q_per_m_uC_per_kg", b.q_per_m_uC_per_kg},
+                     {"predicted_uC_per_kg", b.predicted_uC_per_kg}, {"z", b.z}});
+    return out;
+  };
+  record["bad_readings_set_aside"] = readings_json(r.bad_readings);
+  record["bad_readings_kept"] = readings_json(r.bad_readings_kept);
+  record["bad_readings_note"] = r.bad_readings_note;
+  record["headline_with_every_reading"] = r.with_every_reading;
   record["baseline"] = CandidateRecord(r.baseline, r.baseline.aicc);
   json candidates = json::array();
   for (const auto& c : r.candidates) candidates.push_back(CandidateRecord(c, r.baseline.aicc));
@@ -674,6 +702,8 @@ ResultFiles DiagnosisResultFiles(const PreparedCalibration& run, const Diagnosis
   record["scores"] =
       "AICc = chi^2 + 2k + 2k(k+1)/(n-k-1), BIC = chi^2 + k ln n, k the fitted quantities not on a bound; the "
       "likelihood-ratio p-value of chi^2(baseline) - chi^2(candidate) with the difference in k degrees of freedom; "
+      "the F-test p-value of the same difference over the candidate's chi^2 per degree of freedom (free of the "
+      "sigma's common scale); "
       "the held-out error: RMS of (prediction - reading)/sigma over each mass loading predicted by a fit without it";
 
   std::vector<ResultTable> tables = {CandidatesTable(r), ParametersTable(r), ReadingsTable(run.inputs.table, r),

@@ -10,6 +10,9 @@
 
 #include "../apps/simulate_test_support.hpp"
 #include "tribo/calibration/dem_response.hpp"
+#include "tribo/calibration/detail/diagnosis_layout.hpp"
+#include "tribo/calibration/detail/diagnosis_weights.hpp"
+#include "tribo/calibration/text.hpp"
 #include "tribo/dem/bed_config.hpp"
 
 namespace tribo::calibration {
@@ -29,6 +32,14 @@ TEST(ChiSquareSurvival, MatchesTabulatedQuantiles) {
   EXPECT_DOUBLE_EQ(ChiSquareSurvival(3.0, 0.0), 1.0);
   EXPECT_LT(ChiSquareSurvival(1e4, 10.0), 1e-300);
 }
+
+// How a table's readings are made: the times of each series, and the
+// sigma quoted as `quoted_sigma_factor` times the true 2 %.
+struct Making {
+  std::vector<double> times = {0.4, 0.8, 1.2, 1.6, 2.0};
+  double quoted_sigma_factor = 1.0;
+  int replicates = 1;  // > 1: that many readings per condition, each with its own noise, and no sigma
+};
 
 // Records of the small bed at two mass loadings, and a table the reduced
 // model makes from them with `mechanisms` per humidity, plus 2 % noise.
@@ -50,29 +61,40 @@ class DiagnosisOnReplayedTables : public ::testing::Test {
   }
   static void TearDownTestSuite() { delete model_; }
 
-  static ExperimentTable Table(const std::vector<std::vector<dem::MechanismSetting>>& mechanisms, unsigned seed) {
+
+  static ExperimentTable Table(const std::vector<std::vector<dem::MechanismSetting>>& mechanisms, unsigned seed,
+                               const Making& making = {}) {
     const double rh[] = {20.0, 60.0}, phi[] = {0.8, 0.5};
     std::mt19937_64 rng(seed);
     std::normal_distribution<double> noise(0.0, 1.0);
     ExperimentTable t;
     t.source = "replayed";
+    std::string csv = "rh_percent,mass_loading_g,time_s,q_per_m_uC_per_kg,replicate\n";
     int line = 1;
     for (int h = 0; h < 2; ++h)
       for (const double mass : {0.05, 0.1}) {
         const dem::ChargeMechanisms m(dem::MakeSubModels(mechanisms[static_cast<std::size_t>(h)], rh[h]));
         const auto series = model_->SeriesAt(BedCondition{mass, 0.0, 0.0}, std::vector<double>{phi[h]}, m);
         const ChargingResponse r = series.front().AsResponse();
-        for (const double time : {0.4, 0.8, 1.2, 1.6, 2.0}) {
+        for (const double time : making.times) {
+          const double sigma = 0.02 * std::abs(r.At(time));
+          if (making.replicates > 1) {
+            for (int k = 0; k < making.replicates; ++k)
+              csv += std::to_string(rh[h]) + "," + std::to_string(mass) + "," + std::to_string(time) + "," +
+                     RoundTripText(r.At(time) + sigma * noise(rng)) + "," + std::to_string(k) + "\n";
+            continue;
+          }
           Measurement row;
           row.rh_percent = rh[h];
           row.mass_loading_g = mass;
           row.time_s = time;
-          row.sigma_uC_per_kg = 0.02 * std::abs(r.At(time));
-          row.q_per_m_uC_per_kg = r.At(time) + row.sigma_uC_per_kg * noise(rng);
+          row.sigma_uC_per_kg = making.quoted_sigma_factor * sigma;
+          row.q_per_m_uC_per_kg = r.At(time) + sigma * noise(rng);
           row.line = ++line;
           t.rows.push_back(row);
         }
       }
+    if (making.replicates > 1) return ParseExperimentTable(csv, "replicates.csv");
     return t;
   }
 
@@ -142,6 +164,181 @@ TEST_F(DiagnosisOnReplayedTables, SaysNotExplainedWhenNoMechanismFits) {
   EXPECT_EQ(r.chosen, -1);
   EXPECT_NE(r.headline.find("not explained by the library"), std::string::npos);
   EXPECT_FALSE(r.location.empty());
+}
+
+// A null table whose quoted sigma are 1.6 times too small: the baseline
+// misfits (chi^2/dof about 2.6) with white residuals. With the scale free
+// that reads as the uncertainties, not physics; with --sigma trusted as a
+// mismatch (the behaviour before the scale was a nuisance).
+TEST_F(DiagnosisOnReplayedTables, SigmaTooSmallReadsAsTheUncertaintiesNotPhysics) {
+  Making making;
+  making.times = {0.2, 0.4, 0.6, 0.8, 1.0, 1.2, 1.4, 1.6, 1.8, 2.0};
+  making.quoted_sigma_factor = 1.0 / 1.6;
+  DiagnosisOptions options;
+  options.threads = 1;
+  options.pairs = false;
+  DiagnosisOptions trusted = options;
+  trusted.sigma_trusted = true;
+  int misfits = 0, blamed_sigma = 0, physics = 0, trusted_mismatch = 0;
+  for (unsigned seed = 100; seed < 120; ++seed) {
+    const ExperimentTable table = Table({{}, {}}, seed, making);
+    const DiagnosisReport r = Diagnose(table, *model_, options);
+    if (r.verdict != Verdict::kNoMissingPhysics) ++physics;
+    if (r.baseline.p_value < options.significance) {
+      ++misfits;
+      if (r.sigma_scale.underestimated() && r.headline.find("uncertainties look underestimated") != std::string::npos)
+        ++blamed_sigma;
+    }
+    if (Diagnose(table, *model_, trusted).verdict != Verdict::kNoMissingPhysics) ++trusted_mismatch;
+  }
+  EXPECT_GE(misfits, 15);
+  EXPECT_LE(physics, 1) << "of 20 null tables";
+  EXPECT_GE(blamed_sigma, misfits - 1);
+  EXPECT_GE(trusted_mismatch, 15);
+}
+
+// Missing physics with sigma 1.6 times too small is still named, and the
+// report says the sigma look too small.
+TEST_F(DiagnosisOnReplayedTables, NamesLeakageWhenItsSigmaAreTooSmall) {
+  Making making;
+  making.times = {0.2, 0.4, 0.6, 0.8, 1.0, 1.2, 1.4, 1.6, 1.8, 2.0};
+  making.quoted_sigma_factor = 1.0 / 1.6;
+  DiagnosisOptions options;
+  options.threads = 1;
+  const DiagnosisReport r = Diagnose(Table({{Leakage(4.0)}, {Leakage(1.0)}}, 21, making), *model_, options);
+  ASSERT_EQ(r.verdict, Verdict::kExplained) << r.headline;
+  EXPECT_EQ(r.candidates.at(static_cast<std::size_t>(r.chosen)).name, "leakage") << r.headline;
+  EXPECT_GT(r.sigma_scale.birge_ratio, 1.2);
+}
+
+// One reading 8 sigma off a null table is set aside by row, the verdict is
+// given without it, and the report says how it reads with it; --keep-all
+// keeps it in and lists it.
+TEST_F(DiagnosisOnReplayedTables, ABadReadingIsSetAsideByRowAndTheVerdictGivenWithoutIt) {
+  Making making;
+  making.times = {0.2, 0.4, 0.6, 0.8, 1.0, 1.2, 1.4, 1.6, 1.8, 2.0};
+  DiagnosisOptions options;
+  options.threads = 1;
+  // Before bad readings were looked for: every reading kept, sigma trusted.
+  DiagnosisOptions before = options;
+  before.keep_all = true;
+  before.sigma_trusted = true;
+  int clean = 0, found = 0, alarms_before = 0;
+  for (unsigned seed = 200; seed < 210; ++seed) {
+    ExperimentTable table = Table({{}, {}}, seed, making);
+    const std::size_t row = 7 + seed % 20;
+    table.rows[row].q_per_m_uC_per_kg += 8.0 * table.rows[row].sigma_uC_per_kg;
+    const DiagnosisReport r = Diagnose(table, *model_, options);
+    if (Diagnose(table, *model_, before).verdict != Verdict::kNoMissingPhysics) ++alarms_before;
+    if (r.verdict == Verdict::kNoMissingPhysics) ++clean;
+    EXPECT_EQ(r.bad_readings.size(), 1u) << seed << ": " << r.headline << " / " << r.bad_readings_note;
+    if (r.bad_readings.size() == 1) EXPECT_EQ(r.bad_readings[0].row, row) << seed << " z " << r.bad_readings[0].z;
+    if (r.bad_readings.size() == 1 && r.bad_readings[0].row == row) {
+      ++found;
+      EXPECT_EQ(r.bad_readings[0].line, table.rows[row].line);
+      EXPECT_LT(r.bad_readings[0].z, -4.0);  // model - reading, beyond the threshold for 40 readings (3.5)
+      EXPECT_FALSE(r.with_every_reading.empty());
+      EXPECT_EQ(r.weights.set_aside(), 1u);
+      EXPECT_EQ(r.baseline.readings, static_cast<int>(table.rows.size()) - 1);
+      const bool listed = std::any_of(r.lines.begin(), r.lines.end(), [&](const std::string& l) {
+        return l.find("line " + std::to_string(table.rows[row].line) + " ") != std::string::npos;
+      });
+      EXPECT_TRUE(listed);
+    }
+  }
+  EXPECT_EQ(found, 10);
+  EXPECT_GE(clean, 9);
+  EXPECT_GE(alarms_before, 8) << "of 10";
+  // --keep-all: listed, not set aside.
+  ExperimentTable table = Table({{}, {}}, 200, making);
+  table.rows[7].q_per_m_uC_per_kg += 8.0 * table.rows[7].sigma_uC_per_kg;
+  options.keep_all = true;
+  const DiagnosisReport kept = Diagnose(table, *model_, options);
+  EXPECT_TRUE(kept.bad_readings.empty());
+  ASSERT_EQ(kept.bad_readings_kept.size(), 1u);
+  EXPECT_EQ(kept.bad_readings_kept[0].row, 7u);
+  EXPECT_EQ(kept.baseline.readings, static_cast<int>(table.rows.size()));
+}
+
+// A null table of 3 replicates per condition without sigma: the standard
+// error of 3 readings has 2 degrees of freedom, so weighing by it makes the
+// correct model fail often; the pooled variance law keeps the false alarms
+// near the nominal rate.
+TEST_F(DiagnosisOnReplayedTables, ReplicatesWithoutSigmaRaiseNoFalseAlarmThroughThePooledLaw) {
+  Making making;
+  making.replicates = 3;
+  DiagnosisOptions options;
+  options.threads = 1;
+  options.pairs = false;
+  // Today's weighing before the pooled law: each condition's standard error, taken as exact.
+  DiagnosisOptions standard_errors = options;
+  standard_errors.pool_replicates = false;
+  standard_errors.sigma_trusted = true;
+  int alarms = 0, alarms_by_standard_error = 0;
+  const int draws = 30;
+  for (unsigned seed = 300; seed < 300 + draws; ++seed) {
+    const ExperimentTable table = Table({{}, {}}, seed, making);
+    ASSERT_EQ(table.rows.size(), 20u);
+    ASSERT_EQ(table.rows[0].readings, 3);
+    const DiagnosisReport r = Diagnose(table, *model_, options);
+    ASSERT_TRUE(r.weights.pooled.has_value());
+    if (r.verdict != Verdict::kNoMissingPhysics) ++alarms;
+    if (Diagnose(table, *model_, standard_errors).verdict != Verdict::kNoMissingPhysics) ++alarms_by_standard_error;
+  }
+  EXPECT_LE(alarms, 2) << "of " << draws;
+  EXPECT_GE(alarms_by_standard_error, 6) << "of " << draws;
+}
+
+// With two packings per bed condition the scatter of the model's q/m over
+// them joins each reading's sigma (the laboratory's bed is one packing);
+// with one, sigma is the table's.
+TEST(DiagnosisPackingScatter, TwoRealizationsAddTheirScatterToSigma) {
+  TempFolder tmp;
+  ConfigText text = ConfigText::SmallCalibrationBed();
+  text.Set("insertion", "z_max_m", "0.014");
+  app::testing::WriteText(tmp.config(), text.Render());
+  DemBed bed = calibration::BedFromConfig(dem::ReadBedConfig(tmp.config().string()), 1);
+  const BedCondition condition{0.05, 0.0, 0.0};
+  ReducedChargingModel::Records two, one;
+  for (int r = 0; r < 2; ++r) {
+    auto record = std::make_shared<dem::ChargeRecord>();
+    SimulateChargeSeries(bed, condition, 1.0, 1.0, std::nullopt, {}, record.get());
+    two[condition].push_back(record);
+    if (r == 0) one[condition].push_back(record);
+    bed.insertion.seed += 1;
+  }
+  const ReducedChargingModel model_two(std::move(two)), model_one(std::move(one));
+  ExperimentTable table;
+  table.source = "packings";
+  for (const double rh : {20.0, 60.0})
+    for (const double t : {0.25, 0.5, 0.75, 1.0}) {
+      Measurement m;
+      m.rh_percent = rh;
+      m.mass_loading_g = 0.05;
+      m.time_s = t;
+      m.q_per_m_uC_per_kg = 0.7 * model_one.Series(condition, 1.0, {}).AsResponse().At(t);
+      m.sigma_uC_per_kg = 1e-3 * std::abs(m.q_per_m_uC_per_kg);
+      table.rows.push_back(m);
+    }
+  const detail::Layout L = detail::MakeLayout(table);
+  ReadingWeights w1 = detail::WeighReadings(table, {});
+  detail::AddPackingScatter(L, model_one, w1);
+  EXPECT_TRUE(w1.packing_sigma_uC_per_kg.empty());
+  EXPECT_EQ(w1.realizations, 1);
+  ReadingWeights w2 = detail::WeighReadings(table, {});
+  detail::AddPackingScatter(L, model_two, w2);
+  ASSERT_EQ(w2.packing_sigma_uC_per_kg.size(), table.rows.size());
+  EXPECT_EQ(w2.realizations, 2);
+  int grew = 0;
+  for (std::size_t i = 0; i < table.rows.size(); ++i) {
+    EXPECT_NEAR(w2.sigma_uC_per_kg[i] * w2.sigma_uC_per_kg[i],
+                table.rows[i].sigma_uC_per_kg * table.rows[i].sigma_uC_per_kg +
+                    w2.packing_sigma_uC_per_kg[i] * w2.packing_sigma_uC_per_kg[i],
+                1e-9 * w2.sigma_uC_per_kg[i] * w2.sigma_uC_per_kg[i]);
+    if (w2.packing_sigma_uC_per_kg[i] > table.rows[i].sigma_uC_per_kg) ++grew;
+  }
+  // Two packings of the small bed differ by more than 0.1 % of q/m at most readings.
+  EXPECT_GE(grew, 4);
 }
 
 }  // namespace

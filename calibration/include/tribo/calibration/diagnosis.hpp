@@ -38,15 +38,38 @@
 
 #include <functional>
 #include <limits>
+#include <optional>
 #include <string>
 #include <vector>
 
+#include "tribo/calibration/error_model.hpp"
 #include "tribo/calibration/experiment_table.hpp"
 #include "tribo/calibration/reduced_kinetics.hpp"
 #include "tribo/calibration/statistics.hpp"
 #include "tribo/dem/charge_mechanisms.hpp"
 
 namespace tribo::calibration {
+
+// How the diagnosis weighs the readings: each one's sigma as used (the
+// table's, or the pooled variance law's for a table of replicates without
+// sigma) and which are set aside as bad readings. Diagnose makes it and
+// returns it in the report; a refit of the same table (the DEM correction)
+// takes it back through DiagnosisOptions::weights, so that it weighs the
+// readings the same way.
+struct ReadingWeights {
+  std::vector<double> sigma_uC_per_kg;  // per reading, table order
+  std::vector<char> weighed;            // per reading: 0 when set aside as a bad reading
+  // The sigma come from this law, fitted to the replicates' scatter; then a
+  // chi^2 is judged against F with the law's degrees of freedom.
+  std::optional<PooledVariance> pooled;
+  // The packings' scatter of the model's q/m at each reading (the standard
+  // deviation over the realizations at the baseline's Delta phi), added in
+  // quadrature to sigma: the laboratory's bed is one packing, the model the
+  // mean of `realizations`. Empty with one realization.
+  std::vector<double> packing_sigma_uC_per_kg;
+  int realizations = 1;
+  std::size_t set_aside() const;
+};
 
 struct DiagnosisOptions {
   // The baseline explains the table when the p-value of its chi^2 is at
@@ -59,12 +82,42 @@ struct DiagnosisOptions {
   double acceptable_p_value = 1e-3;
   // Two candidates within this AICc of each other explain it about equally.
   double ambiguity_aicc = 2.0;
+  // A candidate explains the table only with an AICc at least this much
+  // below the baseline's (a margin, not any improvement).
+  double explained_margin_aicc = 2.0;
   // Also fit the best single mechanism paired with each of the others, when
   // a mismatch is detected and it leaves chi^2 with a p-value below this.
   bool pairs = true;
   double pairs_below_p_value = 0.05;
   // The mechanisms tried (registry keywords); empty: every one.
   std::vector<std::string> mechanisms;
+  // The quoted sigma are taken as exact (--sigma trusted): the baseline's
+  // chi^2 alone detects a mismatch and improvements are likelihood-ratio
+  // tests. By default their common scale is a nuisance: a mechanism is named
+  // only when its improvement passes the F-test (which a wrong scale leaves
+  // unchanged), and a baseline that misfits with residuals that carry no
+  // structure reads "the uncertainties look underestimated", not physics.
+  bool sigma_trusted = false;
+  // The residual structure tests flag structure below this p-value, divided
+  // by the number of tests (Bonferroni).
+  double structure_significance = 0.01;
+  // With the scale free, a candidate whose residuals carry no structure
+  // explains the table although its chi^2 misfits, as long as the quoted
+  // sigma would be too small by at most this factor (its Birge ratio).
+  double max_sigma_scale = 3.0;
+  // Readings whose standardized residual under the chosen model (the
+  // baseline when nothing is found) is beyond the Bonferroni-normal
+  // threshold at this family significance are listed as bad readings, and
+  // the verdict is given without them; keep_all (--keep-all) keeps them in.
+  double bad_reading_significance = 0.05;
+  bool keep_all = false;
+  // A table of replicates without a sigma column (rows pooled from 2 or
+  // more readings each): sigma from a variance law pooled over every
+  // condition instead of each condition's standard error.
+  bool pool_replicates = true;
+  // The readings weighed as an earlier Diagnose of the same table did
+  // (DiagnosisReport::weights); refits of the DEM correction take them.
+  std::optional<ReadingWeights> weights;
   bool held_out = true;   // the held-out-mass-loading error of every candidate
   int threads = 0;        // OpenMP threads for the replays (0: all)
   // Called with a line of progress ("leakage: fitted", ...) when set.
@@ -113,6 +166,9 @@ struct CandidateFit {
   double aicc = 0.0, bic = 0.0;
   double p_value = 0.0;              // of chi^2 with readings - k degrees of freedom
   double lrt_p_value = 1.0;          // against the baseline (1 for the baseline)
+  // The F-test of the improvement over the baseline, free of the sigma's
+  // common scale (ScaleFreeImprovementPValue); 1 for the baseline.
+  double f_p_value = 1.0;
   double held_out_rms_sigma = std::numeric_limits<double>::quiet_NaN();  // NaN: one mass loading only
   bool errors_from_dem = false;      // standard errors from the coupled DEM's sensitivities (ErrorsFromDemSensitivities)
   double reduced_chi2() const { return readings > fitted ? chi2 / (readings - fitted) : std::numeric_limits<double>::quiet_NaN(); }
@@ -142,6 +198,16 @@ struct StructureTest {
   std::string meaning;
 };
 
+// A reading set aside: its standardized residual under the model the
+// verdict rests on is beyond the threshold for this many readings.
+struct BadReadingEntry {
+  std::size_t row = 0;               // into the table's rows
+  int line = 0;                      // in its file
+  double rh_percent = 0.0, mass_loading_g = 0.0, time_s = 0.0;
+  double q_per_m_uC_per_kg = 0.0, predicted_uC_per_kg = 0.0;
+  double z = 0.0;                    // (model - reading) / (sigma x the robust scale of the residuals)
+};
+
 enum class Verdict {
   kNoMissingPhysics,  // the baseline fits within the uncertainties
   kExplained,         // a candidate is chosen (possibly with a runner-up within the AICc margin)
@@ -154,6 +220,7 @@ struct DiagnosisReport {
   CandidateFit baseline;
   std::vector<CandidateFit> candidates;  // ranked by AICc, best first
   int chosen = -1;                   // into candidates (kExplained), else -1
+  int attempt = -1;                  // the candidate the verdict rests on (the chosen, or the best attempt of kNotExplained)
   std::vector<int> equally_good;     // other candidates within the AICc margin of the chosen
   std::string distinguishing_measurement;  // what would tell the chosen and the equally good apart
   bool pairs_tried = false;
@@ -166,6 +233,26 @@ struct DiagnosisReport {
   std::vector<std::string> undetectable;
   std::vector<std::string> undetectable_reason;
   std::vector<std::string> lines;    // diagnosis.txt
+  // How the readings were weighed (sigma per reading, those set aside).
+  ReadingWeights weights;
+  bool sigma_trusted = false;        // DiagnosisOptions::sigma_trusted, as run
+  // The Birge ratio of the model the verdict rests on (the chosen model, or
+  // the baseline) with its 95 % interval, and what it says of the quoted
+  // sigma ("" when they look right).
+  SigmaScale sigma_scale;
+  std::string sigma_note;
+  // The baseline's residuals carry structure: a structure test passed, a
+  // cell of the map departs beyond chance at the Birge ratio's scale, or
+  // the Birge ratio is beyond options.max_sigma_scale.
+  bool baseline_structured = false;
+  // Readings set aside as bad (empty with keep_all, or when they are too
+  // many or neighbours in one series: then listed in bad_readings_kept),
+  // and the headline the diagnosis gives with
+  // every reading weighed ("" when none was set aside).
+  std::vector<BadReadingEntry> bad_readings;
+  std::vector<BadReadingEntry> bad_readings_kept;
+  std::string bad_readings_note;     // why bad_readings_kept were kept in
+  std::string with_every_reading;
 };
 
 // Throws tribo::InputError when the model has no record of one of the

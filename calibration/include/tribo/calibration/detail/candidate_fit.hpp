@@ -73,7 +73,7 @@ double HeldOutError(const Candidate& candidate, const Layout& L, const Solution&
 // every other quantity refitted at each step (from the step before), until
 // chi^2 rises by 4; the crossing is interpolated in sqrt(Delta chi^2), which
 // is linear where chi^2 is a parabola.
-void ProfileRanges(const Candidate& candidate, const Solution& sol, std::size_t n, CandidateFit& fit);
+void ProfileRanges(const Candidate& candidate, const Solution& sol, const Layout& L, CandidateFit& fit);
 
 // The likelihood-ratio p-value of `fit` against the baseline (1 when it
 // does not lower chi^2).

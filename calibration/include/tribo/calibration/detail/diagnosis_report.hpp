@@ -13,6 +13,8 @@ namespace tribo::calibration::detail {
 
 // v with `digits` significant digits (std::ostream's default format).
 std::string Num(double v, int digits = 3);
+// "Birge ratio 1.58, 95 % interval 1.32-1.86".
+std::string SigmaScaleText(const SigmaScale& scale);
 // The distinct values of v, ascending, comma separated, then the unit.
 std::string RangeText(std::vector<double> v, const std::string& unit);
 

@@ -1,0 +1,172 @@
+// The diagnosis's error model (detail/diagnosis_weights.hpp): the readings'
+// sigma and set-asides, the scores under them, residual structure and bad
+// readings.
+#include "tribo/calibration/detail/diagnosis_weights.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include "tribo/calibration/statistics.hpp"
+
+namespace tribo::calibration {
+
+std::size_t ReadingWeights::set_aside() const {
+  return static_cast<std::size_t>(std::count(weighed.begin(), weighed.end(), 0));
+}
+
+namespace detail {
+
+ReadingWeights WeighReadings(const ExperimentTable& table, const DiagnosisOptions& options,
+                             const std::vector<char>& weighed) {
+  if (options.weights) return *options.weights;
+  ReadingWeights w;
+  w.weighed = weighed.size() == table.rows.size() ? weighed : std::vector<char>(table.rows.size(), 1);
+  for (const Measurement& m : table.rows) w.sigma_uC_per_kg.push_back(m.sigma_uC_per_kg);
+  const bool replicates =
+      !table.rows.empty() &&
+      std::all_of(table.rows.begin(), table.rows.end(), [](const Measurement& m) { return m.readings >= 2; });
+  if (!options.pool_replicates || !replicates) return w;
+  // A pooled row carries the standard error of its mean: s^2 = sigma^2 k.
+  std::vector<ReplicateGroup> groups;
+  for (std::size_t i = 0; i < table.rows.size(); ++i) {
+    const Measurement& m = table.rows[i];
+    if (w.weighed[i])
+      groups.push_back({m.q_per_m_uC_per_kg, m.sigma_uC_per_kg * m.sigma_uC_per_kg * m.readings, m.readings});
+  }
+  const PooledVariance law = FitPooledVariance(groups);
+  for (std::size_t i = 0; i < table.rows.size(); ++i)
+    w.sigma_uC_per_kg[i] = law.SigmaOfMean(table.rows[i].q_per_m_uC_per_kg, table.rows[i].readings);
+  w.pooled = law;
+  return w;
+}
+
+void AddPackingScatter(const Layout& L, const ReducedChargingModel& model, ReadingWeights& weights) {
+  // q/m per eV at each reading, per realization.
+  std::vector<std::vector<double>> per_record(L.n());
+  std::size_t most = 1;
+  for (std::size_t c = 0; c < L.conditions.size(); ++c) {
+    const auto it = model.records().find(L.conditions[c]);
+    if (it == model.records().end() || it->second.size() < 2) continue;
+    most = std::max(most, it->second.size());
+    for (const auto& record : it->second) {
+      const ChargingResponse r = ReplayCharging(*record, 1.0, dem::ChargeMechanisms{}).AsResponse();
+      for (std::size_t i = 0; i < L.n(); ++i)
+        if (static_cast<std::size_t>(L.c[i]) == c) per_record[i].push_back(r.At(L.time[i]));
+    }
+  }
+  weights.realizations = static_cast<int>(most);
+  if (most < 2) return;
+  std::vector<double> mean(L.n(), 0.0), var(L.n(), 0.0);
+  for (std::size_t i = 0; i < L.n(); ++i) {
+    const auto& v = per_record[i];
+    if (v.size() < 2) continue;
+    for (const double x : v) mean[i] += x / static_cast<double>(v.size());
+    for (const double x : v) var[i] += (x - mean[i]) * (x - mean[i]) / static_cast<double>(v.size() - 1);
+  }
+  // The baseline's Delta phi per humidity on the mean response, weighed by the quoted sigma.
+  std::vector<double> num(L.rh.size(), 0.0), den(L.rh.size(), 0.0);
+  for (std::size_t i = 0; i < L.n(); ++i) {
+    if (!L.active[i] || per_record[i].size() < 2) continue;
+    const double w = 1.0 / (L.sigma[i] * L.sigma[i]);
+    num[static_cast<std::size_t>(L.h[i])] += w * mean[i] * L.y[i];
+    den[static_cast<std::size_t>(L.h[i])] += w * mean[i] * mean[i];
+  }
+  weights.packing_sigma_uC_per_kg.assign(L.n(), 0.0);
+  for (std::size_t i = 0; i < L.n(); ++i) {
+    const auto h = static_cast<std::size_t>(L.h[i]);
+    const double phi = den[h] > 0.0 ? num[h] / den[h] : 0.0;
+    const double s = std::abs(phi) * std::sqrt(var[i]);
+    weights.packing_sigma_uC_per_kg[i] = s;
+    weights.sigma_uC_per_kg[i] = std::hypot(weights.sigma_uC_per_kg[i], s);
+  }
+}
+
+void Score(CandidateFit& fit, const CandidateFit* baseline, const ReadingWeights& weights) {
+  const int dof = fit.readings - fit.fitted;
+  fit.p_value = weights.pooled ? weights.pooled->GoodnessOfFitPValue(fit.chi2, dof) : ChiSquareSurvival(fit.chi2, dof);
+  if (!baseline) {
+    fit.lrt_p_value = fit.f_p_value = 1.0;
+    return;
+  }
+  const double dchi2 = baseline->chi2 - fit.chi2;
+  const double dk = std::max(1, fit.fitted - baseline->fitted);
+  if (!(dchi2 > 0.0))
+    fit.lrt_p_value = 1.0;
+  else if (weights.pooled && weights.pooled->dof > 0)
+    fit.lrt_p_value = FSurvival(dchi2 / dk, dk, weights.pooled->dof);
+  else
+    fit.lrt_p_value = ChiSquareSurvival(dchi2, dk);
+  // The parameter count may not grow (a candidate whose parameters sit at
+  // their no-effect limit): one degree of freedom at least, as above.
+  fit.f_p_value = ScaleFreeImprovementPValue(baseline->chi2, baseline->fitted, fit.chi2,
+                                             baseline->fitted + static_cast<int>(dk), fit.readings);
+  if (std::isnan(fit.f_p_value)) fit.f_p_value = 1.0;
+}
+
+double ImprovementPValue(const CandidateFit& fit, const DiagnosisOptions& options) {
+  return options.sigma_trusted ? fit.lrt_p_value : fit.f_p_value;
+}
+
+bool Structured(const std::vector<StructureTest>& tests, const DiagnosisOptions& options) {
+  const double level = options.structure_significance / static_cast<double>(std::max<std::size_t>(1, tests.size()));
+  return std::any_of(tests.begin(), tests.end(), [&](const StructureTest& t) { return t.p_value < level; });
+}
+
+bool CellsDepart(const std::vector<ResidualCell>& cells, double scale, const DiagnosisOptions& options) {
+  if (cells.empty()) return false;
+  const double limit =
+      NormalUpperQuantile(0.5 * options.structure_significance / static_cast<double>(cells.size()));
+  const double s = std::max(1.0, scale);
+  return std::any_of(cells.begin(), cells.end(), [&](const ResidualCell& c) { return std::abs(c.z) / s > limit; });
+}
+
+BadReadingSearch SearchBadReadings(const ExperimentTable& table, const Layout& L, const std::vector<double>& predicted,
+                                   const DiagnosisOptions& options) {
+  BadReadingSearch out;
+  std::vector<std::size_t> index;
+  std::vector<double> z;
+  for (std::size_t i = 0; i < L.n(); ++i)
+    if (L.active[i]) {
+      index.push_back(i);
+      z.push_back((predicted[i] - L.y[i]) / L.sigma[i]);
+    }
+  if (z.size() < 4) return out;
+  double scale = 1.0;
+  if (!options.sigma_trusted) {
+    std::vector<double> a(z.size());
+    for (std::size_t k = 0; k < z.size(); ++k) a[k] = std::abs(z[k]);
+    std::nth_element(a.begin(), a.begin() + static_cast<std::ptrdiff_t>(a.size() / 2), a.end());
+    scale = std::max(1.4826 * a[a.size() / 2], 1e-3);
+  }
+  std::vector<double> all_z(L.n(), 0.0);
+  for (std::size_t k = 0; k < z.size(); ++k) all_z[index[k]] = z[k] /= scale;
+  for (const BadReading& b : FindBadReadings(z, options.bad_reading_significance)) {
+    const std::size_t i = index[b.index];
+    const Measurement& m = table.rows[i];
+    out.found.push_back({i, m.line, m.rh_percent, m.mass_loading_g, m.time_s, m.q_per_m_uC_per_kg, predicted[i], b.z});
+  }
+  if (out.found.empty()) return out;
+  const std::size_t allowed = std::max<std::size_t>(1, L.weighed() / 25);
+  if (out.found.size() > allowed) {
+    out.why_not = std::to_string(out.found.size()) + " readings beyond the threshold, more than the " +
+                  std::to_string(allowed) + " a table of " + std::to_string(L.weighed()) +
+                  " readings may set aside: a departure, not bad readings";
+    return out;
+  }
+  for (const BadReadingEntry& e : out.found) {
+    const std::size_t i = e.row;
+    for (std::size_t j = 0; j < L.n(); ++j) {
+      if (j == i || !L.active[j] || L.c[j] != L.c[i] || L.h[j] != L.h[i] || std::abs(L.t[j] - L.t[i]) != 1) continue;
+      if (std::abs(all_z[i]) - std::abs(all_z[j]) < 3.0 || (all_z[j] * all_z[i] > 0.0 && std::abs(all_z[j]) > 0.5 * std::abs(all_z[i]))) {
+        out.why_not = "the reading at line " + std::to_string(e.line) +
+                      " has a neighbour in time in its series nearly as far off: a departure with a shape, not a "
+                      "bad reading";
+        return out;
+      }
+    }
+  }
+  return out;
+}
+
+}  // namespace detail
+}  // namespace tribo::calibration
