@@ -66,7 +66,8 @@ FitReport RunFit(const FitRequest& request) {
   report.curves = static_cast<int>(fit.curves.size());
   if (fit.choice) {
     report.selected_curve = calibration::CurveFormName(fit.choice->curve.form);
-    report.best_form_fails = fit.choice->best_form_fails;
+    report.choice_criterion = fit.choice->criterion;
+    report.no_form_passes = fit.choice->no_form_passes;
   }
 
   WriteResultFiles(folder, calibration::FitResultFiles(run, fit, fidelity));

@@ -1,6 +1,7 @@
 // `tribocal fit TABLE.csv --config BED.toml` and `tribocal validate ...`:
 // Delta phi at each humidity of an experiment table, with the coupled DEM
-// as forward model, then the Delta phi(RH) curve forms ranked by AICc; and
+// as forward model, then the Delta phi(RH) curve forms ranked by AICc and
+// the one chosen (calibration::ChooseCurve); and
 // the same fit on some mass loadings, predicting the held-out others.
 #pragma once
 
@@ -35,9 +36,10 @@ struct FitReport {
   int measurements = 0;
   int simulated = 0;                      // responses simulated by this run
   int from_cache = 0;                     // responses found in the cache
-  std::string selected_curve;             // fit only: the form with the best AICc ("" when none)
+  std::string selected_curve;             // fit only: the chosen curve's form ("" when none could be tested)
+  std::string choice_criterion;           // fit only: what chose it (calibration::CurveChoice::criterion)
   int curves = 0;                         // fit only: forms fitted
-  bool best_form_fails = false;           // fit only: the best form fails its goodness-of-fit test (monotone curve used)
+  bool no_form_passes = false;            // fit only: no form passes its goodness-of-fit test (monotone curve used)
   double validation_rms_uC_per_kg = 0.0;  // validate only: over all held-out readings
   int ranks = 1;                          // MPI ranks that shared the simulations
   double fidelity_rms_sigma = -1.0;       // fit --fidelity: RMS of (model - DEM) / sigma (-1: not run)

@@ -166,10 +166,10 @@ int main(int argc, char** argv) {
         if (!report.wrote_results) return 0;
         if (report.ranks > 1) std::printf("fit: simulations shared over %d MPI ranks\n", report.ranks);
         const std::string curve =
-            report.best_form_fails         ? "no form fits the humidity curve: the monotone curve is used"
-            : !report.selected_curve.empty() ? "best curve " + report.selected_curve
-            : report.curves == 0           ? "no curve (one humidity)"
-                                           : "no curve selected (no converged form has an AICc with " +
+            report.no_form_passes            ? "no form passes its goodness-of-fit test: the monotone curve is used"
+            : !report.selected_curve.empty() ? "curve " + report.selected_curve + " (" + report.choice_criterion + ")"
+            : report.curves == 0             ? "no curve (one humidity)"
+                                             : "no curve selected (no converged form can be tested with " +
                                        std::to_string(report.humidities) + " humidities)";
         std::printf("fit: %d readings at %d humidities; %d bed(s) simulated, %d from the cache; %s\n",
                     report.measurements, report.humidities, report.simulated, report.from_cache, curve.c_str());

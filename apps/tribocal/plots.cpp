@@ -65,10 +65,15 @@ void PlotFit(const fs::path& dir, const std::vector<CurveFit>& curves, const std
     for (std::size_t k = 0; k < curves.size(); ++k) {
       const bool chosen = choice && curves[k].form == choice->curve.form;
       const bool best = k == 0 && curves[k].selectable();  // FitHumidityCurves ranks by AICc
+      // The legend says which curve is used and why, and which has the best
+      // AICc when that is another (it may fail its test, or lose on parameters).
+      std::string tags;
+      if (best) tags = curves[k].passes() ? "best AICc" : "best AICc, fails its fit test";
+      if (chosen)
+        tags += std::string(tags.empty() ? "" : "; ") + (choice->no_form_passes ? "used: no form passes" : "chosen");
       g << ", '" << (dir / "delta_phi_curve.csv").string() << "' using 1:" << k + 2 << " with lines lw "
-        << (chosen ? 2.5 : 1.0) << " title '" << CurveFormName(curves[k].form)
-        << (best ? (choice && choice->best_form_fails ? " (best AICc, fails its fit test)" : " (best AICc)") : "")
-        << (chosen && !best ? " (used: no form fits)" : "") << "'";
+        << (chosen ? 2.5 : 1.0) << " title '" << CurveFormName(curves[k].form) << (tags.empty() ? "" : " (" + tags + ")")
+        << "'";
     }
     g << "\nunset xrange\nset autoscale\nset offsets 0, 0, 0, 0\n"
       << "set xlabel 'measured q/m [uC/kg]'\nset ylabel 'predicted q/m [uC/kg]'\nset key outside right top\n"

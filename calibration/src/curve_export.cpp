@@ -108,7 +108,7 @@ CurveExport ExportCurve(const std::string& fit_path, const CurveExportOptions& r
   std::string form_name = request.form.value_or(fit.selected_curve);
   if (form_name.empty() || form_name == "null")
     throw ConfigError(where + ": the fit selected no curve (" +
-                      (fit.selected_curve_reason.empty() ? std::string("too few humidities for an AICc")
+                      (fit.selected_curve_reason.empty() ? std::string("no form could be tested at these humidities")
                                                          : fit.selected_curve_reason) +
                       "); name one with --form (" + FitCurveForms(file, where) + ")");
   const StoredCurve curve = ReadFitCurve(file, where, form_name);

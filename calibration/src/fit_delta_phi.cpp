@@ -22,10 +22,11 @@ DeltaPhiFit FitDeltaPhi(const ExperimentTable& table, const ForwardModel& model,
                              (f.at_bound ? " reached the search bound (+-20 eV): check the table's units and signs"
                                          : " did not converge") +
                              "; it is left out of the curves");
-  // The curve to use: the best form by AICc, or the monotone curve when
-  // even that form fails its goodness-of-fit test.
+  // The curve to use (ChooseCurve): the fewest parameters that pass their
+  // goodness-of-fit test, then BIC; the monotone curve, with a warning, when
+  // no form passes.
   out.choice = ChooseCurve(out.curves, points);
-  if (out.choice && out.choice->best_form_fails) {
+  if (out.choice && out.choice->no_form_passes) {
     out.curves.push_back(out.choice->curve);
     out.warnings.push_back(out.choice->reason);
   }

@@ -547,38 +547,61 @@ CurveFit MonotoneCurve(std::span<const HumidityPoint> points) {
     fit.chi2 += r * r;
   }
   fit.p_value = fit.num_points > fit.num_parameters ? ChiSquareSurvival(fit.chi2, fit.num_points - fit.num_parameters) : kNaN;
+  fit.bic = fit.chi2 + fit.num_parameters * std::log(static_cast<double>(n));
   fit.converged = true;
   return fit;
 }
 
 std::optional<CurveChoice> ChooseCurve(std::span<const CurveFit> fits, std::span<const HumidityPoint> points) {
-  if (fits.empty() || !fits.front().selectable()) return std::nullopt;
-  const CurveFit& best = fits.front();
   auto fmt = [](double v) {
     char text[32];
     std::snprintf(text, sizeof(text), "%.3g", v);
     return std::string(text);
   };
+  auto judged = [&](const CurveFit& f) {
+    return CurveFormName(f.form) + " (" + std::to_string(f.num_parameters) + " parameters, chi^2/dof " +
+           fmt(f.reduced_chi2()) + ", p = " + fmt(f.p_value) + ", BIC " + fmt(f.bic) + ")";
+  };
+  // The closed forms that could be tested (a degree of freedom left), the
+  // closest of them, and the one chosen among those that pass.
+  const CurveFit* closest = nullptr;
+  const CurveFit* chosen = nullptr;
+  for (const CurveFit& f : fits) {
+    if (f.form == CurveForm::kMonotone || !f.converged || std::isnan(f.p_value)) continue;
+    if (!closest || f.p_value > closest->p_value) closest = &f;
+    if (!f.passes()) continue;
+    if (!chosen || f.num_parameters < chosen->num_parameters ||
+        (f.num_parameters == chosen->num_parameters && f.bic < chosen->bic))
+      chosen = &f;
+  }
+  if (!closest || points.size() < 2) return std::nullopt;
+  const CurveFit* best_aicc = !fits.empty() && fits.front().selectable() ? &fits.front() : nullptr;
   CurveChoice choice;
-  const std::string judged = CurveFormName(best.form) + " (chi^2/dof " + fmt(best.reduced_chi2()) + ", p = " +
-                             fmt(best.p_value) + " against the per-humidity standard errors)";
-  if (!(best.p_value < 0.01) || points.size() < 2) {
-    choice.curve = best;
-    choice.reason = "the form with the lowest AICc, " + judged;
+  if (chosen) {
+    choice.curve = *chosen;
+    choice.criterion = kFormChoiceCriterion;
+    choice.reason = "of the forms that pass their goodness-of-fit test (p >= 0.01 against the per-humidity standard "
+                    "errors), the one with the fewest parameters, then the lowest BIC: " +
+                    judged(*chosen);
+    // Say what the AICc ranking alone would have taken, when it differs.
+    if (best_aicc && best_aicc->form != chosen->form)
+      choice.reason += "; the best by AICc, " + judged(*best_aicc) +
+                       (best_aicc->passes() ? ", passes too" : ", fails its test");
     return choice;
   }
   choice.curve = MonotoneCurve(points);
-  choice.best_form_fails = true;
-  choice.reason = "no form describes the per-humidity values: even the best by AICc, " + judged +
-                  ", fails (p < 0.01); the monotone curve through them is used instead";
-  // Forms with too many parameters for an AICc at these humidities may
-  // still pass: named, so that a researcher can ask for one (export --form).
-  std::string passing;
+  choice.no_form_passes = true;
+  choice.criterion = kMonotoneChoiceCriterion;
+  choice.reason = "no form describes the per-humidity values: every form tested fails (p < 0.01), even the closest, " +
+                  judged(*closest) + "; the monotone curve through them is used instead";
+  // Forms with as many parameters as humidities cannot be tested: named,
+  // so that a researcher knows they were not judged.
+  std::string untested;
   for (const CurveFit& f : fits)
-    if (f.converged && !f.aicc_defined && f.p_value >= 0.01)
-      passing += (passing.empty() ? "" : ", ") + CurveFormName(f.form) + " (p = " + fmt(f.p_value) + ")";
-  if (!passing.empty())
-    choice.reason += "; with too few humidities for an AICc, " + passing + " passes";
+    if (f.form != CurveForm::kMonotone && f.converged && std::isnan(f.p_value))
+      untested += (untested.empty() ? "" : ", ") + CurveFormName(f.form);
+  if (!untested.empty())
+    choice.reason += "; " + untested + " (as many parameters as humidities) cannot be tested";
   return choice;
 }
 
@@ -598,6 +621,7 @@ CurveFit FitHumidityCurve(CurveForm form, std::span<const HumidityPoint> points)
     fit.aicc = fit.chi2 + 2.0 * k + 2.0 * k * (k + 1.0) / (n - k - 1.0);
     fit.aicc_defined = true;
   }
+  fit.bic = fit.chi2 + k * std::log(static_cast<double>(n));
   if (n - 1 >= k) {
     double sum2 = 0.0;
     for (int leave = 0; leave < n; ++leave) {

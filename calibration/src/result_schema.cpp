@@ -249,6 +249,7 @@ json CurveRecord(const CurveFit& c, int rank) {
           {"p_value", NumberOrNull(c.p_value)},
           {"chi2", c.chi2},
           {"aicc", c.aicc_defined ? json(c.aicc) : json()},
+          {"bic", NumberOrNull(c.bic)},
           {"leave_one_out_rms_eV", c.leave_one_out_defined ? json(c.leave_one_out_rms_eV) : json()},
           {"converged", c.converged},
           {"at_bound", c.at_bound}};
@@ -275,6 +276,7 @@ ResultTable CurvesTable(const std::vector<CurveFit>& curves) {
       .Number("reduced_chi2", "1", Numbers(curves, [](const C& c) { return c.reduced_chi2(); }))
       .Number("p_value", "1", Numbers(curves, [](const C& c) { return c.p_value; }))
       .Number("aicc", "1", Numbers(curves, [](const C& c) { return c.aicc_defined ? c.aicc : kNan; }))
+      .Number("bic", "1", Numbers(curves, [](const C& c) { return c.bic; }))
       .Number("leave_one_out_rms_eV", "eV",
               Numbers(curves, [](const C& c) { return c.leave_one_out_defined ? c.leave_one_out_rms_eV : kNan; }))
       .Number("converged", "1", Numbers(curves, [](const C& c) { return c.converged ? 1.0 : 0.0; }))
@@ -573,11 +575,13 @@ ResultFiles FitResultFiles(const PreparedCalibration& run, const DeltaPhiFit& fi
   const auto& choice = fit.choice;
   record["selected_curve"] = choice ? json(CurveFormName(choice->curve.form)) : json();
   record["selected_curve_reason"] = choice ? json(choice->reason) : json();
-  record["best_form_fails"] = choice && choice->best_form_fails;
+  record["choice_criterion"] = choice ? json(choice->criterion) : json();
+  record["no_form_passes"] = choice && choice->no_form_passes;
   record["selection"] =
-      "lowest AICc (chi^2 + 2k + 2k(k+1)/(n-k-1)) among converged fits, when it passes the goodness-of-fit test "
-      "(p >= 0.01 for chi^2 against the per-humidity standard errors), else the monotone curve; forms with n <= k + 1 "
-      "humidities have no AICc and are not selected";
+      "among the converged forms that pass the goodness-of-fit test (p >= 0.01 for chi^2 against the per-humidity "
+      "standard errors, n - k degrees of freedom; a form with n = k cannot be tested), the fewest parameters k, then "
+      "the lowest BIC (chi^2 + k ln n); the monotone curve when none passes; none when no form can be tested. The "
+      "forms are listed by AICc (chi^2 + 2k + 2k(k+1)/(n-k-1), defined for n > k + 1)";
 
   ResultFiles files;
   std::vector<ResultTable> tables = {FitsTable(fit.fits), ResidualsTable(fit.fits),

@@ -40,21 +40,29 @@ TEST(DefaultFit, RecoversTheUnlabelledCurveAndPredictsTheHeldOutMass) {
     EXPECT_LT(chi2, 2.2);
   }
   // Five humidities: the forms of up to 3 parameters have an AICc. The
-  // table's curve has a wet limit (0.18 eV at 100 %, the config's): the
-  // best of them by AICc fails its goodness-of-fit test, so the monotone
-  // curve is selected, and the four-parameter logistic, which has no AICc
-  // with five humidities, is named as passing.
+  // table's curve has a wet limit (0.18 eV at 100 %, the config's): every
+  // form of up to 3 parameters fails its goodness-of-fit test, the best by
+  // AICc (logistic) too, and the four-parameter logistic, which has no AICc
+  // with five humidities, passes: it is chosen (fewest parameters that
+  // pass, then BIC), not the monotone curve, and nothing is warned.
   ASSERT_TRUE(fit["selected_curve"].is_string());
   for (const auto& c : fit["humidity_curves"]) {
-    if (c["form"] != "logistic4" && c["form"] != "gab_offset" && c["form"] != "monotone") {
+    if (c["form"] != "logistic4" && c["form"] != "gab_offset") {
       EXPECT_TRUE(c["aicc"].is_number()) << c["form"];
+      EXPECT_LT(c["p_value"].get<double>(), 0.01) << c["form"];
     }
+    EXPECT_NE(c["form"], "monotone");
+    EXPECT_TRUE(c["bic"].is_number()) << c["form"];
   }
-  EXPECT_TRUE(fit["best_form_fails"].get<bool>());
-  EXPECT_EQ(fit["selected_curve"].get<std::string>(), "monotone");
+  EXPECT_EQ(fit["humidity_curves"][0]["form"], "logistic");
+  EXPECT_FALSE(fit["no_form_passes"].get<bool>());
+  EXPECT_EQ(fit["selected_curve"].get<std::string>(), "logistic4");
+  EXPECT_EQ(fit["choice_criterion"].get<std::string>(), "fewest parameters that pass (p >= 0.01), then lowest BIC");
   const std::string reason = fit["selected_curve_reason"].get<std::string>();
-  EXPECT_NE(reason.find("even the best by AICc, logistic"), std::string::npos) << reason;
-  EXPECT_NE(reason.find("logistic4 (p = "), std::string::npos) << reason;
+  EXPECT_NE(reason.find(": logistic4 (4 parameters"), std::string::npos) << reason;
+  EXPECT_NE(reason.find("the best by AICc, logistic (3 parameters"), std::string::npos) << reason;
+  EXPECT_EQ(r.err.find("warning"), std::string::npos) << r.err;
+  EXPECT_NE(r.out.find("curve logistic4 (fewest parameters that pass"), std::string::npos) << r.out;
   EXPECT_TRUE(fs::exists(fs::path(fit_dir) / "humidity_curve.toml"));
 
   const std::string validate_dir = (tmp.root() / "validate").string();

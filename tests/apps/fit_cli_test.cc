@@ -100,7 +100,7 @@ TEST_F(FitCli, FitRecoversTheAnswerKeyAndReusesItsSimulations) {
   ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_NE(r.out.find("fit: 12 readings at 3 humidities; 2 bed(s) simulated, 0 from the cache"), std::string::npos)
       << r.out;
-  EXPECT_EQ(JoinNames(Entries(out)), "delta_phi_curve.csv, fit.h5, fit.json, humidity_curves.csv, "
+  EXPECT_EQ(JoinNames(Entries(out)), "delta_phi_curve.csv, fit.h5, fit.json, humidity_curve.toml, humidity_curves.csv, "
                                      "predicted_curves.csv, residuals.csv, responses, work_function_fit.csv");
   const auto fit = nlohmann::json::parse(ReadText(fs::path(out) / "fit.json"));
   const auto answer = nlohmann::json::parse(ReadText(key));
@@ -113,9 +113,12 @@ TEST_F(FitCli, FitRecoversTheAnswerKeyAndReusesItsSimulations) {
     EXPECT_LT(se, 0.05 * truth);
     EXPECT_NEAR(f["work_function_difference_eV"].get<double>(), truth, 4.0 * se) << "humidity " << k;
   }
-  // Three humidities: every form is fitted, none has an AICc (n <= k + 1),
-  // so none is selected.
-  EXPECT_TRUE(fit["selected_curve"].is_null());
+  // Three humidities: every form is fitted, none has an AICc (n <= k + 1);
+  // linear alone has a degree of freedom for its goodness-of-fit test, and
+  // passes it, so it is chosen (fewest parameters that pass, then BIC).
+  EXPECT_EQ(fit["selected_curve"], "linear") << fit["selected_curve_reason"];
+  EXPECT_FALSE(fit["no_form_passes"].get<bool>());
+  EXPECT_NE(r.out.find("; curve linear (fewest parameters that pass"), std::string::npos) << r.out;
   ASSERT_EQ(fit["humidity_curves"].size(), 4u);
   for (const auto& c : fit["humidity_curves"]) EXPECT_TRUE(c["aicc"].is_null());
   EXPECT_EQ(fit["config_text"].get<std::string>(), ReadText(tmp.config()));

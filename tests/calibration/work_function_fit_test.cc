@@ -267,8 +267,9 @@ TEST(HumidityCurveFit, NoFormForAStaircaseGivesTheMonotoneCurve) {
   const auto fits = FitHumidityCurves(points);
   const auto choice = ChooseCurve(fits, points);
   ASSERT_TRUE(choice.has_value());
-  EXPECT_TRUE(choice->best_form_fails) << choice->reason;
-  EXPECT_LT(fits.front().p_value, 0.01);
+  EXPECT_TRUE(choice->no_form_passes) << choice->reason;
+  EXPECT_EQ(choice->criterion, kMonotoneChoiceCriterion);
+  for (const auto& f : fits) EXPECT_LT(f.p_value, 0.01) << CurveFormName(f.form);
   EXPECT_EQ(choice->curve.form, CurveForm::kMonotone);
   EXPECT_NE(choice->reason.find("no form describes the per-humidity values"), std::string::npos) << choice->reason;
   for (const auto& q : points) EXPECT_NEAR(choice->curve.Evaluate(q.rh_percent), q.work_function_difference_eV, 1e-12);
@@ -278,7 +279,7 @@ TEST(HumidityCurveFit, NoFormForAStaircaseGivesTheMonotoneCurve) {
   const auto smooth = PointsOf(CurveForm::kLogistic, {0.8, 50.0, 8.0}, 0.01);
   const auto kept = ChooseCurve(FitHumidityCurves(smooth), smooth);
   ASSERT_TRUE(kept.has_value());
-  EXPECT_FALSE(kept->best_form_fails);
+  EXPECT_FALSE(kept->no_form_passes);
   EXPECT_NE(kept->curve.form, CurveForm::kMonotone);
 }
 
@@ -298,6 +299,93 @@ TEST(HumidityCurveFit, TheMonotoneCurvePoolsViolatorsIntoWeightedMeans) {
   EXPECT_NEAR(m.covariance[(n + 1) * k + (n + 2)], 1.0 / (w1 + w2), 1e-15);
   EXPECT_NEAR(CurveSigma(CurveForm::kMonotone, m.parameters, m.covariance, 30.0), std::sqrt(1.0 / (w1 + w2)), 1e-9);
   EXPECT_NEAR(m.chi2, w1 * std::pow(mean - 0.6, 2) + w2 * std::pow(mean - 0.7, 2), 1e-9);
+}
+
+// A fit of `form` as FitHumidityCurve reports it, made up from its chi^2
+// at n humidities: what ChooseCurve reads, without fitting.
+CurveFit FitWithChi2(CurveForm form, int k, int n, double chi2) {
+  CurveFit f;
+  f.form = form;
+  f.num_parameters = k;
+  f.num_points = n;
+  f.chi2 = chi2;
+  f.p_value = n > k ? ChiSquareSurvival(chi2, n - k) : std::nan("");
+  f.aicc_defined = n > k + 1;
+  f.aicc = f.aicc_defined ? chi2 + 2.0 * k + 2.0 * k * (k + 1.0) / (n - k - 1.0) : 0.0;
+  f.bic = chi2 + k * std::log(static_cast<double>(n));
+  f.converged = true;
+  return f;
+}
+
+TEST(HumidityCurveFit, AtFiveHumiditiesTheOnlyPassingFormIsChosenWithoutAnAicc) {
+  // Five humidities of a logistic with a wet limit, errors 0.002 eV: every
+  // form of up to 3 parameters fails its test, logistic4 passes but has no
+  // AICc (n - k - 1 = 0). It is chosen (by the count of parameters and BIC,
+  // which exist here), not the monotone curve.
+  std::vector<HumidityPoint> points;
+  for (const double rh : {10.0, 30.0, 50.0, 70.0, 90.0})
+    points.push_back({rh, EvaluateCurve(CurveForm::kLogistic4, std::vector<double>{0.8, 50.0, 10.0, 0.2}, rh), 0.002});
+  const auto fits = FitHumidityCurves(points);
+  for (const auto& f : fits) {
+    if (f.num_parameters < 4) {
+      EXPECT_LT(f.p_value, 0.01) << CurveFormName(f.form);
+    }
+  }
+  const auto choice = ChooseCurve(fits, points);
+  ASSERT_TRUE(choice.has_value());
+  EXPECT_EQ(choice->curve.form, CurveForm::kLogistic4) << choice->reason;
+  EXPECT_FALSE(choice->curve.aicc_defined);
+  EXPECT_GE(choice->curve.p_value, 0.01);
+  EXPECT_NEAR(choice->curve.bic, choice->curve.chi2 + 4.0 * std::log(5.0), 1e-12);
+  EXPECT_FALSE(choice->no_form_passes);
+  EXPECT_EQ(choice->criterion, kFormChoiceCriterion);
+  EXPECT_NE(choice->reason.find("the best by AICc, " + CurveFormName(fits.front().form)), std::string::npos)
+      << choice->reason;
+}
+
+TEST(HumidityCurveFit, TheFewestParametersThatPassAreChosenThenTheLowestBic) {
+  // Twelve humidities: logistic4 has the lowest AICc (18.7) and passes, but
+  // logistic and gab (3 parameters) pass too (p 0.018, 0.067): the fewer
+  // parameters win, and between those two the lower BIC (gab; listed after
+  // logistic, so that the first one found is not simply taken). Linear (2)
+  // fails.
+  const int n = 12;
+  const std::vector<CurveFit> fits = {FitWithChi2(CurveForm::kLogistic4, 4, n, 5.0),
+                                      FitWithChi2(CurveForm::kLogistic, 3, n, 20.0),
+                                      FitWithChi2(CurveForm::kGab, 3, n, 16.0),
+                                      FitWithChi2(CurveForm::kLinear, 2, n, 60.0)};
+  ASSERT_LT(fits[0].aicc, fits[1].aicc);
+  ASSERT_LT(fits[0].aicc, fits[2].aicc);
+  for (int i = 0; i < 3; ++i) ASSERT_GE(fits[static_cast<std::size_t>(i)].p_value, 0.01);
+  ASSERT_LT(fits[3].p_value, 0.01);
+  std::vector<HumidityPoint> points;
+  for (int i = 0; i < n; ++i) points.push_back({5.0 + 7.5 * i, 0.8 - 0.005 * i, 0.01});
+  const auto choice = ChooseCurve(fits, points);
+  ASSERT_TRUE(choice.has_value());
+  EXPECT_EQ(choice->curve.form, CurveForm::kGab) << choice->reason;
+  EXPECT_FALSE(choice->no_form_passes);
+  // Without gab, the other 3-parameter form, not the best by AICc.
+  const std::vector<CurveFit> two = {fits[0], fits[1], fits[3]};
+  EXPECT_EQ(ChooseCurve(two, points)->curve.form, CurveForm::kLogistic);
+}
+
+TEST(HumidityCurveFit, WhenNoTestedFormPassesTheMonotoneCurveIsUsed) {
+  // Three humidities falling steeply at the wet end: linear, the only form
+  // with a degree of freedom for its test, fails; the 3-parameter forms
+  // cannot be tested. The monotone curve is used (before, nothing was:
+  // no form had an AICc).
+  const std::vector<HumidityPoint> points = {{10, 0.80, 0.005}, {50, 0.75, 0.005}, {90, 0.20, 0.005}};
+  const auto fits = FitHumidityCurves(points);
+  const auto choice = ChooseCurve(fits, points);
+  ASSERT_TRUE(choice.has_value());
+  EXPECT_EQ(choice->curve.form, CurveForm::kMonotone);
+  EXPECT_TRUE(choice->no_form_passes);
+  EXPECT_EQ(choice->criterion, kMonotoneChoiceCriterion);
+  EXPECT_NE(choice->reason.find("even the closest, linear"), std::string::npos) << choice->reason;
+  EXPECT_NE(choice->reason.find("cannot be tested"), std::string::npos) << choice->reason;
+  // Two humidities: no form can be tested, so none is chosen.
+  const std::vector<HumidityPoint> two(points.begin(), points.begin() + 2);
+  EXPECT_FALSE(ChooseCurve(FitHumidityCurves(two), two).has_value());
 }
 
 TEST(HumidityCurveFit, TooFewHumiditiesForAForm) {

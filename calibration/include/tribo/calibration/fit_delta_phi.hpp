@@ -1,6 +1,7 @@
 // The fit of a calibration as one call (DESIGN.md sec. 1, "Fit"): Delta phi at
 // each humidity of the table (with the model variance of the realizations),
-// then the Delta phi(RH) curve forms ranked by AICc and the curve to use.
+// then the Delta phi(RH) curve forms ranked by AICc and the curve to use
+// (ChooseCurve).
 #pragma once
 
 #include <map>
@@ -18,8 +19,7 @@ namespace tribo::calibration {
 struct DeltaPhiFit {
   std::vector<WorkFunctionFit> fits;     // one per humidity, ascending
   // The closed forms ranked by AICc (none for fewer than two humidities),
-  // then the monotone curve when even the best form fails its
-  // goodness-of-fit test.
+  // then the monotone curve when no form passes its goodness-of-fit test.
   std::vector<CurveFit> curves;
   std::optional<CurveChoice> choice;     // the curve to use (ChooseCurve)
   // Said to the user: a humidity that did not converge (it is left out of

@@ -1,5 +1,6 @@
 // Curve forms for Delta phi(RH) (DESIGN.md sec. 2.5), fitted to the
-// per-humidity fits (weights 1/standard error^2) and ranked by AICc, with the
+// per-humidity fits (weights 1/standard error^2) and ranked by AICc (the
+// choice of the curve to use is ChooseCurve's, below), with the
 // leave-one-humidity-out prediction error of each form and its goodness of
 // fit (chi^2 against the per-humidity standard errors and its p-value). Each
 // fit is a global search with NLopt over the shape parameters (controlled
@@ -86,14 +87,20 @@ struct CurveFit {
   // chi^2 + 2k + 2k(k+1)/(n-k-1); only defined when n > k + 1.
   double aicc = 0.0;
   bool aicc_defined = false;
+  // chi^2 + k ln n: defined whenever chi^2 is (n >= k), so that forms can be
+  // compared at humidities too few for an AICc (ChooseCurve).
+  double bic = 0.0;
   // Root mean square of (predicted - fitted Delta phi) at each humidity
   // left out of its own fit (eV); defined when n - 1 >= k.
   double leave_one_out_rms_eV = 0.0;
   bool leave_one_out_defined = false;
   bool converged = false;
   bool at_bound = false;  // some parameter ended on its bound (its standard error is then NaN)
-  // A selected curve: converged, with an AICc.
+  // Ranked by AICc: converged, with an AICc (FitHumidityCurves' first tier).
   bool selectable() const { return converged && aicc_defined; }
+  // Passes its goodness-of-fit test: converged, with a degree of freedom
+  // for the test and p >= 0.01 (what ChooseCurve chooses among).
+  bool passes() const { return converged && p_value >= 0.01; }
   double Evaluate(double rh_percent) const { return EvaluateCurve(form, parameters, rh_percent); }
 };
 
@@ -119,14 +126,21 @@ std::vector<CurveFit> FitHumidityCurves(std::span<const HumidityPoint> points);
 // points like the forms'.
 CurveFit MonotoneCurve(std::span<const HumidityPoint> points);
 
-// The curve a researcher should use: the best form by AICc when it passes
-// its goodness-of-fit test (p >= 0.01), else the monotone curve (also when
-// no form has an AICc but the points allow a monotone curve). `fits` as
-// FitHumidityCurves returns them; nullopt when there are fewer than 2 points.
+// The curve a researcher should use: among the forms that pass their
+// goodness-of-fit test (passes()), the one with the fewest parameters, and
+// among those with as many the lowest BIC. Both exist at any number of
+// humidities a form can be tested at, where the AICc needs n > k + 1 (with 5
+// humidities a 4-parameter form has none). When forms were tested and none
+// passes, the monotone curve. `fits` as FitHumidityCurves returns them;
+// nullopt when no form could be tested (no converged form with a degree of
+// freedom, e.g. 2 humidities) or there are fewer than 2 points.
+inline constexpr const char* kFormChoiceCriterion = "fewest parameters that pass (p >= 0.01), then lowest BIC";
+inline constexpr const char* kMonotoneChoiceCriterion = "no form passes (p >= 0.01): the monotone curve";
 struct CurveChoice {
   CurveFit curve;
-  bool best_form_fails = false;  // the best form has p < 0.01
-  std::string reason;            // a sentence, for the output
+  bool no_form_passes = false;  // every tested form has p < 0.01: the curve is the monotone one
+  std::string criterion;        // what chose it: kFormChoiceCriterion or kMonotoneChoiceCriterion
+  std::string reason;           // a sentence, for the output
 };
 std::optional<CurveChoice> ChooseCurve(std::span<const CurveFit> fits, std::span<const HumidityPoint> points);
 
