@@ -39,12 +39,14 @@ void PlotFit(const fs::path& dir, const std::vector<CurveFit>& curves, const std
     const bool band = choice && std::isfinite(CurveSigma(choice->curve.form, choice->curve.parameters,
                                                                       choice->curve.covariance, 0.5 * (rh_lo + rh_hi)));
     if (band) {
-      g << "$band << EOD\n";
+      // Comma-separated with a header line, as the script reads every data
+      // file (datafile separator ',', columnheaders): else gnuplot skips it.
+      g << "$band << EOD\nrh_percent,lower_2sigma_eV,upper_2sigma_eV,lower_1sigma_eV,upper_1sigma_eV\n";
       for (int k = 0; k <= 200; ++k) {
         const double x = rh_lo + (rh_hi - rh_lo) * k / 200.0;
         const double v = choice->curve.Evaluate(x);
         const double s = CurveSigma(choice->curve.form, choice->curve.parameters, choice->curve.covariance, x);
-        g << Text(x) << " " << Text(v - 2 * s) << " " << Text(v + 2 * s) << " " << Text(v - s) << " " << Text(v + s)
+        g << Text(x) << "," << Text(v - 2 * s) << "," << Text(v + 2 * s) << "," << Text(v - s) << "," << Text(v + s)
           << "\n";
       }
       g << "EOD\n";
