@@ -39,12 +39,14 @@ void PlotFit(const fs::path& dir, const std::vector<CurveFit>& curves, const std
     const bool band = choice && std::isfinite(CurveSigma(choice->curve.form, choice->curve.parameters,
                                                                       choice->curve.covariance, 0.5 * (rh_lo + rh_hi)));
     if (band) {
-      g << "$band << EOD\n";
+      // Comma-separated with a header line, as the script reads every data
+      // file (datafile separator ',', columnheaders): else gnuplot skips it.
+      g << "$band << EOD\nrh_percent,lower_2sigma_eV,upper_2sigma_eV,lower_1sigma_eV,upper_1sigma_eV\n";
       for (int k = 0; k <= 200; ++k) {
         const double x = rh_lo + (rh_hi - rh_lo) * k / 200.0;
         const double v = choice->curve.Evaluate(x);
         const double s = CurveSigma(choice->curve.form, choice->curve.parameters, choice->curve.covariance, x);
-        g << Text(x) << " " << Text(v - 2 * s) << " " << Text(v + 2 * s) << " " << Text(v - s) << " " << Text(v + s)
+        g << Text(x) << "," << Text(v - 2 * s) << "," << Text(v + 2 * s) << "," << Text(v - s) << "," << Text(v + s)
           << "\n";
       }
       g << "EOD\n";
@@ -65,10 +67,15 @@ void PlotFit(const fs::path& dir, const std::vector<CurveFit>& curves, const std
     for (std::size_t k = 0; k < curves.size(); ++k) {
       const bool chosen = choice && curves[k].form == choice->curve.form;
       const bool best = k == 0 && curves[k].selectable();  // FitHumidityCurves ranks by AICc
+      // The legend says which curve is used and why, and which has the best
+      // AICc when that is another (it may fail its test, or lose on parameters).
+      std::string tags;
+      if (best) tags = curves[k].passes() ? "best AICc" : "best AICc, fails its fit test";
+      if (chosen)
+        tags += std::string(tags.empty() ? "" : "; ") + (choice->no_form_passes ? "used: no form passes" : "chosen");
       g << ", '" << (dir / "delta_phi_curve.csv").string() << "' using 1:" << k + 2 << " with lines lw "
-        << (chosen ? 2.5 : 1.0) << " title '" << CurveFormName(curves[k].form)
-        << (best ? (choice && choice->best_form_fails ? " (best AICc, fails its fit test)" : " (best AICc)") : "")
-        << (chosen && !best ? " (used: no form fits)" : "") << "'";
+        << (chosen ? 2.5 : 1.0) << " title '" << CurveFormName(curves[k].form) << (tags.empty() ? "" : " (" + tags + ")")
+        << "'";
     }
     g << "\nunset xrange\nset autoscale\nset offsets 0, 0, 0, 0\n"
       << "set xlabel 'measured q/m [uC/kg]'\nset ylabel 'predicted q/m [uC/kg]'\nset key outside right top\n"
