@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Diagnoses every table of data/concealed/ (or those named) with the bundled
-# calibration bed, the fidelity check and its correction included, into
+# calibration bed (or the table's own bed, answers.json "config"), the fidelity check and its correction included, into
 # results/concealed/NAME/, then prints the identification table of the
 # README from the results and tests/data/concealed/answers.json.
 # Usage: scripts/diagnose_concealed.sh [--no-fidelity | --table-only] [NAME ...]
@@ -22,7 +22,9 @@ fi
 for name in "${names[@]}"; do
   [[ $run == 1 ]] || break
   start=$(date +%s)
-  $tribocal diagnose "data/concealed/$name.csv" -c data/configs/calibration_bed.toml -o "results/concealed/$name" \
+  # The bed that diagnoses it: the calibration bed, or the table's own (answers.json "config").
+  config=$(python3 -c "import json,sys; print(json.load(open('tests/data/concealed/answers.json'))['tables'].get(sys.argv[1], {}).get('config', 'data/configs/calibration_bed.toml'))" "$name")
+  $tribocal diagnose "data/concealed/$name.csv" -c "$config" -o "results/concealed/$name" \
     --cache "$cache" --threads 2 -q "${extra[@]}" > /dev/null
   echo "$name: $(( $(date +%s) - start )) s: $(sed -n 3p "results/concealed/$name/diagnosis.txt")" >&2
 done

@@ -342,6 +342,7 @@ CandidateFit DescribeFit(const Candidate& candidate, const Layout& L, const Solu
       cov = eig.eigenvectors() * eig.eigenvalues().cwiseInverse().asDiagonal() * eig.eigenvectors().transpose();
   }
   fit.fitted = static_cast<int>(ncol + profile_se.size());
+  fit.nominal_fitted = static_cast<int>(slots.size() + sol.coef.size());
   auto se = [&](std::size_t col) { return std::sqrt(cov(static_cast<Eigen::Index>(col), static_cast<Eigen::Index>(col))); };
   // Delta phi per humidity.
   fit.delta_phi_eV.assign(L.rh.size(), kNan);

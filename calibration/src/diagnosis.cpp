@@ -259,6 +259,7 @@ Pass DiagnoseWeighed(const ExperimentTable& table, const ReducedChargingModel& m
     CandidateFit& fit = report.candidates[static_cast<std::size_t>(report.chosen)];
     const Candidate cand(L, model, fit.mechanisms);
     detail::ProfileRanges(cand, detail::SolutionOf(cand, L, fit), L, fit);
+    detail::ListMaskedByChosen(L, model, report);
   }
   const CandidateFit& rests_on =
       report.attempt >= 0 ? report.candidates[static_cast<std::size_t>(report.attempt)] : report.baseline;

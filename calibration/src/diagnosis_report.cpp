@@ -298,9 +298,15 @@ std::vector<std::string> ReportLines(const std::string& source, const DiagnosisR
                                    : "  (pairs not tried: no mismatch detected)");
   if (!report.undetectable.empty()) {
     t.push_back("");
-    t.push_back("This table could not have revealed:");
+    t.push_back("This table could not have revealed (against the baseline):");
     for (std::size_t k = 0; k < report.undetectable.size(); ++k)
       t.push_back("  " + report.undetectable[k] + ": " + report.undetectable_reason[k]);
+  }
+  if (!report.masked.empty()) {
+    t.push_back("");
+    t.push_back("Nor, against the chosen model (a second mechanism could hide under it and bias its parameters):");
+    for (std::size_t k = 0; k < report.masked.size(); ++k)
+      t.push_back("  " + report.masked[k] + ": " + report.masked_reason[k]);
   }
   return t;
 }

@@ -89,17 +89,18 @@ void Score(CandidateFit& fit, const CandidateFit* baseline, const ReadingWeights
     return;
   }
   const double dchi2 = baseline->chi2 - fit.chi2;
-  const double dk = std::max(1, fit.fitted - baseline->fitted);
+  const int nominal = std::max(fit.nominal_fitted, fit.fitted), nominal_base = std::max(baseline->nominal_fitted, baseline->fitted);
+  const double dk = std::max(1, nominal - nominal_base);
   if (!(dchi2 > 0.0))
     fit.lrt_p_value = 1.0;
   else if (weights.pooled && weights.pooled->dof > 0)
     fit.lrt_p_value = FSurvival(dchi2 / dk, dk, weights.pooled->dof);
   else
     fit.lrt_p_value = ChiSquareSurvival(dchi2, dk);
-  // The parameter count may not grow (a candidate whose parameters sit at
-  // their no-effect limit): one degree of freedom at least, as above.
-  fit.f_p_value = ScaleFreeImprovementPValue(baseline->chi2, baseline->fitted, fit.chi2,
-                                             baseline->fitted + static_cast<int>(dk), fit.readings);
+  // The nominal counts: a parameter on a bound still counts (its test is
+  // then conservative); one degree of freedom at least.
+  fit.f_p_value = ScaleFreeImprovementPValue(baseline->chi2, nominal_base, fit.chi2,
+                                             nominal_base + static_cast<int>(dk), fit.readings);
   if (std::isnan(fit.f_p_value)) fit.f_p_value = 1.0;
 }
 

@@ -703,6 +703,9 @@ ResultFiles DiagnosisResultFiles(const PreparedCalibration& run, const Diagnosis
   for (std::size_t k = 0; k < r.undetectable.size(); ++k)
     undetectable.push_back({{"mechanism", r.undetectable[k]}, {"why", r.undetectable_reason[k]}});
   record["could_not_reveal"] = undetectable;
+  json masked = json::array();
+  for (std::size_t k = 0; k < r.masked.size(); ++k) masked.push_back({{"mechanism", r.masked[k]}, {"why", r.masked_reason[k]}});
+  record["could_hide_under_chosen"] = masked;
   record["scores"] =
       "AICc = chi^2 + 2k + 2k(k+1)/(n-k-1), BIC = chi^2 + k ln n, k the fitted quantities not on a bound; the "
       "likelihood-ratio p-value of chi^2(baseline) - chi^2(candidate) with the difference in k degrees of freedom; "
@@ -713,6 +716,22 @@ ResultFiles DiagnosisResultFiles(const PreparedCalibration& run, const Diagnosis
   std::vector<ResultTable> tables = {CandidatesTable(r), ParametersTable(r), ReadingsTable(run.inputs.table, r),
                                      ResidualMapTable(r), StructureTable(r)};
   std::vector<std::string> lines = r.lines;
+  // What the coupled DEM said of the verdict's model, next to the headline.
+  const auto after_headline = lines.size() > 3 ? lines.begin() + 3 : lines.end();
+  if (correction && correction->after.flagged) {
+    lines.insert(after_headline,
+                 "Fidelity flag: at the chosen model's corrected parameters the coupled DEM still differs from the "
+                 "reduced model by " + RoundTripText(std::round(correction->after.rms_sigma * 1000.0) / 1000.0) +
+                 " sigma RMS (above " + RoundTripText(correction->after.threshold_rms_sigma) +
+                 "): this verdict rests on a reduced model not to be trusted here.");
+    record["fidelity_flagged"] = true;
+  } else if (!correction && r.chosen >= 0) {
+    lines.insert(after_headline,
+                 "Not checked against the coupled DEM (--no-fidelity): the parameters are the reduced model's, which "
+                 "may sit standard errors off the coupled DEM's where its predictions are within a fraction of sigma "
+                 "(on data/concealed/c03.csv tau_w at 90 % came out 44.8 +- 8.8 s against the truth, 25 s; "
+                 "docs/validation.md); the default check corrects them.");
+  }
   ResultFiles files;
   if (correction) {
     const std::string what = "(reduced model - coupled DEM at the chosen model's fitted parameters) / sigma at every reading";

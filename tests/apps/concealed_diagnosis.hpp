@@ -34,8 +34,10 @@ inline void CheckConcealedTable(const std::string& name, bool fidelity) {
   const auto& answer = answers["tables"][name];
   TempFolder tmp;
   const std::string out = (tmp.root() / "diagnosis").string();
+  // The bed that diagnoses the table: the calibration bed, or the table's own ("config").
+  const std::string config = answer.value("config", std::string("data/configs/calibration_bed.toml"));
   std::vector<std::string> args = {source + "/data/concealed/" + name + ".csv", "-c",
-                                   source + "/data/configs/calibration_bed.toml", "-o", out, "--cache",
+                                   source + "/" + config, "-o", out, "--cache",
                                    TRIBOCAL_TEST_CACHE_DIR "/diagnose_records", "--threads", "2", "-q", "--no-plot"};
   if (!fidelity) args.push_back("--no-fidelity");
   const RunResult r = RunTribocalCommand(tmp, "diagnose", args);

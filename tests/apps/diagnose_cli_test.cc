@@ -60,5 +60,20 @@ TEST(DiagnoseCli, RefusesAnUnknownMechanismBeforeAnyRun) {
   EXPECT_TRUE(!fs::exists(cache) || fs::is_empty(cache));  // nothing simulated
 }
 
+TEST(DiagnoseCli, RefusesAnUnknownSigmaModeBeforeAnyRun) {
+  const std::string source = TRIBOCAL_SOURCE_DIR;
+  TempFolder tmp;
+  const std::string out = (tmp.root() / "diagnosis").string(), cache = (tmp.root() / "cache").string();
+  const RunResult r = RunTribocalCommand(
+      tmp, "diagnose",
+      {source + "/data/concealed/c01.csv", "-c", source + "/data/configs/calibration_bed.toml", "-o", out, "--cache",
+       cache, "--sigma", "exact", "-q"});
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("--sigma"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("exact"), std::string::npos) << r.err;
+  EXPECT_FALSE(fs::exists(out));
+  EXPECT_TRUE(!fs::exists(cache) || fs::is_empty(cache));
+}
+
 }  // namespace
 }  // namespace tribo::app::testing

@@ -162,7 +162,12 @@ struct CandidateFit {
   std::vector<double> predicted_uC_per_kg;  // at every reading, table order
   double chi2 = 0.0;
   int readings = 0;
-  int fitted = 0;                    // k: Delta phi values plus mechanism parameters
+  int fitted = 0;                    // k: Delta phi values plus mechanism parameters (not on a bound, with an effect)
+  // Every quantity the candidate fits, wherever it ended: the degrees of
+  // freedom of its tests against the baseline, which must not jump when a
+  // parameter reaches a bound (there the chi^2 reference with the nominal
+  // count is conservative: the null distribution is a mixture with fewer).
+  int nominal_fitted = 0;
   double aicc = 0.0, bic = 0.0;
   double p_value = 0.0;              // of chi^2 with readings - k degrees of freedom
   double lrt_p_value = 1.0;          // against the baseline (1 for the baseline)
@@ -232,6 +237,10 @@ struct DiagnosisReport {
   // their effect there, after refitting Delta phi, within the noise.
   std::vector<std::string> undetectable;
   std::vector<std::string> undetectable_reason;
+  // Mechanisms the baseline would show but that could hide under the chosen
+  // model (ListMaskedByChosen): its parameters would absorb them.
+  std::vector<std::string> masked;
+  std::vector<std::string> masked_reason;
   std::vector<std::string> lines;    // diagnosis.txt
   // How the readings were weighed (sigma per reading, those set aside).
   ReadingWeights weights;

@@ -15,4 +15,13 @@ namespace tribo::calibration::detail {
 // refitted. Needs report.baseline.
 void ListUndetectable(const Layout& L, const ReducedChargingModel& model, DiagnosisReport& report);
 
+// Appends to report.masked (and _reason) every mechanism that the baseline
+// would show at its typical setting (not in report.undetectable) but that,
+// added to the chosen model at its fitted values, moves the chosen model's
+// predictions by chi^2 below 9 after Delta phi is refitted: a mechanism that
+// could hide under the chosen one (leakage under a binding breakdown cap),
+// whose parameters would then be biased. Needs report.chosen >= 0 and
+// ListUndetectable done.
+void ListMaskedByChosen(const Layout& L, const ReducedChargingModel& model, DiagnosisReport& report);
+
 }  // namespace tribo::calibration::detail
