@@ -25,6 +25,7 @@
 // --effects prints each case's effect instead: the baseline's chi^2 on its
 // clean series with the noise's sigma (how far the truth is from the
 // baseline for an average draw), and that of the true mechanism fitted.
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -144,8 +145,13 @@ std::string Outcome(const Case& c, const DiagnosisReport& r) {
   if (r.verdict == Verdict::kNotExplained) return "not_explained";
   const CandidateFit& chosen = r.candidates[static_cast<std::size_t>(r.chosen)];
   if (c.expected.empty()) return "false_alarm";
-  for (const auto& k : chosen.mechanisms)
-    if (k == c.expected) return "correct";
+  auto holds = [&](const CandidateFit& f) {
+    return std::find(f.mechanisms.begin(), f.mechanisms.end(), c.expected) != f.mechanisms.end();
+  };
+  if (holds(chosen)) return "correct";
+  // Another mechanism chosen, with the truth named as explaining it about as well.
+  for (const int k : r.equally_good)
+    if (holds(r.candidates[static_cast<std::size_t>(k)])) return "ambiguous";
   return "misidentified";
 }
 
@@ -368,8 +374,8 @@ int main(int argc, char** argv) {
   }
 
   // The matrix, from every line of --out.
-  std::printf("\n| case | draws | no physics | named right | misidentified | not explained | median s |\n");
-  std::printf("|---|---|---|---|---|---|---|\n");
+  std::printf("\n| case | draws | no physics | named right | named another (the truth as good) | misidentified | not explained | median s |\n");
+  std::printf("|---|---|---|---|---|---|---|---|\n");
   std::vector<double> all_times;
   for (const Case& c : cases) {
     const auto it = tally.find(c.name);
@@ -381,8 +387,9 @@ int main(int argc, char** argv) {
     };
     const int clean = n("clean") + n("missed");
     const int alarms = n("false_alarm");
-    std::printf("| %s | %d | %s | %s | %s | %s | %.1f |\n", c.name.c_str(), t.draws, Rate(clean, t.draws).c_str(),
+    std::printf("| %s | %d | %s | %s | %s | %s | %s | %.1f |\n", c.name.c_str(), t.draws, Rate(clean, t.draws).c_str(),
                 c.expected.empty() ? "–" : Rate(n("correct"), t.draws).c_str(),
+                c.expected.empty() ? "–" : Rate(n("ambiguous"), t.draws).c_str(),
                 Rate(c.expected.empty() ? alarms : n("misidentified"), t.draws).c_str(),
                 Rate(n("not_explained"), t.draws).c_str(), bench::Median(t.times));
     all_times.insert(all_times.end(), t.times.begin(), t.times.end());

@@ -24,8 +24,9 @@ for name in "${names[@]}"; do
   start=$(date +%s)
   # The bed that diagnoses it: the calibration bed, or the table's own (answers.json "config").
   config=$(python3 -c "import json,sys; print(json.load(open('tests/data/concealed/answers.json'))['tables'].get(sys.argv[1], {}).get('config', 'data/configs/calibration_bed.toml'))" "$name")
+  realizations=$(python3 -c "import json,sys; print(json.load(open('tests/data/concealed/answers.json'))['tables'].get(sys.argv[1], {}).get('realizations', 1))" "$name")
   $tribocal diagnose "data/concealed/$name.csv" -c "$config" -o "results/concealed/$name" \
-    --cache "$cache" --threads 2 -q "${extra[@]}" > /dev/null
+    --cache "$cache" --threads 2 --realizations "$realizations" -q "${extra[@]}" > /dev/null
   echo "$name: $(( $(date +%s) - start )) s: $(sed -n 3p "results/concealed/$name/diagnosis.txt")" >&2
 done
 python3 - "${names[@]}" <<'PY'

@@ -52,6 +52,7 @@ DiagnoseReport RunDiagnose(const DiagnoseRequest& request) {
   };
   const calibration::DiagnosisReport r = calibration::Diagnose(run.inputs.table, model, options);
   if (fitting) bars.End();
+  if (!r.packing_warning.empty()) std::cerr << "tribocal: warning: " << r.packing_warning << "\n";
   report.verdict = calibration::VerdictName(r.verdict);
   report.headline = r.headline;
   report.candidates = static_cast<int>(r.candidates.size());

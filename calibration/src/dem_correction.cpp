@@ -202,9 +202,17 @@ DemCorrection CorrectByDem(const CalibrationInputs& in, const ReducedChargingMod
   const double threshold = options.fidelity.threshold_rms_sigma;
   const double after = RmsOrMinusOne(out.after);
   out.lines.push_back("");
+  // The reduced model's error judged by what it does to the parameters: the
+  // first correction's largest move, in the parameters' standard errors.
+  const double first_move = out.rounds.empty() ? kNan : out.rounds.front().largest_move_standard_errors;
   out.lines.push_back("Fidelity check: the coupled DEM at " + out.candidate +
                       "'s fitted parameters differs from the reduced model by " + Rounded(RmsOrMinusOne(out.before)) +
-                      " sigma RMS.");
+                      " sigma RMS" +
+                      (std::isfinite(first_move)
+                           ? "; held as a correction it moves the fitted parameters by up to " + Rounded(first_move) +
+                                 " standard errors (what the reduced model's error does to them)"
+                           : std::string()) +
+                      ".");
   out.lines.push_back("Corrected by the coupled DEM (its difference held as a correction and the parameters refitted, " +
                       std::to_string(out.rounds.size()) + (out.rounds.size() == 1 ? " round" : " rounds") +
                       "; standard errors from the coupled DEM's sensitivities): " +

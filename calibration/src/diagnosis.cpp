@@ -18,6 +18,7 @@
 #include "tribo/calibration/detail/diagnosis_weights.hpp"
 #include "tribo/calibration/detail/mechanism_detectability.hpp"
 #include "tribo/calibration/detail/residual_map.hpp"
+#include "tribo/calibration/text.hpp"
 #include "tribo/calibration/work_function_fit.hpp"
 #include "tribo/dem/errors.hpp"
 
@@ -195,7 +196,6 @@ Pass DiagnoseWeighed(const ExperimentTable& table, const ReducedChargingModel& m
     }
     const Solution sol = detail::FitCandidate(c, L, phi0, all, starts);
     CandidateFit fit = detail::DescribeFit(c, L, sol);
-    if (options.held_out) fit.held_out_rms_sigma = detail::HeldOutError(c, L, sol);
     detail::Score(fit, &report.baseline, w);
     tick(fit.name);
     return fit;
@@ -242,6 +242,7 @@ Pass DiagnoseWeighed(const ExperimentTable& table, const ReducedChargingModel& m
   }
   if (detection.detected) report.location = detail::LocationText(L, report.residual_map);
 
+
   // Which mechanisms this table could not have revealed.
   detail::ListUndetectable(L, model, report);
 
@@ -255,6 +256,19 @@ Pass DiagnoseWeighed(const ExperimentTable& table, const ReducedChargingModel& m
            !detail::CellsDepart(detail::ResidualMap(L, c.predicted_uC_per_kg), birge, options);
   };
   report.attempt = detail::DecideVerdict(detection, options, white, report);
+  // The held-out error of the best candidates by AICc, the one the verdict
+  // rests on and those as good, each from its own optimum.
+  if (options.held_out)
+    for (std::size_t k = 0; k < report.candidates.size(); ++k) {
+      const bool named = static_cast<int>(k) == report.attempt ||
+                         std::find(report.equally_good.begin(), report.equally_good.end(), static_cast<int>(k)) !=
+                             report.equally_good.end();
+      if (!named && options.held_out_candidates >= 0 && k >= static_cast<std::size_t>(options.held_out_candidates))
+        continue;
+      CandidateFit& fit = report.candidates[k];
+      const Candidate c(L, model, fit.mechanisms);
+      fit.held_out_rms_sigma = detail::HeldOutError(c, L, detail::SolutionOf(c, L, fit));
+    }
   if (report.verdict == Verdict::kExplained) {
     CandidateFit& fit = report.candidates[static_cast<std::size_t>(report.chosen)];
     const Candidate cand(L, model, fit.mechanisms);
@@ -317,6 +331,20 @@ DiagnosisReport Diagnose(const ExperimentTable& table, const ReducedChargingMode
     }
   }
   DiagnosisReport& report = pass.report;
+  if (report.weights.realizations < 2) {
+    std::vector<double> relative;
+    for (std::size_t i = 0; i < table.rows.size(); ++i)
+      if (table.rows[i].q_per_m_uC_per_kg != 0.0)
+        relative.push_back((i < report.weights.sigma_uC_per_kg.size() ? report.weights.sigma_uC_per_kg[i]
+                                                                         : table.rows[i].sigma_uC_per_kg) /
+                           std::abs(table.rows[i].q_per_m_uC_per_kg));
+    std::sort(relative.begin(), relative.end());
+    if (!relative.empty() && relative[relative.size() / 2] < options.packing_warning_relative_sigma)
+      report.packing_warning =
+          "the readings' sigma are a median " + RoundTripText(std::round(1000.0 * relative[relative.size() / 2]) / 10.0) +
+          " % of |q/m|, within a few times the scatter between packings (0.6 % RMS on the calibration bed), which "
+          "one packing per condition cannot measure: diagnose with --realizations 3 to put it in sigma";
+  }
   report.lines = detail::ReportLines(table.source, report, pass.detection, options);
   return report;
 }

@@ -257,6 +257,7 @@ std::vector<std::string> ReportLines(const std::string& source, const DiagnosisR
               (options.sigma_trusted ? "; taken as exact (--sigma trusted)."
                                      : "; their common scale is free (a mechanism is named only when its F-test "
                                        "passes), " + SigmaScaleText(report.sigma_scale) + " for the model the verdict rests on."));
+  if (!report.packing_warning.empty()) t.push_back("Warning: " + report.packing_warning + ".");
   if (!report.bad_readings.empty()) {
     t.push_back("Bad readings set aside (|z| beyond " +
                 Num(BadReadingThreshold(static_cast<int>(w.weighed.size()), options.bad_reading_significance), 3) +

@@ -677,7 +677,9 @@ ResultFiles DiagnosisResultFiles(const PreparedCalibration& run, const Diagnosis
                         {"birge_ratio", r.sigma_scale.birge_ratio},
                         {"birge_ratio_95_interval", {r.sigma_scale.lower, r.sigma_scale.upper}},
                         {"note", r.sigma_note},
-                        {"baseline_residuals_structured", r.baseline_structured}};
+                        {"baseline_residuals_structured", r.baseline_structured},
+                        {"realizations", r.weights.realizations},
+                        {"packing_warning", r.packing_warning}};
   if (r.weights.pooled)
     uncertainties["pooled_variance"] = {{"relative", r.weights.pooled->relative},
                                         {"floor_uC_per_kg", r.weights.pooled->floor_uC_per_kg},

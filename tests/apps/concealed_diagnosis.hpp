@@ -40,6 +40,10 @@ inline void CheckConcealedTable(const std::string& name, bool fidelity) {
                                    source + "/" + config, "-o", out, "--cache",
                                    TRIBOCAL_TEST_CACHE_DIR "/diagnose_records", "--threads", "2", "-q", "--no-plot"};
   if (!fidelity) args.push_back("--no-fidelity");
+  if (answer.contains("realizations")) {
+    args.push_back("--realizations");
+    args.push_back(std::to_string(answer["realizations"].get<int>()));
+  }
   const RunResult r = RunTribocalCommand(tmp, "diagnose", args);
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const auto d = nlohmann::json::parse(ReadText(out + "/diagnosis.json"));

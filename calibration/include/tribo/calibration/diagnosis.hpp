@@ -115,10 +115,19 @@ struct DiagnosisOptions {
   // more readings each): sigma from a variance law pooled over every
   // condition instead of each condition's standard error.
   bool pool_replicates = true;
+  // With one realization, warn when the readings' sigma are a median below
+  // this fraction of |q/m|: within a few times the packing scatter measured
+  // on the calibration bed (0.6 % of q/m RMS between two packings;
+  // docs/validation.md), which one packing cannot measure.
+  double packing_warning_relative_sigma = 0.02;
   // The readings weighed as an earlier Diagnose of the same table did
   // (DiagnosisReport::weights); refits of the DEM correction take them.
   std::optional<ReadingWeights> weights;
-  bool held_out = true;   // the held-out-mass-loading error of every candidate
+  bool held_out = true;   // the held-out-mass-loading error of the baseline and the best candidates
+  // How many of the best candidates by AICc get the held-out error (-1: every
+  // one); the others carry NaN. It refits each candidate once per mass
+  // loading, which the verdict does not use.
+  int held_out_candidates = 4;
   int threads = 0;        // OpenMP threads for the replays (0: all)
   // Called with a line of progress ("leakage: fitted", ...) when set.
   std::function<void(int done, int total, const std::string& what)> progress;
@@ -262,6 +271,10 @@ struct DiagnosisReport {
   std::vector<BadReadingEntry> bad_readings_kept;
   std::string bad_readings_note;     // why bad_readings_kept were kept in
   std::string with_every_reading;
+  // With one packing per bed condition and sigma a median below
+  // DiagnosisOptions::packing_warning_relative_sigma of |q/m|: the packings'
+  // scatter, which is not in sigma, may matter ("" otherwise).
+  std::string packing_warning;
 };
 
 // Throws tribo::InputError when the model has no record of one of the
