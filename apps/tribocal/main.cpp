@@ -141,7 +141,13 @@ int main(int argc, char** argv) {
   export_cmd->add_option("-o,--output", exp.output_path, "the file to write (default: standard output)");
   export_cmd->add_flag("--extrapolate", exp.extrapolate, "allow humidities outside the fitted range (marked in the output)");
 
-  CLI11_PARSE(app, argc, argv);
+  // A command line CLI11 refuses (an unknown option, a value outside its
+  // set or range) is bad input like any other: its one message, exit code 2.
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e) == 0 ? 0 : 2;
+  }
   // fit, validate and synthesize share their simulations over MPI ranks
   // when an MPI launcher (mpirun, mpiexec, srun with PMI/PMIx) started
   // them. Alone they do not initialise MPI: a group of one needs none, and

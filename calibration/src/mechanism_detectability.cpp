@@ -133,8 +133,14 @@ void ListMaskedByChosen(const Layout& L, const ReducedChargingModel& model, Diag
     std::vector<std::string> keywords = chosen.mechanisms;
     keywords.push_back(k);
     const Candidate c(L, model, keywords);
-    std::vector<double> u = StartFromSingles(c, {&chosen}, chosen);
     const int m = static_cast<int>(keywords.size()) - 1;
+    // The chosen mechanisms and Delta phi at the chosen fit, the probe at the registry's defaults.
+    std::vector<double> u = c.Start(chosen.delta_phi_eV);
+    const std::vector<double> fitted = StartFromSingles(c, {&chosen}, chosen);
+    for (std::size_t s = 0; s < u.size(); ++s) {
+      const auto& slot = c.slots()[s];
+      if (slot.free < 0 || c.frees()[slot.free].mechanism != m) u[s] = fitted[s];
+    }
     const std::string setting = SetTypical(c, m, largest, u);
     // The closed-form parameter: the probe's typical one, or the chosen model's value.
     double q0 = 0.0;
