@@ -256,6 +256,11 @@ int main(int argc, char** argv) {
   mechanism("wall_contamination", "clear: f_c 0.5 n_c 3000", [](double) { return std::vector{Setting("wall_contamination", {0.5, 3000.0})}; });
   mechanism("wall_contamination", "near limit: f_c 0.08 n_c 3000", [](double) { return std::vector{Setting("wall_contamination", {0.08, 3000.0})}; });
 
+  // --cases: by name, mechanism keyword or kind ("null", "stressor", "mechanism").
+  auto selected = [&](const Case& c) {
+    return only.empty() || only.count(c.name) || only.count(c.expected) || only.count(c.kind);
+  };
+
   // What is already measured.
   std::map<std::string, Tally> tally;
   std::set<std::pair<std::string, int>> done;
@@ -321,7 +326,7 @@ int main(int argc, char** argv) {
       clean_options.pairs = false;
       clean_options.keep_all = true;
       for (const Case& c : cases) {
-        if (!only.empty() && !only.count(c.name) && !only.count(c.expected) && !only.count(c.kind)) continue;
+        if (!selected(c)) continue;
         ExperimentTable t;
         t.source = c.name;
         t.rows = CleanRows(c, truth_model);
@@ -343,7 +348,7 @@ int main(int argc, char** argv) {
     options.held_out = false;
     bool stopped = false;
     for (const Case& c : cases) {
-      if (!only.empty() && !only.count(c.name) && !only.count(c.expected) && !only.count(c.kind)) continue;
+      if (!selected(c)) continue;
       const std::vector<Measurement> clean = CleanRows(c, truth_model);
       for (int d = 0; d < c.draws && !stopped; ++d) {
         if (done.count({c.name, d})) continue;

@@ -38,7 +38,6 @@ struct DiagnoseReport {
   int simulated = 0, from_cache = 0;       // bed records
   double fidelity_rms_sigma = -1.0;        // -1: not run
   bool fidelity_flagged = false;
-  std::vector<std::string> warnings;       // printed by the caller
   bool wrote_results = true;
 };
 

@@ -491,12 +491,6 @@ void ProfileRanges(const Candidate& candidate, const Solution& sol, const Layout
   }
 }
 
-double LikelihoodRatioPValue(const CandidateFit& fit, const CandidateFit& baseline) {
-  const double dchi2 = baseline.chi2 - fit.chi2;
-  const double dk = fit.fitted - baseline.fitted;
-  return dchi2 > 0.0 ? ChiSquareSurvival(dchi2, std::max(1.0, dk)) : 1.0;
-}
-
 Solution SolutionOf(const Candidate& candidate, const Layout& L, const CandidateFit& fit) {
   Solution sol;
   sol.u = StartFromSingles(candidate, {&fit}, fit);

@@ -145,6 +145,11 @@ std::vector<dem::MechanismSetting> CandidateFit::SettingsAt(std::size_t humidity
 
 namespace {
 
+// sqrt(chi^2 / dof) of a fit, 1 without degrees of freedom.
+double BirgeRatio(const CandidateFit& f) {
+  return f.readings > f.fitted ? std::sqrt(f.chi2 / (f.readings - f.fitted)) : 1.0;
+}
+
 // One diagnosis of the table with its readings weighed by `w`: the fits, the
 // residuals' structure and the verdict; the lines are written by the caller
 // once it knows what was set aside.
@@ -208,8 +213,7 @@ Pass DiagnoseWeighed(const ExperimentTable& table, const ReducedChargingModel& m
   report.residual_map = detail::ResidualMap(L, report.baseline.predicted_uC_per_kg);
   report.structure = detail::StructureTests(L, report.baseline.predicted_uC_per_kg);
   {
-    const CandidateFit& b = report.baseline;
-    const double birge = b.readings > b.fitted ? std::sqrt(b.chi2 / (b.readings - b.fitted)) : 1.0;
+    const double birge = BirgeRatio(report.baseline);
     report.baseline_structured = detail::Structured(report.structure, options) ||
                                  detail::CellsDepart(report.residual_map, birge, options) ||
                                  birge > options.max_sigma_scale;
@@ -251,7 +255,7 @@ Pass DiagnoseWeighed(const ExperimentTable& table, const ReducedChargingModel& m
   // chosen model's profile ranges (from its candidate rebuilt at the fitted
   // values) before the reasoning quotes them.
   auto white = [&](const CandidateFit& c) {
-    const double birge = c.readings > c.fitted ? std::sqrt(c.chi2 / (c.readings - c.fitted)) : 1.0;
+    const double birge = BirgeRatio(c);
     return !detail::Structured(detail::StructureTests(L, c.predicted_uC_per_kg), options) &&
            !detail::CellsDepart(detail::ResidualMap(L, c.predicted_uC_per_kg), birge, options);
   };

@@ -248,6 +248,11 @@ std::vector<std::string> ReportLines(const std::string& source, const DiagnosisR
   t.push_back(report.headline + ".");
   t.push_back("");
   const ReadingWeights& w = report.weights;
+  auto reading_line = [](const BadReadingEntry& r) {
+    return "  line " + std::to_string(r.line) + " (RH " + Num(r.rh_percent) + " %, " + Num(r.mass_loading_g) + " g, " +
+           Num(r.time_s) + " s): q/m " + Num(r.q_per_m_uC_per_kg, 4) + " uC/kg, model " +
+           Num(r.predicted_uC_per_kg, 4) + ", z = " + Num(r.z, 3);
+  };
   t.push_back(std::string("Uncertainties: ") +
               (w.pooled ? "sigma of each mean from the variance law pooled over the replicates of every condition, " +
                               w.pooled->Describe() + " (not each condition's standard error, whose 1-2 degrees of "
@@ -264,17 +269,13 @@ std::vector<std::string> ReportLines(const std::string& source, const DiagnosisR
                 ", the Bonferroni-normal threshold for " + std::to_string(w.weighed.size()) +
                 " readings); the verdict above is without them (--keep-all keeps them):");
     for (const auto& r : report.bad_readings)
-      t.push_back("  line " + std::to_string(r.line) + " (RH " + Num(r.rh_percent) + " %, " + Num(r.mass_loading_g) +
-                  " g, " + Num(r.time_s) + " s): q/m " + Num(r.q_per_m_uC_per_kg, 4) + " uC/kg, model " +
-                  Num(r.predicted_uC_per_kg, 4) + ", z = " + Num(r.z, 3));
+      t.push_back(reading_line(r));
     t.push_back("  With every reading weighed: " + report.with_every_reading + ".");
   }
   if (!report.bad_readings_kept.empty()) {
     t.push_back("Readings beyond the bad-reading threshold, " + report.bad_readings_note + ":");
     for (const auto& r : report.bad_readings_kept)
-      t.push_back("  line " + std::to_string(r.line) + " (RH " + Num(r.rh_percent) + " %, " + Num(r.mass_loading_g) +
-                  " g, " + Num(r.time_s) + " s): q/m " + Num(r.q_per_m_uC_per_kg, 4) + " uC/kg, model " +
-                  Num(r.predicted_uC_per_kg, 4) + ", z = " + Num(r.z, 3));
+      t.push_back(reading_line(r));
   }
   t.push_back("Baseline: Delta phi " + DeltaPhiText(b) + "; chi^2 " + Num(b.chi2, 4) + " for " +
               std::to_string(b.readings - b.fitted) + " degrees of freedom (chi^2/dof " + Num(b.reduced_chi2()) +

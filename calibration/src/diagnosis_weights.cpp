@@ -5,7 +5,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <map>
 
+#include "tribo/calibration/model_variance.hpp"
 #include "tribo/calibration/statistics.hpp"
 
 namespace tribo::calibration {
@@ -41,41 +43,36 @@ ReadingWeights WeighReadings(const ExperimentTable& table, const DiagnosisOption
 }
 
 void AddPackingScatter(const Layout& L, const ReducedChargingModel& model, ReadingWeights& weights) {
-  // q/m per eV at each reading, per realization.
-  std::vector<std::vector<double>> per_record(L.n());
+  // q/m per eV of each realization (baseline replays at 1 eV), their mean and variance per condition.
+  std::map<BedCondition, std::vector<ChargingResponse>> runs;
   std::size_t most = 1;
-  for (std::size_t c = 0; c < L.conditions.size(); ++c) {
-    const auto it = model.records().find(L.conditions[c]);
+  for (const BedCondition& c : L.conditions) {
+    const auto it = model.records().find(c);
     if (it == model.records().end() || it->second.size() < 2) continue;
     most = std::max(most, it->second.size());
-    for (const auto& record : it->second) {
-      const ChargingResponse r = ReplayCharging(*record, 1.0, dem::ChargeMechanisms{}).AsResponse();
-      for (std::size_t i = 0; i < L.n(); ++i)
-        if (static_cast<std::size_t>(L.c[i]) == c) per_record[i].push_back(r.At(L.time[i]));
-    }
+    for (const auto& record : it->second)
+      runs[c].push_back(ReplayCharging(*record, 1.0, dem::ChargeMechanisms{}).AsResponse());
   }
   weights.realizations = static_cast<int>(most);
   if (most < 2) return;
-  std::vector<double> mean(L.n(), 0.0), var(L.n(), 0.0);
-  for (std::size_t i = 0; i < L.n(); ++i) {
-    const auto& v = per_record[i];
-    if (v.size() < 2) continue;
-    for (const double x : v) mean[i] += x / static_cast<double>(v.size());
-    for (const double x : v) var[i] += (x - mean[i]) * (x - mean[i]) / static_cast<double>(v.size() - 1);
-  }
+  std::map<BedCondition, ChargingResponse> mean, variance;
+  MeanAndVariance(runs, mean, variance);
   // The baseline's Delta phi per humidity on the mean response, weighed by the quoted sigma.
   std::vector<double> num(L.rh.size(), 0.0), den(L.rh.size(), 0.0);
   for (std::size_t i = 0; i < L.n(); ++i) {
-    if (!L.active[i] || per_record[i].size() < 2) continue;
-    const double w = 1.0 / (L.sigma[i] * L.sigma[i]);
-    num[static_cast<std::size_t>(L.h[i])] += w * mean[i] * L.y[i];
-    den[static_cast<std::size_t>(L.h[i])] += w * mean[i] * mean[i];
+    const auto m = mean.find(L.conditions[static_cast<std::size_t>(L.c[i])]);
+    if (!L.active[i] || m == mean.end()) continue;
+    const double a = m->second.At(L.time[i]), w = 1.0 / (L.sigma[i] * L.sigma[i]);
+    num[static_cast<std::size_t>(L.h[i])] += w * a * L.y[i];
+    den[static_cast<std::size_t>(L.h[i])] += w * a * a;
   }
   weights.packing_sigma_uC_per_kg.assign(L.n(), 0.0);
   for (std::size_t i = 0; i < L.n(); ++i) {
+    const auto v = variance.find(L.conditions[static_cast<std::size_t>(L.c[i])]);
+    if (v == variance.end()) continue;
     const auto h = static_cast<std::size_t>(L.h[i]);
     const double phi = den[h] > 0.0 ? num[h] / den[h] : 0.0;
-    const double s = std::abs(phi) * std::sqrt(var[i]);
+    const double s = std::abs(phi) * std::sqrt(std::max(0.0, v->second.At(L.time[i])));
     weights.packing_sigma_uC_per_kg[i] = s;
     weights.sigma_uC_per_kg[i] = std::hypot(weights.sigma_uC_per_kg[i], s);
   }

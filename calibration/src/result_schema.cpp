@@ -719,6 +719,7 @@ ResultFiles DiagnosisResultFiles(const PreparedCalibration& run, const Diagnosis
                                      ResidualMapTable(r), StructureTable(r)};
   std::vector<std::string> lines = r.lines;
   // What the coupled DEM said of the verdict's model, next to the headline.
+  if (correction) record["fidelity_flagged"] = correction->after.flagged;
   const auto after_headline = lines.size() > 3 ? lines.begin() + 3 : lines.end();
   if (correction && correction->after.flagged) {
     lines.insert(after_headline,
@@ -726,7 +727,6 @@ ResultFiles DiagnosisResultFiles(const PreparedCalibration& run, const Diagnosis
                  "reduced model by " + RoundTripText(std::round(correction->after.rms_sigma * 1000.0) / 1000.0) +
                  " sigma RMS (above " + RoundTripText(correction->after.threshold_rms_sigma) +
                  "): this verdict rests on a reduced model not to be trusted here.");
-    record["fidelity_flagged"] = true;
   } else if (!correction && r.chosen >= 0) {
     lines.insert(after_headline,
                  "Not checked against the coupled DEM (--no-fidelity): the parameters are the reduced model's, which "

@@ -102,10 +102,6 @@ class DiagnosisOnReplayedTables : public ::testing::Test {
     return {"leakage", {dem::HumidityDependent::Constant(tau_s)}};
   }
 
-  // A breakdown field that caps the spheres of the small bed early in the
-  // series at Delta phi 0.5-0.8 eV.
-  static double BreakdownField() { return 2.0e4; }
-
   static ReducedChargingModel* model_;
 };
 
@@ -236,7 +232,9 @@ TEST_F(DiagnosisOnReplayedTables, ABadReadingIsSetAsideByRowAndTheVerdictGivenWi
     if (Diagnose(table, *model_, before).verdict != Verdict::kNoMissingPhysics) ++alarms_before;
     if (r.verdict == Verdict::kNoMissingPhysics) ++clean;
     EXPECT_EQ(r.bad_readings.size(), 1u) << seed << ": " << r.headline << " / " << r.bad_readings_note;
-    if (r.bad_readings.size() == 1) EXPECT_EQ(r.bad_readings[0].row, row) << seed << " z " << r.bad_readings[0].z;
+    if (r.bad_readings.size() == 1) {
+      EXPECT_EQ(r.bad_readings[0].row, row) << seed << " z " << r.bad_readings[0].z;
+    }
     if (r.bad_readings.size() == 1 && r.bad_readings[0].row == row) {
       ++found;
       EXPECT_EQ(r.bad_readings[0].line, table.rows[row].line);
@@ -291,32 +289,6 @@ TEST_F(DiagnosisOnReplayedTables, ReplicatesWithoutSigmaRaiseNoFalseAlarmThrough
   }
   EXPECT_LE(alarms, 2) << "of " << draws;
   EXPECT_GE(alarms_by_standard_error, 6) << "of " << draws;
-}
-
-// The list of mechanisms that could hide under the chosen model (here a
-// breakdown cap that binds early) holds only mechanisms the baseline would
-// show, each with its reason, and diagnosis.txt gives it under its own
-// heading exactly when it is not empty. (On this small bed every mechanism
-// the baseline would show still shows under the cap, so the list is empty;
-// the calibration bed's tables exercise it.)
-TEST_F(DiagnosisOnReplayedTables, TheListOfMechanismsHiddenUnderTheChosenOneHoldsOnlyWhatTheBaselineWouldShow) {
-  Making making;
-  making.times = {0.2, 0.4, 0.6, 0.8, 1.0, 1.2, 1.4, 1.6, 1.8, 2.0};
-  const dem::MechanismSetting cap{"breakdown", {dem::HumidityDependent::Constant(BreakdownField())}};
-  DiagnosisOptions options;
-  options.threads = 1;
-  const DiagnosisReport r = Diagnose(Table({{cap}, {cap}}, 31, making), *model_, options);
-  ASSERT_EQ(r.verdict, Verdict::kExplained) << r.headline;
-  ASSERT_EQ(r.candidates.at(static_cast<std::size_t>(r.chosen)).name, "breakdown") << r.headline;
-  ASSERT_EQ(r.masked.size(), r.masked_reason.size());
-  for (std::size_t k = 0; k < r.masked.size(); ++k) {
-    EXPECT_EQ(std::count(r.undetectable.begin(), r.undetectable.end(), r.masked[k]), 0) << r.masked[k];
-    EXPECT_NE(r.masked_reason[k].find("could hide under breakdown"), std::string::npos) << r.masked_reason[k];
-  }
-  const bool said = std::any_of(r.lines.begin(), r.lines.end(), [](const std::string& l) {
-    return l.find("Nor, against the chosen model") != std::string::npos;
-  });
-  EXPECT_EQ(said, !r.masked.empty());
 }
 
 // With two packings per bed condition the scatter of the model's q/m over

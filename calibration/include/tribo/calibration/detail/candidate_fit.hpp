@@ -75,8 +75,4 @@ double HeldOutError(const Candidate& candidate, const Layout& L, const Solution&
 // is linear where chi^2 is a parabola.
 void ProfileRanges(const Candidate& candidate, const Solution& sol, const Layout& L, CandidateFit& fit);
 
-// The likelihood-ratio p-value of `fit` against the baseline (1 when it
-// does not lower chi^2).
-double LikelihoodRatioPValue(const CandidateFit& fit, const CandidateFit& baseline);
-
 }  // namespace tribo::calibration::detail
