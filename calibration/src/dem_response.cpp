@@ -19,6 +19,9 @@ std::string CheckLinearity(const DemBed& bed) {
   if (c.electrostatic_forces)
     return "charging.electrostatic_forces is true: charges then act on the motion, and q/m is no longer "
            "proportional to Delta phi";
+  if (bed.simulation.capillary.enabled)
+    return "contact.capillary is on: the bed's mechanics then depend on the humidity, and one record of its "
+           "contacts cannot serve every humidity";
   if (!bed.mechanisms.empty() || !c.mechanisms.empty())
     return "the bed has charge mechanisms beyond the baseline ([charging." +
            (bed.mechanisms.empty() ? std::string(c.mechanisms[0]->keyword()) : bed.mechanisms[0].keyword) +
@@ -70,6 +73,7 @@ ResponseRun PlanResponseRun(const DemBed& bed, const BedCondition& condition, st
   ResponseRun run{bed.simulation, bed.insertion};
   run.simulation.charging.work_function_difference_eV = 1.0;
   if (rh_percent) {
+    run.simulation.relative_humidity_percent = *rh_percent;  // the humidity the capillary bridges see
     try {
       run.simulation.charging.mechanisms = dem::MakeSubModels(bed.mechanisms, *rh_percent);
     } catch (const ConfigError& e) {

@@ -32,6 +32,9 @@ const std::map<std::string, std::set<std::string>>& Schema() {
       {"wall", {"young_modulus_Pa", "poisson_ratio"}},
       {"contact.particle_particle", {"restitution", "friction"}},
       {"contact.particle_wall", {"restitution", "friction"}},
+      {"contact.capillary",
+       {"enabled", "relative_humidity_percent", "surface_tension_N_per_m", "molar_volume_m3_per_mol",
+        "temperature_K", "contact_angle_particle_deg", "contact_angle_wall_deg", "asperity_height_m"}},
       {"container", {"radius_m", "height_m"}},
       {"vibration", {"amplitude_m", "frequency_Hz"}},
       {"run",
@@ -262,6 +265,34 @@ void ReadWorkFunctionDifference(Reader& in, BedConfig& c) {
   c.humidity_curve = std::move(curve);
 }
 
+// [contact.capillary]: liquid bridges to the walls at the run's humidity,
+// contact.capillary.relative_humidity_percent or else the charging's.
+void ReadCapillary(Reader& in, BedConfig& c) {
+  auto& cap = c.simulation.capillary;
+  const std::string t = "contact.capillary.";
+  cap.enabled = in.Get<bool>(t + "enabled", cap.enabled);
+  cap.surface_tension_N_per_m = in.Get<double>(t + "surface_tension_N_per_m", cap.surface_tension_N_per_m);
+  cap.molar_volume_m3_per_mol = in.Get<double>(t + "molar_volume_m3_per_mol", cap.molar_volume_m3_per_mol);
+  cap.temperature_K = in.Get<double>(t + "temperature_K", cap.temperature_K);
+  cap.contact_angle_particle_deg = in.Get<double>(t + "contact_angle_particle_deg", cap.contact_angle_particle_deg);
+  cap.contact_angle_wall_deg = in.Get<double>(t + "contact_angle_wall_deg", cap.contact_angle_wall_deg);
+  cap.asperity_height_m = in.Get<double>(t + "asperity_height_m", cap.asperity_height_m);
+  const bool has_own = in.Find(t + "relative_humidity_percent") != nullptr;
+  if (has_own) {
+    c.simulation.relative_humidity_percent = in.Get<double>(t + "relative_humidity_percent", 0.0);
+  } else if (c.relative_humidity_percent) {
+    c.simulation.relative_humidity_percent = *c.relative_humidity_percent;
+  } else if (cap.enabled) {
+    in.Fail(t + "enabled",
+            "contact.capillary.enabled = true needs the air's humidity: contact.capillary.relative_humidity_percent "
+            "or charging.relative_humidity_percent (in %, [0, 100])");
+  }
+  if (has_own && c.relative_humidity_percent && *c.relative_humidity_percent != c.simulation.relative_humidity_percent)
+    in.Fail(t + "relative_humidity_percent",
+            "contact.capillary.relative_humidity_percent differs from charging.relative_humidity_percent; the "
+            "bed has one humidity (give it once)");
+}
+
 // The [charging.<keyword>] tables of the charge mechanisms: each parameter a
 // number, an array over the table's rh_percent, or a value at RH 0 with
 // <name>_rh_scale_percent (value exp(-RH / scale)); resolved at the run's
@@ -445,6 +476,7 @@ BedConfig ReadBedConfig(const std::string& path) {
   auto& ch = s.charging;
   ch.enabled = in.Get<bool>("charging.enabled", ch.enabled);
   ReadWorkFunctionDifference(in, c);
+  ReadCapillary(in, c);
   ch.cutoff_distance_m = in.Get<double>("charging.cutoff_distance_m", ch.cutoff_distance_m);
   ch.acceleration = in.Get<double>("charging.acceleration", ch.acceleration);
   ch.wall_relative_permittivity = in.Get<double>("charging.wall_relative_permittivity", ch.wall_relative_permittivity);

@@ -10,7 +10,7 @@ namespace {
 
 std::string OutOfRange(const char* field, const char* range, double value) {
   std::ostringstream s;
-  s << "capillary." << field << " must be in " << range << "; got " << value;
+  s << "contact.capillary." << field << " must be in " << range << "; got " << value;
   return s.str();
 }
 
@@ -22,8 +22,11 @@ std::string CapillaryOptions::Validate() const {
   if (!(molar_volume_m3_per_mol > 0.0 && molar_volume_m3_per_mol <= 1e-3))
     return OutOfRange("molar_volume_m3_per_mol", "(0, 1e-3]", molar_volume_m3_per_mol);
   if (!(temperature_K > 0.0 && temperature_K <= 1000.0)) return OutOfRange("temperature_K", "(0, 1000]", temperature_K);
-  if (!(contact_angle_particle_deg >= 0.0 && contact_angle_particle_deg <= 180.0))
-    return OutOfRange("contact_angle_particle_deg", "[0, 180]", contact_angle_particle_deg);
+  // Below 90 degrees two spheres would bridge too, which is not modelled.
+  if (!(contact_angle_particle_deg >= 90.0 && contact_angle_particle_deg <= 180.0))
+    return OutOfRange("contact_angle_particle_deg",
+                      "[90, 180] (below 90 the spheres would bridge to each other, which is not modelled)",
+                      contact_angle_particle_deg);
   if (!(contact_angle_wall_deg >= 0.0 && contact_angle_wall_deg <= 180.0))
     return OutOfRange("contact_angle_wall_deg", "[0, 180]", contact_angle_wall_deg);
   if (!(asperity_height_m >= 0.0 && asperity_height_m <= 1e-6))

@@ -44,6 +44,11 @@ std::string SimulationOptions::Validate() const {
   if (!(skin_m > 0.0) || !std::isfinite(skin_m)) return Message("run.skin_m", "> 0", skin_m);
   if (num_threads < 1) return Message("run.threads", ">= 1", num_threads);
   if (sort_every_builds < 0) return Message("run.sort_every_builds", ">= 0", sort_every_builds);
+  if (capillary.enabled) {
+    if (std::string m = capillary.Validate(); !m.empty()) return m;
+    if (!(relative_humidity_percent >= 0.0 && relative_humidity_percent <= 100.0))
+      return Message("contact.capillary.relative_humidity_percent", "in [0, 100]", relative_humidity_percent);
+  }
   if (charging.enabled &&
       !(charging.near_field_margin_m >= 2.0 * skin_m && std::isfinite(charging.near_field_margin_m))) {
     std::ostringstream out;
@@ -110,6 +115,7 @@ Simulation::Simulation(const SimulationOptions& options, ParticleArrays particle
   const std::size_t n = particles_.size();
   wall_contact_mask_.assign(n, 0);
   wall_tangential_displacement_m_.assign(kNumWalls * n, Vec3::Zero());
+  if (options_.capillary.enabled) wall_bridge_mask_.assign(n, 0);
   CacheInverseMasses();
   if (options_.charging.enabled) {
     const auto& ch = options_.charging;
@@ -223,6 +229,14 @@ void Simulation::CacheInverseMasses() {
     inverse_mass_per_kg_[i] = 1.0 / particles_.mass_kg[i];
     inverse_moment_of_inertia_per_kg_m2_[i] = 1.0 / particles_.moment_of_inertia_kg_m2[i];
   }
+  if (!options_.capillary.enabled) return;
+  // Sphere-wall bridges: R* = r_i (the wall is a half-space).
+  const auto& cap = options_.capillary;
+  bridge_of_particle_.resize(n);
+  for (std::size_t i = 0; i < n; ++i)
+    bridge_of_particle_[i] = FormCapillaryBridge(particles_.radius_m[i], options_.relative_humidity_percent,
+                                                 cap.contact_angle_particle_deg * kPi / 180.0,
+                                                 cap.contact_angle_wall_deg * kPi / 180.0, cap);
 }
 
 void Simulation::SetVibration(bool on) {
@@ -265,7 +279,9 @@ void Simulation::SortParticlesSpatially() {
   std::stable_sort(old_index.begin(), old_index.end(),
                    [&](std::uint32_t a, std::uint32_t b) { return key[a] < key[b]; });
   p.Permute(old_index);
-  std::vector<std::uint8_t> mask(n);
+  std::vector<std::uint8_t> mask(n), bridges(wall_bridge_mask_.size());
+  for (std::uint32_t k = 0; k < bridges.size(); ++k) bridges[k] = wall_bridge_mask_[old_index[k]];
+  wall_bridge_mask_.swap(bridges);
   std::vector<Vec3> wall_xi(wall_tangential_displacement_m_.size());
   std::vector<double> wall_area(wall_contact_area_m2_.size()), wall_max_area(wall_max_contact_area_m2_.size()),
       wall_pending(wall_pending_area_m2_.size());
@@ -524,7 +540,8 @@ void Simulation::BodyAndWallForces(std::size_t i, double body_acceleration,
   const double inner = box.radius_m - r;
   const bool near_side = x.x() * x.x() + x.y() * x.y() > inner * inner;
   if (!electrostatic_force_N_.empty()) p.force_N[i] += electrostatic_force_N_[i];
-  if (base > 0.0 || lid > 0.0 || near_side || wall_contact_mask_[i] != 0)
+  if (base > 0.0 || lid > 0.0 || near_side || wall_contact_mask_[i] != 0 ||
+      (!wall_bridge_mask_.empty() && wall_bridge_mask_[i] != 0))
     WallContacts(i, base, lid, counters, events);
 }
 
@@ -541,6 +558,8 @@ void Simulation::WallContacts(std::size_t i, double base_overlap_m, double lid_o
   Vec3 force = Vec3::Zero();
   Vec3 torque = Vec3::Zero();
   std::uint8_t mask = wall_contact_mask_[i];
+  const bool capillary = !wall_bridge_mask_.empty();
+  std::uint8_t bridges = capillary ? wall_bridge_mask_[i] : 0;
   for (int w = 0; w < kNumWalls; ++w) {
     const std::uint8_t bit = static_cast<std::uint8_t>(1u << w);
     Vec3& xi = wall_tangential_displacement_m_[kNumWalls * i + static_cast<std::size_t>(w)];
@@ -551,6 +570,17 @@ void Simulation::WallContacts(std::size_t i, double base_overlap_m, double lid_o
         xi.setZero();
         if (wall_charge_) wall_contact_area_m2_[slot] = wall_max_contact_area_m2_[slot] = 0.0;
         if (record_writer_) record_writer_->WallContactEnded(slot);
+      }
+      if (bridges & bit) {
+        // The side's gap is not computed away from it (SideGap gives -1).
+        if (w == 2) {
+          const double rho = std::sqrt(x.x() * x.x() + x.y() * x.y());
+          const double gap = options_.container.radius_m - r - rho;
+          if (rho > 0.0) StretchedBridge(i, w, gap, Vec3(-x.x() / rho, -x.y() / rho, 0.0), bridges, force);
+          else bridges = static_cast<std::uint8_t>(bridges & ~bit);
+        } else {
+          StretchedBridge(i, w, -gaps[w].overlap_m, gaps[w].normal, bridges, force);
+        }
       }
       continue;
     }
@@ -569,9 +599,15 @@ void Simulation::WallContacts(std::size_t i, double base_overlap_m, double lid_o
       ++counters.wall_impacts[w];
       counters.wall_impact_speed_sum_m_per_s += speed;
       counters.max_impact_speed_m_per_s = std::max(counters.max_impact_speed_m_per_s, speed);
+      // A bridge forms at first touch if the humidity allows one (and one
+      // still stretched from an earlier touch is kept).
+      if (capillary && bridge_of_particle_[i].exists()) bridges |= bit;
     }
-    const ContactForce f = HertzMindlinForce(pw_, kin, dt, xi);
-    force += f.normal_force_N * kin.normal + f.tangential_force_N;
+    // While touching, a bridge pulls with its force at contact, F_0; it also
+    // loads the contact, so it raises the Coulomb limit.
+    const double pull = (bridges & bit) ? bridge_of_particle_[i].force_at_contact_N : 0.0;
+    const ContactForce f = HertzMindlinForce(pw_, kin, dt, xi, pull);
+    force += (f.normal_force_N - pull) * kin.normal + f.tangential_force_N;
     torque += lever * (-kin.normal.cross(f.tangential_force_N));
     if (wall_charge_) {
       const double area = area_law_.Area_m2(r, kin.overlap_m, area_correction_pw_);
@@ -589,8 +625,19 @@ void Simulation::WallContacts(std::size_t i, double base_overlap_m, double lid_o
     }
   }
   wall_contact_mask_[i] = mask;
+  if (capillary) wall_bridge_mask_[i] = bridges;
   p.force_N[i] += force;
   p.torque_N_m[i] += torque;
+}
+
+void Simulation::StretchedBridge(std::size_t i, int w, double gap_m, const Vec3& normal, std::uint8_t& bridges,
+                                 Vec3& force) {
+  const CapillaryBridge& b = bridge_of_particle_[i];
+  if (gap_m > b.rupture_distance_m) {
+    bridges = static_cast<std::uint8_t>(bridges & ~(1u << w));
+    return;
+  }
+  force -= b.Force_N(std::max(gap_m, 0.0)) * normal;  // towards the wall; through the centre, so no torque
 }
 
 void Simulation::PairRows(std::uint32_t first, std::uint32_t last, ThreadScratch& s, std::uint32_t boundary,
@@ -746,6 +793,10 @@ BedDiagnostics Simulation::Diagnostics() const {
     d.rotational_kinetic_energy_J +=
         0.5 * p.moment_of_inertia_kg_m2[i] * p.angular_velocity_rad_per_s[i].squaredNorm();
     for (int w = 0; w < kNumWalls; ++w) d.wall_contacts[w] += (wall_contact_mask_[i] >> w) & 1;
+    if (!wall_bridge_mask_.empty() && wall_bridge_mask_[i] != 0) {
+      ++d.wall_bridges;
+      if ((wall_bridge_mask_[i] & ~wall_contact_mask_[i]) != 0) ++d.stretched_wall_bridges;
+    }
   }
   d.centre_of_mass_height_m = mz / mass;
   d.experiment_time_s = options_.charging.acceleration * d.vibration_time_s;
@@ -799,6 +850,8 @@ void Simulation::VisitState(Visitor& v) {
   neighbors_.VisitState(neighbors, wall_charge_ != nullptr);
   v.Sized("wall_contact_mask", wall_contact_mask_);
   v.Sized("wall_tangential_displacement_m", wall_tangential_displacement_m_);
+  // Only runs with liquid bridges have (and need) this entry.
+  if (options_.capillary.enabled) v.Sized("wall_bridge_mask", wall_bridge_mask_);
   v.Sized("wall_contact_area_m2", wall_contact_area_m2_);
   v.Sized("wall_max_contact_area_m2", wall_max_contact_area_m2_);
   v.Sized("wall_pending_area_m2", wall_pending_area_m2_);
@@ -857,7 +910,8 @@ void Simulation::RestoreState(const StateArchive& archive) {
 
 std::size_t Simulation::MemoryBytes() const {
   std::size_t bytes = particles_.MemoryBytes() + neighbors_.MemoryBytes() +
-                      wall_contact_mask_.capacity() +
+                      wall_contact_mask_.capacity() + wall_bridge_mask_.capacity() +
+                      bridge_of_particle_.capacity() * sizeof(CapillaryBridge) +
                       wall_tangential_displacement_m_.capacity() * sizeof(Vec3);
   for (const auto& s : scratch_)
     bytes += (s.force_N.capacity() + s.torque_N_m.capacity()) * sizeof(Vec3) +

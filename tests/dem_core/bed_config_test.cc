@@ -114,7 +114,7 @@ TEST(ReadBedConfig, UnknownTableNamesTheTableAndTheAllowedTables) {
   config.Set("foo", "x", "1");
   EXPECT_EQ(ErrorOf(tmp, config),
             At(tmp, config.LineOf("foo")) +
-                "unknown table [foo]; allowed: charging, contact.particle_particle, "
+                "unknown table [foo]; allowed: charging, contact.capillary, contact.particle_particle, "
                 "contact.particle_wall, container, insertion, output, particles, run, vibration, wall");
   auto contact = ConfigText::Small();
   contact.Set("contact.particle_lid", "friction", "0.3");
@@ -456,6 +456,44 @@ TEST(ReadBedConfig, RelativeHumidityGivesDeltaPhiOnTheCurve) {
   for (const auto& [key, value] : ReadBedConfig(tmp.config().string()).attributes)
     if (key == "config.charging.humidity_curve.rh_percent") recorded = true;
   EXPECT_TRUE(recorded);
+}
+
+TEST(ReadBedConfig, CapillaryBridgesTakeTheRunsHumidity) {
+  TempFolder tmp;
+  // From the charging's humidity, with the contact angles given.
+  auto config = HumidityConfig();
+  config.Set("contact.capillary", "enabled", "true").Set("contact.capillary", "contact_angle_wall_deg", "30.0");
+  WriteText(tmp.config(), config.Render());
+  BedConfig c = ReadBedConfig(tmp.config().string());
+  EXPECT_TRUE(c.simulation.capillary.enabled);
+  EXPECT_EQ(c.simulation.relative_humidity_percent, 40.0);
+  EXPECT_EQ(c.simulation.capillary.contact_angle_wall_deg, 30.0);
+  EXPECT_EQ(c.simulation.capillary.contact_angle_particle_deg, 95.0);
+  // Its own humidity on a mechanics-only bed.
+  auto own = ConfigText::Small();
+  own.Set("contact.capillary", "enabled", "true").Set("contact.capillary", "relative_humidity_percent", "75.0");
+  WriteText(tmp.config(), own.Render());
+  EXPECT_EQ(ReadBedConfig(tmp.config().string()).simulation.relative_humidity_percent, 75.0);
+  // None at all: refused, at the enabled line.
+  auto none = ConfigText::Small();
+  none.Set("contact.capillary", "enabled", "true");
+  EXPECT_EQ(ErrorOf(tmp, none), At(tmp, none.LineOf("contact.capillary", "enabled")) +
+                                    "contact.capillary.enabled = true needs the air's humidity: "
+                                    "contact.capillary.relative_humidity_percent or charging.relative_humidity_percent "
+                                    "(in %, [0, 100])");
+  // Two humidities that differ: refused.
+  auto both = HumidityConfig();
+  both.Set("contact.capillary", "enabled", "true").Set("contact.capillary", "relative_humidity_percent", "70.0");
+  EXPECT_EQ(ErrorOf(tmp, both), At(tmp, both.LineOf("contact.capillary", "relative_humidity_percent")) +
+                                    "contact.capillary.relative_humidity_percent differs from "
+                                    "charging.relative_humidity_percent; the bed has one humidity (give it once)");
+  // A value out of range names its line.
+  auto wet = ConfigText::Small();
+  wet.Set("contact.capillary", "enabled", "true")
+      .Set("contact.capillary", "relative_humidity_percent", "75.0")
+      .Set("contact.capillary", "surface_tension_N_per_m", "-0.07");
+  EXPECT_EQ(ErrorOf(tmp, wet), At(tmp, wet.LineOf("contact.capillary", "surface_tension_N_per_m")) +
+                                   "contact.capillary.surface_tension_N_per_m must be in (0, 1]; got -0.07");
 }
 
 TEST(ReadBedConfig, DeltaPhiGivenDirectlyHasNoHumidity) {

@@ -116,10 +116,10 @@ TEST(CapillaryBridge, BadOptionsAreNamed) {
   CapillaryOptions o = On();
   EXPECT_EQ(o.Validate(), "");
   o.contact_angle_wall_deg = 200.0;
-  EXPECT_EQ(o.Validate(), "capillary.contact_angle_wall_deg must be in [0, 180]; got 200");
+  EXPECT_EQ(o.Validate(), "contact.capillary.contact_angle_wall_deg must be in [0, 180]; got 200");
   o = On();
   o.asperity_height_m = -1.0;
-  EXPECT_EQ(o.Validate(), "capillary.asperity_height_m must be in [0, 1e-6]; got -1");
+  EXPECT_EQ(o.Validate(), "contact.capillary.asperity_height_m must be in [0, 1e-6]; got -1");
 }
 
 }  // namespace

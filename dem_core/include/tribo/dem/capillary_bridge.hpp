@@ -19,21 +19,22 @@ inline constexpr double kGasConstant_J_per_mol_K = 8.314462618;
 // hydrophobic (about 95 degrees) and clean glass hydrophilic (about 20
 // degrees): a bridge forms between a sphere and the glass when
 // cos(theta_particle) + cos(theta_wall) > 0, and between two spheres when
-// 2 cos(theta_particle) > 0, which polyethylene never meets.
+// 2 cos(theta_particle) > 0, which polyethylene never meets. Only the bridges
+// to the walls are modelled, so a sphere surface that would bridge to its
+// neighbours (theta_particle < 90 degrees) is refused.
 struct CapillaryOptions {
   bool enabled = false;                        // off: no bridge anywhere
   double surface_tension_N_per_m = 0.072;      // gamma, in (0, 1]
   double molar_volume_m3_per_mol = 1.805e-5;   // V_m of the liquid, in (0, 1e-3]
   double temperature_K = 298.15;               // in (0, 1000]
-  double contact_angle_particle_deg = 95.0;    // theta of the spheres' surface, in [0, 180]
+  double contact_angle_particle_deg = 95.0;    // theta of the spheres' surface, in [90, 180]
   double contact_angle_wall_deg = 20.0;        // theta of the container's, in [0, 180]
   // The gap the roughness keeps between two touching surfaces, which a
   // meniscus must span to form: it sets the onset humidity (about 60 % RH
   // for 1 nm on polyethylene-glass). In [0, 1e-6].
   double asperity_height_m = 1.0e-9;
-  bool particle_particle = false;              // bridges between spheres too (else only at the walls)
 
-  // Empty when valid; else "capillary.<field> must be in [a, b]; got v".
+  // Empty when valid; else "contact.capillary.<field> must be in [a, b]; got v".
   std::string Validate() const;
 };
 

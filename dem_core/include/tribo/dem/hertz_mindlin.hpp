@@ -27,7 +27,9 @@ struct ContactForce {
 
 // Advances the tangential displacement `tangential_displacement_m` (the
 // contact's history, in/out) by one step of length `time_step_s` and returns
-// the contact force of eqs. 3-4.
+// the contact force of eqs. 3-4. `adhesive_load_N` (>= 0) is an attraction
+// that presses the surfaces together besides the returned force (a liquid
+// bridge's): it adds to the normal load that sets the Coulomb limit.
 //   F_n = 4/3 Y* sqrt(r*) delta^{3/2} - gamma_n v_n,  gamma_n = 2 sqrt(5/6)|beta| sqrt(S_n m*), S_n = 2 Y* a
 //   F_t = -S_t xi - gamma_t v_t,  S_t = 8 G* a;  |F_t| is capped at mu |F_n| (eq. 4), along -xi
 // with a = sqrt(r* delta). Before the increment, xi is rotated onto the
@@ -40,7 +42,8 @@ struct ContactForce {
 
 TRIBO_ALWAYS_INLINE ContactForce HertzMindlinForce(const PairCoefficients& c,
                                                    const ContactKinematics& k, double time_step_s,
-                                                   Vec3& tangential_displacement_m) {
+                                                   Vec3& tangential_displacement_m,
+                                                   double adhesive_load_N = 0.0) {
   const double a = std::sqrt(k.effective_radius_m * k.overlap_m);  // contact radius
   const double normal_stiffness = 2.0 * c.effective_young_modulus_Pa * a;     // S_n
   const double tangential_stiffness = 8.0 * c.effective_shear_modulus_Pa * a; // S_t
@@ -71,7 +74,7 @@ TRIBO_ALWAYS_INLINE ContactForce HertzMindlinForce(const PairCoefficients& c,
   // carries it (the damping is dropped while sliding).
   const Vec3 spring = -tangential_stiffness * xi;
   const Vec3 trial = spring - (c.tangential_damping_ratio * gamma_n) * v_t;
-  const double coulomb_limit = c.friction * std::abs(f.normal_force_N);
+  const double coulomb_limit = c.friction * std::abs(f.normal_force_N + adhesive_load_N);
   if (trial.squaredNorm() > coulomb_limit * coulomb_limit) {
     f.sliding = true;
     const double spring_norm = spring.norm();

@@ -11,6 +11,7 @@
 #include <memory>
 #include <span>
 
+#include "tribo/dem/capillary_bridge.hpp"
 #include "tribo/dem/charge_commit.hpp"
 #include "tribo/dem/charge_record.hpp"
 #include "tribo/dem/charge_record_writer.hpp"
@@ -61,6 +62,10 @@ struct SimulationOptions {
   int pipelined_step_max_threads = 2;
   ChargingOptions charging;                                      // tribocharging (off by default)
   WallMeshOptions wall_mesh;                                     // patches holding the wall charge
+  // Liquid bridges between the spheres and the walls ([contact.capillary],
+  // off by default), and the air's humidity (%, in [0, 100]) they form at.
+  CapillaryOptions capillary;
+  double relative_humidity_percent = 0.0;
 
   // Empty when valid; else one message naming the field, range and value.
   std::string Validate() const;
@@ -101,6 +106,10 @@ struct BedDiagnostics {
   // particle_charge + wall_charge + ledger.Lost_C() = ledger.initial_C.
   ChargeLedger charge_ledger;
   int held_on_wall = 0;                  // particles a WallAdhesion holds back from the cup
+  // Spheres holding a liquid bridge to a wall (contact.capillary), and of
+  // those the ones no longer touching it (the bridge stretched, not broken).
+  int wall_bridges = 0;
+  int stretched_wall_bridges = 0;
 };
 
 class Simulation {
@@ -274,6 +283,16 @@ class Simulation {
   std::vector<double> inverse_moment_of_inertia_per_kg_m2_;
   void CacheInverseMasses();
   std::vector<Vec3> wall_tangential_displacement_m_;
+  // Liquid bridges to the walls (empty unless contact.capillary is on): bit w
+  // of wall_bridge_mask_[i] is set from the contact with wall w that formed
+  // a bridge until the gap passes its rupture distance. A bridge's constants
+  // depend only on the sphere's radius at the run's humidity, so they are
+  // cached per particle (bridge_of_particle_, in step with the particle order).
+  std::vector<std::uint8_t> wall_bridge_mask_;
+  std::vector<CapillaryBridge> bridge_of_particle_;
+  // Adds sphere i's pull towards wall w through its bridge at surface gap
+  // `gap_m` (>= 0) to `force`, or breaks the bridge beyond its rupture distance.
+  void StretchedBridge(std::size_t i, int w, double gap_m, const Vec3& normal, std::uint8_t& bridges, Vec3& force);
   // Charging history of the wall contacts (index kNumWalls i + w).
   std::vector<double> wall_contact_area_m2_, wall_max_contact_area_m2_, wall_pending_area_m2_;
   std::unique_ptr<WallChargeMesh> wall_charge_;
