@@ -8,10 +8,14 @@
 //    humidity and mass loading, timed apart in docs/benchmarks.md).
 // 2. With the records: the same diagnosis again on that cache, --repeats
 //    times; the median.
-// Both print the wall time and the verdict, and the ratio of the two.
+// Both print the wall time and the verdict, and the ratio of the two. The
+// bed's mechanics are candidates as in the CLI (--bed-mechanics, default
+// all): from scratch includes their grid runs (issue 28: "target <= 15 min
+// with every mechanics candidate; with the records cached <= 2 min").
 //
 //   build/release/bench/diagnose_bench [--table data/tables/default_experiment.csv]
-//       [--config data/configs/calibration_bed.toml] [--threads 2] [--repeats 3]
+//       [--config data/configs/calibration_bed.toml] [--threads 2] [--repeats 3] [--bed-mechanics all|none|a,b]
+#include <algorithm>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
@@ -27,6 +31,7 @@ int main(int argc, char** argv) {
   namespace fs = std::filesystem;
   std::string table = "data/tables/default_experiment.csv", config = "data/configs/calibration_bed.toml";
   int threads = 2, repeats = 3;
+  std::vector<std::string> mechanics = {"all"};
   for (int k = 1; k < argc; ++k) {
     const std::string a = argv[k];
     auto value = [&]() -> std::string {
@@ -40,6 +45,15 @@ int main(int argc, char** argv) {
     else if (a == "--config") config = value();
     else if (a == "--threads") threads = bench::ParseNumber<int>(argv[0], a, value());
     else if (a == "--repeats") repeats = bench::ParseNumber<int>(argv[0], a, value());
+    else if (a == "--bed-mechanics") {
+      mechanics.clear();
+      const std::string list = value();
+      for (std::size_t at = 0; at <= list.size();) {
+        const std::size_t comma = std::min(list.find(',', at), list.size());
+        mechanics.push_back(list.substr(at, comma - at));
+        at = comma + 1;
+      }
+    }
     else {
       std::fprintf(stderr, "diagnose_bench: unknown option %s\n", a.c_str());
       return 2;
@@ -56,18 +70,20 @@ int main(int argc, char** argv) {
   request.progress = false;
   request.plot = false;
   request.fidelity = false;
+  request.bed_mechanics = mechanics;
   std::printf("diagnose_bench: %s with %s, %d threads\n", table.c_str(), config.c_str(), threads);
   auto t0 = bench::Clock::now();
   app::DiagnoseReport r = app::RunDiagnose(request);
   const double scratch = bench::Seconds(t0, bench::Clock::now());
-  std::printf("from scratch (%d bed records simulated): %.1f s; %s\n", r.simulated, scratch, r.headline.c_str());
+  std::printf("from scratch (%d bed records and %d bed-mechanics grid runs simulated): %.1f s; %s\n", r.simulated,
+              r.mechanics_simulated, scratch, r.headline.c_str());
   std::vector<double> times;
   for (int k = 0; k < repeats; ++k) {
     t0 = bench::Clock::now();
     r = app::RunDiagnose(request);
     times.push_back(bench::Seconds(t0, bench::Clock::now()));
-    std::printf("with the records (%d from the cache), run %d: %.1f s; %d candidates\n", r.from_cache, k + 1, times.back(),
-                r.candidates);
+    std::printf("with the records (%d, and %d grid runs, from the cache), run %d: %.1f s; %d candidates\n", r.from_cache,
+                r.mechanics_from_cache, k + 1, times.back(), r.candidates);
   }
   const double median = bench::Median(times);
   std::printf("median with the records: %.1f s (target 120 s); from scratch / with records: %.2f\n", median,

@@ -23,6 +23,8 @@ add_library(tribo_calibration
   src/holdout_validation.cpp
   src/humidity_curve_fit.cpp
   src/laboratory_noise.cpp
+  src/mechanics_candidates.cpp
+  src/mechanics_fit.cpp
   src/mechanism_detectability.cpp
   src/model_variance.cpp
   src/reduced_kinetics.cpp

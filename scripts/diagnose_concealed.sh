@@ -33,9 +33,16 @@ python3 - "${names[@]}" <<'PY'
 import json, math, sys
 answers = json.load(open("tests/data/concealed/answers.json"))["tables"]
 def truth(law, rh):
-    return law["value"] if "value" in law else law["value_at_0"] * math.exp(-rh / law["rh_scale_percent"])
+    if "value" in law: return law["value"]
+    if "values" in law: return law["values"][law["rh_percent"].index(rh)]
+    return law["value_at_0"] * math.exp(-rh / law["rh_scale_percent"])
+def law_text(v):
+    if "value" in v: return f"{v['value']:g}"
+    if "values" in v: return " → ".join(f"{x:g}" for x in v["values"]) + " over RH " + ", ".join(f"{r:g}" for r in v["rh_percent"])
+    return f"{v['value_at_0']:g} e^(−RH/{v['rh_scale_percent']:g})"
 SHORT = {"time_constant_s": "τ", "breakdown_field_V_per_m": "E_bd", "q_per_m_uC_per_kg": "(q/m)₀",
-         "hold_force_ratio": "hold ratio", "overlap_exponent": "γ", "coated_fraction": "f_c", "impacts_scale": "n_c"}
+         "hold_force_ratio": "hold ratio", "overlap_exponent": "γ", "coated_fraction": "f_c", "impacts_scale": "n_c",
+         "restitution": "e", "factor": "×", "onset_rh_percent": "onset (% RH)"}
 print("| table | true mechanism (parameters) | found (fitted ± SE) | χ²/dof before → after | ΔAICc to runner-up | held-out σ RMS before → after |")
 print("|---|---|---|---|---|---|")
 for name in sys.argv[1:]:
@@ -43,7 +50,7 @@ for name in sys.argv[1:]:
     a = answers[name]
     true = " + ".join(a["expect"]) or "none"
     if a.get("parameters"):
-        true += " (" + "; ".join(f"{SHORT[k.split('.')[1]]} " + (f"{v['value']:g}" if "value" in v else f"{v['value_at_0']:g} e^(−RH/{v['rh_scale_percent']:g})") for k, v in a["parameters"].items()) + ")"
+        true += " (" + "; ".join(f"{SHORT[k.split('.')[1]]} " + law_text(v) for k, v in a["parameters"].items()) + ")"
     if a.get("note"): true += " — " + a["note"].split(":")[0]
     base = d["baseline"]
     if d["chosen"] is None:
@@ -64,7 +71,7 @@ for name in sys.argv[1:]:
             ps.append(f"{SHORT[p['name']]}{rh} unresolved")
         else:
             r = p.get("range_2se") or [None, None]
-            span = f" [{r[0]:.3g}–{r[1]:.3g}]" if p["log10_standard_error"] is not None and r[0] is not None else ""
+            span = f" [{r[0]:.3g}–{r[1]:.3g}]" if r[0] is not None and r[1] is not None else ""
             ps.append(f"{SHORT[p['name']]}{rh} {p['value']:.3g} ± {p['standard_error']:.2g}{span}")
     found = d["chosen"] + " (" + "; ".join(ps) + ")"
     print(f"| {name} | {true} | {found} | {base['reduced_chi2']:.2f} → {c['reduced_chi2']:.2f} | {runner} | {base['held_out_rms_sigma']:.2f} → {c['held_out_rms_sigma']:.2f} |")

@@ -4,7 +4,9 @@
 // staged in the output folder with the plots.
 #include "diagnose_command.hpp"
 
+#include <algorithm>
 #include <iostream>
+#include <map>
 #include <memory>
 
 #include "calibration_command.hpp"
@@ -12,13 +14,92 @@
 #include "progress.hpp"
 #include "tribo/calibration/dem_correction.hpp"
 #include "tribo/calibration/diagnosis.hpp"
+#include "tribo/calibration/dem_response.hpp"
+#include "tribo/calibration/forward_runs.hpp"
+#include "tribo/calibration/mechanics_candidates.hpp"
+#include "tribo/calibration/response_cache.hpp"
 #include "tribo/calibration/reduced_kinetics.hpp"
 
 namespace tribo::app {
 
+namespace {
+
+// The mechanics candidates asked for: every one for "all", none for "none".
+std::vector<std::string> MechanicsKeywords(const std::vector<std::string>& asked) {
+  std::vector<std::string> out;
+  for (const std::string& k : asked) {
+    if (k == "none") continue;
+    if (k == "all") {
+      for (const auto& spec : calibration::MechanicsRegistry()) out.push_back(spec.keyword);
+      continue;
+    }
+    out.push_back(k);
+  }
+  calibration::CheckMechanicsKeywords(out, "--bed-mechanics");
+  std::sort(out.begin(), out.end());
+  out.erase(std::unique(out.begin(), out.end()), out.end());
+  return out;
+}
+
+// The grids of the mechanics candidates: the coupled DEM at each node (from
+// the cache when it holds the run long enough), and the config's bed on the
+// same packing, the forward model's own run of its first packing.
+std::vector<calibration::MechanicsGrid> MechanicsGrids(const calibration::PreparedCalibration& run,
+                                                       const std::vector<std::string>& keywords, ProgressBars& bars,
+                                                       DiagnoseReport& report) {
+  std::vector<calibration::MechanicsGrid> grids;
+  if (keywords.empty()) return grids;
+  const auto& in = run.inputs;
+  const calibration::ResponseCache cache(run.request.cache_directory);
+  std::vector<calibration::MechanicsRun> runs;
+  for (const std::string& k : keywords)
+    grids.push_back(calibration::PlanMechanicsGrid(in.bed, *calibration::FindMechanics(k),
+                                                   in.table.RelativeHumidities(), in.longest_time_s, runs));
+  const int threads = in.bed.simulation.num_threads;
+  std::size_t done = 0;
+  auto respond = [&](const calibration::MechanicsRun& r) {
+    ++done;
+    const std::string key = calibration::RunKey("tribocal mechanics response 1", run.request.build_id, threads,
+                                                r.condition.Describe() + "\n" + r.details, in.config.source_text);
+    if (std::optional<calibration::ChargingResponse> cached = cache.Load(key); cached && cached->Covers(r.experiment_time_s)) {
+      ++report.mechanics_from_cache;
+      return *cached;
+    }
+    const std::string label = "diagnose: bed mechanics " + std::to_string(done) + "/" + std::to_string(runs.size()) +
+                              " (" + r.details.substr(std::string("mechanics ").size()) + ", " + r.condition.Describe() + ")";
+    const calibration::ChargingResponse response = calibration::WithProgress(
+        bars, label, [&](const auto& on_steps) { return calibration::SimulateMechanicsRun(r, on_steps); });
+    cache.Store(key, response);
+    ++report.mechanics_simulated;
+    return response;
+  };
+  // The config's first packing: the key the forward runs stored it under.
+  std::map<calibration::BedCondition, calibration::ChargingResponse> config;
+  for (const auto& [condition, until] : in.longest_time_s) {
+    const std::string key = calibration::RunKey("tribocal charging response 1", run.request.build_id, threads,
+                                                condition.Describe(), in.config.source_text);
+    std::optional<calibration::ChargingResponse> cached = cache.Load(key);
+    if (!cached || !cached->Covers(until)) {
+      // No cache: simulate it (the same run).
+      calibration::MechanicsRun plain;
+      plain.condition = condition;
+      plain.experiment_time_s = until;
+      plain.bed = in.bed;
+      cached = calibration::WithProgress(bars, "diagnose: bed mechanics reference (" + condition.Describe() + ")",
+                                         [&](const auto& on_steps) { return calibration::SimulateMechanicsRun(plain, on_steps); });
+    }
+    config[condition] = *cached;
+  }
+  calibration::FillMechanicsGrids(grids, runs, respond, config);
+  return grids;
+}
+
+}  // namespace
+
 DiagnoseReport RunDiagnose(const DiagnoseRequest& request) {
   calibration::CheckBaselineBed(dem::ReadBedConfig(request.calibration.config_path));
   calibration::CheckMechanismKeywords(request.mechanisms, "--mechanisms");  // before any run
+  const std::vector<std::string> bed_mechanics = MechanicsKeywords(request.bed_mechanics);
   calibration::CalibrationRequest fit = request.calibration;
   fit.forward_model = "reduced";
   fit.realizations = request.realizations;
@@ -44,6 +125,7 @@ DiagnoseReport RunDiagnose(const DiagnoseRequest& request) {
   options.sigma_trusted = request.sigma_trusted;
   options.keep_all = request.keep_all;
   ProgressBars bars(request.progress);
+  options.mechanics = MechanicsGrids(run, bed_mechanics, bars, report);
   bool fitting = false;
   options.progress = [&](int done, int total, const std::string&) {
     if (!fitting) bars.Begin("diagnose: candidate fits", static_cast<double>(total));

@@ -27,6 +27,10 @@ struct DiagnoseRequest {
   bool sigma_trusted = false;              // --sigma trusted: the quoted sigma are exact (no free scale)
   bool keep_all = false;                   // --keep-all: no reading is set aside as bad
   int realizations = 1;                    // --realizations K: packings per bed condition, their mean replayed
+  // --bed-mechanics: the bed's constants tried as candidates
+  // (calibration::MechanicsRegistry keywords; "all"; empty or "none": none).
+  // Each runs the coupled DEM on a grid of the constant (cached).
+  std::vector<std::string> bed_mechanics = {"all"};
 };
 
 struct DiagnoseReport {
@@ -36,6 +40,7 @@ struct DiagnoseReport {
   std::string chosen;                      // the chosen candidate's name ("" when none)
   int candidates = 0;
   int simulated = 0, from_cache = 0;       // bed records
+  int mechanics_simulated = 0, mechanics_from_cache = 0;  // the mechanics candidates' grid runs
   double fidelity_rms_sigma = -1.0;        // -1: not run
   bool fidelity_flagged = false;
   bool wrote_results = true;

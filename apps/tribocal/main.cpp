@@ -126,6 +126,12 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"free", "trusted"}))
       ->capture_default_str();
   diagnose->add_flag("--keep-all", diag.keep_all, "set no reading aside as bad (they are still listed)");
+  diagnose
+      ->add_option("--bed-mechanics", diag.bed_mechanics,
+                   "the bed's constants tried as candidates: wall_restitution, particle_restitution, friction, "
+                   "capillary_bridges, all or none (each runs the coupled DEM on a grid of the constant, cached)")
+      ->delimiter(',')
+      ->capture_default_str();
   diagnose->add_option("--realizations", diag.realizations, "packings per bed condition (insertion seeds seed..seed+K-1), their mean replayed")
       ->check(CLI::Range(1, 100))
       ->capture_default_str();
@@ -218,6 +224,9 @@ int main(int argc, char** argv) {
       std::printf("diagnose: %s.\n", report.headline.c_str());
       std::printf("diagnose: %d candidates fitted; %d bed record(s) simulated, %d from the cache\n", report.candidates,
                   report.simulated, report.from_cache);
+      if (report.mechanics_simulated + report.mechanics_from_cache > 0)
+        std::printf("diagnose: bed mechanics: %d grid run(s) simulated, %d from the cache\n", report.mechanics_simulated,
+                    report.mechanics_from_cache);
       if (report.fidelity_rms_sigma >= 0.0)
         std::printf("diagnose: fidelity check: the reduced model is %.3g sigma RMS from the coupled DEM at %s's "
                     "parameters%s\n",

@@ -213,6 +213,10 @@ void VisitSamples(Visitor& v, std::vector<dem::BedDiagnostics>& samples) {
   }
   column("held_on_wall", [](const D& d) { return std::int64_t{d.held_on_wall}; },
          [](D& d, std::int64_t x) { d.held_on_wall = static_cast<int>(x); });
+  column("wall_bridges", [](const D& d) { return std::int64_t{d.wall_bridges}; },
+         [](D& d, std::int64_t x) { d.wall_bridges = static_cast<int>(x); });
+  column("stretched_wall_bridges", [](const D& d) { return std::int64_t{d.stretched_wall_bridges}; },
+         [](D& d, std::int64_t x) { d.stretched_wall_bridges = static_cast<int>(x); });
   column("particle_contacts", [](const D& d) { return std::int64_t{d.particle_contacts}; },
          [](D& d, std::int64_t x) { d.particle_contacts = static_cast<int>(x); });
   column("charge_transfers", [](const D& d) { return d.charge_transfers; },

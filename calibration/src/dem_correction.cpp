@@ -8,6 +8,7 @@
 
 #include "tribo/calibration/dem_response.hpp"
 #include "tribo/calibration/forward_runs.hpp"
+#include "tribo/calibration/mechanics_candidates.hpp"
 #include "tribo/calibration/response_cache.hpp"
 #include "tribo/calibration/text.hpp"
 #include "tribo/dem/errors.hpp"
@@ -92,6 +93,50 @@ struct DemRuns {
     }
     return dem;
   }
+
+  // The coupled DEM with a mechanics candidate's fitted constant (per
+  // humidity, or shared; an onset's bridges at the humidities above it) at
+  // the fit's Delta phi: q/m at every reading.
+  std::vector<double> AtMechanics(const CandidateFit& c) const {
+    const MechanicsSpec* spec = FindMechanics(c.name);
+    if (!spec) throw InputError("DEM check: no mechanics candidate '" + c.name + "'");
+    const auto& rows = in.table.rows;
+    std::vector<double> dem(rows.size(), kNan);
+    for (std::size_t h = 0; h < c.rh_percent.size(); ++h) {
+      const double rh = c.rh_percent[h];
+      const FittedParameter& p = c.parameters.at(spec->per_rh ? h : 0);
+      std::map<BedCondition, double> longest;
+      for (const auto& m : rows)
+        if (m.rh_percent == rh) longest[BedCondition::Of(m)] = std::max(longest[BedCondition::Of(m)], m.time_s);
+      DemBed bed = in.bed;
+      // An onset below this humidity bridges it; above, the bed is the config's.
+      const bool bridged = spec->onset && p.value < rh;
+      if (!spec->onset || bridged) spec->apply(bed, p.value);
+      for (const auto& [condition, until] : longest) {
+        const std::string key =
+            RunKey("tribocal diagnose fidelity run 1", build_id, bed.simulation.num_threads,
+                   condition.Describe() + "\nrh " + RoundTripText(rh) + "\ndelta_phi_eV " +
+                       RoundTripText(c.delta_phi_eV[h]) + "\nmechanics " + c.name + " " + RoundTripText(p.value),
+                   in.config.source_text);
+        std::optional<ChargingResponse> run = cache.Load(key);
+        if (!run || !run->Covers(until)) {
+          const ChargeSeries s = WithProgress(
+              progress, "diagnose: coupled DEM, RH " + RoundTripText(rh) + " %, " + condition.Describe(),
+              [&](const auto& on_steps) {
+                return SimulateChargeSeries(bed, condition, c.delta_phi_eV[h], until, rh, on_steps);
+              });
+          run = ChargingResponse{s.time_s, s.q_per_m_uC_per_kg};
+          cache.Store(key, *run);
+        }
+        for (std::size_t i = 0; i < rows.size(); ++i) {
+          const auto& m = rows[i];
+          if (m.rh_percent == rh && !(BedCondition::Of(m) < condition) && !(condition < BedCondition::Of(m)))
+            dem[i] = run->At(m.time_s);
+        }
+      }
+    }
+    return dem;
+  }
 };
 
 // The reduced model at `c` against the DEM's `dem` at every reading of c's humidities.
@@ -134,6 +179,24 @@ DemCorrection CorrectByDem(const CalibrationInputs& in, const ReducedChargingMod
   const CandidateFit& chosen = r.candidates[static_cast<std::size_t>(r.chosen)];
   DemCorrection out;
   out.candidate = chosen.name;
+  if (chosen.kind == "mechanics") {
+    // A mechanics candidate interpolates the coupled DEM's own responses, so
+    // there is no reduced model to correct: the check is the DEM at the
+    // fitted constant against the interpolation (the grid's scatter, and the
+    // packings' when the model has several).
+    const std::vector<double> dem = dem_runs.AtMechanics(chosen);
+    out.before = out.after = CandidateFidelity(in.table, chosen, dem, sigma, options.fidelity);
+    out.corrected = chosen;
+    const double threshold = options.fidelity.threshold_rms_sigma;
+    out.lines.push_back("");
+    out.lines.push_back("Fidelity check: the coupled DEM at " + out.candidate + "'s fitted values differs from the "
+                        "interpolation of its grid by " + Rounded(RmsOrMinusOne(out.after)) + " sigma RMS" +
+                        (out.after.flagged ? " (above " + RoundTripText(threshold) +
+                                                 ": the grid does not resolve the constant's effect here)"
+                                           : " (below " + RoundTripText(threshold) + ")") +
+                        "; a mechanics candidate is not corrected (its grid is the coupled DEM's).");
+    return out;
+  }
   // The difference depends on the parameters it was taken at, so it is taken
   // again at the newest parameters while the DEM still differs by more than
   // the threshold or a parameter moved by more than largest_move standard

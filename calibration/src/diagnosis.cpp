@@ -16,6 +16,7 @@
 #include "tribo/calibration/detail/diagnosis_report.hpp"
 #include "tribo/calibration/detail/diagnosis_verdict.hpp"
 #include "tribo/calibration/detail/diagnosis_weights.hpp"
+#include "tribo/calibration/detail/mechanics_fit.hpp"
 #include "tribo/calibration/detail/mechanism_detectability.hpp"
 #include "tribo/calibration/detail/residual_map.hpp"
 #include "tribo/calibration/text.hpp"
@@ -173,7 +174,8 @@ Pass DiagnoseWeighed(const ExperimentTable& table, const ReducedChargingModel& m
     if (options.mechanisms.empty() ||
         std::find(options.mechanisms.begin(), options.mechanisms.end(), spec.keyword) != options.mechanisms.end())
       singles.push_back({spec.keyword});
-  const int total = 1 + static_cast<int>(singles.size()) + (options.pairs ? static_cast<int>(singles.size()) - 1 : 0);
+  const int total = 1 + static_cast<int>(singles.size() + options.mechanics.size()) +
+                    (options.pairs ? static_cast<int>(singles.size()) - 1 : 0);
   int done = 0;
   auto tick = [&](const std::string& what) {
     ++done;
@@ -206,6 +208,21 @@ Pass DiagnoseWeighed(const ExperimentTable& table, const ReducedChargingModel& m
     return fit;
   };
   for (const auto& k : singles) report.candidates.push_back(fit_one(k));
+  // The bed's mechanics: each constant refitted on its grid of responses.
+  std::vector<detail::MechanicsCandidate> mechanics;
+  mechanics.reserve(options.mechanics.size());
+  for (const MechanicsGrid& g : options.mechanics) {
+    mechanics.emplace_back(L, model, g);
+    CandidateFit fit = detail::FitMechanics(mechanics.back(), L, all);
+    detail::Score(fit, &report.baseline, w);
+    tick(fit.name);
+    report.candidates.push_back(std::move(fit));
+  }
+  auto mechanics_of = [&](const CandidateFit& fit) -> const detail::MechanicsCandidate* {
+    for (const auto& m : mechanics)
+      if (fit.kind == "mechanics" && m.grid().keyword == fit.name) return &m;
+    return nullptr;
+  };
   auto by_aicc = [](const CandidateFit& a, const CandidateFit& b) { return a.aicc < b.aicc; };
   std::sort(report.candidates.begin(), report.candidates.end(), by_aicc);
 
@@ -220,9 +237,10 @@ Pass DiagnoseWeighed(const ExperimentTable& table, const ReducedChargingModel& m
   }
 
   // Detection rests on the single mechanisms.
-  pass.detection = detail::DetectMismatch(report, singles.size(), options);
+  pass.detection = detail::DetectMismatch(report, singles.size() + mechanics.size(), options);
   const detail::Detection& detection = pass.detection;
-  report.pairs_tried = detail::PairsWanted(detection, report, options);
+  // Pairs are of charge mechanisms: the best one with each of the others.
+  report.pairs_tried = detail::PairsWanted(detection, report, options) && report.candidates.front().kind == "charging";
   if (!report.pairs_tried) {
     done = total;
     if (options.progress) options.progress(done, total, "");
@@ -234,7 +252,8 @@ Pass DiagnoseWeighed(const ExperimentTable& table, const ReducedChargingModel& m
     // same area) are not paired.
     const std::string first = report.candidates.front().mechanisms[0];
     std::vector<std::string> others;
-    for (std::size_t k = 1; k < report.candidates.size(); ++k) others.push_back(report.candidates[k].mechanisms[0]);
+    for (std::size_t k = 1; k < report.candidates.size(); ++k)
+      if (report.candidates[k].kind == "charging") others.push_back(report.candidates[k].mechanisms[0]);
     for (const std::string& other : others) {
       if (!detail::CanBePaired(first, other)) {
         tick("(two " + dem::FindMechanism(first)->exclusive_group + "s: not paired)");
@@ -270,10 +289,16 @@ Pass DiagnoseWeighed(const ExperimentTable& table, const ReducedChargingModel& m
       if (!named && options.held_out_candidates >= 0 && k >= static_cast<std::size_t>(options.held_out_candidates))
         continue;
       CandidateFit& fit = report.candidates[k];
+      if (const detail::MechanicsCandidate* m = mechanics_of(fit)) {
+        fit.held_out_rms_sigma = detail::MechanicsHeldOutError(*m, L);
+        continue;
+      }
       const Candidate c(L, model, fit.mechanisms);
       fit.held_out_rms_sigma = detail::HeldOutError(c, L, detail::SolutionOf(c, L, fit));
     }
-  if (report.verdict == Verdict::kExplained) {
+  // (A mechanics candidate's profile ranges come with its fit.)
+  if (report.verdict == Verdict::kExplained &&
+      report.candidates[static_cast<std::size_t>(report.chosen)].kind == "charging") {
     CandidateFit& fit = report.candidates[static_cast<std::size_t>(report.chosen)];
     const Candidate cand(L, model, fit.mechanisms);
     detail::ProfileRanges(cand, detail::SolutionOf(cand, L, fit), L, fit);

@@ -10,6 +10,7 @@
 #include <utility>
 
 #include "tribo/calibration/detail/diagnosis_weights.hpp"
+#include "tribo/calibration/mechanics_candidates.hpp"
 #include "tribo/dem/charge_mechanisms.hpp"
 
 namespace tribo::calibration::detail {
@@ -89,8 +90,9 @@ std::string LocationText(const Layout& L, const std::vector<ResidualCell>& map) 
 }
 
 std::string SignatureOf(const std::string& keyword) {
-  const dem::MechanismSpec* spec = dem::FindMechanism(keyword);
-  return spec ? spec->signature : keyword;
+  if (const dem::MechanismSpec* spec = dem::FindMechanism(keyword)) return spec->signature;
+  if (const MechanicsSpec* spec = FindMechanics(keyword)) return spec->signature;
+  return keyword;
 }
 
 std::string ParameterText(const CandidateFit& fit) {
@@ -192,7 +194,9 @@ void ExplainVerdict(const Layout& L, const Detection& detection, int attempt, co
                        ParameterText(c) + "; chi^2/dof " + Num(b.reduced_chi2()) + " -> " + Num(c.reduced_chi2()) + ".";
     return;
   }
-  report.headline = "Missing physics: " + c.name + " (chi^2/dof " + Num(b.reduced_chi2()) + " -> " +
+  // Which kind of physics: the charging, or the bed's mechanics.
+  report.headline = std::string("Missing physics (") + (c.kind == "mechanics" ? "the bed's mechanics" : "charging") +
+                    "): " + c.name + " (chi^2/dof " + Num(b.reduced_chi2()) + " -> " +
                     Num(c.reduced_chi2()) + ")";
   if (c.p_value < options.acceptable_p_value && !report.sigma_note.empty())
     report.headline += "; its residuals carry no structure, so " + report.sigma_note;

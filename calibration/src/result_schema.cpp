@@ -386,6 +386,7 @@ json CandidateRecord(const CandidateFit& c, double baseline_aicc) {
     cov.push_back(row);
   }
   return {{"name", c.name},
+          {"kind", c.kind},
           {"mechanisms", c.mechanisms},
           {"chi2", c.chi2},
           {"readings", c.readings},

@@ -127,6 +127,9 @@ std::vector<Column> Columns() {
       {"discharged_charge_C", "C", [](const BedDiagnostics& d) { return d.charge_ledger.discharged_C; }},
       {"grounded_charge_C", "C", [](const BedDiagnostics& d) { return d.charge_ledger.grounded_C; }},
       {"held_on_wall", "1", [](const BedDiagnostics& d) { return static_cast<double>(d.held_on_wall); }},
+      {"wall_bridges", "1", [](const BedDiagnostics& d) { return static_cast<double>(d.wall_bridges); }},
+      {"stretched_wall_bridges", "1",
+       [](const BedDiagnostics& d) { return static_cast<double>(d.stretched_wall_bridges); }},
   };
   for (int w = 0; w < kNumWalls; ++w) {
     static const std::string contacts[] = {"base_contacts", "lid_contacts", "side_contacts"};

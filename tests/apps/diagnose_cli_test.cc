@@ -21,7 +21,8 @@ TEST(DiagnoseCli, TheBundledTableHasNoMissingPhysics) {
   const RunResult r = RunTribocalCommand(
       tmp, "diagnose",
       {source + "/data/tables/default_experiment.csv", "-c", source + "/data/configs/calibration_bed.toml", "-o", out,
-       "--cache", TRIBOCAL_TEST_CACHE_DIR "/diagnose_records", "--threads", "2", "-q", "--no-plot"});
+       "--cache", TRIBOCAL_TEST_CACHE_DIR "/diagnose_records", "--threads", "2", "-q", "--no-plot", "--bed-mechanics",
+       "none"});  // with them: tests/slow/concealed_diagnosis_test.cc
   ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_NE(r.out.find("diagnose: No missing physics detected"), std::string::npos) << r.out;
   const auto d = nlohmann::json::parse(ReadText(out + "/diagnosis.json"));
@@ -58,6 +59,23 @@ TEST(DiagnoseCli, RefusesAnUnknownMechanismBeforeAnyRun) {
       << r.err;
   EXPECT_FALSE(fs::exists(out));
   EXPECT_TRUE(!fs::exists(cache) || fs::is_empty(cache));  // nothing simulated
+}
+
+TEST(DiagnoseCli, RefusesAnUnknownBedMechanicsCandidateBeforeAnyRun) {
+  const std::string source = TRIBOCAL_SOURCE_DIR;
+  TempFolder tmp;
+  const std::string out = (tmp.root() / "diagnosis").string(), cache = (tmp.root() / "cache").string();
+  const RunResult r = RunTribocalCommand(
+      tmp, "diagnose",
+      {source + "/data/concealed/c01.csv", "-c", source + "/data/configs/calibration_bed.toml", "-o", out, "--cache",
+       cache, "--bed-mechanics", "friction,stickiness", "-q"});
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("--bed-mechanics: no mechanics candidate 'stickiness'; there are wall_restitution, "
+                       "particle_restitution, friction, capillary_bridges"),
+            std::string::npos)
+      << r.err;
+  EXPECT_FALSE(fs::exists(out));
+  EXPECT_TRUE(!fs::exists(cache) || fs::is_empty(cache));
 }
 
 TEST(DiagnoseCli, RefusesAnUnknownSigmaModeBeforeAnyRun) {

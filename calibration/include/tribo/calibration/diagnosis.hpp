@@ -44,6 +44,7 @@
 
 #include "tribo/calibration/error_model.hpp"
 #include "tribo/calibration/experiment_table.hpp"
+#include "tribo/calibration/mechanics_candidates.hpp"
 #include "tribo/calibration/reduced_kinetics.hpp"
 #include "tribo/calibration/statistics.hpp"
 #include "tribo/dem/charge_mechanisms.hpp"
@@ -91,6 +92,11 @@ struct DiagnosisOptions {
   double pairs_below_p_value = 0.05;
   // The mechanisms tried (registry keywords); empty: every one.
   std::vector<std::string> mechanisms;
+  // Candidates of the bed's mechanics (mechanics_candidates.hpp), each with
+  // its grid's responses filled: fitted and ranked with the mechanisms, and
+  // counted among the singles of the detection's Bonferroni. Empty: the
+  // bed's mechanics is taken as the config's.
+  std::vector<MechanicsGrid> mechanics;
   // The quoted sigma are taken as exact (--sigma trusted): the baseline's
   // chi^2 alone detects a mismatch and improvements are likelihood-ratio
   // tests. By default their common scale is a nuisance: a mechanism is named
@@ -159,7 +165,11 @@ struct FittedParameter {
 };
 
 struct CandidateFit {
-  std::string name;                  // "baseline", "leakage", "leakage+initial_charge"
+  std::string name;                  // "baseline", "leakage", "leakage+initial_charge", "wall_restitution"
+  // "charging": the baseline bed with mechanisms of the charge registry;
+  // "mechanics": the baseline charging on a bed whose mechanics differs
+  // (mechanics_candidates.hpp; `mechanisms` then holds its keyword).
+  std::string kind = "charging";
   std::vector<std::string> mechanisms;
   std::vector<double> rh_percent;    // the table's humidities, ascending
   std::vector<double> delta_phi_eV, delta_phi_se_eV;  // per humidity
