@@ -390,7 +390,7 @@ std::vector<BadInput> BadInputs() {
         "young_modulus_Pa"},
        {"particles", "colour"}},
       {"UnknownTable", [](ConfigText& c, const TempFolder&) { c.Set("foo", "x", "1"); return true; },
-       {"unknown table [foo]; allowed: charging, contact.particle_particle"}, {"foo", ""}},
+       {"unknown table [foo]; allowed: charging, contact.capillary, contact.particle_particle"}, {"foo", ""}},
       {"MissingCount", [](ConfigText& c, const TempFolder&) { c.Remove("particles", "count"); return true; },
        {"missing key particles.count", "integer >= 1"}, {}},
       {"PoissonRatioOutOfRange",
