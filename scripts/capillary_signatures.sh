@@ -26,15 +26,16 @@ for mass in 0.5 1.0; do
         -e "s#^directory = .*#directory = \"out_${mass}_${cap}_${rh}\"#" data/configs/calibration_bed.toml > "$cfg"
     if [ "$cap" = on ]; then printf '\n[contact.capillary]\nenabled = true\nrelative_humidity_percent = %s\n' "$rh" >> "$cfg"; fi
     "$bin" simulate -q --no-plot "$cfg" > /dev/null
-    awk -F, -v mass="$mass" -v cap="$cap" -v rh="$rh" '
+    # The sphere count the run inserted (its summary.json).
+    spheres=$(python3 -c "import json,sys; print(json.load(open(sys.argv[1]))['num_particles'])" \
+              "$work/out_${mass}_${cap}_${rh}/summary.json")
+    awk -F, -v mass="$mass" -v cap="$cap" -v rh="$rh" -v spheres="$spheres" '
       NR == 1 { for (i = 1; i <= NF; ++i) col[$i] = i; next }
       { t[NR] = $col["vibration_time_s"]; base[NR] = $col["base_impacts_total"]; side[NR] = $col["side_impacts_total"];
         lid[NR] = $col["lid_impacts_total"];
         speed[NR] = $col["mean_wall_impact_speed_m_per_s"]; bridges[NR] = $col["wall_bridges"]; q[NR] = $col["q_per_m_uC_per_kg"];
         n = NR; if (t[NR] == 0) start = NR }
       END {
-        # The particle count: the collected mass over one sphere (950 kg/m^3, r 0.5 mm).
-        spheres = mass * 1e-3 / (950 * 4 / 3 * 3.14159265358979 * 0.5e-3 ^ 3)
         span = t[n] - t[start]
         # The mean impact speed of the vibration phase alone (the column is cumulative from the start).
         all_n = base[n] + lid[n] + side[n]; all_s = base[start] + lid[start] + side[start]

@@ -5,6 +5,7 @@
 #include "diagnose_command.hpp"
 
 #include <algorithm>
+#include <cmath>
 #include <iostream>
 #include <map>
 #include <memory>
@@ -148,10 +149,8 @@ DiagnoseReport RunDiagnose(const DiagnoseRequest& request) {
     correction = calibration::CorrectByDem(run.inputs, model, r, options, bars, dem);
     report.fidelity_rms_sigma = correction->after.readings.empty() ? -1.0 : correction->after.rms_sigma;
     report.fidelity_flagged = correction->after.flagged;
-    if (report.fidelity_flagged)
-      std::cerr << "tribocal: warning: the reduced model differs from the coupled DEM by " << report.fidelity_rms_sigma
-                << " sigma RMS at the chosen model's corrected parameters (above "
-                << correction->after.threshold_rms_sigma << "): see diagnosis.h5\n";
+    if (std::isfinite(correction->expected_rms_sigma)) report.fidelity_expected_rms_sigma = correction->expected_rms_sigma;
+    if (report.fidelity_flagged) std::cerr << "tribocal: warning: " << correction->flag << " (diagnosis.h5)\n";
   }
 
   WriteResultFiles(folder, calibration::DiagnosisResultFiles(run, r, correction));

@@ -43,6 +43,9 @@ struct DiagnoseReport {
   int mechanics_simulated = 0, mechanics_from_cache = 0;  // the mechanics candidates' grid runs
   double fidelity_rms_sigma = -1.0;        // -1: not run
   bool fidelity_flagged = false;
+  // A mechanics candidate chosen: its check is against the interpolation of
+  // its grid, and this is the RMS the grid's trajectory noise predicts.
+  double fidelity_expected_rms_sigma = -1.0;
   bool wrote_results = true;
 };
 

@@ -227,7 +227,12 @@ int main(int argc, char** argv) {
       if (report.mechanics_simulated + report.mechanics_from_cache > 0)
         std::printf("diagnose: bed mechanics: %d grid run(s) simulated, %d from the cache\n", report.mechanics_simulated,
                     report.mechanics_from_cache);
-      if (report.fidelity_rms_sigma >= 0.0)
+      if (report.fidelity_rms_sigma >= 0.0 && report.fidelity_expected_rms_sigma >= 0.0)
+        std::printf("diagnose: fidelity check: the coupled DEM at %s's fitted values is %.3g sigma RMS from its grid's "
+                    "interpolation (its trajectory noise predicts %.3g)%s\n",
+                    report.chosen.c_str(), report.fidelity_rms_sigma, report.fidelity_expected_rms_sigma,
+                    report.fidelity_flagged ? " (flagged)" : "");
+      else if (report.fidelity_rms_sigma >= 0.0)
         std::printf("diagnose: fidelity check: the reduced model is %.3g sigma RMS from the coupled DEM at %s's "
                     "parameters%s\n",
                     report.fidelity_rms_sigma, report.chosen.c_str(), report.fidelity_flagged ? " (above 0.5: flagged)" : "");

@@ -51,45 +51,54 @@ struct DemRuns {
   const std::string& build_id;
   Progress& progress;
 
-  // The coupled DEM at a fit's parameters for every bed condition of the
-  // humidities `at` (all when empty), each run kept in the cache: q/m at the
-  // table's readings there (NaN at the others).
-  std::vector<double> AtFit(const CandidateFit& c, const std::vector<std::size_t>& at = {}) const {
+  // The coupled DEM of `bed` at humidity c.rh_percent[h] and the fit's Delta
+  // phi there, for every bed condition the table has at that humidity, each
+  // run kept in the cache under `settings` (what, besides the config, makes
+  // the bed differ): q/m written into `dem` at those readings.
+  void RunHumidity(const CandidateFit& c, std::size_t h, const DemBed& bed, const std::string& settings,
+                   std::vector<double>& dem) const {
     const auto& rows = in.table.rows;
-    std::vector<double> dem(rows.size(), kNan);
+    const double rh = c.rh_percent[h];
+    std::map<BedCondition, double> longest;
+    for (const auto& m : rows)
+      if (m.rh_percent == rh) longest[BedCondition::Of(m)] = std::max(longest[BedCondition::Of(m)], m.time_s);
+    for (const auto& [condition, until] : longest) {
+      const std::string key =
+          RunKey("tribocal diagnose fidelity run 1", build_id, bed.simulation.num_threads,
+                 condition.Describe() + "\nrh " + RoundTripText(rh) + "\ndelta_phi_eV " +
+                     RoundTripText(c.delta_phi_eV[h]) + "\n" + settings,
+                 in.config.source_text);
+      std::optional<ChargingResponse> run = cache.Load(key);
+      if (!run || !run->Covers(until)) {
+        const ChargeSeries s = WithProgress(
+            progress, "diagnose: coupled DEM, RH " + RoundTripText(rh) + " %, " + condition.Describe(),
+            [&](const auto& on_steps) {
+              return SimulateChargeSeries(bed, condition, c.delta_phi_eV[h], until, rh, on_steps);
+            });
+        run = ChargingResponse{s.time_s, s.q_per_m_uC_per_kg};
+        cache.Store(key, *run);
+      }
+      for (std::size_t i = 0; i < rows.size(); ++i) {
+        const auto& m = rows[i];
+        if (m.rh_percent == rh && !(BedCondition::Of(m) < condition) && !(condition < BedCondition::Of(m)))
+          dem[i] = run->At(m.time_s);
+      }
+    }
+  }
+
+  // The coupled DEM at a fit's parameters for every bed condition of the
+  // humidities `at` (all when empty): q/m at the table's readings there (NaN
+  // at the others).
+  std::vector<double> AtFit(const CandidateFit& c, const std::vector<std::size_t>& at = {}) const {
+    std::vector<double> dem(in.table.rows.size(), kNan);
     for (std::size_t h = 0; h < c.rh_percent.size(); ++h) {
       if (!at.empty() && std::find(at.begin(), at.end(), h) == at.end()) continue;
-      const double rh = c.rh_percent[h];
-      std::map<BedCondition, double> longest;
-      for (const auto& m : rows)
-        if (m.rh_percent == rh) longest[BedCondition::Of(m)] = std::max(longest[BedCondition::Of(m)], m.time_s);
       DemBed bed = in.bed;
       bed.mechanisms = c.SettingsAt(h);
       std::string values;
       for (const auto& m : c.values[h])
         for (const double v : m) values.append(" ").append(RoundTripText(v));
-      for (const auto& [condition, until] : longest) {
-        const std::string key =
-            RunKey("tribocal diagnose fidelity run 1", build_id, bed.simulation.num_threads,
-                   condition.Describe() + "\nrh " + RoundTripText(rh) + "\ndelta_phi_eV " +
-                       RoundTripText(c.delta_phi_eV[h]) + "\nmechanisms " + c.name + values,
-                   in.config.source_text);
-        std::optional<ChargingResponse> run = cache.Load(key);
-        if (!run || !run->Covers(until)) {
-          const ChargeSeries s = WithProgress(
-              progress, "diagnose: coupled DEM, RH " + RoundTripText(rh) + " %, " + condition.Describe(),
-              [&](const auto& on_steps) {
-                return SimulateChargeSeries(bed, condition, c.delta_phi_eV[h], until, rh, on_steps);
-              });
-          run = ChargingResponse{s.time_s, s.q_per_m_uC_per_kg};
-          cache.Store(key, *run);
-        }
-        for (std::size_t i = 0; i < rows.size(); ++i) {
-          const auto& m = rows[i];
-          if (m.rh_percent == rh && !(BedCondition::Of(m) < condition) && !(condition < BedCondition::Of(m)))
-            dem[i] = run->At(m.time_s);
-        }
-      }
+      RunHumidity(c, h, bed, "mechanisms " + c.name + values, dem);
     }
     return dem;
   }
@@ -100,40 +109,14 @@ struct DemRuns {
   std::vector<double> AtMechanics(const CandidateFit& c) const {
     const MechanicsSpec* spec = FindMechanics(c.name);
     if (!spec) throw InputError("DEM check: no mechanics candidate '" + c.name + "'");
-    const auto& rows = in.table.rows;
-    std::vector<double> dem(rows.size(), kNan);
+    std::vector<double> dem(in.table.rows.size(), kNan);
     for (std::size_t h = 0; h < c.rh_percent.size(); ++h) {
-      const double rh = c.rh_percent[h];
       const FittedParameter& p = c.parameters.at(spec->per_rh ? h : 0);
-      std::map<BedCondition, double> longest;
-      for (const auto& m : rows)
-        if (m.rh_percent == rh) longest[BedCondition::Of(m)] = std::max(longest[BedCondition::Of(m)], m.time_s);
       DemBed bed = in.bed;
       // An onset below this humidity bridges it; above, the bed is the config's.
-      const bool bridged = spec->onset && p.value < rh;
+      const bool bridged = spec->onset && p.value < c.rh_percent[h];
       if (!spec->onset || bridged) spec->apply(bed, p.value);
-      for (const auto& [condition, until] : longest) {
-        const std::string key =
-            RunKey("tribocal diagnose fidelity run 1", build_id, bed.simulation.num_threads,
-                   condition.Describe() + "\nrh " + RoundTripText(rh) + "\ndelta_phi_eV " +
-                       RoundTripText(c.delta_phi_eV[h]) + "\nmechanics " + c.name + " " + RoundTripText(p.value),
-                   in.config.source_text);
-        std::optional<ChargingResponse> run = cache.Load(key);
-        if (!run || !run->Covers(until)) {
-          const ChargeSeries s = WithProgress(
-              progress, "diagnose: coupled DEM, RH " + RoundTripText(rh) + " %, " + condition.Describe(),
-              [&](const auto& on_steps) {
-                return SimulateChargeSeries(bed, condition, c.delta_phi_eV[h], until, rh, on_steps);
-              });
-          run = ChargingResponse{s.time_s, s.q_per_m_uC_per_kg};
-          cache.Store(key, *run);
-        }
-        for (std::size_t i = 0; i < rows.size(); ++i) {
-          const auto& m = rows[i];
-          if (m.rh_percent == rh && !(BedCondition::Of(m) < condition) && !(condition < BedCondition::Of(m)))
-            dem[i] = run->At(m.time_s);
-        }
-      }
+      RunHumidity(c, h, bed, "mechanics " + c.name + " " + RoundTripText(p.value), dem);
     }
     return dem;
   }
@@ -184,17 +167,38 @@ DemCorrection CorrectByDem(const CalibrationInputs& in, const ReducedChargingMod
     // there is no reduced model to correct: the check is the DEM at the
     // fitted constant against the interpolation (the grid's scatter, and the
     // packings' when the model has several).
+    // That DEM run is one more chaotic trajectory, so it differs from the
+    // interpolation by the grid's own scatter at least: the check flags only
+    // a difference beyond twice what that scatter predicts.
     const std::vector<double> dem = dem_runs.AtMechanics(chosen);
-    out.before = out.after = CandidateFidelity(in.table, chosen, dem, sigma, options.fidelity);
+    out.before = CandidateFidelity(in.table, chosen, dem, sigma, options.fidelity);
+    double expected = 0.0;
+    int counted = 0;
+    for (std::size_t i = 0; i < dem.size() && i < chosen.grid_scatter_uC_per_kg.size(); ++i)
+      if (std::isfinite(dem[i])) {
+        const double e = std::sqrt(1.5) * chosen.grid_scatter_uC_per_kg[i] / sigma[i];
+        expected += e * e;
+        ++counted;
+      }
+    out.expected_rms_sigma = counted > 0 ? std::sqrt(expected / counted) : 0.0;
+    out.before.flagged = out.before.flagged && out.before.rms_sigma > 2.0 * out.expected_rms_sigma;
+    out.after = out.before;
     out.corrected = chosen;
     const double threshold = options.fidelity.threshold_rms_sigma;
+    const std::string expected_text = "the grid's own trajectory noise predicts " + Rounded(out.expected_rms_sigma);
     out.lines.push_back("");
     out.lines.push_back("Fidelity check: the coupled DEM at " + out.candidate + "'s fitted values differs from the "
-                        "interpolation of its grid by " + Rounded(RmsOrMinusOne(out.after)) + " sigma RMS" +
-                        (out.after.flagged ? " (above " + RoundTripText(threshold) +
+                        "interpolation of its grid by " + Rounded(RmsOrMinusOne(out.after)) + " sigma RMS (" +
+                        expected_text + "; " +
+                        (out.after.flagged ? "above it twice and above " + RoundTripText(threshold) +
                                                  ": the grid does not resolve the constant's effect here)"
-                                           : " (below " + RoundTripText(threshold) + ")") +
+                                           : "flagged only above twice that and above " + RoundTripText(threshold) + ")") +
                         "; a mechanics candidate is not corrected (its grid is the coupled DEM's).");
+    if (out.after.flagged)
+      out.flag = "Fidelity flag: the coupled DEM at " + out.candidate + "'s fitted values differs from the "
+                 "interpolation of its grid by " + Rounded(out.after.rms_sigma) + " sigma RMS, more than twice the " +
+                 Rounded(out.expected_rms_sigma) + " its trajectory noise predicts: the fitted constant is not "
+                 "resolved by the grid.";
     return out;
   }
   // The difference depends on the parameters it was taken at, so it is taken
@@ -288,6 +292,10 @@ DemCorrection CorrectByDem(const CalibrationInputs& in, const ReducedChargingMod
                                                ": the reduced model is not to be trusted here)"
                                          : " (below " + RoundTripText(threshold) + ")") +
                       ".");
+  if (out.after.flagged)
+    out.flag = "Fidelity flag: at the chosen model's corrected parameters the coupled DEM still differs from the "
+               "reduced model by " + Rounded(out.after.rms_sigma) + " sigma RMS (above " + RoundTripText(threshold) +
+               "): this verdict rests on a reduced model not to be trusted here.";
   return out;
 }
 

@@ -213,7 +213,7 @@ Pass DiagnoseWeighed(const ExperimentTable& table, const ReducedChargingModel& m
   mechanics.reserve(options.mechanics.size());
   for (const MechanicsGrid& g : options.mechanics) {
     mechanics.emplace_back(L, model, g);
-    CandidateFit fit = detail::FitMechanics(mechanics.back(), L, all);
+    CandidateFit fit = detail::FitMechanics(mechanics.back(), L, all, &w);
     detail::Score(fit, &report.baseline, w);
     tick(fit.name);
     report.candidates.push_back(std::move(fit));

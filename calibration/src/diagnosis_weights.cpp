@@ -66,6 +66,33 @@ void AddPackingScatter(const Layout& L, const ReducedChargingModel& model, Readi
     num[static_cast<std::size_t>(L.h[i])] += w * a * L.y[i];
     den[static_cast<std::size_t>(L.h[i])] += w * a * a;
   }
+  // The deviations' correlation between two of a condition's times: their
+  // mean product over pairs of times, over their mean square.
+  double products = 0.0, squares = 0.0, pairs = 0.0, count = 0.0;
+  for (std::size_t c = 0; c < L.conditions.size(); ++c) {
+    const auto it = runs.find(L.conditions[c]);
+    if (it == runs.end()) continue;
+    const ChargingResponse& m = mean.at(L.conditions[c]);
+    const ChargingResponse& v = variance.at(L.conditions[c]);
+    const std::vector<double>& times = L.times[c];
+    for (const ChargingResponse& run : it->second) {
+      std::vector<double> z;
+      for (const double t : times) {
+        const double sd = std::sqrt(std::max(0.0, v.At(t)));
+        z.push_back(sd > 0.0 ? (run.At(t) - m.At(t)) / sd : 0.0);
+      }
+      for (std::size_t a = 0; a < z.size(); ++a) {
+        squares += z[a] * z[a];
+        count += 1.0;
+        for (std::size_t b = a + 1; b < z.size(); ++b) {
+          products += z[a] * z[b];
+          pairs += 1.0;
+        }
+      }
+    }
+  }
+  if (pairs > 0.0 && squares > 0.0)
+    weights.packing_series_correlation = std::clamp((products / pairs) / (squares / count), 0.0, 0.95);
   weights.packing_sigma_uC_per_kg.assign(L.n(), 0.0);
   for (std::size_t i = 0; i < L.n(); ++i) {
     const auto v = variance.find(L.conditions[static_cast<std::size_t>(L.c[i])]);

@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <map>
 
 #include "tribo/calibration/statistics.hpp"
 #include "tribo/calibration/text.hpp"
@@ -34,13 +35,14 @@ std::vector<double> HermiteSlopes(const std::vector<double>& x, const std::vecto
   return d;
 }
 
-// The interpolant and its derivative at u (clamped into the nodes' span).
-std::pair<double, double> Hermite(const std::vector<double>& x, const std::vector<double>& y, double u) {
+// The interpolant with node slopes d (HermiteSlopes) and its derivative at u
+// (clamped into the nodes' span).
+std::pair<double, double> Hermite(const std::vector<double>& x, const std::vector<double>& y,
+                                  const std::vector<double>& d, double u) {
   if (x.size() == 1) return {y[0], 0.0};
   u = std::clamp(u, x.front(), x.back());
   std::size_t k = static_cast<std::size_t>(std::upper_bound(x.begin(), x.end(), u) - x.begin());
   k = std::clamp<std::size_t>(k, 1, x.size() - 1) - 1;
-  const std::vector<double> d = HermiteSlopes(x, y);
   const double h = x[k + 1] - x[k], s = (u - x[k]) / h;
   const double h00 = (1 + 2 * s) * (1 - s) * (1 - s), h10 = s * (1 - s) * (1 - s), h01 = s * s * (3 - 2 * s),
                h11 = s * s * (s - 1);
@@ -51,17 +53,16 @@ std::pair<double, double> Hermite(const std::vector<double>& x, const std::vecto
 }
 
 // Delta phi in closed form over the readings `of` (active ones) for the
-// responses s, and the chi^2 it leaves.
+// responses s, and the chi^2 it leaves (weighed by sigma alone).
 struct Projected {
   double phi = 0.0, chi2 = 0.0, curvature = 0.0;  // curvature: sum s^2 / sigma^2
 };
 Projected Project(const Layout& L, const std::vector<std::size_t>& of, const std::vector<char>& active,
-                  const std::vector<double>& s, const std::vector<double>* sigma = nullptr) {
-  const std::vector<double>& sig = sigma ? *sigma : L.sigma;
+                  const std::vector<double>& s) {
   double sy = 0.0, ss = 0.0;
   for (const std::size_t i : of) {
     if (!active[i]) continue;
-    const double w = 1.0 / (sig[i] * sig[i]);
+    const double w = 1.0 / (L.sigma[i] * L.sigma[i]);
     sy += w * s[i] * L.y[i];
     ss += w * s[i] * s[i];
   }
@@ -70,7 +71,7 @@ Projected Project(const Layout& L, const std::vector<std::size_t>& of, const std
   p.curvature = ss;
   for (const std::size_t i : of) {
     if (!active[i]) continue;
-    const double d = (p.phi * s[i] - L.y[i]) / sig[i];
+    const double d = (p.phi * s[i] - L.y[i]) / L.sigma[i];
     p.chi2 += d * d;
   }
   return p;
@@ -154,7 +155,16 @@ MechanicsCandidate::MechanicsCandidate(const Layout& L, const ReducedChargingMod
   const double hi = spec_->log_scale ? std::log10(spec_->upper) : spec_->upper;
   lower_ = std::max(lo, x_.front());
   upper_ = std::min(hi, x_.back());
+  // Each reading's interpolant, once: its node values and slopes.
+  node_shift_.assign(n, std::vector<double>(x_.size()));
+  node_slope_.resize(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    for (std::size_t k = 0; k < x_.size(); ++k) node_shift_[i][k] = shift_[k][i];
+    node_slope_[i] = HermiteSlopes(x_, node_shift_[i]);
+  }
   if (x_.size() < 3) return;
+  // The leave-one-out errors of the interior nodes, per node and reading.
+  std::vector<std::vector<double>> left_out(x_.size() - 2, std::vector<double>(n, 0.0));
   scatter_.assign(n, 0.0);
   for (std::size_t i = 0; i < n; ++i) {
     double sum = 0.0;
@@ -165,23 +175,39 @@ MechanicsCandidate::MechanicsCandidate(const Layout& L, const ReducedChargingMod
           x.push_back(x_[j]);
           y.push_back(shift_[j][i]);
         }
-      const double e = shift_[k][i] - Hermite(x, y, x_[k]).first;
+      const double e = shift_[k][i] - Hermite(x, y, HermiteSlopes(x, y), x_[k]).first;
+      left_out[k - 1][i] = e;
       sum += e * e;
     }
     scatter_[i] = std::sqrt(sum / static_cast<double>(x_.size() - 2) / 1.5);
   }
+  // Their correlation between two times of one bed condition: the mean
+  // product of the scaled errors over those pairs, over their mean square.
+  // (Every humidity holds the same grid responses, so a pair at one time is
+  // left out: it is the same error twice.)
+  double products = 0.0, squares = 0.0, pairs = 0.0, readings = 0.0;
+  for (const auto& e : left_out)
+    for (std::size_t a = 0; a < n; ++a) {
+      if (scatter_[a] <= 0.0) continue;
+      const double ea = e[a] / scatter_[a];
+      squares += ea * ea;
+      readings += 1.0;
+      for (std::size_t b = a + 1; b < n; ++b) {
+        if (L.c[b] != L.c[a] || L.t[b] == L.t[a] || scatter_[b] <= 0.0) continue;
+        products += ea * e[b] / scatter_[b];
+        pairs += 1.0;
+      }
+    }
+  if (pairs > 0.0 && squares > 0.0)
+    series_correlation_ = std::clamp((products / pairs) / (squares / readings), 0.0, kMaxSeriesCorrelation);
 }
 
 double MechanicsCandidate::Response(std::size_t i, double u) const {
-  std::vector<double> y(x_.size());
-  for (std::size_t k = 0; k < x_.size(); ++k) y[k] = shift_[k][i];
-  return base_[i] + Hermite(x_, y, u).first;
+  return base_[i] + Hermite(x_, node_shift_[i], node_slope_[i], u).first;
 }
 
 double MechanicsCandidate::Slope(std::size_t i, double u) const {
-  std::vector<double> y(x_.size());
-  for (std::size_t k = 0; k < x_.size(); ++k) y[k] = shift_[k][i];
-  return Hermite(x_, y, u).second;
+  return Hermite(x_, node_shift_[i], node_slope_[i], u).second;
 }
 
 double MechanicsCandidate::OnsetResponse(std::size_t i, std::size_t first_bridged) const {
@@ -264,9 +290,45 @@ std::vector<double> Predictions(const MechanicsCandidate& c, const Layout& L, co
   return p;
 }
 
+// The covariance of a mechanics candidate's readings: sigma^2 on the
+// diagonal, plus its grid's error. A grid run is one chaotic trajectory per
+// node and bed condition, the same for every humidity (its response per eV
+// scaled by Delta phi there), so the grid's error at two readings of one bed
+// condition is Delta phi_h g_i Delta phi_h' g_j times 1 at the same time and
+// the series correlation rho at two times (g = GridScatter). Dense: a table
+// has a few hundred readings at most.
+// The packings' deviation (ReadingWeights::packing_sigma_uC_per_kg, already
+// in sigma on the diagonal) is shared the same way, with its own
+// correlation.
+Eigen::MatrixXd ReadingCovariance(const MechanicsCandidate& c, const Layout& L, const std::vector<char>& active,
+                                  const std::vector<double>& phi, const ReadingWeights* weights) {
+  const auto n = static_cast<Eigen::Index>(L.n());
+  Eigen::MatrixXd C = Eigen::MatrixXd::Zero(n, n);
+  const double rho = c.SeriesCorrelation();
+  const bool packings = weights && weights->packing_sigma_uC_per_kg.size() == L.n();
+  const double rho_p = packings ? weights->packing_series_correlation : 0.0;
+  auto packing = [&](std::size_t i) { return packings ? weights->packing_sigma_uC_per_kg[i] : 0.0; };
+  for (std::size_t i = 0; i < L.n(); ++i) {
+    if (!active[i]) continue;
+    C(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(i)) = L.sigma[i] * L.sigma[i];
+    const double gi = phi[static_cast<std::size_t>(L.h[i])] * c.GridScatter(i), pi = packing(i);
+    if (gi == 0.0 && pi == 0.0) continue;
+    for (std::size_t j = 0; j < L.n(); ++j) {
+      if (!active[j] || L.c[j] != L.c[i]) continue;
+      const double gj = phi[static_cast<std::size_t>(L.h[j])] * c.GridScatter(j);
+      const bool same_time = L.t[i] == L.t[j];
+      double shared = gi * gj * (same_time ? 1.0 : rho);
+      if (i != j) shared += pi * packing(j) * (same_time ? 1.0 : rho_p);
+      C(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(j)) += shared;
+    }
+  }
+  return C;
+}
+
 }  // namespace
 
-CandidateFit FitMechanics(const MechanicsCandidate& c, const Layout& L, const std::vector<char>& active) {
+CandidateFit FitMechanics(const MechanicsCandidate& c, const Layout& L, const std::vector<char>& active,
+                          const ReadingWeights* weights) {
   const MechanicsSpec& spec = c.spec();
   const auto of = ByHumidity(L);
   const std::size_t H = L.rh.size();
@@ -277,6 +339,9 @@ CandidateFit FitMechanics(const MechanicsCandidate& c, const Layout& L, const st
   fit.mechanisms = {spec.keyword};
   fit.rh_percent = L.rh;
   fit.predicted_uC_per_kg = Predictions(c, L, sol);
+  fit.grid_scatter_uC_per_kg.resize(L.n());
+  for (std::size_t i = 0; i < L.n(); ++i)
+    fit.grid_scatter_uC_per_kg[i] = std::abs(sol.phi[static_cast<std::size_t>(L.h[i])]) * c.GridScatter(i);
   fit.readings = static_cast<int>(std::count(active.begin(), active.end(), 1));
   for (std::size_t i = 0; i < L.n(); ++i)
     if (active[i]) {
@@ -285,14 +350,10 @@ CandidateFit FitMechanics(const MechanicsCandidate& c, const Layout& L, const st
     }
   auto natural = [&](double u) { return spec.log_scale ? std::pow(10.0, u) : u; };
   const double lo_u = c.lower(), hi_u = c.upper();
-  // The errors and ranges weigh each reading by its sigma and the grid's
-  // scatter there together (the fit and its chi^2 by sigma alone, as every
-  // candidate's).
-  std::vector<double> sig(L.n());
-  for (std::size_t i = 0; i < L.n(); ++i) {
-    const double g = sol.phi[static_cast<std::size_t>(L.h[i])] * c.GridScatter(i);
-    sig[i] = std::sqrt(L.sigma[i] * L.sigma[i] + g * g);
-  }
+  // The fit weighs the readings by sigma alone, as every candidate's; its
+  // errors and ranges are those of that estimator under the readings' full
+  // covariance, the grid's error included (ReadingCovariance).
+  const Eigen::MatrixXd covariance = ReadingCovariance(c, L, active, sol.phi, weights);
   const double tolerance = 1e-6 * (hi_u - lo_u);
   // The constant's slots: one per humidity, or one shared (the onset too).
   const std::size_t slots = spec.per_rh ? H : 1;
@@ -328,9 +389,12 @@ CandidateFit FitMechanics(const MechanicsCandidate& c, const Layout& L, const st
       for (std::size_t i = 0; i < L.n(); ++i) {
         const auto h = static_cast<std::size_t>(L.h[i]);
         if (!active[i] || (spec.per_rh && h != k)) continue;
-        col(static_cast<Eigen::Index>(i)) = sol.phi[h] * c.Slope(i, sol.u[h]) / sig[i];
+        col(static_cast<Eigen::Index>(i)) = sol.phi[h] * c.Slope(i, sol.u[h]);
       }
-      if (col.squaredNorm() < 1e-8) {
+      double information = 0.0;  // in sigma alone
+      for (std::size_t i = 0; i < L.n(); ++i)
+        information += col(static_cast<Eigen::Index>(i)) * col(static_cast<Eigen::Index>(i)) / (L.sigma[i] * L.sigma[i]);
+      if (information < 1e-8) {
         p.no_effect = true;
       } else {
         free_slots.push_back(params.size());
@@ -347,14 +411,21 @@ CandidateFit FitMechanics(const MechanicsCandidate& c, const Layout& L, const st
     if (!active[i]) continue;
     const auto h = static_cast<std::size_t>(L.h[i]);
     const double s = spec.onset ? c.OnsetResponse(i, sol.first_bridged) : c.Response(i, sol.u[h]);
-    J(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(columns.size() + h)) = s / sig[i];
+    J(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(columns.size() + h)) = s;
   }
+  // The sandwich: M^-1 (J^T W C W J) M^-1 with W = diag(1 / sigma^2) and
+  // M = J^T W J; `naive` is M^-1, the errors sigma alone would give.
   Eigen::MatrixXd cov = Eigen::MatrixXd::Constant(static_cast<Eigen::Index>(ncol), static_cast<Eigen::Index>(ncol), kNan);
+  Eigen::MatrixXd naive = cov;
   {
-    const Eigen::MatrixXd JtJ = J.transpose() * J;
-    Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(JtJ);
-    if (eig.info() == Eigen::Success && eig.eigenvalues().minCoeff() > 1e-12 * std::max(1.0, eig.eigenvalues().maxCoeff()))
-      cov = eig.eigenvectors() * eig.eigenvalues().cwiseInverse().asDiagonal() * eig.eigenvectors().transpose();
+    Eigen::MatrixXd WJ = J;
+    for (std::size_t i = 0; i < L.n(); ++i) WJ.row(static_cast<Eigen::Index>(i)) /= L.sigma[i] * L.sigma[i];
+    const Eigen::MatrixXd M = J.transpose() * WJ;
+    Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(M);
+    if (eig.info() == Eigen::Success && eig.eigenvalues().minCoeff() > 1e-12 * std::max(1.0, eig.eigenvalues().maxCoeff())) {
+      naive = eig.eigenvectors() * eig.eigenvalues().cwiseInverse().asDiagonal() * eig.eigenvectors().transpose();
+      cov = naive * (WJ.transpose() * covariance * WJ) * naive;
+    }
   }
   auto se = [&](std::size_t col) { return std::sqrt(cov(static_cast<Eigen::Index>(col), static_cast<Eigen::Index>(col))); };
   for (std::size_t k = 0; k < free_slots.size(); ++k) {
@@ -364,8 +435,11 @@ CandidateFit FitMechanics(const MechanicsCandidate& c, const Layout& L, const st
     p.standard_error = spec.log_scale ? p.value * std::log(10.0) * se_u : se_u;
     if (spec.log_scale) p.log10_standard_error = se_u;
   }
-  // Two-standard-error ranges from the profile of chi^2 along the constant
-  // (Delta phi refitted): where it stays within 4 of its minimum.
+  // Two-standard-error ranges from the profile of chi^2 in sigma along the
+  // constant (Delta phi refitted): where it stays within 4 k of its minimum,
+  // k the ratio of the constant's variance under the full covariance to
+  // sigma's alone (the profile's curvature is sigma's; the grid's error
+  // widens it by k, as a dispersion factor does).
   if (!spec.onset) {
     std::vector<double> s(L.n(), 0.0);
     for (std::size_t k = 0; k < slots; ++k) {
@@ -376,19 +450,39 @@ CandidateFit FitMechanics(const MechanicsCandidate& c, const Layout& L, const st
         for (std::size_t h = 0; h < H; ++h) {
           if (spec.per_rh && h != k) continue;
           for (const std::size_t i : of[h]) s[i] = c.Response(i, u);
-          total += Project(L, of[h], active, s, &sig).chi2;
+          total += Project(L, of[h], active, s).chi2;
         }
         return total;
       };
-      const double u0 = sol.u[spec.per_rh ? k : 0], chi2_min = chi2_at(u0);
+      // The widening: from the sandwich where the constant is free, else
+      // (on a bound) from the grid's variance over sigma^2 at its readings.
+      double widening = 1.0;
+      const auto free = std::find(free_slots.begin(), free_slots.end(), k);
+      if (free != free_slots.end()) {
+        const auto col = static_cast<Eigen::Index>(free - free_slots.begin());
+        if (std::isfinite(cov(col, col)) && naive(col, col) > 0.0) widening = std::max(1.0, cov(col, col) / naive(col, col));
+      } else {
+        double sum = 0.0;
+        int count = 0;
+        for (std::size_t i = 0; i < L.n(); ++i) {
+          const auto h = static_cast<std::size_t>(L.h[i]);
+          if (!active[i] || (spec.per_rh && h != k)) continue;
+          const double g = sol.phi[h] * c.GridScatter(i) / L.sigma[i];
+          sum += g * g;
+          ++count;
+        }
+        if (count > 0) widening = 1.0 + sum / count;
+      }
+      p.profile_widening = widening;
+      const double u0 = sol.u[spec.per_rh ? k : 0], chi2_min = chi2_at(u0), rise = 4.0 * widening;
       auto crossing = [&](double towards, bool& open) {
         constexpr int kSteps = 200;
         double prev_u = u0, prev = chi2_min;
         for (int j = 1; j <= kSteps; ++j) {
           const double u = u0 + (towards - u0) * j / kSteps;
           const double v = chi2_at(u);
-          if (v > chi2_min + 4.0) {
-            const double f = (chi2_min + 4.0 - prev) / (v - prev);
+          if (v > chi2_min + rise) {
+            const double f = (chi2_min + rise - prev) / (v - prev);
             return prev_u + f * (u - prev_u);
           }
           prev_u = u;

@@ -372,7 +372,8 @@ json CandidateRecord(const CandidateFit& c, double baseline_aicc) {
                       {"no_effect", p.no_effect},
                       {"error_from_profile", p.from_profile},
                       {"range_2se", {NumberOrNull(p.range_2se_lower), NumberOrNull(p.range_2se_upper)}},
-                      {"range_2se_open", {p.range_open_lower, p.range_open_upper}}});
+                      {"range_2se_open", {p.range_open_lower, p.range_open_upper}},
+                      {"profile_widening", p.profile_widening}});
   json phi = json::array();
   for (std::size_t h = 0; h < c.rh_percent.size(); ++h)
     phi.push_back({{"rh_percent", c.rh_percent[h]},
@@ -720,14 +721,14 @@ ResultFiles DiagnosisResultFiles(const PreparedCalibration& run, const Diagnosis
                                      ResidualMapTable(r), StructureTable(r)};
   std::vector<std::string> lines = r.lines;
   // What the coupled DEM said of the verdict's model, next to the headline.
-  if (correction) record["fidelity_flagged"] = correction->after.flagged;
+  if (correction) {
+    record["fidelity_flagged"] = correction->after.flagged;
+    if (std::isfinite(correction->expected_rms_sigma))
+      record["fidelity_expected_rms_sigma"] = correction->expected_rms_sigma;
+  }
   const auto after_headline = lines.size() > 3 ? lines.begin() + 3 : lines.end();
   if (correction && correction->after.flagged) {
-    lines.insert(after_headline,
-                 "Fidelity flag: at the chosen model's corrected parameters the coupled DEM still differs from the "
-                 "reduced model by " + RoundTripText(std::round(correction->after.rms_sigma * 1000.0) / 1000.0) +
-                 " sigma RMS (above " + RoundTripText(correction->after.threshold_rms_sigma) +
-                 "): this verdict rests on a reduced model not to be trusted here.");
+    lines.insert(after_headline, correction->flag);
   } else if (!correction && r.chosen >= 0) {
     lines.insert(after_headline,
                  "Not checked against the coupled DEM (--no-fidelity): the parameters are the reduced model's, which "

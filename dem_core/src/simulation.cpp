@@ -280,28 +280,17 @@ void Simulation::SortParticlesSpatially() {
                    [&](std::uint32_t a, std::uint32_t b) { return key[a] < key[b]; });
   p.Permute(old_index);
   std::vector<std::uint8_t> mask(n), bridges(wall_bridge_mask_.size());
+  for (std::uint32_t k = 0; k < n; ++k) mask[k] = wall_contact_mask_[old_index[k]];
   for (std::uint32_t k = 0; k < bridges.size(); ++k) bridges[k] = wall_bridge_mask_[old_index[k]];
-  wall_bridge_mask_.swap(bridges);
-  std::vector<Vec3> wall_xi(wall_tangential_displacement_m_.size());
-  std::vector<double> wall_area(wall_contact_area_m2_.size()), wall_max_area(wall_max_contact_area_m2_.size()),
-      wall_pending(wall_pending_area_m2_.size());
-  for (std::uint32_t k = 0; k < n; ++k) {
-    mask[k] = wall_contact_mask_[old_index[k]];
-    for (std::size_t w = 0; w < kNumWalls; ++w) {
-      const std::size_t to = kNumWalls * k + w, from = kNumWalls * old_index[k] + w;
-      wall_xi[to] = wall_tangential_displacement_m_[from];
-      if (wall_charge_) {
-        wall_area[to] = wall_contact_area_m2_[from];
-        wall_max_area[to] = wall_max_contact_area_m2_[from];
-        wall_pending[to] = wall_pending_area_m2_[from];
-      }
-    }
-  }
   wall_contact_mask_.swap(mask);
-  wall_tangential_displacement_m_.swap(wall_xi);
-  wall_contact_area_m2_.swap(wall_area);
-  wall_max_contact_area_m2_.swap(wall_max_area);
-  wall_pending_area_m2_.swap(wall_pending);
+  wall_bridge_mask_.swap(bridges);
+  PermuteWallSlots(wall_tangential_displacement_m_, old_index);
+  PermuteWallSlots(wall_contact_area_m2_, old_index);
+  PermuteWallSlots(wall_max_contact_area_m2_, old_index);
+  PermuteWallSlots(wall_pending_area_m2_, old_index);
+  // The charge commit's and the record's per-contact state follow too.
+  charge_commit_.Renumber(old_index);
+  if (record_writer_) record_writer_->Renumber(old_index);
   if (!electrostatic_force_N_.empty()) {
     std::vector<Vec3> f(n);
     for (std::uint32_t k = 0; k < n; ++k) f[k] = electrostatic_force_N_[old_index[k]];

@@ -5,6 +5,8 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+
 #include <cmath>
 #include <random>
 
@@ -164,6 +166,43 @@ TEST_F(DiagnosisOnReplayedTables, SaysNotExplainedWhenNoMechanismFits) {
   EXPECT_EQ(r.chosen, -1);
   EXPECT_NE(r.headline.find("not explained by the library"), std::string::npos);
   EXPECT_FALSE(r.location.empty());
+}
+
+// A breakdown cap at the lowest field the registry allows (1e4 V/m: q/m
+// pinned at the cap from the first readings) hides what only changes how
+// fast the bed charges. The diagnosis names a model with the cap, and lists
+// the mechanisms that the baseline would show but that, added to the chosen
+// model at its fitted values, move the readings by less than a 3-sigma
+// change (ListMaskedByChosen). On this bed of 2 s the cap alone at 3e4 V/m
+// masks nothing the baseline shows (leakage and wall relaxation at their
+// typical 100 s are not shown by it).
+TEST_F(DiagnosisOnReplayedTables, ABindingCapListsTheMechanismsThatCouldHideUnderIt) {
+  const dem::MechanismSetting cap{"breakdown", {dem::HumidityDependent::Constant(1e4)}};
+  const ExperimentTable table = Table({{cap}, {cap}}, 31);
+  DiagnosisOptions options;
+  options.threads = 1;
+  options.held_out = false;
+  const DiagnosisReport r = Diagnose(table, *model_, options);
+  std::printf("[measured] %s\n", r.headline.c_str());
+  for (std::size_t k = 0; k < r.undetectable.size(); ++k)
+    std::printf("[measured] could not reveal %s: %s\n", r.undetectable[k].c_str(), r.undetectable_reason[k].c_str());
+  for (std::size_t k = 0; k < r.masked.size(); ++k)
+    std::printf("[measured] could hide under the cap %s: %s\n", r.masked[k].c_str(), r.masked_reason[k].c_str());
+  ASSERT_EQ(r.verdict, Verdict::kExplained) << r.headline;
+  const CandidateFit& chosen = r.candidates.at(static_cast<std::size_t>(r.chosen));
+  ASSERT_NE(std::find(chosen.mechanisms.begin(), chosen.mechanisms.end(), "breakdown"), chosen.mechanisms.end())
+      << r.headline;
+  ASSERT_FALSE(r.masked.empty()) << "a cap this binding leaves the rate of charging unseen";
+  for (std::size_t k = 0; k < r.masked.size(); ++k) {
+    EXPECT_EQ(std::find(r.undetectable.begin(), r.undetectable.end(), r.masked[k]), r.undetectable.end())
+        << r.masked[k] << ": masked only where the baseline would show it";
+    EXPECT_EQ(std::find(chosen.mechanisms.begin(), chosen.mechanisms.end(), r.masked[k]), chosen.mechanisms.end());
+    EXPECT_NE(r.masked_reason[k].find("hide under " + chosen.name), std::string::npos) << r.masked_reason[k];
+  }
+  // Without the cap the same mechanisms are not masked: nothing is chosen.
+  const DiagnosisReport clean = Diagnose(Table({{}, {}}, 31), *model_, options);
+  EXPECT_EQ(clean.chosen, -1) << clean.headline;
+  EXPECT_TRUE(clean.masked.empty());
 }
 
 // A null table whose quoted sigma are 1.6 times too small: the baseline

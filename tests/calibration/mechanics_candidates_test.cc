@@ -11,7 +11,10 @@
 #include <random>
 
 #include "../apps/simulate_test_support.hpp"
+#include "tribo/calibration/calibration_inputs.hpp"
+#include "tribo/calibration/dem_correction.hpp"
 #include "tribo/calibration/diagnosis.hpp"
+#include "tribo/calibration/progress.hpp"
 #include "tribo/dem/bed_config.hpp"
 #include "tribo/dem/capillary_bridge.hpp"
 
@@ -172,6 +175,36 @@ TEST_F(MechanicsOnDemTables, ARestitutionFallingWithHumidityIsNamedAsMechanicsWi
   }
   EXPECT_LT(c.held_out_rms_sigma, r.baseline.held_out_rms_sigma);
   EXPECT_NE(r.reasoning.find("restitution"), std::string::npos) << r.reasoning;
+
+  // The fidelity check at the fit: the coupled DEM at the fitted
+  // restitutions (and Delta phi) against the grid's interpolation there,
+  // judged against the grid's own trajectory noise.
+  CalibrationInputs in;
+  in.table = table;
+  in.bed = *bed_;
+  NoProgress quiet;
+  DemCorrectionOptions dem;  // no cache: every run is made
+  const DemCorrection check = CorrectByDem(in, *model_, r, options, quiet, dem);
+  ASSERT_EQ(check.after.readings.size(), table.rows.size());
+  ASSERT_EQ(c.grid_scatter_uC_per_kg.size(), table.rows.size());
+  std::printf("[measured] fidelity at the fit: %.3f sigma RMS, the grid's noise predicts %.3f\n",
+              check.after.rms_sigma, check.expected_rms_sigma);
+  EXPECT_GT(check.expected_rms_sigma, 0.0);
+  EXPECT_FALSE(check.after.flagged) << check.after.rms_sigma << " against " << check.expected_rms_sigma;
+  EXPECT_LE(check.after.rms_sigma, std::max(check.after.threshold_rms_sigma, 2.0 * check.expected_rms_sigma));
+  EXPECT_EQ(check.corrected.parameters[0].value, c.parameters[0].value);  // nothing corrected
+  ASSERT_FALSE(check.lines.empty());
+  EXPECT_NE(check.lines.back().find("interpolation of its grid"), std::string::npos) << check.lines.back();
+  // The DEM at the fit, as a model of the table: as good as the fit is.
+  double chi2 = 0.0;
+  for (std::size_t i = 0; i < table.rows.size(); ++i) {
+    const double d = (check.after.readings[i].dem_uC_per_kg - table.rows[i].q_per_m_uC_per_kg) /
+                     table.rows[i].sigma_uC_per_kg;
+    chi2 += d * d;
+  }
+  std::printf("[measured] the coupled DEM at the fit against the table: chi2 %.1f (the fit's %.1f, baseline %.1f)\n",
+              chi2, c.chi2, r.baseline.chi2);
+  EXPECT_LT(chi2, r.baseline.chi2);
 }
 
 TEST_F(MechanicsOnDemTables, TheConfigsMechanicsStayCleanWithTheMechanicsCandidatesOn) {

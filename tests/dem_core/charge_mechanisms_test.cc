@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "tribo/dem/charge_mechanisms.hpp"
+#include "tribo/dem/charge_record.hpp"
 #include "tribo/dem/charge_transfer.hpp"
 #include "tribo/dem/errors.hpp"
 #include "tribo/dem/hertz_mindlin.hpp"
@@ -224,6 +225,77 @@ TEST(WallContamination, EachImpactLowersThePatchsDeltaPhi) {
   baseline.SetVibration(true);
   StepThroughImpacts(baseline, 1);
   EXPECT_NEAR(baseline.particles().charge_C[0], q1, 1e-12 * std::abs(q1));
+}
+
+// Sphere A bounces between base and lid on one patch (wall contamination,
+// n_c = 1) while sphere B flies past at mid-height, 2 mm aside, timed to
+// cross into A's sorting cell in the middle of A's second base impact. With
+// sorting at every list build (a skin of 0.2 um rebuilds at almost every
+// step) the two are renumbered during that contact. Returns A's charge and
+// the run's charge record; `swapped_in_contact` says whether the
+// renumbering happened while A touched the base.
+struct PassingSphereRun {
+  double charge_of_a_C = 0.0;
+  ChargeRecord record;
+  bool swapped_in_contact = false;
+};
+PassingSphereRun RunPassingSphere(int sort_every_builds) {
+  auto o = BounceBox(1.0);
+  o.charging.mechanisms = {Make("wall_contamination", {0.5, 1.0})};
+  o.skin_m = 2e-7;
+  o.sort_every_builds = sort_every_builds;
+  const double v = 0.3, gap = 1e-4, travel = 2e-4, v_b = 0.5;
+  const double t_c = HertzContactTime(EffectiveYoungModulus(o.particle_material, o.wall_material), kRadius,
+                                      SphereMass(), v);
+  // A's second base contact begins after a base impact, a lid impact and two crossings.
+  const double t_swap = gap / v + 2.0 * t_c + 2.0 * travel / v + 0.25 * t_c;
+  const double cell = 2.0 * kRadius + o.skin_m, radius = o.container.radius_m;
+  const double x_swap = std::floor(radius / cell) * cell - radius;  // where B enters A's column of cells
+  ParticleArrays p;
+  p.Add(Vec3(0.0, 0.0, kRadius + gap), kRadius, kDensity);  // A, id 0
+  p.velocity_m_per_s[0] = Vec3(0.0, 0.0, -v);
+  p.Add(Vec3(x_swap - v_b * t_swap, 2e-3, kRadius + gap), kRadius, kDensity);  // B, id 1
+  p.velocity_m_per_s[1] = Vec3(v_b, 0.0, 0.0);
+  PassingSphereRun run;
+  Simulation sim(o, std::move(p));
+  sim.SetChargeRecord(&run.record);
+  sim.SetVibration(true);
+  const auto& q = sim.particles();
+  const std::uint64_t first = q.id[0];
+  auto impacts = [&] {
+    const auto d = sim.Diagnostics();
+    return d.collisions.wall_impacts[0] + d.collisions.wall_impacts[1];
+  };
+  while (impacts() < 3 || sim.Diagnostics().wall_contacts[0] > 0) {
+    sim.Step();
+    if (q.id[0] != first && !run.swapped_in_contact) run.swapped_in_contact = sim.Diagnostics().wall_contacts[0] > 0;
+  }
+  sim.CommitChargeTransfers();
+  run.charge_of_a_C = q.charge_C[q.id[0] == 0 ? 0 : 1];
+  return run;
+}
+
+TEST(SortingTheSpheres, KeepsEachWallContactsPotentialFactorAndRecordedAreas) {
+  // Renumbering the spheres mid-contact must not hand A's contact B's
+  // potential factor (1, B never touched a wall) or B's largest area (0):
+  // sorted at every build, A's charge and every recorded wall event are
+  // those of the run that never sorts, to rounding.
+  const PassingSphereRun sorted = RunPassingSphere(1), unsorted = RunPassingSphere(0);
+  ASSERT_TRUE(sorted.swapped_in_contact) << "the test must renumber the spheres during A's base contact";
+  ASSERT_FALSE(unsorted.swapped_in_contact);
+  EXPECT_NEAR(sorted.charge_of_a_C, unsorted.charge_of_a_C, 1e-12 * std::abs(unsorted.charge_of_a_C));
+  const ChargeRecord &a = sorted.record, &b = unsorted.record;
+  ASSERT_EQ(a.events(), b.events());
+  ASSERT_GE(a.events(), 3u);
+  for (std::size_t e = 0; e < a.events(); ++e) {
+    EXPECT_EQ(a.particle[e], b.particle[e]) << "event " << e;
+    EXPECT_EQ(a.flags[e], b.flags[e]) << "event " << e;
+    EXPECT_NEAR(a.transfer_m2[e], b.transfer_m2[e], 1e-12 * std::abs(b.transfer_m2[e])) << "event " << e;
+    EXPECT_NEAR(a.new_area_transfer_m2[e], b.new_area_transfer_m2[e], 1e-12 * std::abs(b.transfer_m2[e]))
+        << "event " << e;
+    EXPECT_NEAR(a.area_high_m2[e], b.area_high_m2[e], 1e-12 * std::abs(b.area_high_m2[e])) << "event " << e;
+    EXPECT_NEAR(a.area_low_m2[e], b.area_low_m2[e], 1e-12 * std::abs(b.area_high_m2[e])) << "event " << e;
+  }
 }
 
 TEST(WallAdhesion, ChargedSphereOnTheBaseIsHeldWhenItsImageForceBeatsTheRatio) {

@@ -5,6 +5,7 @@
 // parameters' standard errors from the DEM's own sensitivities.
 #pragma once
 
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -46,8 +47,16 @@ struct DemCorrection {
   FidelityCheck after;                   // at the corrected parameters
   std::vector<CorrectionRound> rounds;
   CandidateFit corrected;                // with errors from the DEM's sensitivities
+  // A mechanics candidate only: the RMS difference in sigma that the grid's
+  // own trajectory noise predicts (the leave-one-out error, sqrt(1.5) times
+  // CandidateFit::grid_scatter_uC_per_kg); it is flagged only beyond twice
+  // that as well as beyond the threshold. NaN for a charging candidate.
+  double expected_rms_sigma = std::numeric_limits<double>::quiet_NaN();
   // The report's paragraph on the check and the correction (diagnosis.txt).
   std::vector<std::string> lines;
+  // When `after` is flagged: the sentence under the headline saying what
+  // the verdict then rests on.
+  std::string flag;
 };
 
 // For report.chosen >= 0. Progress tasks are labelled "diagnose: coupled DEM,

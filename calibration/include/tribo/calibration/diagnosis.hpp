@@ -68,6 +68,10 @@ struct ReadingWeights {
   // quadrature to sigma: the laboratory's bed is one packing, the model the
   // mean of `realizations`. Empty with one realization.
   std::vector<double> packing_sigma_uC_per_kg;
+  // The correlation of a packing's deviation between two times of one bed
+  // condition (over the realizations; 0 with one): a packing that charges
+  // faster early stays ahead. The mechanics candidates' errors use it.
+  double packing_series_correlation = 0.0;
   int realizations = 1;
   std::size_t set_aside() const;
 };
@@ -162,6 +166,10 @@ struct FittedParameter {
   double range_2se_lower = std::numeric_limits<double>::quiet_NaN();
   double range_2se_upper = std::numeric_limits<double>::quiet_NaN();
   bool range_open_lower = false, range_open_upper = false;
+  // A mechanics candidate's profile rises by 4 times this at its range's
+  // ends: the constant's variance with its grid's error over that of sigma
+  // alone (FitMechanics). 1 for every other parameter.
+  double profile_widening = 1.0;
 };
 
 struct CandidateFit {
@@ -179,6 +187,11 @@ struct CandidateFit {
   std::vector<std::string> covariance_names;
   std::vector<double> covariance;
   std::vector<double> predicted_uC_per_kg;  // at every reading, table order
+  // A mechanics candidate's grid scatter at every reading, at the fitted
+  // Delta phi (MechanicsCandidate::GridScatter): the DEM trajectory noise of
+  // one grid run, which its fidelity check is judged against. Empty for a
+  // charging candidate.
+  std::vector<double> grid_scatter_uC_per_kg;
   double chi2 = 0.0;
   int readings = 0;
   int fitted = 0;                    // k: Delta phi values plus mechanism parameters (not on a bound, with an effect)

@@ -111,6 +111,12 @@ class ChargeCommit {
     if (wall_contact_potential_factor_.empty()) wall_contact_potential_factor_.assign(kNumWalls * particles, 1.0);
   }
 
+  // The spheres were renumbered (new k is old old_index[k]): each wall
+  // contact keeps its own potential factor. Called between commits.
+  void Renumber(std::span<const std::uint32_t> old_index) {
+    PermuteWallSlots(wall_contact_potential_factor_, old_index);
+  }
+
   const ChargeMechanisms& mechanisms() const { return mechanisms_; }
   const ChargeLedger& ledger() const { return ledger_; }
   std::int64_t charge_transfers() const { return charge_transfers_; }

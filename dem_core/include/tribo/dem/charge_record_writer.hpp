@@ -89,6 +89,12 @@ class ChargeRecordWriter {
   }
   // The wall contact in `slot` has ended.
   void WallContactEnded(std::size_t slot) { max_area_m2_[slot] = 0.0; }
+  // The spheres were renumbered (new k is old old_index[k]): each wall
+  // contact keeps its largest area and its pending interval.
+  void Renumber(std::span<const std::uint32_t> old_index) {
+    for (auto* slots : {&max_area_m2_, &pending_new_area_m2_, &low_area_m2_, &high_area_m2_})
+      PermuteWallSlots(*slots, old_index);
+  }
 
   // A commit's time and the particles' and wall's totals at its start.
   void CommitStart(const Bed& bed);

@@ -4,8 +4,10 @@
 
 #include <array>
 #include <cstdint>
+#include <span>
 #include <string>
 #include <string_view>
+#include <vector>
 
 #include "tribo/dem/types.hpp"
 
@@ -14,6 +16,20 @@ namespace tribo::dem {
 enum class Wall : std::uint8_t { kBase = 0, kLid = 1, kSide = 2 };
 inline constexpr int kNumWalls = 3;
 inline constexpr std::array<std::string_view, kNumWalls> kWallNames = {"base", "lid", "side"};
+
+// Reorders per-wall-contact state (slot kNumWalls i + w) when the spheres are
+// renumbered: new sphere k is old sphere old_index[k]. Every array indexed by
+// slot must follow the spheres, or a contact would read another's history.
+// An empty array (the state is off) stays empty.
+template <class T>
+void PermuteWallSlots(std::vector<T>& slots, std::span<const std::uint32_t> old_index) {
+  if (slots.empty()) return;
+  std::vector<T> permuted(slots.size());
+  for (std::size_t k = 0; k < old_index.size(); ++k)
+    for (std::size_t w = 0; w < kNumWalls; ++w)
+      permuted[kNumWalls * k + w] = slots[kNumWalls * static_cast<std::size_t>(old_index[k]) + w];
+  slots.swap(permuted);
+}
 
 struct CylinderContainer {
   double radius_m = 0.015;  // inner radius R of the side wall, > 0

@@ -42,6 +42,14 @@ class MechanicsCandidate {
   // prediction from two neighbours each as noisy as the node); 0 for an
   // onset, whose nodes are not interpolated.
   double GridScatter(std::size_t i) const { return scatter_.empty() ? 0.0 : scatter_[i]; }
+  // The correlation of that scatter between two times of one bed
+  // condition: a trajectory that charges faster early stays ahead, so a
+  // node's error is shared along its series (and, the grid being run per eV,
+  // by every humidity). Measured from the leave-one-out errors (their mean
+  // product over pairs of times, over their mean square), within
+  // [0, kMaxSeriesCorrelation].
+  double SeriesCorrelation() const { return series_correlation_; }
+  static constexpr double kMaxSeriesCorrelation = 0.95;
 
  private:
   const MechanicsSpec* spec_ = nullptr;
@@ -50,13 +58,21 @@ class MechanicsCandidate {
   std::vector<double> base_;                // per reading
   std::vector<std::vector<double>> shift_;  // [node][reading]; for an onset [node == humidity][reading]
   std::vector<double> x_;                   // the nodes in the search's coordinate
+  // Per reading, the interpolant's node values and slopes (not for an onset).
+  std::vector<std::vector<double>> node_shift_, node_slope_;
   std::vector<double> scatter_;             // per reading (GridScatter)
+  double series_correlation_ = 0.0;
   double lower_ = 0.0, upper_ = 0.0;
 };
 
 // The candidate fitted to the active readings and described as a
 // CandidateFit (kind "mechanics"; scored by the caller, as every candidate).
-CandidateFit FitMechanics(const MechanicsCandidate& candidate, const Layout& L, const std::vector<char>& active);
+// Its errors and ranges hold the grid's error and, with several
+// realizations (`weights` given, its packing scatter not empty), the
+// packings' deviation with the same structure (shared by a bed condition's
+// humidities, correlated between its times).
+CandidateFit FitMechanics(const MechanicsCandidate& candidate, const Layout& L, const std::vector<char>& active,
+                          const ReadingWeights* weights = nullptr);
 
 // The RMS of (prediction - reading) / sigma over every held-out reading,
 // each mass loading held out in turn (NaN for one mass loading).
