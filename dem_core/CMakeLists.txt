@@ -36,9 +36,11 @@ target_compile_features(tribo_dem_core PUBLIC cxx_std_20)
 target_link_libraries(tribo_dem_core
   PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX
   PRIVATE hdf5::hdf5_cpp hdf5::hdf5 tomlplusplus::tomlplusplus)
-# The field solver's sums over its interaction lists vectorise only when sqrt
+# The field solver's sums over its interaction lists (and the charge record's
+# event fields) vectorise only when sqrt
 # need not set errno and a comparison may not trap (nothing here reads errno
 # or enables floating-point traps; the values are the same).
 if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
-  set_source_files_properties(src/field_solver.cpp src/p3m_field.cpp PROPERTIES COMPILE_OPTIONS "-fno-math-errno;-fno-trapping-math")
+  set_source_files_properties(src/field_solver.cpp src/p3m_field.cpp src/charge_record_writer.cpp
+                              PROPERTIES COMPILE_OPTIONS "-fno-math-errno;-fno-trapping-math")
 endif()

@@ -15,11 +15,19 @@
 # the rows and answer keys then merged), friction 1.5 times the config's,
 # and liquid bridges at the glass above 61 % RH.
 # Usage: scripts/make_concealed.sh [NAME ...]   (default: every table)
+# Another noise draw of the same clean series (scripts/concealed_draws.sh):
+# NOISE_DRAW=d (noise seed + 1000 d) CONCEALED_OUT=dir (the tables there,
+# their Delta phi keys beside them, the answer keys untouched).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-tribocal=./build/release/apps/tribocal
+tribocal=${TRIBOCAL:-./build/release/apps/tribocal}
 keys=tests/data/concealed
 cache=results/concealed_runs
+out_dir=${CONCEALED_OUT:-data/concealed}
+draw=${NOISE_DRAW:-0}
+phi_keys=$keys
+if [[ "$out_dir" != data/concealed ]]; then phi_keys=$out_dir; fi
+mkdir -p "$out_dir"
 
 # name | humidities | mass loadings | times | relative noise | noise seed | noise floor (uC/kg) | threads
 #   [| per-humidity override: [table] key = value at each humidity, comma-separated]
@@ -54,6 +62,7 @@ with_value() {
 for row in "${tables[@]}"; do
   IFS='|' read -r name rh mass time noise seed floor threads override <<<"$row"
   if [[ $# -gt 0 && ! " $* " =~ " $name " ]]; then continue; fi
+  seed=$((seed + 1000 * draw))
   if [ -n "${override:-}" ]; then
     read -r table key values <<<"$override"
     IFS=',' read -r -a rhs <<<"$rh"
@@ -67,8 +76,8 @@ for row in "${tables[@]}"; do
     done
     { echo "# Synthetic: made by the full simulator (scripts/make_concealed.sh), not measured; its settings are kept apart."
       grep -v '^#' "$work/part_0.csv" | head -1
-      for k in "${!rhs[@]}"; do grep -v '^#' "$work/part_$k.csv" | tail -n +2; done; } > "data/concealed/$name.csv"
-    python3 - "$keys/${name}_delta_phi.json" "$keys/$name.toml" "$table.$key" "$values" "$work"/key_*.json <<'PY'
+      for k in "${!rhs[@]}"; do grep -v '^#' "$work/part_$k.csv" | tail -n +2; done; } > "$out_dir/$name.csv"
+    python3 - "$phi_keys/${name}_delta_phi.json" "$keys/$name.toml" "$table.$key" "$values" "$work"/key_*.json <<'PY'
 import json, sys
 out, config, key, values, parts = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4], sys.argv[5:]
 keys = [json.load(open(p)) for p in parts]
@@ -79,15 +88,15 @@ merged = {"config": config,
 json.dump(merged, open(out, "w"), indent=2)
 PY
     rm -rf "$work"
-    echo "data/concealed/$name.csv"
+    echo "$out_dir/$name.csv"
     continue
   fi
   tmp=$(mktemp)
   $tribocal synthesize -c "$keys/$name.toml" --rh "$rh" --mass "$mass" --time "$time" \
     --noise "$noise" --noise-floor "$floor" --seed "$seed" --threads "$threads" --cache "$cache/$name" \
-    -o "$tmp" --answer-key "$keys/${name}_delta_phi.json" --quiet
+    -o "$tmp" --answer-key "$phi_keys/${name}_delta_phi.json" --quiet
   { echo "# Synthetic: made by the full simulator (scripts/make_concealed.sh), not measured; its settings are kept apart."
-    grep -v '^#' "$tmp"; } > "data/concealed/$name.csv"
+    grep -v '^#' "$tmp"; } > "$out_dir/$name.csv"
   rm -f "$tmp"
-  echo "data/concealed/$name.csv"
+  echo "$out_dir/$name.csv"
 done

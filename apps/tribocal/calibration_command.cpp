@@ -17,10 +17,11 @@ calibration::CalibrationRequest CalibrationRequestOf(calibration::CalibrationReq
   return request;
 }
 
-std::optional<CalibrationCommand> PrepareCommand(const calibration::CalibrationRequest& request,
-                                                 const std::string& output_directory,
-                                                 const std::vector<std::string>& outputs, bool progress,
-                                                 const std::function<void(const calibration::CalibrationInputs&)>& check) {
+std::optional<CalibrationCommand> PrepareCommand(
+    const calibration::CalibrationRequest& request, const std::string& output_directory,
+    const std::vector<std::string>& outputs, bool progress,
+    const std::function<void(const calibration::CalibrationInputs&)>& check,
+    const std::function<void(const calibration::PreparedCalibration&, const calibration::RunGroup&)>& shared) {
   const calibration::RunGroup group = calibration::RunGroup::World();
   ProgressBars bars(progress);
   CalibrationCommand command;
@@ -28,6 +29,7 @@ std::optional<CalibrationCommand> PrepareCommand(const calibration::CalibrationR
     if (check) check(in);
     if (group.is_root()) command.folder = std::make_unique<OutputFolder>(output_directory, outputs);
   });
+  if (shared) shared(command.run, group);
   if (!group.is_root()) return std::nullopt;
   return command;
 }

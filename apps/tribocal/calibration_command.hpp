@@ -28,11 +28,13 @@ calibration::CalibrationRequest CalibrationRequestOf(calibration::CalibrationReq
 
 // calibration::PrepareCalibration with the output folder for `outputs` made
 // on rank 0 once the inputs (and `check`) passed. Nothing on the other ranks,
-// which write no results.
-std::optional<CalibrationCommand> PrepareCommand(const calibration::CalibrationRequest& request,
-                                                 const std::string& output_directory,
-                                                 const std::vector<std::string>& outputs, bool progress,
-                                                 const std::function<void(const calibration::CalibrationInputs&)>& check = {});
+// which write no results. `shared`, when given, runs on every rank after the
+// forward runs: more bed runs to spread over the ranks (RunGroup::Share).
+std::optional<CalibrationCommand> PrepareCommand(
+    const calibration::CalibrationRequest& request, const std::string& output_directory,
+    const std::vector<std::string>& outputs, bool progress,
+    const std::function<void(const calibration::CalibrationInputs&)>& check = {},
+    const std::function<void(const calibration::PreparedCalibration&, const calibration::RunGroup&)>& shared = {});
 
 // Every file of `files` into the folder (staged until it commits).
 void WriteResultFiles(OutputFolder& folder, const calibration::ResultFiles& files);

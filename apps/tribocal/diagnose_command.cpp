@@ -42,39 +42,66 @@ std::vector<std::string> MechanicsKeywords(const std::vector<std::string>& asked
   return out;
 }
 
-// The grids of the mechanics candidates: the coupled DEM at each node (from
-// the cache when it holds the run long enough), and the config's bed on the
-// same packing, the forward model's own run of its first packing.
-std::vector<calibration::MechanicsGrid> MechanicsGrids(const calibration::PreparedCalibration& run,
-                                                       const std::vector<std::string>& keywords, ProgressBars& bars,
-                                                       DiagnoseReport& report) {
+// The mechanics candidates' grid runs: planned on every rank, spread over
+// the ranks (RunGroup::Share), each from the cache when it holds the run
+// long enough. Every rank ends with every run's response.
+struct MechanicsRuns {
   std::vector<calibration::MechanicsGrid> grids;
-  if (keywords.empty()) return grids;
+  std::vector<calibration::MechanicsRun> runs;
+  std::vector<calibration::ChargingResponse> responses;  // per run
+  int simulated = 0, from_cache = 0;
+};
+
+MechanicsRuns RunMechanicsGrids(const calibration::PreparedCalibration& run, const std::vector<std::string>& keywords,
+                                const calibration::RunGroup& group, bool progress) {
+  MechanicsRuns out;
+  if (keywords.empty()) return out;
   const auto& in = run.inputs;
   const calibration::ResponseCache cache(run.request.cache_directory);
-  std::vector<calibration::MechanicsRun> runs;
   for (const std::string& k : keywords)
-    grids.push_back(calibration::PlanMechanicsGrid(in.bed, *calibration::FindMechanics(k),
-                                                   in.table.RelativeHumidities(), in.longest_time_s, runs));
+    out.grids.push_back(calibration::PlanMechanicsGrid(in.bed, *calibration::FindMechanics(k),
+                                                       in.table.RelativeHumidities(), in.longest_time_s, out.runs));
   const int threads = in.bed.simulation.num_threads;
-  std::size_t done = 0;
-  auto respond = [&](const calibration::MechanicsRun& r) {
-    ++done;
+  ProgressBars bars(progress && group.is_root());
+  // Each run as {simulated (1) or cached (0), sample count, times..., q/m...}.
+  const auto shared = group.Share(out.runs.size(), [&](std::size_t k) {
+    const calibration::MechanicsRun& r = out.runs[k];
     const std::string key = calibration::RunKey("tribocal mechanics response 1", run.request.build_id, threads,
                                                 r.condition.Describe() + "\n" + r.details, in.config.source_text);
-    if (std::optional<calibration::ChargingResponse> cached = cache.Load(key); cached && cached->Covers(r.experiment_time_s)) {
-      ++report.mechanics_from_cache;
-      return *cached;
+    std::optional<calibration::ChargingResponse> response = cache.Load(key);
+    const bool simulate = !response || !response->Covers(r.experiment_time_s);
+    if (simulate) {
+      const std::string label = "diagnose: bed mechanics " + std::to_string(k + 1) + "/" +
+                                std::to_string(out.runs.size()) + " (" +
+                                r.details.substr(std::string("mechanics ").size()) + ", " + r.condition.Describe() + ")";
+      response = calibration::WithProgress(
+          bars, label, [&](const auto& on_steps) { return calibration::SimulateMechanicsRun(r, on_steps); });
+      cache.Store(key, *response);
     }
-    const std::string label = "diagnose: bed mechanics " + std::to_string(done) + "/" + std::to_string(runs.size()) +
-                              " (" + r.details.substr(std::string("mechanics ").size()) + ", " + r.condition.Describe() + ")";
-    const calibration::ChargingResponse response = calibration::WithProgress(
-        bars, label, [&](const auto& on_steps) { return calibration::SimulateMechanicsRun(r, on_steps); });
-    cache.Store(key, response);
-    ++report.mechanics_simulated;
-    return response;
-  };
-  // The config's first packing: the key the forward runs stored it under.
+    std::vector<double> packed = {simulate ? 1.0 : 0.0, static_cast<double>(response->time_s.size())};
+    packed.insert(packed.end(), response->time_s.begin(), response->time_s.end());
+    packed.insert(packed.end(), response->q_per_m_uC_per_kg_per_eV.begin(), response->q_per_m_uC_per_kg_per_eV.end());
+    return packed;
+  });
+  for (const std::vector<double>& packed : shared) {
+    const auto n = static_cast<std::ptrdiff_t>(packed.at(1));
+    calibration::ChargingResponse r;
+    r.time_s.assign(packed.begin() + 2, packed.begin() + 2 + n);
+    r.q_per_m_uC_per_kg_per_eV.assign(packed.begin() + 2 + n, packed.begin() + 2 + 2 * n);
+    out.responses.push_back(std::move(r));
+    (packed[0] == 1.0 ? out.simulated : out.from_cache) += 1;
+  }
+  return out;
+}
+
+// The grids filled with the runs' responses, and the config's bed on the
+// same packing: the forward model's own run of its first packing.
+std::vector<calibration::MechanicsGrid> MechanicsGrids(const calibration::PreparedCalibration& run,
+                                                       MechanicsRuns& shared, ProgressBars& bars) {
+  if (shared.grids.empty()) return {};
+  const auto& in = run.inputs;
+  const calibration::ResponseCache cache(run.request.cache_directory);
+  const int threads = in.bed.simulation.num_threads;
   std::map<calibration::BedCondition, calibration::ChargingResponse> config;
   for (const auto& [condition, until] : in.longest_time_s) {
     const std::string key = calibration::RunKey("tribocal charging response 1", run.request.build_id, threads,
@@ -91,8 +118,11 @@ std::vector<calibration::MechanicsGrid> MechanicsGrids(const calibration::Prepar
     }
     config[condition] = *cached;
   }
-  calibration::FillMechanicsGrids(grids, runs, respond, config);
-  return grids;
+  auto respond = [&](const calibration::MechanicsRun& r) {
+    return shared.responses.at(static_cast<std::size_t>(&r - shared.runs.data()));
+  };
+  calibration::FillMechanicsGrids(shared.grids, shared.runs, respond, config);
+  return std::move(shared.grids);
 }
 
 }  // namespace
@@ -105,8 +135,12 @@ DiagnoseReport RunDiagnose(const DiagnoseRequest& request) {
   fit.forward_model = "reduced";
   fit.realizations = request.realizations;
   fit = CalibrationRequestOf(std::move(fit), request.cache_directory, request.output_directory);
-  std::optional<CalibrationCommand> command =
-      PrepareCommand(fit, request.output_directory, calibration::DiagnoseOutputNames(), request.progress);
+  MechanicsRuns mechanics;
+  std::optional<CalibrationCommand> command = PrepareCommand(
+      fit, request.output_directory, calibration::DiagnoseOutputNames(), request.progress, {},
+      [&](const calibration::PreparedCalibration& run, const calibration::RunGroup& group) {
+        mechanics = RunMechanicsGrids(run, bed_mechanics, group, request.progress);
+      });
   DiagnoseReport report;
   if (!command) {
     report.wrote_results = false;
@@ -116,6 +150,7 @@ DiagnoseReport RunDiagnose(const DiagnoseRequest& request) {
   OutputFolder& folder = *command->folder;
   const auto& model = dynamic_cast<const calibration::ReducedChargingModel&>(*run.forward.model);
   report.output_directory = request.output_directory;
+  report.ranks = run.mpi_ranks;
   report.simulated = run.forward.simulated;
   report.from_cache = run.forward.from_cache;
 
@@ -126,7 +161,9 @@ DiagnoseReport RunDiagnose(const DiagnoseRequest& request) {
   options.sigma_trusted = request.sigma_trusted;
   options.keep_all = request.keep_all;
   ProgressBars bars(request.progress);
-  options.mechanics = MechanicsGrids(run, bed_mechanics, bars, report);
+  report.mechanics_simulated = mechanics.simulated;
+  report.mechanics_from_cache = mechanics.from_cache;
+  options.mechanics = MechanicsGrids(run, mechanics, bars);
   bool fitting = false;
   options.progress = [&](int done, int total, const std::string&) {
     if (!fitting) bars.Begin("diagnose: candidate fits", static_cast<double>(total));

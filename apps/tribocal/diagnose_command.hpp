@@ -40,7 +40,8 @@ struct DiagnoseReport {
   std::string chosen;                      // the chosen candidate's name ("" when none)
   int candidates = 0;
   int simulated = 0, from_cache = 0;       // bed records
-  int mechanics_simulated = 0, mechanics_from_cache = 0;  // the mechanics candidates' grid runs
+  int mechanics_simulated = 0, mechanics_from_cache = 0;  // the mechanics candidates' grid runs, over every rank
+  int ranks = 1;                           // MPI ranks the bed records and grid runs were shared over
   double fidelity_rms_sigma = -1.0;        // -1: not run
   bool fidelity_flagged = false;
   // A mechanics candidate chosen: its check is against the interpolation of

@@ -222,16 +222,21 @@ int main(int argc, char** argv) {
       const auto report = tribo::app::RunDiagnose(diag);
       if (!report.wrote_results) return 0;
       std::printf("diagnose: %s.\n", report.headline.c_str());
+      if (report.ranks > 1) std::printf("diagnose: bed records and grid runs shared over %d MPI ranks\n", report.ranks);
       std::printf("diagnose: %d candidates fitted; %d bed record(s) simulated, %d from the cache\n", report.candidates,
                   report.simulated, report.from_cache);
       if (report.mechanics_simulated + report.mechanics_from_cache > 0)
         std::printf("diagnose: bed mechanics: %d grid run(s) simulated, %d from the cache\n", report.mechanics_simulated,
                     report.mechanics_from_cache);
-      if (report.fidelity_rms_sigma >= 0.0 && report.fidelity_expected_rms_sigma >= 0.0)
+      if (report.fidelity_rms_sigma >= 0.0 && report.fidelity_expected_rms_sigma > 0.0)
         std::printf("diagnose: fidelity check: the coupled DEM at %s's fitted values is %.3g sigma RMS from its grid's "
                     "interpolation (its trajectory noise predicts %.3g)%s\n",
                     report.chosen.c_str(), report.fidelity_rms_sigma, report.fidelity_expected_rms_sigma,
                     report.fidelity_flagged ? " (flagged)" : "");
+      else if (report.fidelity_rms_sigma >= 0.0 && report.fidelity_expected_rms_sigma == 0.0)
+        std::printf("diagnose: fidelity check: the coupled DEM at %s's fitted values is %.3g sigma RMS from its grid's "
+                    "responses%s\n",
+                    report.chosen.c_str(), report.fidelity_rms_sigma, report.fidelity_flagged ? " (flagged)" : "");
       else if (report.fidelity_rms_sigma >= 0.0)
         std::printf("diagnose: fidelity check: the reduced model is %.3g sigma RMS from the coupled DEM at %s's "
                     "parameters%s\n",

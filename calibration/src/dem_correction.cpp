@@ -185,20 +185,25 @@ DemCorrection CorrectByDem(const CalibrationInputs& in, const ReducedChargingMod
     out.after = out.before;
     out.corrected = chosen;
     const double threshold = options.fidelity.threshold_rms_sigma;
-    const std::string expected_text = "the grid's own trajectory noise predicts " + Rounded(out.expected_rms_sigma);
+    // An onset's grid is one bridged bed per humidity, not interpolated: it has no scatter estimate.
+    const bool has_noise = out.expected_rms_sigma > 0.0;
+    const std::string against = has_noise ? "interpolation of its grid" : "grid's responses at the fitted onset's humidities";
     out.lines.push_back("");
-    out.lines.push_back("Fidelity check: the coupled DEM at " + out.candidate + "'s fitted values differs from the "
-                        "interpolation of its grid by " + Rounded(RmsOrMinusOne(out.after)) + " sigma RMS (" +
-                        expected_text + "; " +
-                        (out.after.flagged ? "above it twice and above " + RoundTripText(threshold) +
-                                                 ": the grid does not resolve the constant's effect here)"
-                                           : "flagged only above twice that and above " + RoundTripText(threshold) + ")") +
-                        "; a mechanics candidate is not corrected (its grid is the coupled DEM's).");
+    out.lines.push_back(
+        "Fidelity check: the coupled DEM at " + out.candidate + "'s fitted values differs from the " + against +
+        " by " + Rounded(RmsOrMinusOne(out.after)) + " sigma RMS (" +
+        (has_noise ? "the grid's own trajectory noise predicts " + Rounded(out.expected_rms_sigma) + "; " : std::string()) +
+        (out.after.flagged ? "above " + std::string(has_noise ? "twice that and above " : "") + RoundTripText(threshold) +
+                                 ": the grid does not resolve the constant's effect here)"
+                           : "flagged only above " + std::string(has_noise ? "twice that and above " : "") +
+                                 RoundTripText(threshold) + ")") +
+        "; a mechanics candidate is not corrected (its grid is the coupled DEM's).");
     if (out.after.flagged)
-      out.flag = "Fidelity flag: the coupled DEM at " + out.candidate + "'s fitted values differs from the "
-                 "interpolation of its grid by " + Rounded(out.after.rms_sigma) + " sigma RMS, more than twice the " +
-                 Rounded(out.expected_rms_sigma) + " its trajectory noise predicts: the fitted constant is not "
-                 "resolved by the grid.";
+      out.flag = "Fidelity flag: the coupled DEM at " + out.candidate + "'s fitted values differs from the " + against +
+                 " by " + Rounded(out.after.rms_sigma) + " sigma RMS" +
+                 (has_noise ? ", more than twice the " + Rounded(out.expected_rms_sigma) + " its trajectory noise predicts"
+                            : std::string()) +
+                 ": the fitted constant is not resolved by the grid.";
     return out;
   }
   // The difference depends on the parameters it was taken at, so it is taken

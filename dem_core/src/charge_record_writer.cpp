@@ -2,6 +2,7 @@
 // transfers with the fields they met, the pair sums and the samples.
 #include "tribo/dem/charge_record_writer.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <tuple>
 
@@ -76,6 +77,23 @@ void ChargeRecordWriter::CommitStart(const Bed& bed) {
                 "the layers' sums use the groups' arrays, so there must be no more layers than groups");
   per_kg(layer_of_, ChargeRecord::kLayers, r.commit_layer_charge_C_per_kg);
   per_kg(group_of_, ChargeRecord::kGroups, r.commit_group_charge_C_per_kg);
+  // The spheres' places for this commit's event fields.
+  if (particle_field_) {
+    const std::size_t n = p.size();
+    for (auto* v : {&x_, &y_, &z_, &mass_, &per_charge_, &distance2_}) v->resize(n);
+    layer_now_.resize(n);
+    group_now_.resize(n);
+    const double inverse_height = 1.0 / r.layer_height_m;
+    for (std::size_t s = 0; s < n; ++s) {
+      const Vec3& x = p.position_m[s];
+      x_[s] = x.x();
+      y_[s] = x.y();
+      z_[s] = x.z();
+      mass_[s] = p.mass_kg[s];
+      layer_now_[s] = static_cast<std::uint8_t>(std::clamp(static_cast<int>(x.z() * inverse_height), 0, ChargeRecord::kLayers - 1));
+      group_now_[s] = group_of_[p.id[s]];
+    }
+  }
   double zone_charge[ChargeRecord::kWallZones] = {};
   const auto patch_charge = bed.wall_charge.charge_C();
   for (std::size_t k = 0; k < patch_charge.size(); ++k) zone_charge[r.patch_zone[k]] += patch_charge[k];
@@ -141,31 +159,62 @@ std::uint8_t ChargeRecordWriter::GroupOf(const Vec3& x) const {
   return static_cast<std::uint8_t>(band + ChargeRecord::kHeightBands * ring);
 }
 
+namespace {
+
+// Every sphere's field per coulomb along `outward` at the contact (cx, cy,
+// cz), and its squared distance: the costly part of an event's
+// fields, elementwise (so the same values at any lane width but for the
+// multiply-adds the wider clones fuse), compiled for AVX-512 and AVX2 too
+// as the field solver's list sums are. (GCC only: clang does not
+// multiversion functions this way.)
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
+#define TRIBO_EVENT_FIELD_CLONES __attribute__((target_clones("avx512f", "avx2", "default")))
+#else
+#define TRIBO_EVENT_FIELD_CLONES
+#endif
+TRIBO_EVENT_FIELD_CLONES void FieldsAlong(std::size_t n, const double* __restrict x, const double* __restrict y,
+                                          const double* __restrict z, double cx, double cy, double cz, double nx,
+                                          double ny, double nz, double coulomb, double* __restrict per_charge,
+                                          double* __restrict distance2) {
+#pragma omp simd
+  for (std::size_t s = 0; s < n; ++s) {
+    const double dx = cx - x[s], dy = cy - y[s], dz = cz - z[s];
+    const double d2 = dx * dx + dy * dy + dz * dz;
+    distance2[s] = d2;
+    per_charge[s] = coulomb * (dx * nx + dy * ny + dz * nz) / (d2 * std::sqrt(d2));
+  }
+}
+
+}  // namespace
+
 void ChargeRecordWriter::EventFields(const Bed& bed, const Vec3& contact, const Vec3& outward, std::size_t i,
                                      std::size_t j, std::size_t own_patch) {
   const double coulomb = 1.0 / (4.0 * kPi * kVacuumPermittivity_F_per_m);
   ChargeRecord& r = *record_;
-  const double inverse_height = 1.0 / r.layer_height_m, near2 = r.near_radius_m * r.near_radius_m;
+  const double near2 = r.near_radius_m * r.near_radius_m;
   double layer_field[ChargeRecord::kLayers] = {}, group_field[ChargeRecord::kGroups] = {}, near = 0.0;
   const ParticleArrays& p = bed.particles;
   // Without the particle field no charge on a sphere acts on a contact, an
   // initial charge's neither: the fields are zero and no sphere is near.
   const std::size_t sources = particle_field_ ? p.size() : 0;
+  if (sources > 0) {
+    FieldsAlong(sources, x_.data(), y_.data(), z_.data(), contact.x(), contact.y(), contact.z(), outward.x(),
+                outward.y(), outward.z(), coulomb, per_charge_.data(), distance2_.data());
+    for (const std::size_t own : {i, j})
+      if (own < sources) distance2_[own] = 0.0;  // the event's own spheres: left out below
+  }
   for (std::size_t s = 0; s < sources; ++s) {
-    if (s == i || s == j) continue;
-    const Vec3 d = contact - p.position_m[s];
-    const double d2 = d.squaredNorm();
+    const double d2 = distance2_[s];
     if (!(d2 > 0.0)) continue;
-    const double per_charge = coulomb * d.dot(outward) / (d2 * std::sqrt(d2));
-    const int layer = std::clamp(static_cast<int>(p.position_m[s].z() * inverse_height), 0, ChargeRecord::kLayers - 1);
-    layer_field[layer] += p.mass_kg[s] * per_charge;
+    const double per_charge = per_charge_[s], weighted = mass_[s] * per_charge;
+    layer_field[layer_now_[s]] += weighted;
     if (d2 < near2) {
       const auto stored = static_cast<float>(per_charge);
       r.near_source.push_back(p.id[s]);
       r.near_field_V_per_m_per_C.push_back(stored);
       near += static_cast<double>(stored) * p.charge_C[s];
     } else {
-      group_field[group_of_[p.id[s]]] += p.mass_kg[s] * per_charge;
+      group_field[group_now_[s]] += weighted;
     }
   }
   for (const double f : layer_field) r.layer_field_V_per_m_per_C_per_kg.push_back(static_cast<float>(f));

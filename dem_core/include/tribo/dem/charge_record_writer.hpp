@@ -136,6 +136,12 @@ class ChargeRecordWriter {
   std::unordered_map<std::uint64_t, SummedPair> pairs_;
   std::uint64_t pairs_first_commit_ = 0;  // the first commit they were summed over
   std::vector<std::uint8_t> layer_of_, group_of_;  // by id, as of the last sample
+  // The spheres as the commit started (they do not move during a commit),
+  // by index, for EventFields: coordinates, masses, layers and groups; and
+  // its scratch per sphere (the field per coulomb along the normal, and the
+  // squared distance, 0 for the event's own spheres, which are left out).
+  std::vector<double> x_, y_, z_, mass_, per_charge_, distance2_;
+  std::vector<std::uint8_t> layer_now_, group_now_;
   std::unique_ptr<WallZones> wall_zones_;
   // Per wall-contact slot: the largest area of the contact, the new area
   // pending, and the pending interval's first and largest area.
