@@ -113,7 +113,16 @@ void ChargeCommit::Commit(Bed& bed, ChargeRecordWriter* record) {
   // earlier ones have left them.
   const auto patch_charge = wall_charge.charge_C();
   const ChargeRecordWriter::Bed record_bed{p, wall_charge, field, bed.vibration_time_s};
-  if (record && !commits.empty()) record->CommitStart(record_bed);
+  if (record && !commits.empty()) {
+    record->CommitStart(record_bed);
+    // The wall events' fields that only the positions set, on the threads.
+    record_places_.clear();
+    for (const Pending& c : commits)
+      if (c.event.with_wall)
+        record_places_.push_back({c.contact, c.outward, c.event.i, kNoSource,
+                                  wall_charge.PatchAt(static_cast<Wall>(c.event.partner), c.contact)});
+    record->PrepareWallEvents(record_bed, record_places_);
+  }
   for (const Pending& c : commits) {
     const ChargeEvent& e = c.event;
     const std::size_t i = e.i;

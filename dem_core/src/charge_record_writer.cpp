@@ -4,7 +4,11 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
+#include <omp.h>
 #include <tuple>
+
+#include "tribo/dem/neighbor_list.hpp"
 
 namespace tribo::dem {
 
@@ -16,7 +20,9 @@ ChargeRecordWriter::ChargeRecordWriter(ChargeRecord& record, const Bed& bed, con
       direct_contact_field_(run.charging.direct_contact_field),
       acceleration_(run.charging.acceleration),
       wall_area_correction_(run.wall_area_correction),
-      container_radius_m_(run.container.radius_m) {
+      container_radius_m_(run.container.radius_m),
+      threads_(std::max(1, run.threads)) {
+  thread_.resize(static_cast<std::size_t>(threads_));
   const ParticleArrays& p = bed.particles;
   const std::size_t n = p.size();
   const ChargingOptions& ch = run.charging;
@@ -78,9 +84,15 @@ void ChargeRecordWriter::CommitStart(const Bed& bed) {
   per_kg(layer_of_, ChargeRecord::kLayers, r.commit_layer_charge_C_per_kg);
   per_kg(group_of_, ChargeRecord::kGroups, r.commit_group_charge_C_per_kg);
   // The spheres' places for this commit's event fields.
+  prepared_.clear();
+  next_prepared_ = 0;
   if (particle_field_) {
     const std::size_t n = p.size();
-    for (auto* v : {&x_, &y_, &z_, &mass_, &per_charge_, &distance2_}) v->resize(n);
+    for (auto* v : {&x_, &y_, &z_, &mass_}) v->resize(n);
+    for (ThreadScratch& t : thread_) {
+      t.per_charge.resize(n);
+      t.distance2.resize(n);
+    }
     layer_now_.resize(n);
     group_now_.resize(n);
     const double inverse_height = 1.0 / r.layer_height_m;
@@ -124,8 +136,21 @@ void ChargeRecordWriter::Wall(const Bed& bed, const WallTransfer& t) {
   r.wall_field_V_per_m.push_back(wall_n - own * bed.wall_charge.charge_C()[t.patch]);
   r.own_patch_field_V_per_m_C.push_back(own);
   r.apply_after_commit.push_back(static_cast<std::uint32_t>(r.commits() - 1));
-  EventFields(bed, t.contact, t.outward, t.i, kNoSource, t.patch);
+  if (next_prepared_ < prepared_.size()) {
+    AppendEventFields(bed, prepared_[next_prepared_++]);
+    return;
+  }
+  // Not prepared: this event alone, on thread 0's scratch (its near spheres
+  // dropped again once appended).
+  ThreadScratch& scratch = thread_.front();
+  const std::size_t kept = scratch.near.size();
+  PreparedEvent e;
+  PrepareOne(bed, EventPlace{t.contact, t.outward, t.i, kNoSource, t.patch}, 0, e);
+  AppendEventFields(bed, e);
+  scratch.near.resize(kept);
 }
+
+void ChargeRecordWriter::PrepareWallEvents(const Bed& bed, std::span<const EventPlace> events) { Prepare(bed, events); }
 
 void ChargeRecordWriter::Pair(const Bed& bed, const PairTransfer& t) {
   // Pair events are summed per pair over kPairSumCommits commits or until
@@ -187,44 +212,78 @@ TRIBO_EVENT_FIELD_CLONES void FieldsAlong(std::size_t n, const double* __restric
 
 }  // namespace
 
-void ChargeRecordWriter::EventFields(const Bed& bed, const Vec3& contact, const Vec3& outward, std::size_t i,
-                                     std::size_t j, std::size_t own_patch) {
+void ChargeRecordWriter::Prepare(const Bed& bed, std::span<const EventPlace> events) {
+  prepared_.resize(events.size());
+  next_prepared_ = 0;
+  for (ThreadScratch& t : thread_) t.near.clear();
+  const auto count = static_cast<std::uint32_t>(events.size());
+  auto body = [&](int t, int num) {
+    const auto [first, last] = RowBlock(count, t, num);
+    for (std::uint32_t m = first; m < last; ++m) PrepareOne(bed, events[m], t, prepared_[m]);
+  };
+  // Each event costs a pass over the spheres: threads pay off beyond a few.
+  const std::size_t work = events.size() * (particle_field_ ? bed.particles.size() : 1);
+  if (threads_ > 1 && work > 20000) {
+#pragma omp parallel num_threads(threads_)
+    body(omp_get_thread_num(), omp_get_num_threads());
+  } else {
+    body(0, 1);
+  }
+}
+
+void ChargeRecordWriter::PrepareOne(const Bed& bed, const EventPlace& e, int thread, PreparedEvent& out) {
   const double coulomb = 1.0 / (4.0 * kPi * kVacuumPermittivity_F_per_m);
-  ChargeRecord& r = *record_;
+  const ChargeRecord& r = *record_;
   const double near2 = r.near_radius_m * r.near_radius_m;
-  double layer_field[ChargeRecord::kLayers] = {}, group_field[ChargeRecord::kGroups] = {}, near = 0.0;
-  const ParticleArrays& p = bed.particles;
+  double layer_field[ChargeRecord::kLayers] = {}, group_field[ChargeRecord::kGroups] = {};
+  ThreadScratch& scratch = thread_[static_cast<std::size_t>(thread)];
+  out.thread = thread;
+  out.near_begin = static_cast<std::uint32_t>(scratch.near.size());
   // Without the particle field no charge on a sphere acts on a contact, an
   // initial charge's neither: the fields are zero and no sphere is near.
-  const std::size_t sources = particle_field_ ? p.size() : 0;
+  const std::size_t sources = particle_field_ ? bed.particles.size() : 0;
   if (sources > 0) {
-    FieldsAlong(sources, x_.data(), y_.data(), z_.data(), contact.x(), contact.y(), contact.z(), outward.x(),
-                outward.y(), outward.z(), coulomb, per_charge_.data(), distance2_.data());
-    for (const std::size_t own : {i, j})
-      if (own < sources) distance2_[own] = 0.0;  // the event's own spheres: left out below
+    FieldsAlong(sources, x_.data(), y_.data(), z_.data(), e.contact.x(), e.contact.y(), e.contact.z(), e.outward.x(),
+                e.outward.y(), e.outward.z(), coulomb, scratch.per_charge.data(), scratch.distance2.data());
+    for (const std::size_t own : {e.i, e.j})
+      if (own < sources) scratch.distance2[own] = 0.0;  // the event's own spheres: left out below
   }
   for (std::size_t s = 0; s < sources; ++s) {
-    const double d2 = distance2_[s];
+    const double d2 = scratch.distance2[s];
     if (!(d2 > 0.0)) continue;
-    const double per_charge = per_charge_[s], weighted = mass_[s] * per_charge;
+    const double per_charge = scratch.per_charge[s], weighted = mass_[s] * per_charge;
     layer_field[layer_now_[s]] += weighted;
-    if (d2 < near2) {
-      const auto stored = static_cast<float>(per_charge);
-      r.near_source.push_back(p.id[s]);
-      r.near_field_V_per_m_per_C.push_back(stored);
-      near += static_cast<double>(stored) * p.charge_C[s];
-    } else {
+    if (d2 < near2)
+      scratch.near.push_back({static_cast<std::uint32_t>(s), static_cast<float>(per_charge)});
+    else
       group_field[group_now_[s]] += weighted;
-    }
   }
-  for (const double f : layer_field) r.layer_field_V_per_m_per_C_per_kg.push_back(static_cast<float>(f));
-  for (const double f : group_field) r.far_group_field_V_per_m_per_C_per_kg.push_back(static_cast<float>(f));
-  r.near_particle_field_V_per_m.push_back(near);
-  r.event_first_near.push_back(r.near_source.size());
+  out.near_end = static_cast<std::uint32_t>(scratch.near.size());
+  for (int k = 0; k < ChargeRecord::kLayers; ++k) out.layer[k] = static_cast<float>(layer_field[k]);
+  for (int k = 0; k < ChargeRecord::kGroups; ++k) out.group[k] = static_cast<float>(group_field[k]);
   // Each wall zone's field per coulomb spread evenly over it (WallZones).
   WallZones::ZoneFields zone_field{};
-  if (wall_charge_field_) zone_field = wall_zones_->FieldsPerCharge(contact, outward, own_patch);
-  for (const double f : zone_field) r.wall_zone_field_V_per_m_per_C.push_back(static_cast<float>(f));
+  if (wall_charge_field_) zone_field = wall_zones_->FieldsPerCharge(e.contact, e.outward, e.own_patch);
+  for (int k = 0; k < ChargeRecord::kWallZones; ++k) out.zone[k] = static_cast<float>(zone_field[static_cast<std::size_t>(k)]);
+}
+
+void ChargeRecordWriter::AppendEventFields(const Bed& bed, const PreparedEvent& e) {
+  ChargeRecord& r = *record_;
+  const ParticleArrays& p = bed.particles;
+  const auto& near_spheres = thread_[static_cast<std::size_t>(e.thread)].near;
+  double near = 0.0;
+  for (std::uint32_t k = e.near_begin; k < e.near_end; ++k) {
+    const NearSphere& n = near_spheres[k];
+    r.near_source.push_back(p.id[n.index]);
+    r.near_field_V_per_m_per_C.push_back(n.field_V_per_m_per_C);
+    near += static_cast<double>(n.field_V_per_m_per_C) * p.charge_C[n.index];
+  }
+  r.layer_field_V_per_m_per_C_per_kg.insert(r.layer_field_V_per_m_per_C_per_kg.end(), std::begin(e.layer), std::end(e.layer));
+  r.far_group_field_V_per_m_per_C_per_kg.insert(r.far_group_field_V_per_m_per_C_per_kg.end(), std::begin(e.group),
+                                                std::end(e.group));
+  r.near_particle_field_V_per_m.push_back(near);
+  r.event_first_near.push_back(r.near_source.size());
+  r.wall_zone_field_V_per_m_per_C.insert(r.wall_zone_field_V_per_m_per_C.end(), std::begin(e.zone), std::end(e.zone));
 }
 
 void ChargeRecordWriter::FlushPairs(const Bed& bed) {
@@ -249,13 +308,21 @@ void ChargeRecordWriter::FlushPairs(const Bed& bed) {
     std::sort(pairs.begin(), pairs.end(), [](const auto& a, const auto& b) {
       return std::get<0>(a) != std::get<0>(b) ? std::get<0>(a) < std::get<0>(b) : std::get<1>(a) < std::get<1>(b);
     });
+    // Where each pair is now; their fields on the run's threads.
+    std::vector<EventPlace> places;
+    places.reserve(pairs.size());
     for (const auto& [target, key, pair] : pairs) {
       const auto a = static_cast<std::uint32_t>(key >> 32), b = static_cast<std::uint32_t>(key & 0xffffffffu);
       const std::uint32_t ia = index_of[a], ib = index_of[b];
       const Vec3 d = p.position_m[ib] - p.position_m[ia];
       const double dist = d.norm();
       const Vec3 outward = dist > 0.0 ? Vec3(d / dist) : Vec3::UnitZ();
-      const Vec3 contact = p.position_m[ia] + p.radius_m[ia] * outward;
+      places.push_back({p.position_m[ia] + p.radius_m[ia] * outward, outward, ia, ib, SIZE_MAX});
+    }
+    Prepare(bed, places);
+    for (std::size_t k = 0; k < pairs.size(); ++k) {
+      const auto& [target, key, pair] = pairs[k];
+      const auto a = static_cast<std::uint32_t>(key >> 32), b = static_cast<std::uint32_t>(key & 0xffffffffu);
       r.particle.push_back(a);
       r.partner.push_back(b);
       r.flags.push_back(0);
@@ -267,8 +334,9 @@ void ChargeRecordWriter::FlushPairs(const Bed& bed) {
       r.wall_field_V_per_m.push_back(pair.wall_field_m2_V_per_m / pair.transfer_m2);
       r.own_patch_field_V_per_m_C.push_back(0.0);
       r.apply_after_commit.push_back(target);
-      EventFields(bed, contact, outward, ia, ib, SIZE_MAX);
+      AppendEventFields(bed, prepared_[k]);
     }
+    prepared_.clear();
     r.commit_first_event.push_back(r.events());
     pairs_.clear();
   }

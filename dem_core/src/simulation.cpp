@@ -184,7 +184,7 @@ void Simulation::SetChargeRecord(ChargeRecord* record) {
   if (!record) return;
   const ChargeRecordWriter::Bed bed{particles_, *wall_charge_, contact_field_.get(), vibration_time_s_};
   const ChargeRecordWriter::Run run{options_.charging, options_.container, options_.gravity_m_per_s2,
-                                    area_correction_pw_, charge_commit_.ledger().initial_C};
+                                    area_correction_pw_, charge_commit_.ledger().initial_C, options_.num_threads};
   record_writer_ = std::make_unique<ChargeRecordWriter>(*record, bed, run, wall_contact_area_m2_);
   charge_commit_.TrackNewImpacts(particles_.size());
 }

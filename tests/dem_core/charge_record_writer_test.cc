@@ -5,6 +5,9 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
+#include <random>
 #include <vector>
 
 namespace tribo::dem {
@@ -101,6 +104,70 @@ TEST(ChargeRecordWriter, PairsAreSummedUntilTheSample) {
   EXPECT_EQ(record.partner[0], 1u);
   EXPECT_EQ(record.touching, std::vector<std::uint32_t>{1});
   EXPECT_EQ(record.Validate(), "");
+}
+
+// The wall events' fields prepared on two threads (PrepareWallEvents) are
+// those prepared on one and those computed event by event in Wall: 2000
+// spheres at random, 300 base events in one commit, a sphere's charge
+// changed after each event (the near spheres' sum takes the charges as the
+// earlier transfers left them).
+TEST(ChargeRecordWriter, WallEventsPreparedOnTwoThreadsAreThoseOfOne) {
+  ChargingOptions charging;
+  charging.enabled = true;
+  charging.acceleration = 50.0;
+  charging.wall_charge_field = false;
+  const CylinderContainer container{0.010, 0.030};
+  const WallChargeMesh mesh{container, WallMeshOptions{}};
+  std::mt19937_64 rng(7);
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  ParticleArrays start;
+  for (int k = 0; k < 2000; ++k) {
+    const double r = 0.009 * std::sqrt(unit(rng)), a = 2.0 * kPi * unit(rng);
+    start.Add(Vec3(r * std::cos(a), r * std::sin(a), 0.0005 + 0.02 * unit(rng)), 0.5e-3, 950.0);
+    start.charge_C[static_cast<std::size_t>(k)] = 1e-12 * (unit(rng) - 0.5);
+  }
+  auto record_of = [&](int threads, bool prepare, bool transfer = true) {
+    ParticleArrays p = start;
+    ChargeRecord record;
+    const ChargeRecordWriter::Run run{charging, container, 9.81, 0.3, 0.0, threads};
+    const ChargeRecordWriter::Bed bed{p, mesh, nullptr, 0.01};
+    ChargeRecordWriter writer(record, bed, run, std::vector<double>(kNumWalls * p.size(), 0.0));
+    writer.CommitStart(bed);
+    std::vector<ChargeRecordWriter::EventPlace> places;
+    for (std::size_t i = 0; i < 300; ++i) {
+      const Vec3 contact(p.position_m[i].x(), p.position_m[i].y(), 0.0);
+      places.push_back({contact, -Vec3::UnitZ(), i, kNoSource, mesh.PatchAt(Wall::kBase, contact)});
+    }
+    if (prepare) writer.PrepareWallEvents(bed, places);
+    for (std::size_t k = 0; k < places.size(); ++k) {
+      ChargeRecordWriter::WallTransfer t;
+      t.i = places[k].i;
+      t.slot = kNumWalls * t.i;
+      t.patch = places[k].own_patch;
+      t.contact = places[k].contact;
+      t.outward = places[k].outward;
+      t.transfer_m2 = 1e-9;
+      writer.Wall(bed, t);
+      if (transfer) p.charge_C[(7 * k) % p.size()] += 1e-13;  // the transfer this event made
+    }
+    writer.CommitEnd(bed);
+    return record;
+  };
+  const ChargeRecord serial = record_of(1, true), threaded = record_of(2, true), unprepared = record_of(2, false);
+  ASSERT_EQ(serial.events(), 300u);
+  EXPECT_GT(serial.near_source.size(), 300u);  // near spheres were found
+  for (const ChargeRecord* other : {&threaded, &unprepared}) {
+    EXPECT_EQ(other->layer_field_V_per_m_per_C_per_kg, serial.layer_field_V_per_m_per_C_per_kg);
+    EXPECT_EQ(other->far_group_field_V_per_m_per_C_per_kg, serial.far_group_field_V_per_m_per_C_per_kg);
+    EXPECT_EQ(other->wall_zone_field_V_per_m_per_C, serial.wall_zone_field_V_per_m_per_C);
+    EXPECT_EQ(other->near_source, serial.near_source);
+    EXPECT_EQ(other->near_field_V_per_m_per_C, serial.near_field_V_per_m_per_C);
+    EXPECT_EQ(other->near_particle_field_V_per_m, serial.near_particle_field_V_per_m);
+    EXPECT_EQ(other->event_first_near, serial.event_first_near);
+  }
+  // The near sums took the charges as the earlier events left them: with
+  // the starting charges throughout they differ.
+  EXPECT_NE(record_of(2, true, false).near_particle_field_V_per_m, serial.near_particle_field_V_per_m);
 }
 
 }  // namespace

@@ -174,6 +174,7 @@ class ChargeCommit {
   std::vector<double> patch_impacts_;
   std::vector<double> wall_contact_potential_factor_;
   std::vector<Pending> pending_;  // the gathered contacts, in order
+  std::vector<ChargeRecordWriter::EventPlace> record_places_;  // a recorded commit's wall events (scratch)
   std::vector<ThreadTerms> terms_;
 };
 

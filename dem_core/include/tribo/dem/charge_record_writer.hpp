@@ -43,6 +43,14 @@ class ChargeRecordWriter {
     double gravity_m_per_s2;
     double wall_area_correction;  // c_A of the particle-wall pair
     double initial_charge_C;      // the ledger's so far
+    int threads = 1;              // the run's, for the events' fields (PrepareEvents)
+  };
+  // Where an event of a commit is and what its fields leave out: spheres i
+  // and j (kNoSource for a wall event's partner) and wall patch own_patch
+  // (SIZE_MAX for a pair's).
+  struct EventPlace {
+    Vec3 contact = Vec3::Zero(), outward = Vec3::Zero();
+    std::size_t i = 0, j = 0, own_patch = 0;
   };
   // A wall contact's transfer at a commit: particle index i, its contact
   // slot (kNumWalls i + w) and patch, where and along which normal (outward
@@ -98,7 +106,13 @@ class ChargeRecordWriter {
 
   // A commit's time and the particles' and wall's totals at its start.
   void CommitStart(const Bed& bed);
-  // One wall transfer of the commit, before it changes any charge.
+  // The charge-independent part of the fields of the commit's wall events,
+  // in the order Wall will take them (layers, groups, wall zones and the
+  // near spheres; those depend on the positions only, which a commit does
+  // not move), computed on the run's threads. Called after CommitStart.
+  void PrepareWallEvents(const Bed& bed, std::span<const EventPlace> events);
+  // One wall transfer of the commit, before it changes any charge (its
+  // fields prepared by PrepareWallEvents, else computed here).
   void Wall(const Bed& bed, const WallTransfer& t);
   // One pair transfer of the commit, before it changes any charge: summed
   // per pair until the next flush.
@@ -121,11 +135,28 @@ class ChargeRecordWriter {
   // The pairs summed since the last flush, as one commit of the record
   // (ChargeRecord::kPairSumCommits).
   void FlushPairs(const Bed& bed);
-  // The record's layer fields, near spheres and far group fields of an event
-  // at `contact` (spheres i and j left out), and the wall zones' fields
-  // without patch `own_patch` (a wall event's; SIZE_MAX for a pair).
-  void EventFields(const Bed& bed, const Vec3& contact, const Vec3& outward, std::size_t i, std::size_t j,
-                   std::size_t own_patch);
+  // An event's fields that do not depend on the charges: the layer fields
+  // and far group fields per coulomb per kg, the wall zones' per coulomb,
+  // and its near spheres (their indices and fields per coulomb, in
+  // `near_of_thread_[thread]` from near_begin).
+  struct PreparedEvent {
+    float layer[ChargeRecord::kLayers];
+    float group[ChargeRecord::kGroups];
+    float zone[ChargeRecord::kWallZones];
+    int thread = 0;
+    std::uint32_t near_begin = 0, near_end = 0;
+  };
+  struct NearSphere {
+    std::uint32_t index;
+    float field_V_per_m_per_C;
+  };
+  // Prepares `events` into prepared_ (on the run's threads when the work is large).
+  void Prepare(const Bed& bed, std::span<const EventPlace> events);
+  // One event's fields, on thread `thread`'s scratch.
+  void PrepareOne(const Bed& bed, const EventPlace& e, int thread, PreparedEvent& out);
+  // Appends a prepared event's fields to the record, the near spheres'
+  // field summed with their charges now.
+  void AppendEventFields(const Bed& bed, const PreparedEvent& e);
   // The record's group (ChargeRecord::kGroups) of a sphere at x.
   std::uint8_t GroupOf(const Vec3& x) const;
 
@@ -137,11 +168,20 @@ class ChargeRecordWriter {
   std::uint64_t pairs_first_commit_ = 0;  // the first commit they were summed over
   std::vector<std::uint8_t> layer_of_, group_of_;  // by id, as of the last sample
   // The spheres as the commit started (they do not move during a commit),
-  // by index, for EventFields: coordinates, masses, layers and groups; and
-  // its scratch per sphere (the field per coulomb along the normal, and the
-  // squared distance, 0 for the event's own spheres, which are left out).
-  std::vector<double> x_, y_, z_, mass_, per_charge_, distance2_;
+  // by index, for the event fields: coordinates, masses, layers and groups.
+  std::vector<double> x_, y_, z_, mass_;
   std::vector<std::uint8_t> layer_now_, group_now_;
+  // Per thread: the scratch per sphere (the field per coulomb along the
+  // normal, the squared distance, 0 for the event's own spheres) and the
+  // near spheres of the events it prepared.
+  struct ThreadScratch {
+    std::vector<double> per_charge, distance2;
+    std::vector<NearSphere> near;
+  };
+  std::vector<ThreadScratch> thread_;
+  int threads_ = 1;
+  std::vector<PreparedEvent> prepared_;  // the commit's wall events, in order
+  std::size_t next_prepared_ = 0;
   std::unique_ptr<WallZones> wall_zones_;
   // Per wall-contact slot: the largest area of the contact, the new area
   // pending, and the pending interval's first and largest area.
