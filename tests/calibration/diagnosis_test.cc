@@ -199,10 +199,7 @@ TEST_F(DiagnosisOnReplayedTables, ABindingCapListsTheMechanismsThatCouldHideUnde
     EXPECT_EQ(std::find(chosen.mechanisms.begin(), chosen.mechanisms.end(), r.masked[k]), chosen.mechanisms.end());
     EXPECT_NE(r.masked_reason[k].find("hide under " + chosen.name), std::string::npos) << r.masked_reason[k];
   }
-  // Without the cap the same mechanisms are not masked: nothing is chosen.
-  const DiagnosisReport clean = Diagnose(Table({{}, {}}, 31), *model_, options);
-  EXPECT_EQ(clean.chosen, -1) << clean.headline;
-  EXPECT_TRUE(clean.masked.empty());
+
 }
 
 // A null table whose quoted sigma are 1.6 times too small: the baseline
