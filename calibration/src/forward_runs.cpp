@@ -3,6 +3,8 @@
 // (forward_runs.hpp).
 #include "tribo/calibration/forward_runs.hpp"
 
+#include <array>
+#include <memory>
 #include <optional>
 
 #include "tribo/calibration/dem_response.hpp"
@@ -49,8 +51,11 @@ ForwardModelRuns RunForwardModel(const CalibrationInputs& in, const CalibrationR
     return record && !record->sample_vibration_time_s.empty() &&
            record->acceleration * record->sample_vibration_time_s.back() >= response.time_s.back();
   };
-  // Each result travels as [from_cache, packed response, and for the reduced
-  // model: size, packed record, size, packed relaxation record].
+  // Each result travels as [from_cache, packed response]; the reduced model's
+  // two records per run stay on the rank that read or made them (held), and
+  // go to the other ranks as bytes after.
+  using RecordPair = std::array<std::shared_ptr<const dem::ChargeRecord>, 2>;
+  std::vector<RecordPair> held(conditions.size() * k_runs);
   const auto shared = group.Share(conditions.size() * k_runs, [&](std::size_t k) {
     const auto& [condition, time] = conditions[k / k_runs];
     const std::size_t r = k % k_runs;
@@ -88,15 +93,28 @@ ForwardModelRuns RunForwardModel(const CalibrationInputs& in, const CalibrationR
     std::vector<double> packed{cached ? 1.0 : 0.0};
     const std::vector<double> p = response->Packed();
     packed.insert(packed.end(), p.begin(), p.end());
-    if (reduced) {
-      for (const dem::ChargeRecord* one : {&*charge_record, &*relaxation_record}) {
-        const std::vector<double> q = PackRecord(*one);
-        packed.push_back(static_cast<double>(q.size()));
-        packed.insert(packed.end(), q.begin(), q.end());
-      }
-    }
+    if (reduced)
+      held[k] = {std::make_shared<const dem::ChargeRecord>(std::move(*charge_record)),
+                 std::make_shared<const dem::ChargeRecord>(std::move(*relaxation_record))};
     return packed;
   });
+  if (reduced && group.size() > 1)
+    for (std::size_t k = 0; k < held.size(); ++k) {
+      const int owner = static_cast<int>(k % static_cast<std::size_t>(group.size()));
+      for (std::size_t which = 0; which < 2; ++which) {
+        std::vector<std::uint8_t> bytes;
+        if (owner == group.rank()) bytes = SerializeRecord(*held[k][which]);
+        group.Broadcast(bytes, owner);
+        if (owner != group.rank()) {
+          try {
+            held[k][which] = std::make_shared<const dem::ChargeRecord>(DeserializeRecord(bytes.data(), bytes.size()));
+          } catch (const InputError& e) {
+            throw InputError(std::string("a charge record arrived damaged from rank ") + std::to_string(owner) + ": " +
+                             e.what());
+          }
+        }
+      }
+    }
   ForwardModelRuns out;
   std::map<BedCondition, std::vector<ChargingResponse>> responses;
   ReducedChargingModel::Records charge_records, relaxation;
@@ -107,14 +125,10 @@ ForwardModelRuns RunForwardModel(const CalibrationInputs& in, const CalibrationR
     const bool cached = p[0] != 0.0;
     ChargingResponse response = ChargingResponse::Unpacked(p.data() + 1);
     const std::size_t response_size = 1 + 2 * response.time_s.size();
+    if (p.size() != 1 + response_size) throw InputError("a charging response arrived damaged from its rank");
     if (reduced) {
-      std::size_t at = 1 + response_size;
-      for (auto* into : {&charge_records, &relaxation}) {
-        const auto size = at < p.size() ? static_cast<std::size_t>(p[at]) : 0;
-        if (at >= p.size() || size > p.size() - at - 1) throw InputError("a charge record arrived damaged from its rank");
-        (*into)[condition].push_back(std::make_shared<const dem::ChargeRecord>(UnpackRecord(p.data() + at + 1, size)));
-        at += 1 + size;
-      }
+      charge_records[condition].push_back(std::move(held[k][0]));
+      relaxation[condition].push_back(std::move(held[k][1]));
     }
     ++(cached ? out.from_cache : out.simulated);
     ForwardRunRecord run;

@@ -689,9 +689,9 @@ const H5::PredType& TypeOf() {
   else return H5::PredType::NATIVE_UINT8;
 }
 
-// Visits every array and scalar of a record with its dataset name.
-template <class F>
-void VisitRecord(dem::ChargeRecord& r, F&& f) {
+// Visits every array of a record (const or not) with its dataset name.
+template <class Record, class F>
+void VisitRecord(Record& r, F&& f) {
   f("mass_kg", r.mass_kg);
   f("radius_m", r.radius_m);
   f("patch_wall", r.patch_wall);
@@ -750,11 +750,26 @@ void SetScalars(dem::ChargeRecord& r, const std::vector<double>& s) {
   for (int k = 0; k < 3; ++k) r.ring_edge_m[k] = s.at(10 + k);
 }
 
-std::uint64_t DataHash(dem::ChargeRecord& r) {
+// FNV-1a over 8-byte words (the tail byte by byte): a check against damage,
+// not against tampering, at a multiplication per word rather than per byte
+// (a 400 MB record in about 0.1 s).
+std::uint64_t Fnv1aWords(const void* data, std::size_t bytes, std::uint64_t h) {
+  const auto* c = static_cast<const unsigned char*>(data);
+  std::size_t k = 0;
+  for (; k + 8 <= bytes; k += 8) {
+    std::uint64_t word;
+    std::memcpy(&word, c + k, 8);
+    h ^= word;
+    h *= 1099511628211ull;
+  }
+  return Fnv1a64(c + k, bytes - k, h);
+}
+
+std::uint64_t DataHash(const dem::ChargeRecord& r) {
   std::uint64_t h = 14695981039346656037ull;
-  VisitRecord(r, [&](const char*, auto& v) { h = Fnv1a64(v.data(), v.size() * sizeof(v[0]), h); });
+  VisitRecord(r, [&](const char*, auto& v) { h = Fnv1aWords(v.data(), v.size() * sizeof(v[0]), h); });
   const std::vector<double> s = Scalars(r);
-  return Fnv1a64(s.data(), s.size() * sizeof(double), h);
+  return Fnv1aWords(s.data(), s.size() * sizeof(double), h);
 }
 
 void WriteString(H5::H5File& file, const char* name, const std::string& value) {
@@ -802,7 +817,7 @@ std::optional<dem::ChargeRecord> RecordCache::Load(const std::string& key) const
     if (dims[0] != scalars.size()) return std::nullopt;
     d.read(scalars.data(), H5::PredType::NATIVE_DOUBLE);
     SetScalars(r, scalars);
-    if (ReadString(file, "data_fnv1a") != Hex(DataHash(r)) || !r.Validate().empty()) return std::nullopt;
+    if (ReadString(file, "data_fnv1a_words") != Hex(DataHash(r)) || !r.Validate().empty()) return std::nullopt;
     return r;
   } catch (const H5::Exception&) {
     return std::nullopt;
@@ -815,7 +830,7 @@ void RecordCache::Store(const std::string& key, const dem::ChargeRecord& record)
   fs::create_directories(directory_, ec);
   const std::string path = PathFor(key);
   const std::string tmp = path + ".tmp" + std::to_string(::getpid());
-  dem::ChargeRecord r = record;  // the visitor takes mutable arrays
+  const dem::ChargeRecord& r = record;
   H5::Exception::dontPrint();
   try {
     H5::H5File file(tmp, H5F_ACC_TRUNC);
@@ -830,7 +845,7 @@ void RecordCache::Store(const std::string& key, const dem::ChargeRecord& record)
     file.createDataSet("scalars", H5::PredType::NATIVE_DOUBLE, H5::DataSpace(1, dims))
         .write(scalars.data(), H5::PredType::NATIVE_DOUBLE);
     WriteString(file, "key", key);
-    WriteString(file, "data_fnv1a", Hex(DataHash(r)));
+    WriteString(file, "data_fnv1a_words", Hex(DataHash(r)));
     WriteString(file, "contents",
                 "tribocal charge record: every charge transfer of a mechanics-only DEM run (reduced_kinetics.hpp); "
                 "scalars = alpha, beta, Delta phi (eV), V_c/delta_c (V/m), g (m/s^2), c_A wall, grounded, layer height (m), "
@@ -843,33 +858,47 @@ void RecordCache::Store(const std::string& key, const dem::ChargeRecord& record)
   if (ec) throw InputError(directory_ + ": cannot write the charge record (" + ec.message() + ")");
 }
 
-std::vector<double> PackRecord(const dem::ChargeRecord& record) {
-  dem::ChargeRecord r = record;  // the visitor takes mutable arrays
-  std::vector<double> out = Scalars(r);
+std::vector<std::uint8_t> SerializeRecord(const dem::ChargeRecord& record) {
+  const dem::ChargeRecord& r = record;
+  const std::vector<double> scalars = Scalars(r);
+  std::size_t bytes = scalars.size() * sizeof(double);
+  VisitRecord(r, [&](const char*, auto& v) { bytes += sizeof(std::uint64_t) + v.size() * sizeof(v[0]); });
+  std::vector<std::uint8_t> out(bytes);
+  std::uint8_t* at = out.data();
+  auto put = [&](const void* data, std::size_t n) {
+    if (n > 0) std::memcpy(at, data, n);
+    at += n;
+  };
+  put(scalars.data(), scalars.size() * sizeof(double));
   VisitRecord(r, [&](const char*, auto& v) {
-    out.push_back(static_cast<double>(v.size()));
-    for (const auto x : v) out.push_back(static_cast<double>(x));
+    const std::uint64_t n = v.size();
+    put(&n, sizeof n);
+    put(v.data(), v.size() * sizeof(v[0]));
   });
   return out;
 }
 
-dem::ChargeRecord UnpackRecord(const double* packed, std::size_t size) {
+dem::ChargeRecord DeserializeRecord(const std::uint8_t* bytes, std::size_t size) {
   dem::ChargeRecord r;
   std::vector<double> scalars = Scalars(r);
-  if (size < scalars.size()) throw InputError("a packed charge record is too short");
-  scalars.assign(packed, packed + scalars.size());
+  const std::size_t head = scalars.size() * sizeof(double);
+  if (size < head) throw InputError("a serialized charge record is too short");
+  std::memcpy(scalars.data(), bytes, head);
   SetScalars(r, scalars);
-  std::size_t at = scalars.size();
+  std::size_t at = head;
   VisitRecord(r, [&](const char* name, auto& v) {
     using T = typename std::remove_reference_t<decltype(v)>::value_type;
-    if (at >= size) throw InputError(std::string("a packed charge record ends before ") + name);
-    const auto n = static_cast<std::size_t>(packed[at++]);
-    if (n > size - at) throw InputError(std::string("a packed charge record ends within ") + name);
+    std::uint64_t n = 0;
+    if (size - at < sizeof n) throw InputError(std::string("a serialized charge record ends before ") + name);
+    std::memcpy(&n, bytes + at, sizeof n);
+    at += sizeof n;
+    if (n > (size - at) / sizeof(T)) throw InputError(std::string("a serialized charge record ends within ") + name);
     v.resize(n);
-    for (std::size_t k = 0; k < n; ++k) v[k] = static_cast<T>(packed[at + k]);
-    at += n;
+    if (n > 0) std::memcpy(v.data(), bytes + at, n * sizeof(T));
+    at += n * sizeof(T);
   });
-  if (const std::string why = r.Validate(); !why.empty()) throw InputError("a packed charge record: " + why);
+  if (at != size) throw InputError("a serialized charge record has bytes beyond its last array");
+  if (const std::string why = r.Validate(); !why.empty()) throw InputError("a serialized charge record: " + why);
   return r;
 }
 

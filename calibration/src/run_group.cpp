@@ -3,6 +3,7 @@
 
 #include <mpi.h>
 
+#include <algorithm>
 #include <cstdint>
 
 namespace tribo::calibration {
@@ -49,6 +50,16 @@ std::vector<std::vector<double>> RunGroup::Share(std::size_t items,
     MPI_Bcast(results[k].data(), static_cast<int>(length), MPI_DOUBLE, owner, MPI_COMM_WORLD);
   }
   return results;
+}
+
+void RunGroup::Broadcast(std::vector<std::uint8_t>& bytes, int owner) const {
+  if (size_ == 1) return;
+  std::uint64_t length = bytes.size();
+  MPI_Bcast(&length, 1, MPI_UINT64_T, owner, MPI_COMM_WORLD);
+  bytes.resize(length);
+  constexpr std::uint64_t kPiece = std::uint64_t{1} << 30;
+  for (std::uint64_t at = 0; at < length; at += kPiece)
+    MPI_Bcast(bytes.data() + at, static_cast<int>(std::min(kPiece, length - at)), MPI_BYTE, owner, MPI_COMM_WORLD);
 }
 
 }  // namespace tribo::calibration

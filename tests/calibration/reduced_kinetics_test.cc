@@ -434,11 +434,14 @@ TEST(ReducedKinetics, RecordsSurviveTheCacheExactly) {
   EXPECT_EQ(back->wall_zone_field_V_per_m_per_C, record.wall_zone_field_V_per_m_per_C);
   EXPECT_EQ(back->ring_edge_m[2], record.ring_edge_m[2]);
   EXPECT_FALSE(cache.Load("another key").has_value());
-  const std::vector<double> packed = PackRecord(record);
-  const dem::ChargeRecord unpacked = UnpackRecord(packed.data(), packed.size());
+  const std::vector<std::uint8_t> bytes = SerializeRecord(record);
+  const dem::ChargeRecord unpacked = DeserializeRecord(bytes.data(), bytes.size());
   EXPECT_EQ(unpacked.particle_field_V_per_m, record.particle_field_V_per_m);
   EXPECT_EQ(unpacked.commit_first_event, record.commit_first_event);
-  EXPECT_THROW(UnpackRecord(packed.data(), packed.size() / 2), InputError);
+  EXPECT_EQ(unpacked.flags, record.flags);
+  EXPECT_EQ(unpacked.ring_edge_m[2], record.ring_edge_m[2]);
+  EXPECT_THROW(DeserializeRecord(bytes.data(), bytes.size() / 2), InputError);
+  EXPECT_THROW(DeserializeRecord(bytes.data(), bytes.size() - 1), InputError);
   // A damaged file is a miss.
   std::filesystem::resize_file(cache.PathFor("a key"), std::filesystem::file_size(cache.PathFor("a key")) / 2);
   EXPECT_FALSE(cache.Load("a key").has_value());

@@ -61,6 +61,7 @@
 #pragma once
 
 #include <climits>
+#include <cstdint>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -161,11 +162,10 @@ class ReducedChargingModel : public ForwardModel {
   std::map<BedCondition, ChargingResponse> baseline_;
 };
 
-// A record as one array of doubles (for sending between MPI ranks; every
-// integer of a record is below 2^53, so exact), and back (InputError for a
-// damaged array).
-std::vector<double> PackRecord(const dem::ChargeRecord& record);
-dem::ChargeRecord UnpackRecord(const double* packed, std::size_t size);
+// A record as bytes (for sending between MPI ranks: the scalars, then each
+// array's length and raw contents), and back (InputError for damaged bytes).
+std::vector<std::uint8_t> SerializeRecord(const dem::ChargeRecord& record);
+dem::ChargeRecord DeserializeRecord(const std::uint8_t* bytes, std::size_t size);
 
 // Records kept on disk (HDF5, one file per record named by a hash of its
 // key; the key and a hash of the data are stored in the file and compared on

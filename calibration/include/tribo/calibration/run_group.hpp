@@ -5,6 +5,7 @@
 #pragma once
 
 #include <cstddef>
+#include <cstdint>
 #include <exception>
 #include <functional>
 #include <stdexcept>
@@ -38,6 +39,10 @@ class RunGroup {
   // rank throws as in Check.
   std::vector<std::vector<double>> Share(std::size_t items,
                                          const std::function<std::vector<double>(std::size_t)>& compute) const;
+
+  // Collective: `bytes` of rank `owner` to every rank (in pieces of at most
+  // 1 GiB, MPI's counts being int). One process: nothing to do.
+  void Broadcast(std::vector<std::uint8_t>& bytes, int owner) const;
 
  private:
   RunGroup(int rank, int size) : rank_(rank), size_(size) {}
