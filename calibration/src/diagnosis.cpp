@@ -8,7 +8,9 @@
 #include <Eigen/Core>
 #include <algorithm>
 #include <cmath>
+#include <exception>
 #include <map>
+#include <mutex>
 
 #include "tribo/calibration/detail/candidate_fit.hpp"
 #include "tribo/calibration/detail/diagnosis_candidate.hpp"
@@ -146,6 +148,27 @@ std::vector<dem::MechanismSetting> CandidateFit::SettingsAt(std::size_t humidity
 
 namespace {
 
+// f(item) for every item, on the OpenMP threads (one item each at a time;
+// the replays inside then run on that thread alone), in the items' order.
+// The first exception thrown is rethrown once every item is done.
+template <class T, class F>
+auto MapOnThreads(const std::vector<T>& items, F&& f) {
+  using Result = std::decay_t<decltype(f(items.front()))>;
+  std::vector<Result> out(items.size());
+  std::vector<std::exception_ptr> errors(items.size());
+#pragma omp parallel for schedule(dynamic)
+  for (std::size_t k = 0; k < items.size(); ++k) {
+    try {
+      out[k] = f(items[k]);
+    } catch (...) {
+      errors[k] = std::current_exception();
+    }
+  }
+  for (const std::exception_ptr& e : errors)
+    if (e) std::rethrow_exception(e);
+  return out;
+}
+
 // sqrt(chi^2 / dof) of a fit, 1 without degrees of freedom.
 double BirgeRatio(const CandidateFit& f) {
   return f.readings > f.fitted ? std::sqrt(f.chi2 / (f.readings - f.fitted)) : 1.0;
@@ -177,7 +200,9 @@ Pass DiagnoseWeighed(const ExperimentTable& table, const ReducedChargingModel& m
   const int total = 1 + static_cast<int>(singles.size() + options.mechanics.size()) +
                     (options.pairs ? static_cast<int>(singles.size()) - 1 : 0);
   int done = 0;
+  std::mutex ticking;  // the fits below run on several threads
   auto tick = [&](const std::string& what) {
+    const std::lock_guard<std::mutex> lock(ticking);
     ++done;
     if (options.progress) options.progress(done, total, what);
   };
@@ -207,7 +232,7 @@ Pass DiagnoseWeighed(const ExperimentTable& table, const ReducedChargingModel& m
     tick(fit.name);
     return fit;
   };
-  for (const auto& k : singles) report.candidates.push_back(fit_one(k));
+  for (CandidateFit& fit : MapOnThreads(singles, fit_one)) report.candidates.push_back(std::move(fit));
   // The bed's mechanics: each constant refitted on its grid of responses.
   std::vector<detail::MechanicsCandidate> mechanics;
   mechanics.reserve(options.mechanics.size());
@@ -251,16 +276,16 @@ Pass DiagnoseWeighed(const ExperimentTable& table, const ReducedChargingModel& m
     // initial charge); two of one exclusive group (two area laws replace the
     // same area) are not paired.
     const std::string first = report.candidates.front().mechanisms[0];
-    std::vector<std::string> others;
-    for (std::size_t k = 1; k < report.candidates.size(); ++k)
-      if (report.candidates[k].kind == "charging") others.push_back(report.candidates[k].mechanisms[0]);
-    for (const std::string& other : others) {
-      if (!detail::CanBePaired(first, other)) {
+    std::vector<std::vector<std::string>> pairs;
+    for (std::size_t k = 1; k < report.candidates.size(); ++k) {
+      if (report.candidates[k].kind != "charging") continue;
+      const std::string& other = report.candidates[k].mechanisms[0];
+      if (!detail::CanBePaired(first, other))
         tick("(two " + dem::FindMechanism(first)->exclusive_group + "s: not paired)");
-        continue;
-      }
-      report.candidates.push_back(fit_one({first, other}));
+      else
+        pairs.push_back({first, other});
     }
+    for (CandidateFit& fit : MapOnThreads(pairs, fit_one)) report.candidates.push_back(std::move(fit));
     std::sort(report.candidates.begin(), report.candidates.end(), by_aicc);
   }
   if (detection.detected) report.location = detail::LocationText(L, report.residual_map);
@@ -281,21 +306,23 @@ Pass DiagnoseWeighed(const ExperimentTable& table, const ReducedChargingModel& m
   report.attempt = detail::DecideVerdict(detection, options, white, report);
   // The held-out error of the best candidates by AICc, the one the verdict
   // rests on and those as good, each from its own optimum.
-  if (options.held_out)
+  if (options.held_out) {
+    std::vector<std::size_t> which;
     for (std::size_t k = 0; k < report.candidates.size(); ++k) {
       const bool named = static_cast<int>(k) == report.attempt ||
                          std::find(report.equally_good.begin(), report.equally_good.end(), static_cast<int>(k)) !=
                              report.equally_good.end();
-      if (!named && options.held_out_candidates >= 0 && k >= static_cast<std::size_t>(options.held_out_candidates))
-        continue;
-      CandidateFit& fit = report.candidates[k];
-      if (const detail::MechanicsCandidate* m = mechanics_of(fit)) {
-        fit.held_out_rms_sigma = detail::MechanicsHeldOutError(*m, L);
-        continue;
-      }
-      const Candidate c(L, model, fit.mechanisms);
-      fit.held_out_rms_sigma = detail::HeldOutError(c, L, detail::SolutionOf(c, L, fit));
+      if (named || options.held_out_candidates < 0 || k < static_cast<std::size_t>(options.held_out_candidates))
+        which.push_back(k);
     }
+    const std::vector<double> errors = MapOnThreads(which, [&](std::size_t k) {
+      const CandidateFit& fit = report.candidates[k];
+      if (const detail::MechanicsCandidate* m = mechanics_of(fit)) return detail::MechanicsHeldOutError(*m, L);
+      const Candidate c(L, model, fit.mechanisms);
+      return detail::HeldOutError(c, L, detail::SolutionOf(c, L, fit));
+    });
+    for (std::size_t j = 0; j < which.size(); ++j) report.candidates[which[j]].held_out_rms_sigma = errors[j];
+  }
   // (A mechanics candidate's profile ranges come with its fit.)
   if (report.verdict == Verdict::kExplained &&
       report.candidates[static_cast<std::size_t>(report.chosen)].kind == "charging") {

@@ -2,6 +2,8 @@
 // search coordinates from the registry, its replays and the linear solve.
 #include "tribo/calibration/detail/diagnosis_candidate.hpp"
 
+#include <omp.h>
+
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
@@ -157,22 +159,57 @@ std::vector<Candidate::Basis> Candidate::EvaluateMany(const std::vector<std::vec
         }
       }
   }
+  // The needs of one condition replay side by side (SeriesAtMany), in chunks
+  // of up to 8 replays, and in at least as many chunks as there are threads
+  // when there are enough needs: the largest records first.
   std::vector<const Need*> list;
-  for (const auto& [g, need] : needs) list.push_back(&need);
+  std::vector<std::vector<std::size_t>> by_condition(C);
+  for (const auto& [g, need] : needs) {
+    by_condition[need.c].push_back(list.size());
+    list.push_back(&need);
+  }
+  std::vector<std::vector<std::size_t>> chunks;
+  {
+    auto events = [&](std::size_t c) { return model_.records().at(L_.conditions[c]).front()->particle.size(); };
+    std::vector<std::size_t> order(C);
+    for (std::size_t c = 0; c < C; ++c) order[c] = c;
+    std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return events(a) > events(b); });
+    // (Within a parallel region, as when the diagnosis fits candidates side
+    // by side, the loop below runs on the calling thread alone.)
+    const auto threads = static_cast<std::size_t>(omp_in_parallel() ? 1 : std::max(1, omp_get_max_threads()));
+    for (const std::size_t c : order) {
+      const std::vector<std::size_t>& mine = by_condition[c];
+      if (mine.empty()) continue;
+      std::size_t lanes = 0;
+      for (const std::size_t k : mine) lanes += list[k]->phis.size();
+      const std::size_t count = std::min(mine.size(), std::max((lanes + 7) / 8, threads));
+      for (std::size_t part = 0; part < count; ++part)
+        chunks.emplace_back(mine.begin() + static_cast<std::ptrdiff_t>(part * mine.size() / count),
+                            mine.begin() + static_cast<std::ptrdiff_t>((part + 1) * mine.size() / count));
+    }
+  }
   std::vector<std::vector<std::vector<double>>> results(list.size());
 #pragma omp parallel for schedule(dynamic)
-  for (std::size_t k = 0; k < list.size(); ++k) {
-    const Need& need = *list[k];
-    dem::ChargeSubModels models;
-    for (std::size_t m = 0; m < specs_.size(); ++m) models.push_back(specs_[m]->make(need.values[m]));
-    const dem::ChargeMechanisms mechanisms(std::move(models));
-    const auto series = model_.SeriesAt(L_.conditions[need.c], need.phis, mechanisms);
-    for (const auto& one : series) {
-      const ChargingResponse r = one.AsResponse();
-      std::vector<double> at;
-      for (const double t : L_.times[need.c]) at.push_back(r.At(t));
-      results[k].push_back(std::move(at));
+  for (std::size_t chunk = 0; chunk < chunks.size(); ++chunk) {
+    const std::vector<std::size_t>& members = chunks[chunk];
+    const std::size_t c = list[members.front()]->c;
+    std::vector<dem::ChargeMechanisms> mechanisms;
+    mechanisms.reserve(members.size());
+    std::vector<ReducedChargingModel::SeriesRequest> requests;
+    for (const std::size_t k : members) {
+      dem::ChargeSubModels models;
+      for (std::size_t m = 0; m < specs_.size(); ++m) models.push_back(specs_[m]->make(list[k]->values[m]));
+      mechanisms.emplace_back(std::move(models));
     }
+    for (std::size_t j = 0; j < members.size(); ++j) requests.push_back({list[members[j]]->phis, &mechanisms[j]});
+    const auto series = model_.SeriesAtMany(L_.conditions[c], requests);
+    for (std::size_t j = 0; j < members.size(); ++j)
+      for (const auto& one : series[j]) {
+        const ChargingResponse r = one.AsResponse();
+        std::vector<double> at;
+        for (const double t : L_.times[c]) at.push_back(r.At(t));
+        results[members[j]].push_back(std::move(at));
+      }
   }
   std::vector<Basis> out(P);
   std::lock_guard<std::mutex> lock(mutex_);

@@ -32,16 +32,22 @@ double LawArea(const dem::ContactAreaLaw& law, double hertz_area_m2, double radi
   return law.Area_m2(radius_m, hertz_area_m2 / (dem::kPi * radius_m), area_correction);
 }
 
-// ReplayBatch with the number of side-by-side replays, phis.size(), fixed at
-// compile time: the loops over them unroll and their running sums stay in
-// registers. Near: the fields of the breakdown replay (the near spheres from
-// the replay's charges, the far ones corrected per group, the wall's field
-// corrected per wall zone) instead of the scaled field corrected per height
-// layer.
+// Two area laws that give every contact the same area.
+bool SameAreaLaw(const dem::ContactAreaLaw& a, const dem::ContactAreaLaw& b) {
+  return a.only_new_area == b.only_new_area && a.overlap_exponent == b.overlap_exponent &&
+         (a.IsHertz() || a.reference_overlap_m == b.reference_overlap_m);
+}
+
+// ReplayLanes with the number of side-by-side replays, lanes.size(), fixed
+// at compile time: the loops over them unroll and their running sums stay in
+// registers. Each lane has its own Delta phi, mechanisms and initial-charge
+// scale. Near (every lane has a breakdown cap): the fields of the breakdown
+// replay (the near spheres from the replay's charges, the far ones corrected
+// per group, the wall's field corrected per wall zone) instead of the scaled
+// field corrected per height layer.
 template <std::size_t Width, bool Near>
-std::vector<ReplayedSeries> ReplayBatchOfWidth(const dem::ChargeRecord& r, std::span<const double> phis,
-                                               const dem::ChargeMechanisms& mechanisms, bool keep_touching,
-                                               std::span<const double> initial_scale) {
+std::vector<ReplayedSeries> ReplayLanesOfWidth(const dem::ChargeRecord& r, std::span<const ReplayLane> lanes,
+                                               bool keep_touching) {
   const std::size_t n = r.mass_kg.size(), patches = r.patches();
   constexpr std::size_t K = Width;
   using PerReplay = std::array<double, Width>;
@@ -50,15 +56,26 @@ std::vector<ReplayedSeries> ReplayBatchOfWidth(const dem::ChargeRecord& r, std::
   // them. A record made at Delta phi = 0 (an initial charge's relaxation)
   // has no contact field to scale: it replays Delta phi = 0 alone.
   PerReplay drive;
+  std::array<const dem::ChargeMechanisms*, Width> mech;
   for (std::size_t k = 0; k < K; ++k) {
-    if (phis[k] != 0.0 && r.work_function_difference_eV == 0.0)
+    const double phi = lanes[k].work_function_difference_eV;
+    if (phi != 0.0 && r.work_function_difference_eV == 0.0)
       throw InputError("a charge record made at Delta phi = 0 replays only Delta phi = 0; asked for " +
-                       std::to_string(phis[k]) + " eV");
-    drive[k] = phis[k] == 0.0 ? 0.0 : phis[k] / r.work_function_difference_eV * r.contact_field_V_per_m;
+                       std::to_string(phi) + " eV");
+    drive[k] = phi == 0.0 ? 0.0 : phi / r.work_function_difference_eV * r.contact_field_V_per_m;
+    mech[k] = lanes[k].mechanisms;
   }
-  const dem::ContactAreaLaw& law = mechanisms.area_law();
-  const bool contamination = mechanisms.has_wall_potential_factor();
-  const bool limit = mechanisms.has_charge_limit();
+  // The area law once when every lane has the same (the division of a wall
+  // increment is then made once per event), else per lane.
+  bool one_law = true, contamination = false, initial_charge = false, hold = false;
+  for (std::size_t k = 0; k < K; ++k) {
+    one_law = one_law && SameAreaLaw(mech[k]->area_law(), mech[0]->area_law());
+    contamination = contamination || mech[k]->has_wall_potential_factor();
+    initial_charge = initial_charge || mech[k]->has_initial_charge();
+    hold = hold || mech[k]->has_wall_hold();
+  }
+  const dem::ContactAreaLaw& law = mech[0]->area_law();
+  constexpr bool limit = Near;
 
   // State of the K replays side by side (entry K x + k), so that the record
   // is read once for all. Charges are stored divided by a common factor
@@ -66,18 +83,21 @@ std::vector<ReplayedSeries> ReplayBatchOfWidth(const dem::ChargeRecord& r, std::
   // charge alike, costs O(1): q = stored * scale. Renormalized before the
   // factor underflows.
   std::vector<double> q(n * K, 0.0), patch(patches * K, 0.0), impacts, factor, bound;
-  double scale_p = 1.0, scale_w = 1.0;
-  auto renormalize = [](std::vector<double>& v, double& s) {
-    for (double& x : v) x *= s;
+  PerReplay scale_p, scale_w;
+  scale_p.fill(1.0);
+  scale_w.fill(1.0);
+  auto renormalize = [](std::vector<double>& v, std::size_t k, double& s) {
+    for (std::size_t x = k; x < v.size(); x += K) v[x] *= s;
     s = 1.0;
   };
   if (contamination) {
     impacts.assign(patches, 0.0);
-    factor.assign(dem::kNumWalls * n, 1.0);
+    factor.assign(dem::kNumWalls * n * K, 1.0);
   }
   if (limit) {
-    bound.resize(n);
-    for (std::uint32_t i = 0; i < n; ++i) bound[i] = mechanisms.ParticleChargeLimit_C(r.radius_m[i], beta);
+    bound.resize(n * K);
+    for (std::uint32_t i = 0; i < n; ++i)
+      for (std::size_t k = 0; k < K; ++k) bound[K * i + k] = mech[k]->ParticleChargeLimit_C(r.radius_m[i], beta);
   }
   // Per sphere: its own surface field per coulomb, 1 / (4 pi eps0 r^2), and with its wall image (the DEM's).
   std::vector<double> own_field(n), self(n);
@@ -112,13 +132,13 @@ std::vector<ReplayedSeries> ReplayBatchOfWidth(const dem::ChargeRecord& r, std::
       if (from == to) continue;
       layer_mass[to] += r.mass_kg[i];
       ++layer_count[to];
-      for (std::size_t k = 0; k < K; ++k) layer_charge[K * to + k] += q[K * i + k] * scale_p;
+      for (std::size_t k = 0; k < K; ++k) layer_charge[K * to + k] += q[K * i + k] * scale_p[k];
       if (--layer_count[from] == 0) {  // empty: exactly nothing, not a rounding residue
         layer_mass[from] = 0.0;
         std::fill_n(&layer_charge[K * from], K, 0.0);
       } else {
         layer_mass[from] -= r.mass_kg[i];
-        for (std::size_t k = 0; k < K; ++k) layer_charge[K * from + k] -= q[K * i + k] * scale_p;
+        for (std::size_t k = 0; k < K; ++k) layer_charge[K * from + k] -= q[K * i + k] * scale_p[k];
       }
       layer_of[i] = to;
     }
@@ -135,7 +155,7 @@ std::vector<ReplayedSeries> ReplayBatchOfWidth(const dem::ChargeRecord& r, std::
   // The breakdown cap on sphere i, whose charge in replay k is now `value`
   // (not yet counted in the particles' total); returns the charge kept.
   auto cap = [&](std::uint32_t i, std::size_t k, double value) {
-    const double kept = dem::ChargeKeptUnderCap_C(value, bound[i]);
+    const double kept = dem::ChargeKeptUnderCap_C(value, bound[K * i + k]);
     discharged[k] += value - kept;
     return kept;
   };
@@ -148,11 +168,12 @@ std::vector<ReplayedSeries> ReplayBatchOfWidth(const dem::ChargeRecord& r, std::
   PerReplay initial{};
   double total_mass = 0.0;
   for (const double m : r.mass_kg) total_mass += m;
-  if (mechanisms.has_initial_charge()) {
+  if (initial_charge) {
     for (std::size_t k = 0; k < K; ++k) {
+      if (!mech[k]->has_initial_charge()) continue;
       for (std::uint32_t i = 0; i < n; ++i) {
         double& x = q[K * i + k];
-        x = mechanisms.InitialCharge_C(i, r.mass_kg[i]) * (initial_scale.empty() ? 1.0 : initial_scale[k]);
+        x = mech[k]->InitialCharge_C(i, r.mass_kg[i]) * lanes[k].initial_scale;
         ledger[k].initial_C += x;
         if (limit) x = cap(i, k, x);
         particles[k] += x;
@@ -165,25 +186,26 @@ std::vector<ReplayedSeries> ReplayBatchOfWidth(const dem::ChargeRecord& r, std::
   // Leakage and wall relaxation, exact between any two times (the DEM's
   // clock and decay, dem::ChargeRelaxation), on the common factors and the
   // running totals.
-  dem::ChargeRelaxation relaxation(alpha, mechanisms);
+  std::array<dem::ChargeRelaxation, Width> relaxation;
+  for (std::size_t k = 0; k < K; ++k) relaxation[k] = dem::ChargeRelaxation(alpha, *mech[k]);
   auto relax = [&](double vibration_time_s) {
-    const dem::ChargeDecay decay = relaxation.AdvanceTo(vibration_time_s);
-    if (decay.particles_decay) {
-      const double f = decay.particle_factor;
-      scale_p *= f;
-      if (scale_p < 1e-150) renormalize(q, scale_p);
-      for (std::size_t k = 0; k < K; ++k) {
+    for (std::size_t k = 0; k < K; ++k) {
+      const dem::ChargeDecay decay = relaxation[k].AdvanceTo(vibration_time_s);
+      if (decay.particles_decay) {
+        const double f = decay.particle_factor;
+        scale_p[k] *= f;
+        if (scale_p[k] < 1e-150) renormalize(q, k, scale_p[k]);
         ledger[k].leaked_C += dem::Decay(particles[k], f);
         initial[k] *= f;
+        for (int c = 0; c < L; ++c) layer_charge[K * c + k] *= f;
       }
-      for (double& x : layer_charge) x *= f;
-    }
-    if (decay.wall_decays) {
-      const double f = decay.wall_factor;
-      scale_w *= f;
-      if (scale_w < 1e-150) renormalize(patch, scale_w);
-      for (std::size_t k = 0; k < K; ++k) ledger[k].wall_relaxed_C += dem::Decay(wall[k], f);
-      for (double& x : zone_charge) x *= f;
+      if (decay.wall_decays) {
+        const double f = decay.wall_factor;
+        scale_w[k] *= f;
+        if (scale_w[k] < 1e-150) renormalize(patch, k, scale_w[k]);
+        ledger[k].wall_relaxed_C += dem::Decay(wall[k], f);
+        for (int z = 0; z < Z; ++z) zone_charge[K * z + k] *= f;
+      }
     }
   };
 
@@ -225,7 +247,11 @@ std::vector<ReplayedSeries> ReplayBatchOfWidth(const dem::ChargeRecord& r, std::
         for (int z = 0; z < Z; ++z)
           wall_correction[z][k] = zone_charge[K * z + k] - ratio_w[k] * r.commit_wall_zone_charge_C[Z * commit + z];
       }
-      const double inv_p = 1.0 / scale_p, inv_w = 1.0 / scale_w;
+      PerReplay inv_p, inv_w;
+      for (std::size_t k = 0; k < K; ++k) {
+        inv_p[k] = 1.0 / scale_p[k];
+        inv_w[k] = 1.0 / scale_w[k];
+      }
       const std::uint64_t first = r.commit_first_event[commit], last = r.commit_first_event[commit + 1];
       // The commit's events, then the summed pairs applied after it.
       std::uint64_t run_end = deferred;
@@ -251,7 +277,7 @@ std::vector<ReplayedSeries> ReplayBatchOfWidth(const dem::ChargeRecord& r, std::
             const double* q_t = &q[K * r.near_source[t]];
             for (std::size_t k = 0; k < K; ++k) near[k] += f_t * q_t[k];
           }
-          for (std::size_t k = 0; k < K; ++k) external[k] += near[k] * scale_p;
+          for (std::size_t k = 0; k < K; ++k) external[k] += near[k] * scale_p[k];
           const float* w = &r.wall_zone_field_V_per_m_per_C[Z * e];
           for (int z = 0; z < Z; ++z) {
             const double wz = w[z];
@@ -260,38 +286,55 @@ std::vector<ReplayedSeries> ReplayBatchOfWidth(const dem::ChargeRecord& r, std::
         }
         if (r.flags[e] & dem::ChargeRecord::kWall) {
           const std::uint32_t p = r.partner[e];
-          double f = 1.0;
+          PerReplay f;
+          f.fill(1.0);
           if (contamination) {
-            double& slot = factor[dem::kNumWalls * i + r.patch_wall[p]];
-            if (r.flags[e] & dem::ChargeRecord::kNewImpact) slot = dem::CountWallImpact(mechanisms, impacts[p], alpha);
-            f = slot;
+            double* slot = &factor[K * (dem::kNumWalls * i + r.patch_wall[p])];
+            if (r.flags[e] & dem::ChargeRecord::kNewImpact) {
+              // Each lane's factor from the patch's count before this impact, then the impact counted once.
+              double counted = impacts[p];
+              for (std::size_t k = 0; k < K; ++k) {
+                counted = impacts[p];
+                slot[k] = dem::CountWallImpact(*mech[k], counted, alpha);
+              }
+              impacts[p] = counted;
+            }
+            for (std::size_t k = 0; k < K; ++k) f[k] = slot[k];
           }
-          double transfer = law.only_new_area ? r.new_area_transfer_m2[e] : r.transfer_m2[e];
-          if (!law.IsHertz()) {
-            const double radius = r.radius_m[i], low = r.area_low_m2[e], high = r.area_high_m2[e];
-            const double c_a = r.wall_area_correction;
-            transfer *= high > low ? (LawArea(law, high, radius, c_a) - LawArea(law, low, radius, c_a)) / (high - low)
-                                   : LawArea(law, high, radius, c_a) / high;
-          }
-          const dem::WallIncrement update(transfer, self[i]);
-          const double own = r.own_patch_field_V_per_m_C[e] * scale_w;
+          // The increment of each lane's area law (one when the lanes share it).
+          auto transfer_of = [&](const dem::ContactAreaLaw& lane_law) {
+            double transfer = lane_law.only_new_area ? r.new_area_transfer_m2[e] : r.transfer_m2[e];
+            if (!lane_law.IsHertz()) {
+              const double radius = r.radius_m[i], low = r.area_low_m2[e], high = r.area_high_m2[e];
+              const double c_a = r.wall_area_correction;
+              transfer *= high > low ? (LawArea(lane_law, high, radius, c_a) - LawArea(lane_law, low, radius, c_a)) /
+                                           (high - low)
+                                     : LawArea(lane_law, high, radius, c_a) / high;
+            }
+            return dem::WallIncrement(transfer, self[i]);
+          };
+          std::array<dem::WallIncrement, Width> update{};
+          if (one_law) update.fill(transfer_of(law));
+          else
+            for (std::size_t k = 0; k < K; ++k) update[k] = transfer_of(mech[k]->area_law());
+          const double own = r.own_patch_field_V_per_m_C[e];
           double* qi = &q[K * i];
           double* pk = &patch[K * p];
           double* layer_i = &layer_charge[K * layer_of[i]];
           for (std::size_t k = 0; k < K; ++k) {
-            const double q_old = qi[k] * scale_p;
-            const double q_new = update(q_old, f * drive[k] + external[k] + own * pk[k]);
+            const double q_old = qi[k] * scale_p[k];
+            const double q_new = update[k](q_old, f[k] * drive[k] + external[k] + own * scale_w[k] * pk[k]);
             moved[k] = q_old - q_new;
             const double kept = limit ? cap(i, k, q_new) : q_new;
             particles[k] += kept - q_old;
             layer_i[k] += kept - q_old;
-            qi[k] = kept * inv_p;
+            qi[k] = kept * inv_p[k];
           }
           if (r.grounded_wall) {
             for (std::size_t k = 0; k < K; ++k) ledger[k].grounded_C += moved[k];
           } else {
             for (std::size_t k = 0; k < K; ++k) {
-              pk[k] += moved[k] * inv_w;
+              pk[k] += moved[k] * inv_w[k];
               wall[k] += moved[k];
             }
             if constexpr (Near)
@@ -304,7 +347,7 @@ std::vector<ReplayedSeries> ReplayBatchOfWidth(const dem::ChargeRecord& r, std::
           double* qj = &q[K * j];
           PerReplay to_i, to_j;  // what each sphere gained
           for (std::size_t k = 0; k < K; ++k) {
-            const double a = qi[k] * scale_p, b = qj[k] * scale_p;
+            const double a = qi[k] * scale_p[k], b = qj[k] * scale_p[k];
             const double dq = update(a, b, external[k]);
             double a_new = a + dq, b_new = b - dq;
             if (limit) {
@@ -315,8 +358,8 @@ std::vector<ReplayedSeries> ReplayBatchOfWidth(const dem::ChargeRecord& r, std::
             }
             to_i[k] = a_new - a;
             to_j[k] = b_new - b;
-            qi[k] = a_new * inv_p;
-            qj[k] = b_new * inv_p;
+            qi[k] = a_new * inv_p[k];
+            qj[k] = b_new * inv_p[k];
           }
           double* layer_i = &layer_charge[K * layer_of[i]];
           double* layer_j = &layer_charge[K * layer_of[j]];
@@ -338,12 +381,12 @@ std::vector<ReplayedSeries> ReplayBatchOfWidth(const dem::ChargeRecord& r, std::
       out[k].particle_charge_C.push_back(charge);
       if (keep_touching)
         for (std::uint64_t t = r.sample_first_touching[s]; t < r.sample_first_touching[s + 1]; ++t)
-          out[k].touching_charge_C.push_back(q[K * r.touching[t] + k] * scale_p);
-      if (mechanisms.has_wall_hold()) {
+          out[k].touching_charge_C.push_back(q[K * r.touching[t] + k] * scale_p[k]);
+      if (hold && mech[k]->has_wall_hold()) {
         for (std::uint64_t t = r.sample_first_touching[s]; t < r.sample_first_touching[s + 1]; ++t) {
           const std::uint32_t i = r.touching[t];
-          const double qi = q[K * i + k] * scale_p;
-          if (mechanisms.HeldOnWall(qi, r.radius_m[i], r.mass_kg[i], r.gravity_m_per_s2, beta)) {
+          const double qi = q[K * i + k] * scale_p[k];
+          if (mech[k]->HeldOnWall(qi, r.radius_m[i], r.mass_kg[i], r.gravity_m_per_s2, beta)) {
             charge -= qi;
             mass -= r.mass_kg[i];
           }
@@ -361,14 +404,12 @@ std::vector<ReplayedSeries> ReplayBatchOfWidth(const dem::ChargeRecord& r, std::
   return out;
 }
 
-// The breakdown cap replays with the near field (ReplayBatchOfWidth's Near).
+// The breakdown cap replays with the near field (ReplayLanesOfWidth's Near).
 template <std::size_t Width>
-std::vector<ReplayedSeries> ReplayOfWidth(const dem::ChargeRecord& r, std::span<const double> phis,
-                                          const dem::ChargeMechanisms& mechanisms, bool keep_touching,
-                                          std::span<const double> initial_scale) {
-  if (mechanisms.has_charge_limit())
-    return ReplayBatchOfWidth<Width, true>(r, phis, mechanisms, keep_touching, initial_scale);
-  return ReplayBatchOfWidth<Width, false>(r, phis, mechanisms, keep_touching, initial_scale);
+std::vector<ReplayedSeries> ReplayOfWidth(const dem::ChargeRecord& r, std::span<const ReplayLane> lanes,
+                                          bool keep_touching) {
+  if (lanes.front().mechanisms->has_charge_limit()) return ReplayLanesOfWidth<Width, true>(r, lanes, keep_touching);
+  return ReplayLanesOfWidth<Width, false>(r, lanes, keep_touching);
 }
 
 // The breakdown table (ReducedChargingModel::CapTable): nodes at
@@ -415,33 +456,42 @@ void AddScaled(ReplayedSeries& out, const ReplayedSeries& s, double w) {
 
 }  // namespace
 
-std::vector<ReplayedSeries> ReplayBatch(const dem::ChargeRecord& r, std::span<const double> phis,
-                                        const dem::ChargeMechanisms& mechanisms, bool keep_touching,
-                                        std::span<const double> initial_scale) {
+std::vector<ReplayedSeries> ReplayLanes(const dem::ChargeRecord& r, std::span<const ReplayLane> lanes,
+                                        bool keep_touching) {
+  if (lanes.empty()) return {};
+  for (const ReplayLane& lane : lanes)
+    if (lane.mechanisms->has_charge_limit() != lanes.front().mechanisms->has_charge_limit())
+      throw InputError("replays side by side either all have a breakdown cap or none has (their fields differ)");
   // Up to 8 replays in one pass over the record; more in passes of 8.
   constexpr std::size_t kMaxWidth = 8;
-  if (phis.size() > kMaxWidth) {
+  if (lanes.size() > kMaxWidth) {
     std::vector<ReplayedSeries> out;
-    for (std::size_t first = 0; first < phis.size(); first += kMaxWidth) {
-      const std::size_t count = std::min(kMaxWidth, phis.size() - first);
+    for (std::size_t first = 0; first < lanes.size(); first += kMaxWidth) {
       std::vector<ReplayedSeries> part =
-          ReplayBatch(r, phis.subspan(first, count), mechanisms, keep_touching,
-                      initial_scale.empty() ? initial_scale : initial_scale.subspan(first, count));
+          ReplayLanes(r, lanes.subspan(first, std::min(kMaxWidth, lanes.size() - first)), keep_touching);
       for (auto& series : part) out.push_back(std::move(series));
     }
     return out;
   }
-  switch (phis.size()) {
-    case 0: return {};
-    case 1: return ReplayOfWidth<1>(r, phis, mechanisms, keep_touching, initial_scale);
-    case 2: return ReplayOfWidth<2>(r, phis, mechanisms, keep_touching, initial_scale);
-    case 3: return ReplayOfWidth<3>(r, phis, mechanisms, keep_touching, initial_scale);
-    case 4: return ReplayOfWidth<4>(r, phis, mechanisms, keep_touching, initial_scale);
-    case 5: return ReplayOfWidth<5>(r, phis, mechanisms, keep_touching, initial_scale);
-    case 6: return ReplayOfWidth<6>(r, phis, mechanisms, keep_touching, initial_scale);
-    case 7: return ReplayOfWidth<7>(r, phis, mechanisms, keep_touching, initial_scale);
-    default: return ReplayOfWidth<8>(r, phis, mechanisms, keep_touching, initial_scale);
+  switch (lanes.size()) {
+    case 1: return ReplayOfWidth<1>(r, lanes, keep_touching);
+    case 2: return ReplayOfWidth<2>(r, lanes, keep_touching);
+    case 3: return ReplayOfWidth<3>(r, lanes, keep_touching);
+    case 4: return ReplayOfWidth<4>(r, lanes, keep_touching);
+    case 5: return ReplayOfWidth<5>(r, lanes, keep_touching);
+    case 6: return ReplayOfWidth<6>(r, lanes, keep_touching);
+    case 7: return ReplayOfWidth<7>(r, lanes, keep_touching);
+    default: return ReplayOfWidth<8>(r, lanes, keep_touching);
   }
+}
+
+std::vector<ReplayedSeries> ReplayBatch(const dem::ChargeRecord& r, std::span<const double> phis,
+                                        const dem::ChargeMechanisms& mechanisms, bool keep_touching,
+                                        std::span<const double> initial_scale) {
+  std::vector<ReplayLane> lanes(phis.size());
+  for (std::size_t k = 0; k < phis.size(); ++k)
+    lanes[k] = {phis[k], &mechanisms, initial_scale.empty() ? 1.0 : initial_scale[k]};
+  return ReplayLanes(r, lanes, keep_touching);
 }
 
 ReplayedSeries ReplayCharging(const dem::ChargeRecord& r, double work_function_difference_eV,
@@ -512,73 +562,114 @@ double ReducedChargingModel::PredictWith(double work_function_difference_eV, con
 std::vector<ReplayedSeries> ReducedChargingModel::SeriesAt(const BedCondition& condition,
                                                            std::span<const double> work_function_differences_eV,
                                                            const dem::ChargeMechanisms& mechanisms) const {
+  const SeriesRequest one{work_function_differences_eV, &mechanisms};
+  return std::move(SeriesAtMany(condition, std::span(&one, 1)).front());
+}
+
+std::vector<std::vector<ReplayedSeries>> ReducedChargingModel::SeriesAtMany(
+    const BedCondition& condition, std::span<const SeriesRequest> requests) const {
   // Every path returns the mean over the realizations (AddScaled).
   const auto& records = RecordsOf(condition);
   const double share = 1.0 / static_cast<double>(records.size());
-  std::vector<ReplayedSeries> out(work_function_differences_eV.size());
-  if (const double field = ScalingCapField_V_per_m(mechanisms, records.front()->image_factor); field > 0.0) {
-    // The cap alone: from each record's table.
-    for (const auto& record : records) {
-      const std::vector<ReplayedSeries> one =
-          cap_tables_.at(record.get())->SeriesAt(*record, work_function_differences_eV, field, cap_reference_);
-      for (std::size_t k = 0; k < one.size(); ++k) AddScaled(out[k], one[k], share);
-    }
-    return out;
-  }
-  if (mechanisms.has_charge_limit()) {  // nonlinear: a replay per Delta phi, side by side
-    for (const auto& record : records) {
-      const std::vector<ReplayedSeries> batch = ReplayBatch(*record, work_function_differences_eV, mechanisms, false, {});
-      for (std::size_t k = 0; k < batch.size(); ++k) AddScaled(out[k], batch[k], share);
-    }
-    return out;
-  }
-  const bool hold = mechanisms.has_wall_hold(), initial = mechanisms.has_initial_charge();
+  std::vector<std::vector<ReplayedSeries>> out(requests.size());
   const auto relaxation = relaxation_.find(condition);
-  const auto& list = records;
-  for (std::size_t realization = 0; realization < list.size(); ++realization) {
-    const dem::ChargeRecord& r = *list[realization];
-    // 1 eV without the initial charge, and 0 eV with it: on the record of the
-    // initial charge's relaxation when there is one, else side by side on
-    // the charge record.
-    std::vector<ReplayedSeries> parts;
-    if (initial && relaxation != relaxation_.end()) {
-      const double one = 1.0, zero = 0.0;
-      parts = ReplayBatch(r, std::span(&one, 1), mechanisms, hold, std::span(&zero, 1));
-      parts.push_back(std::move(
-          ReplayBatch(*relaxation->second[realization], std::span(&zero, 1), mechanisms, hold, std::span(&one, 1))
-              .front()));
-    } else {
-      const double phis[2] = {1.0, 0.0}, scales[2] = {0.0, 1.0};
-      parts = ReplayBatch(r, std::span(phis, initial ? 2 : 1), mechanisms, hold, std::span(scales, initial ? 2 : 1));
-    }
-    const ReplayedSeries& a = parts[0];
-    const std::optional<ReplayedSeries> b = initial ? std::optional(std::move(parts[1])) : std::nullopt;
-    double total_mass = 0.0;
-    for (const double m : r.mass_kg) total_mass += m;
-    for (std::size_t k = 0; k < work_function_differences_eV.size(); ++k) {
-      const double phi = work_function_differences_eV[k];
-      ReplayedSeries one;
-      one.time_s = a.time_s;
-      for (std::size_t s = 0; s < a.time_s.size(); ++s) {
-        double charge = phi * a.particle_charge_C[s] + (b ? b->particle_charge_C[s] : 0.0), mass = total_mass;
-        if (hold) {
-          for (std::uint64_t t = r.sample_first_touching[s]; t < r.sample_first_touching[s + 1]; ++t) {
-            const std::uint32_t i = r.touching[t];
-            const double q = phi * a.touching_charge_C[t] + (b ? b->touching_charge_C[t] : 0.0);
-            if (mechanisms.HeldOnWall(q, r.radius_m[i], r.mass_kg[i], r.gravity_m_per_s2, r.image_factor)) {
-              charge -= q;
-              mass -= r.mass_kg[i];
-            }
+  // How each request is replayed: from the cap's table, one lane per Delta
+  // phi with the cap (nonlinear), or linear (1 eV without the initial
+  // charge, and 0 eV with it: on the record of the initial charge's
+  // relaxation when there is one, else beside it on the charge record).
+  enum class Path { kCapTable, kCapped, kLinear };
+  std::vector<Path> path(requests.size());
+  bool hold_any = false;
+  for (std::size_t q = 0; q < requests.size(); ++q) {
+    const dem::ChargeMechanisms& m = *requests[q].mechanisms;
+    out[q].resize(requests[q].work_function_differences_eV.size());
+    path[q] = ScalingCapField_V_per_m(m, records.front()->image_factor) > 0.0 ? Path::kCapTable
+              : m.has_charge_limit()                                         ? Path::kCapped
+                                                                             : Path::kLinear;
+    hold_any = hold_any || (path[q] == Path::kLinear && m.has_wall_hold());
+  }
+  for (std::size_t realization = 0; realization < records.size(); ++realization) {
+    const dem::ChargeRecord& r = *records[realization];
+    const dem::ChargeRecord* relaxed =
+        relaxation != relaxation_.end() ? relaxation->second[realization].get() : nullptr;
+    // The lanes of every request side by side: capped ones on the charge
+    // record, linear ones on it and on the relaxation record.
+    std::vector<ReplayLane> capped, linear, on_relaxed;
+    struct Where {
+      std::size_t capped = 0, linear = 0, relaxed = 0;
+      int initial_lane = -1;  // 0-eV lane: in `linear` (>= 0) or `on_relaxed` (-2 - index)
+    };
+    std::vector<Where> where(requests.size());
+    for (std::size_t q = 0; q < requests.size(); ++q) {
+      const dem::ChargeMechanisms* m = requests[q].mechanisms;
+      Where& w = where[q];
+      if (path[q] == Path::kCapped) {
+        w.capped = capped.size();
+        for (const double phi : requests[q].work_function_differences_eV) capped.push_back({phi, m, 1.0});
+      } else if (path[q] == Path::kLinear) {
+        w.linear = linear.size();
+        linear.push_back({1.0, m, 0.0});
+        if (m->has_initial_charge()) {
+          if (relaxed) {
+            w.initial_lane = -2 - static_cast<int>(on_relaxed.size());
+            on_relaxed.push_back({0.0, m, 1.0});
+          } else {
+            w.initial_lane = static_cast<int>(linear.size());
+            linear.push_back({0.0, m, 1.0});
           }
         }
-        one.particle_charge_C.push_back(charge);
-        one.q_per_m_uC_per_kg.push_back(mass > 0.0 ? 1e6 * charge / mass : 0.0);
       }
-      const dem::ChargeLedger& la = a.ledger;
-      const dem::ChargeLedger lb = b ? b->ledger : dem::ChargeLedger{};
-      one.ledger = {lb.initial_C, phi * la.leaked_C + lb.leaked_C, phi * la.wall_relaxed_C + lb.wall_relaxed_C,
-                    0.0, phi * la.grounded_C + lb.grounded_C};
-      AddScaled(out[k], one, share);
+    }
+    const std::vector<ReplayedSeries> capped_series = ReplayLanes(r, capped, false);
+    const std::vector<ReplayedSeries> linear_series = ReplayLanes(r, linear, hold_any);
+    const std::vector<ReplayedSeries> relaxed_series =
+        relaxed ? ReplayLanes(*relaxed, on_relaxed, hold_any) : std::vector<ReplayedSeries>{};
+    double total_mass = 0.0;
+    for (const double m : r.mass_kg) total_mass += m;
+    for (std::size_t q = 0; q < requests.size(); ++q) {
+      const dem::ChargeMechanisms& mechanisms = *requests[q].mechanisms;
+      const std::span<const double> phis = requests[q].work_function_differences_eV;
+      if (path[q] == Path::kCapTable) {  // the cap alone: from each record's table
+        const double field = ScalingCapField_V_per_m(mechanisms, r.image_factor);
+        const std::vector<ReplayedSeries> one = cap_tables_.at(&r)->SeriesAt(r, phis, field, cap_reference_);
+        for (std::size_t k = 0; k < one.size(); ++k) AddScaled(out[q][k], one[k], share);
+        continue;
+      }
+      if (path[q] == Path::kCapped) {
+        for (std::size_t k = 0; k < phis.size(); ++k) AddScaled(out[q][k], capped_series[where[q].capped + k], share);
+        continue;
+      }
+      const bool hold = mechanisms.has_wall_hold();
+      const ReplayedSeries& a = linear_series[where[q].linear];
+      const int lane0 = where[q].initial_lane;
+      const ReplayedSeries* b = lane0 >= 0    ? &linear_series[static_cast<std::size_t>(lane0)]
+                                : lane0 <= -2 ? &relaxed_series[static_cast<std::size_t>(-2 - lane0)]
+                                              : nullptr;
+      for (std::size_t k = 0; k < phis.size(); ++k) {
+        const double phi = phis[k];
+        ReplayedSeries one;
+        one.time_s = a.time_s;
+        for (std::size_t s = 0; s < a.time_s.size(); ++s) {
+          double charge = phi * a.particle_charge_C[s] + (b ? b->particle_charge_C[s] : 0.0), mass = total_mass;
+          if (hold) {
+            for (std::uint64_t t = r.sample_first_touching[s]; t < r.sample_first_touching[s + 1]; ++t) {
+              const std::uint32_t i = r.touching[t];
+              const double qt = phi * a.touching_charge_C[t] + (b ? b->touching_charge_C[t] : 0.0);
+              if (mechanisms.HeldOnWall(qt, r.radius_m[i], r.mass_kg[i], r.gravity_m_per_s2, r.image_factor)) {
+                charge -= qt;
+                mass -= r.mass_kg[i];
+              }
+            }
+          }
+          one.particle_charge_C.push_back(charge);
+          one.q_per_m_uC_per_kg.push_back(mass > 0.0 ? 1e6 * charge / mass : 0.0);
+        }
+        const dem::ChargeLedger& la = a.ledger;
+        const dem::ChargeLedger lb = b ? b->ledger : dem::ChargeLedger{};
+        one.ledger = {lb.initial_C, phi * la.leaked_C + lb.leaked_C, phi * la.wall_relaxed_C + lb.wall_relaxed_C,
+                      0.0, phi * la.grounded_C + lb.grounded_C};
+        AddScaled(out[q][k], one, share);
+      }
     }
   }
   return out;

@@ -187,6 +187,102 @@ TEST(ReducedKinetics, SeveralDeltaPhiAtOnceEqualOneReplayEach) {
   }
 }
 
+TEST(ReducedKinetics, LanesWithTheirOwnMechanismsGiveEachItsOwnReplay) {
+  // ReplayLanes runs replays of different mechanisms side by side (a search's
+  // points and a Jacobian's columns in one pass over the record): each lane
+  // against its own replay, bit for bit (the same arithmetic per lane), with
+  // the touching spheres' charges; ten lanes run in passes of 8. A cap in
+  // some lanes and not in others is refused (the capped replay's fields differ).
+  TempFolder tmp;
+  const DemBed bed = SmallBed(tmp);
+  const dem::ChargeRecord record = RecordOf(bed, 0.05);
+  const std::vector<std::vector<dem::MechanismSetting>> linear_settings = {
+      {},
+      {Setting("leakage", {3.0})},
+      {Setting("leakage", {0.7}), Setting("wall_relaxation", {0.5})},
+      {Setting("rough_contact", {1.5, 1e-6})},
+      {Setting("new_area_only", {})},
+      {Setting("wall_contamination", {0.5, 300.0})},
+      {Setting("wall_contamination", {0.2, 50.0}), Setting("rough_contact", {0.8, 1e-6})},
+      {Setting("initial_charge", {-0.2, 0.5, 3.0}), Setting("wall_adhesion", {0.05})},
+      {Setting("wall_adhesion", {0.3})},
+      {Setting("leakage", {10.0}), Setting("initial_charge", {0.4, 0.0, 3.0})}};
+  std::vector<dem::ChargeMechanisms> mechanisms;
+  for (const auto& settings : linear_settings) mechanisms.emplace_back(dem::MakeSubModels(settings, 40.0));
+  std::vector<ReplayLane> lanes;
+  for (std::size_t k = 0; k < mechanisms.size(); ++k) lanes.push_back({0.3 + 0.1 * k, &mechanisms[k], 0.5 + 0.2 * k});
+  const std::vector<ReplayedSeries> side_by_side = ReplayLanes(record, lanes, true);
+  ASSERT_EQ(side_by_side.size(), lanes.size());
+  for (std::size_t k = 0; k < lanes.size(); ++k) {
+    const ReplayedSeries alone =
+        ReplayBatch(record, std::span(&lanes[k].work_function_difference_eV, 1), mechanisms[k], true,
+                    std::span(&lanes[k].initial_scale, 1))
+            .front();
+    EXPECT_EQ(side_by_side[k].q_per_m_uC_per_kg, alone.q_per_m_uC_per_kg) << "lane " << k;
+    EXPECT_EQ(side_by_side[k].touching_charge_C, alone.touching_charge_C) << "lane " << k;
+    EXPECT_EQ(side_by_side[k].ledger.leaked_C, alone.ledger.leaked_C) << "lane " << k;
+    EXPECT_EQ(side_by_side[k].ledger.wall_relaxed_C, alone.ledger.wall_relaxed_C) << "lane " << k;
+    EXPECT_EQ(side_by_side[k].ledger.initial_C, alone.ledger.initial_C) << "lane " << k;
+  }
+  // The lanes differ (the test would pass on ten copies of one replay otherwise).
+  EXPECT_NE(side_by_side[1].q_per_m_uC_per_kg.back() / 0.4, side_by_side[0].q_per_m_uC_per_kg.back() / 0.3);
+  EXPECT_NE(side_by_side[3].q_per_m_uC_per_kg.back() / 0.6, side_by_side[0].q_per_m_uC_per_kg.back() / 0.3);
+
+  // Capped lanes: two caps, and a cap with leakage.
+  const dem::ChargeMechanisms cap_a(dem::MakeSubModels(std::vector{Setting("breakdown", {2e4})}, 40.0));
+  const dem::ChargeMechanisms cap_b(
+      dem::MakeSubModels(std::vector{Setting("breakdown", {5e4}), Setting("leakage", {2.0})}, 40.0));
+  const std::vector<ReplayLane> capped = {{0.8, &cap_a, 1.0}, {0.8, &cap_b, 1.0}, {1.4, &cap_a, 1.0}};
+  const std::vector<ReplayedSeries> capped_side_by_side = ReplayLanes(record, capped);
+  for (std::size_t k = 0; k < capped.size(); ++k) {
+    const ReplayedSeries alone = ReplayCharging(record, capped[k].work_function_difference_eV, *capped[k].mechanisms);
+    ASSERT_NE(alone.ledger.discharged_C, 0.0);
+    EXPECT_EQ(capped_side_by_side[k].q_per_m_uC_per_kg, alone.q_per_m_uC_per_kg) << "capped lane " << k;
+    EXPECT_EQ(capped_side_by_side[k].ledger.discharged_C, alone.ledger.discharged_C) << "capped lane " << k;
+  }
+  const std::vector<ReplayLane> mixed = {{0.8, &cap_a, 1.0}, {0.8, &mechanisms[1], 1.0}};
+  EXPECT_THROW(ReplayLanes(record, mixed), InputError);
+}
+
+TEST(ReducedKinetics, SeveralMechanismsAtOnceEqualSeriesAtEach) {
+  // SeriesAtMany (the diagnosis's path: every point of a search on one
+  // condition side by side) against SeriesAt per request, with the record of
+  // an initial charge's relaxation and without, for linear, capped and
+  // cap-table requests together; bit for bit.
+  TempFolder tmp;
+  const DemBed bed = SmallBed(tmp);
+  const BedCondition condition{0.05, 0.0, 0.0};
+  auto record = std::make_shared<dem::ChargeRecord>(), relaxation = std::make_shared<dem::ChargeRecord>();
+  SimulateChargeSeries(bed, condition, 1.0, kTime_s, std::nullopt, {}, record.get());
+  SimulateRelaxationRecord(bed, condition, kTime_s, {}, relaxation.get());
+  const ReducedChargingModel with({{condition, {record}}}, {{condition, {relaxation}}});
+  const ReducedChargingModel without({{condition, {record}}});
+  const std::vector<std::vector<dem::MechanismSetting>> settings = {
+      {Setting("leakage", {3.0})},
+      {Setting("initial_charge", {-0.2, 0.5, 3.0}), Setting("wall_adhesion", {0.05})},
+      {Setting("breakdown", {2e4})},
+      {Setting("breakdown", {3e4}), Setting("wall_relaxation", {1.0})},
+      {Setting("leakage", {0.5}), Setting("initial_charge", {0.3, 0.0, 3.0})},
+      {Setting("breakdown", {4e4}), Setting("leakage", {1.0})}};
+  std::vector<dem::ChargeMechanisms> mechanisms;
+  for (const auto& s : settings) mechanisms.emplace_back(dem::MakeSubModels(s, 40.0));
+  const std::vector<std::vector<double>> phis = {{0.5}, {0.2, 0.9}, {0.7}, {0.6, 1.1}, {1.0}, {0.8}};
+  std::vector<ReducedChargingModel::SeriesRequest> requests;
+  for (std::size_t q = 0; q < settings.size(); ++q) requests.push_back({phis[q], &mechanisms[q]});
+  for (const ReducedChargingModel* model : {&with, &without}) {
+    const auto at_once = model->SeriesAtMany(condition, requests);
+    ASSERT_EQ(at_once.size(), requests.size());
+    for (std::size_t q = 0; q < requests.size(); ++q) {
+      const auto each = model->SeriesAt(condition, phis[q], mechanisms[q]);
+      ASSERT_EQ(at_once[q].size(), phis[q].size());
+      for (std::size_t k = 0; k < phis[q].size(); ++k) {
+        EXPECT_EQ(at_once[q][k].q_per_m_uC_per_kg, each[k].q_per_m_uC_per_kg) << "request " << q << ", Delta phi " << k;
+        EXPECT_EQ(at_once[q][k].ledger.leaked_C, each[k].ledger.leaked_C) << "request " << q;
+      }
+    }
+  }
+}
+
 TEST(ReducedKinetics, MoreThanEightReplaysRunInPassesOfEight) {
   // ReplayBatch runs up to 8 replays side by side in one pass over the
   // record (a compile-time width) and more in passes of 8: eleven Delta phi

@@ -100,6 +100,22 @@ std::vector<ReplayedSeries> ReplayBatch(const dem::ChargeRecord& record, std::sp
                                         const dem::ChargeMechanisms& mechanisms, bool keep_touching = false,
                                         std::span<const double> initial_scale = {});
 
+// One replay of ReplayLanes: its Delta phi, its mechanisms (kept alive by
+// the caller) and the scale on their initial charge.
+struct ReplayLane {
+  double work_function_difference_eV = 0.0;
+  const dem::ChargeMechanisms* mechanisms = nullptr;
+  double initial_scale = 1.0;
+};
+
+// Replays side by side, each with its own Delta phi and mechanisms, reading
+// the record once per 8 (a pass costs far less than 8 passes: the record's
+// arrays are read once). Either every lane has a breakdown cap or none
+// (InputError otherwise: the cap's replay computes its fields otherwise).
+// Each lane gives what its own replay gives, to rounding.
+std::vector<ReplayedSeries> ReplayLanes(const dem::ChargeRecord& record, std::span<const ReplayLane> lanes,
+                                        bool keep_touching = false);
+
 // The reduced model of a table's bed conditions: one record per condition
 // and realization (packing); a prediction is the mean over the
 // realizations. As a ForwardModel it is the baseline (linear in Delta phi:
@@ -133,6 +149,16 @@ class ReducedChargingModel : public ForwardModel {
   // replay each, side by side in one pass.
   std::vector<ReplayedSeries> SeriesAt(const BedCondition& condition, std::span<const double> work_function_differences_eV,
                                        const dem::ChargeMechanisms& mechanisms) const;
+  // SeriesAt for several mechanisms at once on one condition: the replays of
+  // every request side by side (ReplayLanes), so that a search's points and
+  // a Jacobian's columns read each record once per 8 replays. Each request
+  // gives what SeriesAt gives, to rounding.
+  struct SeriesRequest {
+    std::span<const double> work_function_differences_eV;
+    const dem::ChargeMechanisms* mechanisms = nullptr;
+  };
+  std::vector<std::vector<ReplayedSeries>> SeriesAtMany(const BedCondition& condition,
+                                                        std::span<const SeriesRequest> requests) const;
   const Records& records() const { return records_; }
   const Records& relaxation_records() const { return relaxation_; }
   // The baseline replays at 1 eV (mean over realizations): q/m per eV.

@@ -120,6 +120,7 @@ inline double SelfFieldPerCharge(double radius_m, double image_factor) {
 // apply the increment to many charge states (the reduced model's replays
 // side by side) with a multiplication each.
 struct WallIncrement {
+  WallIncrement() = default;  // no transfer
   // transfer_m2 = c_A alpha dA (>= 0); self_field = s.
   WallIncrement(double transfer_m2, double self_field_V_per_m_per_C)
       : c(kVacuumPermittivity_F_per_m * transfer_m2), inverse(1.0 / (1.0 + c * self_field_V_per_m_per_C)) {}
@@ -127,8 +128,8 @@ struct WallIncrement {
   double operator()(double q_old_C, double driving_field_V_per_m) const {
     return (q_old_C - c * driving_field_V_per_m) * inverse;
   }
-  double c;        // eps0 c_A alpha dA
-  double inverse;  // 1 / (1 + c s)
+  double c = 0.0;        // eps0 c_A alpha dA
+  double inverse = 1.0;  // 1 / (1 + c s)
 };
 
 inline double ImplicitChargeUpdate(double q_old_C, double transfer_m2, double driving_field_V_per_m,
