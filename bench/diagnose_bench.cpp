@@ -8,13 +8,17 @@
 //    humidity and mass loading, timed apart in docs/benchmarks.md).
 // 2. With the records: the same diagnosis again on that cache, --repeats
 //    times; the median.
-// Both print the wall time and the verdict, and the ratio of the two. The
+// Both print the wall time and the verdict, and the ratio of the two. With
+// --cache DIR the first run uses (and fills) that cache instead of an empty
+// one, so that the cached diagnosis can be timed again without simulating.
+// The
 // bed's mechanics are candidates as in the CLI (--bed-mechanics, default
 // all): from scratch includes their grid runs (issue 28: "target <= 15 min
 // with every mechanics candidate; with the records cached <= 2 min").
 //
 //   build/release/bench/diagnose_bench [--table data/tables/default_experiment.csv]
 //       [--config data/configs/calibration_bed.toml] [--threads 2] [--repeats 3] [--bed-mechanics all|none|a,b]
+//       [--cache DIR]
 #include <algorithm>
 #include <cstdio>
 #include <cstring>
@@ -31,6 +35,7 @@ int main(int argc, char** argv) {
   namespace fs = std::filesystem;
   std::string table = "data/tables/default_experiment.csv", config = "data/configs/calibration_bed.toml";
   int threads = 2, repeats = 3;
+  std::string cache;
   std::vector<std::string> mechanics = {"all"};
   for (int k = 1; k < argc; ++k) {
     const std::string a = argv[k];
@@ -45,6 +50,7 @@ int main(int argc, char** argv) {
     else if (a == "--config") config = value();
     else if (a == "--threads") threads = bench::ParseNumber<int>(argv[0], a, value());
     else if (a == "--repeats") repeats = bench::ParseNumber<int>(argv[0], a, value());
+    else if (a == "--cache") cache = value();
     else if (a == "--bed-mechanics") {
       mechanics.clear();
       const std::string list = value();
@@ -65,7 +71,7 @@ int main(int argc, char** argv) {
   request.calibration.table_path = table;
   request.calibration.config_path = config;
   request.output_directory = (work / "out").string();
-  request.cache_directory = (work / "cache").string();
+  request.cache_directory = cache.empty() ? (work / "cache").string() : cache;
   request.calibration.threads = threads;
   request.progress = false;
   request.plot = false;
@@ -75,8 +81,9 @@ int main(int argc, char** argv) {
   auto t0 = bench::Clock::now();
   app::DiagnoseReport r = app::RunDiagnose(request);
   const double scratch = bench::Seconds(t0, bench::Clock::now());
-  std::printf("from scratch (%d bed records and %d bed-mechanics grid runs simulated): %.1f s; %s\n", r.simulated,
-              r.mechanics_simulated, scratch, r.headline.c_str());
+  std::printf("%s (%d bed records and %d bed-mechanics grid runs simulated, %d and %d from the cache): %.1f s; %s\n",
+              cache.empty() ? "from scratch" : "first run on the cache", r.simulated, r.mechanics_simulated, r.from_cache,
+              r.mechanics_from_cache, scratch, r.headline.c_str());
   std::vector<double> times;
   for (int k = 0; k < repeats; ++k) {
     t0 = bench::Clock::now();
@@ -86,8 +93,11 @@ int main(int argc, char** argv) {
                 r.mechanics_from_cache, k + 1, times.back(), r.candidates);
   }
   const double median = bench::Median(times);
-  std::printf("median with the records: %.1f s (target 120 s); from scratch / with records: %.2f\n", median,
-              scratch / median);
+  std::printf("median with the records: %.1f s (targets: 10 s without the bed's mechanics, issue 27; 120 s with them, "
+              "issue 28)",
+              median);
+  if (cache.empty()) std::printf("; from scratch / with records: %.2f", scratch / median);
+  std::printf("\n");
   fs::remove_all(work);
   return 0;
 }

@@ -137,7 +137,36 @@ std::vector<std::vector<double>> GlobalStarts(const Candidate& candidate, const 
   std::vector<std::size_t> shared;
   for (std::size_t s = 0; s < slots.size(); ++s)
     if (slots[s].free >= 0 && slots[s].h < 0) shared.push_back(s);
-  if (!shared.empty()) {
+  if (!shared.empty() && shared.size() <= 2 && candidate.linear()) {
+    // One or two shared parameters of a candidate linear in Delta phi: a grid
+    // over their range (25, or 7 x 7, points), whose replays run side by side
+    // (EvaluateMany), and its best point; DIRECT-L's 40 or 65 evaluations
+    // come one at a time. A threshold (adhesion) or a cap makes chi^2 step
+    // in its parameter, where a grid can step over the narrow range that
+    // helps and no polish moves off a plateau: those keep DIRECT-L, whose
+    // division refines around its best rectangles.
+    const int per_axis = shared.size() == 1 ? 25 : 7;
+    std::vector<std::vector<double>> grid;
+    for (int a = 0; a < per_axis; ++a)
+      for (int b = 0; b < (shared.size() == 2 ? per_axis : 1); ++b) {
+        std::vector<double> v = u;
+        const int at[2] = {a, b};
+        for (std::size_t k = 0; k < shared.size(); ++k) {
+          const std::size_t s = shared[k];
+          v[s] = candidate.Lower(s) + (candidate.Upper(s) - candidate.Lower(s)) * at[k] / (per_axis - 1);
+        }
+        grid.push_back(std::move(v));
+      }
+    candidate.EvaluateMany(grid);  // the replays of every grid point at once, then from the cache
+    double best = std::numeric_limits<double>::infinity();
+    for (const std::vector<double>& v : grid) {
+      const double chi2 = Sum(ScaledChi2PerHumidity(candidate, L, v, active));
+      if (chi2 < best) {
+        best = chi2;
+        u = v;
+      }
+    }
+  } else if (!shared.empty()) {
     nlopt::opt opt(nlopt::GN_DIRECT_L, static_cast<unsigned>(shared.size()));
     std::vector<double> lo, hi, x;
     for (const std::size_t s : shared) {
