@@ -11,10 +11,9 @@
 // Both print the wall time and the verdict, and the ratio of the two. With
 // --cache DIR the first run uses (and fills) that cache instead of an empty
 // one, so that the cached diagnosis can be timed again without simulating.
-// The
-// bed's mechanics are candidates as in the CLI (--bed-mechanics, default
-// all): from scratch includes their grid runs (issue 28: "target <= 15 min
-// with every mechanics candidate; with the records cached <= 2 min").
+// The bed's mechanics are candidates as in the CLI (--bed-mechanics,
+// default all): from scratch includes their grid runs (issue 28: "target
+// <= 15 min with every mechanics candidate; with the records cached <= 2 min").
 //
 //   build/release/bench/diagnose_bench [--table data/tables/default_experiment.csv]
 //       [--config data/configs/calibration_bed.toml] [--threads 2] [--repeats 3] [--bed-mechanics all|none|a,b]

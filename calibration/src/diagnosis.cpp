@@ -149,14 +149,15 @@ std::vector<dem::MechanismSetting> CandidateFit::SettingsAt(std::size_t humidity
 namespace {
 
 // f(item) for every item, on the OpenMP threads (one item each at a time;
-// the replays inside then run on that thread alone), in the items' order.
-// The first exception thrown is rethrown once every item is done.
+// the replays inside then run on that thread alone), in the items' order;
+// a single item runs alone, its replays on every thread. The first
+// exception thrown is rethrown once every item is done.
 template <class T, class F>
 auto MapOnThreads(const std::vector<T>& items, F&& f) {
   using Result = std::decay_t<decltype(f(items.front()))>;
   std::vector<Result> out(items.size());
   std::vector<std::exception_ptr> errors(items.size());
-#pragma omp parallel for schedule(dynamic)
+#pragma omp parallel for schedule(dynamic) if (items.size() > 1)
   for (std::size_t k = 0; k < items.size(); ++k) {
     try {
       out[k] = f(items[k]);

@@ -7,6 +7,7 @@
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
+#include <exception>
 #include <limits>
 
 #include "tribo/dem/errors.hpp"
@@ -160,8 +161,8 @@ std::vector<Candidate::Basis> Candidate::EvaluateMany(const std::vector<std::vec
       }
   }
   // The needs of one condition replay side by side (SeriesAtMany), in chunks
-  // of up to 8 replays, and in at least as many chunks as there are threads
-  // when there are enough needs: the largest records first.
+  // of about 8 replays on one record, and in at least as many chunks as
+  // there are threads when there are enough needs: the largest records first.
   std::vector<const Need*> list;
   std::vector<std::vector<std::size_t>> by_condition(C);
   for (const auto& [g, need] : needs) {
@@ -180,8 +181,11 @@ std::vector<Candidate::Basis> Candidate::EvaluateMany(const std::vector<std::vec
     for (const std::size_t c : order) {
       const std::vector<std::size_t>& mine = by_condition[c];
       if (mine.empty()) continue;
+      // Replays on the charge record: a linear need's 0-eV one goes to the
+      // relaxation record when the condition has one.
+      const bool relaxation = model_.relaxation_records().count(L_.conditions[c]) > 0;
       std::size_t lanes = 0;
-      for (const std::size_t k : mine) lanes += list[k]->phis.size();
+      for (const std::size_t k : mine) lanes += linear_ && relaxation ? 1 : list[k]->phis.size();
       const std::size_t count = std::min(mine.size(), std::max((lanes + 7) / 8, threads));
       for (std::size_t part = 0; part < count; ++part)
         chunks.emplace_back(mine.begin() + static_cast<std::ptrdiff_t>(part * mine.size() / count),
@@ -189,8 +193,9 @@ std::vector<Candidate::Basis> Candidate::EvaluateMany(const std::vector<std::vec
     }
   }
   std::vector<std::vector<std::vector<double>>> results(list.size());
-#pragma omp parallel for schedule(dynamic)
-  for (std::size_t chunk = 0; chunk < chunks.size(); ++chunk) {
+  std::vector<std::exception_ptr> errors(chunks.size());  // none may leave the parallel region
+#pragma omp parallel for schedule(dynamic) if (!omp_in_parallel())
+  for (std::size_t chunk = 0; chunk < chunks.size(); ++chunk) try {
     const std::vector<std::size_t>& members = chunks[chunk];
     const std::size_t c = list[members.front()]->c;
     std::vector<dem::ChargeMechanisms> mechanisms;
@@ -210,7 +215,11 @@ std::vector<Candidate::Basis> Candidate::EvaluateMany(const std::vector<std::vec
         for (const double t : L_.times[c]) at.push_back(r.At(t));
         results[members[j]].push_back(std::move(at));
       }
+  } catch (...) {
+    errors[chunk] = std::current_exception();
   }
+  for (const std::exception_ptr& e : errors)
+    if (e) std::rethrow_exception(e);
   std::vector<Basis> out(P);
   std::lock_guard<std::mutex> lock(mutex_);
   for (std::size_t k = 0; k < list.size(); ++k)

@@ -4,6 +4,7 @@
 #include "tribo/calibration/forward_runs.hpp"
 
 #include <array>
+#include <exception>
 #include <memory>
 #include <optional>
 
@@ -98,23 +99,36 @@ ForwardModelRuns RunForwardModel(const CalibrationInputs& in, const CalibrationR
                  std::make_shared<const dem::ChargeRecord>(std::move(*relaxation_record))};
     return packed;
   });
-  if (reduced && group.size() > 1)
+  if (reduced && group.size() > 1) {
+    // Every rank takes part in every broadcast, also after a failure of its
+    // own (an owner that cannot serialize sends nothing, which its receivers
+    // refuse); the failures are told once all are done (RunGroup::Check).
+    std::exception_ptr error;
     for (std::size_t k = 0; k < held.size(); ++k) {
       const int owner = static_cast<int>(k % static_cast<std::size_t>(group.size()));
       for (std::size_t which = 0; which < 2; ++which) {
         std::vector<std::uint8_t> bytes;
-        if (owner == group.rank()) bytes = SerializeRecord(*held[k][which]);
-        group.Broadcast(bytes, owner);
-        if (owner != group.rank()) {
+        if (owner == group.rank()) {
           try {
-            held[k][which] = std::make_shared<const dem::ChargeRecord>(DeserializeRecord(bytes.data(), bytes.size()));
-          } catch (const InputError& e) {
-            throw InputError(std::string("a charge record arrived damaged from rank ") + std::to_string(owner) + ": " +
-                             e.what());
+            bytes = SerializeRecord(*held[k][which]);
+          } catch (...) {
+            bytes.clear();
+            if (!error) error = std::current_exception();
           }
+        }
+        group.Broadcast(bytes, owner);
+        if (owner == group.rank()) continue;
+        try {
+          held[k][which] = std::make_shared<const dem::ChargeRecord>(DeserializeRecord(bytes.data(), bytes.size()));
+        } catch (const InputError& e) {
+          if (!error)
+            error = std::make_exception_ptr(InputError("a charge record arrived damaged from rank " +
+                                                       std::to_string(owner) + ": " + e.what()));
         }
       }
     }
+    group.Check(error);
+  }
   ForwardModelRuns out;
   std::map<BedCondition, std::vector<ChargingResponse>> responses;
   ReducedChargingModel::Records charge_records, relaxation;
@@ -122,10 +136,12 @@ ForwardModelRuns RunForwardModel(const CalibrationInputs& in, const CalibrationR
     const auto& condition = conditions[k / k_runs].first;
     const std::size_t r = k % k_runs;
     const std::vector<double>& p = shared[k];
+    // [from_cache, n, n times, n values]
+    const double n = p.size() >= 2 ? p[1] : -1.0;
+    if (!(n >= 0.0 && n <= static_cast<double>(p.size())) || p.size() != 2 + 2 * static_cast<std::size_t>(n))
+      throw InputError("a charging response arrived damaged from its rank");
     const bool cached = p[0] != 0.0;
     ChargingResponse response = ChargingResponse::Unpacked(p.data() + 1);
-    const std::size_t response_size = 1 + 2 * response.time_s.size();
-    if (p.size() != 1 + response_size) throw InputError("a charging response arrived damaged from its rank");
     if (reduced) {
       charge_records[condition].push_back(std::move(held[k][0]));
       relaxation[condition].push_back(std::move(held[k][1]));

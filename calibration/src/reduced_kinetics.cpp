@@ -579,13 +579,13 @@ std::vector<std::vector<ReplayedSeries>> ReducedChargingModel::SeriesAtMany(
   // relaxation when there is one, else beside it on the charge record).
   enum class Path { kCapTable, kCapped, kLinear };
   std::vector<Path> path(requests.size());
+  std::vector<double> cap_field(requests.size());  // E_bd of a cap alone (kCapTable)
   bool hold_any = false;
   for (std::size_t q = 0; q < requests.size(); ++q) {
     const dem::ChargeMechanisms& m = *requests[q].mechanisms;
     out[q].resize(requests[q].work_function_differences_eV.size());
-    path[q] = ScalingCapField_V_per_m(m, records.front()->image_factor) > 0.0 ? Path::kCapTable
-              : m.has_charge_limit()                                         ? Path::kCapped
-                                                                             : Path::kLinear;
+    cap_field[q] = ScalingCapField_V_per_m(m, records.front()->image_factor);
+    path[q] = cap_field[q] > 0.0 ? Path::kCapTable : m.has_charge_limit() ? Path::kCapped : Path::kLinear;
     hold_any = hold_any || (path[q] == Path::kLinear && m.has_wall_hold());
   }
   for (std::size_t realization = 0; realization < records.size(); ++realization) {
@@ -596,7 +596,7 @@ std::vector<std::vector<ReplayedSeries>> ReducedChargingModel::SeriesAtMany(
     // record, linear ones on it and on the relaxation record.
     std::vector<ReplayLane> capped, linear, on_relaxed;
     struct Where {
-      std::size_t capped = 0, linear = 0, relaxed = 0;
+      std::size_t capped = 0, linear = 0;
       int initial_lane = -1;  // 0-eV lane: in `linear` (>= 0) or `on_relaxed` (-2 - index)
     };
     std::vector<Where> where(requests.size());
@@ -630,8 +630,7 @@ std::vector<std::vector<ReplayedSeries>> ReducedChargingModel::SeriesAtMany(
       const dem::ChargeMechanisms& mechanisms = *requests[q].mechanisms;
       const std::span<const double> phis = requests[q].work_function_differences_eV;
       if (path[q] == Path::kCapTable) {  // the cap alone: from each record's table
-        const double field = ScalingCapField_V_per_m(mechanisms, r.image_factor);
-        const std::vector<ReplayedSeries> one = cap_tables_.at(&r)->SeriesAt(r, phis, field, cap_reference_);
+        const std::vector<ReplayedSeries> one = cap_tables_.at(&r)->SeriesAt(r, phis, cap_field[q], cap_reference_);
         for (std::size_t k = 0; k < one.size(); ++k) AddScaled(out[q][k], one[k], share);
         continue;
       }
@@ -841,9 +840,10 @@ void SetScalars(dem::ChargeRecord& r, const std::vector<double>& s) {
   for (int k = 0; k < 3; ++k) r.ring_edge_m[k] = s.at(10 + k);
 }
 
-// FNV-1a over 8-byte words (the tail byte by byte): a check against damage,
-// not against tampering, at a multiplication per word rather than per byte
-// (a 400 MB record in about 0.1 s).
+// FNV-1a over 8-byte words (the tail byte by byte), each round's product
+// folded down (h ^= h >> 32) so that a change in a word's high bits reaches
+// the low bits of the hash too: a check against damage, not against
+// tampering, at a multiplication per word rather than per byte.
 std::uint64_t Fnv1aWords(const void* data, std::size_t bytes, std::uint64_t h) {
   const auto* c = static_cast<const unsigned char*>(data);
   std::size_t k = 0;
@@ -852,6 +852,7 @@ std::uint64_t Fnv1aWords(const void* data, std::size_t bytes, std::uint64_t h) {
     std::memcpy(&word, c + k, 8);
     h ^= word;
     h *= 1099511628211ull;
+    h ^= h >> 32;
   }
   return Fnv1a64(c + k, bytes - k, h);
 }

@@ -17,8 +17,9 @@
 // threshold on the charge), the replay is linear in Delta phi and in a
 // linear_response parameter (the initial charge), so those are solved in
 // closed form for every value of the other parameters (variable
-// projection), and the search runs over the rest: NLopt's DIRECT-L over the
-// parameters shared by all humidities, a grid per humidity for the
+// projection), and the search runs over the rest: a grid (one or two, on a
+// candidate linear in Delta phi) or NLopt's DIRECT-L over the parameters
+// shared by all humidities, a grid per humidity for the
 // per-humidity ones, then Ceres (bounded Levenberg-Marquardt, derivatives by
 // forward differences of the projected residuals) from the two best starts.
 // Log-scale parameters are searched in log10. Standard errors come from the
@@ -138,7 +139,7 @@ struct DiagnosisOptions {
   // one); the others carry NaN. It refits each candidate once per mass
   // loading, which the verdict does not use.
   int held_out_candidates = 4;
-  int threads = 0;        // OpenMP threads for the replays (0: all)
+  int threads = 0;        // OpenMP threads for the fits and the replays (0: all)
   // Called with a line of progress ("leakage: fitted", ...) when set.
   std::function<void(int done, int total, const std::string& what)> progress;
 };

@@ -35,9 +35,11 @@ double Polish(const Candidate& candidate, std::vector<double>& u, const std::vec
 std::vector<double> ScaledChi2PerHumidity(const Candidate& candidate, const Layout& L, std::span<const double> u,
                                           const std::vector<char>& active, std::vector<double>* scale = nullptr);
 
-// The global stage: NLopt's DIRECT-L over the shared parameters, then a grid
-// per humidity for each per-humidity parameter; for candidates not linear
-// in Delta phi, Delta phi rescaled at the end. Returns the starts for Ceres.
+// The global stage over the shared parameters: for one or two of them on a
+// candidate linear in Delta phi a grid replayed side by side, else NLopt's
+// DIRECT-L; then a grid per humidity for each per-humidity parameter; for
+// candidates not linear in Delta phi, Delta phi rescaled at the end.
+// Returns the starts for Ceres.
 std::vector<std::vector<double>> GlobalStarts(const Candidate& candidate, const Layout& L,
                                               const std::vector<double>& baseline_delta_phi,
                                               const std::vector<char>& active);
