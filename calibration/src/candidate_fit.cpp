@@ -137,26 +137,24 @@ std::vector<std::vector<double>> GlobalStarts(const Candidate& candidate, const 
   std::vector<std::size_t> shared;
   for (std::size_t s = 0; s < slots.size(); ++s)
     if (slots[s].free >= 0 && slots[s].h < 0) shared.push_back(s);
-  if (!shared.empty() && shared.size() <= 2 && candidate.linear()) {
-    // One or two shared parameters of a candidate linear in Delta phi: a grid
-    // over their range (25, or 7 x 7, points), whose replays run side by side
-    // (EvaluateMany), and its best point; DIRECT-L's 40 or 65 evaluations
-    // come one at a time. A threshold (adhesion) or a cap makes chi^2 step
-    // in its parameter, where a grid can step over the narrow range that
-    // helps and no polish moves off a plateau: those keep DIRECT-L, whose
-    // division refines around its best rectangles.
-    const int per_axis = shared.size() == 1 ? 25 : 7;
+  if (shared.size() == 1 && candidate.linear()) {
+    // One shared parameter of a candidate linear in Delta phi: a grid of 25
+    // points over its range, whose replays run side by side (EvaluateMany),
+    // and its best point; DIRECT-L's 40 evaluations come one at a time. A
+    // threshold (adhesion) or a cap makes chi^2 step in its parameter, where
+    // a grid can step over the narrow range that helps and no polish moves
+    // off a plateau; and a 7 x 7 grid over two parameters ended worse than
+    // DIRECT-L on a table (wall_contamination on c14: chi^2 79.84 against
+    // 79.63). Those keep DIRECT-L, whose division refines around its best
+    // rectangles.
+    constexpr int kPoints = 25;
+    const std::size_t s = shared.front();
     std::vector<std::vector<double>> grid;
-    for (int a = 0; a < per_axis; ++a)
-      for (int b = 0; b < (shared.size() == 2 ? per_axis : 1); ++b) {
-        std::vector<double> v = u;
-        const int at[2] = {a, b};
-        for (std::size_t k = 0; k < shared.size(); ++k) {
-          const std::size_t s = shared[k];
-          v[s] = candidate.Lower(s) + (candidate.Upper(s) - candidate.Lower(s)) * at[k] / (per_axis - 1);
-        }
-        grid.push_back(std::move(v));
-      }
+    for (int a = 0; a < kPoints; ++a) {
+      std::vector<double> v = u;
+      v[s] = candidate.Lower(s) + (candidate.Upper(s) - candidate.Lower(s)) * a / (kPoints - 1);
+      grid.push_back(std::move(v));
+    }
     candidate.EvaluateMany(grid);  // the replays of every grid point at once, then from the cache
     double best = std::numeric_limits<double>::infinity();
     for (const std::vector<double>& v : grid) {

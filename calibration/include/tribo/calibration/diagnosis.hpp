@@ -17,7 +17,7 @@
 // threshold on the charge), the replay is linear in Delta phi and in a
 // linear_response parameter (the initial charge), so those are solved in
 // closed form for every value of the other parameters (variable
-// projection), and the search runs over the rest: a grid (one or two, on a
+// projection), and the search runs over the rest: a grid (one, on a
 // candidate linear in Delta phi) or NLopt's DIRECT-L over the parameters
 // shared by all humidities, a grid per humidity for the
 // per-humidity ones, then Ceres (bounded Levenberg-Marquardt, derivatives by

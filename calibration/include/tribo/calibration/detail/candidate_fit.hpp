@@ -35,7 +35,7 @@ double Polish(const Candidate& candidate, std::vector<double>& u, const std::vec
 std::vector<double> ScaledChi2PerHumidity(const Candidate& candidate, const Layout& L, std::span<const double> u,
                                           const std::vector<char>& active, std::vector<double>* scale = nullptr);
 
-// The global stage over the shared parameters: for one or two of them on a
+// The global stage over the shared parameters: for one of them on a
 // candidate linear in Delta phi a grid replayed side by side, else NLopt's
 // DIRECT-L; then a grid per humidity for each per-humidity parameter; for
 // candidates not linear in Delta phi, Delta phi rescaled at the end.
