@@ -8,7 +8,6 @@
 #include <Eigen/Core>
 #include <algorithm>
 #include <cmath>
-#include <exception>
 #include <map>
 #include <mutex>
 
@@ -148,25 +147,13 @@ std::vector<dem::MechanismSetting> CandidateFit::SettingsAt(std::size_t humidity
 
 namespace {
 
-// f(item) for every item, on the OpenMP threads (one item each at a time;
-// the replays inside then run on that thread alone), in the items' order;
-// a single item runs alone, its replays on every thread. The first
-// exception thrown is rethrown once every item is done.
+// f(item) for every item, in the items' order, on the OpenMP threads (one
+// item each at a time; the replays inside then run on that thread alone);
+// a single item runs alone, its replays on every thread.
 template <class T, class F>
 auto MapOnThreads(const std::vector<T>& items, F&& f) {
-  using Result = std::decay_t<decltype(f(items.front()))>;
-  std::vector<Result> out(items.size());
-  std::vector<std::exception_ptr> errors(items.size());
-#pragma omp parallel for schedule(dynamic) if (items.size() > 1)
-  for (std::size_t k = 0; k < items.size(); ++k) {
-    try {
-      out[k] = f(items[k]);
-    } catch (...) {
-      errors[k] = std::current_exception();
-    }
-  }
-  for (const std::exception_ptr& e : errors)
-    if (e) std::rethrow_exception(e);
+  std::vector<std::decay_t<decltype(f(items.front()))>> out(items.size());
+  detail::ForEachOnThreads(items.size(), items.size() > 1, [&](std::size_t k) { out[k] = f(items[k]); });
   return out;
 }
 

@@ -7,7 +7,6 @@
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
-#include <exception>
 #include <limits>
 
 #include "tribo/dem/errors.hpp"
@@ -193,9 +192,7 @@ std::vector<Candidate::Basis> Candidate::EvaluateMany(const std::vector<std::vec
     }
   }
   std::vector<std::vector<std::vector<double>>> results(list.size());
-  std::vector<std::exception_ptr> errors(chunks.size());  // none may leave the parallel region
-#pragma omp parallel for schedule(dynamic) if (!omp_in_parallel())
-  for (std::size_t chunk = 0; chunk < chunks.size(); ++chunk) try {
+  ForEachOnThreads(chunks.size(), !omp_in_parallel(), [&](std::size_t chunk) {
     const std::vector<std::size_t>& members = chunks[chunk];
     const std::size_t c = list[members.front()]->c;
     std::vector<dem::ChargeMechanisms> mechanisms;
@@ -215,11 +212,7 @@ std::vector<Candidate::Basis> Candidate::EvaluateMany(const std::vector<std::vec
         for (const double t : L_.times[c]) at.push_back(r.At(t));
         results[members[j]].push_back(std::move(at));
       }
-  } catch (...) {
-    errors[chunk] = std::current_exception();
-  }
-  for (const std::exception_ptr& e : errors)
-    if (e) std::rethrow_exception(e);
+  });
   std::vector<Basis> out(P);
   std::lock_guard<std::mutex> lock(mutex_);
   for (std::size_t k = 0; k < list.size(); ++k)

@@ -291,13 +291,12 @@ std::vector<ReplayedSeries> ReplayLanesOfWidth(const dem::ChargeRecord& r, std::
           if (contamination) {
             double* slot = &factor[K * (dem::kNumWalls * i + r.patch_wall[p])];
             if (r.flags[e] & dem::ChargeRecord::kNewImpact) {
-              // Each lane's factor from the patch's count before this impact, then the impact counted once.
-              double counted = impacts[p];
+              // Each lane's factor from the patch's count before this impact; the impact counted once.
+              const double before = impacts[p];
               for (std::size_t k = 0; k < K; ++k) {
-                counted = impacts[p];
-                slot[k] = dem::CountWallImpact(*mech[k], counted, alpha);
+                impacts[p] = before;
+                slot[k] = dem::CountWallImpact(*mech[k], impacts[p], alpha);
               }
-              impacts[p] = counted;
             }
             for (std::size_t k = 0; k < K; ++k) f[k] = slot[k];
           }
@@ -597,7 +596,7 @@ std::vector<std::vector<ReplayedSeries>> ReducedChargingModel::SeriesAtMany(
     std::vector<ReplayLane> capped, linear, on_relaxed;
     struct Where {
       std::size_t capped = 0, linear = 0;
-      int initial_lane = -1;  // 0-eV lane: in `linear` (>= 0) or `on_relaxed` (-2 - index)
+      int initial_linear = -1, initial_relaxed = -1;  // the 0-eV lane in `linear` or `on_relaxed`, if any
     };
     std::vector<Where> where(requests.size());
     for (std::size_t q = 0; q < requests.size(); ++q) {
@@ -611,10 +610,10 @@ std::vector<std::vector<ReplayedSeries>> ReducedChargingModel::SeriesAtMany(
         linear.push_back({1.0, m, 0.0});
         if (m->has_initial_charge()) {
           if (relaxed) {
-            w.initial_lane = -2 - static_cast<int>(on_relaxed.size());
+            w.initial_relaxed = static_cast<int>(on_relaxed.size());
             on_relaxed.push_back({0.0, m, 1.0});
           } else {
-            w.initial_lane = static_cast<int>(linear.size());
+            w.initial_linear = static_cast<int>(linear.size());
             linear.push_back({0.0, m, 1.0});
           }
         }
@@ -640,10 +639,10 @@ std::vector<std::vector<ReplayedSeries>> ReducedChargingModel::SeriesAtMany(
       }
       const bool hold = mechanisms.has_wall_hold();
       const ReplayedSeries& a = linear_series[where[q].linear];
-      const int lane0 = where[q].initial_lane;
-      const ReplayedSeries* b = lane0 >= 0    ? &linear_series[static_cast<std::size_t>(lane0)]
-                                : lane0 <= -2 ? &relaxed_series[static_cast<std::size_t>(-2 - lane0)]
-                                              : nullptr;
+      const Where& w = where[q];
+      const ReplayedSeries* b = w.initial_linear >= 0    ? &linear_series[static_cast<std::size_t>(w.initial_linear)]
+                                : w.initial_relaxed >= 0 ? &relaxed_series[static_cast<std::size_t>(w.initial_relaxed)]
+                                                         : nullptr;
       for (std::size_t k = 0; k < phis.size(); ++k) {
         const double phi = phis[k];
         ReplayedSeries one;

@@ -532,10 +532,9 @@ TEST(ReducedKinetics, RecordsSurviveTheCacheExactly) {
   EXPECT_FALSE(cache.Load("another key").has_value());
   const std::vector<std::uint8_t> bytes = SerializeRecord(record);
   const dem::ChargeRecord unpacked = DeserializeRecord(bytes.data(), bytes.size());
+  EXPECT_EQ(SerializeRecord(unpacked), bytes);  // every array and scalar came back
   EXPECT_EQ(unpacked.particle_field_V_per_m, record.particle_field_V_per_m);
-  EXPECT_EQ(unpacked.commit_first_event, record.commit_first_event);
   EXPECT_EQ(unpacked.flags, record.flags);
-  EXPECT_EQ(unpacked.ring_edge_m[2], record.ring_edge_m[2]);
   EXPECT_THROW(DeserializeRecord(bytes.data(), bytes.size() / 2), InputError);
   EXPECT_THROW(DeserializeRecord(bytes.data(), bytes.size() - 1), InputError);
   // A damaged file is a miss.

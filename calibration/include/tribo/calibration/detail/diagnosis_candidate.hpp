@@ -3,6 +3,7 @@
 #pragma once
 
 #include <cstddef>
+#include <exception>
 #include <map>
 #include <mutex>
 #include <span>
@@ -15,6 +16,24 @@
 #include "tribo/dem/charge_mechanisms.hpp"
 
 namespace tribo::calibration::detail {
+
+// f(k) for k in [0, n) on the OpenMP threads (dynamic schedule) when
+// `parallel`, else on the calling thread; no exception leaves the parallel
+// region: the first thrown is rethrown once every k is done.
+template <class F>
+void ForEachOnThreads(std::size_t n, bool parallel, F&& f) {
+  std::vector<std::exception_ptr> errors(n);
+#pragma omp parallel for schedule(dynamic) if (parallel)
+  for (std::size_t k = 0; k < n; ++k) {
+    try {
+      f(k);
+    } catch (...) {
+      errors[k] = std::current_exception();
+    }
+  }
+  for (const std::exception_ptr& e : errors)
+    if (e) std::rethrow_exception(e);
+}
 
 // One fitted mechanism parameter of a candidate.
 struct Free {
